@@ -34,27 +34,53 @@ class AuctionCore:
     items: dict[int, Task] = field(default_factory=dict)
     bundle: list[int] = field(default_factory=list)  # in the order the tasks were won
     path: list[int] = field(default_factory=list)  # in the order they will be served
-    y: dict[int, float] = field(default_factory=dict)
-    z: dict[int, int] = field(default_factory=dict)
+    bids: dict[int, tuple[int, float]] = field(default_factory=dict)  # task -> (z, y)
     s: dict[int, float] = field(default_factory=dict)
     final: dict[int, int] = field(default_factory=dict)  # committed or delivered: never moves
+    # per-item facts that never change: may this agent carry it, the best it could ever bid
+    _static: dict[int, tuple[bool, float]] = field(default_factory=dict, repr=False)
+    _order: list[int] = field(default_factory=list, repr=False)  # item ids, sorted
+    _z: dict[int, int] | None = field(default=None, repr=False)
 
     @property
     def id(self) -> int:
         return self.agent.id
 
+    @property
+    def z(self) -> dict[int, int]:
+        """Winners: task -> agent (absent: no winner). A cached view of `bids`."""
+        if self._z is None:
+            self._z = {j: w for j, (w, _) in self.bids.items()}
+        return self._z
+
+    @property
+    def y(self) -> dict[int, float]:
+        return {j: b for j, (_, b) in self.bids.items()}
+
     # --- what the agent may bid on ----------------------------------------------------------
     def add_items(self, tasks: list[Task]) -> None:
         for t in tasks:
             self.items.setdefault(t.id, t)
+        self._order = sorted(self.items)
+
+    def drop_item(self, j: int) -> None:
+        del self.items[j]
+        self._order.remove(j)
 
     def load(self) -> float:
         return sum(self.items[j].request for j in self.bundle)
 
     def eligible(self, task: Task) -> bool:
-        if not all(self.agent.carries(t.cargo) for t in task.real_tasks()):
+        if not self._facts(task)[0]:
             return False
         return not self.capacity or self.load() + task.request <= self.agent.capacity + 1e-9
+
+    def _facts(self, task: Task) -> tuple[bool, float]:
+        facts = self._static.get(task.id)
+        if facts is None:
+            carries = all(self.agent.carries(t.cargo) for t in task.real_tasks())
+            facts = self._static[task.id] = (carries, self._upper_bound(task))
+        return facts
 
     def _upper_bound(self, task: Task) -> float:
         """No insertion can gain more than the task scores when picked at `t_start`."""
@@ -73,28 +99,33 @@ class AuctionCore:
     def build_bundle(self, now: float) -> bool:
         """Add the task with the best marginal gain while one outbids the current winner."""
         changed = False
+        room = self.agent.capacity - self.load() + 1e-9 if self.capacity else math.inf
+        me, items, bids, final = self.id, self.items, self.bids, self.final
         while True:
             path = self.path_tasks()
             base = self.scorer.path_score(path, self.start)
             if base is None:
                 return changed
             best: tuple[float, int, int] | None = None  # (gain, task, position)
-            for j in sorted(self.items):
-                if j in self.final or j in self.z and self.z[j] == self.id:
+            for j in self._order:
+                if j in final:
                     continue
-                task = self.items[j]
-                yj, zj = self.y.get(j, 0.0), self.z.get(j)
-                if not self.eligible(task):
+                bid = bids.get(j)
+                if bid is not None and bid[0] == me:
                     continue
-                if zj is not None and not beats(self._upper_bound(task), self.id, yj, zj):
+                task = items[j]
+                carries, bound = self._facts(task)
+                if not carries or task.request > room:
+                    continue
+                if bid is not None and not beats(bound, me, bid[1], bid[0]):
                     continue
                 found = self.scorer.best_insertion(path, self.start, task, base)
                 if found is None:
                     continue
                 gain, pos = found
-                if zj is None and gain <= 0:
+                if bid is None and gain <= 0:
                     continue
-                if zj is not None and not beats(gain, self.id, yj, zj):
+                if bid is not None and not beats(gain, me, bid[1], bid[0]):
                     continue
                 if best is None or gain > best[0]:
                     best = (gain, j, pos)
@@ -103,31 +134,31 @@ class AuctionCore:
             gain, j, pos = best
             self.bundle.append(j)
             self.path.insert(pos, j)
-            self.y[j], self.z[j] = gain, self.id
-            self.s[self.id] = now
+            room -= items[j].request
+            self._set(j, me, gain)
+            self.s[me] = now
             changed = True
 
     # --- Table I: consensus -----------------------------------------------------------------
     def outbox(self) -> ConsensusState:
-        return ConsensusState(
-            sender=self.id,
-            winners={j: (w, self.y[j]) for j, w in self.z.items()},
-            stamps=dict(self.s),
-            final=dict(self.final),
-        )
+        return ConsensusState(sender=self.id, winners=dict(self.bids), stamps=dict(self.s),
+                              final=dict(self.final))
 
     def receive(self, msg: ConsensusState, now: float) -> bool:
         """Apply the action table to every task, then merge timestamps, then release what
-        was lost. Returns True when `y` or `z` changed."""
+        was lost. Returns True when `y` or `z` changed.
+
+        Only tasks on which the two views differ can change (for identical views every row
+        leaves or updates to the same value), so the table runs on the symmetric difference
+        of the two views, found by set operations instead of a loop over every task."""
         i, k = self.id, msg.sender
         changed = self._adopt_final(msg.final)
-        for j in set(self.z) | set(msg.winners):
+        differ = {j for j, _ in msg.winners.items() ^ self.bids.items()}
+        for j in sorted(differ):
             if j in self.final or j not in self.items:
                 continue
             zk, yk = msg.winners.get(j, (None, 0.0))
-            zi, yi = self.z.get(j), self.y.get(j, 0.0)
-            if zk == zi and yk == yi:
-                continue  # identical views: no row changes anything
+            zi, yi = self.bids.get(j, (None, 0.0))
             act = action(i, k, zk, yk, zi, yi, msg.stamps, self.s)
             if act is Action.UPDATE:
                 self._set(j, zk, yk)
@@ -135,29 +166,33 @@ class AuctionCore:
             elif act is Action.RESET and zi is not None:
                 self._set(j, None, 0.0)
                 changed = True
-        self.s[k] = now
-        for m, t in msg.stamps.items():
-            if m != i and m != k and t > self.s.get(m, -math.inf):
-                self.s[m] = t
+        s = self.s
+        get = s.get
+        for m, t in [(m, t) for m, t in msg.stamps.items() if t > get(m, -math.inf)]:
+            if m != i:
+                s[m] = t
+        s[k] = now
         return self._release_lost() or changed
 
     def _set(self, j: int, winner: int | None, bid: float) -> None:
         if winner is None:
-            self.z.pop(j, None)
-            self.y.pop(j, None)
+            if self.bids.pop(j, None) is not None:
+                self._z = None
         else:
-            self.z[j], self.y[j] = winner, bid
+            self.bids[j] = (winner, bid)
+            self._z = None
 
     def _release_lost(self) -> bool:
         """An outbid task and every task won after it leave the bundle (their bids were
         computed on a path that no longer exists)."""
+        me = self.id
         for n, j in enumerate(self.bundle):
-            if self.z.get(j) != self.id:
+            if self.bids.get(j, (None,))[0] != me:
                 break
         else:
             return False
         for later in self.bundle[n + 1:]:
-            if self.z.get(later) == self.id:
+            if self.bids.get(later, (None,))[0] == me:
                 self._set(later, None, 0.0)
         released = set(self.bundle[n:])
         self.bundle = self.bundle[:n]
@@ -169,26 +204,26 @@ class AuctionCore:
         """Final tasks override any bid; one this agent held for someone else is released
         (with every task won after it) by `_release_lost`."""
         changed = False
-        for j, w in final.items():
+        for j, w in final.items() - self.final.items():
             if j in self.final:
                 continue
             self.final[j] = w
-            if self.z.get(j) != w:
-                self.z[j], self.y[j] = w, 0.0
+            if self.bids.get(j, (None,))[0] != w:
+                self._set(j, w, 0.0)
                 changed = True
         return changed
 
     def finalize(self, tasks: list[int]) -> None:
         """Mark tasks as final (committed by their winner or delivered)."""
         for j in tasks:
-            if j in self.z:
-                self.final[j] = self.z[j]
+            if j in self.bids:
+                self.final[j] = self.bids[j][0]
 
     def forget(self, member: int, keep: set[int] = frozenset()) -> bool:
         """A member is dead: release everything it had won, except the tasks in `keep`
         (delivered ones)."""
         changed = False
-        for j, w in list(self.z.items()):
+        for j, (w, _) in list(self.bids.items()):
             if w == member and j not in keep:
                 self.final.pop(j, None)
                 self._set(j, None, 0.0)

@@ -227,7 +227,7 @@ class SwarmMember:
             if j in self.core.final or self.core.z.get(j) is not None:
                 continue
             if item.t_end < now:
-                del self.core.items[j]
+                self.core.drop_item(j)
 
     def _changed(self, now: float) -> None:
         self.last_change = now

@@ -8,9 +8,9 @@ back to back (`group_bid="route"`).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
-from gcbha.planner.distance import Estimator
+from gcbha.planner.distance import Estimator, Memo
 from gcbha.scenarios.grid import Cell
 from gcbha.scenarios.model import Agent, Task
 
@@ -30,20 +30,21 @@ def eq9(task: Task, t_pick: float, t_drop: float, lam: float) -> float:
 
 @dataclass
 class Scorer:
-    """Scores tasks for one agent with one distance estimator; distances are memoised."""
+    """Scores tasks for one agent with one distance estimator. Distances are memoised; pass
+    one `Memo` to every agent's scorer and the fleet shares it."""
 
     agent: Agent
     distance: Estimator
     lam: float = 0.1
     group_bid: str = "virtual"
-    _cache: dict[tuple[Cell, Cell], float] = field(default_factory=dict, repr=False)
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.distance, Memo):
+            self.distance = Memo(self.distance)
 
     def d(self, a: Cell, b: Cell) -> float:
-        key = (a, b)
-        v = self._cache.get(key)
-        if v is None:
-            v = self._cache[key] = float(self.distance(a, b, self.agent.size))
-        return v
+        v = self.distance.cache.get((a, b, self.agent.size))
+        return self.distance(a, b, self.agent.size) if v is None else v
 
     def serve(self, task: Task, stop: Stop) -> tuple[float, Stop] | None:
         """Score of serving `task` from `stop`, and where/when the agent is free afterwards."""

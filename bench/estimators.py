@@ -44,7 +44,7 @@ def main() -> None:
                 "µs / distance"):
         table.add_column(col, justify="right")
     for name in ("euclid", "manhattan", "eq8", "exact"):
-        est = make_estimator(name, grid, layout)
+        est = make_estimator(name, grid, layout).d  # the estimator itself, not its memo
         t = time.perf_counter()
         values = np.array([est(a, b) for a, b in pairs])
         us = (time.perf_counter() - t) / len(pairs) * 1e6

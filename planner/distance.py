@@ -141,16 +141,34 @@ class Exact:
         return float(self.field(b, size)[ay, ax])
 
 
-def make_estimator(name: str, grid: GridMap, layout: Layout | None = None) -> Estimator:
-    """Eq. 8 needs the shelf layout; on a map without one it is refused, never silently swapped."""
+class Memo:
+    """A memoising wrapper: auctions and baselines ask for the same pairs many times, and
+    one memo can be shared by every agent of a fleet."""
+
+    def __init__(self, d: Estimator) -> None:
+        self.d = d.d if isinstance(d, Memo) else d
+        self.name = getattr(self.d, "name", "?")
+        self.cache: dict[tuple[Cell, Cell, int], float] = {}
+
+    def __call__(self, a: Cell, b: Cell, size: int = 1) -> float:
+        key = (a, b, size)
+        v = self.cache.get(key)
+        if v is None:
+            v = self.cache[key] = float(self.d(a, b, size))
+        return v
+
+
+def make_estimator(name: str, grid: GridMap, layout: Layout | None = None) -> Memo:
+    """A memoised estimator by name. Eq. 8 needs the shelf layout; on a map without one it is
+    refused, never silently swapped."""
     if name == "euclid":
-        return Euclid()
+        return Memo(Euclid())
     if name == "manhattan":
-        return Manhattan()
+        return Memo(Manhattan())
     if name == "exact":
-        return Exact(grid)
+        return Memo(Exact(grid))
     if name == "eq8":
         if layout is None:
             raise ValueError("estimator eq8: the map has no shelf layout; use exact or manhattan")
-        return ShelfAware(layout)
+        return Memo(ShelfAware(layout))
     raise ValueError(f"estimator: unknown {name!r}; choose one of {', '.join(ESTIMATORS)}")

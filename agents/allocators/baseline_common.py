@@ -38,22 +38,6 @@ def eligible(agent: Agent, task: Task) -> bool:
     return agent.carries(task.cargo) and task.request <= agent.capacity + 1e-9
 
 
-class Memo:
-    """A memoising wrapper of an estimator: the baselines ask for the same pairs many times."""
-
-    def __init__(self, d: Estimator) -> None:
-        self.d = d
-        self.name = getattr(d, "name", "?")
-        self._cache: dict[tuple[Cell, Cell, int], float] = {}
-
-    def __call__(self, a: Cell, b: Cell, size: int = 1) -> float:
-        key = (a, b, size)
-        v = self._cache.get(key)
-        if v is None:
-            v = self._cache[key] = float(self.d(a, b, size))
-        return v
-
-
 @dataclass(frozen=True)
 class Served:
     """One task served on its own (pickup, then straight to its delivery)."""

@@ -36,7 +36,7 @@ from gcbha.scenarios.model import Agent, Instance, Task
 
 from ..allocation import Allocation
 from . import AllocConfig
-from .baseline_common import (Memo, Point, build_allocation, busy_reasons, effective, eligible,
+from .baseline_common import (Point, build_allocation, busy_reasons, effective, eligible,
                               feasible_from_start, real_tasks, serve_alone)
 
 
@@ -74,7 +74,7 @@ def match(cost: np.ndarray, ok: np.ndarray) -> list[tuple[int, int]]:
 def allocate(instance: Instance, config: AllocConfig) -> Allocation:
     t0 = time.perf_counter()
     est_name = config.estimator_name(instance)
-    d = Memo(make_estimator(est_name, instance.grid, instance.layout))
+    d = make_estimator(est_name, instance.grid, instance.layout)
     cap = instance.params.capacity
     tasks = real_tasks(instance)
     fleet = [FreeAgent(effective(a, cap), a.pos, 0.0) for a in instance.agents]

@@ -44,7 +44,7 @@ from gcbha.scenarios.model import Agent, Instance, Task
 
 from ..allocation import Allocation
 from . import AllocConfig
-from .baseline_common import (Memo, Point, build_allocation, busy_reasons, effective, eligible,
+from .baseline_common import (Point, build_allocation, busy_reasons, effective, eligible,
                               feasible_from_start, real_tasks, serve_alone)
 
 
@@ -174,7 +174,7 @@ def cluster_bound(instance: Instance, cargo: str) -> float:
 def allocate(instance: Instance, config: AllocConfig) -> Allocation:
     t0 = time.perf_counter()
     est_name = config.estimator_name(instance)
-    d = Memo(make_estimator(est_name, instance.grid, instance.layout))
+    d = make_estimator(est_name, instance.grid, instance.layout)
     cap = instance.params.capacity
     tasks = real_tasks(instance)
     robots = [Robot(effective(a, cap), a.pos) for a in instance.agents]

@@ -44,7 +44,7 @@ from gcbha.scenarios.model import Agent, Instance, Task
 from ..allocation import Allocation
 from ..score import eq9
 from . import AllocConfig
-from .baseline_common import (Memo, Point, build_allocation, busy_reasons, effective, eligible,
+from .baseline_common import (Point, build_allocation, busy_reasons, effective, eligible,
                               feasible_from_start, real_tasks)
 
 MAX_TASKS_PER_AGENT = 12  # eligible real tasks of one agent
@@ -211,7 +211,7 @@ def solve(cols: list[Column], n_tasks: int, agent_ids: list[int],
 def allocate(instance: Instance, config: AllocConfig) -> Allocation:
     t0 = time.perf_counter()
     est_name = config.estimator_name(instance)
-    d = Memo(make_estimator(est_name, instance.grid, instance.layout))
+    d = make_estimator(est_name, instance.grid, instance.layout)
     tasks = real_tasks(instance)
     fleet = [effective(a, instance.params.capacity) for a in instance.agents]
     check_size(fleet, tasks)

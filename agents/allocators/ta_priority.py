@@ -37,7 +37,7 @@ from gcbha.scenarios.model import Agent, Instance, Task
 
 from ..allocation import Allocation
 from . import AllocConfig
-from .baseline_common import (Memo, build_allocation, busy_reasons, effective, eligible,
+from .baseline_common import (build_allocation, busy_reasons, effective, eligible,
                               feasible_from_start, real_tasks, sequential, serve_alone)
 
 MAX_MOVES = 500  # improvement moves accepted at most
@@ -193,7 +193,7 @@ def _two_opt(seq: Sequence, seqs: list[Sequence], current: tuple[float, float]) 
 def allocate(instance: Instance, config: AllocConfig) -> Allocation:
     t0 = time.perf_counter()
     est_name = config.estimator_name(instance)
-    d = Memo(make_estimator(est_name, instance.grid, instance.layout))
+    d = make_estimator(est_name, instance.grid, instance.layout)
     cap = instance.params.capacity
     tasks = real_tasks(instance)
     seqs = [Sequence(effective(a, cap), d) for a in instance.agents]
