@@ -76,7 +76,7 @@ class RobotActor:
         elif msg.type == "state" and isinstance(msg.src, int) and msg.src != m.id:
             b = msg.body
             key = (msg.inc, b["bids"], b["committed"], b["delivered"])
-            if self._last.get(msg.src) == key and m.on_repeat(msg.src, msg.inc, now):
+            if self._last.get(msg.src) == key and m.on_repeat(msg.src, msg.inc, now, b["stamps"]):
                 return  # a heartbeat: nothing to merge
             self._last[msg.src] = key
             m.on_state(msg.src, msg.inc, state_from_body(msg.src, b), b["delivered"], now)

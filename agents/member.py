@@ -37,10 +37,17 @@ class SwarmConfig:
 class Peer:
     inc: int
     heard: float
-    winners: dict[int, int] = field(default_factory=dict)
     bids: dict = field(default_factory=dict)  # its last state as merged, to skip repeats
     final: dict = field(default_factory=dict)
     processed: float = -math.inf
+    _winners: dict[int, int] | None = None
+
+    @property
+    def winners(self) -> dict[int, int]:
+        """What it last said of the winners (computed when settling asks, not per message)."""
+        if self._winners is None:
+            self._winners = {j: w for j, (w, _) in self.bids.items()}
+        return self._winners
 
 
 @dataclass
@@ -63,6 +70,7 @@ class SwarmMember:
     core: AuctionCore = field(init=False)
     peers: dict[int, Peer] = field(default_factory=dict)
     dead: dict[int, int] = field(default_factory=dict)  # member -> incarnation declared dead
+    seen: dict[int, float] = field(default_factory=dict)  # member -> heard of, second-hand
     delivered: dict[int, int] = field(default_factory=dict)  # real task -> deliverer
     tasks: dict[int, Task] = field(default_factory=dict)  # real tasks known
     announced: set[int] = field(default_factory=set)  # ids of the announced orders
@@ -117,6 +125,7 @@ class SwarmMember:
                 self._forget(src)
             peer = self.peers[src] = Peer(inc, now)
         peer.heard = now
+        self._gossip(state.stamps.items(), now)
         for t in delivered:
             self.delivered.setdefault(t, src)
         if state.winners == peer.bids and state.final == peer.final and not self.rebuild \
@@ -124,7 +133,7 @@ class SwarmMember:
             self.core.s[src] = now  # a heartbeat repeating what was already merged
             return
         peer.bids, peer.final, peer.processed = state.winners, state.final, now
-        peer.winners = {j: w for j, (w, _) in state.winners.items()}
+        peer._winners = None
         if self.dead:
             state = self._without_dead(state)
         if self.core.receive(state, now):
@@ -145,16 +154,29 @@ class SwarmMember:
         return {j for j, item in self.core.items.items()
                 if all(t.id in self.delivered for t in item.real_tasks())}
 
-    def on_repeat(self, src: int, inc: int, now: float) -> bool:
-        """A state identical to the last one `src` sent: only the heartbeat counts, unless
-        this robot's own view changed since it merged that state (then False: merge it)."""
+    def on_repeat(self, src: int, inc: int, now: float,
+                  stamps: list[tuple[int, float]] = ()) -> bool:
+        """A state identical to the last one `src` sent: only the heartbeat (and what it says
+        of who is alive) counts, unless this robot's own view changed since it merged that
+        state (then False: merge it)."""
         peer = self.peers.get(src)
         if (peer is None or peer.inc != inc or src in self.dead or self.rebuild
                 or self.last_change > peer.processed):
             return False
         peer.heard = now
         self.core.s[src] = now
+        self._gossip(stamps, now)
         return True
+
+    def _gossip(self, stamps, now: float) -> None:
+        """Second-hand evidence of life: a peer's stamp for `m` is when it, or someone it
+        heard from, last heard `m`. Declaring a member dead needs silence on every path,
+        not on one lossy link (30 % loss made direct-only detection declare live robots
+        dead every few time units). Dead members come back only by being heard directly."""
+        seen, dead = self.seen, self.dead
+        for m, t in stamps:
+            if t > seen.get(m, -math.inf) and m not in dead:
+                seen[m] = min(t, now)
 
     def on_delivered(self, task_id: int, agent_id: int, now: float) -> None:
         self.delivered.setdefault(task_id, agent_id)
@@ -212,7 +234,8 @@ class SwarmMember:
         limit = self.config.dead_after
         for m in self.alive(now):
             peer = self.peers.get(m)
-            heard = peer.heard if peer is not None else self.started
+            heard = max(peer.heard if peer is not None else self.started,
+                        self.seen.get(m, -math.inf))
             if now - heard > limit:
                 self.dead[m] = peer.inc if peer is not None else 0
                 self._forget(m)

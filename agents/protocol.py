@@ -34,9 +34,11 @@ def state_body(state: ConsensusState, delivered: list[int], dead: list[tuple[int
 
 
 def state_from_body(src: int, b: dict[str, Any]) -> ConsensusState:
+    """The body was validated on receipt (ints and floats where the schema says so), so the
+    lists become maps without per-item conversion."""
     return ConsensusState(
         sender=src,
-        winners={int(j): (int(w), float(y)) for j, w, y in b["bids"]},
-        stamps={int(m): float(t) for m, t in b["stamps"]},
-        final={int(j): int(w) for j, w in b["committed"]},
+        winners={j: (w, y) for j, w, y in b["bids"]},
+        stamps=dict(b["stamps"]),
+        final=dict(b["committed"]),
     )

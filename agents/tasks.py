@@ -7,7 +7,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from gcbha.planner.distance import Estimator
+from gcbha.planner.distance import Estimator, distance_matrix
 from gcbha.scenarios.grid import Cell, GridMap
 from gcbha.scenarios.model import Agent, Task
 
@@ -77,7 +77,7 @@ class _CycleCosts:
         pts = [t.pickup for t in tasks] + [t.delivery for t in tasks]
         n = len(tasks)
         self.n = n
-        self.m = np.array([[d(a, b) for b in pts] for a in pts]) if n else np.zeros((0, 0))
+        self.m = distance_matrix(d, pts, pts)
         self.single = np.array([2 * self.m[i, n + i] for i in range(n)])  # there and back
         # nearness of two tasks: pickups close and deliveries close
         self.near = self.m[:n, :n] + self.m[n:, n:] if n else np.zeros((0, 0))
@@ -113,9 +113,13 @@ def group(tasks: list[Task], request_group: float, d: Estimator,
     remaining = np.ones(len(tasks), dtype=bool)
     next_id = max(t.id for t in tasks) + 1
     groups: list[Task] = []
+    chains: dict[int, tuple[float, list[int], set[int]]] = {}
     while remaining.any():
-        members = _nearest_group(costs, requests, cargo, remaining, request_group)
+        members = _nearest_group(costs, requests, cargo, remaining, request_group, chains)
         remaining[members] = False
+        gone = set(members)
+        for seed in [s for s, (_, _, used) in chains.items() if used & gone]:
+            del chains[seed]  # its chain ran through a task now taken: build it again
         chosen = [tasks[i] for i in members]
         if len(members) == 1:
             gid = chosen[0].id
@@ -128,29 +132,48 @@ def group(tasks: list[Task], request_group: float, d: Estimator,
 
 
 def _nearest_group(costs: _CycleCosts, requests: np.ndarray, cargo: np.ndarray,
-                   remaining: np.ndarray, r: float) -> list[int]:
+                   remaining: np.ndarray, r: float,
+                   chains: dict[int, tuple[float, list[int], set[int]]]) -> list[int]:
     """`nearestGroup` as the paper writes it. Its cost `allTasksCycle(A) + singleTaskCycle(Â)`
-    equals `Σ single + (cycle(A) - Σ_{t∈A} single(t))`, so only the saving is computed."""
+    equals `Σ single + (cycle(A) - Σ_{t∈A} single(t))`, so only the saving is computed.
+
+    A seed's chain only changes when a task it chose is taken (removing any other task
+    leaves every nearest choice and every stopping test as it was), so `chains` keeps each
+    seed's best prefix across calls and `group` drops the ones a new group runs through."""
     best_saving, best = 0.0, None
     candidates = np.flatnonzero(remaining)
     for seed in candidates:
-        members = [int(seed)]
-        total = requests[seed]
-        pool = remaining.copy()
-        pool[seed] = False
-        while total < r:
-            ok = pool & (cargo == cargo[seed]) & (requests <= r - total)
-            if not ok.any():
-                break
-            near = np.where(ok, costs.near[members[-1]], np.inf)
-            nxt = int(np.argmin(near))
-            members.append(nxt)
-            pool[nxt] = False
-            total += requests[nxt]
-            saving = costs.all_tasks_cycle(members) - costs.single[members].sum()
-            if saving < best_saving - 1e-9:
-                best_saving, best = saving, list(members)
-    return best if best is not None else [int(candidates[0])]
+        seed = int(seed)
+        if seed not in chains:
+            chains[seed] = _seed_chain(costs, requests, cargo, remaining, r, seed)
+        saving, members, _ = chains[seed]
+        if saving < best_saving - 1e-9:
+            best_saving, best = saving, members
+    return list(best) if best is not None else [int(candidates[0])]
+
+
+def _seed_chain(costs: _CycleCosts, requests: np.ndarray, cargo: np.ndarray,
+                remaining: np.ndarray, r: float, seed: int) -> tuple[float, list[int], set[int]]:
+    """The best saving among the prefixes of `seed`'s nearest-neighbour chain, that prefix,
+    and every task the chain chose (its validity)."""
+    members = [seed]
+    total = requests[seed]
+    pool = remaining.copy()
+    pool[seed] = False
+    best_saving, best = 0.0, [seed]
+    while total < r:
+        ok = pool & (cargo == cargo[seed]) & (requests <= r - total)
+        if not ok.any():
+            break
+        near = np.where(ok, costs.near[members[-1]], np.inf)
+        nxt = int(np.argmin(near))
+        members.append(nxt)
+        pool[nxt] = False
+        total += requests[nxt]
+        saving = costs.all_tasks_cycle(members) - costs.single[members].sum()
+        if saving < best_saving - 1e-9:
+            best_saving, best = saving, list(members)
+    return best_saving, best, set(members)
 
 
 # --- Alg. 5 ---------------------------------------------------------------------------------

@@ -30,12 +30,19 @@ class Euclid:
     def __call__(self, a: Cell, b: Cell, size: int = 1) -> float:
         return math.hypot(a[0] - b[0], a[1] - b[1])
 
+    def matrix(self, a: np.ndarray, b: np.ndarray, size: int = 1) -> np.ndarray:
+        return np.hypot(a[:, None, 0] - b[None, :, 0], a[:, None, 1] - b[None, :, 1])
+
 
 class Manhattan:
     name = "manhattan"
 
     def __call__(self, a: Cell, b: Cell, size: int = 1) -> float:
         return abs(a[0] - b[0]) + abs(a[1] - b[1])
+
+    def matrix(self, a: np.ndarray, b: np.ndarray, size: int = 1) -> np.ndarray:
+        return (np.abs(a[:, None, 0] - b[None, :, 0])
+                + np.abs(a[:, None, 1] - b[None, :, 1])).astype(float)
 
 
 class ShelfAware:
@@ -69,6 +76,37 @@ class ShelfAware:
         if ca is None or cb is None or ca != cb or same_aisle:
             return abs(a[0] - b[0]) + dy
         return dy + min(abs(c - a[0]) + abs(c - b[0]) for c in lay.cross_aisles_of(ca))
+
+    def matrix(self, a: np.ndarray, b: np.ndarray, size: int = 1) -> np.ndarray:
+        """Eq. 8 between every row of `a` and every row of `b` (cells as (x, y) rows), the
+        same numbers as `__call__`, for the all-pairs matrices of grouping."""
+        if self.transpose:
+            a, b = a[:, ::-1], b[:, ::-1]
+        lay = self.layout
+        ax, ay, bx, by = a[:, None, 0], a[:, None, 1], b[None, :, 0], b[None, :, 1]
+        ca, cb, aa, ab = (self._columns(ax), self._columns(bx), self._aisles(ay),
+                          self._aisles(by))
+        same_aisle = (aa >= 0) & (aa == ab)
+        straight = (ca < 0) | (cb < 0) | (ca != cb) | same_aisle
+        left = lay.x0 + ca * lay.w - 1
+        right = lay.x0 + ca * lay.w + lay.l
+        detour = np.minimum(np.abs(left - ax) + np.abs(left - bx),
+                            np.abs(right - ax) + np.abs(right - bx))
+        dy = np.abs(ay - by)
+        return np.where(straight, np.abs(ax - bx) + dy, dy + detour).astype(float)
+
+    def _columns(self, x: np.ndarray) -> np.ndarray:
+        """`Layout.shelf_column` elementwise, -1 for None."""
+        lay = self.layout
+        c, off = np.divmod(x - lay.x0, lay.w)
+        return np.where((x >= lay.x0) & (c < lay.columns) & (off < lay.l), c, -1)
+
+    def _aisles(self, y: np.ndarray) -> np.ndarray:
+        """`Layout.aisle` elementwise, -1 for None."""
+        lay = self.layout
+        r, off = np.divmod(y - lay.y0, lay.h)
+        inner = np.where(off < lay.thickness, -1, r + 1)
+        return np.where(y < lay.y0, 0, np.where(r >= lay.rows, lay.rows, inner))
 
 
 class Exact:
@@ -156,6 +194,14 @@ class Memo:
         if v is None:
             v = self.cache[key] = float(self.d(a, b, size))
         return v
+
+
+def distance_matrix(d: Estimator, a: list[Cell], b: list[Cell], size: int = 1) -> np.ndarray:
+    """`d` between every cell of `a` and every cell of `b`, vectorised where `d` can be."""
+    inner = d.d if isinstance(d, Memo) else d
+    if hasattr(inner, "matrix") and a and b:
+        return inner.matrix(np.asarray(a, dtype=np.int64), np.asarray(b, dtype=np.int64), size)
+    return np.array([[d(p, q, size) for q in b] for p in a], dtype=float).reshape(len(a), len(b))
 
 
 def make_estimator(name: str, grid: GridMap, layout: Layout | None = None) -> Memo:

@@ -10,7 +10,7 @@ from hypothesis import strategies as st
 
 from gcbha.agents.score import Scorer, Stop, eq9
 from gcbha.agents.tasks import decompose, group, route_times, unpack_and_sort
-from gcbha.planner.distance import Exact, Manhattan, ShelfAware
+from gcbha.planner.distance import Euclid, Exact, Manhattan, ShelfAware, distance_matrix
 from gcbha.scenarios.generate import generate_instance
 from gcbha.scenarios.warehouse import warehouse
 
@@ -97,6 +97,20 @@ def _straight_path(a, b) -> bool:
     corner1, corner2 = (b[0], a[1]), (a[0], b[1])
     return (free_line(a, corner1) and free_line(corner1, b)) or \
         (free_line(a, corner2) and free_line(corner2, b))
+
+
+@settings(max_examples=20, deadline=None)
+@given(seed=seeds, transpose=st.booleans())
+def test_distance_matrix_equals_pairwise(seed, transpose):
+    """The vectorised all-pairs matrices used by grouping give the scalar estimators' values
+    (cells anywhere on the map: shelves, aisles, strips)."""
+    rng = np.random.default_rng(seed)
+    cells = [(int(x), int(y)) for x, y in rng.integers(0, 80, size=(40, 2))]
+    for est in (ShelfAware(LAYOUT, transpose), Manhattan(), Euclid()):
+        m = distance_matrix(est, cells[:25], cells[10:])
+        ref = np.array([[est(a, b) for b in cells[10:]] for a in cells[:25]])
+        assert m.shape == (25, 30)
+        np.testing.assert_allclose(m, ref, rtol=0, atol=1e-9)
 
 
 def test_eq9_and_marginal_gain():

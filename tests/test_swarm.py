@@ -83,3 +83,36 @@ def test_real_time_runs_hold_too(name):
     facts, live = run_realtime(run_inprocess(inst, SwarmOptions(seed=7, time_unit=0.02), sc))
     report = build_report(inst, facts, "gcbha", sc.name)
     _check(report, {**live, "instance": inst})
+
+
+def test_lossy_links_declare_no_live_robot_dead():
+    """30 % loss on every link: silence on one link is not death while peers still hear the
+    robot (second-hand stamps), so no live robot is ever declared dead."""
+    _, facts, report = _run("lossy-30", 2, n_agents=14, n_tasks=24)
+    _check(report, facts)
+    for slot in facts["slots"].values():
+        assert slot.alive and not slot.actor.member.dead, \
+            f"robot {slot.agent.id} declared {slot.actor.member.dead} dead"
+
+
+def test_second_hand_stamps_keep_a_member_alive():
+    """Sans-IO: robot 0 never hears robot 2 directly, but robot 1 keeps saying it did."""
+    from gcbha.agents.core import ConsensusState
+    from gcbha.agents.member import SwarmMember
+    from gcbha.planner.distance import make_estimator
+
+    inst = generate_instance(np.random.default_rng(0), 3, 2)
+    d = make_estimator("eq8", inst.grid, inst.layout)
+    me = SwarmMember(inst.agents[0], inst.agents, d)
+    dead_after = me.config.dead_after
+    t = 0.0
+    while t < 3 * dead_after:
+        t += 1.0
+        me.on_state(1, 0, ConsensusState(1, {}, {2: t - 0.5}), [], t)
+        me.step(t)
+    assert me.dead == {}
+    while t < 5 * dead_after:  # robot 1 stops hearing 2: after dead-after, 2 is dead
+        t += 1.0
+        me.on_state(1, 0, ConsensusState(1, {}, {2: 3 * dead_after - 0.5}), [], t)
+        me.step(t)
+    assert set(me.dead) == {2}
