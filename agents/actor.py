@@ -110,11 +110,16 @@ class RobotActor:
                     self.member.dirty = False
                     last_sent = now
                     await self._publish_state(now)
+                # what arrives within the next `send_gap` is merged into one step and at most
+                # one send: answering every delayed arrival at once made a message storm
                 self._wake.clear()
-                try:
-                    await asyncio.wait_for(self._wake.wait(), timeout=period * self.time_unit)
-                except asyncio.TimeoutError:
-                    pass
+                await asyncio.sleep(cfg.send_gap * self.time_unit)
+                if not self._wake.is_set():
+                    try:
+                        await asyncio.wait_for(self._wake.wait(),
+                                               timeout=(period - cfg.send_gap) * self.time_unit)
+                    except asyncio.TimeoutError:
+                        pass
         finally:
             for t in self._tasks:
                 t.cancel()

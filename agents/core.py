@@ -64,8 +64,13 @@ class AuctionCore:
         self._order = sorted(self.items)
 
     def drop_item(self, j: int) -> None:
+        """`j` leaves the auction (it expired): its bid goes, and if this agent held it, so
+        does every task won after it (their bids assumed it would be served)."""
         del self.items[j]
         self._order.remove(j)
+        if j in self.bundle:
+            self._release_from(self.bundle.index(j))
+        self._set(j, None, 0.0)
 
     def load(self) -> float:
         return sum(self.items[j].request for j in self.bundle)
@@ -191,13 +196,19 @@ class AuctionCore:
                 break
         else:
             return False
+        self._release_from(n)
+        return True
+
+    def _release_from(self, n: int) -> None:
+        """Bundle entries from position `n` on leave the bundle and the path; the later ones
+        this agent still held lose their bids."""
+        me = self.id
         for later in self.bundle[n + 1:]:
             if self.bids.get(later, (None,))[0] == me:
                 self._set(later, None, 0.0)
         released = set(self.bundle[n:])
         self.bundle = self.bundle[:n]
         self.path = [j for j in self.path if j not in released]
-        return True
 
     # --- the swarm's extensions: final tasks and dead members -------------------------------
     def _adopt_final(self, final: dict[int, int]) -> bool:

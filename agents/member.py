@@ -31,6 +31,7 @@ class SwarmConfig:
     quiet: float = 1.5  # own y, z unchanged this long before committing
     rebroadcast: float = 1.0  # state re-sent this often (the heartbeat)
     dead_after: float = 5.0  # silent this long: declared dead
+    send_gap: float = 0.1  # at most one step and one state sent per this long
 
 
 @dataclass
@@ -197,8 +198,10 @@ class SwarmMember:
         self._detect_dead(now)
         rebuild, self.rebuild = self.rebuild, False
         if self.status == BIDDING:
+            if self._drop_expired(now):
+                self._changed(now)
+                self.rebuild = rebuild = True
             if rebuild:  # only a changed view can change the bundle
-                self._drop_expired(now)
                 if self.core.build_bundle(now):
                     self._changed(now)
                     self.rebuild = False
@@ -211,11 +214,14 @@ class SwarmMember:
         most recently said the same winners."""
         if now - self.last_change < self.config.quiet:
             return False
-        mine = self.core.z
+        mine, items = self.core.z, self.core.items
         for m in self.alive(now):
             peer = self.peers.get(m)
-            if peer is None or peer.winners != mine:
+            if peer is None:
                 return False
+            if peer.winners != mine and {j: w for j, w in peer.winners.items()
+                                         if j in items} != mine:
+                return False  # (a peer that has not dropped an expired item yet agrees)
         return True
 
     def _commit(self, now: float) -> Commit:
@@ -237,20 +243,28 @@ class SwarmMember:
             heard = max(peer.heard if peer is not None else self.started,
                         self.seen.get(m, -math.inf))
             if now - heard > limit:
-                self.dead[m] = peer.inc if peer is not None else 0
-                self._forget(m)
-                self._changed(now)
+                self.declare_dead(m, peer.inc if peer is not None else 0, now)
+
+    def declare_dead(self, member: int, inc: int, now: float) -> None:
+        """`member` (incarnation `inc`) is dead: what it held is released and re-auctioned.
+        Silence (`step`) or a transport's membership watch (a withdrawn liveliness token)
+        decides it."""
+        self.dead[member] = inc
+        self._forget(member)
+        self._changed(now)
 
     def _forget(self, member: int) -> None:
         self.core.forget(member, self._delivered_items())
 
-    def _drop_expired(self, now: float) -> None:
-        """Tasks nobody can deliver in time any more leave the auction (reported missed)."""
-        for j, item in list(self.core.items.items()):
-            if j in self.core.final or self.core.z.get(j) is not None:
-                continue
-            if item.t_end < now:
-                self.core.drop_item(j)
+    def _drop_expired(self, now: float) -> bool:
+        """Tasks nobody can deliver in time any more leave the auction (reported missed),
+        at every robot, the one holding the bid included: if the winner kept an item the
+        others had dropped, their views would never agree again and nobody would commit."""
+        expired = [j for j, item in self.core.items.items()
+                   if item.t_end < now and j not in self.core.final]
+        for j in expired:
+            self.core.drop_item(j)
+        return bool(expired)
 
     def _changed(self, now: float) -> None:
         self.last_change = now

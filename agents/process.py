@@ -12,9 +12,10 @@ Protocol between the processes and the launcher (`agents/zenoh_swarm.py`), all o
 - liveliness tokens `members/<id>.<inc>` for robots and `members/planner` for the planner,
   declared once the process is subscribed, so a token means "ready"; SIGKILL withdraws it at
   once, and a robot that still hears the rest of the swarm declares a peer whose token
-  went and who stays silent for a short grace dead (`TokenWatch`), instead of waiting
-  `dead_after`, which is therefore raised to `DEAD_AFTER_S` wall seconds
-  (`wall_dead_after`): on a busy machine a live process can be silent for seconds;
+  went and who is heard of no more dead (`TokenWatch`: at once after a death, after a
+  grace after a lease of silence), instead of waiting `dead_after`, which is therefore
+  raised to `DEAD_AFTER_S` wall seconds (`wall_dead_after`): on a busy machine a live
+  process can be silent for seconds;
 - `start {epoch}`: the wall time (Unix seconds) of the swarm's time zero, re-sent with the
   task announcement, so late joiners and restarted robots agree on the clock (machines
   must share the time, e.g. by NTP);
@@ -65,8 +66,8 @@ log = logging.getLogger(__name__)
 
 PLANNER = "planner"
 DEAD_AFTER_S = 10.0  # see wall_dead_after
-LINGER_S = 0.2
-GRACE_S = 0.5  # wall seconds a robot whose token was withdrawn has to be heard again  # after the final summaries, before the session closes (let puts drain)
+LINGER_S = 0.2  # after the final summaries, before the session closes (let puts drain)
+GRACE_S = 0.5  # wall seconds, at least, before a lease-expired robot is judged (TokenWatch)
 
 
 @dataclass
@@ -207,7 +208,7 @@ async def run_robots(cfg: ProcessConfig, specs: list[RobotSpec],
 
     One Zenoh session serves them all (one `ZenohTransport` per robot, so faults, own-message
     filtering and membership stay per robot)."""
-    from gcbha.transport.zenoh import ZenohTransport
+    from gcbha.transport.zenoh import SharedSubscriptions, ZenohTransport
 
     opts = cfg.options
     instance = load_instance(cfg.instance)
@@ -227,11 +228,12 @@ async def run_robots(cfg: ProcessConfig, specs: list[RobotSpec],
     watch: TokenWatch | None = None
     hello: asyncio.Future | None = None
     session = await _open_session(cfg)
+    shared = SharedSubscriptions(session, loop, "robots")  # one subscriber per topic here
     try:
         for spec in specs:
             rng = np.random.default_rng([opts.seed, spec.id, spec.inc])
             t = ZenohTransport(session, str(spec.id), opts.swarm, faults=link, rng=rng,
-                               decoder=decoder, owns_session=False)
+                               decoder=decoder, owns_session=False, shared=shared)
             robots.append(_Robot(spec, t, Sender(opts.swarm, spec.id, spec.inc, opts.swarm_key)))
         control = robots[0].transport
 
@@ -246,7 +248,7 @@ async def run_robots(cfg: ProcessConfig, specs: list[RobotSpec],
         control.subscribe_messages("start", on_control)
         control.subscribe_messages("stop", on_control)
         if cfg.liveliness:
-            watch = TokenWatch(robots)
+            watch = TokenWatch(robots, cfg.lease_s)
             control.watch_members(watch.on_member)
         for r in robots:
             r.transport.declare_member(member_token(r.spec.id, r.spec.inc))
@@ -292,6 +294,7 @@ async def run_robots(cfg: ProcessConfig, specs: list[RobotSpec],
             await asyncio.sleep(LINGER_S)
         for r in robots:
             await r.transport.close()
+        shared.close()
         await _close_session(session)
     return {"robots": [r.spec.id for r in robots], "dropped": dict(decoder.dropped),
             **{f"robot {r.spec.id}": r.transport.stats.as_dict() for r in robots}}
@@ -301,36 +304,62 @@ class TokenWatch:
     """Turns the withdrawal of a robot's liveliness token into a fast death declaration, but
     only when it is that robot, not this one, that is cut off.
 
-    A token is withdrawn when its process dies (SIGKILL: at once) or when the link to it
-    goes down, which is also what an isolated robot sees of every peer (its router restarted
-    before it had meshed with them). So the verdict waits a grace (the slowest heartbeat
-    interval and two rebroadcast periods, at least `GRACE_S`): if the robot was heard meanwhile, nothing happens; if this robot
-    still heard at least half of the others in that time, the silent one is marked as not
-    heard since forever, so the member's own failure detection declares it dead at its next
-    step; otherwise this robot is the one cut off and only `dead_after` of silence counts,
-    as without tokens (DESIGN.md: prefer consistency)."""
+    A token is withdrawn when its process dies (SIGKILL: at once, with its connections) or
+    when the link to it stays silent for a Zenoh lease (a cut link, a hung process), which
+    is also what an isolated robot sees of every peer (its router restarted before it had
+    meshed with them). So each robot of this process judges the lost one from what it hears
+    after the loss: the lost robot heard again, directly or second-hand (a peer's stamp for
+    it newer than the loss): alive, nothing happens; at least half of the other live members
+    heard meanwhile but not the lost one: dead, declared at once (its tasks are re-auctioned);
+    neither: this robot may be the one cut off, and only `dead_after` of silence counts, as
+    without tokens (DESIGN.md: prefer consistency).
 
-    def __init__(self, robots: list[_Robot]) -> None:
+    When: a token that went while its robot had been heard within the last lease went with
+    its connection (the process died), and the verdict is given as soon as the evidence is
+    in (checked every rebroadcast period); one that went after a lease of silence may be a
+    partition that heals, and the verdict waits a grace (the slowest heartbeat interval and
+    two rebroadcast periods, at least `GRACE_S`), the evidence must still hold then."""
+
+    def __init__(self, robots: list[_Robot], lease_s: float = 1.0) -> None:
         self.robots = robots
+        self.lease_s = lease_s
         self.loop = asyncio.get_running_loop()
         self.timers: set[asyncio.TimerHandle] = set()
 
     def on_member(self, name: str, alive: bool) -> None:
-        who = None if alive else parse_token(name)
+        who = parse_token(name)
         if who is None:
             return
         rid, inc = who
+        if alive:
+            self._rejoined(rid)
+            return
         for r in self.robots:
             if r.actor is None or r.spec.id == rid:
                 continue
-            peer = r.actor.member.peers.get(rid)
-            if peer is not None and peer.inc == inc:
-                cfg = r.actor.member.config
-                # long enough to hear the slowest heartbeat (a settled robot's: a third
-                # of dead-after, agents/actor.py) and two ordinary ones
-                beat = max(cfg.rebroadcast, cfg.dead_after / 3)
-                grace = max((beat + 2 * cfg.rebroadcast) * r.actor.time_unit, GRACE_S)
-                self._later(grace, self._verdict, r, rid, inc, r.actor.now())
+            member, tu = r.actor.member, r.actor.time_unit
+            peer = member.peers.get(rid)
+            if peer is None or peer.inc != inc:
+                continue
+            now = r.actor.now()
+            closed = (now - peer.heard) * tu < self.lease_s
+            cfg = member.config
+            # long enough to hear the slowest heartbeat (a settled robot's: a third of
+            # dead-after, agents/actor.py) and two ordinary ones
+            beat = max(cfg.rebroadcast, cfg.dead_after / 3)
+            grace = max((beat + 2 * cfg.rebroadcast) * tu, GRACE_S)
+            period = max(cfg.rebroadcast * tu, 0.02)
+            self._later(period if closed else grace, self._check, r, rid, inc, now,
+                        closed, self.loop.time() + grace, period)
+
+    def _rejoined(self, rid: int) -> None:
+        """A robot's token appeared while the swarm runs (a restart, or a link that healed):
+        send it this process's states at the next step rather than at the next heartbeat,
+        which a settled robot sends only every third of dead-after (seconds, over Zenoh),
+        so that it catches up at once instead of holding everyone's commitments back."""
+        for r in self.robots:
+            if r.actor is not None and r.spec.id != rid:
+                r.actor.member.dirty = True
 
     def _later(self, delay: float, fn: Callable[..., None], *args: Any) -> None:
         timer: asyncio.TimerHandle
@@ -342,21 +371,38 @@ class TokenWatch:
         timer = self.loop.call_later(delay, run)
         self.timers.add(timer)
 
-    @staticmethod
-    def _verdict(r: _Robot, rid: int, inc: int, lost_at: float) -> None:
+    def _check(self, r: _Robot, rid: int, inc: int, lost_at: float, closed: bool,
+               deadline: float, period: float) -> None:
         member = r.actor.member
-        peer = member.peers.get(rid)
-        if peer is None or peer.inc != inc or peer.heard > lost_at or rid in member.dead:
-            return
-        others = len(member.roster) - 2
-        heard = sum(1 for m, p in member.peers.items() if m != rid and p.heard > lost_at)
-        if 2 * heard >= others:
-            peer.heard = -math.inf
+        verdict = token_verdict(member, rid, inc, lost_at)
+        last = self.loop.time() >= deadline - 1e-3
+        if verdict == "dead" and (closed or last):
+            member.declare_dead(rid, inc, r.actor.now())
+        elif verdict == "unknown" and not last:
+            self._later(min(period, max(0.0, deadline - self.loop.time())), self._check,
+                        r, rid, inc, lost_at, closed, deadline, period)
 
     def close(self) -> None:
         for timer in self.timers:
             timer.cancel()
         self.timers.clear()
+
+
+def token_verdict(member: SwarmMember, rid: int, inc: int, lost_at: float) -> str:
+    """What `member` can tell of robot `rid` (incarnation `inc`), whose token went at
+    `lost_at`: "moot" (another incarnation by now, or already declared dead), "alive" (heard
+    since, directly or second-hand), "dead" (at least half of the other live members heard
+    since, and not it), or "unknown" (too few heard: this robot may be the one cut off)."""
+    peer = member.peers.get(rid)
+    if peer is None or peer.inc != inc or rid in member.dead:
+        return "moot"
+    if peer.heard > lost_at or member.seen.get(rid, -math.inf) > lost_at:
+        return "alive"
+    others = [m for m in member.alive(lost_at) if m != rid]
+    heard = sum(1 for m in others if m in member.peers and member.peers[m].heard > lost_at)
+    if not others or 2 * heard < len(others):
+        return "unknown"
+    return "dead"
 
 
 async def _hello(robots: list[_Robot], instance: Instance) -> None:
@@ -403,7 +449,7 @@ async def run_planner(cfg: ProcessConfig, ready: Callable[[], None] | None = Non
                       ) -> dict[str, Any]:
     """Serve `plan` with the in-process swarm's `LegPlanner` until stopped."""
     from gcbha.planner.service import LegPlanner, PlannerService
-    from gcbha.transport.zenoh import ZenohTransport
+    from gcbha.transport.zenoh import SharedSubscriptions, ZenohTransport
 
     opts = cfg.options
     instance = load_instance(cfg.instance)
@@ -534,6 +580,25 @@ def _diagnostics() -> None:
     faulthandler.register(signal.SIGUSR1, all_threads=True)
 
 
+def _run_main(coro_fn: Callable[[], Any], name: str) -> None:
+    """`asyncio.run` the process; with `GCBHA_PROFILE=DIR` in the environment, under
+    cProfile (the loop's thread only), the stats written to `DIR/<name>-<pid>.prof`."""
+    import os
+
+    out = os.environ.get("GCBHA_PROFILE")
+    if not out:
+        asyncio.run(coro_fn())
+        return
+    import cProfile
+
+    prof = cProfile.Profile()
+    try:
+        prof.runcall(lambda: asyncio.run(coro_fn()))
+    finally:
+        Path(out).mkdir(parents=True, exist_ok=True)
+        prof.dump_stats(str(Path(out) / f"{name}-{os.getpid()}.prof"))
+
+
 def _ready(what: str) -> Callable[[], None]:
     def say() -> None:
         sys.stdout.write(f"READY {what}\n")
@@ -566,7 +631,8 @@ def agent_main(args: argparse.Namespace) -> int:
     specs = [RobotSpec(i, args.inc, positions.get(i)) for i in dict.fromkeys(ids)]
     logging.basicConfig(level=logging.WARNING, format=f"robots {ids}: %(message)s")
     _diagnostics()
-    asyncio.run(run_robots(cfg, specs, _ready("robots " + ",".join(map(str, ids)))))
+    _run_main(lambda: run_robots(cfg, specs, _ready("robots " + ",".join(map(str, ids)))),
+              "robots-" + "-".join(map(str, ids)))
     return 0
 
 
@@ -575,5 +641,5 @@ def planner_main(args: argparse.Namespace) -> int:
     cfg = config_from_args(args)
     logging.basicConfig(level=logging.WARNING, format="planner: %(message)s")
     _diagnostics()
-    asyncio.run(run_planner(cfg, _ready("planner")))
+    _run_main(lambda: run_planner(cfg, _ready("planner")), "planner")
     return 0

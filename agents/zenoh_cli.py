@@ -5,6 +5,11 @@ One machine (the launcher starts everything, an embedded router included)::
 
     gcbha-swarm --agents 10 --tasks 20 --transport zenoh --time-unit 0.05 --report r.json
 
+By default robots get one process each while there are at most 4 processes per core, and
+are grouped beyond (`--agents-per-process auto`; 50 robots on 2 cores: 8 processes of 7,
+bench/zenoh_swarm.py); `--agents-per-process 1` forces one each, and with many processes
+on few cores `--zenoh-mode client` is much cheaper than the default peer mesh (N² links).
+
 Several machines. Every process needs the same instance file, the same swarm name, time
 unit, seed and algorithm flags, the same swarm key (`GCBHA_SWARM_KEY`), and clocks in step
 (NTP: time zero is a Unix time)::
@@ -54,6 +59,18 @@ def _ids(text: str) -> tuple[int, ...]:
         raise argparse.ArgumentTypeError(f"{text!r}: expected ids like 3,4,5") from None
 
 
+def _per_process(text: str) -> int | None:
+    if text == "auto":
+        return None
+    try:
+        k = int(text)
+    except ValueError:
+        k = 0
+    if k < 1:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected a number >= 1 or auto")
+    return k
+
+
 def add_zenoh_arguments(p: argparse.ArgumentParser) -> None:
     """The `gcbha swarm` flags of the multi-process swarm (skips flags already defined)."""
     have = set(p._option_string_actions)  # noqa: SLF001 - argparse has no public query
@@ -66,11 +83,14 @@ def add_zenoh_arguments(p: argparse.ArgumentParser) -> None:
         help="memory: one process, virtual clock; zenoh: OS processes through a router")
     add("--router", default=None, metavar="tcp/HOST:PORT",
         help="an existing Zenoh router (default: start one in the launcher)")
-    add("--agents-per-process", type=int, default=1, metavar="K")
+    add("--agents-per-process", type=_per_process, default=None, metavar="K|auto",
+        help="robots per process (default auto: one each up to 4 processes per core, "
+             "else grouped to about that many processes)")
     add("--time-unit", type=float, default=0.05, metavar="S",
         help="wall seconds per time unit over Zenoh")
     add("--zenoh-mode", default="peer", choices=("peer", "client"),
-        help="robots mesh as peers (default) or go through the router as clients")
+        help="robots mesh as peers (default: survives a router restart) or go through "
+             "the router as clients (cheaper with many processes)")
     add("--time-limit", type=float, default=None, metavar="T",
         help="stop after this many time units (default: the last deadline + 10)")
     add("--external-agents", type=_ids, default=(), metavar="I,J",

@@ -2,9 +2,10 @@
 
 `run_zenoh_swarm` does what `run_swarm` does in one process, with processes: it starts a
 router (an embedded Python session in router mode, unless one is named), a planner process
-and the robot processes (`agents/process.py`, started with `subprocess`, one per robot or
-`agents_per_process` robots each), waits until every process has declared its liveliness
-token (a token means "subscribed and ready"), fixes the swarm's time zero (`start {epoch}`,
+and the robot processes (`agents/process.py`, started with `subprocess`,
+`agents_per_process` robots each: by default one per robot while there are at most
+`PROCESSES_PER_CORE` robots per core, else grouped, see `auto_agents_per_process`), waits
+until every process has declared its liveliness token (a token means "subscribed and ready"), fixes the swarm's time zero (`start {epoch}`,
 a Unix time, re-sent with every task announcement), announces the tasks, injects the
 scenario's robot faults, and watches with the very `Observer` of the in-process swarm until
 `Observer.finished` or the time limit. Like `run_swarm` it never allocates.
@@ -71,7 +72,7 @@ class ZenohOptions:
     """How the swarm is spread over processes (the `--transport zenoh` flags)."""
 
     router: str | None = None  # an existing router's endpoint; None: embed one
-    agents_per_process: int = 1
+    agents_per_process: int | None = None  # None: auto (`auto_agents_per_process`)
     mode: str = "peer"  # robots' Zenoh mode: peer (mesh, survives a router restart) or client
     lease_s: float = 1.0
     external: tuple[int, ...] = ()  # robots started by hand (`gcbha agent`), not spawned
@@ -85,6 +86,31 @@ class ZenohOptions:
     stop_timeout: float = 10.0  # wall seconds for processes to exit after `stop`
 
 
+PROCESSES_PER_CORE = 4
+
+
+def usable_cores() -> int:
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):  # not on Linux
+        return max(1, os.cpu_count() or 1)
+
+
+def auto_agents_per_process(robots: int, cores: int | None = None) -> int:
+    """One robot per process while there are at most `PROCESSES_PER_CORE` robots per core,
+    else as many per process as keeps the processes at about that many per core.
+
+    Why (bench/zenoh_swarm.py, 50 robots and 100 tasks on 2 cores): every robot process
+    pays an interpreter, numpy/scipy imports (about 0.5 CPU s at start) and a Zenoh
+    session, and decodes every message once, whatever number of robots it hosts; 50
+    single-robot processes spent 2-4 times the CPU of 8 processes of 7 robots to reach the
+    same consensus, took 15-25 s to start instead of 4-6, and (in peer mode, a mesh of
+    1225 links) missed Zenoh leases on the saturated machine."""
+    cores = usable_cores() if cores is None else max(1, cores)
+    limit = PROCESSES_PER_CORE * cores
+    return 1 if robots <= limit else -(-robots // limit)
+
+
 @dataclass
 class Proc:
     """A spawned process: robots (`ids`, `inc`) or the planner (`ids` empty)."""
@@ -95,6 +121,7 @@ class Proc:
     log: IO
     killed: bool = False
     peak_rss_kb: int = 0
+    cpu_s: float = 0.0  # user + system CPU seconds, as last sampled
 
     @property
     def running(self) -> bool:
@@ -109,6 +136,15 @@ def _rss_kb(pid: int, field_name: str = "VmHWM") -> int:
     except OSError:
         pass
     return 0
+
+
+def _cpu_s(pid: int) -> float:
+    """User + system CPU seconds of a process so far (0 when it is gone)."""
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+        return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+    except (OSError, ValueError, IndexError):
+        return 0.0
 
 
 @dataclass
@@ -151,13 +187,16 @@ class Processes:
 
     def kill(self, proc: Proc) -> None:
         proc.peak_rss_kb = max(proc.peak_rss_kb, _rss_kb(proc.popen.pid))
+        proc.cpu_s = max(proc.cpu_s, _cpu_s(proc.popen.pid))
         proc.killed = True
         proc.popen.send_signal(signal.SIGKILL)
 
     def sample_rss(self) -> None:
+        """Peak memory and CPU time of the running processes, so far."""
         for p in self.procs:
             if p.running:
                 p.peak_rss_kb = max(p.peak_rss_kb, _rss_kb(p.popen.pid))
+                p.cpu_s = max(p.cpu_s, _cpu_s(p.popen.pid))
 
     def failed_early(self) -> list[Proc]:
         return [p for p in self.procs if not p.running and not p.killed]
@@ -281,8 +320,8 @@ async def run_zenoh_swarm(instance: Instance, options: SwarmOptions, scenario: S
 
     zopts = zopts or ZenohOptions()
     options = wall_dead_after(options, zopts.liveliness, zopts.dead_after_s)
-    if zopts.agents_per_process < 1:
-        raise ValueError("agents_per_process: at least 1")
+    if zopts.agents_per_process is not None and zopts.agents_per_process < 1:
+        raise ValueError("agents_per_process: at least 1 (or None: auto)")
     loop = asyncio.get_running_loop()
     wall0 = time.perf_counter()
     run_dir = Path(zopts.run_dir or tempfile.mkdtemp(prefix="gcbha-zenoh-"))
@@ -305,6 +344,7 @@ async def run_zenoh_swarm(instance: Instance, options: SwarmOptions, scenario: S
     faults: list[dict] = []
     live: set[int] = set()
     consensus_at = consensus_wall = consensus_messages = None
+    cpu: dict[str, dict[str, float]] = {}  # CPU seconds so far at time zero, at consensus
     t0 = loop.time()
     now = lambda: (loop.time() - t0) / options.time_unit  # noqa: E731
     try:
@@ -327,12 +367,13 @@ async def run_zenoh_swarm(instance: Instance, options: SwarmOptions, scenario: S
         if not zopts.external_planner:
             procs.spawn("planner")
         spawned = [i for i in ids if i not in set(zopts.external)]
-        k = zopts.agents_per_process
+        k = zopts.agents_per_process or auto_agents_per_process(len(spawned))
         for n in range(0, len(spawned), k):
             procs.spawn("agent", tuple(spawned[n:n + k]))
         expected = {member_token(i, 0) for i in ids} | {PLANNER}
         await _wait_ready(collector, expected, procs, zopts.startup_timeout, interrupted,
                           progress)
+        cpu["start"] = _cpu_sample(procs)
         epoch = time.time() + 0.05
         t0 = loop.time() + (epoch - time.time())
         wall0 = time.perf_counter()
@@ -361,6 +402,7 @@ async def run_zenoh_swarm(instance: Instance, options: SwarmOptions, scenario: S
                 if consensus_at is None and collector.first_consensus(live):
                     consensus_at, consensus_wall = now(), time.perf_counter() - wall0
                     consensus_messages = collector.states
+                    cpu["consensus"] = _cpu_sample(procs)
                 if time.monotonic() - last_rss > 1.0:
                     procs.sample_rss()
                     last_rss = time.monotonic()
@@ -417,9 +459,18 @@ async def run_zenoh_swarm(instance: Instance, options: SwarmOptions, scenario: S
                      counters, dropped)
     extra = {"processes": procs.procs if procs else [], "collector": collector,
              "endpoint": endpoint, "run_dir": run_dir, "consensus_wall_s": consensus_wall,
-             "consensus_messages": consensus_messages,
+             "consensus_messages": consensus_messages, "cpu": cpu,
              "interrupted": interrupted.is_set()}
     return facts, extra
+
+
+def _cpu_sample(procs: Processes) -> dict[str, float]:
+    """CPU seconds used so far by the robot processes, the planner, and this launcher (the
+    embedded router and the observer)."""
+    procs.sample_rss()
+    return {"robots": sum(p.cpu_s for p in procs.procs if p.ids),
+            "planner": sum(p.cpu_s for p in procs.procs if not p.ids),
+            "launcher": time.process_time()}
 
 
 async def _keep_stopping(observer, options: SwarmOptions, now: Callable[[], float]) -> None:

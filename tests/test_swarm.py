@@ -116,3 +116,22 @@ def test_second_hand_stamps_keep_a_member_alive():
         me.on_state(1, 0, ConsensusState(1, {}, {2: 3 * dead_after - 0.5}), [], t)
         me.step(t)
     assert set(me.dead) == {2}
+
+
+def test_an_expired_item_leaves_every_view_even_its_winners():
+    """Sans-IO: the winner of an item whose deadline passes drops it too (with what it won
+    after it), so the robots that dropped it still agree with the winner and can commit."""
+    from gcbha.agents.member import SwarmMember
+    from gcbha.planner.distance import make_estimator
+
+    inst = generate_instance(np.random.default_rng(4), 2, 6)
+    d = make_estimator("eq8", inst.grid, inst.layout)
+    me = SwarmMember(inst.agents[0], inst.agents, d)
+    me.on_tasks(list(inst.tasks), 0.0)
+    me.step(0.0)
+    assert me.core.bundle, "the robot bids on something"
+    first = me.core.bundle[0]
+    deadline = me.core.items[first].t_end
+    me.step(deadline + 1.0)
+    assert first not in me.core.items and first not in me.views()
+    assert all(me.core.items[j].t_end >= deadline + 1.0 for j in me.core.bundle)

@@ -22,7 +22,9 @@ import pytest
 from gcbha.transport import netns
 from gcbha.transport.base import NoResponder, RequestTimeout
 from gcbha.transport.messages import Decoder
+from gcbha.transport.messages import Sender
 from gcbha.transport.zenoh import (
+    SharedSubscriptions,
     TlsSettings,
     ZenohTransport,
     free_port,
@@ -33,6 +35,8 @@ from gcbha.transport.zenoh import (
 pytestmark = pytest.mark.zenoh
 
 KEY = "test-swarm-key"
+NO_NETNS = netns.unavailable()  # why the network-namespace tests are skipped ("" if not)
+NO_LOSS = netns.loss_unavailable()
 
 
 class Procs:
@@ -328,6 +332,65 @@ async def test_request_timeout_and_config_builder():
 
 
 
+class CountingDecoder(Decoder):
+    """Counts the payloads it actually decodes (cache hits excluded)."""
+
+    decoded: int = 0
+
+    def _decode(self, data: bytes):
+        self.decoded += 1
+        return super()._decode(data)
+
+
+async def test_endpoints_of_one_session_share_subscribers():
+    """The robots of one process: three endpoints on one session share one Zenoh
+    subscriber. Each gets every message but its own, once, decoded once for all three;
+    each still applies its own link faults; cancelling one leaves the others served."""
+    import zenoh
+
+    router, ep = start_router()
+    session = shared = other = None
+    eps: list[ZenohTransport] = []
+    try:
+        session = await asyncio.to_thread(zenoh.open, zenoh_config("client", connect=[ep]))
+        shared = SharedSubscriptions(session)
+        dec = CountingDecoder("t")
+        eps = [ZenohTransport(session, str(i), "t", decoder=dec, owns_session=False,
+                              shared=shared, rng=np.random.default_rng(i),
+                              faults={"loss": 1.0} if i == 3 else None) for i in range(4)]
+        got: dict[int, list[tuple[int, int]]] = {i: [] for i in range(4)}
+        subs = [t.subscribe_messages("state", lambda _t, m, i=i: got[i].append((m.src, m.seq)))
+                for i, t in enumerate(eps)]
+        other = await ZenohTransport.open("9", "t", router=ep, mode="client")
+        body = {"bids": [[1, 9, 5.0]], "stamps": [], "committed": [], "delivered": [],
+                "dead": [], "status": "bidding"}
+        far, near = Sender("t", 9), Sender("t", 0)
+        assert await other.wait_for_subscribers("state", 10)
+        for n in range(20):
+            await other.publish("state", far.encode("state", body, float(n)))
+            await eps[0].publish("state", near.encode("state", body, float(n)))
+        expect = sorted([(9, n) for n in range(1, 21)] + [(0, n) for n in range(1, 21)])
+        assert await until(lambda: sorted(got[1]) == expect and sorted(got[2]) == expect)
+        assert sorted(got[0]) == [(9, n) for n in range(1, 21)]  # not its own
+        assert got[3] == [] and eps[3].stats.lost == 40  # its own faults
+        assert dec.decoded == 40  # once per message, for all endpoints
+        subs[1].cancel()
+        await other.publish("state", far.encode("state", body, 99.0))
+        assert await until(lambda: (9, 21) in got[2])
+        await asyncio.sleep(0.2)
+        assert (9, 21) not in got[1] and (9, 21) in got[0]
+    finally:
+        for t in eps:
+            await t.close()
+        if shared is not None:
+            shared.close()
+        if other is not None:
+            await other.close()
+        if session is not None:
+            await asyncio.to_thread(session.close)
+        router.close()
+
+
 async def _namespaced_robot(procs, link):
     port = free_port()
     procs.router(port, "--also-listen", f"tcp/{link.host_ip}:{port}")
@@ -336,11 +399,11 @@ async def _namespaced_robot(procs, link):
     return robot, await open_t("a", port)
 
 
-@pytest.mark.skipif(bool(netns.unavailable()), reason=netns.unavailable() or "ok")
+@pytest.mark.skipif(bool(NO_NETNS), reason=NO_NETNS or "ok")
 async def test_process_behind_a_cut_link_in_its_own_namespace_recovers(procs):
     """A robot in its own network namespace: cut its link beyond the lease and it is seen
     to leave; heal it and it is back, though what was sent meanwhile is gone."""
-    with netns.Link(index=os.getpid() % 200) as link:
+    with netns.Link(index=netns.free_index(start=os.getpid() % 200)) as link:
         robot, t = await _namespaced_robot(procs, link)
         events: list[tuple[str, bool]] = []
         try:
@@ -361,10 +424,10 @@ async def test_process_behind_a_cut_link_in_its_own_namespace_recovers(procs):
             stop(robot)
 
 
-@pytest.mark.skipif(bool(netns.loss_unavailable()), reason=netns.loss_unavailable() or "ok")
+@pytest.mark.skipif(bool(NO_LOSS), reason=NO_LOSS or "ok")
 async def test_lossy_link_in_its_own_namespace_delays_but_loses_nothing(procs):
     """20% packet loss on the robot's link: TCP retransmits, every message arrives."""
-    with netns.Link(index=(os.getpid() + 1) % 200) as link:
+    with netns.Link(index=netns.free_index(start=(os.getpid() + 1) % 200)) as link:
         robot, t = await _namespaced_robot(procs, link)
         try:
             got: list[tuple[str, bytes]] = []

@@ -25,11 +25,13 @@ from gcbha.agents.member import GROUP_ID_BASE
 from gcbha.agents.report import build_report
 from gcbha.agents.scenario import Scenario, scenario_from_dict
 from gcbha.agents.swarm import run_inprocess
+from gcbha.agents.process import DEAD_AFTER_S, ProcessConfig, process_argv, wall_dead_after
 from gcbha.agents.zenoh_swarm import ZenohOptions, run_zenoh_swarm
 from gcbha.scenarios.formats import save_instance
 from gcbha.scenarios.generate import generate_instance
 from gcbha.scenarios.warehouse import Layout
 from gcbha.transport.clock import run_virtual
+from gcbha.transport import netns
 from gcbha.transport.messages import Sender
 from gcbha.transport.zenoh import ZenohTransport, free_port, start_router
 
@@ -38,6 +40,8 @@ pytestmark = pytest.mark.zenoh
 LAYOUT = Layout(x0=4, y0=2, l=6, w=9, h=4, thickness=1, columns=3, rows=4, width=32, height=18)
 TIME_UNIT = 0.05
 KEY = "zenoh-swarm-test-key"
+NO_NETNS = netns.unavailable()  # why the network-namespace tests are skipped ("" if not)
+NO_LOSS = netns.loss_unavailable()
 
 
 def instance(seed: int = 1, agents: int = 10, tasks: int = 12):
@@ -49,6 +53,9 @@ def options(seed: int = 1, time_unit: float = TIME_UNIT, **kw) -> SwarmOptions:
 
 
 def zopts(tmp_path: Path, **kw) -> ZenohOptions:
+    """One robot per process (the default groups robots when they outnumber the cores
+    fourfold): these tests kill and restart single robots by their process."""
+    kw.setdefault("agents_per_process", 1)
     return ZenohOptions(run_dir=str(tmp_path / "run"), startup_timeout=60.0, **kw)
 
 
@@ -86,6 +93,55 @@ def exited_cleanly(extra: dict) -> None:
     for p in extra["processes"]:
         if not p.killed:
             assert p.popen.returncode == 0, (p.ids, p.popen.returncode)
+
+
+def test_robots_are_grouped_into_processes_only_when_they_outnumber_the_cores():
+    import argparse
+    import math
+
+    from gcbha.agents.zenoh_cli import add_zenoh_arguments
+    from gcbha.agents.zenoh_swarm import PROCESSES_PER_CORE, auto_agents_per_process
+
+    limit = PROCESSES_PER_CORE * 2
+    assert [auto_agents_per_process(n, cores=2) for n in (1, limit, limit + 1)] == [1, 1, 2]
+    assert auto_agents_per_process(50, cores=2) == 7  # 8 processes
+    assert auto_agents_per_process(50, cores=64) == 1
+    for n in range(1, 300):
+        k = auto_agents_per_process(n, cores=2)
+        assert math.ceil(n / k) <= limit and (k == 1 or math.ceil(n / (k - 1)) > limit)
+    p = argparse.ArgumentParser()
+    add_zenoh_arguments(p)
+    assert p.parse_args([]).agents_per_process is None  # auto
+    assert p.parse_args(["--agents-per-process", "auto"]).agents_per_process is None
+    assert p.parse_args(["--agents-per-process", "3"]).agents_per_process == 3
+    with pytest.raises(SystemExit):
+        p.parse_args(["--agents-per-process", "0"])
+
+
+def test_a_withdrawn_token_is_a_death_only_when_the_rest_is_heard_but_not_it():
+    from gcbha.agents.member import Peer, SwarmMember
+    from gcbha.agents.process import estimator_for, token_verdict
+
+    inst, opts = instance(agents=6, tasks=4), options()
+    member = SwarmMember(inst.agents[0], inst.agents, estimator_for(inst, opts),
+                         opts.swarm_config(inst))
+    member.peers.update({m: Peer(0, 1.0) for m in range(1, 6)})
+    lost = 2.0  # robot 3's token went then
+    assert token_verdict(member, 3, 0, lost) == "unknown"  # nobody heard since: cut off?
+    member.peers[1].heard = 2.5
+    assert token_verdict(member, 3, 0, lost) == "unknown"  # 1 of the 4 others
+    member.peers[2].heard = 2.5
+    assert token_verdict(member, 3, 0, lost) == "dead"  # half of them, and not robot 3
+    assert token_verdict(member, 3, 1, lost) == "moot"  # a restart: another incarnation
+    member.peers[3].heard = 2.1
+    assert token_verdict(member, 3, 0, lost) == "alive"  # heard after its token went
+    member.peers[3].heard = 1.0
+    member.seen[3] = 2.2  # a peer's stamp: someone heard it after its token went
+    assert token_verdict(member, 3, 0, lost) == "alive"
+    del member.seen[3]
+    member.declare_dead(3, 0, 3.0)
+    assert member.dead == {3: 0} and token_verdict(member, 3, 0, lost) == "moot"
+    assert 3 not in member.alive(3.0)
 
 
 async def test_ten_processes_agree_and_deliver_like_the_inprocess_swarm(tmp_path):
@@ -210,9 +266,10 @@ async def test_foreign_publisher_without_the_key_changes_nothing(tmp_path):
         senders = [Sender("gcbha", 0, 99), Sender("gcbha", 0, 99, key="wrong")]
         observers = [Sender("gcbha", "observer", 0), Sender("gcbha", "observer", 0, "wrong")]
         sent = 0
-        for _ in range(40):
-            if run.done():
-                break
+        # for the whole run (bounded): on a busy machine the robot processes may take
+        # longer to come up than any fixed burst would last
+        deadline = time.monotonic() + 120
+        while not run.done() and time.monotonic() < deadline:
             for s, o in zip(senders, observers):
                 await intruder.publish("state", s.encode("state", forged, 0.0))
                 await intruder.publish("tasks", o.encode("tasks", {"tasks": [fake_task]}, 0.0))
@@ -293,3 +350,152 @@ async def test_ctrl_c_stops_every_process_and_still_reports(tmp_path):
             launcher.communicate(timeout=10)
         for pid in _descendants(run_dir, launcher.pid):  # only processes of this run
             os.kill(pid, signal.SIGKILL)
+
+
+# --- a robot behind a real faulty link: its own network namespace (transport/netns.py) ----
+NS_ROBOT = 5  # an ordinary small robot (robot 2 is the only one that carries special cargo)
+NS_TIME_UNIT = 0.1  # a 2.5 s partition is 25 time units: tasks are left to do after it heals
+CUT_AT = 1.0  # time units: mid-auction
+CUT_S = 2.5  # beyond the 1 s Zenoh lease (the session drops), short of a death declaration
+
+
+async def run_with_a_namespaced_robot(tmp_path: Path, *, loss: float = 0.0,
+                                      cut_s: float = 0.0) -> tuple[dict, dict, dict]:
+    """6 robots and 10 tasks: five spawned by the launcher on loopback (peers), and robot
+    `NS_ROBOT` started by hand (`gcbha agent`) inside its own network namespace as a client
+    of the router, which also listens on the host side of the namespace's veth link. The
+    link loses `loss` of its packets from the start (iptables), or is cut at `CUT_AT` for
+    `cut_s` wall seconds and healed. Everything it created is removed, also on failure:
+    the robot process (by pid), the router, the namespace with its link and rules."""
+    inst = instance(agents=6, tasks=10)
+    opts = options(time_unit=NS_TIME_UNIT)
+    inst_path = tmp_path / "inst.json"
+    save_instance(inst, inst_path)
+    netns.remove_stale()  # what a killed earlier run may have left
+    link = netns.Link(index=netns.free_index(start=os.getpid() % 200))
+    router = robot = logf = partition = None
+    facts = extra = None
+    seen = {"dropped": 0}
+    try:
+        link.create()
+        port = free_port()
+        router, ep = start_router(port, also_listen=[f"tcp/{link.host_ip}:{port}"])
+        pcfg = ProcessConfig((f"tcp/{link.host_ip}:{port}",), str(inst_path),
+                             wall_dead_after(opts, True, DEAD_AFTER_S), mode="client",
+                             stop_on_eof=True)
+        argv = [sys.executable, "-m", "gcbha.agents.zenoh_cli", "agent", "--id", str(NS_ROBOT),
+                *process_argv(pcfg)]
+        logf = open(tmp_path / "namespaced-robot.log", "w")  # noqa: SIM115 - closed below
+        robot = subprocess.Popen(link.command(argv), stdin=subprocess.PIPE, stdout=logf,
+                                 stderr=subprocess.STDOUT, env={**os.environ, "RUST_LOG": "error"})
+        if loss:
+            link.set_loss(loss)
+        running = asyncio.Event()
+
+        def progress(p: dict) -> None:
+            if "joining" not in p and p["t"] >= CUT_AT:
+                running.set()
+
+        async def cut_and_heal() -> None:
+            await running.wait()
+            link.cut()
+            await asyncio.sleep(cut_s)
+            link.heal()
+
+        if cut_s:
+            partition = asyncio.create_task(cut_and_heal())
+        facts, extra = await asyncio.wait_for(run_zenoh_swarm(
+            inst, opts, Scenario(), zopts(tmp_path, router=ep, external=(NS_ROBOT,)),
+            progress), 120)
+        if partition is not None:
+            assert partition.done(), "the run ended before the link was cut and healed"
+        seen["dropped"] = link.dropped_packets()
+    finally:
+        if partition is not None:
+            partition.cancel()
+            await asyncio.gather(partition, return_exceptions=True)
+        if robot is not None:
+            robot.stdin.close()  # end of stdin: it stops (if it missed `stop`)
+            try:
+                robot.wait(15)
+            except subprocess.TimeoutExpired:
+                robot.kill()
+                robot.wait(10)
+        if router is not None:
+            router.close()
+        link.remove()
+        if logf is not None:
+            logf.close()
+    seen["robot_exit"] = robot.returncode
+    seen["log"] = (tmp_path / "namespaced-robot.log").read_text(errors="replace")[-2000:]
+    return build_report(inst, facts, "gcbha", "namespace"), extra, seen
+
+
+def stranded_items(report: dict, inst, opts: SwarmOptions) -> list[tuple[str, int]]:
+    """Items on which the live views disagree only because one robot still claims an item
+    that the others have dropped after its deadline passed uncommitted: `(item, holder)`
+    pairs, or [] when the disagreement (if any) is of another kind."""
+    from gcbha.agents.member import SwarmMember
+    from gcbha.agents.process import estimator_for
+
+    views = {v["agent"]: v["winners"] for v in report["final_views"]}
+    items = {j for w in views.values() for j in w}
+    differ = {j for j in items if len({w.get(j) for w in views.values()}) > 1}
+    if not differ:
+        return []
+    member = SwarmMember(inst.agents[0], inst.agents, estimator_for(inst, opts),
+                         opts.swarm_config(inst))
+    member.on_tasks(list(inst.tasks), 0.0)  # the items every robot derives
+    end = report["stats"]["end_time"]
+    out = []
+    for j in sorted(differ):
+        claims = {w[j] for w in views.values() if j in w}
+        item = member.core.items.get(int(j))
+        if item is None or item.t_end >= end or len(claims) != 1:
+            return []
+        holder = claims.pop()
+        if views.get(holder, {}).get(j) != holder:
+            return []
+        out.append((j, holder))
+    return out
+
+
+def check_namespaced_run(report: dict, extra: dict, seen: dict) -> None:
+    inst = instance(agents=6, tasks=10)
+    assert seen["robot_exit"] == 0, seen["log"]
+    exited_cleanly(extra)
+    live = {v["agent"] for v in report["final_views"]}
+    assert live == set(range(6)), f"live robots at the end: {sorted(live)}"
+    assert not report["duplicates"]
+    held: dict[int, list[int]] = {}  # no piece committed by two robots
+    for agent in report["allocation"]["agents"]:
+        for t in agent["tasks"]:
+            held.setdefault(t["id"], []).append(agent["id"])
+    assert all(len(h) == 1 for h in held.values()), held
+    ex = report["execution"]
+    accounted = sorted(e["piece"] for e in ex["delivered"] + ex["missed"] + ex["open"])
+    assert accounted == sorted(t.id for t in real_tasks(inst)), "a task was lost"
+    assert all(e.get("reason") for e in ex["missed"] + ex["open"])
+    stranded = stranded_items(report, inst, options(time_unit=NS_TIME_UNIT))
+    assert not stranded, f"expired item(s) still claimed by one robot: {stranded}"
+    assert ex["delivered"]
+    check(report, inst)  # agreement, and the rest (last: the conflict xfail)
+
+
+@pytest.mark.skipif(bool(NO_LOSS), reason=NO_LOSS or "ok")
+async def test_robot_behind_a_lossy_link_in_its_own_namespace_still_agrees(tmp_path):
+    """20% of the packets to and from the robot's namespace dropped for the whole run: TCP
+    turns loss into stalls, and the swarm still agrees, delivers, holds nothing twice."""
+    report, extra, seen = await run_with_a_namespaced_robot(tmp_path, loss=0.2)
+    assert seen["dropped"] > 0, "the loss rules dropped nothing"
+    check_namespaced_run(report, extra, seen)
+
+
+@pytest.mark.skipif(bool(NO_NETNS), reason=NO_NETNS or "ok")
+async def test_robot_behind_a_partition_that_heals_still_agrees(tmp_path):
+    """The robot's link is cut mid-auction for longer than the Zenoh lease (its session to
+    the router drops; the swarm sees its token go) and healed before anyone declares it
+    dead: the client reconnects, and the swarm ends in agreement with it."""
+    report, extra, seen = await run_with_a_namespaced_robot(tmp_path, cut_s=CUT_S)
+    assert f"{NS_ROBOT}.0" in extra["collector"].token_losses, "the cut was not noticed"
+    check_namespaced_run(report, extra, seen)

@@ -431,11 +431,15 @@ def _check_src(src: Any, path: str = "src") -> int | str:
 
 def _check_header(d: Mapping[str, Any]) -> None:
     """Envelope fields other than ``v``, ``type``, ``swarm`` and ``body``."""
-    _check_src(d["src"])
-    for name in ("inc", "seq"):
-        if type(d[name]) is not int or d[name] < 0:
-            raise Invalid(f"{name}: expected int >= 0")
-    check(FLOAT, d["sent_at"], "sent_at")
+    src, inc, seq, sent_at = d["src"], d["inc"], d["seq"], d["sent_at"]
+    if type(src) is not int or src < 0:
+        _check_src(src)
+    if type(inc) is not int or inc < 0:
+        raise Invalid("inc: expected int >= 0")
+    if type(seq) is not int or seq < 0:
+        raise Invalid("seq: expected int >= 0")
+    if type(sent_at) is not float or not math.isfinite(sent_at):
+        check(FLOAT, sent_at, "sent_at")
 
 
 def encode(msg: Message, key: bytes | str | None = None) -> bytes:
@@ -467,6 +471,10 @@ class Sender:
         self.seq += 1
         msg = Message(type, self.swarm, self.src, self.inc, self.seq, sent_at, dict(body))
         return encode(msg, self.key)
+
+
+_ENVELOPE = frozenset(ENVELOPE_FIELDS)
+_ALLOWED = _ENVELOPE | {MAC_FIELD}
 
 
 @dataclass
@@ -521,10 +529,9 @@ class Decoder:
             return self._drop("malformed", f"{type(exc).__name__}: {exc}")
         if not isinstance(obj, dict):
             return self._drop("not_map", type(obj).__name__)
-        allowed = set(ENVELOPE_FIELDS) | {MAC_FIELD}
-        missing = [f for f in ENVELOPE_FIELDS if f not in obj]
-        extra = [k for k in obj if k not in allowed]
-        if missing or extra:
+        if not (_ENVELOPE <= obj.keys() <= _ALLOWED):
+            missing = [f for f in ENVELOPE_FIELDS if f not in obj]
+            extra = [k for k in obj if k not in _ALLOWED]
             return self._drop("bad_envelope", f"missing {missing} extra {extra}")
         if type(obj["v"]) is not int:
             return self._drop("bad_envelope", "v: expected int")

@@ -8,8 +8,10 @@ its attachment, so receivers skip their own messages and the fault model knows t
 Threads: zenoh-python has no asyncio API and calls back from its own threads. Callbacks here
 only copy the sample's bytes and hand them to the owner's loop with
 ``loop.call_soon_threadsafe`` (one wake-up per burst: a queue drained by the loop); they
-never call Zenoh. All Zenoh calls (put, get, reply,
-undeclare, close) are made from the loop's thread or a worker thread, never from a callback.
+never call Zenoh. Endpoints that share a session (the robots of one process) share its
+subscribers too (``SharedSubscriptions``): one callback, one hop and one decode per sample.
+All Zenoh calls (put, get, reply, undeclare, close) are made from the loop's thread or a
+worker thread, never from a callback.
 Requests use ``get`` with a non-indirect callback that resolves a future; the queryable
 replies from the loop, then ``query.drop()`` finalises the query.
 
@@ -189,6 +191,119 @@ def _drop(query: zenoh.Query) -> None:
         log.debug("zenoh query drop: %r", exc)
 
 
+class _Bridge:
+    """Hands calls from Zenoh's threads to an asyncio loop: one wake-up per burst."""
+
+    def __init__(self, loop: asyncio.AbstractEventLoop, name: str) -> None:
+        self.loop = loop
+        self.name = name
+        self._inbox: deque[tuple[Callable[..., None], tuple]] = deque()
+        self._wake_pending = False
+
+    def post(self, fn: Callable[..., None], *args: Any) -> None:
+        """From a Zenoh thread: queue ``fn(*args)`` for the loop.
+
+        The item is appended before the flag is read, so the loop's drain (which clears the
+        flag before it empties the queue) can never strand an item.
+        """
+        self._inbox.append((fn, args))
+        if not self._wake_pending:
+            self._wake_pending = True
+            try:
+                self.loop.call_soon_threadsafe(self._drain)
+            except RuntimeError:  # the loop is closed: we are shutting down
+                pass
+
+    def _drain(self) -> None:
+        """Run the items queued so far, not those arriving meanwhile: under a sustained
+        flood a drain that ran until the queue was empty would never return, starving the
+        loop's timers (a robot's heartbeat among them). What is left is drained by the next
+        call, after the loop has had its turn."""
+        self._wake_pending = False
+        inbox = self._inbox
+        for _ in range(len(inbox)):
+            fn, args = inbox.popleft()
+            try:
+                fn(*args)
+            except Exception:
+                log.exception("zenoh: callback of %s failed", self.name)
+        if inbox and not self._wake_pending:
+            self._wake_pending = True
+            self.loop.call_soon(self._drain)
+
+
+SampleFn = Callable[[str, bytes, str | None], None]  # (key expression, payload, sender)
+
+
+class SharedSubscriptions:
+    """One Zenoh subscriber per key prefix for all the endpoints of one session that
+    subscribe to it (the robots of one process): a sample crosses from Zenoh's thread
+    once and is handed to each endpoint in turn, so a shared ``Decoder`` decodes it once
+    (its cache sees the copies back to back; with one Zenoh subscriber per endpoint,
+    Zenoh delivers a burst to each subscriber in turn and a small cache misses), and there
+    is one callback and one thread hop per sample instead of one per endpoint. Each
+    endpoint still filters its own messages and applies its own link faults.
+
+    Used from the loop's thread only (Zenoh's threads only post to it); ``close``
+    undeclares what is left, before the session closes."""
+
+    def __init__(self, session: zenoh.Session, loop: asyncio.AbstractEventLoop | None = None,
+                 name: str = "shared") -> None:
+        self.session = session
+        self.bridge = _Bridge(loop or asyncio.get_running_loop(), name)
+        self._routes: dict[str, list[SampleFn]] = {}
+        self._subs: dict[str, Any] = {}
+
+    def add(self, key: str, fn: SampleFn) -> Callable[[], None]:
+        """Call ``fn(key_expr, payload, src)`` on the loop for every sample under ``key``;
+        returns the function that removes it."""
+        routes = self._routes.get(key)
+        if routes is None:
+            routes = self._routes[key] = []
+
+            def on_sample(sample: zenoh.Sample) -> None:  # zenoh thread: copy and hand over
+                try:
+                    att = sample.attachment
+                    src = att.to_bytes().decode("utf-8", "replace") if att is not None else None
+                    self.bridge.post(self._fan_out, routes, str(sample.key_expr),
+                                     sample.payload.to_bytes(), src)
+                except Exception:
+                    log.exception("zenoh shared subscriber callback failed")
+
+            self._subs[key] = self.session.declare_subscriber(f"{key}/**", on_sample)
+        routes.append(fn)
+
+        def remove() -> None:
+            if fn in routes:
+                routes.remove(fn)
+            if not routes and self._routes.get(key) is routes:
+                del self._routes[key]
+                self._undeclare(self._subs.pop(key))
+
+        return remove
+
+    @staticmethod
+    def _fan_out(routes: list[SampleFn], key: str, payload: bytes, src: str | None) -> None:
+        for fn in list(routes):
+            try:
+                fn(key, payload, src)
+            except Exception:
+                log.exception("zenoh: shared subscriber route failed on %s", key)
+
+    @staticmethod
+    def _undeclare(sub: Any) -> None:
+        try:
+            sub.undeclare()
+        except Exception as exc:  # already undeclared, or the session closed
+            log.debug("zenoh undeclare: %r", exc)
+
+    def close(self) -> None:
+        for sub in self._subs.values():
+            self._undeclare(sub)
+        self._subs.clear()
+        self._routes.clear()
+
+
 class _Handle:
     """A cancellable registration; ``cancel`` runs once, from the owner's loop."""
 
@@ -211,6 +326,8 @@ class ZenohTransport(Transport):
     ``faults`` (a ``FaultModel`` or dict) is applied on receive, seeded by ``rng``; partition
     and fault times are wall seconds since ``epoch`` (a Unix time shared by the swarm,
     default: when this endpoint opened). ``position`` serves the communication range.
+    ``shared`` (a ``SharedSubscriptions`` of the same session) makes its subscriptions
+    share Zenoh subscribers with the other endpoints of the session.
     """
 
     def __init__(
@@ -226,6 +343,7 @@ class ZenohTransport(Transport):
         position: PositionFn | None = None,
         epoch: float | None = None,
         owns_session: bool = True,
+        shared: SharedSubscriptions | None = None,
     ) -> None:
         self.session = session
         self.name = check_name(name)
@@ -247,8 +365,10 @@ class ZenohTransport(Transport):
         self._tasks: set[asyncio.Task] = set()
         self._timers: set[asyncio.TimerHandle] = set()
         self._pending: set[asyncio.Future] = set()
-        self._inbox: deque[tuple[Callable[..., None], tuple]] = deque()
-        self._wake_pending = False
+        self._bridge = _Bridge(self.loop, self.name)
+        if shared is not None and shared.session is not session:
+            raise ValueError("shared: subscriptions of another session")
+        self.shared = shared
 
     @classmethod
     async def open(
@@ -290,35 +410,8 @@ class ZenohTransport(Transport):
     # -- the bridge from Zenoh's threads -------------------------------------------------
 
     def _post(self, fn: Callable[..., None], *args: Any) -> None:
-        """From a Zenoh thread: queue ``fn(*args)`` for the loop; one wake-up per burst.
-
-        The item is appended before the flag is read, so the loop's drain (which clears the
-        flag before it empties the queue) can never strand an item.
-        """
-        self._inbox.append((fn, args))
-        if not self._wake_pending:
-            self._wake_pending = True
-            try:
-                self.loop.call_soon_threadsafe(self._drain)
-            except RuntimeError:  # the loop is closed: we are shutting down
-                pass
-
-    def _drain(self) -> None:
-        """Run the items queued so far, not those arriving meanwhile: under a sustained
-        flood a drain that ran until the queue was empty would never return, starving the
-        loop's timers (a robot's heartbeat among them). What is left is drained by the next
-        call, after the loop has had its turn."""
-        self._wake_pending = False
-        inbox = self._inbox
-        for _ in range(len(inbox)):
-            fn, args = inbox.popleft()
-            try:
-                fn(*args)
-            except Exception:
-                log.exception("zenoh: callback of %s failed", self.name)
-        if inbox and not self._wake_pending:
-            self._wake_pending = True
-            self.loop.call_soon(self._drain)
+        """From a Zenoh thread: queue ``fn(*args)`` for the loop (see ``_Bridge``)."""
+        self._bridge.post(fn, *args)
 
     # -- Transport -----------------------------------------------------------------------
 
@@ -390,6 +483,9 @@ class ZenohTransport(Transport):
             except Exception:
                 log.exception("zenoh subscriber callback failed")
 
+        if self.shared is not None:
+            handle = self._register(self.shared.add(base, on_loop))
+            return handle
         sub = self.session.declare_subscriber(f"{base}/**", on_sample)
         handle = self._register(sub.undeclare)
         return handle
