@@ -12,7 +12,7 @@ import logging
 from dataclasses import dataclass, field
 
 from gcbha.planner.distance import Estimator
-from gcbha.transport.base import Transport, TransportError
+from gcbha.transport.base import NoResponder, RequestTimeout, Transport, TransportError
 from gcbha.transport.messages import Decoder, Message, Sender
 
 from .member import EXECUTING, Commit, SwarmMember
@@ -22,8 +22,9 @@ from .tasks import RoutePoint
 log = logging.getLogger(__name__)
 
 Move = tuple[float, int, int, float, int, int]
-DEPARTURE_TRIES = 3  # re-plans with a later departure before holding on a pickup
 MAX_BACKOFF = 4.0  # time units between plan requests that found no path
+PLAN_WAIT_FLOOR_S = 2.0  # loop seconds: below this a busy planner's reply is often late
+PLAN_WAIT_FACTOR = 4.0  # times the slowest reply seen
 
 
 @dataclass
@@ -35,6 +36,9 @@ class Executed:
     events: list[dict] = field(default_factory=list)  # {task, kind, t}
     committed: list[RoutePoint] = field(default_factory=list)
     plan_failures: int = 0
+    plan_timeouts: int = 0  # requests that got no reply in time (each sent again at once)
+    late_departures: int = 0  # paths that reached a pickup early despite the departure bound
+    early_stops: int = 0  # pickups reached before their start anyway (the robot stopped there)
 
 
 class RobotActor:
@@ -57,6 +61,7 @@ class RobotActor:
         self._t0 = 0.0
         self._tasks: list[asyncio.Task] = []
         self._subs: list = []
+        self._slowest_reply = 0.0  # loop seconds of the slowest planner reply so far
 
     # --- clock ------------------------------------------------------------------------------
     def now(self) -> float:
@@ -138,10 +143,14 @@ class RobotActor:
     # --- execution --------------------------------------------------------------------------
     async def _execute(self, commit: Commit | None) -> None:
         """Walk the committed route and then home, on paths from the planner service, one
-        segment per delivery. Before each segment the robot waits where it is (a station,
-        or home) so as to reach the segment's first pickup no earlier than the task's
-        `t_start`; a later pickup reached early holds the robot on it until `t_start` (a
-        re-planned path). With no commit, the robot only goes home."""
+        segment per delivery. Before each segment the robot waits where it stands (a
+        station, or home: the service holds it there) until it can leave without reaching any
+        of the segment's pickups before its task's `t_start` (the exact grid distance is a
+        lower bound on the way), so it need not stop somewhere its plan did not leave it.
+        Should a path still reach a pickup early, the robot asks at once for a later
+        departure; and failing that it stops on the pickup and asks at once for a path that
+        holds it there until `t_start` (the service then reserves it where it stopped).
+        With no commit, the robot only goes home."""
         m = self.member
         targets = list(commit.route) if commit is not None else []
         self.executed.committed.extend(targets)
@@ -151,20 +160,17 @@ class RobotActor:
             segment = targets if end is None or end + 1 == len(targets) else targets[: end + 1]
             last = len(segment) == len(targets)
             cells = [p.pos for p in segment] + ([m.home] if last else [])
-            if cells == [self.pos]:
+            if cells == [self.pos] or not cells:
                 break  # home
-            if not hold and segment and segment[0].kind == "pickup":
-                first = segment[0]
-                travel = self.travel(self.pos, first.pos, m.agent.size) / m.agent.speed
-                await self.sleep_until(first.task.t_start - travel)
+            if not hold:
+                await self.sleep_until(self._departure(segment))
             deadline = max((p.task.t_end for p in segment), default=self.now() + 30.0)
             planned = await self._request_plan(cells, hold, deadline)
-            for _ in range(DEPARTURE_TRIES):  # leave later rather than wait on a pickup
-                early = 0.0 if planned is None or hold else self._earliness(planned, segment)
-                if early <= 0:
-                    break
-                planned = await self._request_plan(cells, self.now() + early, deadline)
+            early = 0.0 if planned is None or hold else self._earliness(planned, segment)
+            if early > 0:  # (the bound failed) leave later rather than stop on the way
+                self.executed.late_departures += 1
                 hold = self.now() + early
+                planned = await self._request_plan(cells, hold, deadline)
             if planned is None:  # no way: the rest of the trip is abandoned, and said so
                 for point in targets:
                     self.executed.events.append({"task": point.task.id, "kind": "abandoned",
@@ -173,13 +179,26 @@ class RobotActor:
                 break
             moves, tick = planned
             self.executed.tick = tick
-            hold = await self._walk(moves, tick, targets, len(segment), held=bool(hold)
-                                    and segment[0].kind == "pickup"
-                                    and m.agent.covers(self.pos, segment[0].pos))
+            held = bool(hold) and bool(segment) and segment[0].kind == "pickup" \
+                and m.agent.covers(self.pos, segment[0].pos)
+            hold = await self._walk(moves, tick, targets, len(segment), held)
+            self.executed.early_stops += hold > 0
             if last and not hold:
                 break
         m.trip_done(self.pos, self.now())
         self._wake.set()
+
+    def _departure(self, segment: list[RoutePoint]) -> float:
+        """The earliest time to leave from here and reach no pickup of the segment before its
+        `t_start` (travel times by the lower bound `self.travel`)."""
+        m = self.member
+        here, travel, leave = self.pos, 0.0, 0.0
+        for p in segment:
+            travel += self.travel(here, p.pos, m.agent.size) / m.agent.speed
+            here = p.pos
+            if p.kind == "pickup":
+                leave = max(leave, p.task.t_start - travel)
+        return leave
 
     def _earliness(self, planned: tuple[list[Move], float], segment: list[RoutePoint]) -> float:
         """How much earlier than its `t_start` the path reaches the segment's first pickup
@@ -198,7 +217,8 @@ class RobotActor:
                     n: int, held: bool = False) -> float:
         """Follow the moves, reporting the first `n` targets as they are reached (removing
         them from `targets`). Returns the time to hold until when a pickup was reached before
-        its `t_start` (the rest must be re-planned from there), else 0."""
+        its `t_start` (the rest must be re-planned from there), else 0. With `held` the path
+        starts by holding the robot on the pickup where it stands."""
         m = self.member
         goal = targets[:n]
 
@@ -212,7 +232,6 @@ class RobotActor:
                 await self._reached(point, self.now())
             return 0.0
 
-        # a target where it already stands (unless this path starts by holding it there)
         hold = 0.0 if held else await arrived()
         for t_dep, x0, y0, t_arr, x1, y1 in moves:
             if hold:
@@ -243,26 +262,43 @@ class RobotActor:
         except TransportError as exc:
             log.debug("robot %s: delivery report not sent: %s", m.id, exc)
 
+    def plan_wait(self) -> float:
+        """Loop seconds to wait for the planner's reply: the configured timeout, but never
+        less than a floor nor than a few times the slowest reply seen so far (a loaded
+        planner answers slowly; giving up on a reply that is merely late costs a re-plan)."""
+        return max(self.plan_timeout * self.time_unit, PLAN_WAIT_FLOOR_S,
+                   PLAN_WAIT_FACTOR * self._slowest_reply)
+
     async def _request_plan(self, cells: list[tuple[int, int]], hold: float,
                             deadline: float) -> tuple[list[Move], float] | None:
-        """Ask the planner service, backing off while it cannot answer or finds no path (the
-        robot waits where it is, e.g. while another robot holds the cell); None once the
-        leg's deadline has passed."""
+        """Ask the planner service, backing off while it finds no path (the robot waits where
+        it is, e.g. while another robot holds the cell); None once the leg's deadline has
+        passed. A request that got no reply is sent again at once: the service may have
+        reserved a path this robot never received, and the new request (from where the robot
+        still stands) makes it reserve the robot there instead. With `hold` the path first
+        stays where the robot stands until then."""
         m = self.member
         backoff = m.config.rebroadcast
+        loop = asyncio.get_running_loop()
         while True:
             now = self.now()
             body = {"agent": m.id, "size": m.agent.size, "speed": m.agent.speed,
                     "start": list(self.pos), "t0": now, "targets": [list(c) for c in cells],
                     "hold_until": hold}
             payload = self.sender.encode("plan_request", body, now)
+            sent = loop.time()
             try:
-                raw = await self.transport.request("plan", payload,
-                                                   timeout=self.plan_timeout * self.time_unit)
+                raw = await self.transport.request("plan", payload, timeout=self.plan_wait())
+                self._slowest_reply = max(self._slowest_reply, loop.time() - sent)
                 reply = self.decoder.decode(raw)
             except TransportError as exc:
-                reply = None
                 log.info("robot %s: planner did not answer (%s)", m.id, exc)
+                if isinstance(exc, RequestTimeout) and not isinstance(exc, NoResponder):
+                    self.executed.plan_timeouts += 1
+                    if self.now() > deadline:
+                        return None
+                    continue  # it waited for the reply: ask again at once
+                reply = None
             if reply is not None and reply.type == "plan_reply" and reply.body["ok"]:
                 return [tuple(mv) for mv in reply.body["moves"]], float(reply.body["tick"])
             self.executed.plan_failures += 1

@@ -3,6 +3,8 @@
     python bench/experiments.py exp1 experiments/results/exp1/exp1_runs.csv
     python bench/experiments.py exp2 experiments/results/exp2/exp2_runs.csv
     python bench/experiments.py ratios experiments/results/exp1/exp1_runs.csv
+    python bench/experiments.py claims experiments/results/exp1/exp1_runs.csv \
+        experiments/results/exp2/exp2_runs.csv
 
 (The full summaries, every metric, are `<exp>_summary.md` beside the CSVs.)
 """
@@ -54,9 +56,74 @@ def ratios(rows: list[dict]) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _geo(xs: list[float]) -> float:
+    return math.exp(sum(map(math.log, xs)) / len(xs)) if xs else float("nan")
+
+
+def _mean(xs: list[float]) -> float:
+    return sum(xs) / len(xs) if xs else float("nan")
+
+
+def claims(rows1: list[dict], rows2: list[dict]) -> str:
+    """The figures RESULTS.md checks the paper's claims with, computed from the runs."""
+    out = []
+    # Exp. 1: gcbha vs cbga on the same instance, over all instances, per capacity mode
+    jobs: dict[tuple, dict] = defaultdict(dict)
+    for r in rows1:
+        if r["status"] == "ok":
+            jobs[(r["capacity"], r["tasks"], r["agents"], r["seed"])][r["algorithm"]] = r
+    for cap in sorted({k[0] for k in jobs}):
+        for alg in ("gcbha-50", "gcbha-100"):
+            js = [j for k, j in jobs.items() if k[0] == cap and alg in j and "cbga" in j]
+            rt = [j[alg]["runtime_s"] / j["cbga"]["runtime_s"] for j in js]
+            sc = [j[alg]["total_score"] / j["cbga"]["total_score"] for j in js]
+            faster = sum(x < 1 for x in rt)
+            out.append(f"exp1 capacity={cap} {alg}/cbga over {len(js)} instances: runtime "
+                       f"geo-mean {_geo(rt):.2f} (faster in {faster}), score geo-mean "
+                       f"{_geo(sc):.2f} (min {min(sc):.2f}, max {max(sc):.2f})")
+    stuck = [f"{r['algorithm']} ({r['tasks']},{r['agents']}) cap={r['capacity']} seed {r['seed']}"
+             f" ({r['rounds']} rounds, {r['runtime_s']:.0f} s)"
+             for r in rows1 if r["status"] == "ok" and r.get("converged") is False]
+    out.append(f"exp1: {len(rows1)} runs, {sum(r['status'] == 'ok' for r in rows1)} ok; "
+               f"not converged: {len(stuck)}" + (": " + "; ".join(stuck) if stuck else ""))
+    # Exp. 2: runs, plan status, conflicts
+    ok = [r for r in exp2.derive(rows2) if r["status"] == "ok"]
+    out.append(f"exp2: {len(rows2)} runs, {len(ok)} ok; plan status "
+               f"{dict(sorted(defaultdict(int, {s: sum(r['plan_status'] == s for r in ok) for s in {r['plan_status'] for r in ok}}).items()))}; "
+               f"conflicts {sum(int(r['conflicts'] or 0) for r in ok)}; targets reached "
+               f"{sum(int(r['targets_reached']) for r in ok)} of {sum(int(r['targets']) for r in ok)}; "
+               f"first legs by {dict(sorted({p: sum(r['planner'] == p for r in ok) for p in {r['planner'] for r in ok}}.items()))}")
+    # Eq. 8 vs Euclid on the same executed routes
+    for e in ("eq8", "manhattan", "euclid", "exact"):
+        xs = [float(r[f"est_error_{e}"]) for r in ok if r.get(f"est_error_{e}") is not None]
+        out.append(f"exp2 est_error_{e}: mean {_mean(xs):.4f}, min {min(xs):.4f}, "
+                   f"max {max(xs):.4f} over {len(xs)} runs")
+    # shortest paths among the distributed methods (cbga, gcbha-50, ta-priority), per point
+    dist = ("cbga", "gcbha-50", "ta-priority")
+    by_point: dict[tuple, dict] = defaultdict(lambda: defaultdict(list))
+    for r in ok:
+        by_point[(r["tasks"], r["agents"])][r["algorithm"]].append(r)
+    for metric in ("actual_length", "length_per_task"):
+        wins = 0
+        cells = []
+        for key in sorted(by_point):
+            means = {a: _mean([float(r[metric]) for r in by_point[key][a]]) for a in dist
+                     if by_point[key][a]}
+            best = min(means, key=means.get)
+            wins += best == "gcbha-50"
+            cells.append(f"({key[0]},{key[1]}): " + ", ".join(f"{a} {means[a]:.1f}"
+                                                              for a in dist if a in means))
+        out.append(f"exp2 {metric}: gcbha-50 shortest among {'/'.join(dist)} at {wins} of "
+                   f"{len(by_point)} points; " + "; ".join(cells))
+    return "\n".join(out) + "\n"
+
+
 def main(argv: list[str]) -> int:
     if len(argv) == 2 and argv[0] == "ratios":
         print(ratios(read_csv(argv[1])))
+        return 0
+    if len(argv) == 3 and argv[0] == "claims":
+        print(claims(read_csv(argv[1]), read_csv(argv[2])))
         return 0
     if len(argv) != 2 or argv[0] not in TABLES:
         print(__doc__.strip().splitlines()[0], file=sys.stderr)

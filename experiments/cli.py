@@ -12,6 +12,8 @@ from .render import KINDS, render
 from .runview import RunFileError, load_run
 from .spec import Spec, exp1_spec, exp2_spec, parse_points, parse_variants
 
+SOLVERS = ("dsfc-hcbs", "cbs", "ecbs", "prioritized")  # gcbha.planner.api.SOLVERS, import-free
+
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser("experiment", help="run Experiment 1 or 2 of the paper",
@@ -37,9 +39,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         if name == "exp2":
             e.add_argument("--time-limit", type=float, default=None, metavar="S",
                            help="planner budget per run in seconds (default 60, --quick 10)")
-            e.add_argument("--planner", choices=("legs", "lifelong"), default="legs",
-                           help="legs: leg by leg, waiting for t_start at pickups (default); "
-                                "lifelong: the planner's api.plan (no time windows)")
+            e.add_argument("--solver", choices=SOLVERS, default="dsfc-hcbs",
+                           help="the lifelong planner's solver for the first legs (later "
+                                "legs: one by one against the others' paths)")
         e.add_argument("--from-csv", default=None, metavar="RUNS.csv[,RUNS.csv...]",
                        help="run nothing: rebuild the summaries and plots from runs CSVs "
                             "(merged; e.g. sweeps over other points or seeds, or the "
@@ -55,7 +57,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                      help="e.g. gcbha-50, cbga, central, ta-priority")
     one.add_argument("--seed", type=int, default=0)
     one.add_argument("--time-limit", type=float, default=60.0, metavar="S")
-    one.add_argument("--planner", choices=("legs", "lifelong"), default="legs")
+    one.add_argument("--solver", choices=SOLVERS, default="dsfc-hcbs")
     one.add_argument("--allocate-only", action="store_true",
                      help="write the gcbha.allocation/1 file only (no planning)")
     one.add_argument("-o", "--output", required=True, metavar="FILE")
@@ -90,7 +92,7 @@ def _spec(args: argparse.Namespace) -> Spec:
     if args.time_limit is not None and not args.time_limit > 0:
         raise ValueError(f"--time-limit: must be positive, got {args.time_limit:g}")
     return exp2_spec(args.reps, args.seed, args.quick, points, variants, args.time_limit,
-                     args.planner)
+                     args.solver)
 
 
 def cmd_experiment(args: argparse.Namespace) -> int:
@@ -170,7 +172,7 @@ def cmd_run(args: argparse.Namespace) -> int:
             from gcbha.agents.allocators import allocate
             allocate(instance, variant.config(args.seed)).save(args.output)
         else:
-            result = run_once(instance, variant.config(args.seed), args.time_limit, args.planner)
+            result = run_once(instance, variant.config(args.seed), args.time_limit, args.solver)
             write_json_atomic(args.output, result.report())
     except ValueError as exc:
         return _fail(str(exc))

@@ -53,10 +53,10 @@ def derive(rows: list[Row]) -> list[Row]:
 
 
 def measure(instance: Instance, job: Job, variant: Variant, time_limit: float,
-            planner: str = "legs") -> Row:
+            solver: str = "dsfc-hcbs") -> Row:
     row = base_row("exp2", job, variant)
     try:
-        result = run_once(instance, variant.config(job.seed), time_limit, planner)
+        result = run_once(instance, variant.config(job.seed), time_limit, solver)
     except (ValueError, NotImplementedError, ModuleNotFoundError, PlanError,
             planning.PlanningFailed) as exc:
         return {**row, "status": f"error: {type(exc).__name__}: {exc}".splitlines()[0]}

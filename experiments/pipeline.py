@@ -62,11 +62,11 @@ def routed_tasks(alloc: Allocation) -> list[Task]:
 
 
 def run_once(instance: Instance, config: AllocConfig, time_limit: float,
-             planner: str = "legs") -> RunResult:
+             solver: str = "dsfc-hcbs") -> RunResult:
     t0 = time.perf_counter()
     alloc = allocate(instance, config)
     wall = time.perf_counter() - t0
-    planned = planning.plan_routes(instance, targets_of(alloc), time_limit, planner,
+    planned = planning.plan_routes(instance, targets_of(alloc), time_limit, solver,
                                    release_times(alloc))
     # the route part of the plan: what the allocator's predicted length stands for
     execution = simulate(instance, planned.route_moves, stops_of(alloc), tick=planned.tick,

@@ -1,14 +1,11 @@
 """The experiments' one door to the planner: routes in, timed moves (`gcbha.plan/1`) out.
 
-Two ways to plan, both the planner's code:
-
-- `lifelong`: `gcbha.planner.api.plan` in lifelong mode takes each agent through its route's
-  cells in order (first legs jointly by DSFC-HCBS within the time limit, prioritized planning
-  if that runs out, later legs one at a time against the others' remaining paths), and parks
-  finished agents off the targets. It knows no time windows: an agent that reaches a pickup
-  before the task's `t_start` drives on (the simulator then reports the pickup as never made).
-- `legs` (`legs.py`): every leg by the planner's `plan_leg` in event order, waiting at each
-  pickup until its `t_start`: the time windows hold, at the price of no joint first legs.
+`gcbha.planner.api.plan` in lifelong mode takes each agent through its route's cells in order:
+the first legs jointly by the requested solver (DSFC-HCBS by default) within a quarter of the
+time limit (prioritized planning if that runs out, then leg by leg), every later leg by the
+planner's `LegPlanner` against the others' reserved paths, each agent held on a pickup until
+the task's `t_start` (the release times), and finished agents parked off every target. What
+could not be planned within the time limit is reported (status `partial`), not hidden.
 
 Two lengths come out of it: the route part (moves up to each agent's last route target, what
 an allocator's predicted length estimates) and the total (including the parking moves).
@@ -19,11 +16,13 @@ import time
 from dataclasses import dataclass, field
 from typing import Any
 
+from gcbha.planner.api import SOLVERS, Budget, PlanningError, plan
+from gcbha.planner.planfile import plan_to_dict
+from gcbha.planner.validate import validate as check
 from gcbha.scenarios.grid import Cell
 from gcbha.scenarios.model import Instance
 
 Move = tuple[int, int, int, int, int, int]
-PLANNERS = ("legs", "lifelong")
 
 
 class PlanningFailed(RuntimeError):
@@ -49,29 +48,17 @@ class Planned:
 
 
 def plan_routes(instance: Instance, targets: dict[int, list[Cell]], time_limit: float,
-                planner: str = "legs", release: dict[int, list[float]] | None = None,
+                solver: str = "dsfc-hcbs", release: dict[int, list[float]] | None = None,
                 validate: bool = True) -> Planned:
-    from gcbha.planner.plan import AgentPlan, Plan
-    from gcbha.planner.planfile import plan_to_dict
-    from gcbha.planner.validate import validate as check
-
+    if solver not in SOLVERS:
+        raise ValueError(f"solver: unknown {solver!r}; choose one of {', '.join(SOLVERS)}")
     t0 = time.perf_counter()
-    if planner == "lifelong":
-        result = _lifelong(instance, targets, time_limit)
-    elif planner == "legs":
-        from .legs import plan_legs
-        legs = plan_legs(instance, targets, release or {}, time_limit)
-        result = Plan(agents=[AgentPlan(a.id, legs.moves[a.id], legs.arrivals[a.id],
-                                        legs.moves[a.id][-1][3] if legs.moves[a.id] else 0)
-                              for a in instance.agents],
-                      tick=legs.tick, solver="legs", requested="legs",
-                      status="partial" if legs.unfinished else "feasible",
-                      soc=0, lower_bound=None, replans=legs.replans,
-                      fallback="; ".join(f"agent {k}: {v}" for k, v in legs.unfinished.items())
-                      or None, stats={"leg_failures": legs.failures, "sidings": legs.sidings})
-        result.soc = sum(a.cost for a in result.agents)
-    else:
-        raise ValueError(f"planner: unknown {planner!r}; choose one of {', '.join(PLANNERS)}")
+    try:
+        result = plan(instance.grid, instance.agents, targets, release=release,
+                      budget=Budget(solver=solver, time_limit=time_limit, lifelong=True,
+                                    partial=True))
+    except PlanningError as exc:
+        raise PlanningFailed(f"planner: {exc}") from None
     runtime = time.perf_counter() - t0
     result.runtime_s = runtime
     moves = {a.id: list(a.moves) for a in result.agents}
@@ -84,16 +71,7 @@ def plan_routes(instance: Instance, targets: dict[int, list[Cell]], time_limit: 
     conflicts = None
     if validate:
         conflicts = len(check(instance.grid, instance.agents, moves, result.tick))
-    solver = result.solver + (" (fallback)" if result.fallback and planner == "lifelong" else "")
+    label = result.solver + (" (fallback)" if result.fallback else "")
     return Planned(moves=moves, route_moves=route_moves, tick=result.tick, runtime_s=runtime,
-                   solver=solver, status=result.status, replans=result.replans,
+                   solver=label, status=result.status, replans=result.replans,
                    conflicts=conflicts, targets_reached=reached, doc=plan_to_dict(result))
-
-
-def _lifelong(instance: Instance, targets: dict[int, list[Cell]], time_limit: float):
-    from gcbha.planner.api import Budget, PlanningError, plan
-    try:
-        return plan(instance.grid, instance.agents, targets,
-                    budget=Budget(solver="dsfc-hcbs", time_limit=time_limit, lifelong=True))
-    except PlanningError as exc:
-        raise PlanningFailed(f"planner: {exc}") from None

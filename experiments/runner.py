@@ -52,7 +52,7 @@ def iter_rows(spec: Spec) -> Iterator[Row]:
         instance = make_instance(job)
         for variant in spec.variants:
             if spec.name == "exp2":
-                yield module.measure(instance, job, variant, spec.plan_time_limit, spec.planner)
+                yield module.measure(instance, job, variant, spec.plan_time_limit, spec.solver)
             else:
                 yield module.measure(instance, job, variant)
 

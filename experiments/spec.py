@@ -61,7 +61,7 @@ class Spec:
     reps: int = 10
     seed: int = 0
     plan_time_limit: float = 60.0  # seconds per planner call (exp2); then it falls back
-    planner: str = "legs"  # exp2: "legs" (windows kept) or "lifelong" (planner.api.plan)
+    solver: str = "dsfc-hcbs"  # exp2: the lifelong planner's solver for the first legs
     quick: bool = False
 
     def jobs(self) -> list[Job]:
@@ -88,12 +88,12 @@ def exp1_spec(reps: int | None = None, seed: int = 0, quick: bool = False,
 def exp2_spec(reps: int | None = None, seed: int = 0, quick: bool = False,
               points: tuple[Point, ...] | None = None,
               variants: tuple[Variant, ...] | None = None,
-              plan_time_limit: float | None = None, planner: str = "legs") -> Spec:
+              plan_time_limit: float | None = None, solver: str = "dsfc-hcbs") -> Spec:
     """Table III, Experiment 2: allocate, plan every path, execute; capacities on."""
     return Spec("exp2", points or (EXP2_QUICK_POINTS if quick else EXP2_POINTS),
                 variants or EXP2_VARIANTS, capacities=(True,),
                 reps=reps if reps is not None else (1 if quick else 10), seed=seed,
-                plan_time_limit=plan_time_limit or (10.0 if quick else 60.0), planner=planner,
+                plan_time_limit=plan_time_limit or (10.0 if quick else 60.0), solver=solver,
                 quick=quick)
 
 

@@ -8,10 +8,13 @@ Solvers: `dsfc-hcbs` (optimal), `cbs` (plain, optimal), `ecbs` (bounded-suboptim
 its budget and `fallback` is allowed, prioritized planning answers instead and the plan says so
 in `solver` and `fallback`; with `fallback=False` a `PlanningError` is raised.
 With more than one target per agent (or `lifelong=True`) the lifelong mode runs: first legs by
-the requested solver, later legs one by one against the others' remaining paths.
+the requested solver, later legs one by one against the others' remaining paths (legs.py's
+`LegPlanner`, the same core the planner service wraps); `release` times hold an agent on a
+target until then (a pickup is not served before the task's `t_start`).
 """
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, replace
 
@@ -44,6 +47,7 @@ class Budget:
     lifelong: bool | None = None  # None: lifelong iff some agent has several targets
     ticks_per_unit: int | None = None  # default: lcm of the speeds (pass the fleet's)
     park: bool = True  # lifelong: finished agents move to a stop that holds no target
+    partial: bool = False  # lifelong: return what was planned when some targets are given up
 
     def __post_init__(self) -> None:
         if self.solver not in SOLVERS:
@@ -83,9 +87,8 @@ def reservations(world: World, reserved) -> Reservations | None:
     res = Reservations(world.NC)
     for i, r in enumerate(reserved):
         st = _states(world, r.moves)
-        if st:
-            res.add_path(r.owner if r.owner >= 0 else -1 - i, Path(world, st, r.size, 1),
-                         park=r.park)
+        if st:  # negative owners: never one of the agents being planned
+            res.add_path(-1 - i, Path(world, st, r.size, 1), park=r.park)
     return res
 
 
@@ -149,19 +152,40 @@ def _joint(world: World, specs: list[AgentSpec], res: Reservations | None, budge
     return pp.paths, "prioritized", "feasible", None, note, nodes, generated
 
 
+def release_ticks(agents: list[Agent], targets: dict[int, list[Cell]],
+                  release: dict[int, list[float]] | None, tpu: int) -> list[list[int]]:
+    """Per agent (in `agents` order), the tick before which it may not leave each target."""
+    out = []
+    for a in agents:
+        times = (release or {}).get(a.id, [])
+        n = len(targets.get(a.id, []))
+        if len(times) > n:
+            raise ValueError(f"release: agent {a.id}: {len(times)} times for {n} targets")
+        for i, r in enumerate(times):
+            if not (r == r and r >= 0 and r != float("inf")):
+                raise ValueError(f"release: agent {a.id}: time {i} is {r!r}, not a finite "
+                                 "time >= 0")
+        out.append([math.ceil(r * tpu - 1e-9) for r in times])
+    return out
+
+
 def plan(grid: GridMap, agents: list[Agent], targets: dict[int, list[Cell]],
          constraints: list[ReservedPath] | None = None, budget: Budget | None = None,
-         world: World | None = None) -> Plan:
+         world: World | None = None, release: dict[int, list[float]] | None = None) -> Plan:
     """Collision-free paths taking every agent through its targets in order.
 
     `constraints` are other agents' reserved paths to avoid (same tick as this plan).
-    Raises ValueError for bad input (one line), PlanningError when no plan is found."""
+    `release[agent id][i]` (time units): the agent stays on its target `i` until then.
+    Raises ValueError for bad input (one line), PlanningError when no plan is found (with
+    `budget.partial`, a lifelong plan that gave up some targets is returned with status
+    `partial` and `stats["unfinished"]` saying which and why)."""
     budget = budget or Budget()
     began = time.perf_counter()
     deadline = began + budget.time_limit if budget.time_limit is not None else None
     world = world or World(grid)
     tpu = budget.ticks_per_unit or ticks_per_unit([a.speed for a in agents] or [1])
     specs = make_specs(world, agents, targets, tpu)
+    rel = release_ticks(agents, targets, release, tpu)
     res = reservations(world, constraints)
     is_lifelong = budget.lifelong if budget.lifelong is not None else any(
         len(targets.get(a.id, [])) > 1 for a in agents)
@@ -177,18 +201,32 @@ def plan(grid: GridMap, agents: list[Agent], targets: dict[int, list[Cell]],
         first_deadline = None if deadline is None else began + budget.time_limit / 4
 
         def first_legs(first_specs, r):
-            out = _joint(world, first_specs, r, budget, first_deadline)
+            # a joint solver out of time leaves the first legs to the lifelong loop, which
+            # plans them one by one as it does every later leg (prioritized, with retries)
+            try:
+                out = _joint(world, first_specs, r, replace(budget, fallback=False),
+                             first_deadline)
+            except PlanningError as exc:
+                if not budget.fallback:
+                    raise
+                return None, budget.solver, str(exc), 0, 0
             box["status"], box["lb"] = out[2], out[3]
             return out[0], out[1], out[4], out[5], out[6]
 
         lr = lifelong(world, add_parking(world, specs) if budget.park else specs, first_legs,
-                      res)
-        if lr.unfinished:
-            k, why = next(iter(lr.unfinished.items()))
-            raise PlanningError(f"lifelong: agent {specs[k].id}: {why}")
-        paths, solver, note = lr.paths, "lifelong/" + lr.initial_solver, lr.initial_note
-        status, lb, nodes, generated, replans = "feasible", None, lr.nodes, lr.generated, lr.replans
+                      res, release=rel, route_len=[len(s.goals) for s in specs],
+                      deadline=deadline)
+        unfinished = {specs[k].id: why for k, why in lr.unfinished.items()}
+        if unfinished and not budget.partial:
+            aid, why = next(iter(unfinished.items()))
+            raise PlanningError(f"lifelong: agent {aid}: {why}")
+        paths, solver, note = lr.paths, "lifelong/" + (lr.initial_solver or "legs"), lr.initial_note
+        status = "partial" if unfinished else "feasible"
+        lb, nodes, generated, replans = None, lr.nodes, lr.generated, lr.replans
         stats["first_legs_status"] = box.get("status")
+        stats["sidings"] = lr.sidings
+        if unfinished:
+            stats["unfinished"] = unfinished
     soc = sum(p.cost for p in paths)
     return Plan(agents=[_agent_plan(world, s.id, p) for s, p in zip(specs, paths)],
                 tick=1.0 / tpu, solver=solver, requested=budget.solver, status=status, soc=soc,

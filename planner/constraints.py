@@ -66,6 +66,7 @@ class Reservations:
     last: dict[int, int] = field(default_factory=dict)
     horizon: int = 0
     owner_parked: dict[int, list[int]] = field(default_factory=dict)
+    parked_by: dict[int, int] = field(default_factory=dict)  # cell -> owner parked on it
 
     def add_path(self, owner: int, path, park: bool = True) -> None:
         """Hold a `Path`'s cells (see paths.py), and its end cells forever when `park`."""
@@ -85,12 +86,17 @@ class Reservations:
     def park(self, owner: int, cells, t: int) -> None:
         for c in cells:
             self.parked[c] = t
+            self.parked_by[c] = owner
         self.owner_parked[owner] = list(cells)
         self.horizon = max(self.horizon, t + 1)
 
     def unpark(self, owner: int) -> None:
+        """Free the cells `owner` is parked on (not those another owner has parked on since:
+        an agent leaving its start does not free the agent that arrived there after)."""
         for c in self.owner_parked.pop(owner, []):
-            self.parked.pop(c, None)
+            if self.parked_by.get(c) == owner:
+                self.parked.pop(c, None)
+                del self.parked_by[c]
 
     def free(self, cell: int, t: int) -> bool:
         return t * self.NC + cell not in self.cells and self.parked.get(cell, INF) > t
@@ -186,4 +192,5 @@ def copy_reservations(res: Reservations | None, NC: int) -> Reservations:
     if res is None:
         return Reservations(NC)
     return Reservations(res.NC, set(res.cells), dict(res.parked), set(res.swaps), dict(res.last),
-                        res.horizon, {k: list(v) for k, v in res.owner_parked.items()})
+                        res.horizon, {k: list(v) for k, v in res.owner_parked.items()},
+                        dict(res.parked_by))

@@ -1,43 +1,48 @@
 """Lifelong planning: every agent works through its ordered targets, one leg at a time.
 
 The first legs (start -> first target) are one MAPF instance for the requested solver. After
-that, whenever an agent reaches its target its next leg is planned alone, with every other
-agent's remaining path as reservations: an agent still en route is held on its path and then,
-from its arrival on (the delay tau), on its target, until its own next leg is planned. So legs
-planned later can never conflict with legs planned earlier, and planning frequency follows the
-number of targets, not agents x targets. An agent whose next leg cannot be planned yet (its way
-is held) waits where it is and retries when the next other agent arrives somewhere.
+that, whenever an agent reaches a target its next leg is planned alone by the `LegPlanner`
+(legs.py), against every other agent's reserved path: an agent still en route is held on its
+path and then, from its arrival on (the delay tau), on its target, until its own next leg is
+planned. So legs planned later never conflict with legs planned earlier, and planning
+frequency follows the number of targets, not agents x targets.
 
-Two things keep the loop from deadlocking in a warehouse: an agent that would finish on a cell
-some agent must still reach (its own last target, or a start that is someone's target) gets a
-last stop in open floor holding no target (`add_parking`); and when every agent left is
-waiting, one of them (or a parked agent sitting in the blocked agent's target zone) steps aside
-to such a cell and retries (`evade`). Only if that fails too does the run give up on the
-waiting agents, and says so (never silently).
+Release times: an agent does not leave target `i` before its release tick (a pickup is not
+served before the task's `t_start`; the agent waits on it, held there).
+
+An agent whose next leg cannot be planned yet waits where it is and retries when an agent
+holding its target moves on, or else when the next other agent arrives somewhere. Three
+things keep a warehouse from deadlocking: an agent that would finish on a cell some agent must
+still cover gets a last stop that no footprint of the fleet covers on any target
+(`add_parking`); when every agent left is waiting, one of them (or a parked agent sitting on
+the blocked agent's target) steps aside to such a cell; and an agent that still cannot go on
+gives up the rest of its route and drives to its parking stop. Whatever is given up is
+reported in `unfinished`, never dropped silently.
 """
 from __future__ import annotations
 
 import heapq
+import time
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
-from typing import Callable
 
-from .astar import SearchStats, search
-from .constraints import ConstraintTable, Reservations, copy_reservations
+from .astar import SearchStats
+from .constraints import Reservations, copy_reservations
+from .legs import Failure, LegPlanner, walled_in  # noqa: F401  (walled_in: re-exported)
 from .paths import Path
 from .world import INF, AgentSpec, World
 
 
 def target_zone(world: World, specs: list[AgentSpec]) -> set[int]:
-    """Every cell some agent may have to cover to reach one of its targets (for a k×k agent,
-    the footprints of all anchors that cover the target)."""
-    zone: set[int] = set()
-    for s in specs:
-        fp = world.footprints(s.size)
-        for g in s.goals:
-            zone.add(g)
-            if s.size > 1:
-                for a in world.anchors_over((g,), s.size):
-                    zone.update(fp[a])
+    """Every cell some footprint of the fleet (of any size in it) covers while it stands on
+    some agent's target: a robot parked on one of them may block a target for someone."""
+    targets = {g for s in specs for g in s.goals}
+    zone = set(targets)
+    for size in {s.size for s in specs}:
+        if size > 1:
+            fp = world.footprints(size)
+            for a in world.anchors_over(targets, size):
+                zone.update(fp[a])
     return zone
 
 
@@ -46,49 +51,47 @@ def open_cells(world: World) -> set[int]:
     parked there blocks no aisle, not even for a 2×2 neighbour."""
     f5 = world.fits(5)
     W = world.W
-    out = set()
-    for a, ok in enumerate(f5):
-        if ok:
-            out.add(a + 2 * W + 2)
-    return out
+    return {a + 2 * W + 2 for a, ok in enumerate(f5) if ok}
 
 
 def add_parking(world: World, specs: list[AgentSpec]) -> list[AgentSpec]:
-    """Give every agent that would end on a target cell (its own last one, or a start that is
-    someone's target) a last stop nearby whose footprint covers no target: a finished agent
-    stays forever, and must not hold a cell others still need."""
-    targets = target_zone(world, specs)
+    """Give every agent that would end on a cell of the target zone (its own last target, or a
+    start that is in the zone) a last stop nearby whose footprint, at every anchor that could
+    stop over it, touches neither the zone nor another agent's stop: a finished agent stays
+    forever, and must not hold a cell others still need."""
+    zone = target_zone(world, specs)
     roomy = open_cells(world)
     taken: set[int] = set()
     out = []
     for s in specs:
-        end = s.goals[-1] if s.goals else s.start
         fp = world.footprints(s.size)
-        end_anchor = s.start if not s.goals else None
-        if end_anchor is not None and not (set(fp[end_anchor]) & (targets | taken)):
-            taken |= set(fp[end_anchor])
+        if not s.goals and not (set(fp[s.start]) & (zone | taken)):
+            taken |= set(fp[s.start])
             out.append(s)
             continue
-        field = world.hfield(end, s.size)
+        end = s.goals[-1] if s.goals else s.start
+        dist = world.afield(end, s.size) if s.size > 1 else world.hfield(end, 1)
         fits = world.fits(s.size)
-        best, best_d, best_region = -1, None, set()
-        for a, d in enumerate(field):
-            if d >= INF or not fits[a] or (best_d is not None and d >= best_d):
-                continue
-            if roomy and not set(fp[a]) <= roomy:
-                continue
-            # wherever the agent stops to cover cell a, it must hold no target nor another stop
-            region = set()
-            for b in world.anchors_over((a,), s.size):
-                region.update(fp[b])
-            if region & targets or region & taken:
-                continue
-            best, best_d, best_region = a, d, region
-        if best < 0:
+        found = None
+        for want_roomy in (True, False):  # open floor first, any free cell if there is none
+            best, best_d, best_region = -1, INF, set()
+            for a, d in enumerate(dist):
+                if d >= best_d or not fits[a] or set(fp[a]) & (zone | taken):
+                    continue
+                if want_roomy and not set(fp[a]) <= roomy:
+                    continue
+                # the agent may stop at any anchor covering cell a: all of them must be clear
+                region = {c for b in world.anchors_over((a,), s.size) for c in fp[b]}
+                if not region & (zone | taken):
+                    best, best_d, best_region = a, d, region
+            if best >= 0:
+                found = (best, best_region)
+                break
+        if found is None:
             out.append(s)
             continue
-        taken |= best_region
-        out.append(replace(s, goals=s.goals + (best,)))
+        taken |= found[1]
+        out.append(replace(s, goals=s.goals + (found[0],)))
     return out
 
 
@@ -102,49 +105,38 @@ class LifelongResult:
     nodes: int = 0
     generated: int = 0
     ll: SearchStats = field(default_factory=SearchStats)
+    sidings: int = 0
 
 
-QUICK = 4000  # expansions of the first try at a leg
 MAX_EVASIONS = 20  # side-steps per agent to break deadlocks
+MAX_RETRIES = 60  # failed searches for one target before the agent gives it up
+SIDING_AFTER = 3  # waits for a held target before the waiting agent steps aside
+MAX_DEFERRALS = 2000  # waits for a held target before the agent gives it up
 
 
-def walled_in(world: World, spec: AgentSpec, res: Reservations, t: int) -> bool:
-    """True when every way to the target crosses a cell some agent already holds for good
-    (parked from tick <= t): then no search can succeed before that agent moves on."""
-    parked = res.parked
-    fp = world.footprints(spec.size)
-    nbrs = world.neighbours(spec.size)
-    goal, size = spec.goals[0], spec.size
-
-    def free(a: int) -> bool:
-        for c in fp[a]:
-            if parked.get(c, INF) <= t:
-                return False
-        return True
-
-    seen = {spec.start}
-    frontier = [spec.start]
-    while frontier:
-        nxt = []
-        for a in frontier:
-            if world.reached(a, goal, size):
-                return False
-            for b in nbrs[a]:
-                if b not in seen and free(b):
-                    seen.add(b)
-                    nxt.append(b)
-        frontier = nxt
-    return True
-
-
-def lifelong(world: World, specs: list[AgentSpec], first_legs: Callable, reserved:
-             Reservations | None = None, leg_node_limit: int = 30_000) -> LifelongResult:
+def lifelong(world: World, specs: list[AgentSpec], first_legs: Callable | None,
+             reserved: Reservations | None = None, leg_node_limit: int = 30_000,
+             release: Sequence[Sequence[int]] | None = None,
+             route_len: Sequence[int] | None = None,
+             deadline: float | None = None) -> LifelongResult:
     """`first_legs(specs_with_one_goal, reservations) -> (paths | None, solver name, note,
-    nodes, generated)` plans the first legs jointly."""
-    res = copy_reservations(reserved, world.NC)
+    nodes, generated)` plans the first legs jointly (None: every leg one by one; so too when
+    it finds none). `release[k][i]`: the tick before which agent k does not leave its target i.
+    `route_len[k]`: how many of k's goals are its route (a parking stop may follow); an agent
+    that gives up its route still drives there. `deadline` (perf_counter) ends the loop, and
+    the targets not reached by then are reported."""
     n = len(specs)
-    # first legs jointly, but of agents whose first targets coincide only one goes first (two
-    # agents cannot both end on one cell); the others start with a leg of their own later
+    lp = LegPlanner(world, reserved=reserved, node_limit=leg_node_limit)
+    for k, s in enumerate(specs):
+        lp.add(k, s.start, s.size, s.period, s.start_t)
+    route_len = list(route_len) if route_len is not None else [len(s.goals) for s in specs]
+    rel = [list(r) for r in release] if release is not None else [[] for _ in specs]
+
+    def release_of(k: int, i: int) -> int:
+        return rel[k][i] if i < len(rel[k]) else 0
+
+    # first legs jointly; of agents whose first targets coincide only one goes first (two
+    # agents cannot both end on one cell), the others start with a leg of their own later
     firsts, nxt, claimed = [], [], set()
     for s in specs:
         region = set()
@@ -159,109 +151,118 @@ def lifelong(world: World, specs: list[AgentSpec], first_legs: Callable, reserve
         else:
             firsts.append(replace(s, goals=()))
             nxt.append(0)
-    paths, solver, note, nodes, generated = first_legs(firsts, res)
+    solver, note, nodes, generated = "", None, 0, 0
+    paths = None
+    if first_legs is not None:
+        paths, solver, note, nodes, generated = first_legs(firsts,
+                                                           copy_reservations(reserved, world.NC))
+        if paths is None:
+            solver = "legs"
+            note = (note + "; " if note else "") + "first legs planned one by one"
     if paths is None:
-        raise RuntimeError(f"lifelong: no first legs ({note})")
-    states: list[list[tuple[int, int]]] = [list(p.states) for p in paths]
-    arrivals: list[list[int]] = [list(p.arrivals) for p in paths]
-    stats = SearchStats()
-    for k, p in enumerate(paths):
-        res.add_path(k, p, park=True)
-    events: list[tuple[int, int]] = [(p.end, k) for k, p in enumerate(paths)
-                                     if len(specs[k].goals) > nxt[k]]
-    heapq.heapify(events)
-    blocked: set[int] = set()  # agents that failed since the last leg was planned
+        nxt = [0] * n
+    else:
+        for k, p in enumerate(paths):
+            lp.commit(k, p)
+
+    pending: dict[int, int] = {}  # agent -> tick of its next event (lazy heap below)
+    events: list[tuple[int, int]] = []
+
+    def schedule(tick: int, k: int) -> None:
+        pending[k] = tick
+        heapq.heappush(events, (tick, k))
+
+    for k, s in enumerate(specs):
+        if nxt[k] < len(s.goals):
+            end_t = lp.where(k)[0]
+            schedule(max(end_t, release_of(k, nxt[k] - 1)) if nxt[k] else s.start_t, k)
     unfinished: dict[int, str] = {}
-    replans = 0
+    blocked: set[int] = set()  # agents that failed since the last leg was planned
     evasions = [0] * n
-    target_cells = target_zone(world, specs)
+    retries = [0] * n
+    deferred = [0] * n
+    sidings = 0
+    avoid = target_zone(world, specs)
     roomy = open_cells(world)
 
-    def commit(k: int, t: int, leg: Path) -> None:
-        end_t, here = states[k][-1]
-        tail = [(tt, here) for tt in range(end_t, t)] + leg.states
-        res.add_path(k, Path(world, tail, specs[k].size, specs[k].period), park=True)
-        states[k].extend(tail[1:])
+    def give_up(k: int, t: int, why: str) -> None:
+        """Skip the rest of the route, still driving to the parking stop if there is one (so
+        that the agent does not block a target forever)."""
+        unfinished.setdefault(k, why)
+        last = len(specs[k].goals) - 1
+        if route_len[k] <= last and nxt[k] < last:
+            nxt[k], retries[k], deferred[k] = last, 0, 0
+            schedule(t, k)
 
-    def evade(j: int, t: int) -> bool:
-        """Move waiting agent j to a nearby cell that holds no target, then let it retry."""
-        nonlocal replans
-        spec = specs[j]
-        end_t, here = states[j][-1]
-        t0 = max(t, end_t)
-        fp = world.footprints(spec.size)
-        near = world.hfield(here, spec.size) if spec.size == 1 else world.afield(here, spec.size)
-        fits = world.fits(spec.size)
-        cands = sorted((not set(fp[a]) <= roomy, d, a) for a, d in enumerate(near)
-                       if 0 < d < INF and fits[a] and not set(fp[a]) & target_cells
-                       and all(c not in res.parked for c in fp[a]))[:6]
-        res.unpark(j)
-        for _, _, a in cands:
-            table = ConstraintTable(world, spec.size, (), res)
-            leg = search(world, AgentSpec(spec.id, here, spec.size, spec.period,
-                                          (fp[a][0],), start_t=t0),
-                         table, None, node_limit=QUICK * 5, stats=stats)
-            replans += 1
-            if leg is not None:
-                commit(j, t0, leg)
-                evasions[j] += 1
-                blocked.clear()
-                if nxt[j] < len(spec.goals):
-                    heapq.heappush(events, (leg.end, j))
-                return True
-        res.park(j, fp[here], end_t)
-        return False
+    def aside(j: int, t: int) -> bool:
+        nonlocal sidings
+        if evasions[j] >= MAX_EVASIONS:
+            return False
+        leg = lp.step_aside(j, max(t, lp.where(j)[0]), avoid, roomy)
+        if leg is None:
+            return False
+        evasions[j] += 1
+        sidings += 1
+        blocked.clear()
+        if nxt[j] < len(specs[j].goals):
+            schedule(leg.end, j)
+        return True
 
     while events:
         t, k = heapq.heappop(events)
+        if pending.get(k) != t:
+            continue  # superseded
+        del pending[k]
         spec = specs[k]
-        end_t, here = states[k][-1]
-        res.unpark(k)
-        leg_spec = AgentSpec(spec.id, here, spec.size, spec.period, (spec.goals[nxt[k]],),
-                             start_t=t)
-        table = ConstraintTable(world, spec.size, (), res)
-        # the wait from the last arrival until now is held by the parking cells
-        # a quick search first; a long one only when the way is not walled in for now
-        before = stats.expanded
-        leg = search(world, leg_spec, table, None, node_limit=QUICK, stats=stats)
-        if (leg is None and stats.expanded - before > QUICK
-                and not walled_in(world, leg_spec, res, t)):
-            leg = search(world, leg_spec, table, None, node_limit=leg_node_limit, stats=stats)
-        replans += 1
-        if leg is None:
-            res.park(k, world.footprints(spec.size)[here], end_t)
-            blocked.add(k)
-            later = [e[0] for e in events if e[0] > t]
-            waiting = {e[1] for e in events}
-            if not later or waiting <= blocked:
-                # everyone left is waiting (or nobody else moves again): a deadlock, unless one
-                # of them can step aside to a cell no target needs
-                moved = None
-                zone = target_zone(world, [replace(specs[k], goals=(specs[k].goals[nxt[k]],))])
-                holders = sorted(j for j, cells in res.owner_parked.items()
-                                 if j >= 0 and j != k and zone.intersection(cells))
-                for j in sorted(waiting | {k}) + holders:
-                    if evasions[j] < MAX_EVASIONS and evade(j, t):
-                        moved = j
-                        break
-                if moved is not None:
-                    if moved != k:
-                        heapq.heappush(events, (t + 1, k))
-                    continue
-                for j in waiting | {k}:
-                    unfinished[j] = (f"target {nxt[j]} {world.xy(specs[j].goals[nxt[j]])}: "
-                                     "no path (its way or target stays held)")
-                events.clear()
-                continue
-            heapq.heappush(events, (min(later), k))
+        if deadline is not None and time.perf_counter() > deadline:
+            for j in [k, *pending]:
+                unfinished.setdefault(j, f"target {nxt[j]}: time limit reached")
+            break
+        goal = spec.goals[nxt[k]]
+        leg = lp.plan(k, (goal,), t, wait_for_goal=True)
+        if leg:
+            blocked.clear()
+            retries[k] = deferred[k] = 0
+            nxt[k] += 1
+            if nxt[k] < len(spec.goals):
+                schedule(max(leg.end, release_of(k, nxt[k] - 1)), k)
             continue
-        blocked.clear()
-        # reserve the new part: the waiting ticks and the leg (the old part is held already)
-        commit(k, t, leg)
-        arrivals[k].extend(leg.arrivals[:1])
-        nxt[k] += 1
-        if nxt[k] < len(spec.goals):
-            heapq.heappush(events, (leg.end, k))
-    full = [Path(world, states[k], specs[k].size, specs[k].period, tuple(arrivals[k]))
-            for k in range(n)]
-    return LifelongResult(full, replans, unfinished, solver, note, nodes, generated, stats)
+        assert isinstance(leg, Failure)
+        blocked.add(k)
+        where = f"target {nxt[k]} {world.xy(goal)}"
+        if leg.holders:  # its target is held: retry when a holder moves on
+            deferred[k] += 1
+            if deferred[k] % SIDING_AFTER == 0 and aside(k, t):
+                continue  # holders waiting for this agent's cell can go now
+            moving = [pending[h] for h in leg.holders if h in pending]
+            if deferred[k] > MAX_DEFERRALS:
+                give_up(k, t, f"{where}: held by agent(s) {list(leg.holders)}")
+                continue
+            if moving:
+                schedule(max(t + 1, min(moving)), k)
+                continue
+        else:
+            retries[k] += 1
+            if retries[k] > MAX_RETRIES:
+                give_up(k, t, f"{where}: no path after {MAX_RETRIES} tries")
+                continue
+        later = [tt for tt in pending.values() if tt > t]
+        if later and not set(pending) <= blocked:
+            schedule(min(later), k)
+            continue
+        # everyone left is waiting (or nobody else moves again): a deadlock, unless one of
+        # them, or a parked agent on k's target, can step aside to a cell no target needs
+        zone = target_zone(world, [replace(spec, goals=(goal,))])
+        holders = sorted(set(leg.holders) | {j for c, j in lp.reserved.parked_by.items()
+                                             if 0 <= j != k and c in zone})
+        moved = next((j for j in [*sorted(set(pending) | {k}), *holders] if aside(j, t)), None)
+        if moved is not None:
+            if moved != k:
+                schedule(t + 1, k)
+            elif nxt[k] < len(spec.goals) and k not in pending:
+                schedule(lp.where(k)[0], k)
+            continue
+        give_up(k, t, f"{where}: no path (its way or target stays held)")
+    full = [lp.track(k) for k in range(n)]
+    return LifelongResult(full, lp.calls, unfinished, solver, note, nodes, generated, lp.stats,
+                          sidings)

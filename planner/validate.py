@@ -1,7 +1,9 @@
 """Independent plan checking: it reads moves as a plan file states them, not planner internals.
 
 A plan is valid when every agent starts at its position at tick 0 (or its given start tick),
-its moves are contiguous, every move goes to an adjacent anchor where the whole footprint is
+its moves follow one another in time and place (a gap between two moves is a wait in place, as
+the plan format and the simulator read it; a move may not start before the previous one
+ends, nor anywhere else than where it ended), every move goes to an adjacent anchor where the whole footprint is
 free and takes exactly the ticks its speed needs (waits any positive number), no two agents'
 occupied cells overlap at any tick (a moving agent holds both footprints; a finished one stays),
 no two unit agents swap cells in one tick, and each agent's targets are reached in order.
@@ -43,9 +45,9 @@ def _agent_moves(grid: GridMap, agent: Agent, moves: list[Move], tick: float,
     t, here = start_tick, tuple(agent.pos)
     for i, m in enumerate(moves):
         t0, x0, y0, t1, x1, y1 = m
-        if t0 != t or (x0, y0) != here:
+        if t0 < t or (x0, y0) != here:
             out.append(Violation(t0, agent.id, f"move {i} starts at tick {t0} at {(x0, y0)}, "
-                                               f"expected tick {t} at {here}"))
+                                               f"expected tick {t} or later at {here}"))
             return out
         if (x1, y1) == here:
             if t1 <= t0:
@@ -74,6 +76,8 @@ def _occupancy(agent: Agent, moves: list[Move], start_tick: int, horizon: int):
     for t0, x0, y0, t1, x1, y1 in moves:
         a, b = _footprint((x0, y0), k), _footprint((x1, y1), k)
         both = list(dict.fromkeys(a + b))
+        for m in range(t, t0):  # a gap: it waits where it is
+            yield m, a
         yield t0, a
         for m in range(t0 + 1, t1):
             yield m, (a if (x0, y0) == (x1, y1) else both)

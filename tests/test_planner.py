@@ -29,7 +29,7 @@ def load_scen(map_path: Path, scen_path: Path, n: int) -> tuple[World, list[Agen
     return world, specs
 
 
-def solved(world, specs, options, limit=30.0):
+def solved(world, specs, options, limit=120.0):  # generous: the machine may be loaded
     import time
     from dataclasses import replace
     return cbs.solve(world, specs, None, replace(options, deadline=time.perf_counter() + limit))

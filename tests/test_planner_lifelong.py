@@ -60,6 +60,9 @@ def test_lifelong_50_agents_200_tasks_conflict_free():
     moves = {a.id: a.moves for a in p.agents}
     assert validate(inst.grid, inst.agents, moves, p.tick, targets) == []
     assert p.replans >= 400
+    assert p.stats["sidings"] > 0
+    for a in p.agents:  # arrivals are the route's targets (and a parking stop), no sidings
+        assert len(targets[a.id]) <= len(a.arrivals) <= len(targets[a.id]) + 1
 
 
 def test_finished_agents_park_off_every_target():

@@ -1,0 +1,351 @@
+"""The one leg planner: each robot's next leg against every robot's reservations (sans-IO).
+
+Every leg a robot is given stays reserved, and its last cell is held for good from its arrival
+until the robot plans again (the delay τ of lifelong DSFC-HCBS). So a leg planned later avoids
+everything planned before it, and a robot may always wait where it stands. Three callers share
+this object: `lifelong()` (the lifelong mode of `api.plan`, which Exp. 2 uses), the planner
+service (`service.py`, a thin asyncio shell answering robots' requests) and the tests.
+
+What it adds to a single-agent search:
+
+- `stand(robot, anchor, tick)`: the robot is at `anchor` from `tick` on, whatever its plan
+  said. The rest of its reserved path is released and where it really stands is held, from the
+  last tick its plan had it there. A robot that stopped early, or never got the reply to a
+  request, is then reserved where it is and not where it would have been.
+- `plan(..., hold=)`: a leg that first stays put until a tick (a pickup is not served before
+  its release time, so the robot waits on it).
+- fast failure when a target lies under a robot parked for good (no search can succeed before
+  that robot moves on); a quick search first, and a long one only when the way is not walled
+  in by parked robots.
+- `step_aside`: a waiting robot moves to a nearby cell that holds no target (deadlocks).
+
+Robots are keys (ints): agent ids for the service, agent indices for `lifelong()`. Reserved
+paths given at construction (other robots nobody re-plans) use negative owners.
+"""
+from __future__ import annotations
+
+import math
+from bisect import bisect_right
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+from gcbha.scenarios.grid import Cell, GridMap
+from gcbha.scenarios.model import Agent
+
+from .astar import SearchStats, search
+from .constraints import At, ConstraintTable, Reservations, copy_reservations
+from .paths import Path
+from .world import INF, AgentSpec, World, ticks_per_unit
+
+QUICK = 4000  # expansions of the first try at a leg
+Move = tuple[int, int, int, int, int, int]
+
+
+@dataclass
+class Failure:
+    """Why a leg could not be planned now; `holders` are robots parked for good on a target."""
+
+    reason: str
+    holders: tuple[int, ...] = ()
+
+    def __bool__(self) -> bool:  # a failure is falsy, a Path truthy
+        return False
+
+
+@dataclass
+class Leg:
+    """A leg in the service's wire terms: moves `[t0, x0, y0, t1, x1, y1]` in ticks."""
+
+    ok: bool
+    moves: list[Move] = field(default_factory=list)
+    tick: float = 1.0
+    reason: str = ""
+
+
+@dataclass
+class _Robot:
+    size: int
+    period: int
+    states: list[tuple[int, int]]  # committed boundary states (tick, anchor), history included
+    arrivals: list[int] = field(default_factory=list)  # tick each target of a leg was reached
+    keys: set[int] = field(default_factory=set)  # its reserved t * NC + cell
+    edges: set[tuple[int, int, int]] = field(default_factory=set)
+
+
+def walled_in(world: World, spec: AgentSpec, res: Reservations, t: int) -> bool:
+    """True when every way to the first target crosses a cell some robot holds for good
+    (parked from tick <= t): then no search can succeed before that robot moves on."""
+    parked = res.parked
+    fp = world.footprints(spec.size)
+    nbrs = world.neighbours(spec.size)
+    goal, size = spec.goals[0], spec.size
+
+    def free(a: int) -> bool:
+        return all(parked.get(c, INF) > t for c in fp[a])
+
+    seen = {spec.start}
+    frontier = [spec.start]
+    while frontier:
+        nxt = []
+        for a in frontier:
+            if world.reached(a, goal, size):
+                return False
+            for b in nbrs[a]:
+                if b not in seen and free(b):
+                    seen.add(b)
+                    nxt.append(b)
+        frontier = nxt
+    return True
+
+
+class LegPlanner:
+    """Reservations of a fleet and the legs planned against them."""
+
+    def __init__(self, grid: GridMap | World, fleet: Sequence[Agent] = (), *,
+                 tpu: int | None = None, reserved: Reservations | None = None,
+                 node_limit: int = 30_000, quick: int = QUICK) -> None:
+        self.world = grid if isinstance(grid, World) else World(grid)
+        self.tpu = tpu or ticks_per_unit([a.speed for a in fleet] or [1])
+        self.reserved = copy_reservations(reserved, self.world.NC)
+        self._ext_last = dict(self.reserved.last)  # what reservations given up front hold
+        self._last_by: dict[int, dict[int, int]] = {}  # cell -> robot -> last tick it holds it
+        self.node_limit = node_limit
+        self.quick = quick
+        self.robots: dict[int, _Robot] = {}
+        self.stats = SearchStats()
+        self.calls = 0
+        self.failures = 0
+        for a in fleet:  # every robot stands on its start until it first moves
+            if a.speed < 1 or self.tpu % a.speed:
+                raise ValueError(f"agent {a.id}: speed {a.speed} does not divide {self.tpu} "
+                                 "ticks per unit")
+            self.add(a.id, self.world.flat(tuple(a.pos)), a.size, self.tpu // a.speed)
+
+    # --- robots and where they stand -------------------------------------------------------
+    def add(self, key: int, anchor: int, size: int, period: int, tick: int = 0) -> None:
+        """A robot standing at `anchor` from `tick` on (held there until it plans)."""
+        self.robots[key] = _Robot(size, period, [(tick, anchor)])
+        self.reserved.park(key, self.world.footprints(size)[anchor], tick)
+
+    def where(self, key: int) -> tuple[int, int]:
+        """(tick, anchor) of the robot's last committed state: it stays there after."""
+        return self.robots[key].states[-1]
+
+    def track(self, key: int) -> Path:
+        """Everything committed for the robot, as one path (with its targets' arrival ticks)."""
+        r = self.robots[key]
+        return Path(self.world, list(r.states), r.size, r.period, tuple(r.arrivals))
+
+    def _last_at(self, r: _Robot, anchor: int, tick: int) -> int | None:
+        """The last tick <= `tick` at which the robot's plan has it at rest on `anchor`."""
+        st = r.states
+        i = bisect_right(st, (tick, INF)) - 1
+        if i < 0:
+            return None
+        t_i, a_i = st[i]
+        if a_i == anchor and (i + 1 == len(st) or st[i + 1][1] == anchor):
+            return tick  # waiting there (or finished there) at `tick`
+        while i >= 0:
+            if st[i][1] == anchor:
+                return st[i][0]
+            i -= 1
+        return None
+
+    def release(self, key: int, tick: int) -> None:
+        """Forget what the robot holds from `tick` on (its past stays reserved: a request
+        computed earlier elsewhere may still be planned against it)."""
+        r = self.robots[key]
+        res, NC = self.reserved, self.world.NC
+        res.unpark(key)
+        gone = {k for k in r.keys if k // NC >= tick}
+        if gone:
+            r.keys -= gone
+            res.cells -= gone
+        cut = {e for e in r.edges if e[0] >= tick}
+        if cut:
+            r.edges -= cut
+            res.swaps -= cut
+        for c in {k % NC for k in gone}:
+            by = self._last_by.get(c, {})
+            if key in by:
+                by[key] = min(by[key], tick - 1)
+            res.last[c] = max([self._ext_last.get(c, -1), *by.values()])
+        i = bisect_right(r.states, (tick, INF))
+        del r.states[max(i, 1):]
+        while len(r.arrivals) and r.arrivals[-1] > tick:
+            r.arrivals.pop()
+
+    def stand(self, key: int, anchor: int, tick: int) -> int:
+        """The robot stands at `anchor` at `tick` and stays until it plans again: reserve it
+        there from the last tick its plan had it there (or from `tick`, if never), releasing
+        the rest of its plan. Returns the tick from which it is held there."""
+        r = self.robots[key]
+        since = self._last_at(r, anchor, tick)
+        since = tick if since is None else since
+        self.release(key, since)
+        t_last, a_last = r.states[-1]
+        if a_last == anchor and t_last < since:  # it waited there: hold the wait tick by tick
+            self.commit(key, Path(self.world, [(t_last, anchor), (since, anchor)], r.size,
+                                  r.period), targets=False)
+            return since
+        if a_last != anchor:  # somewhere its plan never had it: from `tick` on
+            r.states.append((max(since, t_last + 1), anchor))
+        t_from = r.states[-1][0]
+        self.reserved.park(key, self.world.footprints(r.size)[anchor], t_from)
+        return t_from
+
+    # --- legs ------------------------------------------------------------------------------
+    def holders(self, key: int, goals: Sequence[int]) -> tuple[int, ...]:
+        """Robots (other than `key`) parked for good on every footprint that reaches some
+        target: while they stay, no leg through that target exists."""
+        w, res = self.world, self.reserved
+        size = self.robots[key].size
+        fp = w.footprints(size)
+        owner = {c: o for c, o in res.parked_by.items() if o != key}
+        for g in goals:
+            anchors = w.anchors_over((g,), size) if size > 1 else {g}
+            found: set[int] = set()
+            for a in anchors:
+                held = {owner[c] for c in fp[a] if c in owner}
+                if not held:
+                    break
+                found |= held
+            else:
+                if found:
+                    return tuple(sorted(found))
+        return ()
+
+    def _free_from(self, size: int, goal: int) -> int:
+        """The first tick from which some footprint covering `goal` is used by nobody else."""
+        fp = self.world.footprints(size)
+        res = self.reserved
+        best = INF
+        for b in self.world.anchors_over((goal,), size) if size > 1 else {goal}:
+            if any(c in res.parked for c in fp[b]):
+                continue
+            best = min(best, max((res.last.get(c, -1) for c in fp[b]), default=-1) + 1)
+        return best
+
+    def plan(self, key: int, goals: Sequence[int], t: int, hold: int = 0,
+             node_limit: int | None = None, wait_for_goal: bool = False,
+             targets: bool = True) -> Path | Failure:
+        """The robot's leg from where it stands, leaving no earlier than tick `t`, through
+        `goals` (flat cells) in order, staying put until tick `hold` first. On success it is
+        reserved (and held at its end) and returned, else the robot stays held where it is.
+        With `wait_for_goal` it also leaves no earlier than needed to find the (first) goal
+        free on arrival, so that the search need not wait on the way. With `targets` False
+        the goals are no targets of the robot's (a siding): `track()` lists no arrival."""
+        self.calls += 1
+        r = self.robots[key]
+        w, res = self.world, self.reserved
+        t_end, here = r.states[-1]
+        t0 = max(t, t_end)
+        goals = tuple(goals)
+        held = self.holders(key, goals)
+        if held:
+            self.failures += 1
+            return Failure(f"target held by robot {held[0]}", held)
+        if wait_for_goal and goals:
+            free = self._free_from(r.size, goals[0])
+            dist = w.hfield(goals[0], r.size)[here]
+            if free < INF and dist < INF:
+                t0 = max(t0, free - dist * r.period)
+        res.unpark(key)
+        spec = AgentSpec(key, here, r.size, r.period, goals, t0)
+        table = ConstraintTable(w, r.size, [At(key, here, tt) for tt in range(t0 + 1, hold + 1)],
+                                res)
+        limit = self.node_limit if node_limit is None else node_limit
+        before = self.stats.expanded
+        path = search(w, spec, table, None, node_limit=min(self.quick, limit), stats=self.stats)
+        if (path is None and limit > self.quick and self.stats.expanded - before >= self.quick
+                and goals and not walled_in(w, spec, res, t0)):
+            path = search(w, spec, table, None, node_limit=limit, stats=self.stats)
+        if path is None:
+            self.failures += 1
+            res.park(key, w.footprints(r.size)[here], t_end)
+            return Failure("no path within the node limit")
+        self.commit(key, path, targets)
+        return path
+
+    def commit(self, key: int, path: Path, targets: bool = True) -> None:
+        """Reserve `path` (it starts where the robot stands, at or after its last tick) and
+        hold its end cell for good: the wait before it is reserved too. Its arrivals are the
+        robot's targets' unless `targets` is False."""
+        r = self.robots[key]
+        t_end, here = r.states[-1]
+        states = path.states
+        if states[0][0] > t_end:
+            states = [(t_end, here)] + states
+        elif states[0] != (t_end, here):
+            raise ValueError(f"robot {key}: a leg from {states[0]} does not start where it "
+                             f"stands ({t_end}, {here})")
+        seg = Path(self.world, states, r.size, r.period)
+        res = self.reserved
+        res.unpark(key)
+        res.add_path(key, seg, park=True)
+        r.keys |= seg.keys
+        r.edges |= seg.edges
+        t = seg.start_t
+        for cells in seg.occ:
+            for c in cells:
+                by = self._last_by.setdefault(c, {})
+                if by.get(key, -1) < t:
+                    by[key] = t
+            t += 1
+        r.states.extend(states[1:])
+        if targets:
+            r.arrivals.extend(path.arrivals)
+
+    def step_aside(self, key: int, t: int, avoid: set[int], roomy: set[int] | None = None,
+                   tries: int = 6) -> Path | None:
+        """Move a waiting robot to one of the nearest anchors whose footprint covers no cell
+        of `avoid` (the targets) nor a parked robot (roomy ones first), leaving at `t`."""
+        r = self.robots[key]
+        w, res = self.world, self.reserved
+        _, here = r.states[-1]
+        fp = w.footprints(r.size)
+        fits = w.fits(r.size)
+        near = w.afield(here, r.size)
+        roomy = roomy or set()
+        cands = sorted((not set(fp[a]) <= roomy, d, a) for a, d in enumerate(near)
+                       if 0 < d < INF and fits[a] and not set(fp[a]) & avoid
+                       and all(c not in res.parked for c in fp[a]))[:tries]
+        for _, _, a in cands:
+            leg = self.plan(key, (fp[a][0],), t, node_limit=self.quick * 5, targets=False)
+            if leg:
+                return leg
+        return None
+
+    # --- the service's terms: cells and time units -----------------------------------------
+    def request(self, key: int, size: int, speed: int, start: Cell, t0: float,
+                targets: Sequence[Cell], hold_until: float = 0.0) -> Leg:
+        """A robot standing at `start` at time `t0` asks for a path through `targets`,
+        staying at `start` until `hold_until` first. Where it stands is reserved first (it may
+        have stopped somewhere its last plan did not leave it); what is left of its previous
+        path is released."""
+        w = self.world
+        tick = 1.0 / self.tpu
+        if speed < 1 or self.tpu % speed:
+            return Leg(False, tick=tick,
+                       reason=f"speed {speed} does not divide {self.tpu} ticks per unit")
+        for c in (start, *targets):
+            if not (0 <= c[0] < w.W and 0 <= c[1] < w.H) or not w.grid.is_free(tuple(c)):
+                return Leg(False, tick=tick, reason=f"cell {tuple(c)} is not a free cell")
+        a0 = w.flat(start)
+        if not w.fits(size)[a0]:
+            return Leg(False, tick=tick, reason=f"footprint {size}x{size} at {tuple(start)} "
+                                                "is not free")
+        tick0 = math.ceil(t0 * self.tpu - 1e-9)
+        r = self.robots.get(key)
+        if r is None or r.size != size or r.period != self.tpu // speed:
+            if r is not None:
+                self.release(key, tick0)
+            self.add(key, a0, size, self.tpu // speed, tick0)
+        else:
+            self.stand(key, a0, tick0)
+        hold = math.ceil(hold_until * self.tpu - 1e-9)
+        out = self.plan(key, [w.flat(tuple(c)) for c in targets], tick0, hold)
+        if not out:
+            return Leg(False, tick=tick, reason=out.reason)
+        moves = [(t_dep, *w.xy(u), t_arr, *w.xy(v)) for t_dep, u, t_arr, v in out.moves()]
+        return Leg(True, moves, tick)  # type: ignore[arg-type]

@@ -1,0 +1,228 @@
+"""The one leg planner (planner/legs.py) and the service shell around it: reservations follow
+where robots really stand; release times hold agents on targets; the validator reads gaps as
+waits."""
+from __future__ import annotations
+
+import asyncio
+
+import numpy as np
+import pytest
+
+from gcbha.planner.api import Budget, PlanningError, plan
+from gcbha.planner.legs import Failure, LegPlanner
+from gcbha.planner.service import PlannerService
+from gcbha.planner.validate import validate
+from gcbha.scenarios.generate import generate_instance
+from gcbha.scenarios.grid import GridMap
+from gcbha.scenarios.model import Agent
+from gcbha.transport.messages import Decoder, Sender
+
+
+def corridor(width: int = 9) -> GridMap:
+    """A 1-wide corridor (row 1) with one free bay below its middle."""
+    half = width // 2
+    return GridMap.from_rows(["@" * width, "." * width, "@" * half + "." + "@" * (width - half - 1)])
+
+
+def agent(i: int, pos, speed: int = 1, size: int = 1) -> Agent:
+    return Agent(id=i, pos=pos, capacity=100, cargo=("general",), speed=speed, size=size)
+
+
+def test_a_robot_that_never_got_its_path_is_reserved_where_it_stands():
+    lp = LegPlanner(corridor(), [agent(0, (0, 1)), agent(1, (8, 1))])
+    w, res = lp.world, lp.reserved
+    # robot 0 asks to go right; the reply is lost, so it stays at (0, 1)
+    lost = lp.request(0, 1, 1, (0, 1), 0.0, [(3, 1)])
+    assert lost.ok and lost.moves[0][:3] == (0, 0, 1)
+    assert res.free(w.flat((0, 1)), 2) and not res.free(w.flat((2, 1)), 2)
+    # it asks again at t=3 from where it stands
+    assert lp.request(0, 1, 1, (0, 1), 3.0, [(1, 1)]).ok
+    for t in (1, 2, 3):  # reserved where it stood, not where the lost path had it
+        assert not res.free(w.flat((0, 1)), t)
+        assert res.free(w.flat((t, 1)), t)
+    # another robot planned now can use the cells the lost path held
+    leg = lp.plan(1, [w.flat((2, 1))], 0)
+    assert leg and leg.end <= 8
+
+
+def test_stop_early_releases_the_rest_and_others_use_it():
+    grid = corridor()
+    lp = LegPlanner(grid, [agent(0, (0, 1)), agent(1, (8, 1))])
+    w = lp.world
+    assert lp.plan(0, [w.flat((6, 1))], 0)
+    # robot 0 stops at (2, 1) at tick 2 instead of going on
+    since = lp.stand(0, w.flat((2, 1)), 4)
+    assert since == 2 and lp.where(0) == (2, w.flat((2, 1)))
+    # the cells it would have crossed are free again: robot 1 reaches (3, 1) ...
+    leg = lp.plan(1, [w.flat((3, 1))], 0)
+    assert leg
+    # ... and never enters (2, 1), where robot 0 now stands
+    assert all(w.flat((2, 1)) not in leg.cells_at(t) for t in range(leg.start_t, leg.end + 5))
+
+
+def test_a_target_under_a_parked_robot_fails_fast_naming_it():
+    grid = corridor()
+    lp = LegPlanner(grid, [agent(0, (0, 1)), agent(1, (4, 1))])
+    out = lp.plan(0, [lp.world.flat((4, 1))], 0)
+    assert isinstance(out, Failure) and out.holders == (1,)
+    assert lp.stats.expanded == 0  # no search was run
+    assert lp.where(0) == (0, lp.world.flat((0, 1)))  # still held where it stands
+
+
+def test_hold_keeps_the_robot_in_place_until_then():
+    lp = LegPlanner(corridor(), [agent(0, (0, 1))])
+    leg = lp.request(0, 1, 1, (0, 1), 0.0, [(2, 1)], hold_until=5.0)
+    assert leg.ok
+    assert all((x0, y0) == (0, 1) for t0, x0, y0, t1, x1, y1 in leg.moves if t0 < 5)
+    assert leg.moves[-1][3] == 7
+
+
+def test_service_drops_a_stale_request_and_keeps_the_newer_path():
+    class Bus:
+        def serve(self, topic, handler):
+            self.handler = handler
+            return asyncio.Future()
+
+    grid = corridor()
+    lp = LegPlanner(grid, [agent(0, (0, 1))])
+    bus = Bus()
+    PlannerService(lp, bus, Sender("s", "planner"), Decoder("s"))
+    robot = Sender("s", 0)
+    body = {"agent": 0, "size": 1, "speed": 1, "start": [0, 1], "t0": 0.0,
+            "targets": [[3, 1]], "hold_until": 0.0}
+    old = robot.encode("plan_request", body, 0.0)
+    new = robot.encode("plan_request", {**body, "targets": [[5, 1]]}, 0.0)
+    dec = Decoder("s")
+    first = dec.decode(asyncio.run(bus.handler(new)))
+    assert first.body["ok"]
+    stale = dec.decode(asyncio.run(bus.handler(old)))  # delivered late: must not replace it
+    assert not stale.body["ok"] and stale.body["reason"] == "stale request"
+    assert lp.where(0)[1] == lp.world.flat((5, 1))
+
+
+def test_release_times_hold_agents_on_their_pickups():
+    inst = generate_instance(np.random.default_rng(4), 6, 6)
+    targets = {a.id: [t.pickup, t.delivery] for a, t in zip(inst.agents, inst.tasks)}
+    release = {a.id: [t.t_start + 40.0, 0.0] for a, t in zip(inst.agents, inst.tasks)}
+    p = plan(inst.grid, inst.agents, targets, release=release,
+             budget=Budget(solver="dsfc-hcbs", time_limit=60))
+    moves = {a.id: a.moves for a in p.agents}
+    assert validate(inst.grid, inst.agents, moves, p.tick, targets) == []
+    for a in p.agents:
+        held_until = release[a.id][0] / p.tick
+        # it reaches the pickup, and leaves it no earlier than its release
+        assert a.arrivals[1] > a.arrivals[0]
+        departures = [m[0] for m in a.moves if m[0] >= a.arrivals[0]
+                      and (m[1], m[2]) != (m[4], m[5])]
+        assert departures and departures[0] >= held_until - 1e-9
+
+
+def test_release_times_must_match_the_targets():
+    inst = generate_instance(np.random.default_rng(4), 2, 2)
+    targets = {inst.agents[0].id: [inst.tasks[0].pickup]}
+    with pytest.raises(ValueError, match="release: agent"):
+        plan(inst.grid, inst.agents, targets, release={inst.agents[0].id: [1.0, 2.0]})
+    with pytest.raises(ValueError, match="release: agent"):
+        plan(inst.grid, inst.agents, targets, release={inst.agents[0].id: [float("nan")]})
+
+
+def test_shared_first_targets_and_2x2_parking_plan_fully():
+    """Several agents (2×2 ones among them) with the same first target: one goes first, the
+    others follow; all finish parked off every target."""
+    inst = generate_instance(np.random.default_rng(11), 10, 10)
+    big = [a for a in inst.agents if a.size == 2]
+    assert big, "the instance should have a 2x2 agent"
+    shared = inst.tasks[0].pickup
+    targets = {a.id: [shared, inst.tasks[i % 10].delivery] for i, a in enumerate(inst.agents)}
+    p = plan(inst.grid, inst.agents, targets, budget=Budget(solver="dsfc-hcbs", time_limit=60))
+    moves = {a.id: a.moves for a in p.agents}
+    assert validate(inst.grid, inst.agents, moves, p.tick, targets) == []
+    assert p.status == "feasible"
+
+
+def test_partial_plans_say_what_was_given_up():
+    grid = corridor()
+    agents = [agent(0, (0, 1)), agent(1, (8, 1))]
+    targets = {0: [(8, 1)], 1: [(0, 1)]}  # they must swap in a corridor with one bay
+    with pytest.raises(PlanningError):
+        plan(grid, agents, targets, budget=Budget(solver="prioritized", lifelong=True,
+                                                  park=False, fallback=True, time_limit=0.0))
+    p = plan(grid, agents, targets, budget=Budget(solver="prioritized", lifelong=True,
+                                                  park=False, partial=True, time_limit=0.0))
+    assert p.status == "partial" and p.stats["unfinished"]
+
+
+def test_validator_reads_a_gap_as_a_wait():
+    grid = corridor()
+    a, b = agent(0, (0, 1)), agent(1, (2, 1))
+    # agent 0 waits (a gap) on (0, 1) from tick 0 to 3, then moves; agent 1 passes (0, 1)'s
+    # neighbour only: valid
+    moves = {0: [(3, 0, 1, 4, 1, 1)], 1: []}
+    assert validate(grid, [a, b], moves, 1.0) == []
+    # a robot driving into agent 0 while it waits in the gap collides
+    c = agent(2, (1, 1))
+    bad = {0: [(3, 0, 1, 4, 1, 1)], 2: [(1, 1, 1, 2, 0, 1)]}
+    found = validate(grid, [a, c], bad, 1.0)
+    assert any("collides" in v.message for v in found)
+    # a move that starts before the previous one ended is still an error
+    overlap = {0: [(0, 0, 1, 2, 1, 1), (1, 1, 1, 2, 2, 1)]}
+    assert any("starts at tick" in v.message for v in validate(grid, [a], overlap, 0.5))
+
+
+def test_the_wait_before_a_late_request_stays_reserved():
+    """A robot that arrived at tick 3 and asks again at tick 10 stood there in between: a
+    request of another robot computed earlier but planned later must still find it there."""
+    lp = LegPlanner(corridor(), [agent(0, (0, 1)), agent(1, (8, 1))])
+    w, res = lp.world, lp.reserved
+    assert lp.request(0, 1, 1, (0, 1), 0.0, [(3, 1)]).ok
+    assert lp.request(0, 1, 1, (3, 1), 10.0, [(1, 1)]).ok
+    assert all(not res.free(w.flat((3, 1)), t) for t in range(3, 11))
+    assert res.free(w.flat((3, 1)), 13)  # gone once it left
+
+
+@pytest.mark.parametrize("seed", [2])
+def test_swarm_with_late_planner_replies_stays_conflict_free(seed, monkeypatch):
+    """Every third reply of the planner service comes after the robot stopped waiting for it
+    (the path was planned and reserved all the same): the robot asks again at once, from
+    where it still stands, and the service reserves it there. No footprints overlap."""
+    from gcbha.agents.launcher import SwarmOptions
+    from gcbha.agents.report import build_report
+    from gcbha.agents.scenario import Scenario
+    from gcbha.agents.swarm import run_inprocess
+    from gcbha.transport.clock import run_virtual
+
+    handle = PlannerService._handle
+    count = {"n": 0}
+
+    async def late(self, payload):
+        reply = await handle(self, payload)  # planned and reserved now ...
+        count["n"] += 1
+        if count["n"] % 3 == 0:
+            await asyncio.sleep(60.0)  # ... but answered after the robot gave up
+        return reply
+
+    monkeypatch.setattr(PlannerService, "_handle", late)
+    inst = generate_instance(np.random.default_rng(seed), 6, 10)
+    facts, live = run_virtual(run_inprocess(inst, SwarmOptions(seed=seed), Scenario()))
+    report = build_report(inst, facts, "gcbha", "late-replies")
+    slots = live["slots"].values()
+    assert sum(s.actor.executed.plan_timeouts for s in slots) > 0
+    assert report["execution"]["delivered"]
+    assert report["stats"]["conflicts"] == 0
+    # and what the robots did, standing still between paths included, overlaps nowhere
+    moves = {s.agent.id: [tuple(int(v) for v in m) for m in s.actor.executed.moves]
+             for s in slots}
+    tick = next(s.actor.executed.tick for s in slots if s.actor.executed.moves)
+    assert validate(inst.grid, inst.agents, moves, tick) == []
+
+
+def test_leaving_a_start_does_not_free_the_agent_that_arrived_there():
+    """Joint first legs are committed one agent after another: agent 1 ends where agent 0
+    started; committing agent 0's leg afterwards must not unpark agent 1."""
+    lp = LegPlanner(corridor(), [agent(0, (2, 1)), agent(1, (0, 1))])
+    w = lp.world
+    from gcbha.planner.paths import Path
+    lp.commit(1, Path(w, [(0, w.flat((0, 1))), (1, w.flat((1, 1))), (2, w.flat((2, 1)))], 1, 1))
+    lp.commit(0, Path(w, [(0, w.flat((2, 1))), (1, w.flat((3, 1))), (2, w.flat((4, 1)))], 1, 1))
+    assert lp.reserved.parked.get(w.flat((2, 1))) == 2  # agent 1 still holds its end
+    assert lp.holders(0, [w.flat((2, 1))]) == (1,)
