@@ -121,7 +121,8 @@ def build_report(instance: Instance, facts: RunFacts, algorithm: str, scenario_n
 
 def count_conflicts(instance: Instance, moves: list[dict], tick: float) -> int:
     """Pairs of robots whose footprints overlap at some tick of the moves they executed (a
-    moving robot holds both footprints between its boundary ticks)."""
+    moving robot holds both footprints between its boundary ticks; between two moves it holds
+    where it stands)."""
     occupied: dict[tuple[int, int, int], int] = {}
     conflicts: set[tuple[int, int]] = set()
 
@@ -134,7 +135,12 @@ def count_conflicts(instance: Instance, moves: list[dict], tick: float) -> int:
 
     for entry in moves:
         k, rid = entry["size"], entry["id"]
+        last = None  # where and since when it stands between two moves (a gap is a wait)
         for t0, x0, y0, t1, x1, y1 in entry["moves"]:
+            if last is not None:
+                for t in range(last[0], int(t0)):
+                    hold(rid, t, last[1], k)
+            last = (int(t1), (x1, y1))
             for t in range(int(t0), int(t1)):
                 hold(rid, t, (x0, y0), k)
                 if t > t0:

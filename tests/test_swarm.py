@@ -135,3 +135,15 @@ def test_an_expired_item_leaves_every_view_even_its_winners():
     me.step(deadline + 1.0)
     assert first not in me.core.items and first not in me.views()
     assert all(me.core.items[j].t_end >= deadline + 1.0 for j in me.core.bundle)
+
+
+def test_conflicts_count_a_robot_standing_between_moves():
+    """A gap between two moves is a wait where the robot stands: another robot passing
+    through that cell meanwhile is a conflict."""
+    from gcbha.agents.report import count_conflicts
+
+    standing = {"id": 0, "size": 1, "moves": [[0.0, 4, 5, 1.0, 5, 5], [9.0, 5, 5, 10.0, 6, 5]]}
+    passing = {"id": 1, "size": 1, "moves": [[3.0, 5, 4, 4.0, 5, 5], [4.0, 5, 5, 5.0, 5, 6]]}
+    elsewhere = {"id": 2, "size": 1, "moves": [[3.0, 8, 4, 4.0, 8, 5]]}
+    assert count_conflicts(None, [standing, passing], 1.0) == 1
+    assert count_conflicts(None, [standing, elsewhere], 1.0) == 0
