@@ -166,12 +166,10 @@ def cmd_swarm(args: argparse.Namespace) -> int:
 
     from rich.live import Live
 
-    from gcbha.scenarios.files import write_json_atomic
     from gcbha.scenarios.formats import FormatError
     from gcbha.transport.clock import run_realtime, run_virtual
     from gcbha.transport.faults import FaultConfigError
 
-    from .report import build_report
     from .scenario import ScenarioError
     from .swarm import run_inprocess
 
@@ -184,20 +182,36 @@ def cmd_swarm(args: argparse.Namespace) -> int:
             facts, _ = run(run_inprocess(instance, options, scenario))
         else:
             with Live(console=console, refresh_per_second=8) as live:
-                def show(p: dict) -> None:
-                    live.update(f"t={p['t']:7.1f}  robots {p['robots']} "
-                                f"({p['executing']} executing)  tasks committed "
-                                f"{p['committed']}/{p['tasks']}  delivered {p['delivered']}  "
-                                f"messages {p['sent']} sent, {p['lost']} lost")
-                facts, _ = run(run_inprocess(instance, options, scenario, show))
+                facts, _ = run(run_inprocess(instance, options, scenario,
+                                             lambda p: live.update(progress_line(p))))
     except (FormatError, ScenarioError, FaultConfigError, ValueError) as exc:
         return _fail(str(exc))
-    report = build_report(instance, facts, args.algorithm, scenario.name)
+    finish_swarm(args, instance, facts, scenario.name)
+    return 0
+
+
+def progress_line(p: dict) -> str:
+    """One line of a swarm's progress for the live view (both transports)."""
+    if "joining" in p:
+        return f"waiting for processes: {p['joining']}/{p['expected']} joined"
+    return (f"t={p['t']:7.1f}  robots {p['robots']} ({p['executing']} executing)  tasks "
+            f"committed {p['committed']}/{p['tasks']}  delivered {p['delivered']}  "
+            f"messages {p['sent']} sent, {p['lost']} lost")
+
+
+def finish_swarm(args: argparse.Namespace, instance, facts, scenario_name: str) -> dict:
+    """The end of a swarm run on either transport: the report, written atomically when
+    `--report` asks for it, and the summary table unless `--quiet`."""
+    from gcbha.scenarios.files import write_json_atomic
+
+    from .report import build_report
+
+    report = build_report(instance, facts, args.algorithm, scenario_name)
     if args.report:
         write_json_atomic(args.report, report)
     if not args.quiet:
         show_report(report, Console())
-    return 0
+    return report
 
 
 def show_report(report: dict, console: Console) -> None:

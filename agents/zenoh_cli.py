@@ -106,15 +106,13 @@ def run_zenoh(args: argparse.Namespace) -> int:
     from rich.console import Console
     from rich.live import Live
 
-    from gcbha.scenarios.files import write_json_atomic
     from gcbha.scenarios.formats import FormatError
     from gcbha.transport.clock import run_realtime
     from gcbha.transport.faults import FaultConfigError
 
-    from .report import build_report
-    from .cli import swarm_inputs
+    from .cli import finish_swarm, progress_line, swarm_inputs
     from .scenario import ScenarioError
-    from .zenoh_swarm import SwarmStartError, ZenohOptions, run_zenoh_swarm, summary_line
+    from .zenoh_swarm import SwarmStartError, ZenohOptions, run_zenoh_swarm
 
     def fail(msg: str) -> int:
         print(msg, file=sys.stderr)
@@ -132,16 +130,11 @@ def run_zenoh(args: argparse.Namespace) -> int:
         else:
             with Live(console=console, refresh_per_second=4) as live:
                 facts, extra = run_realtime(run_zenoh_swarm(
-                    instance, options, scenario, zopts, lambda p: live.update(summary_line(p))))
+                    instance, options, scenario, zopts, lambda p: live.update(progress_line(p))))
     except (FormatError, ScenarioError, FaultConfigError, ValueError, SwarmStartError) as exc:
         return fail(str(exc))
-    report = build_report(instance, facts, args.algorithm, scenario.name)
-    if args.report:
-        write_json_atomic(args.report, report)
+    finish_swarm(args, instance, facts, scenario.name)
     if not args.quiet:
-        from .cli import show_report
-
-        show_report(report, Console())
         Console(stderr=True).print(f"process logs: {extra['run_dir']}")
     return 130 if extra.get("interrupted") else 0
 

@@ -616,14 +616,6 @@ def _progress(now: float, live: set[int], collector: Collector, n_pieces: int) -
     }
 
 
-def summary_line(p: dict) -> str:
-    """One line of progress for a live view (`run_zenoh` uses it)."""
-    if "joining" in p:
-        return f"waiting for processes: {p['joining']}/{p['expected']} joined"
-    return (f"t={p['t']:7.1f}  robots {p['robots']} ({p['executing']} executing)  tasks "
-            f"committed {p['committed']}/{p['tasks']}  delivered {p['delivered']}  "
-            f"messages {p['sent']} sent, {p['lost']} lost")
-
 
 def describe(extra: dict[str, Any]) -> dict[str, Any]:
     """Process facts for the report's reader: peak memory per process, where the logs are."""
