@@ -16,7 +16,7 @@ from gcbha.transport.base import NoResponder, RequestTimeout, Transport, Transpo
 from gcbha.transport.messages import Decoder, Message, Sender
 
 from .member import EXECUTING, Commit, SwarmMember
-from .protocol import state_body, state_from_body, task_from_body
+from .protocol import message_state, state_body, task_from_body
 from .tasks import RoutePoint
 
 log = logging.getLogger(__name__)
@@ -80,11 +80,16 @@ class RobotActor:
             m.on_tasks([task_from_body(t) for t in msg.body["tasks"]], now)
         elif msg.type == "state" and isinstance(msg.src, int) and msg.src != m.id:
             b = msg.body
+            state = message_state(msg, len(m.roster))
+            if state is None:
+                self.transport.stats.dropped_malformed += 1
+                return
             key = (msg.inc, b["bids"], b["committed"], b["delivered"])
-            if self._last.get(msg.src) == key and m.on_repeat(msg.src, msg.inc, now, b["stamps"]):
+            if self._last.get(msg.src) == key and m.on_repeat(msg.src, msg.inc, now,
+                                                              state.stamps):
                 return  # a heartbeat: nothing to merge
             self._last[msg.src] = key
-            m.on_state(msg.src, msg.inc, state_from_body(msg.src, b), b["delivered"], now)
+            m.on_state(msg.src, msg.inc, state, b["delivered"], now)
         elif msg.type == "delivery":
             m.on_delivered(msg.body["task"], msg.body["agent"], now)
         if m.rebuild or m.dirty:  # wake the loop only for what it must act on at once

@@ -6,7 +6,11 @@ send. The synchronous round runner, the asyncio actor and the Zenoh process all 
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
+from functools import cached_property
+
+import numpy as np
 
 from gcbha.scenarios.model import Agent, Task
 
@@ -17,12 +21,33 @@ from .score import Scorer, Stop
 @dataclass(frozen=True)
 class ConsensusState:
     """What an agent tells its neighbours: winners `z`, winning bids `y`, timestamps `s`,
-    and the tasks that are final (committed by their winner, or delivered)."""
+    and the tasks that are final (committed by their winner, or delivered).
+
+    `stamps` is one float per fleet member in fleet order (-inf: never heard of): merging
+    is one `numpy.maximum`, where a map cost a lookup per member on every message."""
 
     sender: int
     winners: dict[int, tuple[int, float]]  # task -> (winner, bid); absent = no winner
-    stamps: dict[int, float]
+    stamps: np.ndarray
     final: dict[int, int] = field(default_factory=dict)  # task -> agent
+
+    @cached_property
+    def pairs(self) -> frozenset:
+        """`winners` as a set of (task, (winner, bid)), hashed once for every receiver."""
+        return frozenset(self.winners.items())
+
+
+class Stamps:
+    """A stamp row read by agent id, as Table I asks for it (`get(m, default)`)."""
+
+    __slots__ = ("values", "pos")
+
+    def __init__(self, row: np.ndarray, pos: dict[int, int]) -> None:
+        self.values, self.pos = row.tolist(), pos
+
+    def get(self, m: int, default: float) -> float:
+        n = self.pos.get(m)
+        return default if n is None else self.values[n]
 
 
 @dataclass
@@ -31,20 +56,33 @@ class AuctionCore:
     scorer: Scorer
     start: Stop
     capacity: bool = True  # False: the capacity constraint (Eq. 2) is ignored
+    fleet: Sequence[int] = ()  # every member's id, in the order of the stamp rows
     items: dict[int, Task] = field(default_factory=dict)
     bundle: list[int] = field(default_factory=list)  # in the order the tasks were won
     path: list[int] = field(default_factory=list)  # in the order they will be served
     bids: dict[int, tuple[int, float]] = field(default_factory=dict)  # task -> (z, y)
-    s: dict[int, float] = field(default_factory=dict)
+    s: np.ndarray = field(init=False)  # newest time heard of each fleet member
+    pos: dict[int, int] = field(init=False, repr=False)  # member id -> stamp position
     final: dict[int, int] = field(default_factory=dict)  # committed or delivered: never moves
     # per-item facts that never change: may this agent carry it, the best it could ever bid
     _static: dict[int, tuple[bool, float]] = field(default_factory=dict, repr=False)
     _order: list[int] = field(default_factory=list, repr=False)  # item ids, sorted
     _z: dict[int, int] | None = field(default=None, repr=False)
 
+    def __post_init__(self) -> None:
+        self.fleet = tuple(self.fleet) or (self.agent.id,)
+        self.pos = {m: n for n, m in enumerate(self.fleet)}
+        if self.agent.id not in self.pos:
+            raise ValueError(f"fleet: agent {self.agent.id} is not in it")
+        self.s = np.full(len(self.fleet), -math.inf)
+
     @property
     def id(self) -> int:
         return self.agent.id
+
+    def stamp(self, member: int, t: float) -> None:
+        """Heard `member` at `t`."""
+        self.s[self.pos[member]] = t
 
     @property
     def z(self) -> dict[int, int]:
@@ -107,7 +145,7 @@ class AuctionCore:
         room = self.agent.capacity - self.load() + 1e-9 if self.capacity else math.inf
         me, items, bids, final = self.id, self.items, self.bids, self.final
         while True:
-            path = self.path_tasks()
+            path, key = self.path_tasks(), tuple(self.path)
             base = self.scorer.path_score(path, self.start)
             if base is None:
                 return changed
@@ -124,7 +162,7 @@ class AuctionCore:
                     continue
                 if bid is not None and not beats(bound, me, bid[1], bid[0]):
                     continue
-                found = self.scorer.best_insertion(path, self.start, task, base)
+                found = self.scorer.insertion(key, path, self.start, task, base)
                 if found is None:
                     continue
                 gain, pos = found
@@ -141,12 +179,12 @@ class AuctionCore:
             self.path.insert(pos, j)
             room -= items[j].request
             self._set(j, me, gain)
-            self.s[me] = now
+            self.stamp(me, now)
             changed = True
 
     # --- Table I: consensus -----------------------------------------------------------------
     def outbox(self) -> ConsensusState:
-        return ConsensusState(sender=self.id, winners=dict(self.bids), stamps=dict(self.s),
+        return ConsensusState(sender=self.id, winners=dict(self.bids), stamps=self.s.copy(),
                               final=dict(self.final))
 
     def receive(self, msg: ConsensusState, now: float) -> bool:
@@ -158,25 +196,28 @@ class AuctionCore:
         of the two views, found by set operations instead of a loop over every task."""
         i, k = self.id, msg.sender
         changed = self._adopt_final(msg.final)
-        differ = {j for j, _ in msg.winners.items() ^ self.bids.items()}
-        for j in sorted(differ):
-            if j in self.final or j not in self.items:
-                continue
-            zk, yk = msg.winners.get(j, (None, 0.0))
-            zi, yi = self.bids.get(j, (None, 0.0))
-            act = action(i, k, zk, yk, zi, yi, msg.stamps, self.s)
-            if act is Action.UPDATE:
-                self._set(j, zk, yk)
-                changed = True
-            elif act is Action.RESET and zi is not None:
-                self._set(j, None, 0.0)
-                changed = True
+        differ = {j for j, _ in msg.pairs.symmetric_difference(self.bids.items())}
         s = self.s
-        get = s.get
-        for m, t in [(m, t) for m, t in msg.stamps.items() if t > get(m, -math.inf)]:
-            if m != i:
-                s[m] = t
-        s[k] = now
+        if differ:
+            sk, si = Stamps(msg.stamps, self.pos), Stamps(s, self.pos)
+            for j in sorted(differ):
+                if j in self.final or j not in self.items:
+                    continue
+                zk, yk = msg.winners.get(j, (None, 0.0))
+                zi, yi = self.bids.get(j, (None, 0.0))
+                act = action(i, k, zk, yk, zi, yi, sk, si)
+                if act is Action.UPDATE:
+                    self._set(j, zk, yk)
+                    changed = True
+                elif act is Action.RESET and zi is not None:
+                    self._set(j, None, 0.0)
+                    changed = True
+        me = self.pos[i]
+        mine = s[me]
+        np.maximum(s, msg.stamps, out=s)
+        s[me] = mine
+        if k in self.pos:
+            s[self.pos[k]] = now
         return self._release_lost() or changed
 
     def _set(self, j: int, winner: int | None, bid: float) -> None:
@@ -239,7 +280,8 @@ class AuctionCore:
                 self.final.pop(j, None)
                 self._set(j, None, 0.0)
                 changed = True
-        self.s.pop(member, None)
+        if member in self.pos:
+            self.s[self.pos[member]] = -math.inf
         return changed
 
     def total_score(self) -> float:

@@ -231,10 +231,11 @@ async def run_swarm(instance: Instance, options: SwarmOptions, scenario: Scenari
         await asyncio.gather(*background, *(s.task for s in slots.values()),
                              return_exceptions=True)
         await planner.close()
+    end = now()
     records = [RobotRecord(s.agent, s.alive, [a.executed for a in (*s.history, s.actor)],
-                           s.actor.member.views() if s.alive else None)
+                           s.actor.member.views(end) if s.alive else None)
                for _, s in sorted(slots.items())]
-    facts = RunFacts(records, dict(observer.deliveries), pieces, est, now(),
+    facts = RunFacts(records, dict(observer.deliveries), pieces, est, end,
                      time.perf_counter() - wall0, consensus_at, faults, bus.stats.as_dict(),
                      dict(decoder.dropped))
     return facts, {"slots": slots, "bus": bus}

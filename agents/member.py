@@ -9,6 +9,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+import numpy as np
+
 from gcbha.planner.distance import Estimator
 from gcbha.scenarios.model import Agent, Task
 
@@ -71,7 +73,7 @@ class SwarmMember:
     core: AuctionCore = field(init=False)
     peers: dict[int, Peer] = field(default_factory=dict)
     dead: dict[int, int] = field(default_factory=dict)  # member -> incarnation declared dead
-    seen: dict[int, float] = field(default_factory=dict)  # member -> heard of, second-hand
+    seen: np.ndarray = field(init=False)  # per fleet position: heard of, second-hand
     delivered: dict[int, int] = field(default_factory=dict)  # real task -> deliverer
     tasks: dict[int, Task] = field(default_factory=dict)  # real tasks known
     announced: set[int] = field(default_factory=set)  # ids of the announced orders
@@ -87,7 +89,9 @@ class SwarmMember:
         if self.home != self.agent.pos:
             self.status = EXECUTING  # the actor takes it home before it bids
         self.core = AuctionCore(self.agent, Scorer(self.agent, self.distance, c.lam, c.group_bid),
-                                Stop(self.agent.pos, self.started), capacity=c.capacity)
+                                Stop(self.agent.pos, self.started), capacity=c.capacity,
+                                fleet=[a.id for a in self.roster])
+        self.seen = np.full(len(self.roster), -math.inf)
         self.last_change = self.started
 
     @property
@@ -126,12 +130,12 @@ class SwarmMember:
                 self._forget(src)
             peer = self.peers[src] = Peer(inc, now)
         peer.heard = now
-        self._gossip(state.stamps.items(), now)
+        self._gossip(state.stamps, now)
         for t in delivered:
             self.delivered.setdefault(t, src)
         if state.winners == peer.bids and state.final == peer.final and not self.rebuild \
                 and self.last_change <= peer.processed:
-            self.core.s[src] = now  # a heartbeat repeating what was already merged
+            self.core.stamp(src, now)  # a heartbeat repeating what was already merged
             return
         peer.bids, peer.final, peer.processed = state.winners, state.final, now
         peer._winners = None
@@ -145,18 +149,19 @@ class SwarmMember:
         (the peer has not noticed yet); delivered tasks stay with their deliverer."""
         dead = self.dead
         kept = self._delivered_items()
+        stamps = state.stamps.copy()
+        stamps[[self.core.pos[m] for m in dead if m in self.core.pos]] = -math.inf
         return ConsensusState(
             state.sender,
             {j: v for j, v in state.winners.items() if v[0] not in dead or j in kept},
-            {m: t for m, t in state.stamps.items() if m not in dead},
+            stamps,
             {j: w for j, w in state.final.items() if w not in dead or j in kept})
 
     def _delivered_items(self) -> set[int]:
         return {j for j, item in self.core.items.items()
                 if all(t.id in self.delivered for t in item.real_tasks())}
 
-    def on_repeat(self, src: int, inc: int, now: float,
-                  stamps: list[tuple[int, float]] = ()) -> bool:
+    def on_repeat(self, src: int, inc: int, now: float, stamps: np.ndarray | None = None) -> bool:
         """A state identical to the last one `src` sent: only the heartbeat (and what it says
         of who is alive) counts, unless this robot's own view changed since it merged that
         state (then False: merge it)."""
@@ -165,19 +170,22 @@ class SwarmMember:
                 or self.last_change > peer.processed):
             return False
         peer.heard = now
-        self.core.s[src] = now
-        self._gossip(stamps, now)
+        self.core.stamp(src, now)
+        if stamps is not None:
+            self._gossip(stamps, now)
         return True
 
-    def _gossip(self, stamps, now: float) -> None:
+    def _gossip(self, stamps: np.ndarray, now: float) -> None:
         """Second-hand evidence of life: a peer's stamp for `m` is when it, or someone it
         heard from, last heard `m`. Declaring a member dead needs silence on every path,
         not on one lossy link (30 % loss made direct-only detection declare live robots
-        dead every few time units). Dead members come back only by being heard directly."""
-        seen, dead = self.seen, self.dead
-        for m, t in stamps:
-            if t > seen.get(m, -math.inf) and m not in dead:
-                seen[m] = min(t, now)
+        dead every few time units). Dead members come back only by being heard directly:
+        `_detect_dead` reads this for live members alone."""
+        np.maximum(self.seen, np.minimum(stamps, now), out=self.seen)
+
+    def heard_of(self, member: int) -> float:
+        """When some peer last said it had heard `member` (-inf: never)."""
+        return float(self.seen[self.core.pos[member]])
 
     def on_delivered(self, task_id: int, agent_id: int, now: float) -> None:
         self.delivered.setdefault(task_id, agent_id)
@@ -241,7 +249,7 @@ class SwarmMember:
         for m in self.alive(now):
             peer = self.peers.get(m)
             heard = max(peer.heard if peer is not None else self.started,
-                        self.seen.get(m, -math.inf))
+                        self.heard_of(m))
             if now - heard > limit:
                 self.declare_dead(m, peer.inc if peer is not None else 0, now)
 
@@ -275,8 +283,15 @@ class SwarmMember:
     def state(self) -> ConsensusState:
         return self.core.outbox()
 
-    def views(self) -> dict[int, int]:
-        return dict(self.core.z)
+    def views(self, now: float | None = None) -> dict[int, int]:
+        """Winners as this robot sees them; with `now`, of the items still in the auction
+        then (an expired item leaves every view at the robot's next step: reading the views
+        at the same time keeps one robot's late step from looking like a disagreement)."""
+        items, final = self.core.items, self.core.final
+        if now is None:
+            return dict(self.core.z)
+        return {j: w for j, w in self.core.z.items()
+                if j in final or j not in items or items[j].t_end >= now}
 
     def believed_dead(self) -> list[tuple[int, int]]:
         return sorted(self.dead.items())

@@ -197,7 +197,7 @@ def summary_body(robot: _Robot, final: bool, drops: Mapping[str, int]) -> dict[s
         "events": [[e["task"], e["kind"], e["t"]] for e in ex.events],
         "committed": [[p.task.id, p.kind, p.pos[0], p.pos[1], p.eta] for p in ex.committed],
         "plan_failures": ex.plan_failures,
-        "views": sorted(actor.member.views().items()),
+        "views": sorted(actor.member.views(actor.now()).items()),
         "counters": counters,
     }
 
@@ -396,7 +396,7 @@ def token_verdict(member: SwarmMember, rid: int, inc: int, lost_at: float) -> st
     peer = member.peers.get(rid)
     if peer is None or peer.inc != inc or rid in member.dead:
         return "moot"
-    if peer.heard > lost_at or member.seen.get(rid, -math.inf) > lost_at:
+    if peer.heard > lost_at or member.heard_of(rid) > lost_at:
         return "alive"
     others = [m for m in member.alive(lost_at) if m != rid]
     heard = sum(1 for m in others if m in member.peers and member.peers[m].heard > lost_at)

@@ -3,7 +3,10 @@ from __future__ import annotations
 
 from typing import Any
 
+import numpy as np
+
 from gcbha.scenarios.model import Task
+from gcbha.transport.messages import Message
 
 from .core import ConsensusState
 
@@ -25,7 +28,7 @@ def state_body(state: ConsensusState, delivered: list[int], dead: list[tuple[int
                status: str) -> dict[str, Any]:
     return {
         "bids": [[j, w, y] for j, (w, y) in sorted(state.winners.items())],
-        "stamps": [[m, t] for m, t in sorted(state.stamps.items())],
+        "stamps": state.stamps.astype("<f8").tobytes(),
         "committed": [[j, w] for j, w in sorted(state.final.items())],
         "delivered": sorted(delivered),
         "dead": [[m, inc] for m, inc in dead],
@@ -33,12 +36,24 @@ def state_body(state: ConsensusState, delivered: list[int], dead: list[tuple[int
     }
 
 
-def state_from_body(src: int, b: dict[str, Any]) -> ConsensusState:
+def message_state(msg: Message, fleet_size: int) -> ConsensusState | None:
+    """`state_from_body` of a state message, derived once per message (see `Message.memo`)."""
+    key = ("state", fleet_size)
+    if key not in msg.memo:
+        msg.memo[key] = state_from_body(msg.src, msg.body, fleet_size)
+    return msg.memo[key]
+
+
+def state_from_body(src: int, b: dict[str, Any], fleet_size: int) -> ConsensusState | None:
     """The body was validated on receipt (ints and floats where the schema says so), so the
-    lists become maps without per-item conversion."""
+    lists become maps without per-item conversion. None when its stamps do not cover a
+    fleet of `fleet_size` (a sender with another roster: the message is malformed here)."""
+    stamps = np.frombuffer(b["stamps"], dtype="<f8")
+    if len(stamps) != fleet_size:
+        return None
     return ConsensusState(
         sender=src,
         winners={j: (w, y) for j, w, y in b["bids"]},
-        stamps=dict(b["stamps"]),
+        stamps=stamps,
         final=dict(b["committed"]),
     )

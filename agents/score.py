@@ -8,7 +8,7 @@ back to back (`group_bid="route"`).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from gcbha.planner.distance import Estimator, Memo
 from gcbha.scenarios.grid import Cell
@@ -37,6 +37,8 @@ class Scorer:
     distance: Estimator
     lam: float = 0.1
     group_bid: str = "virtual"
+    _insertions: dict = field(default_factory=dict, repr=False)
+    _insertions_key: tuple | None = field(default=None, repr=False)
 
     def __post_init__(self) -> None:
         if not isinstance(self.distance, Memo):
@@ -74,6 +76,18 @@ class Scorer:
             gain, stop = served
             total += gain
         return total
+
+    def insertion(self, key: tuple, path: list[Task], start: Stop, task: Task,
+                  base: float) -> tuple[float, int] | None:
+        """`best_insertion`, memoised while the path (`key`: its ids) and the start stay the
+        same: most rounds change only the others' bids, not this agent's path."""
+        key = (key, start)
+        if key != self._insertions_key:
+            self._insertions, self._insertions_key = {}, key
+        found = self._insertions.get(task.id, self)
+        if found is self:
+            found = self._insertions[task.id] = self.best_insertion(path, start, task, base)
+        return found
 
     def best_insertion(self, path: list[Task], start: Stop, task: Task,
                        base: float) -> tuple[float, int] | None:

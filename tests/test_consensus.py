@@ -75,7 +75,8 @@ def _cores(instance, estimator="eq8"):
     items = decompose(instance.tasks, instance.agents)
     cores = []
     for a in instance.agents:
-        c = AuctionCore(a, Scorer(a, d, instance.params.lam), Stop(a.pos, 0.0))
+        c = AuctionCore(a, Scorer(a, d, instance.params.lam), Stop(a.pos, 0.0),
+                        fleet=[b.id for b in instance.agents])
         c.add_items(items)
         cores.append(c)
     return cores
@@ -105,7 +106,7 @@ def test_release_outbid_task_and_everything_after():
     first, later = c.bundle[0], c.bundle[1:]
     other = max(a.id for a in inst.agents)
     msg = type(c.outbox())(sender=other, winners={first: (other, c.y[first] + 1.0)},
-                           stamps={other: 2.0})
+                           stamps=np.where(np.array(c.fleet) == other, 2.0, -np.inf))
     assert c.receive(msg, 2.0)
     assert c.bundle == [] and c.path == []
     assert all(j not in c.z for j in later)  # later tasks reset, not kept as own

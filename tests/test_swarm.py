@@ -25,7 +25,13 @@ def _run(scenario_name: str | None, seed: int, n_agents: int = 6, n_tasks: int =
 def _check(report, facts):
     views = report["final_views"]
     assert views, "no live robot"
-    assert all(v["winners"] == views[0]["winners"] for v in views), "live robots disagree"
+    assert all(v["winners"] == views[0]["winners"] for v in views), \
+        f"live robots disagree: {views} (faults {report['faults']}) " + "; ".join(
+            f"{s.agent.id}: final {s.actor.member.core.final} dead {s.actor.member.dead} "
+            f"items {sorted(s.actor.member.core.items)} status {s.actor.member.status} "
+            f"committed {[(p.task.id, p.kind, p.eta) for p in s.actor.executed.committed]} "
+            f"events {s.actor.executed.events}"
+            for s in facts["slots"].values())
     dead = {f["robot"] for f in report["faults"] if f["event"] == "crash"} - {
         f["robot"] for f in report["faults"] if f["event"] == "restart"}
     for slot in facts["slots"].values():  # a dead robot keeps only what it delivered
@@ -108,12 +114,13 @@ def test_second_hand_stamps_keep_a_member_alive():
     t = 0.0
     while t < 3 * dead_after:
         t += 1.0
-        me.on_state(1, 0, ConsensusState(1, {}, {2: t - 0.5}), [], t)
+        me.on_state(1, 0, ConsensusState(1, {}, np.array([-np.inf, t - 1.0, t - 0.5])), [], t)
         me.step(t)
     assert me.dead == {}
     while t < 5 * dead_after:  # robot 1 stops hearing 2: after dead-after, 2 is dead
         t += 1.0
-        me.on_state(1, 0, ConsensusState(1, {}, {2: 3 * dead_after - 0.5}), [], t)
+        me.on_state(1, 0, ConsensusState(1, {}, np.array([-np.inf, t - 1.0, 3 * dead_after - 0.5])),
+                    [], t)
         me.step(t)
     assert set(me.dead) == {2}
 

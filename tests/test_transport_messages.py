@@ -5,12 +5,14 @@ from __future__ import annotations
 import math
 
 import msgpack
+import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from gcbha.transport.messages import (
     BODY_SCHEMAS,
+    VERSION,
     Decoder,
     Invalid,
     Message,
@@ -30,7 +32,7 @@ BODIES = {
                         {"id": 2, "pickup": [0, 0], "delivery": [1, 1], "t_start": 1.0,
                          "t_end": 9.0, "request": 5.0, "cargo": "special", "value": 1,
                          "parent": 1}]},
-    "state": {"bids": [[1, 3, 12.5], [2, 4, 0]], "stamps": [[3, 1.0], [4, 2]],
+    "state": {"bids": [[1, 3, 12.5], [2, 4, 0]], "stamps": np.array([-np.inf, 1.0, 2.0]).tobytes(),
               "committed": [[1, 3]], "delivered": [7], "dead": [[9, 0]], "status": "bidding"},
     "delivery": {"task": 1, "agent": 3, "t": 12, "pickup_t": 5.5},
     "plan_request": {"agent": 3, "size": 1, "speed": 2, "start": [0, 0], "t0": 0.0, "hold_until": 0.0,
@@ -121,7 +123,7 @@ def _reason(data, decoder=None) -> str:
         (raw({k: v for k, v in envelope().items() if k != "seq"}), "bad_envelope"),
         (raw(envelope(extra=1)), "bad_envelope"),
         (raw(envelope(v="1")), "bad_envelope"),
-        (raw(envelope(v=2)), "bad_version"),
+        (raw(envelope(v=VERSION + 1)), "bad_version"),
         (raw(envelope(type="bogus")), "unknown_type"),
         (raw(envelope(type=5)), "bad_envelope"),
         (raw(envelope(swarm="other")), "foreign_swarm"),
@@ -141,7 +143,12 @@ def _reason(data, decoder=None) -> str:
         (raw(envelope(body={**BODIES["state"], "more": 1})), "bad_body"),
         (raw(envelope(body={k: v for k, v in BODIES["state"].items() if k != "dead"})),
          "bad_body"),
-        (raw(envelope(body={**BODIES["state"], "stamps": [[1, b"\x00"]]})), "bad_body"),
+        (raw(envelope(body={**BODIES["state"], "stamps": [[1, 1.0]]})), "bad_body"),
+        (raw(envelope(body={**BODIES["state"], "stamps": b"\x00" * 9})), "bad_body"),
+        (raw(envelope(body={**BODIES["state"], "stamps": np.array([np.nan]).tobytes()})),
+         "bad_body"),
+        (raw(envelope(body={**BODIES["state"], "stamps": np.array([np.inf]).tobytes()})),
+         "bad_body"),
         (raw({**envelope(), 1: 2}), "malformed"),                 # non-string map key
     ],
 )
@@ -188,7 +195,8 @@ ids = st.integers(0, 2**31)
 @settings(max_examples=150, deadline=None)
 @given(
     bids=st.lists(st.tuples(ids, ids, finite).map(list), max_size=20),
-    stamps=st.lists(st.tuples(ids, finite).map(list), max_size=20),
+    stamps=st.lists(st.one_of(finite, st.just(-math.inf)), max_size=20).map(
+        lambda xs: np.array(xs, dtype="<f8").tobytes()),
     delivered=st.lists(ids, max_size=10),
     status=st.text(max_size=20),
     src=st.one_of(ids, st.text(min_size=1, max_size=64)),

@@ -136,9 +136,9 @@ def test_a_withdrawn_token_is_a_death_only_when_the_rest_is_heard_but_not_it():
     member.peers[3].heard = 2.1
     assert token_verdict(member, 3, 0, lost) == "alive"  # heard after its token went
     member.peers[3].heard = 1.0
-    member.seen[3] = 2.2  # a peer's stamp: someone heard it after its token went
-    assert token_verdict(member, 3, 0, lost) == "alive"
-    del member.seen[3]
+    member._gossip(np.where(np.arange(6) == 3, 2.2, -np.inf), 2.5)  # a peer's stamp:
+    assert token_verdict(member, 3, 0, lost) == "alive"  # someone heard it after the token went
+    member.seen[:] = -np.inf
     member.declare_dead(3, 0, 3.0)
     assert member.dead == {3: 0} and token_verdict(member, 3, 0, lost) == "moot"
     assert 3 not in member.alive(3.0)
@@ -257,7 +257,7 @@ async def test_foreign_publisher_without_the_key_changes_nothing(tmp_path):
             inst, options(swarm_key=KEY), Scenario(), zopts(tmp_path, router=ep)))
         intruder = await ZenohTransport.open("intruder", "gcbha", router=ep)
         items = [t.id for t in real_tasks(inst)]
-        forged = {"bids": [[j, 0, 1e9] for j in items], "stamps": [[0, 1e9]],
+        forged = {"bids": [[j, 0, 1e9] for j in items], "stamps": np.full(len(inst.agents), 1e9).tobytes(),
                   "committed": [[j, 0] for j in items], "delivered": items, "dead": [],
                   "status": "executing"}
         fake_task = {"id": 999, "pickup": [1, 1], "delivery": [2, 2], "t_start": 0.0,

@@ -31,10 +31,11 @@ from types import MappingProxyType
 from typing import Any
 
 import msgpack
+import numpy as np
 
 log = logging.getLogger(__name__)
 
-VERSION = 1
+VERSION = 2
 MAX_BYTES = 1 << 20
 MAC_FIELD = "mac"
 ENVELOPE_FIELDS = ("v", "type", "swarm", "src", "inc", "seq", "sent_at", "body")
@@ -60,6 +61,17 @@ INT = _Scalar("int")
 FLOAT = _Scalar("float")
 STR = _Scalar("str")
 BOOL = _Scalar("bool")
+F64S = _Scalar("f64s")  # bytes: little-endian float64 values, none NaN or +inf (-inf: none)
+
+
+def f64s(value: Any) -> np.ndarray | None:
+    """The float64 row packed in `value`, or None when it is not one (see `F64S`)."""
+    if type(value) is not bytes or len(value) % 8:
+        return None
+    row = np.frombuffer(value, dtype="<f8")
+    if np.isnan(row).any() or (row == math.inf).any():
+        return None
+    return row
 
 
 @dataclass(frozen=True)
@@ -116,7 +128,7 @@ BODY_SCHEMAS: Mapping[str, Record] = MappingProxyType({
     "state": Record(
         {
             "bids": ListOf(Tuple(INT, INT, FLOAT)),
-            "stamps": ListOf(Tuple(INT, FLOAT)),
+            "stamps": F64S,  # one per fleet member, in the fleet's order
             "committed": ListOf(Tuple(INT, INT)),
             "delivered": ListOf(INT),
             "dead": ListOf(Tuple(INT, INT)),
@@ -186,6 +198,10 @@ def check(schema: Any, value: Any, path: str) -> Any:
             if type(value) is not str:
                 raise Invalid(f"{path}: expected str, got {type(value).__name__}")
             return value
+        if kind == "f64s":
+            if f64s(value) is None:
+                raise Invalid(f"{path}: expected float64 bytes (no NaN, no +inf)")
+            return value
         if type(value) is not bool:
             raise Invalid(f"{path}: expected bool, got {type(value).__name__}")
         return value
@@ -230,6 +246,8 @@ def compile_schema(schema: Any) -> Callable[[Any], Any]:
             return lambda v: v if type(v) is str else _fail()
         if schema.kind == "bool":
             return lambda v: v if type(v) is bool else _fail()
+        if schema.kind == "f64s":
+            return lambda v: v if f64s(v) is not None else _fail()
         isfinite = math.isfinite
 
         def number(v: Any) -> float:
@@ -369,6 +387,9 @@ class Message:
     body: dict[str, Any]
     v: int = VERSION
     signed: bool = False
+    # what receivers derive from the body, kept with it: a decoder hands one broadcast to
+    # every endpoint it reaches as the same object, so each derivation is done once
+    memo: dict = field(default_factory=dict, compare=False, repr=False)
 
     def fields(self) -> dict[str, Any]:
         """The envelope as a plain map, without ``mac`` (what is signed)."""

@@ -28,8 +28,8 @@ import numpy as np
 from .messages import Sender
 from .zenoh import ZenohTransport
 
-STATE_BODY = {"bids": [[1, 1, 10.0]], "stamps": [[1, 0.0]], "committed": [], "delivered": [],
-              "dead": [], "status": "bidding"}
+STATE_BODY = {"bids": [[1, 1, 10.0]], "stamps": np.array([-np.inf, 0.0]).tobytes(),
+              "committed": [], "delivered": [], "dead": [], "status": "bidding"}
 
 
 def _parser() -> argparse.ArgumentParser:

@@ -39,6 +39,7 @@ def allocate(instance: Instance, config: AllocConfig) -> Allocation:
     request_group = config.request_group or params.request_group
 
     stops = {a.id: Stop(a.pos, 0.0) for a in instance.agents}
+    fleet = [a.id for a in instance.agents]
     routes: dict[int, list[RoutePoint]] = {a.id: [] for a in instance.agents}
     remaining = list(real)
     rounds = messages = trips = groups_auctioned = 0
@@ -49,7 +50,7 @@ def allocate(instance: Instance, config: AllocConfig) -> Allocation:
         cores = []
         for a in instance.agents:
             core = AuctionCore(a, Scorer(a, d, params.lam, config.group_bid), stops[a.id],
-                               capacity=params.capacity)
+                               capacity=params.capacity, fleet=fleet)
             core.add_items(items)
             cores.append(core)
         topo = make_topology(config.topology, {a.id: stops[a.id].pos for a in instance.agents},

@@ -78,8 +78,6 @@ class HuntCore:
     path: list[int] = field(default_factory=list)
     rows: dict[int, dict[int, float]] = field(default_factory=dict)  # agent -> its bids
     bids: dict[int, dict[int, float]] = field(default_factory=dict)  # task -> agent -> bid
-    _insertions: dict[int, tuple[float, int] | None] = field(default_factory=dict, repr=False)
-    _insertions_path: tuple[int, ...] = field(default=(), repr=False)
 
     def __post_init__(self) -> None:
         self.id = self.agent.id
@@ -142,7 +140,7 @@ class HuntCore:
                 weakest = (-others[-1][0], others[-1][1]) if len(others) == self.need[j] else None
                 if weakest and not beats(_upper_bound(self.scorer, task), self.id, *weakest):
                     continue
-                found = self._insertion(path, task, base)
+                found = self.scorer.insertion(tuple(self.path), path, self.start, task, base)
                 if found is None:
                     continue
                 gain, pos = found
@@ -159,16 +157,6 @@ class HuntCore:
             self.path.insert(pos, j)
             self._own({**self.rows.get(self.id, {}), j: gain})
             changed = True
-
-    def _insertion(self, path: list[Task], task: Task, base: float) -> tuple[float, int] | None:
-        """Best insertion of `task`, memoised while the path stays the same (most rounds
-        change only the bids of others, not this agent's path)."""
-        key = tuple(self.path)
-        if key != self._insertions_path:
-            self._insertions, self._insertions_path = {}, key
-        if task.id not in self._insertions:
-            self._insertions[task.id] = self.scorer.best_insertion(path, self.start, task, base)
-        return self._insertions[task.id]
 
     # --- consensus ----------------------------------------------------------------------------
     def outbox(self) -> HuntState:
