@@ -163,11 +163,12 @@ async def run_swarm(instance: Instance, options: SwarmOptions, scenario: Scenari
     faults: list[dict] = []
 
     homes = parking(instance)
+    groupings: dict = {}  # Alg. 3 once per announcement batch, not once per robot
 
     def start_robot(agent: Agent, inc: int, now: float) -> None:
         ep = bus.endpoint(str(agent.id))
         member = SwarmMember(agent, instance.agents, est, config, inc=inc, started=now,
-                             home=homes[agent.id])
+                             home=homes[agent.id], groupings=groupings)
         actor = RobotActor(member, ep, Sender(options.swarm, agent.id, inc, options.swarm_key),
                            decoder, options.time_unit, travel=exact)
         task = asyncio.create_task(actor.run(t0), name=f"robot-{agent.id}")

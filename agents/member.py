@@ -70,6 +70,7 @@ class SwarmMember:
     inc: int = 0
     started: float = 0.0
     home: tuple[int, int] | None = None  # where it parks between trips (default: its start)
+    groupings: dict | None = None  # Alg. 3 results, shared by the robots of one process
     core: AuctionCore = field(init=False)
     peers: dict[int, Peer] = field(default_factory=dict)
     dead: dict[int, int] = field(default_factory=dict)  # member -> incarnation declared dead
@@ -110,13 +111,21 @@ class SwarmMember:
                 if self.config.capacity else fresh)
         for t in real:
             self.tasks[t.id] = t
-        if self.config.algorithm == "gcbha":
-            items = group(real, self.config.request_group, self.distance, None,
-                          group_id=lambda ms: GROUP_ID_BASE + min(m.id for m in ms)).groups
-        else:
-            items = real
+        items = self._group(real) if self.config.algorithm == "gcbha" else real
         self.core.add_items(items)
         self._changed(now)
+
+    def _group(self, real: list[Task]) -> list[Task]:
+        """Alg. 3 on one batch: a pure function of the batch, so robots of one process that
+        share `groupings` compute it once."""
+        key = (tuple(real), self.config.request_group)
+        if self.groupings is not None and key in self.groupings:
+            return self.groupings[key]
+        items = group(real, self.config.request_group, self.distance, None,
+                      group_id=lambda ms: GROUP_ID_BASE + min(m.id for m in ms)).groups
+        if self.groupings is not None:
+            self.groupings[key] = items
+        return items
 
     def on_state(self, src: int, inc: int, state: ConsensusState, delivered: list[int],
                  now: float) -> None:

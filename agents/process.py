@@ -263,13 +263,15 @@ async def run_robots(cfg: ProcessConfig, specs: list[RobotSpec],
         if epoch.done():
             t0 = loop.time() - (time.time() - epoch.result())
             now = max(0.0, (loop.time() - t0) / opts.time_unit)
+            groupings: dict = {}  # one Alg. 3 per announcement batch for the whole process
             for r in robots:
                 r.transport.epoch = epoch.result()
                 agent = instance.agent(r.spec.id)
                 if r.spec.pos is not None:
                     agent = replace(agent, pos=r.spec.pos)
                 member = SwarmMember(agent, roster, est, config, inc=r.spec.inc,
-                                     started=now if r.spec.inc else 0.0, home=homes[agent.id])
+                                     started=now if r.spec.inc else 0.0, home=homes[agent.id],
+                                     groupings=groupings)
                 r.actor = RobotActor(member, r.transport, r.sender, decoder, opts.time_unit,
                                      plan_timeout=max(5.0, cfg.plan_timeout_s / opts.time_unit),
                                      travel=exact)
