@@ -20,7 +20,7 @@ from gcbha.transport.messages import Decoder, Message, Sender
 from .actor import RobotActor
 from .allocators import DEFAULT_ESTIMATOR
 from .member import PIECE_ID_BASE, EXECUTING, SwarmConfig, SwarmMember
-from .protocol import task_body
+from .protocol import bid_winners, task_body
 from .report import RobotRecord, RunFacts
 from .scenario import Scenario
 from .tasks import decompose
@@ -99,7 +99,7 @@ class Observer:
                 self.deliveries[msg.body["task"]].append(entry)
         elif msg.type == "state" and isinstance(msg.src, int):
             self.status[msg.src] = msg.body["status"]
-            self.winners[msg.src] = {j: w for j, w, _ in msg.body["bids"]}
+            self.winners[msg.src] = bid_winners(msg.body)
 
     def finished(self, now: float, live: set[int]) -> bool:
         """Every task delivered or past its deadline, nobody executing, and the latest states

@@ -6,7 +6,7 @@ from typing import Any
 import numpy as np
 
 from gcbha.scenarios.model import Task
-from gcbha.transport.messages import Message
+from gcbha.transport.messages import BID_ROW, Message
 
 from .core import ConsensusState
 
@@ -27,13 +27,20 @@ def task_from_body(b: dict[str, Any]) -> Task:
 def state_body(state: ConsensusState, delivered: list[int], dead: list[tuple[int, int]],
                status: str) -> dict[str, Any]:
     return {
-        "bids": [[j, w, y] for j, (w, y) in sorted(state.winners.items())],
+        "bids": np.array([(j, w, y) for j, (w, y) in sorted(state.winners.items())],
+                         dtype=BID_ROW).tobytes(),
         "stamps": state.stamps.astype("<f8").tobytes(),
         "committed": [[j, w] for j, w in sorted(state.final.items())],
         "delivered": sorted(delivered),
         "dead": [[m, inc] for m, inc in dead],
         "status": status,
     }
+
+
+def bid_winners(body: dict[str, Any]) -> dict[int, int]:
+    """Task -> winner from a validated state body."""
+    rows = np.frombuffer(body["bids"], dtype=BID_ROW)
+    return dict(zip(rows["task"].tolist(), rows["winner"].tolist()))
 
 
 def message_state(msg: Message, fleet_size: int) -> ConsensusState | None:
@@ -51,9 +58,11 @@ def state_from_body(src: int, b: dict[str, Any], fleet_size: int) -> ConsensusSt
     stamps = np.frombuffer(b["stamps"], dtype="<f8")
     if len(stamps) != fleet_size:
         return None
+    rows = np.frombuffer(b["bids"], dtype=BID_ROW)
     return ConsensusState(
         sender=src,
-        winners={j: (w, y) for j, w, y in b["bids"]},
+        winners=dict(zip(rows["task"].tolist(), zip(rows["winner"].tolist(),
+                                                    rows["bid"].tolist()))),
         stamps=stamps,
         final=dict(b["committed"]),
     )

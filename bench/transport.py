@@ -154,7 +154,8 @@ async def flood(ep: str, mode: str, n: int, size: int) -> tuple[int, float]:
 
 
 def state_payload(sender: Sender, tasks: int) -> bytes:
-    body = {"bids": [[j, j % 50, 10.0 + j] for j in range(tasks)],
+    body = {"bids": np.array([(j, j % 50, 10.0 + j) for j in range(tasks)],
+                             dtype=BID_ROW).tobytes(),
             "stamps": np.ones(50).tobytes(), "committed": [], "delivered": [],
             "dead": [], "status": "bidding"}
     return sender.encode("state", body, 0.0)

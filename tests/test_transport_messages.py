@@ -11,6 +11,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from gcbha.transport.messages import (
+    BID_ROW,
     BODY_SCHEMAS,
     VERSION,
     Decoder,
@@ -32,7 +33,7 @@ BODIES = {
                         {"id": 2, "pickup": [0, 0], "delivery": [1, 1], "t_start": 1.0,
                          "t_end": 9.0, "request": 5.0, "cargo": "special", "value": 1,
                          "parent": 1}]},
-    "state": {"bids": [[1, 3, 12.5], [2, 4, 0]], "stamps": np.array([-np.inf, 1.0, 2.0]).tobytes(),
+    "state": {"bids": np.array([(1, 3, 12.5), (2, 4, 0.0)], dtype=BID_ROW).tobytes(), "stamps": np.array([-np.inf, 1.0, 2.0]).tobytes(),
               "committed": [[1, 3]], "delivered": [7], "dead": [[9, 0]], "status": "bidding"},
     "delivery": {"task": 1, "agent": 3, "t": 12, "pickup_t": 5.5},
     "plan_request": {"agent": 3, "size": 1, "speed": 2, "start": [0, 0], "t0": 0.0, "hold_until": 0.0,
@@ -59,6 +60,10 @@ def raw(env: dict) -> bytes:
     return msgpack.packb(env, use_bin_type=True)
 
 
+def bid_rows(rows) -> bytes:
+    return np.array(rows, dtype=BID_ROW).tobytes()
+
+
 def envelope(**over) -> dict:
     env = msg().fields()
     env.update(over)
@@ -71,8 +76,9 @@ def test_every_type_round_trips_and_ints_widen_to_floats():
     for t in BODIES:
         out = dec.decode(encode(msg(t)))
         assert out is not None and out.type == t and out.src == 3
-    state = dec.decode(encode(msg("state")))
-    assert state.body["bids"][1] == [2, 4, 0.0] and type(state.body["bids"][1][2]) is float
+    reply = dec.decode(encode(msg("plan_reply")))
+    assert reply.body["moves"][0] == [0.0] * 3 + [1.0, 1.0, 0.0]
+    assert all(type(v) is float for v in reply.body["moves"][0])
     assert type(dec.decode(encode(msg("delivery"))).body["t"]) is float
     assert not dec.dropped
 
@@ -96,7 +102,7 @@ def test_signed_round_trip_and_canonical_mac():
 
 
 def test_encode_rejects_bad_bodies():
-    with pytest.raises(Invalid, match=r"body.bids\[0\]"):
+    with pytest.raises(Invalid, match=r"body.bids: expected bytes of 24-byte rows"):
         encode(msg(body={**BODIES["state"], "bids": [[1, 2]]}))
     with pytest.raises(Invalid, match="unknown message type"):
         encode(Message("bogus", "sw", 1, 0, 1, 0.0, {}))
@@ -136,9 +142,14 @@ def _reason(data, decoder=None) -> str:
         (raw(envelope(sent_at="now")), "bad_envelope"),
         (raw(envelope(body=[])), "bad_body"),
         (raw(envelope(body={**BODIES["state"], "status": 3})), "bad_body"),
-        (raw(envelope(body={**BODIES["state"], "bids": [[True, 1, 1.0]]})), "bad_body"),
-        (raw(envelope(body={**BODIES["state"], "bids": [[1, 1, math.inf]]})), "bad_body"),
-        (raw(envelope(body={**BODIES["state"], "bids": [[1, 1]]})), "bad_body"),
+        (raw(envelope(body={**BODIES["state"], "bids": [[1, 1, 1.0]]})), "bad_body"),
+        (raw(envelope(body={**BODIES["state"], "bids": b"\x00" * 25})), "bad_body"),
+        (raw(envelope(body={**BODIES["state"], "bids": bid_rows([(1, 1, math.inf)])})),
+         "bad_body"),
+        (raw(envelope(body={**BODIES["state"], "bids": bid_rows([(1, 1, -math.inf)])})),
+         "bad_body"),
+        (raw(envelope(body={**BODIES["state"], "bids": bid_rows([(1, 1, math.nan)])})),
+         "bad_body"),
         (raw(envelope(body={**BODIES["state"], "delivered": [1.0]})), "bad_body"),
         (raw(envelope(body={**BODIES["state"], "more": 1})), "bad_body"),
         (raw(envelope(body={k: v for k, v in BODIES["state"].items() if k != "dead"})),
@@ -194,7 +205,7 @@ ids = st.integers(0, 2**31)
 
 @settings(max_examples=150, deadline=None)
 @given(
-    bids=st.lists(st.tuples(ids, ids, finite).map(list), max_size=20),
+    bids=st.lists(st.tuples(ids, ids, finite), max_size=20).map(bid_rows),
     stamps=st.lists(st.one_of(finite, st.just(-math.inf)), max_size=20).map(
         lambda xs: np.array(xs, dtype="<f8").tobytes()),
     delivered=st.lists(ids, max_size=10),

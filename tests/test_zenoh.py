@@ -21,7 +21,7 @@ import pytest
 
 from gcbha.transport import netns
 from gcbha.transport.base import NoResponder, RequestTimeout
-from gcbha.transport.messages import Decoder
+from gcbha.transport.messages import BID_ROW, Decoder
 from gcbha.transport.messages import Sender
 from gcbha.transport.zenoh import (
     SharedSubscriptions,
@@ -362,7 +362,7 @@ async def test_endpoints_of_one_session_share_subscribers():
         subs = [t.subscribe_messages("state", lambda _t, m, i=i: got[i].append((m.src, m.seq)))
                 for i, t in enumerate(eps)]
         other = await ZenohTransport.open("9", "t", router=ep, mode="client")
-        body = {"bids": [[1, 9, 5.0]], "stamps": b"", "committed": [], "delivered": [],
+        body = {"bids": np.array([(1, 9, 5.0)], dtype=BID_ROW).tobytes(), "stamps": b"", "committed": [], "delivered": [],
                 "dead": [], "status": "bidding"}
         far, near = Sender("t", 9), Sender("t", 0)
         assert await other.wait_for_subscribers("state", 10)

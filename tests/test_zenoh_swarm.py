@@ -32,7 +32,7 @@ from gcbha.scenarios.generate import generate_instance
 from gcbha.scenarios.warehouse import Layout
 from gcbha.transport.clock import run_virtual
 from gcbha.transport import netns
-from gcbha.transport.messages import Sender
+from gcbha.transport.messages import BID_ROW, Sender
 from gcbha.transport.zenoh import ZenohTransport, free_port, start_router
 
 pytestmark = pytest.mark.zenoh
@@ -257,7 +257,7 @@ async def test_foreign_publisher_without_the_key_changes_nothing(tmp_path):
             inst, options(swarm_key=KEY), Scenario(), zopts(tmp_path, router=ep)))
         intruder = await ZenohTransport.open("intruder", "gcbha", router=ep)
         items = [t.id for t in real_tasks(inst)]
-        forged = {"bids": [[j, 0, 1e9] for j in items], "stamps": np.full(len(inst.agents), 1e9).tobytes(),
+        forged = {"bids": np.array([(j, 0, 1e9) for j in items], dtype=BID_ROW).tobytes(), "stamps": np.full(len(inst.agents), 1e9).tobytes(),
                   "committed": [[j, 0] for j in items], "delivered": items, "dead": [],
                   "status": "executing"}
         fake_task = {"id": 999, "pickup": [1, 1], "delivery": [2, 2], "t_start": 0.0,

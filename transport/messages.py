@@ -47,7 +47,8 @@ class Invalid(ValueError):
 
 
 # --- schema language ----------------------------------------------------------------------
-# A schema is one of: INT, FLOAT, STR, BOOL, Opt(s), ListOf(s), Tuple(s, ...), Record({...}).
+# A schema is one of: INT, FLOAT, STR, BOOL, Opt(s), ListOf(s), Tuple(s, ...), Record({...}),
+# Packed(dtype) (a table of numbers as bytes).
 # ``check(schema, value, path)`` returns the normalised value (ints widened to float where a
 # float is expected) or raises Invalid.
 
@@ -61,17 +62,37 @@ INT = _Scalar("int")
 FLOAT = _Scalar("float")
 STR = _Scalar("str")
 BOOL = _Scalar("bool")
-F64S = _Scalar("f64s")  # bytes: little-endian float64 values, none NaN or +inf (-inf: none)
 
 
-def f64s(value: Any) -> np.ndarray | None:
-    """The float64 row packed in `value`, or None when it is not one (see `F64S`)."""
-    if type(value) is not bytes or len(value) % 8:
+@dataclass(frozen=True)
+class Packed:
+    """Bytes holding numpy rows of `dtype` (little-endian): a long table crosses the wire
+    and the validator in a few vector operations instead of a check per element. Float
+    fields must be finite, or -inf where `neg_inf` allows it (a stamp never heard of)."""
+
+    dtype: np.dtype
+    neg_inf: bool = False
+
+
+F64S = Packed(np.dtype("<f8"), neg_inf=True)  # a row of floats (the stamps)
+BID_ROW = np.dtype([("task", "<i8"), ("winner", "<i8"), ("bid", "<f8")])
+BIDS = Packed(BID_ROW)  # (task, winner, bid) rows
+
+
+def unpack(schema: Packed, value: Any) -> np.ndarray | None:
+    """The rows packed in `value`, or None when it is not such a table (see `Packed`)."""
+    size = schema.dtype.itemsize
+    if type(value) is not bytes or len(value) % size:
         return None
-    row = np.frombuffer(value, dtype="<f8")
-    if np.isnan(row).any() or (row == math.inf).any():
-        return None
-    return row
+    rows = np.frombuffer(value, dtype=schema.dtype)
+    names = schema.dtype.names
+    cols = [rows] if names is None else [rows[n] for n in names if rows.dtype[n].kind == "f"]
+    for col in cols:
+        if len(col) and not col.max() < math.inf:  # NaN or +inf
+            return None
+        if len(col) and not schema.neg_inf and not col.min() > -math.inf:
+            return None
+    return rows
 
 
 @dataclass(frozen=True)
@@ -127,7 +148,7 @@ BODY_SCHEMAS: Mapping[str, Record] = MappingProxyType({
     "tasks": Record({"tasks": ListOf(TASK)}),
     "state": Record(
         {
-            "bids": ListOf(Tuple(INT, INT, FLOAT)),
+            "bids": BIDS,
             "stamps": F64S,  # one per fleet member, in the fleet's order
             "committed": ListOf(Tuple(INT, INT)),
             "delivered": ListOf(INT),
@@ -198,12 +219,13 @@ def check(schema: Any, value: Any, path: str) -> Any:
             if type(value) is not str:
                 raise Invalid(f"{path}: expected str, got {type(value).__name__}")
             return value
-        if kind == "f64s":
-            if f64s(value) is None:
-                raise Invalid(f"{path}: expected float64 bytes (no NaN, no +inf)")
-            return value
         if type(value) is not bool:
             raise Invalid(f"{path}: expected bool, got {type(value).__name__}")
+        return value
+    if isinstance(schema, Packed):
+        if unpack(schema, value) is None:
+            raise Invalid(f"{path}: expected bytes of {schema.dtype.itemsize}-byte rows "
+                          f"with finite numbers")
         return value
     if isinstance(schema, Opt):
         return None if value is None else check(schema.inner, value, path)
@@ -246,8 +268,6 @@ def compile_schema(schema: Any) -> Callable[[Any], Any]:
             return lambda v: v if type(v) is str else _fail()
         if schema.kind == "bool":
             return lambda v: v if type(v) is bool else _fail()
-        if schema.kind == "f64s":
-            return lambda v: v if f64s(v) is not None else _fail()
         isfinite = math.isfinite
 
         def number(v: Any) -> float:
@@ -259,6 +279,8 @@ def compile_schema(schema: Any) -> Callable[[Any], Any]:
             raise _Mismatch
 
         return number
+    if isinstance(schema, Packed):
+        return lambda v: v if unpack(schema, v) is not None else _fail()
     if isinstance(schema, Opt):
         inner = compile_schema(schema.inner)
         return lambda v: None if v is None else inner(v)

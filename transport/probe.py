@@ -25,10 +25,10 @@ import sys
 
 import numpy as np
 
-from .messages import Sender
+from .messages import BID_ROW, Sender
 from .zenoh import ZenohTransport
 
-STATE_BODY = {"bids": [[1, 1, 10.0]], "stamps": np.array([-np.inf, 0.0]).tobytes(),
+STATE_BODY = {"bids": np.array([(1, 1, 10.0)], dtype=BID_ROW).tobytes(), "stamps": np.array([-np.inf, 0.0]).tobytes(),
               "committed": [], "delivered": [], "dead": [], "status": "bidding"}
 
 
