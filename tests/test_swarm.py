@@ -83,10 +83,12 @@ def test_crash_releases_and_reauctions():
 
 @pytest.mark.parametrize("name", ["lossy-30", "crash-3"])
 def test_real_time_runs_hold_too(name):
-    """As users run it: the wall clock, 20 ms per time unit."""
+    """As users run it: the wall clock, here 50 ms per time unit, so that lossy-30's delays
+    (20-200 ms) stay within dead-after as they do at the default second per time unit (at
+    20 ms per time unit they reached 10 time units, twice dead-after)."""
     inst = generate_instance(np.random.default_rng(7), 5, 6)
     sc = load_scenario(name, [a.id for a in inst.agents], np.random.default_rng(7))
-    facts, live = run_realtime(run_inprocess(inst, SwarmOptions(seed=7, time_unit=0.02), sc))
+    facts, live = run_realtime(run_inprocess(inst, SwarmOptions(seed=7, time_unit=0.05), sc))
     report = build_report(inst, facts, "gcbha", sc.name)
     _check(report, {**live, "instance": inst})
 
