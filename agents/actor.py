@@ -81,7 +81,7 @@ class RobotActor:
         elif msg.type == "state" and isinstance(msg.src, int) and msg.src != m.id:
             b = msg.body
             state = message_state(msg, len(m.roster))
-            if state is None:
+            if state is None or msg.src not in m.core.pos:  # not of this fleet
                 self.transport.stats.dropped_malformed += 1
                 return
             key = (msg.inc, b["bids"], b["committed"], b["delivered"])

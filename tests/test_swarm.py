@@ -156,3 +156,36 @@ def test_conflicts_count_a_robot_standing_between_moves():
     elsewhere = {"id": 2, "size": 1, "moves": [[3.0, 8, 4, 4.0, 8, 5]]}
     assert count_conflicts(None, [standing, passing], 1.0) == 1
     assert count_conflicts(None, [standing, elsewhere], 1.0) == 0
+
+
+def test_a_state_from_outside_the_fleet_is_dropped_and_counted():
+    """A state whose stamps do not cover this fleet, or whose sender is not in it, is
+    malformed here: dropped and counted, and the robot's view does not move."""
+    from gcbha.agents.actor import RobotActor
+    from gcbha.agents.member import SwarmMember
+    from gcbha.agents.protocol import state_body
+    from gcbha.agents.core import ConsensusState
+    from gcbha.planner.distance import make_estimator
+    from gcbha.transport.memory import MemoryBus
+    from gcbha.transport.messages import Decoder, Sender
+
+    inst = generate_instance(np.random.default_rng(0), 3, 2)
+    d = make_estimator("eq8", inst.grid, inst.layout)
+    member = SwarmMember(inst.agents[0], inst.agents, d)
+    decoder = Decoder("sw")
+
+    async def main():
+        bus = MemoryBus("sw", np.random.default_rng(0), {})
+        actor = RobotActor(member, bus.endpoint("0"), Sender("sw", 0, 0), decoder)
+        forged = {5: (1, 1e9)}
+        cases = [(1, np.zeros(2)),  # a fleet of two
+                 (999, np.zeros(3))]  # a sender outside the fleet
+        for src, stamps in cases:
+            body = state_body(ConsensusState(src, forged, stamps), [], [], "bidding")
+            msg = decoder.decode(Sender("sw", src, 0).encode("state", body, 0.0))
+            assert msg is not None
+            actor._on_message("state", msg)
+        return actor.transport.stats.dropped_malformed
+
+    assert run_virtual(main()) == 2
+    assert member.core.bids == {} and member.peers == {}
