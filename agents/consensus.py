@@ -1,15 +1,18 @@
 """The CBBA consensus action table (Choi, Brunet, How 2009, Table 1; the paper's Table I).
 
 Receiver `i` handles sender `k`'s view of one task: `zk, yk` (k's believed winner and bid),
-against its own `zi, yi`. `sk`, `si` are the two timestamp maps as they were before this
-message. `None` is "no winner", distinct from a zero bid.
+against its own `zi, yi`. `gap(m)` is `s_km - s_im`, the two timestamps of member `m` as
+they were before this message: positive when k heard of m later than i, negative when
+earlier, NaN when neither has (so neither is newer). `None` is "no winner", distinct from
+a zero bid.
 """
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from enum import Enum
 
 NEG_INF = float("-inf")
+Gap = Callable[[int], float]
 
 
 class Action(Enum):
@@ -28,43 +31,46 @@ def beats(y1: float, z1: int | None, y2: float, z2: int | None) -> bool:
 
 
 def action(i: int, k: int, zk: int | None, yk: float, zi: int | None, yi: float,
-           sk: Mapping[int, float], si: Mapping[int, float]) -> Action:
-    def newer(m: int) -> bool:  # s_km > s_im
-        return sk.get(m, NEG_INF) > si.get(m, NEG_INF)
-
+           gap: Gap) -> Action:
+    # "newer(m)", s_km > s_im, is written gap(m) > 0 below
     up, reset, leave = Action.UPDATE, Action.RESET, Action.LEAVE
     if zk == k:
         if zi == i:
             return up if beats(yk, zk, yi, zi) else leave
         if zi == k or zi is None:
             return up
-        return up if newer(zi) or beats(yk, zk, yi, zi) else leave  # zi = m
+        return up if gap(zi) > 0 or beats(yk, zk, yi, zi) else leave  # zi = m
     if zk == i:
         if zi == i or zi is None:
             return leave
         if zi == k:
             return reset
-        return reset if newer(zi) else leave  # zi = m
+        return reset if gap(zi) > 0 else leave  # zi = m
     if zk is None:
         if zi == k:
             return up
         if zi is None or zi == i:
             return leave
-        return up if newer(zi) else leave  # zi = m
+        return up if gap(zi) > 0 else leave  # zi = m
     m = zk  # the sender believes a third agent m wins
     if zi == i:
-        return up if newer(m) and beats(yk, zk, yi, zi) else leave
+        return up if gap(m) > 0 and beats(yk, zk, yi, zi) else leave
     if zi == k:
-        return up if newer(m) else reset
+        return up if gap(m) > 0 else reset
     if zi == m:
-        return up if newer(m) else leave
+        return up if gap(m) > 0 else leave
     if zi is None:
-        return up if newer(m) else leave
+        return up if gap(m) > 0 else leave
     n = zi  # the receiver believes a fourth agent n wins
-    if newer(m) and newer(n):
+    if gap(m) > 0 and gap(n) > 0:
         return up
-    if newer(m) and beats(yk, zk, yi, zi):
+    if gap(m) > 0 and beats(yk, zk, yi, zi):
         return up
-    if newer(n) and si.get(m, NEG_INF) > sk.get(m, NEG_INF):
+    if gap(n) > 0 and gap(m) < 0:  # s_kn > s_in and s_im > s_km
         return reset
     return leave
+
+
+def gap_of(sk: Mapping[int, float], si: Mapping[int, float]) -> Gap:
+    """`gap` from two timestamp maps (absent: never heard of)."""
+    return lambda m: sk.get(m, NEG_INF) - si.get(m, NEG_INF)

@@ -6,7 +6,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from gcbha.agents.consensus import Action, action, beats
+from gcbha.agents.consensus import Action, action, beats, gap_of
 from gcbha.agents.core import AuctionCore
 from gcbha.agents.runner import agreed, make_topology, run_rounds
 from gcbha.agents.score import Scorer, Stop
@@ -20,7 +20,7 @@ OLD, NEW = {M: 1.0, N: 1.0}, {M: 5.0, N: 5.0}
 
 
 def act(zk, yk, zi, yi, sk=None, si=None):
-    return action(I, K, zk, yk, zi, yi, sk if sk is not None else {}, si if si is not None else {})
+    return action(I, K, zk, yk, zi, yi, gap_of(sk or {}, si or {}))
 
 
 # (sender z, sender y, receiver z, receiver y, sender stamps, receiver stamps, expected)
@@ -87,6 +87,7 @@ def _check_consistent(cores):
     winners = cores[0].z
     held: dict[int, int] = {}
     for c in cores:
+        assert c._pairs == set(c.bids.items())  # the set kept beside the bids
         for j in c.path:
             assert j not in held, f"task {j} held by {held[j]} and {c.id}"
             held[j] = c.id
