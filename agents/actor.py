@@ -76,8 +76,10 @@ class RobotActor:
     def _on_message(self, _topic: str, msg: Message) -> None:
         now = self.now()
         m = self.member
-        if msg.type == "tasks":
-            m.on_tasks([task_from_body(t) for t in msg.body["tasks"]], now)
+        if msg.type == "tasks":  # re-announced every few time units: convert only news
+            fresh = [t for t in msg.body["tasks"] if t["id"] not in m.announced]
+            if fresh:
+                m.on_tasks([task_from_body(t) for t in fresh], now)
         elif msg.type == "state" and isinstance(msg.src, int) and msg.src != m.id:
             b = msg.body
             state = message_state(msg, len(m.roster))

@@ -255,7 +255,12 @@ class SwarmMember:
 
     def _detect_dead(self, now: float) -> None:
         limit = self.config.dead_after
-        for m in self.alive(now):
+        # only members nobody has said they heard lately can be dead: numpy finds those
+        # few, then the direct link decides (this runs at every step of every robot)
+        for n in np.flatnonzero(now - self.seen > limit).tolist():
+            m = self.roster[n].id
+            if m == self.id or m in self.dead:
+                continue
             peer = self.peers.get(m)
             heard = max(peer.heard if peer is not None else self.started,
                         self.heard_of(m))

@@ -262,6 +262,9 @@ class MemoryEndpoint(Transport):
         self.stats = TransportStats()
         self._state = "open"
         self._subs: dict[int, tuple[str, Callable[..., None], bool]] = {}
+        # topic -> the subscriptions it matches; every broadcast asks, subscriptions rarely
+        # change (cleared when they do)
+        self._routes: dict[str, list[tuple[str, Callable[..., None], bool]]] = {}
         self._servers: dict[str, RequestHandler] = {}
         self._tokens: dict[int, str] = {}
         self._pending: set[asyncio.Future] = set()
@@ -374,13 +377,23 @@ class MemoryEndpoint(Transport):
         self._check_open()
         sid = next(self.bus._ids)
         self._subs[sid] = (prefix, handler, decoded)
-        return _Handle(lambda: self._subs.pop(sid, None))
+        self._routes.clear()
+
+        def cancel() -> None:
+            self._subs.pop(sid, None)
+            self._routes.clear()
+
+        return _Handle(cancel)
+
+    def _matching(self, topic: str) -> list[tuple[str, Callable[..., None], bool]]:
+        found = self._routes.get(topic)
+        if found is None:
+            found = self._routes[topic] = [s for s in self._subs.values()
+                                           if topic_matches(s[0], topic)]
+        return found
 
     def _wants(self, topic: str) -> bool:
-        for prefix, _, _ in self._subs.values():
-            if topic_matches(prefix, topic):
-                return True
-        return False
+        return bool(self._matching(topic))
 
     def _dispatch(self, topic: str, payload: bytes) -> bool:
         """Hand one delivery to the matching handlers; False if validation dropped it."""
@@ -391,12 +404,11 @@ class MemoryEndpoint(Transport):
                 self.stats.dropped_malformed += 1
                 return False
         self.stats.delivered += 1
-        for prefix, handler, decoded in list(self._subs.values()):
-            if topic_matches(prefix, topic):
-                try:
-                    handler(topic, msg if decoded else payload)
-                except Exception:
-                    log.exception("memory bus: subscriber of %s failed on %s", self.name, topic)
+        for _, handler, decoded in self._matching(topic):
+            try:
+                handler(topic, msg if decoded else payload)
+            except Exception:
+                log.exception("memory bus: subscriber of %s failed on %s", self.name, topic)
         return True
 
     def _handle_request(self, topic: str, payload: bytes, requester: MemoryEndpoint,
@@ -428,6 +440,7 @@ class MemoryEndpoint(Transport):
             return
         self._state = state
         self._subs.clear()
+        self._routes.clear()
         self._servers.clear()
         for tid in list(self._tokens):
             self.bus._member_change(self._tokens.pop(tid), -1)
