@@ -11,6 +11,8 @@ import asyncio
 import logging
 from dataclasses import dataclass, field
 
+import numpy as np
+
 from gcbha.planner.distance import Estimator
 from gcbha.transport.base import NoResponder, RequestTimeout, Transport, TransportError
 from gcbha.transport.messages import Decoder, Message, Sender
@@ -82,16 +84,15 @@ class RobotActor:
                 m.on_tasks([task_from_body(t) for t in fresh], now)
         elif msg.type == "state" and isinstance(msg.src, int) and msg.src != m.id:
             b = msg.body
-            state = message_state(msg, len(m.roster))
-            if state is None or msg.src not in m.core.pos:  # not of this fleet
-                self.transport.stats.dropped_malformed += 1
+            if len(b["stamps"]) != 8 * len(m.roster) or msg.src not in m.core.pos:
+                self.transport.stats.dropped_malformed += 1  # not of this fleet
                 return
             key = (msg.inc, b["bids"], b["committed"], b["delivered"])
-            if self._last.get(msg.src) == key and m.on_repeat(msg.src, msg.inc, now,
-                                                              state.stamps):
-                return  # a heartbeat: nothing to merge
+            if self._last.get(msg.src) == key and m.on_repeat(
+                    msg.src, msg.inc, now, np.frombuffer(b["stamps"], dtype="<f8")):
+                return  # a heartbeat: nothing to merge (and no need to build its state)
             self._last[msg.src] = key
-            m.on_state(msg.src, msg.inc, state, b["delivered"], now)
+            m.on_state(msg.src, msg.inc, message_state(msg, len(m.roster)), b["delivered"], now)
         elif msg.type == "delivery":
             m.on_delivered(msg.body["task"], msg.body["agent"], now)
         if m.rebuild or m.dirty:  # wake the loop only for what it must act on at once
