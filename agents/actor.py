@@ -15,7 +15,7 @@ import numpy as np
 
 from gcbha.planner.distance import Estimator
 from gcbha.transport.base import NoResponder, RequestTimeout, Transport, TransportError
-from gcbha.transport.messages import Decoder, Message, Sender
+from gcbha.transport.messages import F64S, Decoder, Message, Sender
 
 from .member import EXECUTING, Commit, SwarmMember
 from .protocol import message_state, state_body, task_from_body
@@ -84,15 +84,16 @@ class RobotActor:
                 m.on_tasks([task_from_body(t) for t in fresh], now)
         elif msg.type == "state" and isinstance(msg.src, int) and msg.src != m.id:
             b = msg.body
-            if len(b["stamps"]) != 8 * len(m.roster) or msg.src not in m.core.pos:
+            if len(b["stamps"]) != F64S.dtype.itemsize * len(m.roster) \
+                    or msg.src not in m.core.pos:
                 self.transport.stats.dropped_malformed += 1  # not of this fleet
                 return
             key = (msg.inc, b["bids"], b["committed"], b["delivered"])
             if self._last.get(msg.src) == key and m.on_repeat(
-                    msg.src, msg.inc, now, np.frombuffer(b["stamps"], dtype="<f8")):
+                    msg.src, msg.inc, now, np.frombuffer(b["stamps"], dtype=F64S.dtype)):
                 return  # a heartbeat: nothing to merge (and no need to build its state)
             self._last[msg.src] = key
-            m.on_state(msg.src, msg.inc, message_state(msg, len(m.roster)), b["delivered"], now)
+            m.on_state(msg.src, msg.inc, message_state(msg), b["delivered"], now)
         elif msg.type == "delivery":
             m.on_delivered(msg.body["task"], msg.body["agent"], now)
         if m.rebuild or m.dirty:  # wake the loop only for what it must act on at once

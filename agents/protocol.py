@@ -6,7 +6,7 @@ from typing import Any
 import numpy as np
 
 from gcbha.scenarios.model import Task
-from gcbha.transport.messages import BID_ROW, Message
+from gcbha.transport.messages import BID_ROW, F64S, Message
 
 from .core import ConsensusState
 
@@ -43,26 +43,23 @@ def bid_winners(body: dict[str, Any]) -> dict[int, int]:
     return dict(zip(rows["task"].tolist(), rows["winner"].tolist()))
 
 
-def message_state(msg: Message, fleet_size: int) -> ConsensusState | None:
+def message_state(msg: Message) -> ConsensusState:
     """`state_from_body` of a state message, derived once per message (see `Message.memo`)."""
-    key = ("state", fleet_size)
-    if key not in msg.memo:
-        msg.memo[key] = state_from_body(msg.src, msg.body, fleet_size)
-    return msg.memo[key]
+    state = msg.memo.get("state")
+    if state is None:
+        state = msg.memo["state"] = state_from_body(msg.src, msg.body)
+    return state
 
 
-def state_from_body(src: int, b: dict[str, Any], fleet_size: int) -> ConsensusState | None:
-    """The body was validated on receipt (ints and floats where the schema says so), so the
-    lists become maps without per-item conversion. None when its stamps do not cover a
-    fleet of `fleet_size` (a sender with another roster: the message is malformed here)."""
-    stamps = np.frombuffer(b["stamps"], dtype="<f8")
-    if len(stamps) != fleet_size:
-        return None
+def state_from_body(src: int, b: dict[str, Any]) -> ConsensusState:
+    """The body was validated on receipt (the packed rows hold finite numbers), so the rows
+    become the core's maps without per-item checks. Whether the stamps fit this robot's fleet
+    is the receiver's to check."""
     rows = np.frombuffer(b["bids"], dtype=BID_ROW)
     return ConsensusState(
         sender=src,
         winners=dict(zip(rows["task"].tolist(), zip(rows["winner"].tolist(),
                                                     rows["bid"].tolist()))),
-        stamps=stamps,
+        stamps=np.frombuffer(b["stamps"], dtype=F64S.dtype),
         final=dict(b["committed"]),
     )
