@@ -53,7 +53,8 @@ class AuctionCore:
     final: dict[int, int] = field(default_factory=dict)  # committed or delivered: never moves
     # per-item facts that never change: may this agent carry it, the best it could ever bid
     _static: dict[int, tuple[bool, float]] = field(default_factory=dict, repr=False)
-    _order: list[int] = field(default_factory=list, repr=False)  # item ids, sorted
+    # the items this agent could ever serve, by id: (id, task, upper bound); None = rebuild
+    _candidates: list[tuple[int, Task, float]] | None = field(default=None, repr=False)
     _z: dict[int, int] | None = field(default=None, repr=False)
     # `bids.items()` as a set, kept with it: set against set reuses the stored hashes (4×
     # cheaper than against the dict's view, on every message)
@@ -89,13 +90,13 @@ class AuctionCore:
     def add_items(self, tasks: list[Task]) -> None:
         for t in tasks:
             self.items.setdefault(t.id, t)
-        self._order = sorted(self.items)
+        self._candidates = None
 
     def drop_item(self, j: int) -> None:
         """`j` leaves the auction (it expired): its bid goes, and if this agent held it, so
         does every task won after it (their bids assumed it would be served)."""
         del self.items[j]
-        self._order.remove(j)
+        self._candidates = None
         if j in self.bundle:
             self._release_from(self.bundle.index(j))
         self._set(j, None, 0.0)
@@ -125,6 +126,15 @@ class AuctionCore:
             best += t.value * math.log(self.scorer.lam * slack + 1.0)
         return best
 
+    def _servable(self) -> list[tuple[int, Task, float]]:
+        """Items of a cargo this agent carries whose window it could meet at all (a negative
+        bound: even served alone from the pickup at its start it would be late)."""
+        if self._candidates is None:
+            self._candidates = [(j, t, bound) for j, t in sorted(self.items.items())
+                                for carries, bound in (self._facts(t),)
+                                if carries and bound > -math.inf]
+        return self._candidates
+
     # --- Alg. 4: bundle construction --------------------------------------------------------
     def path_tasks(self) -> list[Task]:
         return [self.items[j] for j in self.path]
@@ -140,15 +150,13 @@ class AuctionCore:
             if base is None:
                 return changed
             best: tuple[float, int, int] | None = None  # (gain, task, position)
-            for j in self._order:
+            for j, task, bound in self._servable():
                 if j in final:
                     continue
                 bid = bids.get(j)
                 if bid is not None and bid[0] == me:
                     continue
-                task = items[j]
-                carries, bound = self._facts(task)
-                if not carries or task.request > room:
+                if task.request > room:
                     continue
                 if bid is not None and not beats(bound, me, bid[1], bid[0]):
                     continue
