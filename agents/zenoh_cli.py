@@ -7,8 +7,9 @@ One machine (the launcher starts everything, an embedded router included)::
 
 By default robots get one process each while there are at most 4 processes per core, and
 are grouped beyond (`--agents-per-process auto`; 50 robots on 2 cores: 8 processes of 7,
-bench/zenoh_swarm.py); `--agents-per-process 1` forces one each, and with many processes
-on few cores `--zenoh-mode client` is much cheaper than the default peer mesh (N² links).
+bench/zenoh_swarm.py); `--agents-per-process 1` forces one each. Robots mesh as Zenoh peers
+up to 4 processes per core and go through the router as clients beyond (`--zenoh-mode
+auto`): a mesh has N² links, and 51 peers on 2 cores did not reach consensus.
 
 Several machines. Every process needs the same instance file, the same swarm name, time
 unit, seed and algorithm flags, the same swarm key (`GCBHA_SWARM_KEY`), and clocks in step
@@ -88,9 +89,10 @@ def add_zenoh_arguments(p: argparse.ArgumentParser) -> None:
              "else grouped to about that many processes)")
     add("--time-unit", type=float, default=0.05, metavar="S",
         help="wall seconds per time unit over Zenoh")
-    add("--zenoh-mode", default="peer", choices=("peer", "client"),
-        help="robots mesh as peers (default: survives a router restart) or go through "
-             "the router as clients (cheaper with many processes)")
+    add("--zenoh-mode", default="auto", choices=("auto", "peer", "client"),
+        help="robots mesh as peers (survives a router restart) or go through the router "
+             "as clients (cheaper with many processes); default auto: peers up to 4 "
+             "processes per core, clients beyond")
     add("--time-limit", type=float, default=None, metavar="T",
         help="stop after this many time units (default: the last deadline + 10)")
     add("--external-agents", type=_ids, default=(), metavar="I,J",

@@ -73,7 +73,8 @@ class ZenohOptions:
 
     router: str | None = None  # an existing router's endpoint; None: embed one
     agents_per_process: int | None = None  # None: auto (`auto_agents_per_process`)
-    mode: str = "peer"  # robots' Zenoh mode: peer (mesh, survives a router restart) or client
+    mode: str = "auto"  # robots' Zenoh mode: peer (mesh, survives a router restart), client,
+    # or auto (`zenoh_mode`)
     lease_s: float = 1.0
     external: tuple[int, ...] = ()  # robots started by hand (`gcbha agent`), not spawned
     external_planner: bool = False
@@ -109,6 +110,17 @@ def auto_agents_per_process(robots: int, cores: int | None = None) -> int:
     cores = usable_cores() if cores is None else max(1, cores)
     limit = PROCESSES_PER_CORE * cores
     return 1 if robots <= limit else -(-robots // limit)
+
+
+def zenoh_mode(mode: str, processes: int, cores: int | None = None) -> str:
+    """`auto`: a peer mesh (it survives a router restart) while there are at most
+    `PROCESSES_PER_CORE` processes per core, clients through the router beyond. A mesh of 51
+    processes on 2 cores (1275 links) did not reach consensus within 60 time units of
+    `bench/zenoh_swarm.py`; as clients they did in 10-15 s."""
+    if mode != "auto":
+        return mode
+    cores = usable_cores() if cores is None else max(1, cores)
+    return "peer" if processes <= PROCESSES_PER_CORE * cores else "client"
 
 
 @dataclass
@@ -347,15 +359,18 @@ async def run_zenoh_swarm(instance: Instance, options: SwarmOptions, scenario: S
     cpu: dict[str, dict[str, float]] = {}  # CPU seconds so far at time zero, at consensus
     t0 = loop.time()
     now = lambda: (loop.time() - t0) / options.time_unit  # noqa: E731
+    spawned = [i for i in ids if i not in set(zopts.external)]
+    k = zopts.agents_per_process or auto_agents_per_process(len(spawned))
+    mode = zenoh_mode(zopts.mode, -(-len(spawned) // k) + (not zopts.external_planner))
     try:
         if endpoint is None:
             router, endpoint = start_router(lease_s=zopts.lease_s)
-        pcfg = ProcessConfig((endpoint,), str(inst_path), options, zopts.mode, zopts.lease_s,
+        pcfg = ProcessConfig((endpoint,), str(inst_path), options, mode, zopts.lease_s,
                              link=scenario.link, liveliness=zopts.liveliness,
                              summary_every=zopts.summary_every, stop_on_eof=True)
         procs = Processes(pcfg, zopts, run_dir, faults_path)
         observer = await ZenohTransport.open("observer", options.swarm, router=endpoint,
-                                             mode=zopts.mode, lease_s=zopts.lease_s,
+                                             mode=mode, lease_s=zopts.lease_s,
                                              decoder=Decoder(options.swarm,
                                                              key=options.swarm_key))
         for topic in ("state", "delivery"):
@@ -366,8 +381,6 @@ async def run_zenoh_swarm(instance: Instance, options: SwarmOptions, scenario: S
         announcer = Sender(options.swarm, "observer", 0, options.swarm_key)
         if not zopts.external_planner:
             procs.spawn("planner")
-        spawned = [i for i in ids if i not in set(zopts.external)]
-        k = zopts.agents_per_process or auto_agents_per_process(len(spawned))
         for n in range(0, len(spawned), k):
             procs.spawn("agent", tuple(spawned[n:n + k]))
         expected = {member_token(i, 0) for i in ids} | {PLANNER}
@@ -443,6 +456,9 @@ async def run_zenoh_swarm(instance: Instance, options: SwarmOptions, scenario: S
             await observer.close()
         if router is not None:
             await asyncio.to_thread(router.close)
+    # a hand-started robot whose token lapsed at the last look (a lossy link stalls its
+    # lease) but which ran to the end and sent its final summary was live all the same
+    live |= {i for i in zopts.external if (i, _inc(collector, i)) in collector.final}
     records = _records(instance, collector, pieces, live)
     counters: dict[str, int] = {}
     dropped: dict[str, int] = {}

@@ -2,7 +2,7 @@
 beside the in-process swarm on the same instance.
 
     /work/venv/bin/python bench/zenoh_swarm.py [--robots 10,25,50] [--tasks 100]
-        [--time-unit 0.1] [--agents-per-process 1|K|auto] [--mode peer] [--horizon 30]
+        [--time-unit 0.1] [--agents-per-process 1|K|auto] [--mode auto|peer|client] [--horizon 30]
         [--seed 1] [--no-memory]
 
 For each fleet size: one Table III instance (80×80 warehouse), then
@@ -78,7 +78,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--time-unit", type=float, default=0.1)
     ap.add_argument("--agents-per-process", default="1", metavar="K|auto",
                     type=lambda v: None if v == "auto" else int(v))
-    ap.add_argument("--mode", default="peer", choices=("peer", "client"))
+    ap.add_argument("--mode", default="auto", choices=("auto", "peer", "client"))
     ap.add_argument("--horizon", type=float, default=30.0)
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--no-memory", action="store_true", help="skip the in-process runs")

@@ -100,7 +100,7 @@ def test_robots_are_grouped_into_processes_only_when_they_outnumber_the_cores():
     import math
 
     from gcbha.agents.zenoh_cli import add_zenoh_arguments
-    from gcbha.agents.zenoh_swarm import PROCESSES_PER_CORE, auto_agents_per_process
+    from gcbha.agents.zenoh_swarm import PROCESSES_PER_CORE, auto_agents_per_process, zenoh_mode
 
     limit = PROCESSES_PER_CORE * 2
     assert [auto_agents_per_process(n, cores=2) for n in (1, limit, limit + 1)] == [1, 1, 2]
@@ -109,8 +109,11 @@ def test_robots_are_grouped_into_processes_only_when_they_outnumber_the_cores():
     for n in range(1, 300):
         k = auto_agents_per_process(n, cores=2)
         assert math.ceil(n / k) <= limit and (k == 1 or math.ceil(n / (k - 1)) > limit)
+    assert [zenoh_mode("auto", n, cores=2) for n in (limit, limit + 1)] == ["peer", "client"]
+    assert zenoh_mode("peer", 100, cores=2) == "peer" and zenoh_mode("client", 1) == "client"
     p = argparse.ArgumentParser()
     add_zenoh_arguments(p)
+    assert p.parse_args([]).zenoh_mode == "auto"
     assert p.parse_args([]).agents_per_process is None  # auto
     assert p.parse_args(["--agents-per-process", "auto"]).agents_per_process is None
     assert p.parse_args(["--agents-per-process", "3"]).agents_per_process == 3
