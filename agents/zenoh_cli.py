@@ -8,7 +8,7 @@ One machine (the launcher starts everything, an embedded router included)::
 By default robots get one process each while there are at most 4 processes per core, and
 are grouped beyond (`--agents-per-process auto`; 50 robots on 2 cores: 8 processes of 7,
 bench/zenoh_swarm.py); `--agents-per-process 1` forces one each. Robots mesh as Zenoh peers
-up to 4 processes per core and go through the router as clients beyond (`--zenoh-mode
+up to 16 processes per core and go through the router as clients beyond (`--zenoh-mode
 auto`): a mesh has N² links, and 51 peers on 2 cores did not reach consensus.
 
 Several machines. Every process needs the same instance file, the same swarm name, time
@@ -91,7 +91,7 @@ def add_zenoh_arguments(p: argparse.ArgumentParser) -> None:
         help="wall seconds per time unit over Zenoh")
     add("--zenoh-mode", default="auto", choices=("auto", "peer", "client"),
         help="robots mesh as peers (survives a router restart) or go through the router "
-             "as clients (cheaper with many processes); default auto: peers up to 4 "
+             "as clients (cheaper with many processes); default auto: peers up to 16 "
              "processes per core, clients beyond")
     add("--time-limit", type=float, default=None, metavar="T",
         help="stop after this many time units (default: the last deadline + 10)")

@@ -112,15 +112,19 @@ def auto_agents_per_process(robots: int, cores: int | None = None) -> int:
     return 1 if robots <= limit else -(-robots // limit)
 
 
+PEERS_PER_CORE = 16  # beyond this many processes per core, robots are Zenoh clients
+
+
 def zenoh_mode(mode: str, processes: int, cores: int | None = None) -> str:
     """`auto`: a peer mesh (it survives a router restart) while there are at most
-    `PROCESSES_PER_CORE` processes per core, clients through the router beyond. A mesh of 51
-    processes on 2 cores (1275 links) did not reach consensus within 60 time units of
-    `bench/zenoh_swarm.py`; as clients they did in 10-15 s."""
+    `PEERS_PER_CORE` processes per core, clients through the router beyond. On 2 cores
+    (`bench/zenoh_swarm.py`, 100 tasks) meshes of 11 and 26 processes reached consensus in
+    2.5 and 4.6 s; one of 51 (1,275 links) did not within 60 time units, while 51 clients did
+    in 10-15 s."""
     if mode != "auto":
         return mode
     cores = usable_cores() if cores is None else max(1, cores)
-    return "peer" if processes <= PROCESSES_PER_CORE * cores else "client"
+    return "peer" if processes <= PEERS_PER_CORE * cores else "client"
 
 
 @dataclass

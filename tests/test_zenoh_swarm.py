@@ -100,7 +100,8 @@ def test_robots_are_grouped_into_processes_only_when_they_outnumber_the_cores():
     import math
 
     from gcbha.agents.zenoh_cli import add_zenoh_arguments
-    from gcbha.agents.zenoh_swarm import PROCESSES_PER_CORE, auto_agents_per_process, zenoh_mode
+    from gcbha.agents.zenoh_swarm import (PEERS_PER_CORE, PROCESSES_PER_CORE,
+                                          auto_agents_per_process, zenoh_mode)
 
     limit = PROCESSES_PER_CORE * 2
     assert [auto_agents_per_process(n, cores=2) for n in (1, limit, limit + 1)] == [1, 1, 2]
@@ -109,7 +110,8 @@ def test_robots_are_grouped_into_processes_only_when_they_outnumber_the_cores():
     for n in range(1, 300):
         k = auto_agents_per_process(n, cores=2)
         assert math.ceil(n / k) <= limit and (k == 1 or math.ceil(n / (k - 1)) > limit)
-    assert [zenoh_mode("auto", n, cores=2) for n in (limit, limit + 1)] == ["peer", "client"]
+    peers = PEERS_PER_CORE * 2
+    assert [zenoh_mode("auto", n, cores=2) for n in (peers, peers + 1)] == ["peer", "client"]
     assert zenoh_mode("peer", 100, cores=2) == "peer" and zenoh_mode("client", 1) == "client"
     p = argparse.ArgumentParser()
     add_zenoh_arguments(p)
