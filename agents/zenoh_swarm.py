@@ -88,6 +88,7 @@ class ZenohOptions:
 
 
 PROCESSES_PER_CORE = 4
+PEERS_PER_CORE = 16  # beyond this many processes per core, robots are Zenoh clients
 
 
 def usable_cores() -> int:
@@ -110,9 +111,6 @@ def auto_agents_per_process(robots: int, cores: int | None = None) -> int:
     cores = usable_cores() if cores is None else max(1, cores)
     limit = PROCESSES_PER_CORE * cores
     return 1 if robots <= limit else -(-robots // limit)
-
-
-PEERS_PER_CORE = 16  # beyond this many processes per core, robots are Zenoh clients
 
 
 def zenoh_mode(mode: str, processes: int, cores: int | None = None) -> str:
