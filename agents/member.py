@@ -142,8 +142,7 @@ class SwarmMember:
         self._gossip(state.stamps, now)
         for t in delivered:
             self.delivered.setdefault(t, src)
-        if state.winners == peer.bids and state.final == peer.final and not self.rebuild \
-                and self.last_change <= peer.processed:
+        if state.winners == peer.bids and state.final == peer.final and self._merged(peer):
             self.core.stamp(src, now)  # a heartbeat repeating what was already merged
             return
         peer.bids, peer.final, peer.processed = state.winners, state.final, now
@@ -170,18 +169,21 @@ class SwarmMember:
         return {j for j, item in self.core.items.items()
                 if all(t.id in self.delivered for t in item.real_tasks())}
 
-    def on_repeat(self, src: int, inc: int, now: float, stamps: np.ndarray | None = None) -> bool:
+    def _merged(self, peer: Peer) -> bool:
+        """What `peer` last said was merged into the view as it still is (the view has not
+        changed since, nor waits for a rebuild): the same state again changes nothing."""
+        return not self.rebuild and self.last_change <= peer.processed
+
+    def on_repeat(self, src: int, inc: int, now: float, stamps: np.ndarray) -> bool:
         """A state identical to the last one `src` sent: only the heartbeat (and what it says
         of who is alive) counts, unless this robot's own view changed since it merged that
         state (then False: merge it)."""
         peer = self.peers.get(src)
-        if (peer is None or peer.inc != inc or src in self.dead or self.rebuild
-                or self.last_change > peer.processed):
+        if peer is None or peer.inc != inc or src in self.dead or not self._merged(peer):
             return False
         peer.heard = now
         self.core.stamp(src, now)
-        if stamps is not None:
-            self._gossip(stamps, now)
+        self._gossip(stamps, now)
         return True
 
     def _gossip(self, stamps: np.ndarray, now: float) -> None:
