@@ -66,6 +66,7 @@ log = logging.getLogger(__name__)
 PLANNER = "planner"
 DEAD_AFTER_S = 10.0  # see wall_dead_after
 LINGER_S = 0.2  # after the final summaries, before the session closes (let puts drain)
+CLOSE_TIMEOUT_S = 10.0  # the most a robot process waits for its Zenoh session to close
 GRACE_S = 0.5  # wall seconds, at least, before a lease-expired robot is judged (TokenWatch)
 
 
@@ -170,7 +171,7 @@ async def _open_session(cfg: ProcessConfig):
     return await asyncio.to_thread(zenoh.open, zcfg)
 
 
-async def _close_session(session, timeout: float = 10.0) -> None:
+async def _close_session(session, timeout: float = CLOSE_TIMEOUT_S) -> None:
     await asyncio.wait_for(asyncio.to_thread(session.close), timeout)
 
 

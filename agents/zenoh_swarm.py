@@ -52,7 +52,8 @@ from gcbha.transport.messages import Decoder, Message, Sender
 
 from .actor import Executed
 from .launcher import EXECUTING, Observer, SwarmOptions, real_tasks
-from .process import DEAD_AFTER_S, PLANNER, wall_dead_after, ProcessConfig, estimator_for, member_token, parse_token, process_argv
+from .process import (CLOSE_TIMEOUT_S, DEAD_AFTER_S, PLANNER, ProcessConfig, estimator_for,
+                      member_token, parse_token, process_argv, wall_dead_after)
 from .protocol import task_body
 from .report import RobotRecord, RunFacts
 from .scenario import Scenario
@@ -84,7 +85,10 @@ class ZenohOptions:
     dead_after_s: float = DEAD_AFTER_S  # with liveliness: silence this long (wall) at least
     run_dir: str | None = None
     python: str = sys.executable
-    stop_timeout: float = 10.0  # wall seconds for processes to exit after `stop`
+    # wall seconds for processes to exit after `stop`, before SIGTERM: more than a robot's own
+    # bound on closing its session, so that a slow but orderly close is not cut short (a
+    # robot killed that way in the middle of its close exited with -15)
+    stop_timeout: float = CLOSE_TIMEOUT_S + 5.0
 
 
 PROCESSES_PER_CORE = 4
