@@ -8,6 +8,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from enum import IntFlag
 from functools import cached_property
 
 import numpy as np
@@ -16,6 +17,14 @@ from gcbha.scenarios.model import Agent, Task
 
 from .consensus import Action, action, beats
 from .score import Scorer, Stop
+
+
+class Change(IntFlag):
+    """What a message did to the receiver's view (truthy when anything changed)."""
+
+    NONE = 0
+    OWN = 1  # a change its neighbours cannot know of (a reset, a release): it must speak
+    ADOPTED = 2  # it took the sender's view of some tasks: news only where the sender is not heard
 
 
 @dataclass(frozen=True)
@@ -185,15 +194,15 @@ class AuctionCore:
         return ConsensusState(sender=self.id, winners=dict(self.bids), stamps=self.s.copy(),
                               final=dict(self.final))
 
-    def receive(self, msg: ConsensusState, now: float) -> bool:
+    def receive(self, msg: ConsensusState, now: float) -> Change:
         """Apply the action table to every task, then merge timestamps, then release what
-        was lost. Returns True when `y` or `z` changed.
+        was lost. Returns how `y` or `z` changed (`Change`; falsy: not at all).
 
         Only tasks on which the two views differ can change (for identical views every row
         leaves or updates to the same value), so the table runs on the symmetric difference
         of the two views, found by set operations instead of a loop over every task."""
         i, k = self.id, msg.sender
-        changed = self._adopt_final(msg.final)
+        changed = Change.ADOPTED if self._adopt_final(msg.final) else Change.NONE
         differ = {j for j, _ in msg.pairs ^ self._pairs}
         s = self.s
         if differ:
@@ -211,17 +220,17 @@ class AuctionCore:
                 act = action(i, k, zk, yk, zi, yi, gap)
                 if act is Action.UPDATE:
                     self._set(j, zk, yk)
-                    changed = True
+                    changed |= Change.ADOPTED
                 elif act is Action.RESET and zi is not None:
                     self._set(j, None, 0.0)
-                    changed = True
+                    changed |= Change.OWN
         me = self.pos[i]
         mine = s[me]
         np.maximum(s, msg.stamps, out=s)
         s[me] = mine
         if k in self.pos:
             s[self.pos[k]] = now
-        return self._release_lost() or changed
+        return changed | Change.OWN if self._release_lost() else changed
 
     def _set(self, j: int, winner: int | None, bid: float) -> None:
         old = self.bids.pop(j, None)

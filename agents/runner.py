@@ -2,8 +2,11 @@
 
 Each round every agent first builds its bundle, then every agent whose `y, z` changed since it
 last spoke sends its state to its current neighbours (send on change, as the swarm does), and
-receivers apply Table I. The run ends when every agent holds the same winners and a round
-passed with no change anywhere.
+receivers apply Table I. A receiver whose only change was to adopt a sender's view has nothing
+to tell the neighbours that sender reached in the same round, so it speaks only when one of
+its neighbours is out of the sender's reach (in a complete graph, never: the originator's own
+broadcast was the news). The run ends when every agent holds the same winners and a round
+passed with no change anywhere; should views still differ then, everyone speaks again.
 """
 from __future__ import annotations
 
@@ -12,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .core import AuctionCore
+from .core import AuctionCore, Change
 
 Graph = dict[int, set[int]]  # agent id -> neighbours it can send to this round
 Topology = Callable[[int], Graph]
@@ -91,11 +94,14 @@ def run_rounds(cores: list[AuctionCore], topology: Topology, max_rounds: int) ->
         outgoing = [(c.id, c.outbox()) for c in cores if c.id in dirty]
         dirty.clear()
         for sender, msg in outgoing:
-            for receiver in sorted(graph.get(sender, ())):
+            reach = graph.get(sender, set())
+            for receiver in sorted(reach):
                 stats.messages += 1
-                if by_id[receiver].receive(msg, float(r)):
-                    dirty.add(receiver)
+                change = by_id[receiver].receive(msg, float(r))
+                if change:
                     changed = True
+                    if change & Change.OWN or not graph.get(receiver, set()) <= reach | {sender}:
+                        dirty.add(receiver)
         quiet = 0 if changed else quiet + 1
         if quiet >= 2 and agreed(cores):
             stats.converged = True

@@ -7,7 +7,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from gcbha.agents.consensus import Action, action, beats, gap_of
-from gcbha.agents.core import AuctionCore
+from gcbha.agents.core import AuctionCore, Change
 from gcbha.agents.runner import agreed, make_topology, run_rounds
 from gcbha.agents.score import Scorer, Stop
 from gcbha.agents.tasks import decompose
@@ -108,10 +108,62 @@ def test_release_outbid_task_and_everything_after():
     other = max(a.id for a in inst.agents)
     msg = type(c.outbox())(sender=other, winners={first: (other, c.y[first] + 1.0)},
                            stamps=np.where(np.array(c.fleet) == other, 2.0, -np.inf))
-    assert c.receive(msg, 2.0)
+    assert c.receive(msg, 2.0) == Change.ADOPTED | Change.OWN  # the release is news
     assert c.bundle == [] and c.path == []
     assert all(j not in c.z for j in later)  # later tasks reset, not kept as own
     assert c.z[first] == other
+
+
+def test_adopting_a_view_is_only_the_senders_news():
+    inst = generate_instance(np.random.default_rng(3), 3, 12, capacity=False)
+    a, b, _ = _cores(inst)
+    a.build_bundle(1.0)
+    assert b.receive(a.outbox(), 1.0) == Change.ADOPTED  # b held nothing: only a's bids
+    assert b.z == a.z
+    assert b.receive(a.outbox(), 1.0) == Change.NONE
+
+
+class _Flood:
+    """A core whose view is a set of facts (our runner's logic in isolation): agent 0 has
+    one to tell, receivers adopt what they did not know, or report an own change."""
+
+    def __init__(self, ident: int, own_change: bool = False) -> None:
+        self.id, self.z, self.own_change = ident, frozenset(), own_change
+
+    def build_bundle(self, now: float) -> bool:
+        if self.id == 0 and not self.z:
+            self.z = frozenset({"news"})
+            return True
+        return False
+
+    def outbox(self) -> frozenset:
+        return self.z
+
+    def receive(self, msg: frozenset, now: float) -> Change | bool:
+        if msg <= self.z:
+            return Change.NONE
+        self.z = self.z | msg
+        return True if self.own_change else Change.ADOPTED
+
+
+@pytest.mark.parametrize("spec, messages", [
+    ("full", 12),  # round 1: everyone's first state; the news reached everyone directly
+    ("line", 10),  # 6 in round 1, then each adopter passes it one hop further (2 + 2)
+])
+def test_receivers_relay_only_beyond_the_senders_reach(spec, messages):
+    cores = [_Flood(i) for i in range(4)]
+    topo = make_topology(spec, {i: (i, 0) for i in range(4)}, np.random.default_rng(0))
+    stats = run_rounds(cores, topo, 20)
+    assert stats.converged and all(c.z == {"news"} for c in cores)
+    assert stats.messages == messages
+
+
+def test_a_change_of_its_own_is_always_sent():
+    """A core that reports a plain True (the Hunt core does) is taken as an own change."""
+    cores = [_Flood(i, own_change=True) for i in range(4)]
+    stats = run_rounds(cores, make_topology("full", {i: (i, 0) for i in range(4)},
+                                            np.random.default_rng(0)), 20)
+    assert stats.converged and stats.messages == 12 + 3 * 3  # the three adopters speak once
 
 
 TOPOLOGIES = ["full", "ring", "line", "geometric:45", "dynamic:0.2"]

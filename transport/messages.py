@@ -280,7 +280,7 @@ def compile_schema(schema: Any) -> Callable[[Any], Any]:
 
         return number
     if isinstance(schema, Packed):
-        return lambda v: v if unpack(schema, v) is not None else _fail()
+        return _packed_validator(schema)
     if isinstance(schema, Opt):
         inner = compile_schema(schema.inner)
         return lambda v: None if v is None else inner(v)
@@ -307,17 +307,39 @@ def compile_schema(schema: Any) -> Callable[[Any], Any]:
 
         return fixed
     if isinstance(schema, Record):
-        keys = tuple(sorted(schema.fields))
-        fns = tuple(compile_schema(schema.fields[k]) for k in keys)
-        keyset = frozenset(keys)
-
-        def record(v: Any) -> dict:
-            if not isinstance(v, dict) or len(v) != len(keys) or v.keys() != keyset:
-                raise _Mismatch
-            return {k: f(v[k]) for k, f in zip(keys, fns)}
-
-        return record
+        # straight-line code, one call per field: a comprehension over the fields cost a
+        # frame and a zip on every message
+        keys = sorted(schema.fields)
+        scope: dict[str, Any] = {f"f{n}": compile_schema(schema.fields[k])
+                                 for n, k in enumerate(keys)}
+        scope.update(M=_Mismatch, keyset=frozenset(keys))
+        fields = ", ".join(f"{k!r}: f{n}(v[{k!r}])" for n, k in enumerate(keys))
+        exec("def record(v):\n"  # noqa: S102 - code generated from our own schema table
+             "    if not isinstance(v, dict) or v.keys() != keyset: raise M\n"
+             f"    return {{{fields}}}\n", scope)
+        return scope["record"]
     raise TypeError(f"bad schema: {schema!r}")
+
+
+def _packed_validator(schema: Packed) -> Callable[[Any], Any]:
+    """`unpack`'s checks with the row layout worked out once."""
+    size, dtype, neg_inf, inf = schema.dtype.itemsize, schema.dtype, schema.neg_inf, math.inf
+    names = dtype.names
+    floats = [None] if names is None else [n for n in names if dtype[n].kind == "f"]
+    frombuffer = np.frombuffer
+
+    def packed(v: Any) -> bytes:
+        if type(v) is not bytes or len(v) % size:
+            raise _Mismatch
+        if v:
+            rows = frombuffer(v, dtype)
+            for name in floats:
+                col = rows if name is None else rows[name]
+                if not col.max() < inf or (not neg_inf and not col.min() > -inf):
+                    raise _Mismatch
+        return v
+
+    return packed
 
 
 def _scalar_lines(kind: str, var: str, indent: str, convert: str) -> list[str]:
