@@ -129,10 +129,13 @@ class RobotActor:
                 self._wake.clear()
                 await asyncio.sleep(cfg.send_gap * self.time_unit)
                 if not self._wake.is_set():
+                    # (asyncio.timeout, not wait_for: Python 3.11's wait_for returns instead
+                    # of raising when the task is cancelled just as the event is set, and a
+                    # robot that missed its cancellation ran on and hung the swarm's end)
                     try:
-                        await asyncio.wait_for(self._wake.wait(),
-                                               timeout=(period - cfg.send_gap) * self.time_unit)
-                    except asyncio.TimeoutError:
+                        async with asyncio.timeout((period - cfg.send_gap) * self.time_unit):
+                            await self._wake.wait()
+                    except TimeoutError:
                         pass
         finally:
             for t in self._tasks:

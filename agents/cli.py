@@ -114,6 +114,9 @@ def register_swarm(subparsers: argparse._SubParsersAction) -> None:
                    "(lossy-30, partition-heal, crash-3, duplicate-reorder, chaos)")
     p.add_argument("--dead-after", type=float, default=5.0, metavar="T",
                    help="time units of silence before a robot is declared dead")
+    p.add_argument("--relay", action="store_true",
+                   help="re-send news adopted from another robot at once (repairs heavy loss "
+                        "sooner, for 2-3x the messages)")
     p.add_argument("--realtime", action="store_true",
                    help="run on the wall clock instead of the virtual one")
     p.add_argument("--time-unit", type=float, default=0.05, metavar="S",
@@ -153,7 +156,7 @@ def swarm_inputs(args: argparse.Namespace, time_unit: float):
         scenario.link["delay_ms"] = args.delay
     options = SwarmOptions(algorithm=args.algorithm, request_group=args.group,
                            seed=args.seed, dead_after=args.dead_after, time_unit=time_unit,
-                           time_limit=getattr(args, "time_limit", None),
+                           time_limit=getattr(args, "time_limit", None), relay=args.relay,
                            swarm_key=args.swarm_key or os.environ.get("GCBHA_SWARM_KEY"))
     return instance, scenario, options
 

@@ -41,11 +41,12 @@ class SwarmOptions:
     announce_every: float = 2.0
     time_limit: float | None = None  # default: the last deadline + 10
     swarm_key: str | None = None
+    relay: bool = False  # see SwarmConfig.relay
 
     def swarm_config(self, instance: Instance) -> SwarmConfig:
         return SwarmConfig(self.algorithm, self.request_group or instance.params.request_group,
                            self.group_bid, instance.params.lam, instance.params.capacity,
-                           self.quiet, self.rebroadcast, self.dead_after)
+                           self.quiet, self.rebroadcast, self.dead_after, relay=self.relay)
 
 
 def real_tasks(instance: Instance) -> list[Task]:

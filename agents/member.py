@@ -14,7 +14,7 @@ import numpy as np
 from gcbha.planner.distance import Estimator
 from gcbha.scenarios.model import Agent, Task
 
-from .core import AuctionCore, ConsensusState
+from .core import AuctionCore, Change, ConsensusState
 from .score import Scorer, Stop
 from .tasks import RoutePoint, decompose, group, unpack_and_sort
 
@@ -34,6 +34,10 @@ class SwarmConfig:
     rebroadcast: float = 1.0  # state re-sent this often (the heartbeat)
     dead_after: float = 5.0  # silent this long: declared dead
     send_gap: float = 0.1  # at most one step and one state sent per this long
+    # send a view that changed only by adopting a sender's at once (as if someone had missed
+    # the sender): a broadcast reached everyone the sender reaches, so by default that news
+    # waits for the next heartbeat; relaying repairs heavy loss sooner, for 2-3× the messages
+    relay: bool = False
 
 
 @dataclass
@@ -149,8 +153,9 @@ class SwarmMember:
         peer._winners = None
         if self.dead:
             state = self._without_dead(state)
-        if self.core.receive(state, now):
-            self._changed(now)
+        change = self.core.receive(state, now)
+        if change:
+            self._changed(now, announce=self.config.relay or bool(change & Change.OWN))
 
     def _without_dead(self, state: ConsensusState) -> ConsensusState:
         """What a peer still credits to a member this robot declared dead is not taken back
@@ -290,9 +295,11 @@ class SwarmMember:
             self.core.drop_item(j)
         return bool(expired)
 
-    def _changed(self, now: float) -> None:
+    def _changed(self, now: float, announce: bool = True) -> None:
+        """The view changed: rebuild the bundle, restart the quiet period, and (`announce`)
+        send the state at once rather than with the next heartbeat."""
         self.last_change = now
-        self.dirty = True
+        self.dirty |= announce
         self.rebuild = True
 
     # --- outputs ----------------------------------------------------------------------------

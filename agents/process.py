@@ -172,7 +172,8 @@ async def _open_session(cfg: ProcessConfig):
 
 
 async def _close_session(session, timeout: float = CLOSE_TIMEOUT_S) -> None:
-    await asyncio.wait_for(asyncio.to_thread(session.close), timeout)
+    async with asyncio.timeout(timeout):
+        await asyncio.to_thread(session.close)
 
 
 @dataclass
@@ -518,6 +519,8 @@ def add_process_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--dead-after-s", type=float, default=DEAD_AFTER_S, metavar="S",
                    help="with liveliness, silence declares a member dead only after at least "
                         "this many wall seconds")
+    p.add_argument("--relay", action="store_true",
+                   help="re-send news adopted from another robot at once")
     p.add_argument("--summary-every", type=float, default=2.0, metavar="T")
     p.add_argument("--no-liveliness", action="store_true",
                    help="notice dead peers by silence only (dead-after), not by Zenoh tokens")
@@ -535,7 +538,7 @@ def config_from_args(args: argparse.Namespace) -> ProcessConfig:
                            request_group=args.group, group_bid=args.group_bid,
                            estimator=args.estimator, seed=args.seed, quiet=args.quiet_period,
                            rebroadcast=args.rebroadcast, dead_after=args.dead_after,
-                           time_unit=args.time_unit,
+                           time_unit=args.time_unit, relay=args.relay,
                            swarm_key=args.swarm_key or os.environ.get("GCBHA_SWARM_KEY"))
     options = wall_dead_after(options, not args.no_liveliness, args.dead_after_s)
     link = None
@@ -560,6 +563,8 @@ def process_argv(cfg: ProcessConfig, faults_path: str | None = None) -> list[str
              "--quiet-period", repr(o.quiet), "--rebroadcast", repr(o.rebroadcast),
              "--dead-after", repr(o.dead_after), "--dead-after-s", "0",
              "--summary-every", repr(cfg.summary_every)]
+    if o.relay:
+        argv.append("--relay")
     if o.request_group is not None:
         argv += ["--group", repr(o.request_group)]
     if o.estimator:

@@ -1,7 +1,7 @@
 """In-process swarm figures: wall time to first consensus and messages, clean and lossy-30.
 
     /work/venv/bin/python bench/swarm.py [--agents 10,50,100] [--tasks 100,200]
-        [--scenarios clean,lossy-30] [--seed 1] [--horizon 40]
+        [--scenarios clean,lossy-30] [--seed 1] [--horizon 40] [--relay]
 
 Each run is the in-process swarm (`run_inprocess`, memory bus, virtual clock) on a
 generated Table III instance (80×80 warehouse). "First consensus" is `run_swarm`'s: some
@@ -31,16 +31,17 @@ def ints(text: str) -> list[int]:
 
 
 def run_one(n_agents: int, n_tasks: int, scenario_name: str, seed: int,
-            horizon: float) -> dict:
+            horizon: float, relay: bool = False) -> dict:
     instance = generate_instance(np.random.default_rng(seed), n_agents, n_tasks)
     ids = [a.id for a in instance.agents]
     scenario = (Scenario() if scenario_name == "clean"
                 else load_scenario(scenario_name, ids, np.random.default_rng(seed)))
     return {"agents": n_agents, "tasks": n_tasks, "scenario": scenario_name,
-            **run_memory(instance, scenario, seed, horizon)}
+            **run_memory(instance, scenario, seed, horizon, relay)}
 
 
-def run_memory(instance, scenario: Scenario, seed: int, horizon: float) -> dict:
+def run_memory(instance, scenario: Scenario, seed: int, horizon: float,
+               relay: bool = False) -> dict:
     """One in-process run to `horizon`: first consensus (swarm time, wall, messages)."""
     ticks: dict[float, tuple[float, int]] = {}
     wall0 = time.perf_counter()
@@ -48,7 +49,7 @@ def run_memory(instance, scenario: Scenario, seed: int, horizon: float) -> dict:
     def progress(p: dict) -> None:
         ticks[p["t"]] = (time.perf_counter() - wall0, p["sent"])
 
-    options = SwarmOptions(seed=seed, time_limit=horizon)
+    options = SwarmOptions(seed=seed, time_limit=horizon, relay=relay)
     facts, _ = run_virtual(run_inprocess(instance, options, scenario, progress))
     at = facts.consensus_at
     wall, sent = ticks.get(at, (None, None)) if at is not None else (None, None)
@@ -66,6 +67,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--tasks", type=ints, default=[100, 200])
     ap.add_argument("--scenarios", default="clean,lossy-30")
     ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--relay", action="store_true",
+                    help="robots re-send adopted news at once (SwarmConfig.relay)")
     ap.add_argument("--horizon", type=float, default=40.0,
                     help="time units each run lasts (consensus comes well before)")
     args = ap.parse_args(argv)
@@ -76,7 +79,7 @@ def main(argv: list[str] | None = None) -> int:
     for n in args.agents:
         for m in args.tasks:
             for sc in args.scenarios.split(","):
-                r = run_one(n, m, sc, args.seed, args.horizon)
+                r = run_one(n, m, sc, args.seed, args.horizon, args.relay)
                 print(f"{n:>6} {m:>5} {sc:<10} {fmt(r['consensus_t'], '8.1f')} "
                       f"{fmt(r['wall_s'], '8.2f')} {fmt(r['messages'], '9d')} "
                       f"{r['run_wall_s']:7.1f}", flush=True)

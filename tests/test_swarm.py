@@ -13,12 +13,13 @@ from gcbha.scenarios.generate import generate_instance
 from gcbha.transport.clock import run_realtime, run_virtual
 
 
-def _run(scenario_name: str | None, seed: int, n_agents: int = 6, n_tasks: int = 10):
+def _run(scenario_name: str | None, seed: int, n_agents: int = 6, n_tasks: int = 10,
+         relay: bool = False):
     inst = generate_instance(np.random.default_rng(seed), n_agents, n_tasks)
     ids = [a.id for a in inst.agents]
     sc = load_scenario(scenario_name, ids, np.random.default_rng(seed)) if scenario_name \
         else Scenario()
-    facts, live = run_virtual(run_inprocess(inst, SwarmOptions(seed=seed), sc))
+    facts, live = run_virtual(run_inprocess(inst, SwarmOptions(seed=seed, relay=relay), sc))
     return inst, {**live, "instance": inst}, build_report(inst, facts, "gcbha", sc.name)
 
 
@@ -56,6 +57,54 @@ def test_fault_scenarios_hold(name, seed):
     _check(report, facts)
     if name in ("lossy-30", "duplicate-reorder", "partition-heal"):
         assert not report["duplicates"]
+
+
+@pytest.mark.parametrize("name", ["lossy-30", "chaos"])
+@pytest.mark.parametrize("seed", range(1, 4))
+def test_relaying_adopted_news_holds_too(name, seed):
+    _, facts, report = _run(name, seed, relay=True)
+    _check(report, facts)
+
+
+def test_adopted_news_waits_for_the_heartbeat_unless_relayed():
+    """On a clean bus every robot hears the sender itself: without relays the run agrees
+    just the same, with fewer states sent."""
+    sent = {}
+    for relay in (False, True):
+        _, facts, report = _run(None, 3, n_agents=10, n_tasks=16, relay=relay)
+        _check(report, facts)
+        sent[relay] = facts["bus"].stats.sent
+    assert sent[False] < sent[True]
+
+
+def test_a_robot_cancelled_as_it_is_woken_stops():
+    """The launcher cancels every robot at the end of a run. One whose wake-up came in the
+    same instant must stop too: with asyncio.wait_for (Python 3.11) it ran on, and the
+    launcher waited for it for ever."""
+    import asyncio
+
+    from gcbha.agents.actor import RobotActor
+    from gcbha.agents.member import SwarmMember
+    from gcbha.planner.distance import make_estimator
+    from gcbha.transport.memory import MemoryBus
+    from gcbha.transport.messages import Decoder, Sender
+
+    inst = generate_instance(np.random.default_rng(3), 2, 2)
+    agent = inst.agents[0]
+    decoder = Decoder("gcbha")
+    bus = MemoryBus("gcbha", np.random.default_rng(0), decoder=decoder)
+    member = SwarmMember(agent, inst.agents, make_estimator("eq8", inst.grid, inst.layout))
+    actor = RobotActor(member, bus.endpoint(str(agent.id)), Sender("gcbha", agent.id), decoder)
+
+    async def main() -> bool:
+        robot = asyncio.create_task(actor.run(asyncio.get_running_loop().time()))
+        await asyncio.sleep(0.5)  # it waits for a wake-up (send gap 0.1, period 1)
+        actor._wake.set()
+        robot.cancel()
+        await asyncio.sleep(5.0)
+        return robot.cancelled()
+
+    assert run_virtual(main())
 
 
 def test_clean_run_delivers_and_agrees():

@@ -100,6 +100,22 @@ def exited_cleanly(extra: dict) -> None:
             assert p.popen.returncode == 0, (p.ids, p.popen.returncode)
 
 
+@pytest.mark.parametrize("relay", [False, True])
+def test_process_flags_carry_the_launchers_options(relay):
+    """What the launcher passes a process (`process_argv`) parses back into its options."""
+    import argparse
+
+    from gcbha.agents.process import add_process_arguments, config_from_args
+
+    opts = SwarmOptions(seed=7, algorithm="cbga", request_group=80.0, quiet=2.0,
+                        rebroadcast=0.5, dead_after=4.0, time_unit=0.2, relay=relay)
+    cfg = ProcessConfig(("tcp/127.0.0.1:7447",), "inst.json", opts, mode="client")
+    p = argparse.ArgumentParser()
+    add_process_arguments(p)
+    back = config_from_args(p.parse_args(process_argv(cfg)))
+    assert back.options == opts and back.mode == "client" and back.router == cfg.router
+
+
 def test_robots_are_grouped_into_processes_only_when_they_outnumber_the_cores():
     import argparse
     import math

@@ -328,7 +328,8 @@ class MemoryEndpoint(Transport):
             self.bus._schedule(verdict.delays[0], server._handle_request, topic,
                                bytes(payload), self, fut)
         try:
-            return await asyncio.wait_for(asyncio.shield(fut), timeout)
+            async with asyncio.timeout(timeout):  # (wait_for can swallow a cancellation)
+                return await asyncio.shield(fut)
         except TimeoutError:
             self.stats.request_timeouts += 1
             raise RequestTimeout(f"no reply on {topic!r} within {timeout} s") from None

@@ -638,7 +638,8 @@ class ZenohTransport(Transport):
                 timeout=timeout,
                 congestion_control=zenoh.CongestionControl.BLOCK,
             )
-            return await asyncio.wait_for(asyncio.shield(fut), timeout + 1.0)
+            async with asyncio.timeout(timeout + 1.0):  # (wait_for can swallow a cancellation)
+                return await asyncio.shield(fut)
         except RequestTimeout:
             self.stats.request_timeouts += 1
             raise
@@ -723,4 +724,5 @@ class ZenohTransport(Transport):
                 log.debug("zenoh publisher undeclare: %r", exc)
         self._publishers.clear()
         if self.owns_session:
-            await asyncio.wait_for(asyncio.to_thread(self.session.close), timeout)
+            async with asyncio.timeout(timeout):
+                await asyncio.to_thread(self.session.close)
