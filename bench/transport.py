@@ -22,7 +22,7 @@ import numpy as np
 
 from gcbha.transport.clock import run_virtual
 from gcbha.transport.memory import MemoryBus
-from gcbha.transport.messages import Decoder, Sender
+from gcbha.transport.messages import BID_ROW, Decoder, Sender
 from gcbha.transport.zenoh import ZenohTransport, free_port
 
 ROWS: list[tuple[str, str]] = []
