@@ -116,7 +116,7 @@ def register_swarm(subparsers: argparse._SubParsersAction) -> None:
                    help="time units of silence before a robot is declared dead")
     p.add_argument("--relay", action="store_true",
                    help="re-send news adopted from another robot at once (repairs heavy loss "
-                        "sooner, for 2-3x the messages)")
+                        "a little sooner, for about 2.7x the messages)")
     p.add_argument("--realtime", action="store_true",
                    help="run on the wall clock instead of the virtual one")
     p.add_argument("--time-unit", type=float, default=0.05, metavar="S",

@@ -36,7 +36,8 @@ class SwarmConfig:
     send_gap: float = 0.1  # at most one step and one state sent per this long
     # send a view that changed only by adopting a sender's at once (as if someone had missed
     # the sender): a broadcast reached everyone the sender reaches, so by default that news
-    # waits for the next heartbeat; relaying repairs heavy loss sooner, for 2-3× the messages
+    # waits for the next heartbeat; relaying repairs heavy loss a little sooner, for about
+    # 2.7× the messages (README)
     relay: bool = False
 
 

@@ -72,6 +72,12 @@ class Packed:
 
     dtype: np.dtype
     neg_inf: bool = False
+    floats: tuple = field(init=False, compare=False, repr=False)  # the float columns
+
+    def __post_init__(self) -> None:
+        names = self.dtype.names
+        object.__setattr__(self, "floats", (None,) if names is None else tuple(
+            n for n in names if self.dtype[n].kind == "f"))
 
 
 F64S = Packed(np.dtype("<f8"), neg_inf=True)  # a row of floats (the stamps)
@@ -81,17 +87,16 @@ BIDS = Packed(BID_ROW)  # (task, winner, bid) rows
 
 def unpack(schema: Packed, value: Any) -> np.ndarray | None:
     """The rows packed in `value`, or None when it is not such a table (see `Packed`)."""
-    size = schema.dtype.itemsize
-    if type(value) is not bytes or len(value) % size:
+    if type(value) is not bytes or len(value) % schema.dtype.itemsize:
         return None
     rows = np.frombuffer(value, dtype=schema.dtype)
-    names = schema.dtype.names
-    cols = [rows] if names is None else [rows[n] for n in names if rows.dtype[n].kind == "f"]
-    for col in cols:
-        if len(col) and not col.max() < math.inf:  # NaN or +inf
-            return None
-        if len(col) and not schema.neg_inf and not col.min() > -math.inf:
-            return None
+    if len(rows):
+        for name in schema.floats:
+            col = rows if name is None else rows[name]
+            if not col.max() < math.inf:  # NaN or +inf
+                return None
+            if not schema.neg_inf and not col.min() > -math.inf:
+                return None
     return rows
 
 
@@ -280,7 +285,7 @@ def compile_schema(schema: Any) -> Callable[[Any], Any]:
 
         return number
     if isinstance(schema, Packed):
-        return _packed_validator(schema)
+        return lambda v: v if unpack(schema, v) is not None else _fail()
     if isinstance(schema, Opt):
         inner = compile_schema(schema.inner)
         return lambda v: None if v is None else inner(v)
@@ -319,27 +324,6 @@ def compile_schema(schema: Any) -> Callable[[Any], Any]:
              f"    return {{{fields}}}\n", scope)
         return scope["record"]
     raise TypeError(f"bad schema: {schema!r}")
-
-
-def _packed_validator(schema: Packed) -> Callable[[Any], Any]:
-    """`unpack`'s checks with the row layout worked out once."""
-    size, dtype, neg_inf, inf = schema.dtype.itemsize, schema.dtype, schema.neg_inf, math.inf
-    names = dtype.names
-    floats = [None] if names is None else [n for n in names if dtype[n].kind == "f"]
-    frombuffer = np.frombuffer
-
-    def packed(v: Any) -> bytes:
-        if type(v) is not bytes or len(v) % size:
-            raise _Mismatch
-        if v:
-            rows = frombuffer(v, dtype)
-            for name in floats:
-                col = rows if name is None else rows[name]
-                if not col.max() < inf or (not neg_inf and not col.min() > -inf):
-                    raise _Mismatch
-        return v
-
-    return packed
 
 
 def _scalar_lines(kind: str, var: str, indent: str, convert: str) -> list[str]:
