@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import asyncio
 import logging
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -53,6 +53,8 @@ class RobotActor:
         self.travel = travel or member.distance
         self.transport = transport
         self.sender = sender
+        # states are numbered on their own, so that a receiver's gaps are states it missed
+        self.state_sender = replace(sender, seq=0)
         self.decoder = decoder
         self.time_unit = time_unit
         self.plan_timeout = plan_timeout
@@ -88,6 +90,7 @@ class RobotActor:
                     or msg.src not in m.core.pos:
                 self.transport.stats.dropped_malformed += 1  # not of this fleet
                 return
+            m.count_state(msg.src, msg.inc, msg.seq)
             key = (msg.inc, b["bids"], b["committed"], b["delivered"])
             if self._last.get(msg.src) == key and m.on_repeat(
                     msg.src, msg.inc, now, np.frombuffer(b["stamps"], dtype=F64S.dtype)):
@@ -148,7 +151,7 @@ class RobotActor:
         body = state_body(m.state(), [t for t, a in m.delivered.items() if a == m.id],
                           m.believed_dead(), m.status)
         try:
-            await self.transport.publish("state", self.sender.encode("state", body, now))
+            await self.transport.publish("state", self.state_sender.encode("state", body, now))
         except TransportError as exc:
             log.debug("robot %s: state not sent: %s", m.id, exc)
 

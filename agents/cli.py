@@ -114,9 +114,9 @@ def register_swarm(subparsers: argparse._SubParsersAction) -> None:
                    "(lossy-30, partition-heal, crash-3, duplicate-reorder, chaos)")
     p.add_argument("--dead-after", type=float, default=5.0, metavar="T",
                    help="time units of silence before a robot is declared dead")
-    p.add_argument("--relay", action="store_true",
-                   help="re-send news adopted from another robot at once (repairs heavy loss "
-                        "a little sooner, for about 2.7x the messages)")
+    p.add_argument("--relay", default="auto", choices=("auto", "on", "off"),
+                   help="re-send news adopted from another robot at once: on, off, or auto "
+                        "(once states are seen missing; default)")
     p.add_argument("--realtime", action="store_true",
                    help="run on the wall clock instead of the virtual one")
     p.add_argument("--time-unit", type=float, default=0.05, metavar="S",

@@ -41,7 +41,7 @@ class SwarmOptions:
     announce_every: float = 2.0
     time_limit: float | None = None  # default: the last deadline + 10
     swarm_key: str | None = None
-    relay: bool = False  # see SwarmConfig.relay
+    relay: str = "auto"  # see SwarmConfig.relay
 
     def swarm_config(self, instance: Instance) -> SwarmConfig:
         return SwarmConfig(self.algorithm, self.request_group or instance.params.request_group,

@@ -34,11 +34,15 @@ class SwarmConfig:
     rebroadcast: float = 1.0  # state re-sent this often (the heartbeat)
     dead_after: float = 5.0  # silent this long: declared dead
     send_gap: float = 0.1  # at most one step and one state sent per this long
-    # send a view that changed only by adopting a sender's at once (as if someone had missed
-    # the sender): a broadcast reached everyone the sender reaches, so by default that news
-    # waits for the next heartbeat; relaying repairs heavy loss a little sooner, for about
-    # 2.7× the messages (README)
-    relay: bool = False
+    # send a view that changed only by adopting a sender's at once ("on"), or only with the
+    # next heartbeat ("off": the broadcast reached everyone the sender reaches), or "auto":
+    # relay once this robot has seen states go missing (README: relays repair heavy loss
+    # sooner; on a clean bus they are only more messages)
+    relay: str = "auto"
+
+
+RELAY_MODES = ("auto", "on", "off")
+LOSS_TO_RELAY = 0.02  # the share of peers' states seen missing that turns relaying on
 
 
 @dataclass
@@ -87,9 +91,16 @@ class SwarmMember:
     last_change: float = 0.0
     dirty: bool = True  # the state has changed since it was last sent
     rebuild: bool = True  # the view has changed since the bundle was last built
+    # peers number their states (the envelope's `seq`): the newest seen per (peer,
+    # incarnation), and how many states arrived and how many never did
+    state_seq: dict[tuple[int, int], int] = field(default_factory=dict)
+    states_heard: int = 0
+    states_missed: int = 0
 
     def __post_init__(self) -> None:
         c = self.config
+        if c.relay not in RELAY_MODES:
+            raise ValueError(f"relay: {c.relay!r} is not one of {', '.join(RELAY_MODES)}")
         if self.home is None:
             self.home = self.agent.pos
         if self.home != self.agent.pos:
@@ -156,7 +167,30 @@ class SwarmMember:
             state = self._without_dead(state)
         change = self.core.receive(state, now)
         if change:
-            self._changed(now, announce=self.config.relay or bool(change & Change.OWN))
+            self._changed(now, announce=bool(change & Change.OWN) or self.relaying())
+
+    def count_state(self, src: int, inc: int, seq: int) -> None:
+        """A state numbered `seq` came from `src`: count the ones skipped as missing (one
+        that arrives late, out of order, is taken off again; a duplicate counts nothing)."""
+        last = self.state_seq.get((src, inc))
+        if last is None or seq > last:
+            if last is not None:
+                self.states_missed += seq - last - 1
+            self.state_seq[(src, inc)] = seq
+            self.states_heard += 1
+        elif seq < last and self.states_missed:
+            self.states_missed -= 1
+            self.states_heard += 1
+
+    def loss(self) -> float:
+        """The share of peers' states that went missing so far."""
+        total = self.states_heard + self.states_missed
+        return self.states_missed / total if total else 0.0
+
+    def relaying(self) -> bool:
+        """Whether a view changed by adoption alone is sent at once (see `SwarmConfig.relay`)."""
+        relay = self.config.relay
+        return relay == "on" or (relay == "auto" and self.loss() > LOSS_TO_RELAY)
 
     def _without_dead(self, state: ConsensusState) -> ConsensusState:
         """What a peer still credits to a member this robot declared dead is not taken back

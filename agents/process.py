@@ -519,8 +519,9 @@ def add_process_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--dead-after-s", type=float, default=DEAD_AFTER_S, metavar="S",
                    help="with liveliness, silence declares a member dead only after at least "
                         "this many wall seconds")
-    p.add_argument("--relay", action="store_true",
-                   help="re-send news adopted from another robot at once")
+    p.add_argument("--relay", default=d.relay, choices=("auto", "on", "off"),
+                   help="re-send news adopted from another robot at once (auto: once states "
+                        "are seen missing)")
     p.add_argument("--summary-every", type=float, default=2.0, metavar="T")
     p.add_argument("--no-liveliness", action="store_true",
                    help="notice dead peers by silence only (dead-after), not by Zenoh tokens")
@@ -563,8 +564,8 @@ def process_argv(cfg: ProcessConfig, faults_path: str | None = None) -> list[str
              "--quiet-period", repr(o.quiet), "--rebroadcast", repr(o.rebroadcast),
              "--dead-after", repr(o.dead_after), "--dead-after-s", "0",
              "--summary-every", repr(cfg.summary_every)]
-    if o.relay:
-        argv.append("--relay")
+    if o.relay != SwarmOptions().relay:
+        argv += ["--relay", o.relay]
     if o.request_group is not None:
         argv += ["--group", repr(o.request_group)]
     if o.estimator:

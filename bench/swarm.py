@@ -1,7 +1,7 @@
 """In-process swarm figures: wall time to first consensus and messages, clean and lossy-30.
 
     /work/venv/bin/python bench/swarm.py [--agents 10,50,100] [--tasks 100,200]
-        [--scenarios clean,lossy-30] [--seed 1] [--horizon 40] [--relay]
+        [--scenarios clean,lossy-30] [--seed 1] [--horizon 40] [--relay auto|on|off]
 
 Each run is the in-process swarm (`run_inprocess`, memory bus, virtual clock) on a
 generated Table III instance (80×80 warehouse). "First consensus" is `run_swarm`'s: some
@@ -31,7 +31,7 @@ def ints(text: str) -> list[int]:
 
 
 def run_one(n_agents: int, n_tasks: int, scenario_name: str, seed: int,
-            horizon: float, relay: bool = False) -> dict:
+            horizon: float, relay: str = "auto") -> dict:
     instance = generate_instance(np.random.default_rng(seed), n_agents, n_tasks)
     ids = [a.id for a in instance.agents]
     scenario = (Scenario() if scenario_name == "clean"
@@ -41,7 +41,7 @@ def run_one(n_agents: int, n_tasks: int, scenario_name: str, seed: int,
 
 
 def run_memory(instance, scenario: Scenario, seed: int, horizon: float,
-               relay: bool = False) -> dict:
+               relay: str = "auto") -> dict:
     """One in-process run to `horizon`: first consensus (swarm time, wall, messages)."""
     ticks: dict[float, tuple[float, int]] = {}
     wall0 = time.perf_counter()
@@ -67,8 +67,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--tasks", type=ints, default=[100, 200])
     ap.add_argument("--scenarios", default="clean,lossy-30")
     ap.add_argument("--seed", type=int, default=1)
-    ap.add_argument("--relay", action="store_true",
-                    help="robots re-send adopted news at once (SwarmConfig.relay)")
+    ap.add_argument("--relay", default="auto", choices=("auto", "on", "off"),
+                    help="when robots re-send adopted news at once (SwarmConfig.relay)")
     ap.add_argument("--horizon", type=float, default=40.0,
                     help="time units each run lasts (consensus comes well before)")
     args = ap.parse_args(argv)

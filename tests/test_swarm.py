@@ -14,7 +14,7 @@ from gcbha.transport.clock import run_realtime, run_virtual
 
 
 def _run(scenario_name: str | None, seed: int, n_agents: int = 6, n_tasks: int = 10,
-         relay: bool = False):
+         relay: str = "auto"):
     inst = generate_instance(np.random.default_rng(seed), n_agents, n_tasks)
     ids = [a.id for a in inst.agents]
     sc = load_scenario(scenario_name, ids, np.random.default_rng(seed)) if scenario_name \
@@ -61,20 +61,29 @@ def test_fault_scenarios_hold(name, seed):
 
 @pytest.mark.parametrize("name", ["lossy-30", "chaos"])
 @pytest.mark.parametrize("seed", range(1, 4))
-def test_relaying_adopted_news_holds_too(name, seed):
-    _, facts, report = _run(name, seed, relay=True)
-    _check(report, facts)
+def test_relaying_or_not_holds_too(name, seed):
+    for relay in ("on", "off"):
+        _, facts, report = _run(name, seed, relay=relay)
+        _check(report, facts)
 
 
-def test_adopted_news_waits_for_the_heartbeat_unless_relayed():
-    """On a clean bus every robot hears the sender itself: without relays the run agrees
-    just the same, with fewer states sent."""
+def test_adopted_news_is_relayed_only_once_states_go_missing():
+    """On a clean bus every robot hears the sender itself: without relays (what `auto` does
+    while nothing is missing) the run agrees just the same, with fewer states sent. Over
+    lossy links robots count the states they missed and `auto` starts relaying."""
     sent = {}
-    for relay in (False, True):
+    for relay in ("off", "auto", "on"):
         _, facts, report = _run(None, 3, n_agents=10, n_tasks=16, relay=relay)
         _check(report, facts)
         sent[relay] = facts["bus"].stats.sent
-    assert sent[False] < sent[True]
+        assert all(s.actor.member.states_missed == 0 for s in facts["slots"].values())
+    assert sent["off"] == sent["auto"] < sent["on"]
+    for relay in ("off", "auto"):
+        _, facts, report = _run("lossy-30", 3, n_agents=10, n_tasks=16, relay=relay)
+        _check(report, facts)
+        members = [s.actor.member for s in facts["slots"].values()]
+        assert all(0.15 < m.loss() < 0.45 for m in members)  # about the 30 % configured
+        assert all(m.relaying() == (relay == "auto") for m in members)
 
 
 def test_a_robot_cancelled_as_it_is_woken_stops():

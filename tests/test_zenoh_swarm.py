@@ -100,7 +100,7 @@ def exited_cleanly(extra: dict) -> None:
             assert p.popen.returncode == 0, (p.ids, p.popen.returncode)
 
 
-@pytest.mark.parametrize("relay", [False, True])
+@pytest.mark.parametrize("relay", ["auto", "on", "off"])
 def test_process_flags_carry_the_launchers_options(relay):
     """What the launcher passes a process (`process_argv`) parses back into its options."""
     import argparse
