@@ -562,10 +562,8 @@ def process_argv(cfg: ProcessConfig, faults_path: str | None = None) -> list[str
              "--lease", repr(cfg.lease_s), "--time-unit", repr(o.time_unit),
              "--seed", str(o.seed), "--algorithm", o.algorithm, "--group-bid", o.group_bid,
              "--quiet-period", repr(o.quiet), "--rebroadcast", repr(o.rebroadcast),
-             "--dead-after", repr(o.dead_after), "--dead-after-s", "0",
+             "--dead-after", repr(o.dead_after), "--dead-after-s", "0", "--relay", o.relay,
              "--summary-every", repr(cfg.summary_every)]
-    if o.relay != SwarmOptions().relay:
-        argv += ["--relay", o.relay]
     if o.request_group is not None:
         argv += ["--group", repr(o.request_group)]
     if o.estimator:

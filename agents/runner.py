@@ -95,12 +95,13 @@ def run_rounds(cores: list[AuctionCore], topology: Topology, max_rounds: int) ->
         dirty.clear()
         for sender, msg in outgoing:
             reach = graph.get(sender, set())
+            heard = reach | {sender}  # who has the sender's news after this round
             for receiver in sorted(reach):
                 stats.messages += 1
                 change = by_id[receiver].receive(msg, float(r))
                 if change:
                     changed = True
-                    if change & Change.OWN or not graph.get(receiver, set()) <= reach | {sender}:
+                    if change & Change.OWN or not graph.get(receiver, set()) <= heard:
                         dirty.add(receiver)
         quiet = 0 if changed else quiet + 1
         if quiet >= 2 and agreed(cores):
