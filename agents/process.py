@@ -59,7 +59,7 @@ from gcbha.transport.messages import Decoder, Message, Sender
 from .actor import RobotActor
 from .allocators import DEFAULT_ESTIMATOR
 from .launcher import SwarmOptions, parking
-from .member import SwarmMember
+from .member import RELAY_MODES, SwarmMember
 
 log = logging.getLogger(__name__)
 
@@ -519,7 +519,7 @@ def add_process_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--dead-after-s", type=float, default=DEAD_AFTER_S, metavar="S",
                    help="with liveliness, silence declares a member dead only after at least "
                         "this many wall seconds")
-    p.add_argument("--relay", default=d.relay, choices=("auto", "on", "off"),
+    p.add_argument("--relay", default=d.relay, choices=RELAY_MODES,
                    help="re-send news adopted from another robot at once (auto: once states "
                         "are seen missing)")
     p.add_argument("--summary-every", type=float, default=2.0, metavar="T")

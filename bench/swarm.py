@@ -20,6 +20,7 @@ import time
 import numpy as np
 
 from gcbha.agents.launcher import SwarmOptions
+from gcbha.agents.member import RELAY_MODES
 from gcbha.agents.scenario import Scenario, load_scenario
 from gcbha.agents.swarm import run_inprocess
 from gcbha.scenarios.generate import generate_instance
@@ -67,7 +68,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--tasks", type=ints, default=[100, 200])
     ap.add_argument("--scenarios", default="clean,lossy-30")
     ap.add_argument("--seed", type=int, default=1)
-    ap.add_argument("--relay", default="auto", choices=("auto", "on", "off"),
+    ap.add_argument("--relay", default="auto", choices=RELAY_MODES,
                     help="when robots re-send adopted news at once (SwarmConfig.relay)")
     ap.add_argument("--horizon", type=float, default=40.0,
                     help="time units each run lasts (consensus comes well before)")
