@@ -41,6 +41,7 @@ class Executed:
     plan_timeouts: int = 0  # requests that got no reply in time (each sent again at once)
     late_departures: int = 0  # paths that reached a pickup early despite the departure bound
     early_stops: int = 0  # pickups reached before their start anyway (the robot stopped there)
+    replans: int = 0  # walks cut short by the planner's `replan` (a robot stopped in the way)
 
 
 class RobotActor:
@@ -66,6 +67,9 @@ class RobotActor:
         self._tasks: list[asyncio.Task] = []
         self._subs: list = []
         self._slowest_reply = 0.0  # loop seconds of the slowest planner reply so far
+        self.leg: list[Move] = []  # the moves of the path being walked
+        self._replan = asyncio.Event()  # the planner says: a robot stopped across the path
+        self._asked_at = -float("inf")  # when the last plan request was sent
 
     # --- clock ------------------------------------------------------------------------------
     def now(self) -> float:
@@ -99,6 +103,10 @@ class RobotActor:
             m.on_state(msg.src, msg.inc, message_state(msg), b["delivered"], now)
         elif msg.type == "delivery":
             m.on_delivered(msg.body["task"], msg.body["agent"], now)
+        elif msg.type == "replan" and msg.src == "planner":
+            # (a path asked for after the planner saw the robot stop already avoids it)
+            if any(r == m.id and t >= self._asked_at for r, t in msg.body["robots"]):
+                self._replan.set()
         if m.rebuild or m.dirty:  # wake the loop only for what it must act on at once
             self._wake.set()
 
@@ -106,7 +114,7 @@ class RobotActor:
     async def run(self, t0: float) -> None:
         """Run until cancelled; `t0` is the loop time of the swarm's time zero."""
         self._t0 = t0
-        for topic in ("tasks", "state", "delivery"):
+        for topic in ("tasks", "state", "delivery", "replan"):
             self._subs.append(self.transport.subscribe_messages(topic, self._on_message))
         period = self.member.config.rebroadcast
         last_sent = -float("inf")
@@ -194,9 +202,17 @@ class RobotActor:
                 break
             moves, tick = planned
             self.executed.tick = tick
+            self.leg = moves
             held = bool(hold) and bool(segment) and segment[0].kind == "pickup" \
                 and m.agent.covers(self.pos, segment[0].pos)
-            hold = await self._walk(moves, tick, targets, len(segment), held)
+            walked = await self._walk(moves, tick, targets, len(segment), held)
+            self.leg = []
+            if walked is None:  # a robot stopped across the path: a new one from here
+                self.executed.replans += 1
+                if not (held and self.now() < hold):
+                    hold = 0.0
+                continue
+            hold = walked
             self.executed.early_stops += hold > 0
             if last and not hold:
                 break
@@ -229,11 +245,13 @@ class RobotActor:
         return 0.0
 
     async def _walk(self, moves: list[Move], tick: float, targets: list[RoutePoint],
-                    n: int, held: bool = False) -> float:
+                    n: int, held: bool = False) -> float | None:
         """Follow the moves, reporting the first `n` targets as they are reached (removing
         them from `targets`). Returns the time to hold until when a pickup was reached before
-        its `t_start` (the rest must be re-planned from there), else 0. With `held` the path
-        starts by holding the robot on the pickup where it stands."""
+        its `t_start` (the rest must be re-planned from there), else 0; None when the
+        planner's `replan` cut it short: the robot stays where it is, and a move under way
+        is given up (it was between the two cells and backs off to the first). With `held`
+        the path starts by holding the robot on the pickup where it stands."""
         m = self.member
         goal = targets[:n]
 
@@ -251,7 +269,8 @@ class RobotActor:
         for t_dep, x0, y0, t_arr, x1, y1 in moves:
             if hold:
                 return hold
-            await self.sleep_until(t_arr * tick)
+            if not await self._until(t_arr * tick):
+                return None
             self.pos = (int(x1), int(y1))
             self.executed.moves.append((t_dep, int(x0), int(y0), t_arr, int(x1), int(y1)))
             hold = await arrived()
@@ -262,6 +281,17 @@ class RobotActor:
                         point.task.id)
             targets.remove(point)
         return 0.0
+
+    async def _until(self, t: float) -> bool:
+        """Sleep until time `t`, unless the planner asks for a new path first (False)."""
+        delay = (t - self.now()) * self.time_unit
+        if delay > 0 and not self._replan.is_set():
+            try:
+                async with asyncio.timeout(delay):
+                    await self._replan.wait()
+            except TimeoutError:
+                pass
+        return not self._replan.is_set()
 
     async def _reached(self, point: RoutePoint, now: float) -> None:
         m = self.member
@@ -301,6 +331,8 @@ class RobotActor:
                     "start": list(self.pos), "t0": now, "targets": [list(c) for c in cells],
                     "hold_until": hold}
             payload = self.sender.encode("plan_request", body, now)
+            self._asked_at = now  # planned from now on: older `replan`s are moot
+            self._replan.clear()
             sent = loop.time()
             try:
                 raw = await self.transport.request("plan", payload, timeout=self.plan_wait())

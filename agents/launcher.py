@@ -14,6 +14,7 @@ import numpy as np
 
 from gcbha.planner.distance import Exact, make_estimator
 from gcbha.scenarios.model import Agent, Instance, Task
+from gcbha.transport.base import member_token
 from gcbha.transport.memory import MemoryBus
 from gcbha.transport.messages import Decoder, Message, Sender
 
@@ -132,7 +133,8 @@ async def run_swarm(instance: Instance, options: SwarmOptions, scenario: Scenari
                     ) -> tuple[RunFacts, dict]:
     """Run one in-process swarm on the running loop. Returns the facts the report needs, and
     the live objects (`slots`, `bus`) for tests and benchmarks that look inside.
-    `planner_service(endpoint)` starts the planner on its own bus endpoint."""
+    `planner_service(endpoint, clock)` starts the planner on its own bus endpoint (`clock()`:
+    the swarm's time in time units)."""
     loop = asyncio.get_running_loop()
     rng = np.random.default_rng(options.seed)
     decoder = Decoder(options.swarm, key=options.swarm_key)
@@ -158,8 +160,12 @@ async def run_swarm(instance: Instance, options: SwarmOptions, scenario: Scenari
     obs_ep = bus.endpoint("observer")
     for topic in ("state", "delivery"):
         obs_ep.subscribe_messages(topic, observer.on_message)
+
+    def now() -> float:
+        return (loop.time() - t0) / options.time_unit
+
     planner_ep = bus.endpoint("planner")
-    planner = planner_service(planner_ep)
+    planner = planner_service(planner_ep, now)
     announcer = Sender(options.swarm, "observer", 0, options.swarm_key)
     faults: list[dict] = []
 
@@ -168,6 +174,7 @@ async def run_swarm(instance: Instance, options: SwarmOptions, scenario: Scenari
 
     def start_robot(agent: Agent, inc: int, now: float) -> None:
         ep = bus.endpoint(str(agent.id))
+        ep.declare_member(member_token(agent.id, inc))  # the planner watches who leaves
         member = SwarmMember(agent, instance.agents, est, config, inc=inc, started=now,
                              home=homes[agent.id], groupings=groupings)
         actor = RobotActor(member, ep, Sender(options.swarm, agent.id, inc, options.swarm_key),
@@ -179,9 +186,6 @@ async def run_swarm(instance: Instance, options: SwarmOptions, scenario: Scenari
 
     for a in instance.agents:
         start_robot(a, 0, 0.0)
-
-    def now() -> float:
-        return (loop.time() - t0) / options.time_unit
 
     async def announce() -> None:
         body = {"tasks": [task_body(t) for t in instance.tasks]}

@@ -53,6 +53,7 @@ import numpy as np
 from gcbha.planner.distance import Estimator, Exact, make_estimator
 from gcbha.scenarios.formats import load_instance
 from gcbha.scenarios.model import Instance
+from gcbha.transport.base import member_token, parse_token
 from gcbha.transport.faults import Delay, FaultModel
 from gcbha.transport.messages import Decoder, Message, Sender
 
@@ -94,15 +95,6 @@ class RobotSpec:
     id: int
     inc: int = 0
     pos: tuple[int, int] | None = None
-
-
-def member_token(robot: int, inc: int) -> str:
-    return f"{robot}.{inc}"
-
-
-def parse_token(name: str) -> tuple[int, int] | None:
-    rid, _, inc = name.partition(".")
-    return (int(rid), int(inc)) if rid.isdigit() and inc.isdigit() else None
 
 
 def wall_dead_after(options: SwarmOptions, liveliness: bool, floor_s: float) -> SwarmOptions:
@@ -194,7 +186,8 @@ def summary_body(robot: _Robot, final: bool, drops: Mapping[str, int]) -> dict[s
     counters += sorted((f"dropped:{k}", int(v)) for k, v in drops.items())
     return {
         "agent": robot.spec.id, "final": final, "pos": list(actor.pos),
-        "moves": [list(m) for m in ex.moves], "tick": ex.tick,
+        "moves": [list(m) for m in ex.moves], "leg": [list(m) for m in actor.leg],
+        "tick": ex.tick,
         "events": [[e["task"], e["kind"], e["t"]] for e in ex.events],
         "committed": [[p.task.id, p.kind, p.pos[0], p.pos[1], p.eta] for p in ex.committed],
         "plan_failures": ex.plan_failures,
@@ -439,6 +432,7 @@ async def _summaries(robots: list[_Robot], decoder: Decoder, cfg: ProcessConfig,
         for n, r in enumerate(robots):
             ex = r.actor.executed
             sig = (len(ex.moves), len(ex.events), len(ex.committed), ex.plan_failures,
+                   len(r.actor.leg), r.actor.leg[:1],
                    sum(decoder.dropped.values()) if n == 0 else 0)
             if sig != r.sent:
                 r.sent = sig
@@ -465,20 +459,31 @@ async def run_planner(cfg: ProcessConfig, ready: Callable[[], None] | None = Non
         transport = ZenohTransport(session, PLANNER, opts.swarm, decoder=decoder,
                                    owns_session=False)
         planner = LegPlanner(instance.grid, instance.agents)
-        service = PlannerService(planner, transport, Sender(opts.swarm, PLANNER, 0,
-                                                            opts.swarm_key), decoder)
+        epoch: list[float] = []  # the swarm's time zero (wall clock), once it has started
 
-        def on_stop(_topic: str, msg: Message) -> None:
-            if msg.src == "observer":
+        def clock() -> float | None:
+            return (time.time() - epoch[0]) / opts.time_unit if epoch else None
+
+        service = PlannerService(planner, transport, Sender(opts.swarm, PLANNER, 0,
+                                                            opts.swarm_key), decoder,
+                                 clock=clock, notice_every_s=opts.time_unit)
+
+        def on_control(_topic: str, msg: Message) -> None:
+            if msg.src != "observer":
+                return
+            if msg.type == "start" and not epoch:
+                epoch.append(msg.body["epoch"])
+            elif msg.type == "stop":
                 stop.set()
 
-        transport.subscribe_messages("stop", on_stop)
+        transport.subscribe_messages("start", on_control)
+        transport.subscribe_messages("stop", on_control)
         transport.declare_member(PLANNER)
         if ready is not None:
             ready()
         await stop.wait()
-        return {"calls": planner.calls, "failures": planner.failures,
-                **transport.stats.as_dict()}
+        return {"calls": planner.calls, "failures": planner.failures, "halts": service.halts,
+                "notices": service.notices, **transport.stats.as_dict()}
     finally:
         signals.remove()
         if service is not None:

@@ -2,6 +2,7 @@
 the observer saw on the bus. The in-process and the Zenoh launchers both fill `RunFacts`."""
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 from gcbha.planner.distance import Estimator
@@ -61,7 +62,8 @@ def build_report(instance: Instance, facts: RunFacts, algorithm: str, scenario_n
                        "route": [{"task": p.task.id, "kind": p.kind, "pos": list(p.pos),
                                   "eta": round(p.eta, 3)} for p in route],
                        "predicted_length": length})
-        moves.append({"id": rid, "size": agent.size, "speed": agent.speed, "moves": ms})
+        moves.append({"id": rid, "size": agent.size, "speed": agent.speed, "moves": ms,
+                      "start": list(agent.pos)})
     tick = next((a.tick for acts in actors.values() for a in acts if a.moves),
                 1.0 / instance.max_speed)
     delivered, missed, open_ = [], [], []
@@ -90,7 +92,7 @@ def build_report(instance: Instance, facts: RunFacts, algorithm: str, scenario_n
                           "reason": "the run ended before it was delivered"})
     views = [{"agent": rid, "winners": {str(j): w for j, w in r.views.items()}}
              for rid, r in sorted(records.items()) if r.alive and r.views is not None]
-    conflicts = count_conflicts(instance, moves, tick)
+    conflicts = count_conflicts(instance, moves, tick, end)
     score = 0.0
     for rid, acts in actors.items():
         events = [e for a in acts for e in a.events]
@@ -119,10 +121,13 @@ def build_report(instance: Instance, facts: RunFacts, algorithm: str, scenario_n
     }
 
 
-def count_conflicts(instance: Instance, moves: list[dict], tick: float) -> int:
+def count_conflicts(instance: Instance | None, moves: list[dict], tick: float,
+                    end: float | None = None) -> int:
     """Pairs of robots whose footprints overlap at some tick of the moves they executed (a
     moving robot holds both footprints between its boundary ticks; between two moves it holds
-    where it stands)."""
+    where it stands). With the run's `end` (time units), a robot also stands where its last
+    move left it until then, or on its `start` if it never moved: a robot that died is an
+    obstacle there for the rest of the run."""
     occupied: dict[tuple[int, int, int], int] = {}
     conflicts: set[tuple[int, int]] = set()
 
@@ -147,5 +152,11 @@ def count_conflicts(instance: Instance, moves: list[dict], tick: float) -> int:
                     hold(rid, t, (x1, y1), k)
         if entry["moves"]:
             _, _, _, t1, x1, y1 = entry["moves"][-1]
-            hold(rid, int(t1), (x1, y1), k)
+            last = (int(t1), (x1, y1))
+        elif "start" in entry:
+            last = (0, tuple(entry["start"]))
+        if last is not None:
+            stop = last[0] + 1 if end is None else max(last[0] + 1, math.ceil(end / tick))
+            for t in range(last[0], stop):
+                hold(rid, t, last[1], k)
     return len(conflicts)

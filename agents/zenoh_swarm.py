@@ -14,12 +14,14 @@ Faults. Link faults (the scenario's `[link]` table) are written to `<run_dir>/fa
 and applied at receive in each robot process's transport, on the swarm clock. A crash is a
 real SIGKILL of the process hosting the robot; with several robots per process, all of them
 die (each is listed in `faults`). A restart is a new process for the same robots with the
-next incarnation, standing where their last summary put them.
+next incarnation, standing where the first one died.
 
 What robots executed reaches the launcher as `summary` messages (periodic, and a final one
 at shutdown), not as files: that works across machines. A SIGKILLed robot's record is its
-last periodic summary (at most `summary_every` time units old); deliveries are observed live
-on `delivery`, so the report's delivered list is complete in any case.
+last periodic summary (at most `summary_every` time units old) and the moves of the path it
+was walking (the summary's `leg`) that it had finished when it was killed: it drove its plan
+until then, and there its body stays. Deliveries are observed live on `delivery`, so the
+report's delivered list is complete in any case.
 
 Run folder (`run_dir`, a temporary folder by default): `instance.json`, `faults.json`, and
 one log file per process (`planner.log`, `robots-<ids>-inc<N>.log`: their stderr).
@@ -35,6 +37,7 @@ from __future__ import annotations
 import asyncio
 import json
 import logging
+import math
 import os
 import signal
 import subprocess
@@ -48,12 +51,13 @@ from typing import IO, Any
 
 from gcbha.scenarios.formats import save_instance
 from gcbha.scenarios.model import Instance
+from gcbha.transport.base import member_token, parse_token
 from gcbha.transport.messages import Decoder, Message, Sender
 
 from .actor import Executed
 from .launcher import EXECUTING, Observer, SwarmOptions, real_tasks
 from .process import (CLOSE_TIMEOUT_S, DEAD_AFTER_S, PLANNER, ProcessConfig, estimator_for,
-                      member_token, parse_token, process_argv, wall_dead_after)
+                      process_argv, wall_dead_after)
 from .protocol import task_body
 from .report import RobotRecord, RunFacts
 from .scenario import Scenario
@@ -317,10 +321,28 @@ class Collector:
         return (incs[-1], self.summaries[(rid, incs[-1])]) if incs else None
 
 
-def executed_from_summary(body: dict, pieces: dict) -> Executed:
+def walked(body: dict, killed_at: float | None = None) -> list[tuple]:
+    """The moves a robot made, from its summary; for one killed at `killed_at` (time units),
+    also those of the path it was walking that it finished by then (a summary is up to
+    `summary_every` old, and the robot drove its plan until it died)."""
+    moves = [(m[0], int(m[1]), int(m[2]), m[3], int(m[4]), int(m[5])) for m in body["moves"]]
+    if killed_at is not None:
+        done = moves[-1][3] if moves else -math.inf
+        moves += [(m[0], int(m[1]), int(m[2]), m[3], int(m[4]), int(m[5])) for m in body["leg"]
+                  if done < m[3] and m[3] * body["tick"] <= killed_at + 1e-9]
+    return moves
+
+
+def stood(body: dict, killed_at: float | None = None) -> tuple[int, int]:
+    """Where the robot of this summary stands (for one killed at `killed_at`: where it died)."""
+    moves = walked(body, killed_at)
+    return (moves[-1][4], moves[-1][5]) if moves else (int(body["pos"][0]), int(body["pos"][1]))
+
+
+def executed_from_summary(body: dict, pieces: dict, killed_at: float | None = None) -> Executed:
     """Rebuild an actor's `Executed` record from its summary (committed points by piece)."""
     ex = Executed()
-    ex.moves = [(m[0], int(m[1]), int(m[2]), m[3], int(m[4]), int(m[5])) for m in body["moves"]]
+    ex.moves = walked(body, killed_at)
     ex.tick = body["tick"]
     ex.events = [{"task": j, "kind": k, "t": t} for j, k, t in body["events"]]
     ex.committed = [RoutePoint(pieces[j], k, (int(x), int(y)), eta)
@@ -465,7 +487,7 @@ async def run_zenoh_swarm(instance: Instance, options: SwarmOptions, scenario: S
     # a hand-started robot whose token lapsed at the last look (a lossy link stalls its
     # lease) but which ran to the end and sent its final summary was live all the same
     live |= {i for i in zopts.external if (i, _inc(collector, i)) in collector.final}
-    records = _records(instance, collector, pieces, live)
+    records = _records(instance, collector, pieces, live, killed_at(faults))
     counters: dict[str, int] = {}
     dropped: dict[str, int] = {}
     for (_rid, _inc_), body in sorted(collector.summaries.items()):
@@ -601,19 +623,24 @@ async def _inject(scenario: Scenario, procs: Processes, collector: Collector,
             for rid in victims:
                 latest = collector.latest(rid)
                 if latest is not None:
-                    positions[rid] = tuple(int(c) for c in latest[1]["pos"])
+                    positions[rid] = stood(latest[1], killed_at(faults).get((rid, latest[0])))
             procs.spawn("agent", tuple(victims), inc, positions)
             for rid in victims:
                 faults.append({"t": now(), "event": "restart", "robot": rid, "inc": inc})
 
 
-def _records(instance: Instance, collector: Collector, pieces: dict,
-             live: set[int]) -> list[RobotRecord]:
+def killed_at(faults: list[dict]) -> dict[tuple[int, int], float]:
+    """(robot, incarnation) -> when the launcher killed it (time units)."""
+    return {(f["robot"], f["inc"]): f["t"] for f in faults if f["event"] == "crash"}
+
+
+def _records(instance: Instance, collector: Collector, pieces: dict, live: set[int],
+             killed: dict[tuple[int, int], float]) -> list[RobotRecord]:
     records = []
     for agent in sorted(instance.agents, key=lambda a: a.id):
         incs = sorted(inc for rid, inc in collector.summaries if rid == agent.id)
-        executed = [executed_from_summary(collector.summaries[(agent.id, i)], pieces)
-                    for i in incs]
+        executed = [executed_from_summary(collector.summaries[(agent.id, i)], pieces,
+                                          killed.get((agent.id, i))) for i in incs]
         alive = agent.id in live
         views = None
         if alive and incs:

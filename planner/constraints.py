@@ -67,6 +67,7 @@ class Reservations:
     horizon: int = 0
     owner_parked: dict[int, list[int]] = field(default_factory=dict)
     parked_by: dict[int, int] = field(default_factory=dict)  # cell -> owner parked on it
+    under: dict[int, list[tuple[int, int]]] = field(default_factory=dict)  # holds beneath
 
     def add_path(self, owner: int, path, park: bool = True) -> None:
         """Hold a `Path`'s cells (see paths.py), and its end cells forever when `park`."""
@@ -84,19 +85,34 @@ class Reservations:
             self.park(owner, path.final_cells, path.end)
 
     def park(self, owner: int, cells, t: int) -> None:
+        """Hold `cells` for `owner` from tick `t` on. A cell another owner holds keeps that
+        hold underneath, and gets it back when this one is lifted."""
+        parked, by, under = self.parked, self.parked_by, self.under
         for c in cells:
-            self.parked[c] = t
-            self.parked_by[c] = owner
+            o = by.get(c)
+            if o is not None and o != owner:
+                under.setdefault(c, []).append((o, parked[c]))
+            parked[c] = t
+            by[c] = owner
         self.owner_parked[owner] = list(cells)
         self.horizon = max(self.horizon, t + 1)
 
     def unpark(self, owner: int) -> None:
-        """Free the cells `owner` is parked on (not those another owner has parked on since:
-        an agent leaving its start does not free the agent that arrived there after)."""
-        for c in self.owner_parked.pop(owner, []):
-            if self.parked_by.get(c) == owner:
-                self.parked.pop(c, None)
-                del self.parked_by[c]
+        """Free the cells `owner` is parked on, back to the hold underneath if any (an agent
+        leaving its start does not free the agent that arrived there after)."""
+        parked, by, under, holds = self.parked, self.parked_by, self.under, self.owner_parked
+        for c in holds.pop(owner, []):
+            if by.get(c) != owner:
+                continue  # another owner's hold is on top; ours underneath is stale now
+            del parked[c], by[c]
+            stack = under.get(c)
+            while stack:
+                o, t = stack.pop()
+                if c in holds.get(o, ()):
+                    parked[c], by[c] = t, o
+                    break
+            if not stack:
+                under.pop(c, None)
 
     def free(self, cell: int, t: int) -> bool:
         return t * self.NC + cell not in self.cells and self.parked.get(cell, INF) > t
@@ -193,4 +209,4 @@ def copy_reservations(res: Reservations | None, NC: int) -> Reservations:
         return Reservations(NC)
     return Reservations(res.NC, set(res.cells), dict(res.parked), set(res.swaps), dict(res.last),
                         res.horizon, {k: list(v) for k, v in res.owner_parked.items()},
-                        dict(res.parked_by))
+                        dict(res.parked_by), {c: list(v) for c, v in res.under.items()})

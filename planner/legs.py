@@ -18,6 +18,11 @@ What it adds to a single-agent search:
   that robot moves on); a quick search first, and a long one only when the way is not walled
   in by parked robots.
 - `step_aside`: a waiting robot moves to a nearby cell that holds no target (deadlocks).
+- `halt(robot, tick)`: the robot went silent at `tick` (its process died, or its link is cut)
+  and may stand anywhere its plan had it about then. That body is held for good, beside its
+  plan, which stays reserved (a robot that is only cut off still drives it). The robots whose
+  reserved paths cross the body are returned: they must re-plan. `resume` drops the hold
+  again, and so does the robot's next request.
 
 Robots are keys (ints): agent ids for the service, agent indices for `lifelong()`. Reserved
 paths given at construction (other robots nobody re-plans) use negative owners.
@@ -38,6 +43,12 @@ from .paths import Path
 from .world import INF, AgentSpec, World, ticks_per_unit
 
 QUICK = 4000  # expansions of the first try at a leg
+BODY = 1 << 40  # the owner of robot k's body hold (`halt`) is BODY + k
+
+
+def robot_of(owner: int) -> int:
+    """The robot a parked owner stands for (its body hold's owner is BODY + the robot)."""
+    return owner - BODY if owner >= BODY else owner
 Move = tuple[int, int, int, int, int, int]
 
 
@@ -60,6 +71,7 @@ class Leg:
     moves: list[Move] = field(default_factory=list)
     tick: float = 1.0
     reason: str = ""
+    crossers: tuple[int, ...] = ()  # robots whose reserved paths cross where it stands
 
 
 @dataclass
@@ -194,6 +206,33 @@ class LegPlanner:
         self.reserved.park(key, self.world.footprints(r.size)[anchor], t_from)
         return t_from
 
+    def halt(self, key: int, tick: int, slack: int = 0) -> list[int]:
+        """The robot went silent at `tick` and stands where its plan had it from `slack` ticks
+        before until then, or on the anchor it was moving to: all of that is held for good
+        from `tick - slack` on, and its plan stays reserved as it was. Returns the other
+        robots whose reserved paths cross the hold from then on (sorted)."""
+        r = self.robots[key]
+        st, fp = r.states, self.world.footprints(r.size)
+        since = max(0, tick - slack)
+        lo = max(0, bisect_right(st, (since, INF)) - 1)
+        hi = bisect_right(st, (tick, INF))
+        cells = {c for _, a in st[lo: hi + 1] for c in fp[a]}
+        self.reserved.unpark(BODY + key)
+        self.reserved.park(BODY + key, sorted(cells), since)
+        return self.crossing(key, cells, since)
+
+    def crossing(self, key: int, cells, t0: int, t1: float = INF) -> list[int]:
+        """The other robots whose reserved paths use one of `cells` at a tick in [t0, t1):
+        where `key` stands somewhere its plan did not have it, they must re-plan."""
+        res, NC, own = self.reserved, self.world.NC, self.robots[key].keys
+        hits = {t * NC + c for t in range(t0, int(min(t1, res.horizon))) for c in cells}
+        hits = {q for q in hits & res.cells if q not in own}
+        return sorted(k for k, o in self.robots.items() if k != key and not hits.isdisjoint(o.keys))
+
+    def resume(self, key: int) -> None:
+        """The robot is heard of again where its plan has it: drop its body hold."""
+        self.reserved.unpark(BODY + key)
+
     # --- legs ------------------------------------------------------------------------------
     def holders(self, key: int, goals: Sequence[int]) -> tuple[int, ...]:
         """Robots (other than `key`) parked for good on every footprint that reaches some
@@ -201,7 +240,7 @@ class LegPlanner:
         w, res = self.world, self.reserved
         size = self.robots[key].size
         fp = w.footprints(size)
-        owner = {c: o for c, o in res.parked_by.items() if o != key}
+        owner = {c: robot_of(o) for c, o in res.parked_by.items() if robot_of(o) != key}
         for g in goals:
             anchors = w.anchors_over((g,), size) if size > 1 else {g}
             found: set[int] = set()
@@ -336,16 +375,21 @@ class LegPlanner:
             return Leg(False, tick=tick, reason=f"footprint {size}x{size} at {tuple(start)} "
                                                 "is not free")
         tick0 = math.ceil(t0 * self.tpu - 1e-9)
+        self.resume(key)  # it says where it stands: that replaces a hold `halt` put there
         r = self.robots.get(key)
         if r is None or r.size != size or r.period != self.tpu // speed:
             if r is not None:
                 self.release(key, tick0)
             self.add(key, a0, size, self.tpu // speed, tick0)
+            since = tick0
         else:
-            self.stand(key, a0, tick0)
+            since = self.stand(key, a0, tick0)
         hold = math.ceil(hold_until * self.tpu - 1e-9)
         out = self.plan(key, [w.flat(tuple(c)) for c in targets], tick0, hold)
+        # until it leaves, it stands where it said: robots planned through there must re-plan
+        leaves = next((t for t, a in out.states if a != a0), INF) if out else INF
+        crossers = tuple(self.crossing(key, w.footprints(size)[a0], since, leaves))
         if not out:
-            return Leg(False, tick=tick, reason=out.reason)
+            return Leg(False, tick=tick, reason=out.reason, crossers=crossers)
         moves = [(t_dep, *w.xy(u), t_arr, *w.xy(v)) for t_dep, u, t_arr, v in out.moves()]
-        return Leg(True, moves, tick)  # type: ignore[arg-type]
+        return Leg(True, moves, tick, crossers=crossers)  # type: ignore[arg-type]

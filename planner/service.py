@@ -8,25 +8,53 @@ path it does not follow). The shell adds what only a transport needs: decoding, 
 dropping a robot's stale requests (one older than a request of it already served, e.g. a
 delayed duplicate or a request it gave up on and re-sent), which would otherwise release the
 path the robot is following.
+
+With a clock, it also watches the robots' membership (`<id>.<inc>`, transport/base.py): a
+robot that leaves (its process died, or its link is cut) stops wherever it is, which its plan
+tells within a time unit. `LegPlanner.halt` holds that body for good, and the robots whose
+reserved paths cross it are sent `replan` until each has asked for a new path. Nothing is
+released on a bare departure: a robot that is only cut off still drives its plan. The same
+robot back (a healed link) lifts the hold; its next request, or its restart's, replaces it.
 """
 from __future__ import annotations
+
+import asyncio
+import math
+from collections.abc import Callable
+
+from gcbha.transport.base import TransportError, parse_token
 
 from .legs import Leg, LegPlanner
 
 __all__ = ["Leg", "LegPlanner", "PlannerService"]
 
+NOTICES = 20  # times a `replan` is sent to a robot that does not ask again (then given up)
+
 
 class PlannerService:
-    """Answers `plan_request` messages on the `plan` topic of a transport."""
+    """Answers `plan_request` messages on the `plan` topic of a transport. With `clock` (the
+    swarm's time, in time units, or None before it starts) it holds departed robots' bodies
+    and sends `replan` every `notice_every_s` loop seconds to the robots crossing them."""
 
-    def __init__(self, planner: LegPlanner, transport, sender, decoder) -> None:
+    def __init__(self, planner: LegPlanner, transport, sender, decoder, *,
+                 clock: Callable[[], float | None] | None = None,
+                 notice_every_s: float = 1.0) -> None:
         self.planner = planner
         self.transport = transport
         self.sender = sender
         self.decoder = decoder
+        self.clock = clock
+        self.notice_every_s = notice_every_s
         self.stale = 0
+        self.halts = 0
+        self.notices = 0  # `replan` messages sent
         self._latest: dict[int, tuple[int, int]] = {}  # robot -> (incarnation, seq) served
-        self._sub = transport.serve("plan", self._handle)
+        self._halted: dict[int, int] = {}  # robot -> the incarnation whose body is held
+        self._told: dict[int, tuple[float, int]] = {}  # robot to re-plan -> (since, sends)
+        self._notifier: asyncio.Task | None = None
+        self._subs = [transport.serve("plan", self._handle)]
+        if clock is not None:
+            self._subs.append(transport.watch_members(self._on_member))
 
     def _reply(self, agent: int, leg: Leg, t: float) -> bytes:
         body = {"agent": agent, "ok": leg.ok, "moves": [list(m) for m in leg.moves],
@@ -44,11 +72,66 @@ class PlannerService:
             self.stale += 1
             return self._reply(agent, Leg(False, reason="stale request"), t0)
         self._latest[agent] = order
+        self._told.pop(agent, None)  # planned now, against every body held
+        self._halted.pop(agent, None)  # (the request lifts its own hold)
         leg = self.planner.request(agent, int(b["size"]), int(b["speed"]),
                                    (int(b["start"][0]), int(b["start"][1])), t0,
                                    [(int(x), int(y)) for x, y in b["targets"]],
                                    float(b.get("hold_until", 0.0)))
+        self._tell(leg.crossers, self._now(t0))
         return self._reply(agent, leg, t0)
 
+    def _now(self, default: float = 0.0) -> float:
+        t = self.clock() if self.clock is not None else None
+        return default if t is None else t
+
+    def _tell(self, robots, now: float) -> None:
+        """Have `robots` re-plan: their paths, planned before `now`, cross a robot that
+        stands somewhere its plan did not have it."""
+        if not robots:
+            return
+        for k in robots:
+            self._told.setdefault(k, (now, 0))
+        if self._notifier is None or self._notifier.done():
+            self._notifier = asyncio.ensure_future(self._notify())
+
+    # --- departed robots --------------------------------------------------------------------
+    def _on_member(self, name: str, alive: bool) -> None:
+        who = parse_token(name)
+        now = self.clock() if self.clock is not None else None
+        if who is None or now is None or who[0] not in self.planner.robots:
+            return
+        rid, inc = who
+        if inc < self._latest.get(rid, (0, 0))[0]:
+            return  # an older incarnation's token
+        if alive:
+            if self._halted.get(rid) == inc:  # back, and it never stopped driving its plan
+                del self._halted[rid]
+                self.planner.resume(rid)
+            return
+        tpu = self.planner.tpu
+        crossers = self.planner.halt(rid, math.ceil(now * tpu - 1e-9), slack=tpu)
+        self.halts += 1
+        self._halted[rid] = inc
+        self._told.pop(rid, None)
+        self._tell(crossers, now)
+
+    async def _notify(self) -> None:
+        """Send `replan` to every robot told to and not heard from since, a few times."""
+        while self._told:
+            body = {"robots": [[k, t] for k, (t, _) in sorted(self._told.items())]}
+            try:
+                await self.transport.publish("replan", self.sender.encode("replan", body,
+                                                                           self._now()))
+                self.notices += 1
+            except TransportError:
+                pass  # closed: the swarm is ending
+            self._told = {k: (t, n + 1) for k, (t, n) in self._told.items() if n + 1 < NOTICES}
+            await asyncio.sleep(self.notice_every_s)
+
     async def close(self) -> None:
-        self._sub.cancel()
+        for s in self._subs:
+            s.cancel()
+        if self._notifier is not None:
+            self._notifier.cancel()
+            await asyncio.gather(self._notifier, return_exceptions=True)

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from gcbha.planner.api import Budget, PlanningError, plan
-from gcbha.planner.legs import Failure, LegPlanner
+from gcbha.planner.legs import BODY, Failure, LegPlanner
 from gcbha.planner.service import PlannerService
 from gcbha.planner.validate import validate
 from gcbha.scenarios.generate import generate_instance
@@ -81,7 +81,10 @@ def test_service_drops_a_stale_request_and_keeps_the_newer_path():
     class Bus:
         def serve(self, topic, handler):
             self.handler = handler
-            return asyncio.Future()
+            return self  # the subscription handle
+
+        def cancel(self):
+            pass
 
     grid = corridor()
     lp = LegPlanner(grid, [agent(0, (0, 1))])
@@ -226,3 +229,36 @@ def test_leaving_a_start_does_not_free_the_agent_that_arrived_there():
     lp.commit(0, Path(w, [(0, w.flat((2, 1))), (1, w.flat((3, 1))), (2, w.flat((4, 1)))], 1, 1))
     assert lp.reserved.parked.get(w.flat((2, 1))) == 2  # agent 1 still holds its end
     assert lp.holders(0, [w.flat((2, 1))]) == (1,)
+
+
+def test_a_halted_robot_is_held_where_it_stopped_beside_its_plan():
+    """Robot 0 drives right along the corridor and goes silent at tick 4: it may stand on
+    any cell its plan had it on from tick 3 (the slack) until it could have reached the
+    next one. All of that is held for good; its plan stays reserved too (a robot that is
+    only cut off still drives it); `resume` gives back what it held before."""
+    lp = LegPlanner(corridor(11), [agent(0, (0, 1)), agent(1, (10, 1))])
+    x = lp.world.flat
+    assert lp.plan(0, [x((5, 1))], 0)  # at (t, t) for t <= 5, then parked on (5, 1)
+    assert lp.halt(0, 4, slack=1) == []
+    body = {x((3, 1)), x((4, 1)), x((5, 1))}
+    assert set(lp.reserved.owner_parked[BODY]) == body
+    assert all(lp.reserved.parked[c] == 3 and lp.reserved.parked_by[c] == BODY for c in body)
+    leg = lp.plan(1, [x((4, 1))], 0)  # a target under the body: robot 0 holds it
+    assert not leg and leg.holders == (0,)
+    lp.resume(0)
+    assert lp.reserved.parked.get(x((3, 1))) is None
+    assert lp.reserved.parked[x((5, 1))] == 5 and lp.reserved.parked_by[x((5, 1))] == 0
+
+
+def test_robots_planned_across_a_halted_robot_are_told():
+    lp = LegPlanner(corridor(11), [agent(0, (0, 1)), agent(1, (10, 1))])
+    x = lp.world.flat
+    assert lp.plan(0, [x((2, 1))], 0)  # at (2, 1) from tick 2; then home again at 3..5
+    assert lp.plan(0, [x((0, 1))], 3)
+    assert lp.plan(1, [x((1, 1))], 0)  # planned behind robot 0: through (2, 1) at about 9
+    assert lp.halt(0, 2) == [1]  # robot 0 died on (2, 1) at tick 2
+    assert lp.halt(0, 5) == []  # (or at home, at 5: nobody's way)
+    assert lp.request(1, 1, 1, (9, 1), 1.0, [(1, 1)]).ok is True
+    # the robot's own next request lifts its body hold: it says where it stands
+    assert lp.request(0, 1, 1, (0, 1), 6.0, [(0, 1)]).ok
+    assert all(o < BODY for o in lp.reserved.owner_parked)

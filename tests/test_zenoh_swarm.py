@@ -80,17 +80,6 @@ def check(report: dict, inst) -> None:
         if winner in dead:  # (a group is named after its smallest member piece)
             piece = int(item) - GROUP_ID_BASE if int(item) >= GROUP_ID_BASE else int(item)
             assert (piece, winner) in by, f"dead robot {winner} holds {item}"
-    if conflicts and report.get("scenario") != "in-process":
-        # Known open defect (issue 6). Traced in the router-restart run (8 runs with the
-        # planner's requests logged, 1 overlap): robot 4 is SIGKILLed mid-walk, and its
-        # body stays where it stopped, but nobody tells the planner, which still holds the
-        # rest of its old path; a robot planned long before the kill (there 30 time units)
-        # then drives over the body. The record makes it worse: a killed robot's moves are
-        # known only up to its last summary (every 2 time units), and the restart puts it
-        # back there. A fix needs the planner to park a dead robot where it stopped and to
-        # have the robots whose reserved paths cross it re-plan. Every other property above
-        # still holds; the in-process swarm is asserted conflict-free.
-        pytest.xfail(f"{conflicts} conflicting pair(s) in a real-time multi-process run")
     assert conflicts == 0
 
 

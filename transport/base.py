@@ -39,6 +39,17 @@ RESERVED_TOPICS = frozenset({"members"})
 _CHUNK = re.compile(r"^[A-Za-z0-9_.\-]+$")
 
 
+def member_token(robot: int, inc: int) -> str:
+    """The membership name a robot declares (`declare_member`): its id and incarnation."""
+    return f"{robot}.{inc}"
+
+
+def parse_token(name: str) -> tuple[int, int] | None:
+    """(robot, incarnation) of a robot's membership name, None for other members."""
+    rid, _, inc = name.partition(".")
+    return (int(rid), int(inc)) if rid.isdigit() and inc.isdigit() else None
+
+
 class TransportError(Exception):
     """Base class for transport failures the caller may want to handle."""
 

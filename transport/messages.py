@@ -35,7 +35,7 @@ import numpy as np
 
 log = logging.getLogger(__name__)
 
-VERSION = 2
+VERSION = 3  # 3: `replan`, and the summary's `leg`
 MAX_BYTES = 1 << 20
 MAC_FIELD = "mac"
 ENVELOPE_FIELDS = ("v", "type", "swarm", "src", "inc", "seq", "sent_at", "body")
@@ -183,6 +183,9 @@ BODY_SCHEMAS: Mapping[str, Record] = MappingProxyType({
             "reason": STR,
         }
     ),
+    # the planner to robots whose reserved paths cross a robot that went silent (a body it
+    # holds now), each with the time it did: stop before it and ask again (agents/actor.py)
+    "replan": Record({"robots": ListOf(Tuple(INT, FLOAT))}),
     # multi-process swarms (agents/zenoh_swarm.py): the launcher's time zero, its request to
     # stop, and what each robot process executed (the report is built from these)
     "start": Record({"epoch": FLOAT}),
@@ -193,6 +196,7 @@ BODY_SCHEMAS: Mapping[str, Record] = MappingProxyType({
             "final": BOOL,
             "pos": XY,
             "moves": ListOf(Tuple(FLOAT, FLOAT, FLOAT, FLOAT, FLOAT, FLOAT)),
+            "leg": ListOf(Tuple(FLOAT, FLOAT, FLOAT, FLOAT, FLOAT, FLOAT)),  # being walked
             "tick": FLOAT,
             "events": ListOf(Tuple(INT, STR, FLOAT)),
             "committed": ListOf(Tuple(INT, STR, FLOAT, FLOAT, FLOAT)),
