@@ -132,7 +132,7 @@ async def run_swarm(instance: Instance, options: SwarmOptions, scenario: Scenari
                     planner_service, progress: ProgressFn | None = None
                     ) -> tuple[RunFacts, dict]:
     """Run one in-process swarm on the running loop. Returns the facts the report needs, and
-    the live objects (`slots`, `bus`) for tests and benchmarks that look inside.
+    the live objects (`slots`, `bus`, `planner`) for tests and benchmarks that look inside.
     `planner_service(endpoint, clock)` starts the planner on its own bus endpoint (`clock()`:
     the swarm's time in time units)."""
     loop = asyncio.get_running_loop()
@@ -244,7 +244,7 @@ async def run_swarm(instance: Instance, options: SwarmOptions, scenario: Scenari
     facts = RunFacts(records, dict(observer.deliveries), pieces, est, end,
                      time.perf_counter() - wall0, consensus_at, faults, bus.stats.as_dict(),
                      dict(decoder.dropped))
-    return facts, {"slots": slots, "bus": bus}
+    return facts, {"slots": slots, "bus": bus, "planner": planner}
 
 
 def _progress(now: float, slots: dict[int, RobotSlot], observer: Observer, bus: MemoryBus,

@@ -139,6 +139,22 @@ def test_crash_releases_and_reauctions():
             assert crashed <= set(s.actor.member.dead)
 
 
+@pytest.mark.parametrize("seed", [1, 3])
+def test_robots_plan_around_a_robot_that_died_on_its_way(seed):
+    """Robots die mid-walk (crash-walking, 20 robots): each body stays where it stopped,
+    and the conflict count holds it there to the end. The planner holds it too, and robots
+    whose paths it had reserved across a body were told to re-plan, so nobody drives over
+    it. (Without the planner's part these two seeds had 3 and 9 overlapping pairs.)"""
+    inst, facts, report = _run("crash-walking", seed, n_agents=20, n_tasks=40)
+    _check(report, facts)
+    crashes = [f for f in report["faults"] if f["event"] == "crash"]
+    service = facts["planner"]
+    assert len(crashes) == 3 and service.halts >= 3  # (shutdown may add more)
+    assert service.notices > 0
+    assert sum(a.executed.replans for s in facts["slots"].values()  # someone was on
+               for a in (*s.history, s.actor)) > 0  # its way across a body, and re-planned
+
+
 @pytest.mark.parametrize("name", ["lossy-30", "crash-3"])
 def test_real_time_runs_hold_too(name):
     """As users run it: the wall clock, here 50 ms per time unit, so that lossy-30's delays
