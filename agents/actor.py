@@ -347,6 +347,11 @@ class RobotActor:
                     continue  # it waited for the reply: ask again at once
                 reply = None
             if reply is not None and reply.type == "plan_reply" and reply.body["ok"]:
+                try:  # (until it hears this, the planner holds where the robot asked from)
+                    await self.transport.publish("plan_ack", self.sender.encode(
+                        "plan_ack", {"agent": m.id, "t0": now}, self.now()))
+                except TransportError as exc:
+                    log.debug("robot %s: plan_ack not sent: %s", m.id, exc)
                 return [tuple(mv) for mv in reply.body["moves"]], float(reply.body["tick"])
             self.executed.plan_failures += 1
             if self.now() + backoff > deadline:

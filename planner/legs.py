@@ -23,6 +23,9 @@ What it adds to a single-agent search:
   plan, which stays reserved (a robot that is only cut off still drives it). The robots whose
   reserved paths cross the body are returned: they must re-plan. `resume` drops the hold
   again, and so does the robot's next request.
+- `confirm(robot)`: the robot has its new path. Until then it may still stand where it
+  asked from (the reply can be lost), so that anchor is held too; robots that never confirm
+  have it lifted by their next request.
 
 Robots are keys (ints): agent ids for the service, agent indices for `lifelong()`. Reserved
 paths given at construction (other robots nobody re-plans) use negative owners.
@@ -82,6 +85,8 @@ class _Robot:
     arrivals: list[int] = field(default_factory=list)  # tick each target of a leg was reached
     keys: set[int] = field(default_factory=set)  # its reserved t * NC + cell
     edges: set[tuple[int, int, int]] = field(default_factory=set)
+    asked: tuple[int, int] | None = None  # (tick, anchor) it asked from, until it confirms
+    halted: bool = False
 
 
 def walled_in(world: World, spec: AgentSpec, res: Reservations, t: int) -> bool:
@@ -217,6 +222,10 @@ class LegPlanner:
         lo = max(0, bisect_right(st, (since, INF)) - 1)
         hi = bisect_right(st, (tick, INF))
         cells = {c for _, a in st[lo: hi + 1] for c in fp[a]}
+        if r.asked is not None:  # (or it never got its path, and stands where it asked)
+            cells |= set(fp[r.asked[1]])
+            since = min(since, r.asked[0])
+        r.halted = True
         self.reserved.unpark(BODY + key)
         self.reserved.park(BODY + key, sorted(cells), since)
         return self.crossing(key, cells, since)
@@ -230,8 +239,22 @@ class LegPlanner:
         return sorted(k for k, o in self.robots.items() if k != key and not hits.isdisjoint(o.keys))
 
     def resume(self, key: int) -> None:
-        """The robot is heard of again where its plan has it: drop its body hold."""
+        """The robot is heard of again where its plan has it: drop its body hold (but for
+        where it asked from, while it has not confirmed its path)."""
+        r = self.robots[key]
+        r.halted = False
         self.reserved.unpark(BODY + key)
+        if r.asked is not None:
+            self.reserved.park(BODY + key, self.world.footprints(r.size)[r.asked[1]],
+                               r.asked[0])
+
+    def confirm(self, key: int) -> None:
+        """The robot got its path: it no longer stands where it asked from."""
+        r = self.robots.get(key)
+        if r is not None and r.asked is not None:
+            r.asked = None
+            if not r.halted:
+                self.reserved.unpark(BODY + key)
 
     # --- legs ------------------------------------------------------------------------------
     def holders(self, key: int, goals: Sequence[int]) -> tuple[int, ...]:
@@ -375,8 +398,10 @@ class LegPlanner:
             return Leg(False, tick=tick, reason=f"footprint {size}x{size} at {tuple(start)} "
                                                 "is not free")
         tick0 = math.ceil(t0 * self.tpu - 1e-9)
-        self.resume(key)  # it says where it stands: that replaces a hold `halt` put there
         r = self.robots.get(key)
+        if r is not None:  # it says where it stands: that replaces the holds of `halt`
+            r.asked = None  # and of its previous request
+            self.resume(key)
         if r is None or r.size != size or r.period != self.tpu // speed:
             if r is not None:
                 self.release(key, tick0)
@@ -391,5 +416,8 @@ class LegPlanner:
         crossers = tuple(self.crossing(key, w.footprints(size)[a0], since, leaves))
         if not out:
             return Leg(False, tick=tick, reason=out.reason, crossers=crossers)
+        r = self.robots[key]
+        r.asked = (tick0, a0)  # until it confirms, it may still stand there
+        self.reserved.park(BODY + key, w.footprints(size)[a0], tick0)
         moves = [(t_dep, *w.xy(u), t_arr, *w.xy(v)) for t_dep, u, t_arr, v in out.moves()]
         return Leg(True, moves, tick, crossers=crossers)  # type: ignore[arg-type]

@@ -7,7 +7,8 @@ planned (a robot that stopped early, or never got an earlier reply, is not left 
 path it does not follow). The shell adds what only a transport needs: decoding, replies, and
 dropping a robot's stale requests (one older than a request of it already served, e.g. a
 delayed duplicate or a request it gave up on and re-sent), which would otherwise release the
-path the robot is following.
+path the robot is following, and the robots' `plan_ack`: until a robot has its path it may
+still stand where it asked from (a lost reply), and that cell stays held.
 
 With a clock, it also watches the robots' membership (`<id>.<inc>`, transport/base.py): a
 robot that leaves (its process died, or its link is cut) stops wherever it is, which its plan
@@ -52,7 +53,9 @@ class PlannerService:
         self._halted: dict[int, int] = {}  # robot -> the incarnation whose body is held
         self._told: dict[int, tuple[float, int]] = {}  # robot to re-plan -> (since, sends)
         self._notifier: asyncio.Task | None = None
-        self._subs = [transport.serve("plan", self._handle)]
+        self._asked: dict[int, float] = {}  # robot -> t0 of its request last served
+        self._subs = [transport.serve("plan", self._handle),
+                      transport.subscribe_messages("plan_ack", self._on_ack)]
         if clock is not None:
             self._subs.append(transport.watch_members(self._on_member))
 
@@ -74,12 +77,18 @@ class PlannerService:
         self._latest[agent] = order
         self._told.pop(agent, None)  # planned now, against every body held
         self._halted.pop(agent, None)  # (the request lifts its own hold)
+        self._asked[agent] = t0
         leg = self.planner.request(agent, int(b["size"]), int(b["speed"]),
                                    (int(b["start"][0]), int(b["start"][1])), t0,
                                    [(int(x), int(y)) for x, y in b["targets"]],
                                    float(b.get("hold_until", 0.0)))
         self._tell(leg.crossers, self._now(t0))
         return self._reply(agent, leg, t0)
+
+    def _on_ack(self, _topic: str, msg) -> None:
+        """A robot got the path it asked for at `t0`: it is not where it asked from."""
+        if msg.type == "plan_ack" and self._asked.get(msg.body["agent"]) == msg.body["t0"]:
+            self.planner.confirm(msg.body["agent"])
 
     def _now(self, default: float = 0.0) -> float:
         t = self.clock() if self.clock is not None else None

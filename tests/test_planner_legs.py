@@ -31,10 +31,11 @@ def agent(i: int, pos, speed: int = 1, size: int = 1) -> Agent:
 def test_a_robot_that_never_got_its_path_is_reserved_where_it_stands():
     lp = LegPlanner(corridor(), [agent(0, (0, 1)), agent(1, (8, 1))])
     w, res = lp.world, lp.reserved
-    # robot 0 asks to go right; the reply is lost, so it stays at (0, 1)
+    # robot 0 asks to go right; the reply is lost, so it stays at (0, 1): until it confirms
+    # its path, the planner holds both
     lost = lp.request(0, 1, 1, (0, 1), 0.0, [(3, 1)])
     assert lost.ok and lost.moves[0][:3] == (0, 0, 1)
-    assert res.free(w.flat((0, 1)), 2) and not res.free(w.flat((2, 1)), 2)
+    assert not res.free(w.flat((0, 1)), 2) and not res.free(w.flat((2, 1)), 2)
     # it asks again at t=3 from where it stands
     assert lp.request(0, 1, 1, (0, 1), 3.0, [(1, 1)]).ok
     for t in (1, 2, 3):  # reserved where it stood, not where the lost path had it
@@ -82,6 +83,9 @@ def test_service_drops_a_stale_request_and_keeps_the_newer_path():
         def serve(self, topic, handler):
             self.handler = handler
             return self  # the subscription handle
+
+        def subscribe_messages(self, topic, handler):
+            return self
 
         def cancel(self):
             pass
@@ -180,6 +184,7 @@ def test_the_wait_before_a_late_request_stays_reserved():
     assert lp.request(0, 1, 1, (0, 1), 0.0, [(3, 1)]).ok
     assert lp.request(0, 1, 1, (3, 1), 10.0, [(1, 1)]).ok
     assert all(not res.free(w.flat((3, 1)), t) for t in range(3, 11))
+    lp.confirm(0)  # (until then it may still stand there: the reply can be lost)
     assert res.free(w.flat((3, 1)), 13)  # gone once it left
 
 
@@ -259,6 +264,26 @@ def test_robots_planned_across_a_halted_robot_are_told():
     assert lp.halt(0, 2) == [1]  # robot 0 died on (2, 1) at tick 2
     assert lp.halt(0, 5) == []  # (or at home, at 5: nobody's way)
     assert lp.request(1, 1, 1, (9, 1), 1.0, [(1, 1)]).ok is True
-    # the robot's own next request lifts its body hold: it says where it stands
+    # the robot's own next request lifts its body hold: it says where it stands (and that
+    # stays held until it confirms the new path, as robot 1's start does)
     assert lp.request(0, 1, 1, (0, 1), 6.0, [(0, 1)]).ok
-    assert all(o < BODY for o in lp.reserved.owner_parked)
+    assert {o - BODY: c for o, c in lp.reserved.owner_parked.items() if o >= BODY} \
+        == {0: [x((0, 1))], 1: [x((9, 1))]}
+
+
+def test_where_a_robot_asked_from_is_held_until_it_confirms_its_path():
+    """A reply can be lost, and then the robot still stands where it asked from: that cell
+    stays held (and is part of its body should it go silent) until it confirms."""
+    lp = LegPlanner(corridor(11), [agent(0, (0, 1)), agent(1, (10, 1))])
+    x, res = lp.world.flat, lp.reserved
+    assert lp.request(0, 1, 1, (0, 1), 0.0, [(4, 1)]).ok
+    assert not res.free(x((0, 1)), 30)
+    assert lp.halt(0, 2) == [] and set(res.owner_parked[BODY]) == {x((0, 1)), x((2, 1)),
+                                                                   x((3, 1))}
+    lp.resume(0)
+    assert set(res.owner_parked[BODY]) == {x((0, 1))}
+    lp.confirm(0)
+    assert BODY not in res.owner_parked and res.free(x((0, 1)), 30)
+    assert lp.request(0, 1, 1, (4, 1), 5.0, [(2, 1)]).ok
+    assert lp.request(0, 1, 1, (4, 1), 6.0, [(1, 1)]).ok  # the next request lifts it too
+    assert set(res.owner_parked[BODY]) == {x((4, 1))}

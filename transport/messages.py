@@ -35,7 +35,7 @@ import numpy as np
 
 log = logging.getLogger(__name__)
 
-VERSION = 3  # 3: `replan`, and the summary's `leg`
+VERSION = 3  # 3: `replan`, `plan_ack`, and the summary's `leg`
 MAX_BYTES = 1 << 20
 MAC_FIELD = "mac"
 ENVELOPE_FIELDS = ("v", "type", "swarm", "src", "inc", "seq", "sent_at", "body")
@@ -173,6 +173,7 @@ BODY_SCHEMAS: Mapping[str, Record] = MappingProxyType({
             "hold_until": FLOAT,  # stay at `start` until then first (0: no hold)
         }
     ),
+    "plan_ack": Record({"agent": INT, "t0": FLOAT}),  # got the path asked for at `t0`
     "plan_reply": Record(
         {
             "agent": INT,
