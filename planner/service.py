@@ -118,6 +118,9 @@ class PlannerService:
                 del self._halted[rid]
                 self.planner.resume(rid)
             return
+        if rid in self._halted:
+            return  # held already, and it has not asked since: it has not moved (a restart
+            # that has not asked yet stands where its predecessor died)
         tpu = self.planner.tpu
         crossers = self.planner.halt(rid, math.ceil(now * tpu - 1e-9), slack=tpu)
         self.halts += 1
