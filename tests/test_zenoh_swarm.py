@@ -494,7 +494,7 @@ def check_namespaced_run(report: dict, extra: dict, seen: dict) -> None:
     stranded = stranded_items(report, inst, options(time_unit=NS_TIME_UNIT))
     assert not stranded, f"expired item(s) still claimed by one robot: {stranded}"
     assert ex["delivered"]
-    check(report, inst)  # agreement, and the rest (last: the conflict xfail)
+    check(report, inst)  # agreement, and the rest (last: no two robots ever overlap)
 
 
 @pytest.mark.skipif(bool(NO_LOSS), reason=NO_LOSS or "ok")
