@@ -325,10 +325,13 @@ def walked(body: dict, killed_at: float | None = None) -> list[tuple]:
     """The moves a robot made, from its summary; for one killed at `killed_at` (time units),
     also those of the path it was walking that it finished by then (a summary is up to
     `summary_every` old, and the robot drove its plan until it died)."""
-    moves = [(m[0], int(m[1]), int(m[2]), m[3], int(m[4]), int(m[5])) for m in body["moves"]]
+    def move(m: list) -> tuple:
+        return m[0], int(m[1]), int(m[2]), m[3], int(m[4]), int(m[5])
+
+    moves = [move(m) for m in body["moves"]]
     if killed_at is not None:
         done = moves[-1][3] if moves else -math.inf
-        moves += [(m[0], int(m[1]), int(m[2]), m[3], int(m[4]), int(m[5])) for m in body["leg"]
+        moves += [move(m) for m in body["leg"]
                   if done < m[3] and m[3] * body["tick"] <= killed_at + 1e-9]
     return moves
 

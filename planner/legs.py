@@ -236,7 +236,8 @@ class LegPlanner:
         res, NC, own = self.reserved, self.world.NC, self.robots[key].keys
         hits = {t * NC + c for t in range(t0, int(min(t1, res.horizon))) for c in cells}
         hits = {q for q in hits & res.cells if q not in own}
-        return sorted(k for k, o in self.robots.items() if k != key and not hits.isdisjoint(o.keys))
+        return sorted(k for k, o in self.robots.items()
+                      if k != key and not hits.isdisjoint(o.keys))
 
     def resume(self, key: int) -> None:
         """The robot is heard of again where its plan has it: drop its body hold (but for

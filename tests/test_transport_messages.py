@@ -45,7 +45,8 @@ BODIES = {
     "replan": {"robots": [[4, 12.5], [7, 12]]},
     "plan_ack": {"agent": 3, "t0": 4.5},
     "summary": {"agent": 3, "final": False, "pos": [1, 2], "moves": [[0, 0, 0, 1, 1, 0]],
-                "leg": [[0, 0, 0, 1, 1, 0], [1, 1, 0, 2, 2, 0]], "tick": 0.5, "events": [[1, "pickup", 4.0]],
+                "leg": [[0, 0, 0, 1, 1, 0], [1, 1, 0, 2, 2, 0]], "tick": 0.5,
+                "events": [[1, "pickup", 4.0]],
                 "committed": [[1, "pickup", 1, 2, 3.5]], "plan_failures": 0,
                 "views": [[1, 3]], "counters": [["sent", 5]]},
 }
