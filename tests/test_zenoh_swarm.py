@@ -214,6 +214,27 @@ async def test_sigkill_of_two_robots_mid_auction_reauctions_their_tasks(tmp_path
     exited_cleanly(extra)
 
 
+async def test_robots_killed_on_their_way_are_driven_around(tmp_path):
+    """SIGKILL of two robot processes while their robots drive: the bodies stay where they
+    stopped (the record holds them there to the end), the planner holds them and has the
+    robots whose paths crossed them re-plan, and nobody drives over them (`check`)."""
+    inst = instance(seed=2)
+    ids = [a.id for a in inst.agents]
+    sc = scenario_from_dict({"name": "kill-walking", "crash": [{"at": 30.0, "ids": [3, 8]}]},
+                            ids, np.random.default_rng(0))
+    # (settled robots beat only every third of dead-after, and a token lost after a beat's
+    # silence waits that long for evidence: 2 s instead of 10 keeps the verdict, about 0.7 s
+    # after the kill, within these short task windows)
+    facts, extra = await run_zenoh_swarm(inst, options(seed=2), sc,
+                                         zopts(tmp_path, dead_after_s=2.0))
+    report = build_report(inst, facts, "gcbha", sc.name)
+    check(report, inst)
+    assert sorted(f["robot"] for f in report["faults"] if f["event"] == "crash") == [3, 8]
+    moved = [a for a in report["plan"]["agents"] if a["id"] in (3, 8) and a["moves"]]
+    assert moved, "the killed robots never drove"
+    exited_cleanly(extra)
+
+
 def router_process(port: int) -> subprocess.Popen:
     p = subprocess.Popen([sys.executable, "-m", "gcbha.transport.router", "--port", str(port)],
                          stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True,
