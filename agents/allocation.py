@@ -98,6 +98,32 @@ def retime(agent: Agent, points: list[tuple[Task, str]], d: Estimator,
             for (t, k), eta in zip(points, times)]
 
 
+def piece_of(parent: Task, piece_id: int, request: float) -> Task:
+    """A file's task entry as a Task: the order itself, or a piece of it (value pro rata)."""
+    if piece_id == parent.id:
+        return parent
+    return Task(piece_id, parent.pickup, parent.delivery, parent.t_start, parent.t_end, request,
+                parent.cargo, parent.value * request / parent.request, parent.id)
+
+
+def allocation_from_dict(instance: Instance, doc: dict) -> Allocation:
+    """A checked `gcbha.allocation/1` document (see `validate.check_allocation`) as an
+    Allocation, its ETAs and scores as the file states them."""
+    orders = {t.id: t for t in instance.tasks}
+    agents = []
+    for entry in doc["agents"]:
+        pieces = {t["id"]: piece_of(orders[t["parent"]], t["id"], t["request"])
+                  for t in entry["tasks"]}
+        route = [RoutePoint(pieces[p["task"]], p["kind"], tuple(p["pos"]), float(p["eta"]))
+                 for p in entry["route"]]
+        agents.append(AgentRoute(entry["id"], list(pieces.values()), route,
+                                 float(entry.get("predicted_length", 0.0)),
+                                 float(entry.get("score", 0.0))))
+    return Allocation(doc.get("algorithm", "?"), doc["estimator"], agents,
+                      [(u["task"], u["reason"]) for u in doc.get("unassigned", [])],
+                      dict(doc.get("stats", {})))
+
+
 def load_allocation_dict(path: str | Path) -> dict:
     """The raw file, checked for its format tag (the validator checks the rest)."""
     path = Path(path)

@@ -56,11 +56,13 @@ def cmd_allocate(args: argparse.Namespace) -> int:
     if args.output:
         allocation.save(args.output)
     if not args.quiet:
-        show_allocation(allocation, Console())
+        from .evaluate import evaluate
+
+        show_allocation(allocation, evaluate(instance, allocation), Console())
     return 0
 
 
-def show_allocation(allocation, console: Console) -> None:
+def show_allocation(allocation, evaluation, console: Console) -> None:
     table = Table(title=f"{allocation.algorithm} allocation ({allocation.estimator} estimates)")
     for col in ("agent", "tasks", "route", "predicted length", "score"):
         table.add_column(col, justify="right" if col != "route" else "left")
@@ -72,15 +74,30 @@ def show_allocation(allocation, console: Console) -> None:
                       f"{a.predicted_length:.0f}", f"{a.score:.1f}")
     console.print(table)
     s = allocation.stats
-    console.print(f"total score [bold]{allocation.total_score:.1f}[/]  runtime {s['runtime_s']:.3f} s"
-                  f"  rounds {s.get('rounds', 0)}  messages {s.get('messages', 0)}"
-                  f"  unassigned {len(allocation.unassigned)}")
+    console.print(f"runtime {s['runtime_s']:.3f} s  rounds {s.get('rounds', 0)}"
+                  f"  messages {s.get('messages', 0)}")
+    show_evaluation(evaluation, console)
+
+
+def show_evaluation(ev, console: Console) -> None:
+    """The evaluated figures: orders (what a customer placed) and pieces (what a robot carries:
+    an order larger than the smallest capacity is split, Alg. 2), and why the rest is missed."""
+    console.print(f"score [bold]{ev.score:.1f}[/] (exact re-timing; the allocator predicted "
+                  f"{ev.score_predicted:.1f})")
+    console.print(f"orders on time {ev.orders_on_time} of {ev.orders}  pieces on time "
+                  f"{ev.pieces_on_time} of {ev.pieces} ({ev.pieces_routed} routed, "
+                  f"{len(ev.late)} late)")
+    reasons = ev.reasons()
+    if reasons:
+        console.print("orders missed, by reason: " + "; ".join(
+            f"{n} {reason}" for reason, n in reasons.most_common()))
 
 
 def cmd_check(args: argparse.Namespace) -> int:
     from gcbha.scenarios.formats import FormatError, load_instance
 
-    from .allocation import load_allocation_dict
+    from .allocation import allocation_from_dict, load_allocation_dict
+    from .evaluate import evaluate
     from .validate import check_allocation
 
     try:
@@ -95,6 +112,7 @@ def cmd_check(args: argparse.Namespace) -> int:
         return 1
     print(f"{args.allocation}: valid ({sum(len(a['tasks']) for a in doc['agents'])} tasks "
           f"assigned, {len(doc.get('unassigned', []))} unassigned)")
+    show_evaluation(evaluate(instance, allocation_from_dict(instance, doc)), Console())
     return 0
 
 

@@ -11,7 +11,7 @@ from collections import defaultdict
 from gcbha.planner.distance import make_estimator
 from gcbha.scenarios.model import Instance, Task
 
-from .allocation import route_value
+from .allocation import piece_of, route_value
 from .tasks import RoutePoint, route_times
 
 TOL = 1e-6
@@ -46,11 +46,7 @@ def check_allocation(instance: Instance, doc: dict) -> list[str]:
                 problems.append(f"task {t['id']}: assigned to agents {seen[t['id']]} and {aid}")
             seen[t["id"]] = aid
             per_parent[t["parent"]] += t["request"]
-            pieces[t["id"]] = Task(t["id"], parent.pickup, parent.delivery, parent.t_start,
-                                   parent.t_end, t["request"], parent.cargo,
-                                   parent.value * t["request"] / parent.request
-                                   if t["id"] != parent.id else parent.value,
-                                   None if t["id"] == parent.id else parent.id)
+            pieces[t["id"]] = piece_of(parent, t["id"], t["request"])
             if not agent.carries(parent.cargo):
                 problems.append(f"agent {aid}: task {t['id']}: cargo {parent.cargo!r} "
                                 "not carried")

@@ -4,7 +4,8 @@
                                [--algorithms gcbha,gcbha-100,cbga,cbba,ncar,central]
     python bench/allocation.py --optimal     # tiny instances against the exact optimum
 
-Ratios are against cbga measured in the same run.
+Ratios are against cbga measured in the same run. Scores are evaluated (exact re-timing,
+`gcbha.agents.evaluate`), never the allocator's own prediction.
 """
 from __future__ import annotations
 
@@ -16,6 +17,7 @@ from rich.console import Console
 from rich.table import Table
 
 from gcbha.agents.allocators import AllocConfig, allocate
+from gcbha.agents.evaluate import evaluate
 from gcbha.scenarios.generate import generate_instance
 
 POINTS = "20x10,50x10,50x20,100x20,100x50,200x50,200x100"
@@ -42,7 +44,7 @@ def main() -> None:
     table = Table(title=f"allocation, capacity {'off' if args.no_capacity else 'on'}, "
                         f"{args.reps} rep(s)")
     for col in ("tasks×agents", "algorithm", "runtime s", "rounds", "messages",
-                "total score", "score / cbga", "messages / cbga", "unassigned"):
+                "score (evaluated)", "score / cbga", "messages / cbga", "orders on time"):
         table.add_column(col, justify="right")
     for point in args.points.split(","):
         m, n = (int(v) for v in point.split("x"))
@@ -54,8 +56,10 @@ def main() -> None:
                                          capacity=not args.no_capacity)
                 t = time.perf_counter()
                 a = allocate(inst, config(alg, rep))
-                vals.append((time.perf_counter() - t, a.stats.get("rounds", 0),
-                             a.stats.get("messages", 0), a.total_score, len(a.unassigned)))
+                wall = time.perf_counter() - t
+                ev = evaluate(inst, a)
+                vals.append((wall, a.stats.get("rounds", 0), a.stats.get("messages", 0),
+                             ev.score, ev.orders_on_time))
             rows[alg] = np.mean(np.array(vals, dtype=float), axis=0)
         base = rows.get("cbga")
         for alg, (rt, rounds, msgs, score, un) in rows.items():

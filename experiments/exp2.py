@@ -18,7 +18,8 @@ from .spec import Job, Variant
 from .tables import Row
 
 COLUMNS = ("experiment", "algorithm", "base_algorithm", "request_group", "estimator", "capacity",
-           "tasks", "agents", "rep", "seed", "status", "runtime_s", "total_score", "rounds",
+           "tasks", "agents", "rep", "seed", "status", "runtime_s", "total_score", "score_predicted",
+           "orders_on_time", "pieces_on_time", "late", "rounds",
            "messages", "assigned", "unassigned", "planner", "plan_status", "plan_runtime_s",
            "replans", "conflicts", "targets", "targets_reached", "total_moved",
            "actual_length", "predicted_length", "length_diff", "length_abs_error",
@@ -26,13 +27,13 @@ COLUMNS = ("experiment", "algorithm", "base_algorithm", "request_group", "estima
            *(f"pred_{e}" for e in ESTIMATORS), *(f"est_error_{e}" for e in ESTIMATORS))
 KEYS = ("tasks", "agents", "algorithm")
 METRICS = ("actual_length", "length_per_task", "predicted_length", "length_abs_error",
-           "length_rel_error", "plan_runtime_s", "runtime_s", "total_score", "delivered",
+           "length_rel_error", "plan_runtime_s", "runtime_s", "total_score", "pieces_on_time", "delivered",
            "missed", "makespan", *(f"est_error_{e}" for e in ESTIMATORS))
 HEADERS = {"actual_length": "path length (Fig. 9)", "length_per_task": "length / task",
            "predicted_length": "predicted",
            "length_abs_error": "Σ abs(actual − pred) (Fig. 10)", "length_rel_error": "rel. error",
            "plan_runtime_s": "planning (s) (Fig. 11)", "runtime_s": "allocation (s) (Fig. 12)",
-           "total_score": "score", "delivered": "delivered", "missed": "missed",
+           "total_score": "score (evaluated)", "pieces_on_time": "on time (evaluated)", "delivered": "delivered", "missed": "missed",
            "est_error_eq8": "err Eq.8", "est_error_euclid": "err Euclid",
            "est_error_manhattan": "err Manh.", "est_error_exact": "err exact"}
 
@@ -64,7 +65,7 @@ def measure(instance: Instance, job: Job, variant: Variant, time_limit: float,
     actual = ex.actual_length
     predicted = ex.predicted_length or 0.0
     return {
-        **row, "status": "ok", **allocation_figures(result.allocation, result.alloc_wall_s),
+        **row, "status": "ok", **allocation_figures(result.allocation, result.alloc_wall_s, instance),
         "planner": result.plan.solver, "plan_status": result.plan.status,
         "plan_runtime_s": result.plan.runtime_s, "replans": result.plan.replans,
         "conflicts": result.plan.conflicts,

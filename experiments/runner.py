@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
+from gcbha.agents.evaluate import exact_distance
 from gcbha.scenarios.files import write_json_atomic, write_text_atomic
 from gcbha.scenarios.generate import generate_instance
 from gcbha.scenarios.model import Instance
@@ -50,11 +51,12 @@ def iter_rows(spec: Spec) -> Iterator[Row]:
     module = _module(spec)
     for job in spec.jobs():
         instance = make_instance(job)
+        d = exact_distance(instance)  # the evaluator's distances, shared by the variants
         for variant in spec.variants:
             if spec.name == "exp2":
                 yield module.measure(instance, job, variant, spec.plan_time_limit, spec.solver)
             else:
-                yield module.measure(instance, job, variant)
+                yield module.measure(instance, job, variant, d)
 
 
 def run(spec: Spec, out: str | Path, on_row: OnRow | None = None) -> Outcome:
