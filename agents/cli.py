@@ -16,14 +16,21 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--algorithm", default="gcbha", choices=sorted(ALGORITHMS))
     p.add_argument("--group", type=float, default=None, metavar="R",
                    help="request_group of Alg. 3 (default: the instance's, 50)")
-    p.add_argument("--group-bid", default="virtual", choices=("virtual", "route"),
-                   help="score a group as its virtual task (paper) or as its members' route")
+    p.add_argument("--group-bid", default=None, choices=("virtual", "route", "carry"),
+                   help="score a group as its virtual task (paper), its members' route, or its "
+                        "members carried together (default: carry with multi-trip routes, "
+                        "else virtual)")
+    p.add_argument("--trips", default="multi", choices=("multi", "one"),
+                   help="auction routes of several trips (default) or the paper's one-trip "
+                        "bundle, auctioned again trip after trip")
     p.add_argument("--estimator", default=None, choices=("euclid", "manhattan", "eq8", "exact"),
                    help="distance estimator (default: the algorithm's own)")
     p.add_argument("--topology", default="full",
                    help="communication graph: full, ring, line, geometric:R, dynamic:P")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--max-trips", type=int, default=None)
+    p.add_argument("--max-rounds", type=int, default=2000,
+                   help="consensus rounds per auction before it is declared not converged")
     p.add_argument("-o", "--output", help="write the allocation here")
     p.add_argument("--quiet", action="store_true")
     p.set_defaults(func=cmd_allocate)
@@ -49,7 +56,8 @@ def cmd_allocate(args: argparse.Namespace) -> int:
         instance = load_instance(args.instance)
         config = AllocConfig(algorithm=args.algorithm, estimator=args.estimator,
                              request_group=args.group, group_bid=args.group_bid,
-                             topology=args.topology, seed=args.seed, max_trips=args.max_trips)
+                             topology=args.topology, seed=args.seed, max_trips=args.max_trips,
+                             trips=args.trips, max_rounds=args.max_rounds)
         allocation = allocate(instance, config)
     except (FormatError, ValueError) as exc:
         return _fail(str(exc))
@@ -59,6 +67,11 @@ def cmd_allocate(args: argparse.Namespace) -> int:
         from .evaluate import evaluate
 
         show_allocation(allocation, evaluate(instance, allocation), Console())
+    hit = allocation.stats.get("max_rounds_hit", 0)
+    if allocation.stats.get("converged") is False:
+        print(f"{args.instance}: the auction did not converge: {hit or 'an'} auction(s) ran to "
+              "max_rounds; the allocation is whatever the agents held then", file=sys.stderr)
+        return 3
     return 0
 
 

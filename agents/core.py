@@ -6,7 +6,7 @@ send. The synchronous round runner, the asyncio actor and the Zenoh process all 
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from enum import IntFlag
 from functools import cached_property
@@ -17,6 +17,10 @@ from gcbha.scenarios.model import Agent, Task
 
 from .consensus import Action, action, beats
 from .score import Scorer, Stop
+
+
+TRIPS = ("multi", "one")
+MIN_BID = 1e-6  # a bid below this is not made: near-zero gains are noise, not preferences
 
 
 class Change(IntFlag):
@@ -48,11 +52,29 @@ class ConsensusState:
 
 @dataclass
 class AuctionCore:
+    """One agent of the auction.
+
+    `trips="one"` is the paper's bundle: one trip, its summed request within the capacity
+    (Eq. 2), unpacked and sorted afterwards (Alg. 5). `trips="multi"` lets the path run over
+    several trips, one per item served in order (its members carried together), each within
+    the capacity; the route is then the path's points as scored (`route_points`).
+
+    Bids are warped (Johnson, Choi, Ponda, How, CDC 2012): a new bid never exceeds this
+    agent's bids on the tasks won before it, so the scores behave as diminishing marginal
+    gains and consensus converges also where the true gains are not (e.g. `group_bid=route`).
+    `reach(agent, item)`, when given, says whether the agent's footprint can reach every
+    point of an item; an item it cannot reach is never bid on."""
+
     agent: Agent
     scorer: Scorer
     start: Stop
     capacity: bool = True  # False: the capacity constraint (Eq. 2) is ignored
     fleet: Sequence[int] = ()  # every member's id, in the order of the stamp rows
+    trips: str = "one"
+    reach: Callable[[Agent, Task], bool] | None = None
+    fixed: set[int] = field(default_factory=set)  # on the path from an earlier auction
+    max_items: int | None = None  # multi-trip: at most this many trips on the path
+    bonus: float = 0.0  # added to every gain: > 0 serves an order even at some loss of score
     items: dict[int, Task] = field(default_factory=dict)
     bundle: list[int] = field(default_factory=list)  # in the order the tasks were won
     path: list[int] = field(default_factory=list)  # in the order they will be served
@@ -75,6 +97,17 @@ class AuctionCore:
         if self.agent.id not in self.pos:
             raise ValueError(f"fleet: agent {self.agent.id} is not in it")
         self.s = np.full(len(self.fleet), -math.inf)
+        if self.trips not in TRIPS:
+            raise ValueError(f"trips: unknown {self.trips!r}; choose one of {', '.join(TRIPS)}")
+
+    def seed(self, tasks: list[Task]) -> None:
+        """Put tasks won in an earlier auction on the path, in this order: they stay there,
+        outside the bundle and the consensus, and new tasks may be inserted among them."""
+        for t in tasks:
+            self.items[t.id] = t
+            self.path.append(t.id)
+            self.fixed.add(t.id)
+        self._candidates = None
 
     @property
     def id(self) -> int:
@@ -116,19 +149,29 @@ class AuctionCore:
     def eligible(self, task: Task) -> bool:
         if not self._facts(task)[0]:
             return False
-        return not self.capacity or self.load() + task.request <= self.agent.capacity + 1e-9
+        return not self.capacity or task.request <= self.room() + 1e-9
+
+    def room(self) -> float:
+        """What a new item may request: the capacity left in the one trip, or a trip's own."""
+        if not self.capacity:
+            return math.inf
+        if self.trips == "multi":
+            return self.agent.capacity
+        return self.agent.capacity - self.load()
 
     def _facts(self, task: Task) -> tuple[bool, float]:
         facts = self._static.get(task.id)
         if facts is None:
             carries = all(self.agent.carries(t.cargo) for t in task.real_tasks())
+            if carries and self.reach is not None:
+                carries = self.reach(self.agent, task)
             facts = self._static[task.id] = (carries, self._upper_bound(task))
         return facts
 
     def _upper_bound(self, task: Task) -> float:
         """No insertion can gain more than the task scores when picked at `t_start`."""
         best = 0.0
-        for t in (task.real_tasks() if self.scorer.group_bid == "route" else (task,)):
+        for t in (task.real_tasks() if self.scorer.group_bid != "virtual" else (task,)):
             slack = t.t_end - t.t_start - self.scorer.d(t.pickup, t.delivery) / self.agent.speed
             if slack < 0:
                 return -math.inf
@@ -149,33 +192,38 @@ class AuctionCore:
         return [self.items[j] for j in self.path]
 
     def build_bundle(self, now: float) -> bool:
-        """Add the task with the best marginal gain while one outbids the current winner."""
+        """Add the task with the best marginal gain while one outbids the current winner.
+        The bid made is the gain warped under the bids already in the bundle."""
         changed = False
-        room = self.agent.capacity - self.load() + 1e-9 if self.capacity else math.inf
+        room = self.room() + 1e-9
         me, items, bids, final = self.id, self.items, self.bids, self.final
-        while True:
+        ceiling = min((bids[j][1] for j in self.bundle if j in bids), default=math.inf)
+        while self.max_items is None or len(self.path) < self.max_items:
             path, key = self.path_tasks(), tuple(self.path)
-            base = self.scorer.path_score(path, self.start)
-            if base is None:
-                return changed
             best: tuple[float, int, int] | None = None  # (gain, task, position)
             for j, task, bound in self._servable():
-                if j in final:
+                if j in final or j in self.fixed:
                     continue
                 bid = bids.get(j)
                 if bid is not None and bid[0] == me:
                     continue
                 if task.request > room:
                     continue
-                if bid is not None and not beats(bound, me, bid[1], bid[0]):
+                bound += self.bonus
+                cap = min(bound, ceiling)
+                if cap < MIN_BID or (bid is not None and not beats(cap, me, bid[1], bid[0])):
                     continue
-                found = self.scorer.insertion(key, path, self.start, task, base)
+                if best is not None and bound <= best[0]:
+                    continue  # cannot gain more than the best found
+                found = self.scorer.insertion(key, path, self.start, task)
                 if found is None:
                     continue
                 gain, pos = found
-                if bid is None and gain <= 0:
+                gain += self.bonus
+                warped = min(gain, ceiling)
+                if warped < MIN_BID:
                     continue
-                if bid is not None and not beats(gain, me, bid[1], bid[0]):
+                if bid is not None and not beats(warped, me, bid[1], bid[0]):
                     continue
                 if best is None or gain > best[0]:
                     best = (gain, j, pos)
@@ -184,10 +232,18 @@ class AuctionCore:
             gain, j, pos = best
             self.bundle.append(j)
             self.path.insert(pos, j)
-            room -= items[j].request
-            self._set(j, me, gain)
+            if self.trips == "one":
+                room -= items[j].request
+            ceiling = min(gain, ceiling)
+            self._set(j, me, ceiling)
             self.stamp(me, now)
             changed = True
+        return changed
+
+    def route_points(self) -> list[list[tuple[Task, str]]]:
+        """The path as trips of real tasks' points, in the order scored (multi-trip routes:
+        each item is one trip; a swarm robot executes them one after another)."""
+        return [list(self.scorer.points(self.items[j])) for j in self.path]
 
     # --- Table I: consensus -----------------------------------------------------------------
     def outbox(self) -> ConsensusState:

@@ -1,9 +1,17 @@
 """Eq. 9 task scores, bundle scores and the marginal-gain bid with best insertion (CBBA).
 
-A bundle is served one task after another: go to the pickup (waiting for `t_start`), carry the
-load to the delivery, go on to the next pickup. Groups (Alg. 3) are scored either as the virtual
-task they stand for (`group_bid="virtual"`, the paper's choice) or as their member tasks served
-back to back (`group_bid="route"`).
+A bundle is served one item after another: go to its first pickup (waiting for `t_start`),
+visit its points, go on to the next item. A task is its pickup then its delivery. Groups
+(Alg. 3) are scored as the virtual task they stand for (`group_bid="virtual"`, the paper's
+choice), as their member tasks served back to back (`"route"`), or as their members carried
+together (`"carry"`: every pickup, then every delivery, in one fixed order that execution follows
+too, so the bid is what the route earns).
+
+Best insertion checks feasibility in O(1) per position with forward time slack (Savelsbergh
+1992): a delay δ on arriving at an item is absorbed by its waits at pickups, and it is feasible
+while δ stays within the slack of every later delivery. The gain of an insertion is the new
+item's score plus the change of the items it delays, walked only until the delay is absorbed:
+an item whose times do not change contributes exactly 0, so equal true values are equal floats.
 """
 from __future__ import annotations
 
@@ -13,6 +21,10 @@ from dataclasses import dataclass, field
 from gcbha.planner.distance import Estimator, Memo
 from gcbha.scenarios.grid import Cell
 from gcbha.scenarios.model import Agent, Task
+
+GROUP_BIDS = ("virtual", "route", "carry")
+Point = tuple[Task, str]  # (task, "pickup" | "delivery")
+
 
 @dataclass(frozen=True)
 class Stop:
@@ -28,6 +40,33 @@ def eq9(task: Task, t_pick: float, t_drop: float, lam: float) -> float:
         lam * (task.t_end - t_drop) + 1.0)
 
 
+@dataclass(frozen=True)
+class Visit:
+    """One item served from a stop: its score, where it ends, and how it takes a delay: `wait`
+    is the time it waits at pickups (a later arrival first eats into that), `slack` the
+    largest delay on arrival at its first point that keeps all its deliveries on time."""
+
+    score: float
+    end: Stop
+    wait: float
+    slack: float
+
+
+@dataclass(frozen=True)
+class _Summary:
+    """A path served from a start: per item the arrival time at its first point and its visit,
+    and `fs[k]`, the largest arrival delay at item k the rest of the path can absorb."""
+
+    arrive: tuple[float, ...]
+    visits: tuple[Visit, ...]
+    fs: tuple[float, ...]
+
+
+def point_pos(point: Point) -> Cell:
+    task, kind = point
+    return task.pickup if kind == "pickup" else task.delivery
+
+
 @dataclass
 class Scorer:
     """Scores tasks for one agent with one distance estimator. Distances are memoised; pass
@@ -39,8 +78,13 @@ class Scorer:
     group_bid: str = "virtual"
     _insertions: dict = field(default_factory=dict, repr=False)
     _insertions_key: tuple | None = field(default=None, repr=False)
+    _summary: _Summary | None = field(default=None, repr=False)
+    _points: dict = field(default_factory=dict, repr=False)
 
     def __post_init__(self) -> None:
+        if self.group_bid not in GROUP_BIDS:
+            raise ValueError(f"group_bid: unknown {self.group_bid!r}; choose one of "
+                             f"{', '.join(GROUP_BIDS)}")
         if not isinstance(self.distance, Memo):
             self.distance = Memo(self.distance)
 
@@ -48,74 +92,154 @@ class Scorer:
         v = self.distance.cache.get((a, b, self.agent.size))
         return self.distance(a, b, self.agent.size) if v is None else v
 
+    def points(self, item: Task) -> tuple[Point, ...]:
+        """The points an item is served by, in order (a virtual group: its own two)."""
+        got = self._points.get(item.id)
+        if got is None or got[0] is not item:
+            got = self._points[item.id] = (item, self._order(item))
+        return got[1]
+
+    def _order(self, item: Task) -> tuple[Point, ...]:
+        if not item.members or self.group_bid == "virtual":
+            return ((item, "pickup"), (item, "delivery"))
+        if self.group_bid == "route":
+            return tuple(p for m in item.members for p in ((m, "pickup"), (m, "delivery")))
+        # carry: pickups by nearest neighbour from the earliest to open, deliveries by deadline
+        left = sorted(item.members, key=lambda m: (m.t_start, m.id))
+        order = [left.pop(0)]
+        while left:
+            here = order[-1].pickup
+            nxt = min(left, key=lambda m: (self.d(here, m.pickup), m.t_start, m.id))
+            left.remove(nxt)
+            order.append(nxt)
+        drops = sorted(item.members, key=lambda m: (m.t_end, m.id))
+        return tuple([(m, "pickup") for m in order] + [(m, "delivery") for m in drops])
+
+    def visit(self, item: Task, stop: Stop) -> Visit | None:
+        """Serve `item` from `stop`; None when a delivery would be late or a point unreachable."""
+        v, lam = self.agent.speed, self.lam
+        if not item.members or self.group_bid == "virtual":  # the common case, unrolled
+            t = stop.time + self.d(stop.pos, item.pickup) / v
+            wait = item.t_start - t if t < item.t_start else 0.0
+            t_pick = item.t_start if t < item.t_start else t  # exactly t_start when waiting
+            t_drop = t_pick + self.d(item.pickup, item.delivery) / v
+            if not t_drop <= item.t_end:
+                return None
+            return Visit(eq9(item, t_pick, t_drop, lam), Stop(item.delivery, t_drop), wait,
+                         wait + item.t_end - t_drop)
+        t, pos = stop.time, stop.pos
+        score = wait = 0.0
+        slack = math.inf
+        picked: dict[int, float] = {}
+        for task, kind in self.points(item):
+            target = task.pickup if kind == "pickup" else task.delivery
+            t += self.d(pos, target) / v
+            pos = target
+            if kind == "pickup":
+                if t < task.t_start:
+                    wait += task.t_start - t
+                    t = task.t_start
+                picked[task.id] = t
+            else:
+                if not t <= task.t_end:  # late, or never (inf)
+                    return None
+                slack = min(slack, wait + task.t_end - t)
+                score += eq9(task, picked[task.id], t, lam)
+        return Visit(score, Stop(pos, t), wait, slack)
+
     def serve(self, task: Task, stop: Stop) -> tuple[float, Stop] | None:
         """Score of serving `task` from `stop`, and where/when the agent is free afterwards."""
-        if task.members and self.group_bid == "route":
-            total = 0.0
-            for member in task.members:
-                served = self.serve(member, stop)
-                if served is None:
-                    return None
-                gain, stop = served
-                total += gain
-            return total, stop
-        v = self.agent.speed
-        t_pick = max(task.t_start, stop.time + self.d(stop.pos, task.pickup) / v)
-        t_drop = t_pick + self.d(task.pickup, task.delivery) / v
-        if t_drop > task.t_end or math.isinf(t_drop):
-            return None
-        return eq9(task, t_pick, t_drop, self.lam), Stop(task.delivery, t_drop)
+        got = self.visit(task, stop)
+        return None if got is None else (got.score, got.end)
 
     def path_score(self, path: list[Task], start: Stop) -> float | None:
         """Σ Eq. 9 over the path in order; None when any task would be late."""
         total, stop = 0.0, start
         for task in path:
-            served = self.serve(task, stop)
-            if served is None:
+            got = self.visit(task, stop)
+            if got is None:
                 return None
-            gain, stop = served
-            total += gain
+            total += got.score
+            stop = got.end
         return total
 
     def insertion(self, key: tuple, path: list[Task], start: Stop, task: Task,
-                  base: float) -> tuple[float, int] | None:
+                  base: float | None = None) -> tuple[float, int] | None:
         """`best_insertion`, memoised while the path (`key`: its ids) and the start stay the
         same: most rounds change only the others' bids, not this agent's path."""
         key = (key, start)
         if key != self._insertions_key:
             self._insertions, self._insertions_key = {}, key
+            self._summary = None
         found = self._insertions.get(task.id, self)
         if found is self:
-            found = self._insertions[task.id] = self.best_insertion(path, start, task, base)
+            if self._summary is None:
+                self._summary = self.summary(path, start)
+            found = self._insertions[task.id] = self._best(path, start, task, self._summary)
         return found
 
-    def best_insertion(self, path: list[Task], start: Stop, task: Task,
-                       base: float) -> tuple[float, int] | None:
-        """The marginal gain `max_n S(path ⊕n task) - S(path)` and its position, keeping every
-        task already on the path feasible; None when no position is feasible.
+    def summary(self, path: list[Task], start: Stop) -> _Summary | None:
+        arrive, visits, stop = [], [], start
+        for item in path:
+            first = point_pos(self.points(item)[0])
+            arrive.append(stop.time + self.d(stop.pos, first) / self.agent.speed)
+            got = self.visit(item, stop)
+            if got is None:
+                return None
+            visits.append(got)
+            stop = got.end
+        fs = [math.inf] * (len(path) + 1)
+        for k in range(len(path) - 1, -1, -1):
+            fs[k] = min(visits[k].slack, visits[k].wait + fs[k + 1])
+        return _Summary(tuple(arrive), tuple(visits), tuple(fs))
 
-        The prefix before the insertion point is served once and reused."""
+    def best_insertion(self, path: list[Task], start: Stop, task: Task,
+                       base: float | None = None) -> tuple[float, int] | None:
+        """The marginal gain `max_n S(path ⊕n task) - S(path)` and its position, keeping every
+        task already on the path feasible; None when no position is feasible."""
+        return self._best(path, start, task, self.summary(path, start))
+
+    def _best(self, path: list[Task], start: Stop, task: Task,
+              summary: _Summary | None) -> tuple[float, int] | None:
+        if summary is None:
+            return None
+        v = self.agent.speed
+        visits, arrive, fs = summary.visits, summary.arrive, summary.fs
         best: tuple[float, int] | None = None
-        prefix_score, stop = 0.0, start
+        stop = start
         for n in range(len(path) + 1):
-            served = self.serve(task, stop)
-            if served is not None:
-                gain, after = served
-                total = prefix_score + gain
-                ok = True
-                for later in path[n:]:
-                    s = self.serve(later, after)
-                    if s is None:
-                        ok = False
-                        break
-                    total += s[0]
-                    after = s[1]
-                if ok and (best is None or total - base > best[0]):
-                    best = (total - base, n)
-            if n < len(path):
-                s = self.serve(path[n], stop)
-                if s is None:  # the existing path is infeasible past here
-                    break
-                prefix_score += s[0]
-                stop = s[1]
+            if n:
+                stop = visits[n - 1].end
+            own = self.visit(task, stop)
+            if own is None:
+                continue
+            if n == len(path):
+                gain = own.score
+            else:
+                first = point_pos(self.points(path[n])[0])
+                delay = own.end.time + self.d(own.end.pos, first) / v - arrive[n]
+                if delay > fs[n]:
+                    continue
+                if delay >= 0 and best is not None and own.score <= best[0]:
+                    continue  # a delay only lowers the later scores: it cannot win
+                gain = self._with_delay(path, n, own, visits)
+                if gain is None:
+                    continue
+            if best is None or gain > best[0]:
+                best = (gain, n)
         return best
+
+    def _with_delay(self, path: list[Task], n: int, own: Visit,
+                    visits: tuple[Visit, ...]) -> float | None:
+        """The inserted item's score plus the change of every later item it moves, walked
+        until one ends exactly when it did (from there on nothing changes)."""
+        gain, stop = own.score, own.end
+        for k in range(n, len(path)):
+            got = self.visit(path[k], stop)
+            if got is None:
+                return None
+            gain += got.score - visits[k].score
+            if got.end == visits[k].end:
+                break
+            stop = got.end
+        return gain

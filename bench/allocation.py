@@ -3,6 +3,11 @@
     python bench/allocation.py [--points 20x10,50x10,...] [--reps 1] [--no-capacity]
                                [--algorithms gcbha,gcbha-100,cbga,cbba,ncar,central]
     python bench/allocation.py --optimal     # tiny instances against the exact optimum
+    python bench/allocation.py --targets [--seeds 0-9] [--old /tmp/old-alloc]
+        # the allocation targets: on Table III instances at (100, 50) and (200, 50), gcbha's
+        # orders on time against the best baseline's, its evaluated score against cbga's and
+        # the best, and its runtime as a ratio to cbga's in the same run (with --old, the same
+        # ratio measured on another checkout, e.g. `git worktree add /tmp/old-alloc main`)
 
 Ratios are against cbga measured in the same run. Scores are evaluated (exact re-timing,
 `gcbha.agents.evaluate`), never the allocator's own prediction.
@@ -10,7 +15,13 @@ Ratios are against cbga measured in the same run. Scores are evaluated (exact re
 from __future__ import annotations
 
 import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
 import time
+from pathlib import Path
 
 import numpy as np
 from rich.console import Console
@@ -37,10 +48,17 @@ def main() -> None:
     ap.add_argument("--reps", type=int, default=1)
     ap.add_argument("--no-capacity", action="store_true")
     ap.add_argument("--optimal", action="store_true")
+    ap.add_argument("--targets", action="store_true")
+    ap.add_argument("--seeds", default="0-9", help="--targets: seeds, e.g. 0-9 or 0,3")
+    ap.add_argument("--target-points", default="100x50,200x50")
+    ap.add_argument("--old", help="--targets: a checkout whose gcbha/cbga runtime ratio to "
+                                  "measure in the same run")
     args = ap.parse_args()
-    console = Console()
+    console = Console(width=220)
     if args.optimal:
         return optimal_table(console, args.reps)
+    if args.targets:
+        return targets(console, parse_seeds(args.seeds), args.target_points, args.old)
     table = Table(title=f"allocation, capacity {'off' if args.no_capacity else 'on'}, "
                         f"{args.reps} rep(s)")
     for col in ("tasks×agents", "algorithm", "runtime s", "rounds", "messages",
@@ -87,6 +105,112 @@ def optimal_table(console: Console, reps: int) -> None:
             table.add_row(f"{m}×{n}", str(seed), f"{opt:.0f}", *(f"{v:.0f}" for v in vals),
                           f"{vals[0] / opt:.3f}" if opt else "-")
     console.print(table)
+
+
+BASELINES = ("cbga", "ncar", "central", "ta-priority")
+
+# Runs under any checkout (the old one too): runtimes of gcbha-50 and cbga on one instance.
+RATIO_SCRIPT = """
+import json, sys, time
+import numpy as np
+from gcbha.agents.allocators import AllocConfig, allocate
+from gcbha.scenarios.generate import generate_instance
+m, n, seed = (int(v) for v in sys.argv[1:4])
+inst = generate_instance(np.random.default_rng(seed), n, m)
+out = {}
+for name, group in (("gcbha", 50.0), ("cbga", None)):
+    t = time.perf_counter()
+    allocate(inst, AllocConfig(name, request_group=group, seed=seed))
+    out[name] = time.perf_counter() - t
+print(json.dumps(out))
+"""
+
+
+def parse_seeds(text: str) -> list[int]:
+    if "-" in text:
+        a, b = text.split("-")
+        return list(range(int(a), int(b) + 1))
+    return [int(v) for v in text.split(",")]
+
+
+def old_runtimes(checkout: str, m: int, n: int, seed: int, pkg: Path) -> dict:
+    """gcbha's and cbga's runtimes measured by the code of another checkout."""
+    env = {**os.environ, "PYTHONPATH": str(pkg)}
+    out = subprocess.run([sys.executable, "-c", RATIO_SCRIPT, str(m), str(n), str(seed)],
+                         capture_output=True, text=True, env=env, cwd=pkg, check=True)
+    return json.loads(out.stdout)
+
+
+def package_of(checkout: str, into: Path) -> Path:
+    """The checkout's folders under the package names of pyproject.toml's package-dir."""
+    root = into / "gcbha"
+    root.mkdir()
+    for sub in ("scenarios", "planner", "agents", "transport", "experiments"):
+        (root / sub).symlink_to(Path(checkout).resolve() / sub)
+    for f in ("__init__.py", "main.py"):
+        (root / f).symlink_to(Path(checkout).resolve() / "bin" / f)
+    return into
+
+
+def targets(console: Console, seeds: list[int], points: str, old: str | None) -> None:
+    console.print(f"load average {os.getloadavg()[0]:.2f} {os.getloadavg()[1]:.2f} "
+                  f"{os.getloadavg()[2]:.2f} (start)")
+    tmp = tempfile.TemporaryDirectory()
+    pkg = package_of(old, Path(tmp.name)) if old else None
+    table = Table(title="allocation targets (scores evaluated: exact re-timing)")
+    for col in ("point", "seed", "gcbha on time", "best baseline on time", "ratio",
+                "gcbha score", "cbga score", "best score", "gcbha / best", "gcbha s",
+                "cbga s", "gcbha/cbga", "old gcbha/cbga"):
+        table.add_column(col, justify="right")
+    misses = []
+    for point in points.split(","):
+        m, n = (int(v) for v in point.split("x"))
+        ratios, old_ratios = [], []
+        for seed in seeds:
+            inst = generate_instance(np.random.default_rng(seed), n, m)
+            res = {}
+            for alg in ("gcbha", *BASELINES):
+                t = time.perf_counter()
+                a = allocate(inst, config("gcbha-50" if alg == "gcbha" else alg, seed)
+                             if alg != "gcbha" else AllocConfig("gcbha", request_group=50,
+                                                                seed=seed))
+                wall = time.perf_counter() - t
+                if a.stats.get("converged") is False:
+                    misses.append(f"{point} seed {seed}: {alg} did not converge")
+                res[alg] = (evaluate(inst, a), wall)
+            g, c = res["gcbha"][0], res["cbga"][0]
+            best_on = max(res[b][0].orders_on_time for b in BASELINES)
+            best_score = max(r[0].score for r in res.values())
+            ratio = res["gcbha"][1] / res["cbga"][1]
+            ratios.append(ratio)
+            old_ratio = None
+            if pkg is not None:
+                o = old_runtimes(old, m, n, seed, pkg)
+                old_ratio = o["gcbha"] / o["cbga"]
+                old_ratios.append(old_ratio)
+            on_ratio = g.orders_on_time / best_on if best_on else 1.0
+            if on_ratio < 0.95:
+                misses.append(f"{point} seed {seed}: orders on time {on_ratio:.3f} of the best")
+            if g.score < c.score:
+                misses.append(f"{point} seed {seed}: score below cbga's")
+            if g.score < 0.95 * best_score:
+                misses.append(f"{point} seed {seed}: score {g.score / best_score:.3f} of best")
+            table.add_row(point, str(seed), str(g.orders_on_time), str(best_on),
+                          f"{on_ratio:.3f}", f"{g.score:.0f}", f"{c.score:.0f}",
+                          f"{best_score:.0f}", f"{g.score / best_score:.3f}",
+                          f"{res['gcbha'][1]:.2f}", f"{res['cbga'][1]:.2f}", f"{ratio:.2f}",
+                          "-" if old_ratio is None else f"{old_ratio:.2f}")
+        table.add_row(point, "mean", "", "", "", "", "", "", "", "", "",
+                      f"{np.mean(ratios):.2f}",
+                      f"{np.mean(old_ratios):.2f}" if old_ratios else "-")
+    console.print(table)
+    console.print(f"load average {os.getloadavg()[0]:.2f} {os.getloadavg()[1]:.2f} "
+                  f"{os.getloadavg()[2]:.2f} (end)")
+    if misses:
+        console.print("targets missed:\n  " + "\n  ".join(misses))
+    else:
+        console.print("every target met on every instance")
+    tmp.cleanup()
 
 
 if __name__ == "__main__":

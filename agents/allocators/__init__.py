@@ -31,11 +31,20 @@ class AllocConfig:
     algorithm: str = "gcbha"
     estimator: str | None = None  # None: the algorithm's default
     request_group: float | None = None  # None: the instance's params.request_group
-    group_bid: str = "virtual"  # how a group is scored: "virtual" task or member "route"
+    group_bid: str | None = None  # a group scored as "virtual" task, member "route" or
+    # members carried together ("carry"); None: carry with multi-trip routes, else virtual
     topology: str = "full"
     seed: int = 0
     max_rounds: int = 2000
-    max_trips: int | None = None  # None: until nothing more can be assigned
+    max_trips: int | None = None  # None: until nothing more can be assigned; with multi-trip
+    # routes, the trips of each agent's route
+    trips: str = "multi"  # "multi": routes of several trips; "one": the paper's one-trip bundle
+    serve_all: bool = True  # multi-trip: a last auction serves leftovers even at a loss of score
+
+    def group_bid_for(self) -> str:
+        if self.group_bid is not None:
+            return self.group_bid
+        return "carry" if self.trips == "multi" else "virtual"
 
     def estimator_name(self, instance: Instance) -> str:
         name = self.estimator or DEFAULT_ESTIMATOR[self.algorithm]

@@ -1,92 +1,186 @@
 """GCBHA, CBGA (as the paper runs it) and CBBA: one consensus auction, three settings.
 
-- gcbha: decompose (Alg. 2), group (Alg. 3), auction the groups with Eq. 8, unpack and sort
-  (Alg. 5).
+- gcbha: decompose (Alg. 2), group (Alg. 3), auction the groups with Eq. 8, route them.
 - cbga: the same auction on the decomposed tasks, no grouping, Euclidean estimates.
 - cbba: plain CBBA on the decomposed tasks with the default (shelf-aware) estimate, the
   reference that isolates what grouping does.
 
-A trip is one allocation round: each agent takes tasks up to its capacity (Eq. 2), delivers
-them, and is free again; what is left is auctioned again among the agents from where and when
-their last trip ended, until nothing more can be assigned.
+Two ways to build routes (`AllocConfig.trips`):
+
+- `multi` (default): an agent's path runs over several trips, one per item, each within the
+  capacity (Eq. 2 per trip; a group's members are carried together). A bid may place an item
+  anywhere in the path, so an agent wins an order it picks up after its first delivery. The
+  route is the path as scored. What is left after the grouped auction is auctioned again as
+  single tasks, inserted among the tasks already won.
+- `one` (the paper): a bundle is one trip within the capacity, unpacked and sorted (Alg. 5);
+  what is left is auctioned again among the agents from where and when their last trip ended,
+  until nothing more can be assigned.
 """
 from __future__ import annotations
 
+import math
 import time
 
 import numpy as np
 
 from gcbha.planner.distance import make_estimator
-from gcbha.scenarios.model import Instance
+from gcbha.scenarios.model import Instance, Task
 
-from ..allocation import Allocation, finish_route
+from ..allocation import Allocation, finish_route, retime
 from ..core import AuctionCore
+from ..reach import Reach
 from ..runner import make_topology, run_rounds
 from ..score import Scorer, Stop
 from ..tasks import RoutePoint, decompose, group, unpack_and_sort
 from . import AllocConfig
 from .reasons import unassigned_reasons
 
+SERVE_BONUS = 10.0  # × the largest order value: any on-time insertion gains, the cheapest wins
+
 
 def allocate(instance: Instance, config: AllocConfig) -> Allocation:
     t0 = time.perf_counter()
     est_name = config.estimator_name(instance)
     d = make_estimator(est_name, instance.grid, instance.layout)
-    rng = np.random.default_rng(config.seed)
     params = instance.params
     real = decompose(instance.tasks, instance.agents) if params.capacity else list(instance.tasks)
-    grouped = config.algorithm == "gcbha"
-    request_group = config.request_group or params.request_group
-
-    stops = {a.id: Stop(a.pos, 0.0) for a in instance.agents}
-    fleet = [a.id for a in instance.agents]
-    routes: dict[int, list[RoutePoint]] = {a.id: [] for a in instance.agents}
-    remaining = list(real)
-    rounds = messages = trips = groups_auctioned = 0
-    converged = True
-    while remaining and (config.max_trips is None or trips < config.max_trips):
-        items = group(remaining, request_group, d, instance.grid).groups if grouped else remaining
-        groups_auctioned += len(items)
-        cores = []
-        for a in instance.agents:
-            core = AuctionCore(a, Scorer(a, d, params.lam, config.group_bid), stops[a.id],
-                               capacity=params.capacity, fleet=fleet)
-            core.add_items(items)
-            cores.append(core)
-        topo = make_topology(config.topology, {a.id: stops[a.id].pos for a in instance.agents},
-                             rng)
-        stats = run_rounds(cores, topo, config.max_rounds)
-        rounds += stats.rounds
-        messages += stats.messages
-        converged &= stats.converged
-        trips += 1
-        won: set[int] = set()
-        for core in cores:
-            tasks = [t for j in core.path for t in core.items[j].real_tasks()]
-            if not tasks:
-                continue
-            stop = stops[core.id]
-            points, dropped = unpack_and_sort(tasks, core.agent, stop.pos, stop.time, d,
-                                              params.lam, params.capacity)
-            if not points:
-                continue
-            routes[core.id].extend(points)
-            stops[core.id] = Stop(points[-1].pos, points[-1].eta)
-            won.update(p.task.id for p in points)
-        if not won:
-            break
-        remaining = [t for t in remaining if t.id not in won]
-
+    auction = _Auction(instance, config, d, np.random.default_rng(config.seed), Reach(instance.grid))
+    if config.trips == "one":
+        routes, remaining = auction.one_trip(real)
+    else:
+        routes, remaining = auction.multi_trip(real)
     agents = [finish_route(a, routes[a.id], instance, d) for a in instance.agents]
+    grouped = config.algorithm == "gcbha"
     return Allocation(
         algorithm=config.algorithm,
         estimator=est_name,
         agents=agents,
-        unassigned=unassigned_reasons(instance, remaining, agents, params.capacity),
-        stats={"runtime_s": time.perf_counter() - t0, "rounds": rounds, "messages": messages,
-               "trips": trips, "converged": converged, "items_auctioned": groups_auctioned,
-               "request_group": request_group if grouped else None,
-               "group_bid": config.group_bid if grouped else None,
-               "topology": config.topology},
+        unassigned=unassigned_reasons(instance, remaining, agents, params.capacity,
+                                      reach=auction.reach, why=auction.why(remaining)),
+        stats={"runtime_s": time.perf_counter() - t0, "rounds": auction.rounds,
+               "messages": auction.messages, "trips": auction.trips,
+               "auctions": auction.auctions, "converged": auction.converged,
+               "max_rounds_hit": auction.max_rounds_hit,
+               "items_auctioned": auction.items_auctioned,
+               "request_group": auction.request_group if grouped else None,
+               "group_bid": auction.group_bid if grouped else None,
+               "trips_mode": config.trips, "topology": config.topology},
     )
 
+
+class _Auction:
+    """The auctions of one allocation and their running totals."""
+
+    def __init__(self, instance: Instance, config: AllocConfig, d, rng: np.random.Generator,
+                 reach: Reach) -> None:
+        self.instance, self.config, self.d, self.rng, self.reach = instance, config, d, rng, reach
+        self.grouped = config.algorithm == "gcbha"
+        self.request_group = config.request_group or instance.params.request_group
+        self.group_bid = config.group_bid_for()
+        self.rounds = self.messages = self.trips = self.auctions = self.items_auctioned = 0
+        self.max_rounds_hit = 0
+        self.converged = True
+        self.cores: list[AuctionCore] = []
+
+    def run(self, items: list[Task], stops: dict[int, Stop],
+            seeded: dict[int, list[Task]] | None = None, bonus: float = 0.0) -> list[AuctionCore]:
+        inst, config = self.instance, self.config
+        fleet = [a.id for a in inst.agents]
+        cores = []
+        for a in inst.agents:
+            core = AuctionCore(a, Scorer(a, self.d, inst.params.lam, self.group_bid), stops[a.id],
+                               capacity=inst.params.capacity, fleet=fleet, trips=config.trips,
+                               reach=self.reach,
+                               max_items=config.max_trips if config.trips == "multi" else None,
+                               bonus=bonus)
+            if seeded:
+                core.seed(seeded[a.id])
+            core.add_items(items)
+            cores.append(core)
+        topo = make_topology(config.topology, {a.id: stops[a.id].pos for a in inst.agents},
+                             self.rng)
+        stats = run_rounds(cores, topo, config.max_rounds)
+        self.rounds += stats.rounds
+        self.messages += stats.messages
+        self.converged &= stats.converged
+        self.max_rounds_hit += not stats.converged
+        self.auctions += 1
+        self.items_auctioned += len(items)
+        self.cores = cores
+        return cores
+
+    def items(self, tasks: list[Task], first: bool) -> list[Task]:
+        if self.grouped and first:
+            return group(tasks, self.request_group, self.d, self.instance.grid).groups
+        return tasks
+
+    def one_trip(self, real: list[Task]) -> tuple[dict[int, list[RoutePoint]], list[Task]]:
+        inst, params, config = self.instance, self.instance.params, self.config
+        stops = {a.id: Stop(a.pos, 0.0) for a in inst.agents}
+        routes: dict[int, list[RoutePoint]] = {a.id: [] for a in inst.agents}
+        remaining = list(real)
+        while remaining and (config.max_trips is None or self.trips < config.max_trips):
+            items = group(remaining, self.request_group, self.d, inst.grid).groups \
+                if self.grouped else remaining
+            cores = self.run(items, stops)
+            self.trips += 1
+            won: set[int] = set()
+            for core in cores:
+                tasks = [t for j in core.path for t in core.items[j].real_tasks()]
+                if not tasks:
+                    continue
+                stop = stops[core.id]
+                points, _ = unpack_and_sort(tasks, core.agent, stop.pos, stop.time, self.d,
+                                            params.lam, params.capacity)
+                if not points:
+                    continue
+                routes[core.id].extend(points)
+                stops[core.id] = Stop(points[-1].pos, points[-1].eta)
+                won.update(p.task.id for p in points)
+            if not won:
+                break
+            remaining = [t for t in remaining if t.id not in won]
+        return routes, remaining
+
+    def multi_trip(self, real: list[Task]) -> tuple[dict[int, list[RoutePoint]], list[Task]]:
+        inst = self.instance
+        stops = {a.id: Stop(a.pos, 0.0) for a in inst.agents}
+        paths: dict[int, list[Task]] = {a.id: [] for a in inst.agents}
+        remaining, first, bonus = list(real), True, 0.0
+        while remaining:
+            cores = self.run(self.items(remaining, first), stops, paths, bonus)
+            won = {t.id for core in cores for j in core.bundle
+                   for t in core.items[j].real_tasks()}
+            for core in cores:
+                paths[core.id] = core.path_tasks()
+            remaining = [t for t in remaining if t.id not in won]
+            if not won and not (first and self.grouped):
+                if bonus or not self.config.serve_all:
+                    break
+                # what no agent gains by is served where it costs the least score
+                bonus = SERVE_BONUS * max(t.value for t in real)
+            first = False
+        routes: dict[int, list[RoutePoint]] = {}
+        for a in inst.agents:
+            scorer = Scorer(a, self.d, inst.params.lam, self.group_bid)
+            points = [p for item in paths[a.id] for p in scorer.points(item)]
+            route = retime(a, points, self.d, inst.params.capacity)
+            if route is None:
+                raise RuntimeError(f"agent {a.id}: its won path does not re-time as scored")
+            routes[a.id] = route
+            self.trips += len(paths[a.id])
+        return routes, remaining
+
+    def why(self, remaining: list[Task]):
+        """For the reasons: could the leftover task go anywhere in a final route on time?"""
+        cores = {c.id: c for c in self.cores}
+        single = self.group_bid if self.group_bid != "virtual" else "route"
+
+        def fits(agent, task: Task) -> bool:
+            core = cores.get(agent.id)
+            if core is None or self.config.trips == "one":
+                return False
+            scorer = Scorer(agent, self.d, self.instance.params.lam, single)
+            return scorer.best_insertion(core.path_tasks(), core.start, task) is not None
+
+        return fits

@@ -16,7 +16,7 @@ from gcbha.scenarios.model import Agent, Instance, Task
 
 from ..allocation import AgentRoute, Allocation, finish_route, retime
 from ..tasks import decompose
-from .reasons import unassigned_reasons
+from .reasons import INFEASIBLE, unassigned_reasons
 
 Point = tuple[Task, str]  # (task, "pickup" | "delivery")
 
@@ -79,7 +79,7 @@ def build_allocation(instance: Instance, algorithm: str, estimator: str, d: Esti
         agents.append(finish_route(a, points, instance, d))
     reasons = unassigned_reasons(instance, remaining, agents, cap)
     if why:
-        reasons = [(j, why.get(j, r) if r.startswith("time window") else r) for j, r in reasons]
+        reasons = [(j, why.get(j, r) if r != INFEASIBLE else r) for j, r in reasons]
     return Allocation(algorithm=algorithm, estimator=estimator, agents=agents,
                       unassigned=reasons, stats=stats)
 

@@ -1,0 +1,50 @@
+"""Which cells an agent's footprint can reach: connected components of its move graph.
+
+Estimates such as Euclid or Eq. 8 are finite between any two cells, so an allocator using them
+would happily send a 2×2 robot to a cell no 2×2 footprint can cover (a snapped group position
+in a one-cell gap). One component labelling per footprint size answers every such question.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.sparse.csgraph import connected_components
+
+from gcbha.planner.distance import Exact
+from gcbha.scenarios.grid import Cell, GridMap
+from gcbha.scenarios.model import Agent, Task
+
+
+@dataclass
+class Reach:
+    grid: GridMap
+    _exact: Exact = field(init=False, repr=False)
+    _labels: dict[int, np.ndarray] = field(default_factory=dict, repr=False)
+
+    def __post_init__(self) -> None:
+        self._exact = Exact(self.grid)
+
+    def labels(self, size: int) -> np.ndarray:
+        """Component label of every anchor (y, x); -1 where the footprint does not fit."""
+        lab = self._labels.get(size)
+        if lab is None:
+            _, comp = connected_components(self._exact.graph(size), directed=False)
+            fits = self.grid.fits(size)
+            lab = np.where(fits.ravel(), comp, -1).reshape(fits.shape)
+            self._labels[size] = lab
+        return lab
+
+    def cell(self, start: Cell, target: Cell, size: int) -> bool:
+        """A footprint anchored at `start` can move until it covers `target`."""
+        lab = self.labels(size)
+        x, y = start
+        if not (0 <= x < self.grid.width and 0 <= y < self.grid.height) or lab[y, x] < 0:
+            return False
+        here = lab[y, x]
+        return any(lab[ay, ax] == here for ax, ay in self._exact.anchors_covering(target, size))
+
+    def __call__(self, agent: Agent, item: Task) -> bool:
+        """The agent can reach every pickup and delivery of the item's real tasks."""
+        return all(self.cell(agent.pos, c, agent.size)
+                   for t in item.real_tasks() for c in (t.pickup, t.delivery))
