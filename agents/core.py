@@ -86,6 +86,10 @@ class AuctionCore:
     _static: dict[int, tuple[bool, float]] = field(default_factory=dict, repr=False)
     # the items this agent could ever serve, by id: (id, task, upper bound); None = rebuild
     _candidates: list[tuple[int, Task, float]] | None = field(default=None, repr=False)
+    _candidates_at: Stop | None = field(default=None, repr=False)
+    # lazy greedy: the gains found since the path last lost a task (a path only grows in
+    # between, and a growing path seldom offers a task more): they bound the gains to come
+    _lazy: dict[int, float] = field(default_factory=dict, repr=False)
     _z: dict[int, int] | None = field(default=None, repr=False)
     # `bids.items()` as a set, kept with it: set against set reuses the stored hashes (4×
     # cheaper than against the dict's view, on every message)
@@ -133,6 +137,7 @@ class AuctionCore:
         for t in tasks:
             self.items.setdefault(t.id, t)
         self._candidates = None
+        self._lazy.clear()
 
     def drop_item(self, j: int) -> None:
         """`j` leaves the auction (it expired): its bid goes, and if this agent held it, so
@@ -178,13 +183,32 @@ class AuctionCore:
             best += t.value * math.log(self.scorer.lam * slack + 1.0)
         return best
 
+    def _bound_from(self, task: Task, bound: float) -> float:
+        """The bound tightened by the start: no pickup is earlier than going there straight
+        from it (the estimate's triangle inequality), and Eq. 9 only falls with time."""
+        if bound == -math.inf:
+            return bound
+        sc, v, lam, start = self.scorer, self.agent.speed, self.scorer.lam, self.start
+        best = 0.0
+        for t in (task.real_tasks() if sc.group_bid != "virtual" else (task,)):
+            t_pick = max(t.t_start, start.time + sc.d(start.pos, t.pickup) / v)
+            left = t.t_end - t_pick - sc.d(t.pickup, t.delivery) / v
+            if not left >= 0:
+                return -math.inf
+            best += t.value * math.exp(-lam * (t_pick - t.t_start)) * math.log(lam * left + 1.0)
+        return min(bound, best)
+
     def _servable(self) -> list[tuple[int, Task, float]]:
         """Items of a cargo this agent carries whose window it could meet at all (a negative
-        bound: even served alone from the pickup at its start it would be late)."""
-        if self._candidates is None:
-            self._candidates = [(j, t, bound) for j, t in sorted(self.items.items())
-                                for carries, bound in (self._facts(t),)
-                                if carries and bound > -math.inf]
+        bound: even served alone straight from its start it would be late), the highest bound
+        first, so that the search stops at the first bound no better than a gain found."""
+        if self._candidates is None or self._candidates_at != self.start:
+            found = [(j, t, self._bound_from(t, bound)) for j, t in sorted(self.items.items())
+                     for carries, bound in (self._facts(t),) if carries]
+            found.sort(key=lambda c: (-c[2], c[0]))
+            self._candidates = [c for c in found if c[2] > -math.inf]
+            self._candidates_at = self.start
+            self._lazy.clear()
         return self._candidates
 
     # --- Alg. 4: bundle construction --------------------------------------------------------
@@ -198,27 +222,32 @@ class AuctionCore:
         room = self.room() + 1e-9
         me, items, bids, final = self.id, self.items, self.bids, self.final
         ceiling = min((bids[j][1] for j in self.bundle if j in bids), default=math.inf)
+        lazy = self._lazy
         while self.max_items is None or len(self.path) < self.max_items:
             path, key = self.path_tasks(), tuple(self.path)
             best: tuple[float, int, int] | None = None  # (gain, task, position)
-            for j, task, bound in self._servable():
-                if j in final or j in self.fixed:
-                    continue
+            order = sorted(((min(bound, lazy.get(j, bound)), j, task)
+                            for j, task, bound in self._servable()
+                            if j not in final and j not in self.fixed),
+                           key=lambda c: (-c[0], c[1]))
+            for bound, j, task in order:
+                bound += self.bonus
+                if best is not None and bound <= best[0]:
+                    break  # no later candidate can gain more than the best found
                 bid = bids.get(j)
                 if bid is not None and bid[0] == me:
                     continue
                 if task.request > room:
                     continue
-                bound += self.bonus
                 cap = min(bound, ceiling)
                 if cap < MIN_BID or (bid is not None and not beats(cap, me, bid[1], bid[0])):
                     continue
-                if best is not None and bound <= best[0]:
-                    continue  # cannot gain more than the best found
                 found = self.scorer.insertion(key, path, self.start, task)
                 if found is None:
+                    lazy[j] = -math.inf
                     continue
                 gain, pos = found
+                lazy[j] = gain
                 gain += self.bonus
                 warped = min(gain, ceiling)
                 if warped < MIN_BID:
@@ -317,6 +346,7 @@ class AuctionCore:
         for later in self.bundle[n + 1:]:
             if self.bids.get(later, (None,))[0] == me:
                 self._set(later, None, 0.0)
+        self._lazy.clear()
         released = set(self.bundle[n:])
         self.bundle = self.bundle[:n]
         self.path = [j for j in self.path if j not in released]

@@ -16,6 +16,7 @@ an item whose times do not change contributes exactly 0, so equal true values ar
 from __future__ import annotations
 
 import math
+from collections import OrderedDict
 from dataclasses import dataclass, field
 
 from gcbha.planner.distance import Estimator, Memo
@@ -23,6 +24,7 @@ from gcbha.scenarios.grid import Cell
 from gcbha.scenarios.model import Agent, Task
 
 GROUP_BIDS = ("virtual", "route", "carry")
+MEMO_PATHS = 32  # recent paths whose insertions a scorer keeps
 Point = tuple[Task, str]  # (task, "pickup" | "delivery")
 
 
@@ -76,9 +78,9 @@ class Scorer:
     distance: Estimator
     lam: float = 0.1
     group_bid: str = "virtual"
-    _insertions: dict = field(default_factory=dict, repr=False)
-    _insertions_key: tuple | None = field(default=None, repr=False)
-    _summary: _Summary | None = field(default=None, repr=False)
+    # per recent (path, start): its summary and the insertions found on it; consensus often
+    # takes an agent back to a path it had (it lost what it won after), so several are kept
+    _memo: OrderedDict = field(default_factory=OrderedDict, repr=False)
     _points: dict = field(default_factory=dict, repr=False)
 
     def __post_init__(self) -> None:
@@ -168,15 +170,19 @@ class Scorer:
         """`best_insertion`, memoised while the path (`key`: its ids) and the start stay the
         same: most rounds change only the others' bids, not this agent's path."""
         key = (key, start)
-        if key != self._insertions_key:
-            self._insertions, self._insertions_key = {}, key
-            self._summary = None
-        found = self._insertions.get(task.id, self)
-        if found is self:
-            if self._summary is None:
-                self._summary = self.summary(path, start)
-            found = self._insertions[task.id] = self._best(path, start, task, self._summary)
-        return found
+        memo = self._memo.get(key)
+        if memo is None:
+            memo = self._memo[key] = (self.summary(path, start), {})
+            if len(self._memo) > MEMO_PATHS:
+                self._memo.popitem(last=False)
+        else:
+            self._memo.move_to_end(key)
+        summary, found_by = memo
+        found = found_by.get(task.id, self)
+        if found is self or (found is not None and found[2] is not task):
+            best = self._best(path, start, task, summary)
+            found = found_by[task.id] = None if best is None else (*best, task)
+        return None if found is None else found[:2]
 
     def summary(self, path: list[Task], start: Stop) -> _Summary | None:
         arrive, visits, stop = [], [], start
@@ -203,13 +209,25 @@ class Scorer:
               summary: _Summary | None) -> tuple[float, int] | None:
         if summary is None:
             return None
-        v = self.agent.speed
+        v, lam = self.agent.speed, self.lam
         visits, arrive, fs = summary.visits, summary.arrive, summary.fs
         best: tuple[float, int] | None = None
         stop = start
+        plain = not task.members or self.group_bid == "virtual"
+        carry = self.d(task.pickup, task.delivery) / v if plain else 0.0
         for n in range(len(path) + 1):
             if n:
                 stop = visits[n - 1].end
+            if plain:
+                # the agent is free at stop.time at the earliest, later at every later n:
+                # once that is too late, or scores no more than the best, so is the rest
+                t_pick = max(stop.time, task.t_start)
+                if t_pick + carry > task.t_end:
+                    break
+                if best is not None and best[0] >= task.value * math.exp(
+                        -lam * (t_pick - task.t_start)) * math.log(
+                        lam * (task.t_end - t_pick - carry) + 1.0):
+                    break
             own = self.visit(task, stop)
             if own is None:
                 continue

@@ -6,7 +6,8 @@ import sys
 from pathlib import Path
 
 from rich.console import Console
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+from rich.progress import (BarColumn, MofNCompleteColumn, Progress, TextColumn,
+                           TimeElapsedColumn, TimeRemainingColumn)
 
 from .render import KINDS, render
 from .runview import RunFileError, load_run
@@ -36,6 +37,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                        help="override the (tasks x agents) points, e.g. 50x20,100x20")
         e.add_argument("--algorithms", default=None, metavar="LABEL[,LABEL...]",
                        help="override the variants, e.g. gcbha-50,cbga")
+        e.add_argument("--jobs", type=int, default=1, metavar="N",
+                       help="run the instances in N processes (default 1)")
         if name == "exp2":
             e.add_argument("--time-limit", type=float, default=None, metavar="S",
                            help="planner budget per run in seconds (default 60, --quick 10)")
@@ -111,8 +114,11 @@ def cmd_experiment(args: argparse.Namespace) -> int:
         for f in outcome.files:
             console.print(f"  {f}")
         return 0
+    if args.jobs < 1:
+        return _fail(f"--jobs: must be at least 1, got {args.jobs}")
     columns = (TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
-               TimeElapsedColumn(), TextColumn("{task.fields[last]}"))
+               TimeElapsedColumn(), TextColumn("ETA"), TimeRemainingColumn(),
+               TextColumn("{task.fields[last]}"))
     with Progress(*columns, console=console) as progress:
         bar = progress.add_task(spec.name, total=spec.runs, last="")
 
@@ -123,13 +129,18 @@ def cmd_experiment(args: argparse.Namespace) -> int:
                                                  f"{row['agents']}){cap} rep {row['rep']}{status}")
 
         try:
-            outcome = run(spec, Path(args.out), on_row)
+            outcome = run(spec, Path(args.out), on_row, args.jobs)
         except OSError as exc:
             return _fail(f"{args.out}: {exc.strerror or exc}")
-    console.print(f"{len(outcome.rows)} runs, {len(outcome.failed)} failed; wrote:")
+    stuck = outcome.unconverged
+    console.print(f"{len(outcome.rows)} runs, {len(outcome.failed)} failed, {len(stuck)} did "
+                  f"not converge (max_rounds); wrote:")
     for f in outcome.files:
         console.print(f"  {f}")
-    return 1 if outcome.failed else 0
+    for r in stuck:
+        console.print(f"[red]not converged:[/] {r['algorithm']} ({r['tasks']},{r['agents']}) "
+                      f"capacity {'on' if r.get('capacity') else 'off'} seed {r['seed']}")
+    return 1 if outcome.failed or stuck else 0
 
 
 def cmd_render(args: argparse.Namespace) -> int:

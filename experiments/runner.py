@@ -12,6 +12,7 @@ Library code never prints: progress goes to the `on_row` callback (the CLI draws
 from __future__ import annotations
 
 from collections.abc import Callable, Iterator
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -39,6 +40,11 @@ class Outcome:
     def failed(self) -> list[Row]:
         return [r for r in self.rows if r.get("status") != "ok"]
 
+    @property
+    def unconverged(self) -> list[Row]:
+        """Runs whose auction reached max_rounds: listed apart, never averaged."""
+        return [r for r in self.rows if r.get("converged") is False]
+
 
 def make_instance(job: Job) -> Instance:
     """Table III instance of a job: the seed alone decides it."""
@@ -46,29 +52,44 @@ def make_instance(job: Job) -> Instance:
                              capacity=job.capacity)
 
 
-def iter_rows(spec: Spec) -> Iterator[Row]:
-    """Every run of the sweep, one row at a time (one instance per job, shared by variants)."""
+def job_rows(spec: Spec, job: Job) -> list[Row]:
+    """The rows of one job: every variant on its one instance."""
     module = _module(spec)
-    for job in spec.jobs():
-        instance = make_instance(job)
-        d = exact_distance(instance)  # the evaluator's distances, shared by the variants
-        for variant in spec.variants:
-            if spec.name == "exp2":
-                yield module.measure(instance, job, variant, spec.plan_time_limit, spec.solver)
-            else:
-                yield module.measure(instance, job, variant, d)
+    instance = make_instance(job)
+    d = exact_distance(instance)  # the evaluator's distances, shared by the variants
+    if spec.name == "exp2":
+        return [module.measure(instance, job, v, spec.plan_time_limit, spec.solver)
+                for v in spec.variants]
+    return [module.measure(instance, job, v, d) for v in spec.variants]
 
 
-def run(spec: Spec, out: str | Path, on_row: OnRow | None = None) -> Outcome:
+def iter_rows(spec: Spec, jobs: int = 1) -> Iterator[Row]:
+    """Every run of the sweep, one row at a time (one instance per job, shared by variants),
+    in job order; with `jobs` > 1 the jobs run in that many processes (rows then arrive as
+    their jobs finish, and `run` puts them back in job order)."""
+    if jobs <= 1:
+        for job in spec.jobs():
+            yield from job_rows(spec, job)
+        return
+    with ProcessPoolExecutor(max_workers=jobs) as pool:
+        futures = {pool.submit(job_rows, spec, job): n for n, job in enumerate(spec.jobs())}
+        for fut in as_completed(futures):
+            for row in fut.result():
+                yield {**row, "_job": futures[fut]}
+
+
+def run(spec: Spec, out: str | Path, on_row: OnRow | None = None, jobs: int = 1) -> Outcome:
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     rows: list[Row] = []
     partial = out / f"{spec.name}_runs.partial.csv"
-    for row in iter_rows(spec):
+    for row in iter_rows(spec, jobs):
         rows.append(row)
         write_csv(partial, rows, _module(spec).COLUMNS)  # a long sweep cut short keeps its rows
         if on_row is not None:
             on_row(row)
+    rows.sort(key=lambda r: r.get("_job", 0))  # stable: variants keep their order
+    rows = [{k: v for k, v in r.items() if k != "_job"} for r in rows]
     outcome = write_outputs(spec, rows, out)
     partial.unlink(missing_ok=True)
     return outcome
@@ -116,6 +137,14 @@ def summary_markdown(spec: Spec, summary: list[Row], rows: list[Row]) -> str:
     text = (f"# {spec.name}: mean ± std over {reps} repetition(s) (seeds "
             f"{', '.join(map(str, seeds))}){' (quick)' if spec.quick else ''}\n\n")
     text += markdown_table(summary, module.KEYS, module.METRICS, module.HEADERS)
+    stuck = [r for r in rows if r.get("status") == "ok" and r.get("converged") is False]
+    if stuck:
+        text += (f"\n{len(stuck)} run(s) reached max_rounds without converging and are left "
+                 "out of the means:\n\n")
+        for r in stuck:
+            text += (f"- {r['algorithm']} ({r['tasks']} tasks, {r['agents']} agents, capacity "
+                     f"{'on' if r.get('capacity') else 'off'}, seed {r['seed']}): "
+                     f"{r.get('rounds')} rounds\n")
     failed = [r for r in rows if r.get("status") != "ok"]
     if failed:
         text += f"\n{len(failed)} run(s) failed and are left out of the means:\n\n"

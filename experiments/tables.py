@@ -57,12 +57,13 @@ def stat(values: Iterable[object]) -> Stat:
 
 
 def summarise(rows: Sequence[Row], keys: Sequence[str], metrics: Sequence[str]) -> list[Row]:
-    """One row per distinct `keys` tuple (in first-seen order) over the rows whose status is ok:
+    """One row per distinct `keys` tuple (in first-seen order) over the rows whose status is ok
+    and whose auction converged:
     `n`, then `<metric>_mean` and `<metric>_std` per metric."""
     groups: dict[tuple, list[Row]] = {}
     for row in rows:
-        if row.get("status", "ok") != "ok":
-            continue
+        if row.get("status", "ok") != "ok" or row.get("converged") is False:
+            continue  # failed, or an auction cut off at max_rounds: never averaged in
         groups.setdefault(tuple(row.get(k) for k in keys), []).append(row)
     out = []
     for key, members in groups.items():
