@@ -5,6 +5,7 @@
     python bench/experiments.py ratios experiments/results/exp1/exp1_runs.csv
     python bench/experiments.py claims experiments/results/exp1/exp1_runs.csv \
         experiments/results/exp2/exp2_runs.csv
+    python bench/experiments.py claims1 experiments/results/exp1/exp1_runs.csv  # Exp. 1 only
 
 (The full summaries, every metric, are `<exp>_summary.md` beside the CSVs.)
 """
@@ -19,7 +20,8 @@ from gcbha.experiments.tables import markdown_table, read_csv, summarise
 
 TABLES = {
     "exp1": [(("capacity", "tasks", "agents", "algorithm"),
-              ("runtime_s", "total_score", "rounds", "messages", "unassigned"))],
+              ("runtime_s", "total_score", "score_predicted", "orders_on_time", "late",
+               "rounds", "messages", "unassigned"))],
     "exp2": [(("tasks", "agents", "algorithm"),
               ("actual_length", "length_per_task", "length_abs_error", "length_rel_error",
                "plan_runtime_s", "runtime_s", "delivered", "missed")),
@@ -29,7 +31,8 @@ TABLES = {
 
 
 RATIOS = (("gcbha-50", "runtime_s"), ("gcbha-100", "runtime_s"), ("gcbha-50", "total_score"),
-          ("gcbha-100", "total_score"), ("gcbha-50", "messages"), ("gcbha-100", "messages"),
+          ("gcbha-100", "total_score"), ("gcbha-50", "orders_on_time"),
+          ("gcbha-100", "orders_on_time"), ("gcbha-50", "messages"), ("gcbha-100", "messages"),
           ("ncar", "total_score"))
 
 
@@ -37,12 +40,13 @@ def ratios(rows: list[dict]) -> str:
     """Exp. 1 per instance against cbga on the same instance (same seed): geometric means."""
     jobs: dict[tuple, dict] = defaultdict(dict)
     for r in rows:
-        if r["status"] == "ok":
+        if r["status"] == "ok" and r.get("converged") is not False:
             jobs[(r["capacity"], r["tasks"], r["agents"], r["seed"])][r["algorithm"]] = r
     points: dict[tuple, list[dict]] = defaultdict(list)
     for key, by_alg in jobs.items():
         points[key[:3]].append(by_alg)
-    name = {"runtime_s": "runtime", "total_score": "score", "messages": "messages"}
+    name = {"runtime_s": "runtime", "total_score": "score", "messages": "messages",
+            "orders_on_time": "on time"}
     head = ["capacity", "(tasks, agents)", "n"] + [f"{name[m]} {a}/cbga" for a, m in RATIOS]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for key in sorted(points):
@@ -70,7 +74,7 @@ def claims(rows1: list[dict], rows2: list[dict]) -> str:
     # Exp. 1: gcbha vs cbga on the same instance, over all instances, per capacity mode
     jobs: dict[tuple, dict] = defaultdict(dict)
     for r in rows1:
-        if r["status"] == "ok":
+        if r["status"] == "ok" and r.get("converged") is not False:
             jobs[(r["capacity"], r["tasks"], r["agents"], r["seed"])][r["algorithm"]] = r
     for cap in sorted({k[0] for k in jobs}):
         for alg in ("gcbha-50", "gcbha-100"):
@@ -78,14 +82,24 @@ def claims(rows1: list[dict], rows2: list[dict]) -> str:
             rt = [j[alg]["runtime_s"] / j["cbga"]["runtime_s"] for j in js]
             sc = [j[alg]["total_score"] / j["cbga"]["total_score"] for j in js]
             faster = sum(x < 1 for x in rt)
-            out.append(f"exp1 capacity={cap} {alg}/cbga over {len(js)} instances: runtime "
-                       f"geo-mean {_geo(rt):.2f} (faster in {faster}), score geo-mean "
-                       f"{_geo(sc):.2f} (min {min(sc):.2f}, max {max(sc):.2f})")
+            line = (f"exp1 capacity={cap} {alg}/cbga over {len(js)} instances: runtime "
+                    f"geo-mean {_geo(rt):.2f} (faster in {faster}), score geo-mean "
+                    f"{_geo(sc):.2f} (min {min(sc):.2f}, max {max(sc):.2f})")
+            if all(j[a].get("orders_on_time") is not None for j in js for a in (alg, "cbga")):
+                on = [j[alg]["orders_on_time"] - j["cbga"]["orders_on_time"] for j in js]
+                line += (f", orders on time minus cbga's: mean {_mean(on):+.1f} (more in "
+                         f"{sum(x > 0 for x in on)}, fewer in {sum(x < 0 for x in on)})")
+            out.append(line)
     stuck = [f"{r['algorithm']} ({r['tasks']},{r['agents']}) cap={r['capacity']} seed {r['seed']}"
              f" ({r['rounds']} rounds, {r['runtime_s']:.0f} s)"
              for r in rows1 if r["status"] == "ok" and r.get("converged") is False]
     out.append(f"exp1: {len(rows1)} runs, {sum(r['status'] == 'ok' for r in rows1)} ok; "
                f"not converged: {len(stuck)}" + (": " + "; ".join(stuck) if stuck else ""))
+    return "\n".join(out) + "\n" + (claims_exp2(rows2) if rows2 else "")
+
+
+def claims_exp2(rows2: list[dict]) -> str:
+    out = []
     # Exp. 2: runs, plan status, conflicts
     ok = [r for r in exp2.derive(rows2) if r["status"] == "ok"]
     out.append(f"exp2: {len(rows2)} runs, {len(ok)} ok; plan status "
@@ -124,6 +138,9 @@ def main(argv: list[str]) -> int:
         return 0
     if len(argv) == 3 and argv[0] == "claims":
         print(claims(read_csv(argv[1]), read_csv(argv[2])))
+        return 0
+    if len(argv) == 2 and argv[0] == "claims1":
+        print(claims(read_csv(argv[1]), []))
         return 0
     if len(argv) != 2 or argv[0] not in TABLES:
         print(__doc__.strip().splitlines()[0], file=sys.stderr)

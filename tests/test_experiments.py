@@ -126,3 +126,33 @@ def test_rebuild_from_a_runs_csv(tmp_path):
     assert (tmp_path / "b" / "exp1_summary.csv").read_text() == \
         (tmp_path / "a" / "exp1_summary.csv").read_text()
     _png(tmp_path / "b" / "exp1_fig8.png")
+
+
+def test_jobs_give_the_same_rows_in_the_same_order(tmp_path):
+    from gcbha.experiments.runner import run
+    from gcbha.experiments.spec import Variant
+
+    spec = exp1_spec(reps=2, points=((8, 3),), variants=(Variant("cbga", "cbga"),
+                                                         Variant("gcbha-50", "gcbha", 50.0)))
+    one = run(spec, tmp_path / "one")
+    two = run(spec, tmp_path / "two", jobs=2)
+    keys = ("algorithm", "capacity", "seed", "total_score", "score_predicted",
+            "orders_on_time", "rounds")
+    assert [tuple(r[k] for k in keys) for r in one.rows] == \
+           [tuple(r[k] for k in keys) for r in two.rows]
+    assert all(r["total_score"] is not None and r["score_predicted"] is not None
+               for r in one.rows)
+
+
+def test_runs_that_hit_max_rounds_are_listed_apart_never_averaged():
+    from gcbha.experiments.runner import summary_markdown
+
+    spec = exp1_spec(reps=1, points=((8, 3),))
+    base = {"algorithm": "cbga", "status": "ok", "capacity": True, "tasks": 8, "agents": 3,
+            "rep": 0}
+    rows = [{**base, "seed": 0, "total_score": 10.0, "converged": True, "rounds": 9},
+            {**base, "seed": 1, "total_score": 1000.0, "converged": False, "rounds": 2001}]
+    summary = summarise(rows, exp1.KEYS, exp1.METRICS)
+    assert summary[0]["n"] == 1 and summary[0]["total_score_mean"] == 10.0
+    text = summary_markdown(spec, summary, rows)
+    assert "1 run(s) reached max_rounds" in text and "seed 1): 2001 rounds" in text

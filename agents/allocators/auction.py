@@ -33,7 +33,7 @@ from ..runner import make_topology, run_rounds
 from ..score import Scorer, Stop
 from ..tasks import RoutePoint, decompose, group, unpack_and_sort
 from . import AllocConfig
-from .reasons import unassigned_reasons
+from .reasons import LATER_TRIPS, NOT_WON, unassigned_reasons
 
 SERVE_BONUS = 10.0  # × the largest order value: any on-time insertion gains, the cheapest wins
 
@@ -56,7 +56,9 @@ def allocate(instance: Instance, config: AllocConfig) -> Allocation:
         estimator=est_name,
         agents=agents,
         unassigned=unassigned_reasons(instance, remaining, agents, params.capacity,
-                                      reach=auction.reach, why=auction.why(remaining)),
+                                      reach=auction.reach, why=auction.why(),
+                                      not_won=NOT_WON if config.trips == "multi"
+                                      else LATER_TRIPS),
         stats={"runtime_s": time.perf_counter() - t0, "rounds": auction.rounds,
                "messages": auction.messages, "trips": auction.trips,
                "auctions": auction.auctions, "converged": auction.converged,
@@ -171,14 +173,17 @@ class _Auction:
             self.trips += len(paths[a.id])
         return routes, remaining
 
-    def why(self, remaining: list[Task]):
-        """For the reasons: could the leftover task go anywhere in a final route on time?"""
+    def why(self):
+        """For the reasons (multi-trip routes): would a leftover task still fit somewhere in
+        the agent's final route on time? (None with one-trip bundles: every trip is full.)"""
+        if self.config.trips == "one":
+            return None
         cores = {c.id: c for c in self.cores}
         single = self.group_bid if self.group_bid != "virtual" else "route"
 
         def fits(agent, task: Task) -> bool:
             core = cores.get(agent.id)
-            if core is None or self.config.trips == "one":
+            if core is None:
                 return False
             scorer = Scorer(agent, self.d, self.instance.params.lam, single)
             return scorer.best_insertion(core.path_tasks(), core.start, task) is not None

@@ -16,6 +16,7 @@ INFEASIBLE = "time window cannot be met by any eligible agent"
 UNREACHABLE = "no eligible agent's footprint can reach its pickup and delivery"
 ROUTES_FULL = "routes full: no eligible agent could fit it in its route on time"
 NOT_WON = "not won: an eligible agent could serve it, but no auction gave it a place"
+LATER_TRIPS = ("not won in a first trip, and every later trip began too late for its window")
 
 
 def alone_on_time(agent: Agent, task: Task, d: Estimator) -> bool:
@@ -28,9 +29,11 @@ def alone_on_time(agent: Agent, task: Task, d: Estimator) -> bool:
 def unassigned_reasons(instance: Instance, remaining: list[Task], routes: list[AgentRoute],
                        capacity: bool = True, reach: Callable[[Agent, Task], bool] | None = None,
                        why: Callable[[Agent, Task], bool] | None = None,
-                       exact: Estimator | None = None) -> list[tuple[int, str]]:
+                       exact: Estimator | None = None,
+                       not_won: str = NOT_WON) -> list[tuple[int, str]]:
     """One entry per parent id with at least one piece left over. `why(agent, task)`, when
-    given, says whether the task would still fit in that agent's final route on time."""
+    given, says whether the task would still fit in that agent's final route on time;
+    `not_won` is what is said of a task some agent could have served."""
     out: dict[int, str] = {}
     exact = exact or make_estimator("exact", instance.grid, instance.layout)
     for task in remaining:
@@ -56,5 +59,5 @@ def unassigned_reasons(instance: Instance, remaining: list[Task], routes: list[A
         elif why is not None and not any(why(a, task) for a in able):
             out[task.root] = ROUTES_FULL
         else:
-            out[task.root] = NOT_WON
+            out[task.root] = not_won
     return sorted(out.items())
