@@ -39,6 +39,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                        help="override the variants, e.g. gcbha-50,cbga")
         e.add_argument("--jobs", type=int, default=1, metavar="N",
                        help="run the instances in N processes (default 1)")
+        if name == "exp1":
+            e.add_argument("--capacity", default="both", choices=("both", "on", "off"),
+                           help="capacity modes to run (default both; one to shard a sweep)")
         if name == "exp2":
             e.add_argument("--time-limit", type=float, default=None, metavar="S",
                            help="planner budget per run in seconds (default 60, --quick 10)")
@@ -91,7 +94,7 @@ def _spec(args: argparse.Namespace) -> Spec:
     points = parse_points(args.points) if args.points else None
     variants = parse_variants(args.algorithms) if args.algorithms else None
     if args.experiment == "exp1":
-        return exp1_spec(args.reps, args.seed, args.quick, points, variants)
+        return exp1_spec(args.reps, args.seed, args.quick, points, variants, args.capacity)
     if args.time_limit is not None and not args.time_limit > 0:
         raise ValueError(f"--time-limit: must be positive, got {args.time_limit:g}")
     return exp2_spec(args.reps, args.seed, args.quick, points, variants, args.time_limit,

@@ -76,12 +76,19 @@ class Spec:
         return asdict(self)
 
 
+CAPACITY_MODES = {"both": (False, True), "on": (True,), "off": (False,)}
+
+
 def exp1_spec(reps: int | None = None, seed: int = 0, quick: bool = False,
               points: tuple[Point, ...] | None = None,
-              variants: tuple[Variant, ...] | None = None) -> Spec:
-    """Table III, Experiment 1: allocation only, with and without capacity."""
+              variants: tuple[Variant, ...] | None = None, capacity: str = "both") -> Spec:
+    """Table III, Experiment 1: allocation only, with and without capacity (or one mode, to
+    shard a sweep)."""
+    if capacity not in CAPACITY_MODES:
+        raise ValueError(f"--capacity: expected one of {', '.join(CAPACITY_MODES)}, "
+                         f"got {capacity!r}")
     return Spec("exp1", points or (EXP1_QUICK_POINTS if quick else EXP1_POINTS),
-                variants or EXP1_VARIANTS, capacities=(False, True),
+                variants or EXP1_VARIANTS, capacities=CAPACITY_MODES[capacity],
                 reps=reps if reps is not None else (1 if quick else 10), seed=seed, quick=quick)
 
 
