@@ -19,10 +19,10 @@ import time
 
 import numpy as np
 
-from gcbha.agents.launcher import SwarmOptions
+from gcbha.swarm.run import SwarmOptions
 from gcbha.agents.member import RELAY_MODES
-from gcbha.agents.scenario import Scenario, load_scenario
-from gcbha.agents.swarm import run_inprocess
+from gcbha.swarm.scenario import Scenario, load_scenario
+from gcbha.swarm.memory_fleet import run_inprocess
 from gcbha.scenarios.generate import generate_instance
 from gcbha.transport.clock import run_virtual
 

@@ -34,9 +34,9 @@ sys.path.insert(0, str(Path(__file__).parent))
 
 from swarm import fmt, ints, run_memory  # noqa: E402 - bench/swarm.py beside this file
 
-from gcbha.agents.launcher import SwarmOptions  # noqa: E402
-from gcbha.agents.scenario import Scenario  # noqa: E402
-from gcbha.agents.zenoh_swarm import (  # noqa: E402
+from gcbha.swarm.run import SwarmOptions  # noqa: E402
+from gcbha.swarm.scenario import Scenario  # noqa: E402
+from gcbha.swarm.zenoh_fleet import (  # noqa: E402
     SwarmStartError,
     ZenohOptions,
     run_zenoh_swarm,

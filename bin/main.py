@@ -10,7 +10,7 @@ COMMAND_MODULES = (
     "gcbha.scenarios.cli",
     "gcbha.planner.cli",
     "gcbha.agents.cli",
-    "gcbha.agents.zenoh_cli",
+    "gcbha.swarm.cli",
     "gcbha.experiments.cli",
 )
 

@@ -10,7 +10,7 @@ import pytest
 
 from gcbha.planner.api import Budget, PlanningError, plan
 from gcbha.planner.legs import BODY, Failure, LegPlanner
-from gcbha.planner.service import PlannerService
+from gcbha.swarm.service import PlannerService
 from gcbha.planner.validate import validate
 from gcbha.scenarios.generate import generate_instance
 from gcbha.scenarios.grid import GridMap
@@ -193,10 +193,10 @@ def test_swarm_with_late_planner_replies_stays_conflict_free(seed, monkeypatch):
     """Every third reply of the planner service comes after the robot stopped waiting for it
     (the path was planned and reserved all the same): the robot asks again at once, from
     where it still stands, and the service reserves it there. No footprints overlap."""
-    from gcbha.agents.launcher import SwarmOptions
-    from gcbha.agents.report import build_report
-    from gcbha.agents.scenario import Scenario
-    from gcbha.agents.swarm import run_inprocess
+    from gcbha.swarm.run import SwarmOptions
+    from gcbha.swarm.report import build_report
+    from gcbha.swarm.scenario import Scenario
+    from gcbha.swarm.memory_fleet import run_inprocess
     from gcbha.transport.clock import run_virtual
 
     handle = PlannerService._handle

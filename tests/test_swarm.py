@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from gcbha.agents.launcher import SwarmOptions, real_tasks
-from gcbha.agents.report import build_report
-from gcbha.agents.scenario import Scenario, builtin_names, load_scenario
-from gcbha.agents.swarm import run_inprocess
+from gcbha.swarm.run import SwarmOptions, real_tasks
+from gcbha.swarm.report import build_report
+from gcbha.swarm.scenario import Scenario, builtin_names, load_scenario
+from gcbha.swarm.memory_fleet import run_inprocess
 from gcbha.scenarios.generate import generate_instance
 from gcbha.transport.clock import run_realtime, run_virtual
 
@@ -92,7 +92,7 @@ def test_a_robot_cancelled_as_it_is_woken_stops():
     launcher waited for it for ever."""
     import asyncio
 
-    from gcbha.agents.actor import RobotActor
+    from gcbha.swarm.actor import RobotActor
     from gcbha.agents.member import SwarmMember
     from gcbha.planner.distance import make_estimator
     from gcbha.transport.memory import MemoryBus
@@ -223,7 +223,7 @@ def test_an_expired_item_leaves_every_view_even_its_winners():
 def test_conflicts_count_a_robot_standing_between_moves():
     """A gap between two moves is a wait where the robot stands: another robot passing
     through that cell meanwhile is a conflict."""
-    from gcbha.agents.report import count_conflicts
+    from gcbha.swarm.report import count_conflicts
 
     standing = {"id": 0, "size": 1, "moves": [[0.0, 4, 5, 1.0, 5, 5], [9.0, 5, 5, 10.0, 6, 5]]}
     passing = {"id": 1, "size": 1, "moves": [[3.0, 5, 4, 4.0, 5, 5], [4.0, 5, 5, 5.0, 5, 6]]}
@@ -235,7 +235,7 @@ def test_conflicts_count_a_robot_standing_between_moves():
 def test_a_state_from_outside_the_fleet_is_dropped_and_counted():
     """A state whose stamps do not cover this fleet, or whose sender is not in it, is
     malformed here: dropped and counted, and the robot's view does not move."""
-    from gcbha.agents.actor import RobotActor
+    from gcbha.swarm.actor import RobotActor
     from gcbha.agents.member import SwarmMember
     from gcbha.agents.protocol import state_body
     from gcbha.agents.core import ConsensusState

@@ -1,5 +1,5 @@
 """The multi-process swarm: real robot and planner processes through a real Zenoh router on
-loopback (agents/zenoh_swarm.py, agents/process.py).
+loopback (swarm/zenoh_fleet.py, swarm/process.py).
 
 Small worlds (10 robots, 12 tasks on a 32×18 warehouse) and a fast clock (0.05 s per time
 unit) keep each run to a few seconds. Every assertion is about behaviour (agreement, nothing
@@ -20,13 +20,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from gcbha.agents.launcher import SwarmOptions, real_tasks
+from gcbha.swarm.run import SwarmOptions, real_tasks
 from gcbha.agents.member import GROUP_ID_BASE
-from gcbha.agents.report import build_report
-from gcbha.agents.scenario import Scenario, scenario_from_dict
-from gcbha.agents.swarm import run_inprocess
-from gcbha.agents.process import DEAD_AFTER_S, ProcessConfig, process_argv, wall_dead_after
-from gcbha.agents.zenoh_swarm import ZenohOptions, run_zenoh_swarm
+from gcbha.swarm.report import build_report
+from gcbha.swarm.scenario import Scenario, scenario_from_dict
+from gcbha.swarm.memory_fleet import run_inprocess
+from gcbha.swarm.process import DEAD_AFTER_S, ProcessConfig, process_argv, wall_dead_after
+from gcbha.swarm.zenoh_fleet import ZenohOptions, run_zenoh_swarm
 from gcbha.scenarios.formats import save_instance
 from gcbha.scenarios.generate import generate_instance
 from gcbha.scenarios.warehouse import Layout
@@ -94,7 +94,7 @@ def test_process_flags_carry_the_launchers_options(relay):
     """What the launcher passes a process (`process_argv`) parses back into its options."""
     import argparse
 
-    from gcbha.agents.process import add_process_arguments, config_from_args
+    from gcbha.swarm.process import add_process_arguments, config_from_args
 
     opts = SwarmOptions(seed=7, algorithm="cbga", request_group=80.0, quiet=2.0,
                         rebroadcast=0.5, dead_after=4.0, time_unit=0.2, relay=relay)
@@ -109,8 +109,8 @@ def test_robots_are_grouped_into_processes_only_when_they_outnumber_the_cores():
     import argparse
     import math
 
-    from gcbha.agents.zenoh_cli import add_zenoh_arguments
-    from gcbha.agents.zenoh_swarm import (PEERS_PER_CORE, PROCESSES_PER_CORE,
+    from gcbha.swarm.cli import add_zenoh_arguments
+    from gcbha.swarm.zenoh_fleet import (PEERS_PER_CORE, PROCESSES_PER_CORE,
                                           auto_agents_per_process, zenoh_mode)
 
     limit = PROCESSES_PER_CORE * 2
@@ -135,7 +135,7 @@ def test_robots_are_grouped_into_processes_only_when_they_outnumber_the_cores():
 
 def test_a_withdrawn_token_is_a_death_only_when_the_rest_is_heard_but_not_it():
     from gcbha.agents.member import Peer, SwarmMember
-    from gcbha.agents.process import estimator_for, token_verdict
+    from gcbha.swarm.process import estimator_for, token_verdict
 
     inst, opts = instance(agents=6, tasks=4), options()
     member = SwarmMember(inst.agents[0], inst.agents, estimator_for(inst, opts),
@@ -354,7 +354,7 @@ async def test_ctrl_c_stops_every_process_and_still_reports(tmp_path):
     inst_path, run_dir, report_path = tmp_path / "inst.json", tmp_path / "run", tmp_path / "r.json"
     save_instance(inst, inst_path)
     launcher = subprocess.Popen(
-        [sys.executable, "-m", "gcbha.agents.zenoh_cli", "swarm", "--transport", "zenoh",
+        [sys.executable, "-m", "gcbha.swarm.cli", "swarm", "--transport", "zenoh",
          "--instance", str(inst_path), "--time-unit", str(TIME_UNIT), "--run-dir",
          str(run_dir), "--report", str(report_path), "--quiet", "--agents-per-process", "2"],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
@@ -419,7 +419,7 @@ async def run_with_a_namespaced_robot(tmp_path: Path, *, loss: float = 0.0,
         pcfg = ProcessConfig((f"tcp/{link.host_ip}:{port}",), str(inst_path),
                              wall_dead_after(opts, True, DEAD_AFTER_S), mode="client",
                              stop_on_eof=True)
-        argv = [sys.executable, "-m", "gcbha.agents.zenoh_cli", "agent", "--id", str(NS_ROBOT),
+        argv = [sys.executable, "-m", "gcbha.swarm.cli", "agent", "--id", str(NS_ROBOT),
                 *process_argv(pcfg)]
         logf = open(tmp_path / "namespaced-robot.log", "w")  # noqa: SIM115 - closed below
         robot = subprocess.Popen(link.command(argv), stdin=subprocess.PIPE, stdout=logf,
@@ -472,7 +472,7 @@ def stranded_items(report: dict, inst, opts: SwarmOptions) -> list[tuple[str, in
     that the others have dropped after its deadline passed uncommitted: `(item, holder)`
     pairs, or [] when the disagreement (if any) is of another kind."""
     from gcbha.agents.member import SwarmMember
-    from gcbha.agents.process import estimator_for
+    from gcbha.swarm.process import estimator_for
 
     views = {v["agent"]: v["winners"] for v in report["final_views"]}
     items = {j for w in views.values() for j in w}

@@ -185,9 +185,9 @@ BODY_SCHEMAS: Mapping[str, Record] = MappingProxyType({
         }
     ),
     # the planner to robots whose reserved paths cross a robot that went silent (a body it
-    # holds now), each with the time it did: stop before it and ask again (agents/actor.py)
+    # holds now), each with the time it did: stop before it and ask again (swarm/actor.py)
     "replan": Record({"robots": ListOf(Tuple(INT, FLOAT))}),
-    # multi-process swarms (agents/zenoh_swarm.py): the launcher's time zero, its request to
+    # multi-process swarms (swarm/zenoh_fleet.py): the launcher's time zero, its request to
     # stop, and what each robot process executed (the report is built from these)
     "start": Record({"epoch": FLOAT}),
     "stop": Record({"reason": STR}),

@@ -1,4 +1,4 @@
-"""``python -m gcbha.transport.router [--port P] [--host H]``: a standalone Zenoh router.
+"""``gcbha router`` (or ``python -m gcbha.transport.router``): a standalone Zenoh router.
 
 Prints its endpoint (``tcp/HOST:PORT``) on the first line of stdout, then serves until
 SIGTERM or SIGINT and closes its session in order. The launcher may embed ``start_router``
@@ -13,17 +13,20 @@ import signal
 import sys
 import threading
 
-from .zenoh import DEFAULT_LEASE_S, LOOPBACK, start_router
 
+def add_router_arguments(parser: argparse.ArgumentParser) -> None:
+    from .zenoh import DEFAULT_LEASE_S, LOOPBACK
 
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="gcbha-router", description=__doc__.splitlines()[0])
     parser.add_argument("--port", type=int, default=0, help="TCP port (0: a free one)")
     parser.add_argument("--host", default=LOOPBACK, help="address to listen on")
     parser.add_argument("--also-listen", action="append", default=[], metavar="ENDPOINT",
                         help="another endpoint to listen on, e.g. tcp/10.213.0.1:7447")
     parser.add_argument("--lease", type=float, default=DEFAULT_LEASE_S, help="link lease, s")
-    args = parser.parse_args(argv)
+
+
+def router_main(args: argparse.Namespace) -> int:
+    from .zenoh import start_router
+
     logging.basicConfig(level=logging.WARNING)
     stop = threading.Event()
     for sig in (signal.SIGTERM, signal.SIGINT):
@@ -38,6 +41,13 @@ def main(argv: list[str] | None = None) -> int:
     finally:
         session.close()
     return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="gcbha-router", description=__doc__.splitlines()[0],
+                                     formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    add_router_arguments(parser)
+    return router_main(parser.parse_args(argv))
 
 
 if __name__ == "__main__":

@@ -1,11 +1,11 @@
 """The in-process swarm: the memory bus, the planner service and the robots on one loop."""
 from __future__ import annotations
 
-from gcbha.planner.service import LegPlanner, PlannerService
+from gcbha.swarm.service import LegPlanner, PlannerService
 from gcbha.scenarios.model import Instance
 from gcbha.transport.messages import Decoder, Sender
 
-from .launcher import ProgressFn, SwarmOptions, run_swarm
+from .run import ProgressFn, SwarmOptions, run_swarm
 from .scenario import Scenario
 
 

@@ -17,9 +17,9 @@ from gcbha.planner.distance import Estimator
 from gcbha.transport.base import NoResponder, RequestTimeout, Transport, TransportError
 from gcbha.transport.messages import F64S, Decoder, Message, Sender
 
-from .member import EXECUTING, Commit, SwarmMember
-from .protocol import message_state, state_body, task_from_body
-from .tasks import RoutePoint
+from gcbha.agents.member import EXECUTING, Commit, SwarmMember
+from gcbha.agents.protocol import message_state, state_body, task_from_body
+from gcbha.agents.tasks import RoutePoint
 
 log = logging.getLogger(__name__)
 

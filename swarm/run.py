@@ -19,12 +19,12 @@ from gcbha.transport.memory import MemoryBus
 from gcbha.transport.messages import Decoder, Message, Sender
 
 from .actor import RobotActor
-from .allocators import DEFAULT_ESTIMATOR
-from .member import PIECE_ID_BASE, EXECUTING, SwarmConfig, SwarmMember
-from .protocol import bid_winners, task_body
+from gcbha.agents.allocators import DEFAULT_ESTIMATOR
+from gcbha.agents.member import PIECE_ID_BASE, EXECUTING, SwarmConfig, SwarmMember
+from gcbha.agents.protocol import bid_winners, task_body
 from .report import RobotRecord, RunFacts
 from .scenario import Scenario
-from .tasks import decompose
+from gcbha.agents.tasks import decompose
 
 
 @dataclass

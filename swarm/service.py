@@ -25,7 +25,7 @@ from collections.abc import Callable
 
 from gcbha.transport.base import TransportError, parse_token
 
-from .legs import Leg, LegPlanner
+from gcbha.planner.legs import Leg, LegPlanner
 
 __all__ = ["Leg", "LegPlanner", "PlannerService"]
 

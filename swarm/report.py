@@ -8,7 +8,7 @@ from dataclasses import dataclass, field
 from gcbha.planner.distance import Estimator
 from gcbha.scenarios.model import Agent, Instance, Task
 
-from .score import eq9
+from gcbha.agents.score import eq9
 
 FORMAT = "gcbha.report/1"
 

@@ -6,7 +6,7 @@ process wraps the very `LegPlanner` + `PlannerService`. Nothing here allocates o
 differently: this module only opens Zenoh, waits for the swarm's time zero, runs the actors,
 reports what they executed, and shuts down in order.
 
-Protocol between the processes and the launcher (`agents/zenoh_swarm.py`), all on
+Protocol between the processes and the launcher (`swarm/zenoh_fleet.py`), all on
 `gcbha/<swarm>/...` and signed like every other message when a swarm key is set:
 
 - liveliness tokens `members/<id>.<inc>` for robots and `members/planner` for the planner,
@@ -58,9 +58,9 @@ from gcbha.transport.faults import Delay, FaultModel
 from gcbha.transport.messages import Decoder, Message, Sender
 
 from .actor import RobotActor
-from .allocators import DEFAULT_ESTIMATOR
-from .launcher import SwarmOptions, parking
-from .member import RELAY_MODES, SwarmMember
+from gcbha.agents.allocators import DEFAULT_ESTIMATOR
+from .run import SwarmOptions, parking
+from gcbha.agents.member import RELAY_MODES, SwarmMember
 
 log = logging.getLogger(__name__)
 
@@ -341,7 +341,7 @@ class TokenWatch:
             closed = (now - peer.heard) * tu < self.lease_s
             cfg = member.config
             # long enough to hear the slowest heartbeat (a settled robot's: a third of
-            # dead-after, agents/actor.py) and two ordinary ones
+            # dead-after, swarm/actor.py) and two ordinary ones
             beat = max(cfg.rebroadcast, cfg.dead_after / 3)
             grace = max((beat + 2 * cfg.rebroadcast) * tu, GRACE_S)
             period = max(cfg.rebroadcast * tu, 0.02)
@@ -445,7 +445,7 @@ async def _summaries(robots: list[_Robot], decoder: Decoder, cfg: ProcessConfig,
 async def run_planner(cfg: ProcessConfig, ready: Callable[[], None] | None = None
                       ) -> dict[str, Any]:
     """Serve `plan` with the in-process swarm's `LegPlanner` until stopped."""
-    from gcbha.planner.service import LegPlanner, PlannerService
+    from gcbha.swarm.service import LegPlanner, PlannerService
     from gcbha.transport.zenoh import SharedSubscriptions, ZenohTransport
 
     opts = cfg.options
@@ -493,7 +493,7 @@ async def run_planner(cfg: ProcessConfig, ready: Callable[[], None] | None = Non
         await _close_session(session)
 
 
-# --- command line (`gcbha agent`, `gcbha planner`; agents/zenoh_cli.py registers them) ----
+# --- command line (`gcbha agent`, `gcbha planner`; swarm/cli.py registers them) ----
 def add_process_arguments(p: argparse.ArgumentParser) -> None:
     """The flags every swarm process takes; the launcher passes the same (`process_argv`)."""
     d = SwarmOptions()

@@ -2,7 +2,7 @@
 
 `run_zenoh_swarm` does what `run_swarm` does in one process, with processes: it starts a
 router (an embedded Python session in router mode, unless one is named), a planner process
-and the robot processes (`agents/process.py`, started with `subprocess`,
+and the robot processes (`swarm/process.py`, started with `subprocess`,
 `agents_per_process` robots each: by default one per robot while there are at most
 `PROCESSES_PER_CORE` robots per core, else grouped, see `auto_agents_per_process`), waits
 until every process has declared its liveliness token (a token means "subscribed and ready"), fixes the swarm's time zero (`start {epoch}`,
@@ -55,13 +55,13 @@ from gcbha.transport.base import member_token, parse_token
 from gcbha.transport.messages import Decoder, Message, Sender
 
 from .actor import Executed
-from .launcher import EXECUTING, Observer, SwarmOptions, real_tasks
+from .run import EXECUTING, Observer, SwarmOptions, real_tasks
 from .process import (CLOSE_TIMEOUT_S, DEAD_AFTER_S, PLANNER, ProcessConfig, estimator_for,
                       process_argv, wall_dead_after)
-from .protocol import task_body
+from gcbha.agents.protocol import task_body
 from .report import RobotRecord, RunFacts
 from .scenario import Scenario
-from .tasks import RoutePoint
+from gcbha.agents.tasks import RoutePoint
 
 log = logging.getLogger(__name__)
 
@@ -183,7 +183,7 @@ class Processes:
               positions: dict[int, tuple[int, int]] | None = None) -> Proc:
         name = "planner" if role == "planner" else \
             f"robots-{'-'.join(map(str, ids))}-inc{inc}"
-        argv = [self.zopts.python, "-m", "gcbha.agents.zenoh_cli", role,
+        argv = [self.zopts.python, "-m", "gcbha.swarm.cli", role,
                 *process_argv(self.config, str(self.faults_path))]
         if role == "agent":
             argv += ["--ids", ",".join(map(str, ids)), "--inc", str(inc)]

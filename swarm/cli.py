@@ -1,0 +1,305 @@
+"""The swarm's subcommands: `gcbha swarm` (in one process, or `--transport zenoh` as OS
+processes), `gcbha agent` and `gcbha planner` (processes of a Zenoh swarm), `gcbha router`.
+
+One machine (the launcher starts everything, an embedded router included)::
+
+    gcbha-swarm --agents 10 --tasks 20 --transport zenoh --time-unit 0.05 --report r.json
+
+By default robots get one process each while there are at most 4 processes per core, and
+are grouped beyond (`--agents-per-process auto`; 50 robots on 2 cores: 8 processes of 7,
+bench/zenoh_swarm.py); `--agents-per-process 1` forces one each. Robots mesh as Zenoh peers
+up to 16 processes per core and go through the router as clients beyond (`--zenoh-mode
+auto`): a mesh has N² links, and 51 peers on 2 cores did not reach consensus.
+
+Several machines. Every process needs the same instance file, the same swarm name, time
+unit, seed and algorithm flags, the same swarm key (`GCBHA_SWARM_KEY`), and clocks in step
+(NTP: time zero is a Unix time)::
+
+    # machine A: a router reachable from the others (see transport/zenoh.py for TLS/ACL)
+    gcbha router --host 0.0.0.0 --port 7447
+    # machine B: robots 3, 4 and 5 in one process; machine C: the planner
+    gcbha agent --ids 3,4,5 --router tcp/A:7447 --instance inst.json --time-unit 0.2 \\
+        --listen tcp/0.0.0.0:0 ...     (peer mode listens on loopback unless told)
+    gcbha planner --router tcp/A:7447 --instance inst.json
+    # machine A: the launcher starts the other robots, waits for 3, 4, 5 and the planner
+    gcbha-swarm --instance inst.json --transport zenoh --router tcp/A:7447 \\
+        --external-agents 3,4,5 --external-planner --time-unit 0.2
+
+Each hand-started process prints `READY ...` once it has joined and exits when the launcher
+publishes `stop` (or on SIGTERM/Ctrl-C). Across machines use `--mode client` for robots
+behind NAT (every message then crosses the router), or give peers reachable `--listen`
+endpoints.
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+
+from rich.console import Console
+from rich.table import Table
+
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """`gcbha swarm`, `gcbha agent`, `gcbha planner` and `gcbha router`."""
+    from .process import add_process_arguments, agent_main, planner_main
+
+    register_swarm(subparsers)
+    a = subparsers.add_parser("agent", help="run robots of a Zenoh swarm in this process")
+    a.add_argument("--id", type=int, action="append", help="a robot id (repeatable)")
+    a.add_argument("--ids", action="append", metavar="I,J,...", help="robot ids")
+    a.add_argument("--inc", type=int, default=0, help="incarnation (a restart: one more)")
+    a.add_argument("--pos", action="append", metavar="ID:X,Y",
+                   help="where a restarted robot stands (default: its start)")
+    add_process_arguments(a)
+    a.set_defaults(func=agent_main)
+    p = subparsers.add_parser("planner", help="serve path requests of a Zenoh swarm")
+    add_process_arguments(p)
+    p.set_defaults(func=planner_main)
+    r = subparsers.add_parser("router", help="a standalone Zenoh router (prints its endpoint)")
+    from gcbha.transport.router import add_router_arguments, router_main
+
+    add_router_arguments(r)
+    r.set_defaults(func=router_main)
+
+
+def _ids(text: str) -> tuple[int, ...]:
+    try:
+        return tuple(int(i) for i in text.split(",") if i.strip())
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected ids like 3,4,5") from None
+
+
+def _per_process(text: str) -> int | None:
+    if text == "auto":
+        return None
+    try:
+        k = int(text)
+    except ValueError:
+        k = 0
+    if k < 1:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected a number >= 1 or auto")
+    return k
+
+
+def add_zenoh_arguments(p: argparse.ArgumentParser) -> None:
+    """The `gcbha swarm` flags of the multi-process swarm (skips flags already defined)."""
+    have = set(p._option_string_actions)  # noqa: SLF001 - argparse has no public query
+
+    def add(flag: str, **kw) -> None:
+        if flag not in have:
+            p.add_argument(flag, **kw)
+
+    add("--transport", default="memory", choices=("memory", "zenoh"),
+        help="memory: one process, virtual clock; zenoh: OS processes through a router")
+    add("--router", default=None, metavar="tcp/HOST:PORT",
+        help="an existing Zenoh router (default: start one in the launcher)")
+    add("--agents-per-process", type=_per_process, default=None, metavar="K|auto",
+        help="robots per process (default auto: one each up to 4 processes per core, "
+             "else grouped to about that many processes)")
+    add("--time-unit", type=float, default=0.05, metavar="S",
+        help="wall seconds per time unit over Zenoh")
+    add("--zenoh-mode", default="auto", choices=("auto", "peer", "client"),
+        help="robots mesh as peers (survives a router restart) or go through the router "
+             "as clients (cheaper with many processes); default auto: peers up to 16 "
+             "processes per core, clients beyond")
+    add("--time-limit", type=float, default=None, metavar="T",
+        help="stop after this many time units (default: the last deadline + 10)")
+    add("--external-agents", type=_ids, default=(), metavar="I,J",
+        help="robots started by hand (gcbha agent), not by the launcher")
+    add("--external-planner", action="store_true", help="the planner is started by hand")
+    add("--run-dir", default=None, help="instance, faults and process logs (default: a temp dir)")
+    add("--startup-timeout", type=float, default=120.0, metavar="S")
+
+
+def run_zenoh(args: argparse.Namespace) -> int:
+    """`gcbha swarm --transport zenoh`: the multi-process swarm, then the same report and
+    summary as the in-process swarm. Reads the `gcbha swarm` flags and `add_zenoh_arguments`'."""
+    from rich.console import Console
+    from rich.live import Live
+
+    from gcbha.scenarios.formats import FormatError
+    from gcbha.transport.clock import run_realtime
+    from gcbha.transport.faults import FaultConfigError
+
+    from .scenario import ScenarioError
+    from .zenoh_fleet import SwarmStartError, ZenohOptions, run_zenoh_swarm
+
+    try:
+        instance, scenario, options = swarm_inputs(args, args.time_unit)
+        zopts = ZenohOptions(router=args.router, agents_per_process=args.agents_per_process,
+                             mode=args.zenoh_mode, external=tuple(args.external_agents),
+                             external_planner=args.external_planner, run_dir=args.run_dir,
+                             startup_timeout=args.startup_timeout)
+        console = Console(stderr=True)
+        if args.quiet:
+            facts, extra = run_realtime(run_zenoh_swarm(instance, options, scenario, zopts))
+        else:
+            with Live(console=console, refresh_per_second=4) as live:
+                facts, extra = run_realtime(run_zenoh_swarm(
+                    instance, options, scenario, zopts, lambda p: live.update(progress_line(p))))
+    except (FormatError, ScenarioError, FaultConfigError, ValueError, SwarmStartError) as exc:
+        return _fail(str(exc))
+    finish_swarm(args, instance, facts, scenario.name)
+    if not args.quiet:
+        Console(stderr=True).print(f"process logs: {extra['run_dir']}")
+    return 130 if extra.get("interrupted") else 0
+
+
+def register_swarm(subparsers: argparse._SubParsersAction) -> None:
+    """`gcbha swarm`."""
+    p = subparsers.add_parser("swarm", help="run the robot swarm (in-process, virtual clock)")
+    p.add_argument("--agents", type=int, default=50)
+    p.add_argument("--tasks", type=int, default=100)
+    p.add_argument("--seed", type=int, default=1)
+    p.add_argument("--instance", help="load this gcbha.instance/1 file instead of generating")
+    p.add_argument("--algorithm", default="gcbha", choices=("gcbha", "cbga", "cbba"))
+    p.add_argument("--group", type=float, default=None, metavar="R")
+    p.add_argument("--loss", type=float, default=None, help="message loss probability")
+    p.add_argument("--delay", type=float, default=None, metavar="MS",
+                   help="message delay in ms of the swarm clock")
+    p.add_argument("--scenario", help="fault scenario: a TOML file or a built-in name "
+                   "(lossy-30, partition-heal, crash-3, crash-walking, duplicate-reorder, chaos)")
+    p.add_argument("--dead-after", type=float, default=5.0, metavar="T",
+                   help="time units of silence before a robot is declared dead")
+    p.add_argument("--relay", default="auto", choices=("auto", "on", "off"),
+                   help="re-send news adopted from another robot at once: on, off, or auto "
+                        "(once states are seen missing; default)")
+    p.add_argument("--realtime", action="store_true",
+                   help="run on the wall clock instead of the virtual one")
+    p.add_argument("--time-unit", type=float, default=0.05, metavar="S",
+                   help="seconds of wall clock per time unit with --realtime")
+    p.add_argument("--swarm-key", default=None, help="sign messages (or GCBHA_SWARM_KEY)")
+    p.add_argument("--report", help="write gcbha.report/1 here")
+    p.add_argument("--quiet", action="store_true")
+    add_zenoh_arguments(p)  # --transport zenoh, --router, --agents-per-process, ...
+    p.set_defaults(func=cmd_swarm)
+
+
+def swarm_inputs(args: argparse.Namespace, time_unit: float):
+    """The instance, fault scenario and options a `gcbha swarm` command line asks for (both
+    transports). Raises FormatError, ScenarioError, FaultConfigError or ValueError."""
+    import os
+
+    import numpy as np
+
+    from gcbha.scenarios.formats import load_instance
+    from gcbha.scenarios.generate import generate_instance
+
+    from .run import SwarmOptions
+    from .scenario import Scenario, load_scenario
+
+    if args.instance:
+        instance = load_instance(args.instance)
+    else:
+        instance = generate_instance(np.random.default_rng(args.seed), args.agents, args.tasks)
+    ids = [a.id for a in instance.agents]
+    scenario = (load_scenario(args.scenario, ids, np.random.default_rng(args.seed))
+                if args.scenario else Scenario())
+    if args.loss is not None:
+        scenario.link["loss"] = args.loss
+    if args.delay is not None:
+        scenario.link["delay_ms"] = args.delay
+    options = SwarmOptions(algorithm=args.algorithm, request_group=args.group,
+                           seed=args.seed, dead_after=args.dead_after, time_unit=time_unit,
+                           time_limit=getattr(args, "time_limit", None), relay=args.relay,
+                           swarm_key=args.swarm_key or os.environ.get("GCBHA_SWARM_KEY"))
+    return instance, scenario, options
+
+
+def cmd_swarm(args: argparse.Namespace) -> int:
+    if getattr(args, "transport", "memory") == "zenoh":
+        return run_zenoh(args)
+
+    from rich.live import Live
+
+    from gcbha.scenarios.formats import FormatError
+    from gcbha.transport.clock import run_realtime, run_virtual
+    from gcbha.transport.faults import FaultConfigError
+
+    from .scenario import ScenarioError
+    from .memory_fleet import run_inprocess
+
+    try:
+        instance, scenario, options = swarm_inputs(
+            args, args.time_unit if args.realtime else 1.0)
+        run = run_realtime if args.realtime else run_virtual
+        console = Console(stderr=True)
+        if args.quiet:
+            facts, _ = run(run_inprocess(instance, options, scenario))
+        else:
+            with Live(console=console, refresh_per_second=8) as live:
+                facts, _ = run(run_inprocess(instance, options, scenario,
+                                             lambda p: live.update(progress_line(p))))
+    except (FormatError, ScenarioError, FaultConfigError, ValueError) as exc:
+        return _fail(str(exc))
+    finish_swarm(args, instance, facts, scenario.name)
+    return 0
+
+
+def progress_line(p: dict) -> str:
+    """One line of a swarm's progress for the live view (both transports)."""
+    if "joining" in p:
+        return f"waiting for processes: {p['joining']}/{p['expected']} joined"
+    return (f"t={p['t']:7.1f}  robots {p['robots']} ({p['executing']} executing)  tasks "
+            f"committed {p['committed']}/{p['tasks']}  delivered {p['delivered']}  "
+            f"messages {p['sent']} sent, {p['lost']} lost")
+
+
+def finish_swarm(args: argparse.Namespace, instance, facts, scenario_name: str) -> dict:
+    """The end of a swarm run on either transport: the report, written atomically when
+    `--report` asks for it, and the summary table unless `--quiet`."""
+    from gcbha.scenarios.files import write_json_atomic
+
+    from .report import build_report
+
+    report = build_report(instance, facts, args.algorithm, scenario_name)
+    if args.report:
+        write_json_atomic(args.report, report)
+    if not args.quiet:
+        show_report(report, Console())
+    return report
+
+
+def show_report(report: dict, console: Console) -> None:
+    ex, st = report["execution"], report["stats"]
+    views = report["final_views"]
+    agree = all(v["winners"] == views[0]["winners"] for v in views) if views else True
+    table = Table(title=f"swarm run: {report['algorithm']}, scenario {report['scenario']}")
+    table.add_column("figure")
+    table.add_column("value", justify="right")
+    rows = [
+        ("tasks delivered", len(ex["delivered"])),
+        ("tasks missed", len(ex["missed"])),
+        ("tasks open", len(ex["open"])),
+        ("delivered twice", len(report["duplicates"])),
+        ("total score (Eq. 9, actual times)", f"{st['total_score']:.1f}"),
+        ("path length predicted / actual", f"{ex['predicted_length']:.0f} / "
+                                           f"{ex['actual_length']}"),
+        ("conflicts", st["conflicts"]),
+        ("live robots agree", "yes" if agree else "NO"),
+        ("first consensus at (time units)", st["consensus_at"]),
+        ("messages sent / delivered / lost", f"{st['sent']} / {st['delivered']} / {st['lost']}"),
+        ("dropped as malformed", sum(st["dropped"].values())),
+        ("swarm time / wall time", f"{st['end_time']:.1f} / {st['wall_s']:.1f} s"),
+    ]
+    for k, v in rows:
+        table.add_row(k, str(v))
+    console.print(table)
+
+
+def _fail(msg: str) -> int:
+    print(msg, file=sys.stderr)
+    return 2
+
+
+def main(argv: list[str] | None = None) -> int:
+    """`python -m gcbha.swarm.cli {swarm,agent,planner,router} ...` (what the launcher spawns)."""
+    parser = argparse.ArgumentParser(prog="gcbha")
+    register(parser.add_subparsers(dest="command", required=True))
+    args = parser.parse_args(argv)
+    return int(args.func(args) or 0)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
