@@ -1,5 +1,5 @@
 """The swarm protocol of one robot, sans-IO: settling without a coordinator, final tasks,
-dead members and incarnations (DESIGN.md, "The swarm").
+dead members and incarnations (ARCHITECTURE.md, "The robot").
 
 `SwarmMember` wraps the auction core. The asyncio actor feeds it messages and the time and
 carries out what `step(now)` returns; nothing here knows about asyncio or a transport.
@@ -21,6 +21,16 @@ from .tasks import RoutePoint, decompose, group, unpack_and_sort
 BIDDING, EXECUTING = "bidding", "executing"
 PIECE_ID_BASE = 1_000_000  # piece k of task t: (k + 1) · base + t
 GROUP_ID_BASE = 100_000_000  # a group: base + the smallest id among its members
+
+
+def pieces(tasks: list[Task], roster: list[Agent], capacity: bool = True) -> list[Task]:
+    """The pieces robots auction, each task decomposed on its own: piece k of task t is
+    (k + 1) · PIECE_ID_BASE + t, whatever else was announced with it or before it, so robots
+    and the observer that heard orders in other batches derive the same ids."""
+    if not capacity:
+        return list(tasks)
+    return [p for t in tasks for p in decompose(
+        [t], roster, piece_id=lambda task, k: PIECE_ID_BASE * (k + 1) + task.id)]
 
 
 @dataclass(frozen=True)
@@ -123,8 +133,7 @@ class SwarmMember:
         if not fresh:
             return
         self.announced.update(t.id for t in fresh)
-        real = (decompose(fresh, self.roster, piece_id=lambda t, k: PIECE_ID_BASE * (k + 1) + t.id)
-                if self.config.capacity else fresh)
+        real = pieces(fresh, self.roster, self.config.capacity)
         for t in real:
             self.tasks[t.id] = t
         items = self._group(real) if self.config.algorithm == "gcbha" else real
@@ -308,6 +317,23 @@ class SwarmMember:
                         self.heard_of(m))
             if now - heard > limit:
                 self.declare_dead(m, peer.inc if peer is not None else 0, now)
+
+    def token_verdict(self, rid: int, inc: int, lost_at: float) -> str:
+        """What this robot can tell of robot `rid` (incarnation `inc`), whose liveliness token
+        went at `lost_at`: "moot" (another incarnation by now, or already declared dead),
+        "alive" (heard since, directly or second-hand), "dead" (at least half of the other
+        live members heard since, and not it), or "unknown" (too few heard: this robot may be
+        the one cut off, and only dead-after of silence counts: consistency first)."""
+        peer = self.peers.get(rid)
+        if peer is None or peer.inc != inc or rid in self.dead:
+            return "moot"
+        if peer.heard > lost_at or self.heard_of(rid) > lost_at:
+            return "alive"
+        others = [m for m in self.alive(lost_at) if m != rid]
+        heard = sum(1 for m in others if m in self.peers and self.peers[m].heard > lost_at)
+        if not others or 2 * heard < len(others):
+            return "unknown"
+        return "dead"
 
     def declare_dead(self, member: int, inc: int, now: float) -> None:
         """`member` (incarnation `inc`) is dead: what it held is released and re-auctioned.

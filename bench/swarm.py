@@ -19,7 +19,7 @@ import time
 
 import numpy as np
 
-from gcbha.swarm.run import SwarmOptions
+from gcbha.swarm.options import SwarmOptions
 from gcbha.agents.member import RELAY_MODES
 from gcbha.swarm.scenario import Scenario, load_scenario
 from gcbha.swarm.memory_fleet import run_inprocess

@@ -34,14 +34,11 @@ sys.path.insert(0, str(Path(__file__).parent))
 
 from swarm import fmt, ints, run_memory  # noqa: E402 - bench/swarm.py beside this file
 
-from gcbha.swarm.run import SwarmOptions  # noqa: E402
+from gcbha.swarm.options import SwarmOptions  # noqa: E402
 from gcbha.swarm.scenario import Scenario  # noqa: E402
-from gcbha.swarm.zenoh_fleet import (  # noqa: E402
-    SwarmStartError,
-    ZenohOptions,
-    run_zenoh_swarm,
-    usable_cores,
-)
+from gcbha.swarm.options import ZenohOptions  # noqa: E402
+from gcbha.swarm.procs import usable_cores  # noqa: E402
+from gcbha.swarm.zenoh_fleet import SwarmStartError, run_zenoh_swarm  # noqa: E402
 from gcbha.scenarios.generate import generate_instance  # noqa: E402
 
 

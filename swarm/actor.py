@@ -20,10 +20,10 @@ from gcbha.transport.messages import F64S, Decoder, Message, Sender
 from gcbha.agents.member import EXECUTING, Commit, SwarmMember
 from gcbha.agents.protocol import message_state, state_body, task_from_body
 from gcbha.agents.tasks import RoutePoint
+from gcbha.agents.trip import Move, Trip
 
 log = logging.getLogger(__name__)
 
-Move = tuple[float, int, int, float, int, int]
 MAX_BACKOFF = 4.0  # time units between plan requests that found no path
 PLAN_WAIT_FLOOR_S = 2.0  # loop seconds: below this a busy planner's reply is often late
 PLAN_WAIT_FACTOR = 4.0  # times the slowest reply seen
@@ -163,49 +163,35 @@ class RobotActor:
         except TransportError as exc:
             log.debug("robot %s: state not sent: %s", m.id, exc)
 
-    # --- execution --------------------------------------------------------------------------
+    # --- execution (the rules: gcbha.agents.trip) ------------------------------------------
     async def _execute(self, commit: Commit | None) -> None:
-        """Walk the committed route and then home, on paths from the planner service, one
-        segment per delivery. Before each segment the robot waits where it stands (a
-        station, or home: the service holds it there) until it can leave without reaching any
-        of the segment's pickups before its task's `t_start` (the exact grid distance is a
-        lower bound on the way), so it need not stop somewhere its plan did not leave it.
-        Should a path still reach a pickup early, the robot asks at once for a later
-        departure; and failing that it stops on the pickup and asks at once for a path that
-        holds it there until `t_start` (the service then reserves it where it stopped).
-        With no commit, the robot only goes home."""
+        """Walk the committed route and then home (with no commit, only home), one segment
+        per delivery, on paths from the planner service, as `Trip` decides."""
         m = self.member
-        targets = list(commit.route) if commit is not None else []
-        self.executed.committed.extend(targets)
+        trip = Trip(m.agent, m.home, self.travel, list(commit.route) if commit else [])
+        self.executed.committed.extend(trip.targets)
         hold = 0.0
-        while True:
-            end = next((n for n, p in enumerate(targets) if p.kind == "delivery"), None)
-            segment = targets if end is None or end + 1 == len(targets) else targets[: end + 1]
-            last = len(segment) == len(targets)
-            cells = [p.pos for p in segment] + ([m.home] if last else [])
-            if cells == [self.pos] or not cells:
-                break  # home
+        while (seg := trip.segment(self.pos)) is not None:
             if not hold:
-                await self.sleep_until(self._departure(segment))
-            deadline = max((p.task.t_end for p in segment), default=self.now() + 30.0)
-            planned = await self._request_plan(cells, hold, deadline)
-            early = 0.0 if planned is None or hold else self._earliness(planned, segment)
+                await self.sleep_until(trip.departure(self.pos, seg))
+            deadline = seg.deadline if seg.deadline is not None else self.now() + 30.0
+            planned = await self._request_plan(seg.cells, hold, deadline)
+            early = 0.0 if planned is None or hold else trip.earliness(*planned, seg)
             if early > 0:  # (the bound failed) leave later rather than stop on the way
                 self.executed.late_departures += 1
                 hold = self.now() + early
-                planned = await self._request_plan(cells, hold, deadline)
+                planned = await self._request_plan(seg.cells, hold, deadline)
             if planned is None:  # no way: the rest of the trip is abandoned, and said so
-                for point in targets:
+                for point in trip.abandon():
                     self.executed.events.append({"task": point.task.id, "kind": "abandoned",
                                                  "t": self.now()})
-                log.warning("robot %s: no path to %s; trip abandoned", m.id, cells)
+                log.warning("robot %s: no path to %s; trip abandoned", m.id, seg.cells)
                 break
             moves, tick = planned
             self.executed.tick = tick
             self.leg = moves
-            held = bool(hold) and bool(segment) and segment[0].kind == "pickup" \
-                and m.agent.covers(self.pos, segment[0].pos)
-            walked = await self._walk(moves, tick, targets, len(segment), held)
+            held = trip.held_on_pickup(self.pos, seg, hold)
+            walked = await self._walk(trip, moves, tick, list(seg.points), held)
             self.leg = []
             if walked is None:  # a robot stopped across the path: a new one from here
                 self.executed.replans += 1
@@ -214,56 +200,25 @@ class RobotActor:
                 continue
             hold = walked
             self.executed.early_stops += hold > 0
-            if last and not hold:
+            if seg.last and not hold:
                 break
         m.trip_done(self.pos, self.now())
         self._wake.set()
 
-    def _departure(self, segment: list[RoutePoint]) -> float:
-        """The earliest time to leave from here and reach no pickup of the segment before its
-        `t_start` (travel times by the lower bound `self.travel`)."""
-        m = self.member
-        here, travel, leave = self.pos, 0.0, 0.0
-        for p in segment:
-            travel += self.travel(here, p.pos, m.agent.size) / m.agent.speed
-            here = p.pos
-            if p.kind == "pickup":
-                leave = max(leave, p.task.t_start - travel)
-        return leave
-
-    def _earliness(self, planned: tuple[list[Move], float], segment: list[RoutePoint]) -> float:
-        """How much earlier than its `t_start` the path reaches the segment's first pickup
-        that it reaches early (0 if none)."""
-        moves, tick = planned
-        covers = self.member.agent.covers
-        pending = list(segment)
-        for _, _, _, t_arr, x1, y1 in moves:
-            while pending and covers((int(x1), int(y1)), pending[0].pos):
-                point = pending.pop(0)
-                if point.kind == "pickup" and t_arr * tick < point.task.t_start - 1e-9:
-                    return point.task.t_start - t_arr * tick
-        return 0.0
-
-    async def _walk(self, moves: list[Move], tick: float, targets: list[RoutePoint],
-                    n: int, held: bool = False) -> float | None:
-        """Follow the moves, reporting the first `n` targets as they are reached (removing
-        them from `targets`). Returns the time to hold until when a pickup was reached before
-        its `t_start` (the rest must be re-planned from there), else 0; None when the
-        planner's `replan` cut it short: the robot stays where it is, and a move under way
-        is given up (it was between the two cells and backs off to the first). With `held`
-        the path starts by holding the robot on the pickup where it stands."""
-        m = self.member
-        goal = targets[:n]
-
+    async def _walk(self, trip: Trip, moves: list[Move], tick: float,
+                    goal: list[RoutePoint], held: bool = False) -> float | None:
+        """Follow the moves, reporting the `goal` points as they are reached. Returns the
+        time to hold until when a pickup was reached before its `t_start` (the rest must be
+        re-planned from there), else 0; None when the planner's `replan` cut it short: the
+        robot stays where it is, and a move under way is given up (it was between the two
+        cells and backs off to the first). With `held` the path starts by holding the robot
+        on the pickup where it stands."""
         async def arrived() -> float:
-            while goal and m.agent.covers(self.pos, goal[0].pos):
-                point = goal[0]
-                if point.kind == "pickup" and self.now() < point.task.t_start - 1e-9:
-                    return point.task.t_start
-                goal.pop(0)
-                targets.remove(point)
-                await self._reached(point, self.now())
-            return 0.0
+            now = self.now()
+            reached, hold = trip.reach(self.pos, now, goal)
+            for point in reached:
+                await self._reached(point, now)
+            return hold
 
         hold = 0.0 if held else await arrived()
         for t_dep, x0, y0, t_arr, x1, y1 in moves:
@@ -276,10 +231,9 @@ class RobotActor:
             hold = await arrived()
         if hold:
             return hold
-        for point in goal:  # the plan ended short of them (should not happen): say so
-            log.warning("robot %s: plan ended before %s of task %s", m.id, point.kind,
-                        point.task.id)
-            targets.remove(point)
+        for point in trip.give_up(goal):  # the plan ended short of them (should not happen)
+            log.warning("robot %s: plan ended before %s of task %s", self.member.id,
+                        point.kind, point.task.id)
         return 0.0
 
     async def _until(self, t: float) -> bool:

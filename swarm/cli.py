@@ -42,7 +42,7 @@ from rich.table import Table
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     """`gcbha swarm`, `gcbha agent`, `gcbha planner` and `gcbha router`."""
-    from .process import add_process_arguments, agent_main, planner_main
+    from .process import add_process_arguments
 
     register_swarm(subparsers)
     a = subparsers.add_parser("agent", help="run robots of a Zenoh swarm in this process")
@@ -83,100 +83,69 @@ def _per_process(text: str) -> int | None:
 
 
 def add_zenoh_arguments(p: argparse.ArgumentParser) -> None:
-    """The `gcbha swarm` flags of the multi-process swarm (skips flags already defined)."""
-    have = set(p._option_string_actions)  # noqa: SLF001 - argparse has no public query
-
-    def add(flag: str, **kw) -> None:
-        if flag not in have:
-            p.add_argument(flag, **kw)
-
-    add("--transport", default="memory", choices=("memory", "zenoh"),
-        help="memory: one process, virtual clock; zenoh: OS processes through a router")
-    add("--router", default=None, metavar="tcp/HOST:PORT",
-        help="an existing Zenoh router (default: start one in the launcher)")
-    add("--agents-per-process", type=_per_process, default=None, metavar="K|auto",
-        help="robots per process (default auto: one each up to 4 processes per core, "
-             "else grouped to about that many processes)")
-    add("--time-unit", type=float, default=0.05, metavar="S",
-        help="wall seconds per time unit over Zenoh")
-    add("--zenoh-mode", default="auto", choices=("auto", "peer", "client"),
-        help="robots mesh as peers (survives a router restart) or go through the router "
-             "as clients (cheaper with many processes); default auto: peers up to 16 "
-             "processes per core, clients beyond")
-    add("--time-limit", type=float, default=None, metavar="T",
-        help="stop after this many time units (default: the last deadline + 10)")
-    add("--external-agents", type=_ids, default=(), metavar="I,J",
-        help="robots started by hand (gcbha agent), not by the launcher")
-    add("--external-planner", action="store_true", help="the planner is started by hand")
-    add("--run-dir", default=None, help="instance, faults and process logs (default: a temp dir)")
-    add("--startup-timeout", type=float, default=120.0, metavar="S")
-
-
-def run_zenoh(args: argparse.Namespace) -> int:
-    """`gcbha swarm --transport zenoh`: the multi-process swarm, then the same report and
-    summary as the in-process swarm. Reads the `gcbha swarm` flags and `add_zenoh_arguments`'."""
-    from rich.console import Console
-    from rich.live import Live
-
-    from gcbha.scenarios.formats import FormatError
-    from gcbha.transport.clock import run_realtime
-    from gcbha.transport.faults import FaultConfigError
-
-    from .scenario import ScenarioError
-    from .zenoh_fleet import SwarmStartError, ZenohOptions, run_zenoh_swarm
-
-    try:
-        instance, scenario, options = swarm_inputs(args, args.time_unit)
-        zopts = ZenohOptions(router=args.router, agents_per_process=args.agents_per_process,
-                             mode=args.zenoh_mode, external=tuple(args.external_agents),
-                             external_planner=args.external_planner, run_dir=args.run_dir,
-                             startup_timeout=args.startup_timeout)
-        console = Console(stderr=True)
-        if args.quiet:
-            facts, extra = run_realtime(run_zenoh_swarm(instance, options, scenario, zopts))
-        else:
-            with Live(console=console, refresh_per_second=4) as live:
-                facts, extra = run_realtime(run_zenoh_swarm(
-                    instance, options, scenario, zopts, lambda p: live.update(progress_line(p))))
-    except (FormatError, ScenarioError, FaultConfigError, ValueError, SwarmStartError) as exc:
-        return _fail(str(exc))
-    finish_swarm(args, instance, facts, scenario.name)
-    if not args.quiet:
-        Console(stderr=True).print(f"process logs: {extra['run_dir']}")
-    return 130 if extra.get("interrupted") else 0
+    """The `gcbha swarm` flags of the multi-process swarm."""
+    p.add_argument("--transport", default="memory", choices=("memory", "zenoh"),
+                   help="memory: one process, virtual clock; zenoh: OS processes through a "
+                        "router, on the wall clock")
+    p.add_argument("--router", default=None, metavar="tcp/HOST:PORT",
+                   help="an existing Zenoh router (default: start one in the launcher)")
+    p.add_argument("--agents-per-process", type=_per_process, default=None, metavar="K|auto",
+                   help="robots per process (default auto: one each up to 4 processes per "
+                        "core, else grouped to about that many processes)")
+    p.add_argument("--zenoh-mode", default="auto", choices=("auto", "peer", "client"),
+                   help="robots mesh as peers (survives a router restart) or go through the "
+                        "router as clients (cheaper with many processes); auto: peers up to "
+                        "16 processes per core, clients beyond")
+    p.add_argument("--external-agents", type=_ids, default=(), metavar="I,J",
+                   help="robots started by hand (gcbha agent), not by the launcher")
+    p.add_argument("--external-planner", action="store_true",
+                   help="the planner is started by hand (gcbha planner)")
+    p.add_argument("--run-dir", default=None,
+                   help="instance, faults and process logs (default: a temporary folder)")
+    p.add_argument("--startup-timeout", type=float, default=120.0, metavar="S",
+                   help="wall seconds for every process to join")
 
 
 def register_swarm(subparsers: argparse._SubParsersAction) -> None:
     """`gcbha swarm`."""
-    p = subparsers.add_parser("swarm", help="run the robot swarm (in-process, virtual clock)")
-    p.add_argument("--agents", type=int, default=50)
-    p.add_argument("--tasks", type=int, default=100)
-    p.add_argument("--seed", type=int, default=1)
+    p = subparsers.add_parser("swarm", help="run the robot swarm (in-process or over Zenoh)",
+                              formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    p.add_argument("--agents", type=int, default=50, help="robots of a generated instance")
+    p.add_argument("--tasks", type=int, default=100, help="orders of a generated instance")
+    p.add_argument("--seed", type=int, default=1,
+                   help="seed of the instance, the fault draws and the robots")
     p.add_argument("--instance", help="load this gcbha.instance/1 file instead of generating")
-    p.add_argument("--algorithm", default="gcbha", choices=("gcbha", "cbga", "cbba"))
-    p.add_argument("--group", type=float, default=None, metavar="R")
+    p.add_argument("--algorithm", default="gcbha", choices=("gcbha", "cbga", "cbba"),
+                   help="auction the robots run")
+    p.add_argument("--group", type=float, default=None, metavar="R",
+                   help="request_group of Alg. 3 (default: the instance's)")
+    p.add_argument("--estimator", default=None, choices=("euclid", "manhattan", "eq8", "exact"),
+                   help="distance estimator (default: the algorithm's own)")
     p.add_argument("--loss", type=float, default=None, help="message loss probability")
     p.add_argument("--delay", type=float, default=None, metavar="MS",
-                   help="message delay in ms of the swarm clock")
+                   help="message delay in thousandths of a time unit")
     p.add_argument("--scenario", help="fault scenario: a TOML file or a built-in name "
                    "(lossy-30, partition-heal, crash-3, crash-walking, duplicate-reorder, chaos)")
     p.add_argument("--dead-after", type=float, default=5.0, metavar="T",
                    help="time units of silence before a robot is declared dead")
     p.add_argument("--relay", default="auto", choices=("auto", "on", "off"),
                    help="re-send news adopted from another robot at once: on, off, or auto "
-                        "(once states are seen missing; default)")
+                        "(once states are seen missing)")
     p.add_argument("--realtime", action="store_true",
-                   help="run on the wall clock instead of the virtual one")
+                   help="in one process, run on the wall clock instead of the virtual one")
     p.add_argument("--time-unit", type=float, default=0.05, metavar="S",
-                   help="seconds of wall clock per time unit with --realtime")
-    p.add_argument("--swarm-key", default=None, help="sign messages (or GCBHA_SWARM_KEY)")
+                   help="wall seconds per time unit (with --realtime, and over Zenoh)")
+    p.add_argument("--time-limit", type=float, default=None, metavar="T",
+                   help="stop after this many time units (default: the last deadline + 10)")
+    p.add_argument("--swarm-key", default=None,
+                   help="sign messages with this key (or GCBHA_SWARM_KEY)")
     p.add_argument("--report", help="write gcbha.report/1 here")
-    p.add_argument("--quiet", action="store_true")
-    add_zenoh_arguments(p)  # --transport zenoh, --router, --agents-per-process, ...
+    p.add_argument("--quiet", action="store_true", help="no live view and no summary table")
+    add_zenoh_arguments(p)
     p.set_defaults(func=cmd_swarm)
 
 
-def swarm_inputs(args: argparse.Namespace, time_unit: float):
+def swarm_inputs(args: argparse.Namespace):
     """The instance, fault scenario and options a `gcbha swarm` command line asks for (both
     transports). Raises FormatError, ScenarioError, FaultConfigError or ValueError."""
     import os
@@ -186,7 +155,7 @@ def swarm_inputs(args: argparse.Namespace, time_unit: float):
     from gcbha.scenarios.formats import load_instance
     from gcbha.scenarios.generate import generate_instance
 
-    from .run import SwarmOptions
+    from .options import SwarmOptions
     from .scenario import Scenario, load_scenario
 
     if args.instance:
@@ -200,41 +169,59 @@ def swarm_inputs(args: argparse.Namespace, time_unit: float):
         scenario.link["loss"] = args.loss
     if args.delay is not None:
         scenario.link["delay_ms"] = args.delay
+    wall = args.realtime or args.transport == "zenoh"
     options = SwarmOptions(algorithm=args.algorithm, request_group=args.group,
-                           seed=args.seed, dead_after=args.dead_after, time_unit=time_unit,
-                           time_limit=getattr(args, "time_limit", None), relay=args.relay,
+                           estimator=args.estimator, seed=args.seed,
+                           dead_after=args.dead_after, time_unit=args.time_unit if wall else 1.0,
+                           time_limit=args.time_limit, relay=args.relay,
                            swarm_key=args.swarm_key or os.environ.get("GCBHA_SWARM_KEY"))
+    options.distance(instance)  # an estimator that cannot apply: refused before the run
     return instance, scenario, options
 
 
 def cmd_swarm(args: argparse.Namespace) -> int:
-    if getattr(args, "transport", "memory") == "zenoh":
-        return run_zenoh(args)
-
+    """`gcbha swarm`: one run of either fleet, then the report and the summary."""
     from rich.live import Live
 
     from gcbha.scenarios.formats import FormatError
     from gcbha.transport.clock import run_realtime, run_virtual
     from gcbha.transport.faults import FaultConfigError
 
+    from .options import ZenohOptions
     from .scenario import ScenarioError
-    from .memory_fleet import run_inprocess
+    from .zenoh_fleet import SwarmStartError
 
     try:
-        instance, scenario, options = swarm_inputs(
-            args, args.time_unit if args.realtime else 1.0)
-        run = run_realtime if args.realtime else run_virtual
-        console = Console(stderr=True)
-        if args.quiet:
-            facts, _ = run(run_inprocess(instance, options, scenario))
+        instance, scenario, options = swarm_inputs(args)
+        if args.transport == "zenoh":
+            from .zenoh_fleet import run_zenoh_swarm
+
+            zopts = ZenohOptions(router=args.router, agents_per_process=args.agents_per_process,
+                                 mode=args.zenoh_mode, external=tuple(args.external_agents),
+                                 external_planner=args.external_planner, run_dir=args.run_dir,
+                                 startup_timeout=args.startup_timeout)
+            loop_run = run_realtime
+
+            def start(progress):
+                return run_zenoh_swarm(instance, options, scenario, zopts, progress)
         else:
-            with Live(console=console, refresh_per_second=8) as live:
-                facts, _ = run(run_inprocess(instance, options, scenario,
-                                             lambda p: live.update(progress_line(p))))
-    except (FormatError, ScenarioError, FaultConfigError, ValueError) as exc:
+            from .memory_fleet import run_inprocess
+
+            loop_run = run_realtime if args.realtime else run_virtual
+
+            def start(progress):
+                return run_inprocess(instance, options, scenario, progress)
+        if args.quiet:
+            facts, extra = loop_run(start(None))
+        else:
+            with Live(console=Console(stderr=True), refresh_per_second=4) as live:
+                facts, extra = loop_run(start(lambda p: live.update(progress_line(p))))
+    except (FormatError, ScenarioError, FaultConfigError, ValueError, SwarmStartError) as exc:
         return _fail(str(exc))
     finish_swarm(args, instance, facts, scenario.name)
-    return 0
+    if args.transport == "zenoh" and not args.quiet:
+        Console(stderr=True).print(f"process logs: {extra['run_dir']}")
+    return 130 if extra.get("interrupted") else 0
 
 
 def progress_line(p: dict) -> str:
@@ -286,6 +273,57 @@ def show_report(report: dict, console: Console) -> None:
     for k, v in rows:
         table.add_row(k, str(v))
     console.print(table)
+
+
+def agent_main(args: argparse.Namespace) -> int:
+    """`gcbha agent`: run robots `--id`/`--ids` of the swarm until stopped."""
+    import logging
+
+    from gcbha.scenarios.formats import load_instance
+
+    from .process import RobotSpec, config_from_args, diagnostics, ready_line, run_main
+    from .robots import run_robots
+
+    ids = [int(i) for part in (args.ids or []) for i in part.split(",") if i.strip()]
+    ids += list(args.id or [])
+    if not ids:
+        print("gcbha agent: give --id I or --ids I,J,...", file=sys.stderr)
+        return 2
+    positions: dict[int, tuple[int, int]] = {}
+    for spec in args.pos or []:
+        try:
+            rid, xy = spec.split(":")
+            x, y = xy.split(",")
+            positions[int(rid)] = (int(x), int(y))
+        except ValueError:
+            print(f"gcbha agent: --pos {spec!r}: expected ID:X,Y", file=sys.stderr)
+            return 2
+    cfg = config_from_args(args)
+    known = {a.id for a in load_instance(cfg.instance).agents}
+    bad = [i for i in ids if i not in known]
+    if bad:
+        print(f"gcbha agent: {cfg.instance}: no robot {bad[0]}", file=sys.stderr)
+        return 2
+    specs = [RobotSpec(i, args.inc, positions.get(i)) for i in dict.fromkeys(ids)]
+    logging.basicConfig(level=logging.WARNING, format=f"robots {ids}: %(message)s")
+    diagnostics()
+    run_main(lambda: run_robots(cfg, specs, ready_line("robots " + ",".join(map(str, ids)))),
+              "robots-" + "-".join(map(str, ids)))
+    return 0
+
+
+def planner_main(args: argparse.Namespace) -> int:
+    """`gcbha planner`: serve the swarm's `plan` requests until stopped."""
+    import logging
+
+    from .process import config_from_args, diagnostics, ready_line, run_main
+    from .service import run_planner
+
+    cfg = config_from_args(args)
+    logging.basicConfig(level=logging.WARNING, format="planner: %(message)s")
+    diagnostics()
+    run_main(lambda: run_planner(cfg, ready_line("planner")), "planner")
+    return 0
 
 
 def _fail(msg: str) -> int:

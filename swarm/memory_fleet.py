@@ -1,20 +1,158 @@
-"""The in-process swarm: the memory bus, the planner service and the robots on one loop."""
+"""The in-process fleet: the memory bus, the planner service and one actor per robot on one
+loop (virtual or wall clock). A crash cancels the robot's actor and cuts its endpoint at
+once; a restart is a new actor with the next incarnation where the old one stopped."""
 from __future__ import annotations
 
-from gcbha.swarm.service import LegPlanner, PlannerService
-from gcbha.scenarios.model import Instance
+import asyncio
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from gcbha.agents.member import SwarmMember
+from gcbha.planner.distance import Exact
+from gcbha.planner.legs import LegPlanner
+from gcbha.scenarios.model import Agent, Instance
+from gcbha.transport.base import member_token
+from gcbha.transport.memory import MemoryBus, MemoryEndpoint
 from gcbha.transport.messages import Decoder, Sender
 
-from .run import ProgressFn, SwarmOptions, run_swarm
-from .scenario import Scenario
+from .actor import RobotActor
+from .options import SwarmOptions
+from .report import RobotRecord, RunFacts
+from .run import Observer, ProgressFn, parking, real_tasks, restarted, run
+from .scenario import Crash, Scenario, link_faults
+from .service import PlannerService
+
+
+@dataclass
+class RobotSlot:
+    agent: Agent
+    inc: int
+    actor: RobotActor
+    task: asyncio.Task
+    endpoint: MemoryEndpoint
+    alive: bool = True
+    history: list = field(default_factory=list)  # actors of earlier incarnations
+
+
+class MemoryFleet:
+    """The `Fleet` of robots on this loop (see `run.Fleet`)."""
+
+    def __init__(self, instance: Instance, options: SwarmOptions, scenario: Scenario) -> None:
+        self.instance, self.options = instance, options
+        self.observer = Observer({t.id: t for t in real_tasks(instance)})
+        self.faults: list[dict] = []
+        self.epoch = 0.0
+        self.slots: dict[int, RobotSlot] = {}
+        self.decoder = Decoder(options.swarm, key=options.swarm_key)
+        rng = np.random.default_rng(options.seed)
+        self.bus = MemoryBus(options.swarm, np.random.default_rng(rng.integers(2**63)),
+                             link_faults(scenario.link, options.time_unit),
+                             position=self._position, decoder=self.decoder)
+        self.planner: PlannerService | None = None
+        self._est = options.distance(instance)
+        self._config = options.swarm_config(instance)
+        self._exact = Exact(instance.grid)
+        self._homes = parking(instance)
+        self._groupings: dict = {}  # Alg. 3 once per announcement batch, not once per robot
+        self._announcer = Sender(options.swarm, "observer", 0, options.swarm_key)
+        self._t0 = 0.0
+        self._stopped = False
+
+    def _position(self, name: str):
+        if name.isdigit() and int(name) in self.slots:
+            return self.slots[int(name)].actor.pos
+        return None
+
+    def now(self) -> float:
+        return (asyncio.get_running_loop().time() - self._t0) / self.options.time_unit
+
+    async def start(self) -> None:
+        o = self.options
+        self._t0 = asyncio.get_running_loop().time()
+        self._obs = self.bus.endpoint("observer")
+        for topic in ("state", "delivery"):
+            self._obs.subscribe_messages(topic, self.observer.on_message)
+        self.planner = PlannerService(
+            LegPlanner(self.instance.grid, self.instance.agents), self.bus.endpoint("planner"),
+            Sender(o.swarm, "planner", 0, o.swarm_key), self.decoder, clock=self.now,
+            notice_every_s=o.time_unit)
+        for a in self.instance.agents:
+            self._start_robot(a, 0, 0.0)
+
+    def _start_robot(self, agent: Agent, inc: int, now: float) -> None:
+        o = self.options
+        ep = self.bus.endpoint(str(agent.id))
+        ep.declare_member(member_token(agent.id, inc))  # the planner watches who leaves
+        member = SwarmMember(agent, self.instance.agents, self._est, self._config, inc=inc,
+                             started=now, home=self._homes[agent.id], groupings=self._groupings)
+        actor = RobotActor(member, ep, Sender(o.swarm, agent.id, inc, o.swarm_key),
+                           self.decoder, o.time_unit, travel=self._exact)
+        task = asyncio.create_task(actor.run(self._t0), name=f"robot-{agent.id}")
+        old = self.slots.get(agent.id)
+        self.slots[agent.id] = RobotSlot(agent, inc, actor, task, ep,
+                                         history=(old.history + [old.actor]) if old else [])
+
+    async def publish(self, type: str, body: dict) -> None:
+        await self._obs.publish(type, self._announcer.encode(type, body, self.now()))
+
+    def live(self, now: float) -> set[int]:
+        return {i for i, s in self.slots.items() if s.alive}
+
+    def crash(self, crash: Crash, now: float) -> tuple[int, ...]:
+        down = []
+        for rid in crash.ids:
+            slot = self.slots[rid]
+            if slot.alive:
+                slot.task.cancel()
+                slot.endpoint.crash()
+                slot.alive = False
+                down.append(rid)
+                self.faults.append({"t": now, "event": "crash", "robot": rid, "inc": slot.inc})
+        return tuple(down)
+
+    def restart(self, robots: tuple[int, ...], now: float) -> None:
+        for rid in robots:
+            slot = self.slots[rid]
+            if not slot.alive:
+                self._start_robot(restarted(slot.agent, slot.actor.pos), slot.inc + 1, now)
+                self.faults.append({"t": now, "event": "restart", "robot": rid,
+                                    "inc": slot.inc + 1})
+
+    def tick(self, now: float, progress: dict) -> None:
+        progress.update(sent=self.bus.stats.sent, lost=self.bus.stats.lost)
+
+    def consensus(self, wall_s: float) -> None:
+        pass
+
+    @property
+    def interrupted(self) -> bool:
+        return False
+
+    async def stop(self) -> None:
+        if self._stopped:
+            return
+        self._stopped = True
+        for s in self.slots.values():
+            s.task.cancel()
+        await asyncio.gather(*(s.task for s in self.slots.values()), return_exceptions=True)
+        if self.planner is not None:
+            await self.planner.close()
+
+    def records(self, end: float, live: set[int]) -> list[RobotRecord]:
+        return [RobotRecord(s.agent, s.alive, [a.executed for a in (*s.history, s.actor)],
+                            s.actor.member.views(end) if s.alive else None)
+                for _, s in sorted(self.slots.items())]
+
+    def counters(self) -> tuple[dict[str, int], dict[str, int]]:
+        return self.bus.stats.as_dict(), dict(self.decoder.dropped)
+
+    def extra(self) -> dict:
+        return {"slots": self.slots, "bus": self.bus, "planner": self.planner}
 
 
 async def run_inprocess(instance: Instance, options: SwarmOptions, scenario: Scenario,
-                        progress: ProgressFn | None = None):
-    def planner(endpoint, clock) -> PlannerService:
-        return PlannerService(LegPlanner(instance.grid, instance.agents), endpoint,
-                              Sender(options.swarm, "planner", 0, options.swarm_key),
-                              Decoder(options.swarm, key=options.swarm_key), clock=clock,
-                              notice_every_s=options.time_unit)
-
-    return await run_swarm(instance, options, scenario, planner, progress)
+                        progress: ProgressFn | None = None) -> tuple[RunFacts, dict]:
+    """One in-process swarm on the running loop (`run` with a `MemoryFleet`)."""
+    return await run(instance, options, scenario, MemoryFleet(instance, options, scenario),
+                     progress)

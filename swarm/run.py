@@ -1,6 +1,8 @@
-"""Starting a swarm: the planner service, one actor per robot, the task announcement, the
-fault scenario; and the observer that writes the report. Nobody here allocates: the launcher
-only announces tasks, injects faults and watches.
+"""One swarm run, whatever the fleet: `run(instance, options, scenario, fleet)` starts the
+fleet, announces the orders, injects the scenario's robot faults, watches the bus with the
+`Observer` until every piece is accounted for (or the time limit), and gathers the facts of
+the report. Nobody here allocates. The fleet is a backend (`Fleet`): robots on one loop
+(`memory_fleet.MemoryFleet`) or OS processes over Zenoh (`zenoh_fleet.ZenohFleet`).
 """
 from __future__ import annotations
 
@@ -9,63 +11,23 @@ import time
 from collections import defaultdict
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any, Protocol
 
-import numpy as np
-
-from gcbha.planner.distance import Exact, make_estimator
-from gcbha.scenarios.model import Agent, Instance, Task
-from gcbha.transport.base import member_token
-from gcbha.transport.memory import MemoryBus
-from gcbha.transport.messages import Decoder, Message, Sender
-
-from .actor import RobotActor
-from gcbha.agents.allocators import DEFAULT_ESTIMATOR
-from gcbha.agents.member import PIECE_ID_BASE, EXECUTING, SwarmConfig, SwarmMember
+from gcbha.agents.member import EXECUTING, pieces
 from gcbha.agents.protocol import bid_winners, task_body
+from gcbha.scenarios.model import Agent, Instance, Task
+from gcbha.transport.messages import Message
+
+from .options import SwarmOptions
 from .report import RobotRecord, RunFacts
-from .scenario import Scenario
-from gcbha.agents.tasks import decompose
+from .scenario import Crash, Scenario
 
-
-@dataclass
-class SwarmOptions:
-    swarm: str = "gcbha"
-    algorithm: str = "gcbha"
-    request_group: float | None = None
-    group_bid: str = "virtual"
-    estimator: str | None = None
-    seed: int = 0
-    quiet: float = 1.5
-    rebroadcast: float = 1.0
-    dead_after: float = 5.0
-    time_unit: float = 1.0  # loop seconds per time unit (1 on the virtual clock)
-    announce_every: float = 2.0
-    time_limit: float | None = None  # default: the last deadline + 10
-    swarm_key: str | None = None
-    relay: str = "auto"  # see SwarmConfig.relay
-
-    def swarm_config(self, instance: Instance) -> SwarmConfig:
-        return SwarmConfig(self.algorithm, self.request_group or instance.params.request_group,
-                           self.group_bid, instance.params.lam, instance.params.capacity,
-                           self.quiet, self.rebroadcast, self.dead_after, relay=self.relay)
+ProgressFn = Callable[[dict], None]
 
 
 def real_tasks(instance: Instance) -> list[Task]:
     """The pieces robots will auction, with the ids every robot derives alone."""
-    if not instance.params.capacity:
-        return list(instance.tasks)
-    return decompose(instance.tasks, instance.agents,
-                     piece_id=lambda t, k: PIECE_ID_BASE * (k + 1) + t.id)
-
-
-def in_loop_seconds(link: dict, time_unit: float) -> dict:
-    """Scenario partitions are given in time units; the bus counts loop seconds (delays are
-    given in seconds, or ms, already)."""
-    if not link.get("partitions"):
-        return link
-    parts = [{**p, "start": p["start"] * time_unit, "end": p["end"] * time_unit}
-             for p in link["partitions"]]
-    return {**link, "partitions": parts}
+    return pieces(list(instance.tasks), instance.agents, instance.params.capacity)
 
 
 def parking(instance: Instance) -> dict[int, tuple[int, int]]:
@@ -87,12 +49,17 @@ def parking(instance: Instance) -> dict[int, tuple[int, int]]:
 
 @dataclass
 class Observer:
-    """Watches deliveries and states on the bus (read-only) to know when the run is over."""
+    """Watches deliveries and states on the bus (read-only): when the run is over, and when
+    the swarm first reached consensus."""
 
     pieces: dict[int, Task]
     deliveries: dict[int, list[tuple[int, float]]] = field(default_factory=lambda: defaultdict(list))
     status: dict[int, str] = field(default_factory=dict)
     winners: dict[int, dict[int, int]] = field(default_factory=dict)
+    committed: dict[int, bool] = field(default_factory=dict)  # robot -> has committed a task
+    committed_items: set[int] = field(default_factory=set)
+    states: int = 0  # robot states seen
+    declared_dead: set[tuple[int, int, int]] = field(default_factory=set)  # (by, robot, inc)
 
     def on_message(self, _topic: str, msg: Message) -> None:
         if msg.type == "delivery":
@@ -100,8 +67,23 @@ class Observer:
             if entry not in self.deliveries[msg.body["task"]]:
                 self.deliveries[msg.body["task"]].append(entry)
         elif msg.type == "state" and isinstance(msg.src, int):
-            self.status[msg.src] = msg.body["status"]
-            self.winners[msg.src] = bid_winners(msg.body)
+            b = msg.body
+            self.states += 1
+            self.status[msg.src] = b["status"]
+            self.winners[msg.src] = bid_winners(b)
+            for m, inc in b["dead"]:
+                self.declared_dead.add((msg.src, m, inc))
+            mine = [j for j, w in b["committed"] if w == msg.src]
+            self.committed_items.update(mine)
+            if mine:
+                self.committed[msg.src] = True
+
+    def first_consensus(self, live: set[int]) -> bool:
+        """Some live robot committed, and every live robot has committed or wins nothing
+        (seen from the bus: at most one rebroadcast period late)."""
+        return any(self.committed.get(a) for a in live) and all(
+            self.committed.get(a) or a not in self.winners.get(a, {a: a}).values()
+            for a in live)
 
     def finished(self, now: float, live: set[int]) -> bool:
         """Every task delivered or past its deadline, nobody executing, and the latest states
@@ -114,149 +96,123 @@ class Observer:
         return all(v == views[0] for v in views)
 
 
-@dataclass
-class RobotSlot:
-    agent: Agent
-    inc: int
-    actor: RobotActor
-    task: asyncio.Task
-    endpoint: object
-    alive: bool = True
-    history: list = field(default_factory=list)  # actors of earlier incarnations
+class Fleet(Protocol):
+    """A fleet backend: it brings the planner and robots up, publishes what `run` announces,
+    crashes and restarts robots, and reports what they executed."""
+
+    observer: Observer
+    faults: list[dict]
+    epoch: float  # the Unix time of time zero (processes that join late set their clocks by it)
+
+    async def start(self) -> None:
+        """Planner and robots up and subscribed, the observer watching; fixes time zero."""
+
+    def now(self) -> float:
+        """The swarm's time (time units since time zero)."""
+
+    async def publish(self, type: str, body: dict) -> None:
+        """Publish a control message of the launcher (`start`, `tasks`)."""
+
+    def live(self, now: float) -> set[int]:
+        """Robots alive now (a fleet reports a robot that died on its own in `faults`)."""
+
+    def crash(self, crash: Crash, now: float) -> tuple[int, ...]:
+        """Kill the crash's robots; return every robot that went down with them."""
+
+    def restart(self, robots: tuple[int, ...], now: float) -> None:
+        """Bring robots back under their next incarnation, where they died."""
+
+    def tick(self, now: float, progress: dict) -> None:
+        """Once per watch period: fill in the fleet's counters of `progress`."""
+
+    def consensus(self, wall_s: float) -> None:
+        """The swarm reached its first consensus now."""
+
+    @property
+    def interrupted(self) -> bool: ...
+
+    async def stop(self) -> None:
+        """Stop every robot and the planner, in order (idempotent, also after a failed start)."""
+
+    def records(self, end: float, live: set[int]) -> list[RobotRecord]: ...
+
+    def counters(self) -> tuple[dict[str, int], dict[str, int]]:
+        """Message counters, and messages dropped by reason."""
+
+    def extra(self) -> dict[str, Any]:
+        """What tests and benches look inside."""
 
 
-ProgressFn = Callable[[dict], None]
-
-
-async def run_swarm(instance: Instance, options: SwarmOptions, scenario: Scenario,
-                    planner_service, progress: ProgressFn | None = None
-                    ) -> tuple[RunFacts, dict]:
-    """Run one in-process swarm on the running loop. Returns the facts the report needs, and
-    the live objects (`slots`, `bus`, `planner`) for tests and benchmarks that look inside.
-    `planner_service(endpoint, clock)` starts the planner on its own bus endpoint (`clock()`:
-    the swarm's time in time units)."""
-    loop = asyncio.get_running_loop()
-    rng = np.random.default_rng(options.seed)
-    decoder = Decoder(options.swarm, key=options.swarm_key)
-    slots: dict[int, RobotSlot] = {}
-
-    def position(name: str):
-        if name.isdigit() and int(name) in slots:
-            return slots[int(name)].actor.pos
-        return None
-
-    bus = MemoryBus(options.swarm, np.random.default_rng(rng.integers(2**63)),
-                    in_loop_seconds(scenario.link, options.time_unit), position=position,
-                    decoder=decoder)
-    est = make_estimator(options.estimator or DEFAULT_ESTIMATOR.get(options.algorithm, "eq8")
-                         if instance.layout is not None else "exact",
-                         instance.grid, instance.layout)
-    config = options.swarm_config(instance)
-    exact = Exact(instance.grid)
-    t0 = loop.time()
-    wall0 = time.perf_counter()
-    pieces = {t.id: t for t in real_tasks(instance)}
-    observer = Observer(pieces)
-    obs_ep = bus.endpoint("observer")
-    for topic in ("state", "delivery"):
-        obs_ep.subscribe_messages(topic, observer.on_message)
-
-    def now() -> float:
-        return (loop.time() - t0) / options.time_unit
-
-    planner_ep = bus.endpoint("planner")
-    planner = planner_service(planner_ep, now)
-    announcer = Sender(options.swarm, "observer", 0, options.swarm_key)
-    faults: list[dict] = []
-
-    homes = parking(instance)
-    groupings: dict = {}  # Alg. 3 once per announcement batch, not once per robot
-
-    def start_robot(agent: Agent, inc: int, now: float) -> None:
-        ep = bus.endpoint(str(agent.id))
-        ep.declare_member(member_token(agent.id, inc))  # the planner watches who leaves
-        member = SwarmMember(agent, instance.agents, est, config, inc=inc, started=now,
-                             home=homes[agent.id], groupings=groupings)
-        actor = RobotActor(member, ep, Sender(options.swarm, agent.id, inc, options.swarm_key),
-                           decoder, options.time_unit, travel=exact)
-        task = asyncio.create_task(actor.run(t0), name=f"robot-{agent.id}")
-        old = slots.get(agent.id)
-        slots[agent.id] = RobotSlot(agent, inc, actor, task, ep,
-                                    history=(old.history + [old.actor]) if old else [])
-
-    for a in instance.agents:
-        start_robot(a, 0, 0.0)
-
-    async def announce() -> None:
-        body = {"tasks": [task_body(t) for t in instance.tasks]}
-        while True:
-            await obs_ep.publish("tasks", announcer.encode("tasks", body, now()))
-            await asyncio.sleep(options.announce_every * options.time_unit)
-
-    events = sorted([(c.at, "crash", c) for c in scenario.crashes]
-                    + [(c.at + c.restart_after, "restart", c) for c in scenario.crashes
-                       if c.restart_after is not None], key=lambda e: (e[0], e[1]))
-
-    async def inject() -> None:
-        for at, kind, crash in events:
-            await asyncio.sleep(max(0.0, (at - now()) * options.time_unit))
-            for rid in crash.ids:
-                slot = slots[rid]
-                if kind == "crash" and slot.alive:
-                    slot.task.cancel()
-                    slot.endpoint.crash()
-                    slot.alive = False
-                    faults.append({"t": now(), "event": "crash", "robot": rid, "inc": slot.inc})
-                elif kind == "restart" and not slot.alive:
-                    agent = Agent(rid, slot.actor.pos, slot.agent.capacity, slot.agent.cargo,
-                                  slot.agent.speed, slot.agent.size)
-                    start_robot(agent, slot.inc + 1, now())
-                    faults.append({"t": now(), "event": "restart", "robot": rid,
-                                   "inc": slot.inc + 1})
-
-    limit = options.time_limit or max((t.t_end for t in instance.tasks), default=0.0) + 10.0
-    background = [asyncio.create_task(announce()), asyncio.create_task(inject())]
+async def run(instance: Instance, options: SwarmOptions, scenario: Scenario, fleet: Fleet,
+              progress: ProgressFn | None = None) -> tuple[RunFacts, dict]:
+    """Run one swarm on the running loop. Returns the facts the report needs, and the
+    fleet's `extra()`."""
+    est = options.distance(instance)
+    observer = fleet.observer
+    ids = [a.id for a in instance.agents]
+    live: set[int] = set(ids)
     consensus_at = None
+    background: list[asyncio.Task] = []
     try:
-        while now() < limit:
+        await fleet.start()
+        wall0 = time.perf_counter()
+        background = [asyncio.create_task(_announce(instance, options, fleet)),
+                      asyncio.create_task(_inject(scenario, fleet, options.time_unit))]
+        limit = options.limit(instance)
+        while fleet.now() < limit and not fleet.interrupted:
             await asyncio.sleep(options.rebroadcast * options.time_unit)
-            live = {i for i, s in slots.items() if s.alive}
-            if consensus_at is None and any(slots[i].actor.executed.committed for i in live) \
-                    and all(slots[i].actor.member.status == EXECUTING
-                            or not slots[i].actor.member.core.bundle for i in live):
-                consensus_at = now()
+            now = fleet.now()
+            live = fleet.live(now)
+            if consensus_at is None and observer.first_consensus(live):
+                consensus_at = now
+                fleet.consensus(time.perf_counter() - wall0)
+            line = {"t": now, "robots": len(live), "tasks": len(observer.pieces),
+                    "executing": sum(observer.status.get(a) == EXECUTING for a in live),
+                    "delivered": len(observer.deliveries),
+                    "committed": len(observer.committed_items)}
+            fleet.tick(now, line)
             if progress is not None:
-                progress(_progress(now(), slots, observer, bus, len(pieces)))
-            if observer.finished(now(), live) and now() > options.quiet * 2:
+                progress(line)
+            if observer.finished(now, live) and now > options.quiet * 2:
                 break
+        if fleet.interrupted:
+            fleet.faults.append({"t": fleet.now(), "event": "interrupted"})
+        end, wall_s = fleet.now(), time.perf_counter() - wall0
     finally:
         for b in background:
             b.cancel()
-        for s in slots.values():
-            s.task.cancel()
-        await asyncio.gather(*background, *(s.task for s in slots.values()),
-                             return_exceptions=True)
-        await planner.close()
-    end = now()
-    records = [RobotRecord(s.agent, s.alive, [a.executed for a in (*s.history, s.actor)],
-                           s.actor.member.views(end) if s.alive else None)
-               for _, s in sorted(slots.items())]
-    facts = RunFacts(records, dict(observer.deliveries), pieces, est, end,
-                     time.perf_counter() - wall0, consensus_at, faults, bus.stats.as_dict(),
-                     dict(decoder.dropped))
-    return facts, {"slots": slots, "bus": bus, "planner": planner}
+        await asyncio.gather(*background, return_exceptions=True)
+        await fleet.stop()
+    transport, dropped = fleet.counters()
+    facts = RunFacts(fleet.records(end, live), dict(observer.deliveries), observer.pieces, est,
+                     end, wall_s, consensus_at, fleet.faults, transport, dropped)
+    return facts, fleet.extra()
 
 
-def _progress(now: float, slots: dict[int, RobotSlot], observer: Observer, bus: MemoryBus,
-              n_pieces: int) -> dict:
-    live = [s for s in slots.values() if s.alive]
-    return {
-        "t": now,
-        "robots": len(live),
-        "executing": sum(s.actor.member.status == EXECUTING for s in live),
-        "committed": sum(len(s.actor.executed.committed) // 2 for s in slots.values()),
-        "delivered": len(observer.deliveries),
-        "tasks": n_pieces,
-        "sent": bus.stats.sent,
-        "lost": bus.stats.lost,
-    }
+async def _announce(instance: Instance, options: SwarmOptions, fleet: Fleet) -> None:
+    """The orders, and the swarm's time zero for processes that join late, re-sent every
+    `announce_every` (announcements are idempotent: robots keep what they know)."""
+    body = {"tasks": [task_body(t) for t in instance.tasks]}
+    while True:
+        await fleet.publish("start", {"epoch": fleet.epoch})
+        await fleet.publish("tasks", body)
+        await asyncio.sleep(options.announce_every * options.time_unit)
+
+
+async def _inject(scenario: Scenario, fleet: Fleet, time_unit: float) -> None:
+    """The scenario's crashes and restarts, each at its time (time units)."""
+    events = sorted([(c.at, 0, n, c) for n, c in enumerate(scenario.crashes)]
+                    + [(c.at + c.restart_after, 1, n, c) for n, c in enumerate(scenario.crashes)
+                       if c.restart_after is not None], key=lambda e: e[:3])
+    down: dict[int, tuple[int, ...]] = {}  # crash -> the robots it took down
+    for at, restart, n, crash in events:
+        await asyncio.sleep(max(0.0, (at - fleet.now()) * time_unit))
+        if restart:
+            fleet.restart(down.get(n, ()), fleet.now())
+        else:
+            down[n] = fleet.crash(crash, fleet.now())
+
+
+def restarted(agent: Agent, pos: tuple[int, int]) -> Agent:
+    """A robot back under a new incarnation, standing where it died."""
+    return Agent(agent.id, pos, agent.capacity, agent.cargo, agent.speed, agent.size)

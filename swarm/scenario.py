@@ -20,12 +20,15 @@ restart_after = 4.0            # optional: they come back under a new incarnatio
 from __future__ import annotations
 
 import tomllib
-from dataclasses import dataclass, field
+from collections.abc import Mapping
+from dataclasses import dataclass, field, replace
 from importlib import resources
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from gcbha.transport.faults import Delay, FaultModel
 
 
 class ScenarioError(ValueError):
@@ -45,6 +48,20 @@ class Scenario:
     expect: str = "all live robots agree and every task is delivered, missed or open with a reason"
     link: dict[str, Any] = field(default_factory=dict)
     crashes: list[Crash] = field(default_factory=list)
+
+
+def link_faults(link: Mapping[str, Any] | None, time_unit: float) -> FaultModel:
+    """A scenario's link faults on the loop's clock: the one conversion from the swarm's
+    clock (delays in thousandths of a time unit, `delay_ms`; partitions in time units) to
+    loop seconds, `time_unit` per time unit, the same in one process and over Zenoh."""
+    model = FaultModel.from_dict(dict(link) if link else None)
+
+    def scale(d: Delay) -> Delay:
+        return replace(d, a=d.a * time_unit, b=d.b if d.dist == "lognormal" else d.b * time_unit)
+
+    return replace(model, delay=scale(model.delay), reorder_delay=scale(model.reorder_delay),
+                   partitions=tuple(replace(p, start=p.start * time_unit, end=p.end * time_unit)
+                                    for p in model.partitions))
 
 
 def builtin_path(name: str) -> Path:

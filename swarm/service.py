@@ -21,13 +21,18 @@ from __future__ import annotations
 
 import asyncio
 import math
+import time
 from collections.abc import Callable
-
-from gcbha.transport.base import TransportError, parse_token
+from typing import Any
 
 from gcbha.planner.legs import Leg, LegPlanner
+from gcbha.scenarios.formats import load_instance
+from gcbha.transport.base import TransportError, parse_token
+from gcbha.transport.messages import Decoder, Message, Sender
 
-__all__ = ["Leg", "LegPlanner", "PlannerService"]
+from .process import PLANNER, ProcessConfig, StopSignals, close_session, open_session
+
+__all__ = ["Leg", "LegPlanner", "PlannerService", "run_planner"]
 
 NOTICES = 20  # times a `replan` is sent to a robot that does not ask again (then given up)
 
@@ -147,3 +152,53 @@ class PlannerService:
         if self._notifier is not None:
             self._notifier.cancel()
             await asyncio.gather(self._notifier, return_exceptions=True)
+
+
+async def run_planner(cfg: ProcessConfig, ready: Callable[[], None] | None = None
+                      ) -> dict[str, Any]:
+    """The planner process of a Zenoh swarm: `PlannerService` over Zenoh until stopped."""
+    from gcbha.transport.zenoh import SharedSubscriptions, ZenohTransport
+
+    opts = cfg.options
+    instance = load_instance(cfg.instance)
+    stop = asyncio.Event()
+    signals = StopSignals(stop, cfg.stop_on_eof)
+    session = await open_session(cfg)
+    transport = service = None
+    try:
+        decoder = Decoder(opts.swarm, key=opts.swarm_key)
+        transport = ZenohTransport(session, PLANNER, opts.swarm, decoder=decoder,
+                                   owns_session=False)
+        planner = LegPlanner(instance.grid, instance.agents)
+        epoch: list[float] = []  # the swarm's time zero (wall clock), once it has started
+
+        def clock() -> float | None:
+            return (time.time() - epoch[0]) / opts.time_unit if epoch else None
+
+        service = PlannerService(planner, transport, Sender(opts.swarm, PLANNER, 0,
+                                                            opts.swarm_key), decoder,
+                                 clock=clock, notice_every_s=opts.time_unit)
+
+        def on_control(_topic: str, msg: Message) -> None:
+            if msg.src != "observer":
+                return
+            if msg.type == "start" and not epoch:
+                epoch.append(msg.body["epoch"])
+            elif msg.type == "stop":
+                stop.set()
+
+        transport.subscribe_messages("start", on_control)
+        transport.subscribe_messages("stop", on_control)
+        transport.declare_member(PLANNER)
+        if ready is not None:
+            ready()
+        await stop.wait()
+        return {"calls": planner.calls, "failures": planner.failures, "halts": service.halts,
+                "notices": service.notices, **transport.stats.as_dict()}
+    finally:
+        signals.remove()
+        if service is not None:
+            await service.close()
+        if transport is not None:
+            await transport.close()
+        await close_session(session)

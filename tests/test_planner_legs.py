@@ -193,7 +193,7 @@ def test_swarm_with_late_planner_replies_stays_conflict_free(seed, monkeypatch):
     """Every third reply of the planner service comes after the robot stopped waiting for it
     (the path was planned and reserved all the same): the robot asks again at once, from
     where it still stands, and the service reserves it there. No footprints overlap."""
-    from gcbha.swarm.run import SwarmOptions
+    from gcbha.swarm.options import SwarmOptions
     from gcbha.swarm.report import build_report
     from gcbha.swarm.scenario import Scenario
     from gcbha.swarm.memory_fleet import run_inprocess

@@ -5,7 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from gcbha.swarm.run import SwarmOptions, real_tasks
+from gcbha.swarm.options import SwarmOptions
+from gcbha.swarm.run import real_tasks
 from gcbha.swarm.report import build_report
 from gcbha.swarm.scenario import Scenario, builtin_names, load_scenario
 from gcbha.swarm.memory_fleet import run_inprocess

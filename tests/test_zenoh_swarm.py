@@ -20,13 +20,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from gcbha.swarm.run import SwarmOptions, real_tasks
+from gcbha.swarm.options import SwarmOptions, ZenohOptions
+from gcbha.swarm.run import real_tasks
 from gcbha.agents.member import GROUP_ID_BASE
 from gcbha.swarm.report import build_report
 from gcbha.swarm.scenario import Scenario, scenario_from_dict
 from gcbha.swarm.memory_fleet import run_inprocess
-from gcbha.swarm.process import DEAD_AFTER_S, ProcessConfig, process_argv, wall_dead_after
-from gcbha.swarm.zenoh_fleet import ZenohOptions, run_zenoh_swarm
+from gcbha.swarm.options import DEAD_AFTER_S, wall_dead_after
+from gcbha.swarm.process import ProcessConfig, process_argv
+from gcbha.swarm.zenoh_fleet import run_zenoh_swarm
 from gcbha.scenarios.formats import save_instance
 from gcbha.scenarios.generate import generate_instance
 from gcbha.scenarios.warehouse import Layout
@@ -110,7 +112,7 @@ def test_robots_are_grouped_into_processes_only_when_they_outnumber_the_cores():
     import math
 
     from gcbha.swarm.cli import add_zenoh_arguments
-    from gcbha.swarm.zenoh_fleet import (PEERS_PER_CORE, PROCESSES_PER_CORE,
+    from gcbha.swarm.procs import (PEERS_PER_CORE, PROCESSES_PER_CORE,
                                           auto_agents_per_process, zenoh_mode)
 
     limit = PROCESSES_PER_CORE * 2
@@ -135,27 +137,26 @@ def test_robots_are_grouped_into_processes_only_when_they_outnumber_the_cores():
 
 def test_a_withdrawn_token_is_a_death_only_when_the_rest_is_heard_but_not_it():
     from gcbha.agents.member import Peer, SwarmMember
-    from gcbha.swarm.process import estimator_for, token_verdict
-
+    
     inst, opts = instance(agents=6, tasks=4), options()
-    member = SwarmMember(inst.agents[0], inst.agents, estimator_for(inst, opts),
+    member = SwarmMember(inst.agents[0], inst.agents, opts.distance(inst),
                          opts.swarm_config(inst))
     member.peers.update({m: Peer(0, 1.0) for m in range(1, 6)})
     lost = 2.0  # robot 3's token went then
-    assert token_verdict(member, 3, 0, lost) == "unknown"  # nobody heard since: cut off?
+    assert member.token_verdict(3, 0, lost) == "unknown"  # nobody heard since: cut off?
     member.peers[1].heard = 2.5
-    assert token_verdict(member, 3, 0, lost) == "unknown"  # 1 of the 4 others
+    assert member.token_verdict(3, 0, lost) == "unknown"  # 1 of the 4 others
     member.peers[2].heard = 2.5
-    assert token_verdict(member, 3, 0, lost) == "dead"  # half of them, and not robot 3
-    assert token_verdict(member, 3, 1, lost) == "moot"  # a restart: another incarnation
+    assert member.token_verdict(3, 0, lost) == "dead"  # half of them, and not robot 3
+    assert member.token_verdict(3, 1, lost) == "moot"  # a restart: another incarnation
     member.peers[3].heard = 2.1
-    assert token_verdict(member, 3, 0, lost) == "alive"  # heard after its token went
+    assert member.token_verdict(3, 0, lost) == "alive"  # heard after its token went
     member.peers[3].heard = 1.0
     member._gossip(np.where(np.arange(6) == 3, 2.2, -np.inf), 2.5)  # a peer's stamp:
-    assert token_verdict(member, 3, 0, lost) == "alive"  # someone heard it after the token went
+    assert member.token_verdict(3, 0, lost) == "alive"  # someone heard it after the token went
     member.seen[:] = -np.inf
     member.declare_dead(3, 0, 3.0)
-    assert member.dead == {3: 0} and token_verdict(member, 3, 0, lost) == "moot"
+    assert member.dead == {3: 0} and member.token_verdict(3, 0, lost) == "moot"
     assert 3 not in member.alive(3.0)
 
 
@@ -472,14 +473,13 @@ def stranded_items(report: dict, inst, opts: SwarmOptions) -> list[tuple[str, in
     that the others have dropped after its deadline passed uncommitted: `(item, holder)`
     pairs, or [] when the disagreement (if any) is of another kind."""
     from gcbha.agents.member import SwarmMember
-    from gcbha.swarm.process import estimator_for
 
     views = {v["agent"]: v["winners"] for v in report["final_views"]}
     items = {j for w in views.values() for j in w}
     differ = {j for j in items if len({w.get(j) for w in views.values()}) > 1}
     if not differ:
         return []
-    member = SwarmMember(inst.agents[0], inst.agents, estimator_for(inst, opts),
+    member = SwarmMember(inst.agents[0], inst.agents, opts.distance(inst),
                          opts.swarm_config(inst))
     member.on_tasks(list(inst.tasks), 0.0)  # the items every robot derives
     end = report["stats"]["end_time"]

@@ -1,4 +1,5 @@
-"""A virtual-time asyncio loop: the in-process swarm's clock (DESIGN.md, "One clock per swarm").
+"""A virtual-time asyncio loop: the in-process swarm's clock (ARCHITECTURE.md, "One clock
+per swarm").
 
 ``loop.time()`` is virtual. When nothing is ready, the selector polls the real file
 descriptors without waiting and, if nothing is there either, jumps virtual time straight to

@@ -1,4 +1,4 @@
-"""The message envelope of DESIGN.md ("Messages") in msgpack, with validation and HMAC.
+"""The message envelope (ARCHITECTURE.md, "Messages") in msgpack, with validation and HMAC.
 
 Every received payload goes through ``Decoder.decode``, which never raises: anything that is
 not a well-formed message of this swarm (and, with a key, correctly signed) is dropped and

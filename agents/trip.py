@@ -1,0 +1,108 @@
+"""The trip executor, sans-IO: how a robot walks the route it committed to.
+
+A trip is served one segment per delivery (the pickups before it, and the delivery), then
+home. Before a segment the robot waits where it stands until it can leave without reaching
+any of the segment's pickups before its task's `t_start` (a lower bound on travel decides,
+so it need not stop somewhere its plan did not leave it); should a path still reach a pickup
+early, it leaves later (`earliness`), and failing that it stops on the pickup and holds
+there until `t_start`. The asyncio actor (gcbha.swarm.actor) asks the planner for the paths
+and sleeps; every rule of what to ask and when is here.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from gcbha.planner.distance import Estimator
+from gcbha.scenarios.model import Agent
+
+from .tasks import RoutePoint
+
+Cell = tuple[int, int]
+Move = tuple[float, int, int, float, int, int]  # t_dep, x0, y0, t_arr, x1, y1 (ticks)
+EPS = 1e-9
+
+
+@dataclass(frozen=True)
+class Segment:
+    """The next stretch of a trip: its route points, the cells a path must visit in order
+    (home too on the last one), and the latest deadline among its tasks."""
+
+    points: list[RoutePoint]
+    cells: list[Cell]
+    last: bool
+    deadline: float | None
+
+
+@dataclass
+class Trip:
+    agent: Agent
+    home: Cell
+    travel: Estimator  # a lower bound on travel (the exact grid distance)
+    targets: list[RoutePoint] = field(default_factory=list)  # what is left to reach
+
+    def segment(self, pos: Cell) -> Segment | None:
+        """The next segment from `pos`; None once the robot is home with nothing left."""
+        targets = self.targets
+        end = next((n for n, p in enumerate(targets) if p.kind == "delivery"), None)
+        points = targets if end is None or end + 1 == len(targets) else targets[: end + 1]
+        last = len(points) == len(targets)
+        cells = [p.pos for p in points] + ([self.home] if last else [])
+        if not cells or cells == [pos]:
+            return None
+        deadline = max((p.task.t_end for p in points), default=None)
+        return Segment(list(points), cells, last, deadline)
+
+    def departure(self, pos: Cell, seg: Segment) -> float:
+        """The earliest time to leave `pos` and reach no pickup of `seg` before its
+        `t_start` (travel times by the lower bound)."""
+        here, travel, leave = pos, 0.0, 0.0
+        for p in seg.points:
+            travel += self.travel(here, p.pos, self.agent.size) / self.agent.speed
+            here = p.pos
+            if p.kind == "pickup":
+                leave = max(leave, p.task.t_start - travel)
+        return leave
+
+    def earliness(self, moves: list[Move], tick: float, seg: Segment) -> float:
+        """How much earlier than its `t_start` the path reaches the segment's first pickup
+        that it reaches early (0 if none)."""
+        pending = list(seg.points)
+        for _, _, _, t_arr, x1, y1 in moves:
+            while pending and self.agent.covers((int(x1), int(y1)), pending[0].pos):
+                point = pending.pop(0)
+                if point.kind == "pickup" and t_arr * tick < point.task.t_start - EPS:
+                    return point.task.t_start - t_arr * tick
+        return 0.0
+
+    def held_on_pickup(self, pos: Cell, seg: Segment, hold: float) -> bool:
+        """Whether a path with `hold` starts by holding the robot on the pickup it covers."""
+        return bool(hold) and bool(seg.points) and seg.points[0].kind == "pickup" \
+            and self.agent.covers(pos, seg.points[0].pos)
+
+    def reach(self, pos: Cell, now: float, goal: list[RoutePoint]
+              ) -> tuple[list[RoutePoint], float]:
+        """The points of `goal` (a segment's, in order) reached standing at `pos` at `now`:
+        they leave `goal` and the trip. The second value is the `t_start` to hold until when
+        the next one is a pickup reached early (the robot stops there), else 0."""
+        reached = []
+        while goal and self.agent.covers(pos, goal[0].pos):
+            point = goal[0]
+            if point.kind == "pickup" and now < point.task.t_start - EPS:
+                return reached, point.task.t_start
+            goal.pop(0)
+            self.targets.remove(point)
+            reached.append(point)
+        return reached, 0.0
+
+    def give_up(self, goal: list[RoutePoint]) -> list[RoutePoint]:
+        """The points of a segment its path ended short of: dropped from the trip."""
+        missed = list(goal)
+        for point in missed:
+            self.targets.remove(point)
+        goal.clear()
+        return missed
+
+    def abandon(self) -> list[RoutePoint]:
+        """No path: the rest of the trip is given up (each point said so)."""
+        rest, self.targets = self.targets, []
+        return rest

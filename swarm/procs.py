@@ -1,0 +1,187 @@
+"""The Zenoh fleet's OS processes: how many robots each hosts, spawning them with the flags
+of their `ProcessConfig`, sampling their memory and CPU, and stopping them in order. Never
+touches a process it did not start."""
+from __future__ import annotations
+
+import asyncio
+import logging
+import os
+import signal
+import subprocess
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import IO
+
+from .options import ZenohOptions
+from .process import ProcessConfig, process_argv
+
+log = logging.getLogger(__name__)
+
+PROCESSES_PER_CORE = 4
+PEERS_PER_CORE = 16  # beyond this many processes per core, robots are Zenoh clients
+
+
+def usable_cores() -> int:
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):  # not on Linux
+        return max(1, os.cpu_count() or 1)
+
+
+def auto_agents_per_process(robots: int, cores: int | None = None) -> int:
+    """One robot per process while there are at most `PROCESSES_PER_CORE` robots per core,
+    else as many per process as keeps the processes at about that many per core.
+
+    Why (bench/zenoh_swarm.py, 50 robots and 100 tasks on 2 cores): every robot process
+    pays an interpreter, numpy/scipy imports (about 0.5 CPU s at start) and a Zenoh
+    session, and decodes every message once, whatever number of robots it hosts; 50
+    single-robot processes spent 2-4 times the CPU of 8 processes of 7 robots to reach the
+    same consensus, took 15-25 s to start instead of 4-6, and (in peer mode, a mesh of
+    1225 links) missed Zenoh leases on the saturated machine."""
+    cores = usable_cores() if cores is None else max(1, cores)
+    limit = PROCESSES_PER_CORE * cores
+    return 1 if robots <= limit else -(-robots // limit)
+
+
+def zenoh_mode(mode: str, processes: int, cores: int | None = None) -> str:
+    """`auto`: a peer mesh (it survives a router restart) while there are at most
+    `PEERS_PER_CORE` processes per core, clients through the router beyond. On 2 cores
+    (`bench/zenoh_swarm.py`, 100 tasks) meshes of 11 and 26 processes reached consensus in
+    2.5 and 4.6 s; one of 51 (1,275 links) did not within 60 time units, while 51 clients did
+    in 10-15 s."""
+    if mode != "auto":
+        return mode
+    cores = usable_cores() if cores is None else max(1, cores)
+    return "peer" if processes <= PEERS_PER_CORE * cores else "client"
+
+
+@dataclass
+class Proc:
+    """A spawned process: robots (`ids`, `inc`) or the planner (`ids` empty)."""
+
+    ids: tuple[int, ...]
+    inc: int
+    popen: subprocess.Popen
+    log: IO
+    killed: bool = False
+    peak_rss_kb: int = 0
+    cpu_s: float = 0.0  # user + system CPU seconds, as last sampled
+
+    @property
+    def running(self) -> bool:
+        return self.popen.poll() is None
+
+
+def _rss_kb(pid: int, field_name: str = "VmHWM") -> int:
+    try:
+        for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+            if line.startswith(field_name + ":"):
+                return int(line.split()[1])
+    except OSError:
+        pass
+    return 0
+
+
+def _cpu_s(pid: int) -> float:
+    """User + system CPU seconds of a process so far (0 when it is gone)."""
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+        return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+    except (OSError, ValueError, IndexError):
+        return 0.0
+
+
+@dataclass
+class Processes:
+    """Spawns and stops the swarm's processes; never touches a process it did not start."""
+
+    config: ProcessConfig
+    zopts: ZenohOptions
+    run_dir: Path
+    faults_path: Path
+    procs: list[Proc] = field(default_factory=list)
+
+    def spawn(self, role: str, ids: tuple[int, ...] = (), inc: int = 0,
+              positions: dict[int, tuple[int, int]] | None = None) -> Proc:
+        name = "planner" if role == "planner" else \
+            f"robots-{'-'.join(map(str, ids))}-inc{inc}"
+        argv = [self.zopts.python, "-m", "gcbha.swarm.cli", role,
+                *process_argv(self.config, str(self.faults_path))]
+        if role == "agent":
+            argv += ["--ids", ",".join(map(str, ids)), "--inc", str(inc)]
+            for rid, (x, y) in sorted((positions or {}).items()):
+                argv += ["--pos", f"{rid}:{x},{y}"]
+        env = {**os.environ, "RUST_LOG": os.environ.get("RUST_LOG", "error")}
+        key = self.config.options.swarm_key
+        if key:  # by environment, not argv: argv is visible to every user of the machine
+            env["GCBHA_SWARM_KEY"] = key
+        logf = open(self.run_dir / f"{name}.log", "w")  # noqa: SIM115 - closed in close()
+        popen = subprocess.Popen(argv, stdin=subprocess.PIPE, stdout=logf, stderr=logf,
+                                 env=env, start_new_session=True)
+        proc = Proc(ids, inc, popen, logf)
+        self.procs.append(proc)
+        return proc
+
+    def host(self, rid: int) -> Proc | None:
+        """The running process of robot `rid`'s latest incarnation."""
+        for p in reversed(self.procs):
+            if rid in p.ids:
+                return p if p.running and not p.killed else None
+        return None
+
+    def kill(self, proc: Proc) -> None:
+        proc.peak_rss_kb = max(proc.peak_rss_kb, _rss_kb(proc.popen.pid))
+        proc.cpu_s = max(proc.cpu_s, _cpu_s(proc.popen.pid))
+        proc.killed = True
+        proc.popen.send_signal(signal.SIGKILL)
+
+    def sample_rss(self) -> None:
+        """Peak memory and CPU time of the running processes, so far."""
+        for p in self.procs:
+            if p.running:
+                p.peak_rss_kb = max(p.peak_rss_kb, _rss_kb(p.popen.pid))
+                p.cpu_s = max(p.cpu_s, _cpu_s(p.popen.pid))
+
+    def failed_early(self) -> list[Proc]:
+        return [p for p in self.procs if not p.running and not p.killed]
+
+    def log_tail(self, proc: Proc, lines: int = 5) -> str:
+        proc.log.flush()
+        path = Path(proc.log.name)
+        text = path.read_text(errors="replace").strip().splitlines() if path.exists() else []
+        return " | ".join(text[-lines:])
+
+    async def stop(self, timeout: float) -> None:
+        """Wait for the processes to exit after `stop`; then SIGTERM, then SIGKILL."""
+        for p in self.procs:
+            if p.running and p.popen.stdin:
+                try:
+                    p.popen.stdin.close()  # end of stdin: stop (if `stop` was not heard)
+                except OSError:
+                    pass
+        for sig, wait in ((None, timeout), (signal.SIGTERM, 5.0), (signal.SIGKILL, 5.0)):
+            alive = [p for p in self.procs if p.running]
+            if not alive:
+                break
+            if sig is not None:
+                for p in alive:
+                    p.popen.send_signal(sig)
+            deadline = time.monotonic() + wait
+            while any(p.running for p in alive) and time.monotonic() < deadline:
+                await asyncio.sleep(0.05)
+
+    def close(self) -> None:
+        for p in self.procs:
+            if p.running:  # pragma: no cover - stop() ran first
+                p.popen.kill()
+            try:
+                p.popen.wait(5)
+            except subprocess.TimeoutExpired:  # pragma: no cover
+                log.error("process %s did not exit", p.popen.pid)
+            if p.popen.stdin:
+                try:
+                    p.popen.stdin.close()
+                except OSError:
+                    pass
+            p.log.close()

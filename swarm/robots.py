@@ -1,0 +1,301 @@
+"""A robot process of the Zenoh swarm.
+
+It drives the very `SwarmMember` + `RobotActor` of the in-process swarm, only with a
+`ZenohTransport` and the wall clock (`time_unit` seconds per time unit). Nothing here
+allocates differently: it opens Zenoh, waits for the swarm's time zero, runs the actors,
+reports what they executed, and shuts down in order.
+
+Protocol between the processes and the launcher (`swarm/zenoh_fleet.py`), all on
+`gcbha/<swarm>/...` and signed like every other message when a swarm key is set:
+
+- liveliness tokens `members/<id>.<inc>` for robots and `members/planner` for the planner,
+  declared once the process is subscribed, so a token means "ready"; SIGKILL withdraws it at
+  once, and a robot that still hears the rest of the swarm declares a peer whose token
+  went and who is heard of no more dead (`TokenWatch`: at once after a death, after a
+  grace after a lease of silence), instead of waiting `dead_after`, which is therefore
+  raised to `DEAD_AFTER_S` wall seconds (`wall_dead_after`): on a busy machine a live
+  process can be silent for seconds;
+- `start {epoch}`: the wall time (Unix seconds) of the swarm's time zero, re-sent with the
+  task announcement, so late joiners and restarted robots agree on the clock (machines
+  must share the time, e.g. by NTP);
+- `summary`: what each robot executed (moves, pickups/deliveries, committed routes, final
+  view, counters), every `summary_every` time units when it changed and once more at
+  shutdown (`final`). A SIGKILLed robot's record is its last periodic summary; deliveries
+  are also seen live on `delivery`, so none is lost from the report;
+- `stop {reason}`: every process shuts down (so do SIGTERM, SIGINT, and with
+  `stop_on_eof` the end of stdin, which is how spawned processes never outlive a launcher
+  that died).
+
+Fault scenarios: the link table of a scenario (`[link]`) is applied at receive in each
+robot's transport, on the swarm clock (delays and partition times are in time units, as
+in-process, where one time unit is one virtual second). The communication range is not
+applied across processes (no process knows the others' positions).
+
+Shutdown order (see transport/zenoh.py): cancel the actors, publish final summaries,
+undeclare (transport close), then close the session; never in `atexit`/`__del__`.
+"""
+from __future__ import annotations
+
+import asyncio
+import logging
+import time
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, replace
+from typing import Any
+
+import numpy as np
+
+from gcbha.agents.member import SwarmMember
+from gcbha.planner.distance import Exact
+from gcbha.scenarios.formats import load_instance
+from gcbha.scenarios.model import Instance
+from gcbha.transport.base import member_token, parse_token
+from gcbha.transport.messages import Decoder, Message, Sender
+
+from .actor import RobotActor
+from .process import ProcessConfig, RobotSpec, StopSignals, close_session, open_session
+from .run import parking
+from .scenario import link_faults
+from .summary import summary_body
+
+log = logging.getLogger(__name__)
+
+LINGER_S = 0.2  # after the final summaries, before the session closes (let puts drain)
+GRACE_S = 0.5  # wall seconds, at least, before a lease-expired robot is judged (TokenWatch)
+
+
+@dataclass
+class _Robot:
+    spec: RobotSpec
+    transport: Any
+    sender: Sender
+    actor: RobotActor | None = None
+    task: asyncio.Task | None = None
+    sent: tuple = ()
+
+
+async def run_robots(cfg: ProcessConfig, specs: list[RobotSpec],
+                     ready: Callable[[], None] | None = None) -> dict[str, Any]:
+    """Run the robots `specs` in this process until stopped; return the process counters.
+
+    One Zenoh session serves them all (one `ZenohTransport` per robot, so faults, own-message
+    filtering and membership stay per robot)."""
+    from gcbha.transport.zenoh import SharedSubscriptions, ZenohTransport
+
+    opts = cfg.options
+    instance = load_instance(cfg.instance)
+    roster = instance.agents
+    est = opts.distance(instance)
+    config = opts.swarm_config(instance)
+    homes = parking(instance)
+    exact = Exact(instance.grid)  # the actor's travel-time lower bound, as in run_swarm
+    link = link_faults(cfg.link, opts.time_unit)
+    decoder = Decoder(opts.swarm, key=opts.swarm_key)
+    loop = asyncio.get_running_loop()
+    stop = asyncio.Event()
+    signals = StopSignals(stop, cfg.stop_on_eof)
+    epoch: asyncio.Future[float] = loop.create_future()
+    robots: list[_Robot] = []
+    summaries: asyncio.Task | None = None
+    watch: TokenWatch | None = None
+    hello: asyncio.Future | None = None
+    session = await open_session(cfg)
+    shared = SharedSubscriptions(session, loop, "robots")  # one subscriber per topic here
+    try:
+        for spec in specs:
+            rng = np.random.default_rng([opts.seed, spec.id, spec.inc])
+            t = ZenohTransport(session, str(spec.id), opts.swarm, faults=link, rng=rng,
+                               decoder=decoder, owns_session=False, shared=shared)
+            robots.append(_Robot(spec, t, Sender(opts.swarm, spec.id, spec.inc, opts.swarm_key)))
+        control = robots[0].transport
+
+        def on_control(_topic: str, msg: Message) -> None:
+            if msg.src != "observer":
+                return
+            if msg.type == "start" and not epoch.done():
+                epoch.set_result(msg.body["epoch"])
+            elif msg.type == "stop":
+                stop.set()
+
+        control.subscribe_messages("start", on_control)
+        control.subscribe_messages("stop", on_control)
+        if cfg.liveliness:
+            watch = TokenWatch(robots, cfg.lease_s)
+            control.watch_members(watch.on_member)
+        for r in robots:
+            r.transport.declare_member(member_token(r.spec.id, r.spec.inc))
+        if ready is not None:
+            ready()
+        waiter = asyncio.ensure_future(stop.wait())
+        hello = asyncio.ensure_future(_hello(robots, instance))
+        await asyncio.wait([epoch, waiter], return_when=asyncio.FIRST_COMPLETED)
+        waiter.cancel()
+        hello.cancel()
+        await asyncio.gather(waiter, hello, return_exceptions=True)
+        if epoch.done():
+            t0 = loop.time() - (time.time() - epoch.result())
+            now = max(0.0, (loop.time() - t0) / opts.time_unit)
+            groupings: dict = {}  # one Alg. 3 per announcement batch for the whole process
+            for r in robots:
+                r.transport.epoch = epoch.result()
+                agent = instance.agent(r.spec.id)
+                if r.spec.pos is not None:
+                    agent = replace(agent, pos=r.spec.pos)
+                member = SwarmMember(agent, roster, est, config, inc=r.spec.inc,
+                                     started=now if r.spec.inc else 0.0, home=homes[agent.id],
+                                     groupings=groupings)
+                r.actor = RobotActor(member, r.transport, r.sender, decoder, opts.time_unit,
+                                     plan_timeout=max(5.0, cfg.plan_timeout_s / opts.time_unit),
+                                     travel=exact)
+                r.task = asyncio.create_task(r.actor.run(t0), name=f"robot-{agent.id}")
+            summaries = asyncio.create_task(_summaries(robots, decoder, cfg, stop))
+            await stop.wait()
+    finally:
+        signals.remove()
+        if watch is not None:
+            watch.close()
+        tasks = [t for t in [hello, summaries, *(r.task for r in robots)] if t is not None]
+        for t in tasks:
+            t.cancel()
+        await asyncio.gather(*tasks, return_exceptions=True)
+        for n, r in enumerate(robots):
+            if r.actor is not None and not r.transport.closed:
+                try:
+                    await _publish_summary(r, True, decoder.dropped if n == 0 else {})
+                except Exception as exc:  # the session may be gone already
+                    log.warning("robot %s: final summary not sent: %r", r.spec.id, exc)
+        if robots:
+            await asyncio.sleep(LINGER_S)
+        for r in robots:
+            await r.transport.close()
+        shared.close()
+        await close_session(session)
+    return {"robots": [r.spec.id for r in robots], "dropped": dict(decoder.dropped),
+            **{f"robot {r.spec.id}": r.transport.stats.as_dict() for r in robots}}
+
+
+class TokenWatch:
+    """Turns the withdrawal of a robot's liveliness token into a fast death declaration, but
+    only when it is that robot, not this one, that is cut off.
+
+    A token is withdrawn when its process dies (SIGKILL: at once, with its connections) or
+    when the link to it stays silent for a Zenoh lease (a cut link, a hung process), which
+    is also what an isolated robot sees of every peer (its router restarted before it had
+    meshed with them). So each robot of this process judges the lost one from what it hears
+    after the loss: the lost robot heard again, directly or second-hand (a peer's stamp for
+    it newer than the loss): alive, nothing happens; at least half of the other live members
+    heard meanwhile but not the lost one: dead, declared at once (its tasks are re-auctioned);
+    neither: this robot may be the one cut off, and only `dead_after` of silence counts, as
+    without tokens (`SwarmMember.token_verdict`).
+
+    When: a token that went while its robot had been heard within the last lease went with
+    its connection (the process died), and the verdict is given as soon as the evidence is
+    in (checked every rebroadcast period); one that went after a lease of silence may be a
+    partition that heals, and the verdict waits a grace (the slowest heartbeat interval and
+    two rebroadcast periods, at least `GRACE_S`), the evidence must still hold then."""
+
+    def __init__(self, robots: list[_Robot], lease_s: float = 1.0) -> None:
+        self.robots = robots
+        self.lease_s = lease_s
+        self.loop = asyncio.get_running_loop()
+        self.timers: set[asyncio.TimerHandle] = set()
+
+    def on_member(self, name: str, alive: bool) -> None:
+        who = parse_token(name)
+        if who is None:
+            return
+        rid, inc = who
+        if alive:
+            self._rejoined(rid)
+            return
+        for r in self.robots:
+            if r.actor is None or r.spec.id == rid:
+                continue
+            member, tu = r.actor.member, r.actor.time_unit
+            peer = member.peers.get(rid)
+            if peer is None or peer.inc != inc:
+                continue
+            now = r.actor.now()
+            closed = (now - peer.heard) * tu < self.lease_s
+            cfg = member.config
+            # long enough to hear the slowest heartbeat (a settled robot's: a third of
+            # dead-after, swarm/actor.py) and two ordinary ones
+            beat = max(cfg.rebroadcast, cfg.dead_after / 3)
+            grace = max((beat + 2 * cfg.rebroadcast) * tu, GRACE_S)
+            period = max(cfg.rebroadcast * tu, 0.02)
+            self._later(period if closed else grace, self._check, r, rid, inc, now,
+                        closed, self.loop.time() + grace, period)
+
+    def _rejoined(self, rid: int) -> None:
+        """A robot's token appeared while the swarm runs (a restart, or a link that healed):
+        send it this process's states at the next step rather than at the next heartbeat,
+        which a settled robot sends only every third of dead-after (seconds, over Zenoh),
+        so that it catches up at once instead of holding everyone's commitments back."""
+        for r in self.robots:
+            if r.actor is not None and r.spec.id != rid:
+                r.actor.member.dirty = True
+
+    def _later(self, delay: float, fn: Callable[..., None], *args: Any) -> None:
+        timer: asyncio.TimerHandle
+
+        def run() -> None:
+            self.timers.discard(timer)
+            fn(*args)
+
+        timer = self.loop.call_later(delay, run)
+        self.timers.add(timer)
+
+    def _check(self, r: _Robot, rid: int, inc: int, lost_at: float, closed: bool,
+               deadline: float, period: float) -> None:
+        member = r.actor.member
+        verdict = member.token_verdict(rid, inc, lost_at)
+        last = self.loop.time() >= deadline - 1e-3
+        if verdict == "dead" and (closed or last):
+            member.declare_dead(rid, inc, r.actor.now())
+        elif verdict == "unknown" and not last:
+            self._later(min(period, max(0.0, deadline - self.loop.time())), self._check,
+                        r, rid, inc, lost_at, closed, deadline, period)
+
+    def close(self) -> None:
+        for timer in self.timers:
+            timer.cancel()
+        self.timers.clear()
+
+
+async def _hello(robots: list[_Robot], instance: Instance) -> None:
+    """Until time zero, an empty summary per robot every half second: the launcher counts a
+    robot as joined by its token or by this (in a large peer mesh a token can be missed)."""
+    while True:
+        for r in robots:
+            body = summary_body(r.spec.id, r.spec.pos or instance.agent(r.spec.id).pos)
+            try:
+                await r.transport.publish("summary", r.sender.encode("summary", body, 0.0))
+            except Exception as exc:  # noqa: BLE001 - only a hint; the token may do
+                log.debug("robot %s: hello not sent: %r", r.spec.id, exc)
+        await asyncio.sleep(0.5)
+
+
+async def _publish_summary(r: _Robot, final: bool, drops: Mapping[str, int]) -> None:
+    counters = sorted(r.transport.stats.as_dict().items())
+    counters += sorted((f"dropped:{k}", int(v)) for k, v in drops.items())
+    body = summary_body(r.spec.id, r.actor.pos, final, r.actor, counters)
+    await r.transport.publish("summary", r.sender.encode("summary", body, r.actor.now()))
+
+
+async def _summaries(robots: list[_Robot], decoder: Decoder, cfg: ProcessConfig,
+                     stop: asyncio.Event) -> None:
+    """Every `summary_every` time units, the summary of each robot whose record changed."""
+    period = cfg.summary_every * cfg.options.time_unit
+    while not stop.is_set():
+        await asyncio.sleep(period)
+        for n, r in enumerate(robots):
+            ex = r.actor.executed
+            sig = (len(ex.moves), len(ex.events), len(ex.committed), ex.plan_failures,
+                   len(r.actor.leg), r.actor.leg[:1],
+                   sum(decoder.dropped.values()) if n == 0 else 0)
+            if sig != r.sent:
+                r.sent = sig
+                try:
+                    await _publish_summary(r, False, decoder.dropped if n == 0 else {})
+                except Exception as exc:
+                    log.debug("robot %s: summary not sent: %r", r.spec.id, exc)

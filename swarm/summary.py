@@ -1,0 +1,67 @@
+"""A robot's `summary`, both ways: what a robot process sends of what its actor executed,
+and how the launcher rebuilds the actor's `Executed` record from it (the report's input)."""
+from __future__ import annotations
+
+import math
+from typing import Any
+
+from gcbha.agents.tasks import RoutePoint
+
+from .actor import Executed, RobotActor
+
+
+def summary_body(rid: int, pos: tuple[int, int], final: bool = False,
+                 actor: RobotActor | None = None, counters: list | None = None) -> dict[str, Any]:
+    """A robot's `summary`: what its actor executed so far (see `Executed`); without an
+    actor, the empty one a robot sends before time zero (it has joined)."""
+    body: dict[str, Any] = {
+        "agent": rid, "final": final, "pos": list(pos), "moves": [], "leg": [], "tick": 1.0,
+        "events": [], "committed": [], "plan_failures": 0, "views": [],
+        "counters": counters or []}
+    if actor is not None:
+        ex = actor.executed
+        body.update(
+            moves=[list(m) for m in ex.moves], leg=[list(m) for m in actor.leg], tick=ex.tick,
+            events=[[e["task"], e["kind"], e["t"]] for e in ex.events],
+            committed=[[p.task.id, p.kind, p.pos[0], p.pos[1], p.eta] for p in ex.committed],
+            plan_failures=ex.plan_failures,
+            views=sorted(actor.member.views(actor.now()).items()))
+    return body
+
+
+def walked(body: dict, killed_at: float | None = None) -> list[tuple]:
+    """The moves a robot made, from its summary; for one killed at `killed_at` (time units),
+    also those of the path it was walking that it finished by then (a summary is up to
+    `summary_every` old, and the robot drove its plan until it died)."""
+    def move(m: list) -> tuple:
+        return m[0], int(m[1]), int(m[2]), m[3], int(m[4]), int(m[5])
+
+    moves = [move(m) for m in body["moves"]]
+    if killed_at is not None:
+        done = moves[-1][3] if moves else -math.inf
+        moves += [move(m) for m in body["leg"]
+                  if done < m[3] and m[3] * body["tick"] <= killed_at + 1e-9]
+    return moves
+
+
+def stood(body: dict, killed_at: float | None = None) -> tuple[int, int]:
+    """Where the robot of this summary stands (for one killed at `killed_at`: where it died)."""
+    moves = walked(body, killed_at)
+    return (moves[-1][4], moves[-1][5]) if moves else (int(body["pos"][0]), int(body["pos"][1]))
+
+
+def executed_from_summary(body: dict, pieces: dict, killed_at: float | None = None) -> Executed:
+    """Rebuild an actor's `Executed` record from its summary (committed points by piece)."""
+    ex = Executed()
+    ex.moves = walked(body, killed_at)
+    ex.tick = body["tick"]
+    ex.events = [{"task": j, "kind": k, "t": t} for j, k, t in body["events"]]
+    ex.committed = [RoutePoint(pieces[j], k, (int(x), int(y)), eta)
+                    for j, k, x, y, eta in body["committed"] if j in pieces]
+    ex.plan_failures = body["plan_failures"]
+    return ex
+
+
+def killed_at(faults: list[dict]) -> dict[tuple[int, int], float]:
+    """(robot, incarnation) -> when the launcher killed it (time units)."""
+    return {(f["robot"], f["inc"]): f["t"] for f in faults if f["event"] == "crash"}

@@ -1,0 +1,126 @@
+"""SwarmMember (agents/member.py), sans-IO: piece ids, settling and committing, incarnations,
+counting missed states, dead members and what a withdrawn token means."""
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+
+from gcbha.agents.member import (EXECUTING, PIECE_ID_BASE, Peer, SwarmConfig, SwarmMember,
+                                 pieces)
+from gcbha.planner.distance import make_estimator
+from gcbha.scenarios.generate import generate_instance
+
+
+def world(seed=1, agents=3, tasks=4):
+    inst = generate_instance(np.random.default_rng(seed), agents, tasks)
+    return inst, make_estimator("exact", inst.grid, inst.layout)
+
+
+def test_a_pieces_id_depends_on_its_order_alone():
+    inst, _ = world()
+    big = replace(inst.tasks[0], id=7, request=450.0)  # more than any robot carries
+    other = replace(inst.tasks[1], id=3, request=250.0)
+    alone = [p.id for p in pieces([big], inst.agents)]
+    behind = [p.id for p in pieces([other, big], inst.agents) if p.parent == 7]
+    assert alone == behind == [PIECE_ID_BASE * k + 7 for k in range(1, 6)]
+
+
+def test_robots_that_heard_orders_in_other_batches_hold_the_same_items():
+    inst, d = world(tasks=6)
+    tasks = [replace(t, request=t.request * 8) for t in inst.tasks]  # decomposed
+    one = SwarmMember(inst.agents[0], inst.agents, d)
+    two = SwarmMember(inst.agents[1], inst.agents, d, SwarmConfig(algorithm="cbba"))
+    three = SwarmMember(inst.agents[2], inst.agents, d, SwarmConfig(algorithm="cbba"))
+    one.on_tasks(tasks, 0.0)
+    two.on_tasks(tasks, 0.0)
+    for t in reversed(tasks):
+        three.on_tasks([t], 0.0)
+    assert set(one.tasks) == set(two.tasks) == set(three.tasks)
+    assert set(two.core.items) == set(three.core.items)
+
+
+def exchange(members, now):
+    from gcbha.agents.core import ConsensusState
+
+    states = {m.id: m.state() for m in members}
+    for m in members:
+        for src, st in states.items():
+            if src != m.id:
+                m.on_state(src, 0, ConsensusState(src, st.winners, st.stamps, st.final), [], now)
+
+
+def test_two_robots_settle_on_the_same_winners_and_commit():
+    inst, d = world(agents=2, tasks=4)
+    members = [SwarmMember(a, inst.agents, d) for a in inst.agents]
+    for m in members:
+        m.on_tasks(list(inst.tasks), 0.0)
+    commits = {}
+    t = 0.0
+    while t < 30 and len(commits) < 2:
+        t += 0.5
+        for m in members:
+            c = m.step(t)
+            if c is not None:
+                commits[m.id] = c
+        exchange(members, t)
+    assert members[0].views() == members[1].views()
+    winners = set(members[0].views().values())
+    assert set(commits) == winners and all(m.status == EXECUTING for m in members
+                                            if m.id in winners)
+    for rid, c in commits.items():  # each serves what it won, pickups before deliveries
+        kinds = [p.kind for p in c.route]
+        assert kinds.count("pickup") == kinds.count("delivery") > 0
+
+
+def test_an_older_incarnation_is_ignored_and_a_newer_one_replaces_it():
+    from gcbha.agents.core import ConsensusState
+
+    inst, d = world()
+    me = SwarmMember(inst.agents[0], inst.agents, d)
+    stamps = np.zeros(3)
+    me.on_state(1, 2, ConsensusState(1, {}, stamps), [], 1.0)
+    me.on_state(1, 1, ConsensusState(1, {}, stamps), [], 2.0)
+    assert me.peers[1].inc == 2 and me.peers[1].heard == 1.0
+    me.on_state(1, 3, ConsensusState(1, {}, stamps), [], 3.0)
+    assert me.peers[1].inc == 3
+
+
+def test_missing_states_are_counted_and_turn_relaying_on():
+    inst, d = world()
+    me = SwarmMember(inst.agents[0], inst.agents, d)
+    for seq in (1, 2, 5, 6):
+        me.count_state(1, 0, seq)
+    assert (me.states_heard, me.states_missed) == (4, 2)
+    me.count_state(1, 0, 3)  # late, out of order: no longer missing
+    me.count_state(1, 0, 6)  # a repeat of the newest counts nothing
+    assert (me.states_heard, me.states_missed) == (5, 1)
+    assert me.relaying()  # 1 in 6 is more than 2 %
+    quiet = SwarmMember(inst.agents[0], inst.agents, d, SwarmConfig(relay="off"))
+    quiet.count_state(1, 0, 1)
+    quiet.count_state(1, 0, 9)
+    assert not quiet.relaying()
+
+
+def test_a_dead_member_loses_what_it_held_and_is_not_waited_for():
+    inst, d = world(agents=3, tasks=3)
+    me = SwarmMember(inst.agents[0], inst.agents, d)
+    me.on_tasks(list(inst.tasks), 0.0)
+    t = 0.0
+    while t < 3 * me.config.dead_after:  # nobody ever speaks: both peers die
+        t += 1.0
+        me.step(t)
+    assert set(me.dead) == {1, 2} and me.alive(t) == []
+
+
+def test_a_withdrawn_token_is_a_death_only_when_the_rest_is_heard_but_not_it():
+    inst, d = world(agents=6, tasks=2)
+    member = SwarmMember(inst.agents[0], inst.agents, d)
+    member.peers.update({m: Peer(0, 1.0) for m in range(1, 6)})
+    lost = 2.0
+    assert member.token_verdict(3, 0, lost) == "unknown"
+    member.peers[1].heard = member.peers[2].heard = 2.5
+    assert member.token_verdict(3, 0, lost) == "dead"
+    assert member.token_verdict(3, 1, lost) == "moot"
+    member.peers[3].heard = 2.1
+    assert member.token_verdict(3, 0, lost) == "alive"

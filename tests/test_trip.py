@@ -1,0 +1,93 @@
+"""The trip executor (agents/trip.py), sans-IO: segments, departure, earliness, holds."""
+from __future__ import annotations
+
+from gcbha.agents.tasks import RoutePoint
+from gcbha.agents.trip import Trip
+from gcbha.scenarios.model import Agent, Task
+
+
+def manhattan(a, b, _size=1):
+    return abs(a[0] - b[0]) + abs(a[1] - b[1])
+
+
+def trip(points, home=(0, 0), speed=1, size=1):
+    return Trip(Agent(1, home, speed=speed, size=size), home, manhattan, list(points))
+
+
+def task(tid, pickup, delivery, t_start=0.0, t_end=100.0):
+    return Task(tid, pickup, delivery, t_start, t_end, 10.0)
+
+
+def route(*tasks_):
+    """Each task picked up then delivered, in order."""
+    out = []
+    for t in tasks_:
+        out += [RoutePoint(t, "pickup", t.pickup, 0.0), RoutePoint(t, "delivery", t.delivery, 0.0)]
+    return out
+
+
+def test_segments_end_at_each_delivery_and_the_last_goes_home():
+    a, b = task(1, (2, 0), (4, 0)), task(2, (6, 0), (8, 0), t_end=50.0)
+    tr = trip(route(a, b))
+    seg = tr.segment((0, 0))
+    assert [p.task.id for p in seg.points] == [1, 1] and not seg.last
+    assert seg.cells == [(2, 0), (4, 0)] and seg.deadline == 100.0
+    reached, hold = tr.reach((2, 0), 1.0, list(seg.points))
+    assert [p.kind for p in reached] == ["pickup"] and hold == 0.0
+    tr.reach((4, 0), 2.0, [tr.targets[0]])
+    seg = tr.segment((4, 0))
+    assert seg.last and seg.cells == [(6, 0), (8, 0), (0, 0)] and seg.deadline == 50.0
+
+
+def test_home_with_nothing_left_is_the_end_and_off_home_goes_home():
+    assert trip([]).segment((0, 0)) is None
+    seg = trip([]).segment((3, 3))
+    assert seg.cells == [(0, 0)] and seg.last and seg.deadline is None
+
+
+def test_departure_is_late_enough_to_reach_no_pickup_before_its_start():
+    a = task(1, (5, 0), (6, 0), t_start=20.0)
+    tr = trip(route(a))
+    assert tr.departure((0, 0), tr.segment((0, 0))) == 15.0  # 5 cells at speed 1
+    fast = trip(route(a), speed=5)
+    assert fast.departure((0, 0), fast.segment((0, 0))) == 19.0
+    early = task(2, (5, 0), (6, 0), t_start=2.0)
+    tr = trip(route(early))
+    assert tr.departure((0, 0), tr.segment((0, 0))) == 0.0  # no need to wait
+
+
+def test_earliness_finds_the_first_pickup_a_path_reaches_too_early():
+    a = task(1, (2, 0), (3, 0), t_start=10.0)
+    tr = trip(route(a))
+    seg = tr.segment((0, 0))
+    moves = [(0, 0, 0, 1, 1, 0), (1, 1, 0, 2, 2, 0), (2, 2, 0, 3, 3, 0)]
+    assert tr.earliness(moves, 1.0, seg) == 8.0  # at the pickup at 2, it starts at 10
+    assert tr.earliness(moves, 5.0, seg) == 0.0  # ticks of 5: there at 10, in time
+
+
+def test_a_pickup_reached_early_holds_the_robot_until_it_starts():
+    a = task(1, (2, 0), (3, 0), t_start=10.0)
+    tr = trip(route(a))
+    goal = list(tr.segment((0, 0)).points)
+    reached, hold = tr.reach((2, 0), 4.0, goal)
+    assert reached == [] and hold == 10.0 and len(tr.targets) == 2  # nothing served yet
+    assert tr.held_on_pickup((2, 0), tr.segment((2, 0)), hold)
+    assert not tr.held_on_pickup((1, 0), tr.segment((1, 0)), hold)
+    reached, hold = tr.reach((2, 0), 10.0, goal)
+    assert [p.kind for p in reached] == ["pickup"] and hold == 0.0
+
+
+def test_a_large_robot_reaches_what_its_footprint_covers():
+    a = task(1, (3, 1), (9, 9))
+    tr = trip(route(a), size=2)
+    reached, _ = tr.reach((2, 0), 0.0, list(tr.segment((0, 0)).points))
+    assert [p.kind for p in reached] == ["pickup"]
+
+
+def test_giving_up_and_abandoning_empty_the_trip():
+    a, b = task(1, (2, 0), (4, 0)), task(2, (6, 0), (8, 0))
+    tr = trip(route(a, b))
+    goal = list(tr.segment((0, 0)).points)
+    assert [p.task.id for p in tr.give_up(goal)] == [1, 1] and goal == []
+    assert [p.task.id for p in tr.targets] == [2, 2]
+    assert [p.task.id for p in tr.abandon()] == [2, 2] and tr.targets == []
