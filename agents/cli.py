@@ -12,8 +12,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     from .allocators import ALGORITHMS
 
     p = subparsers.add_parser("allocate", help="allocate an instance's tasks (gcbha.allocation/1)")
-    p.add_argument("instance")
-    p.add_argument("--algorithm", default="gcbha", choices=sorted(ALGORITHMS))
+    p.add_argument("instance", metavar="INSTANCE", help="a gcbha.instance/1 file")
+    p.add_argument("--algorithm", default="gcbha", choices=sorted(ALGORITHMS),
+                   help="the allocator (README: Commands, allocate)")
     p.add_argument("--group", type=float, default=None, metavar="R",
                    help="request_group of Alg. 3 (default: the instance's, 50)")
     p.add_argument("--group-bid", default="virtual", choices=("virtual", "route"),
@@ -22,15 +23,18 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="distance estimator (default: the algorithm's own)")
     p.add_argument("--topology", default="full",
                    help="communication graph: full, ring, line, geometric:R, dynamic:P")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--max-trips", type=int, default=None)
-    p.add_argument("-o", "--output", help="write the allocation here")
-    p.add_argument("--quiet", action="store_true")
+    p.add_argument("--seed", type=int, default=0,
+                   help="seed of random communication graphs (geometric, dynamic topologies)")
+    p.add_argument("--max-trips", type=int, default=None, metavar="K",
+                   help="at most K trips per agent (default: until nothing more can be assigned)")
+    p.add_argument("-o", "--output", metavar="FILE",
+                   help="write the allocation (gcbha.allocation/1) here")
+    p.add_argument("--quiet", action="store_true", help="print no table")
     p.set_defaults(func=cmd_allocate)
 
     c = subparsers.add_parser("check", help="validate an allocation against its instance")
-    c.add_argument("instance")
-    c.add_argument("allocation")
+    c.add_argument("instance", metavar="INSTANCE", help="a gcbha.instance/1 file")
+    c.add_argument("allocation", metavar="ALLOCATION", help="a gcbha.allocation/1 file")
     c.set_defaults(func=cmd_check)
     register_swarm(subparsers)
 
@@ -101,12 +105,18 @@ def cmd_check(args: argparse.Namespace) -> int:
 # --- the swarm ------------------------------------------------------------------------------
 def register_swarm(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser("swarm", help="run the robot swarm (in-process, virtual clock)")
-    p.add_argument("--agents", type=int, default=50)
-    p.add_argument("--tasks", type=int, default=100)
-    p.add_argument("--seed", type=int, default=1)
-    p.add_argument("--instance", help="load this gcbha.instance/1 file instead of generating")
-    p.add_argument("--algorithm", default="gcbha", choices=("gcbha", "cbga", "cbba"))
-    p.add_argument("--group", type=float, default=None, metavar="R")
+    p.add_argument("--agents", type=int, default=50, metavar="N",
+                   help="robots of the generated instance")
+    p.add_argument("--tasks", type=int, default=100, metavar="M",
+                   help="orders of the generated instance")
+    p.add_argument("--seed", type=int, default=1,
+                   help="seed of the generated instance, the faults and the auction")
+    p.add_argument("--instance", metavar="FILE",
+                   help="load this gcbha.instance/1 file instead of generating")
+    p.add_argument("--algorithm", default="gcbha", choices=("gcbha", "cbga", "cbba"),
+                   help="the robots' auction")
+    p.add_argument("--group", type=float, default=None, metavar="R",
+                   help="request_group of Alg. 3 (default: the instance's)")
     p.add_argument("--loss", type=float, default=None, help="message loss probability")
     p.add_argument("--delay", type=float, default=None, metavar="MS",
                    help="message delay in ms of the swarm clock")
@@ -121,9 +131,10 @@ def register_swarm(subparsers: argparse._SubParsersAction) -> None:
                    help="run on the wall clock instead of the virtual one")
     p.add_argument("--time-unit", type=float, default=0.05, metavar="S",
                    help="seconds of wall clock per time unit with --realtime")
-    p.add_argument("--swarm-key", default=None, help="sign messages (or GCBHA_SWARM_KEY)")
-    p.add_argument("--report", help="write gcbha.report/1 here")
-    p.add_argument("--quiet", action="store_true")
+    p.add_argument("--swarm-key", default=None, metavar="KEY",
+                   help="sign messages (or GCBHA_SWARM_KEY)")
+    p.add_argument("--report", metavar="FILE", help="write gcbha.report/1 here")
+    p.add_argument("--quiet", action="store_true", help="no live view and no summary table")
     from .zenoh_cli import add_zenoh_arguments
 
     add_zenoh_arguments(p)  # --transport zenoh, --router, --agents-per-process, ...

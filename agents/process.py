@@ -501,7 +501,9 @@ def add_process_arguments(p: argparse.ArgumentParser) -> None:
                    help="a Zenoh router (repeatable)")
     p.add_argument("--instance", required=True, help="the gcbha.instance/1 file of the swarm")
     p.add_argument("--swarm", default=d.swarm, help="swarm name (key prefix gcbha/<swarm>)")
-    p.add_argument("--mode", default="peer", choices=("peer", "client"))
+    p.add_argument("--mode", default="peer", choices=("peer", "client"),
+                   help="peer: mesh with the other processes; client: everything through "
+                        "the router (behind NAT)")
     p.add_argument("--listen", action="append", default=None, metavar="ENDPOINT",
                    help="where this process listens for peers (default tcp/127.0.0.1:0); "
                         "across machines e.g. tcp/0.0.0.0:0")
@@ -513,21 +515,30 @@ def add_process_arguments(p: argparse.ArgumentParser) -> None:
                    help="fault scenario (TOML file or built-in name): its [link] faults")
     p.add_argument("--faults", default=None, metavar="JSON",
                    help="a link-fault table as a JSON file (what the launcher passes)")
-    p.add_argument("--seed", type=int, default=d.seed)
-    p.add_argument("--algorithm", default=d.algorithm, choices=("gcbha", "cbga", "cbba"))
-    p.add_argument("--group", type=float, default=None, metavar="R")
-    p.add_argument("--group-bid", default=d.group_bid, choices=("virtual", "route"))
-    p.add_argument("--estimator", default=None, choices=("euclid", "manhattan", "eq8", "exact"))
-    p.add_argument("--quiet-period", type=float, default=d.quiet, metavar="T")
-    p.add_argument("--rebroadcast", type=float, default=d.rebroadcast, metavar="T")
-    p.add_argument("--dead-after", type=float, default=d.dead_after, metavar="T")
+    p.add_argument("--seed", type=int, default=d.seed,
+                   help="the swarm's seed (the same in every process)")
+    p.add_argument("--algorithm", default=d.algorithm, choices=("gcbha", "cbga", "cbba"),
+                   help="the robots' auction (the same in every process)")
+    p.add_argument("--group", type=float, default=None, metavar="R",
+                   help="request_group of Alg. 3 (default: the instance's)")
+    p.add_argument("--group-bid", default=d.group_bid, choices=("virtual", "route"),
+                   help="score a group as its virtual task (paper) or as its members' route")
+    p.add_argument("--estimator", default=None, choices=("euclid", "manhattan", "eq8", "exact"),
+                   help="distance estimator (default: the algorithm's own)")
+    p.add_argument("--quiet-period", type=float, default=d.quiet, metavar="T",
+                   help="time units a robot's view must stay unchanged before it commits")
+    p.add_argument("--rebroadcast", type=float, default=d.rebroadcast, metavar="T",
+                   help="time units between heartbeats (a robot's state re-sent)")
+    p.add_argument("--dead-after", type=float, default=d.dead_after, metavar="T",
+                   help="time units of silence before a robot is declared dead")
     p.add_argument("--dead-after-s", type=float, default=DEAD_AFTER_S, metavar="S",
                    help="with liveliness, silence declares a member dead only after at least "
                         "this many wall seconds")
     p.add_argument("--relay", default=d.relay, choices=RELAY_MODES,
                    help="re-send news adopted from another robot at once (auto: once states "
                         "are seen missing)")
-    p.add_argument("--summary-every", type=float, default=2.0, metavar="T")
+    p.add_argument("--summary-every", type=float, default=2.0, metavar="T",
+                   help="time units between the summaries a process publishes for the report")
     p.add_argument("--no-liveliness", action="store_true",
                    help="notice dead peers by silence only (dead-after), not by Zenoh tokens")
     p.add_argument("--stop-on-eof", action="store_true",

@@ -16,7 +16,7 @@ unit, seed and algorithm flags, the same swarm key (`GCBHA_SWARM_KEY`), and cloc
 (NTP: time zero is a Unix time)::
 
     # machine A: a router reachable from the others (see transport/zenoh.py for TLS/ACL)
-    python -m gcbha.transport.router --host 0.0.0.0 --port 7447
+    gcbha router --host 0.0.0.0 --port 7447
     # machine B: robots 3, 4 and 5 in one process; machine C: the planner
     gcbha agent --ids 3,4,5 --router tcp/A:7447 --instance inst.json --time-unit 0.2 \\
         --listen tcp/0.0.0.0:0 ...     (peer mode listens on loopback unless told)
@@ -35,11 +35,11 @@ from __future__ import annotations
 import argparse
 import sys
 
-from .process import add_process_arguments, agent_main, planner_main
-
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     """`gcbha agent` and `gcbha planner` (the swarm flags are added by `add_zenoh_arguments`)."""
+    from .process import add_process_arguments, agent_main, planner_main
+
     a = subparsers.add_parser("agent", help="run robots of a Zenoh swarm in this process")
     a.add_argument("--id", type=int, action="append", help="a robot id (repeatable)")
     a.add_argument("--ids", action="append", metavar="I,J,...", help="robot ids")
@@ -98,8 +98,10 @@ def add_zenoh_arguments(p: argparse.ArgumentParser) -> None:
     add("--external-agents", type=_ids, default=(), metavar="I,J",
         help="robots started by hand (gcbha agent), not by the launcher")
     add("--external-planner", action="store_true", help="the planner is started by hand")
-    add("--run-dir", default=None, help="instance, faults and process logs (default: a temp dir)")
-    add("--startup-timeout", type=float, default=120.0, metavar="S")
+    add("--run-dir", default=None, metavar="DIR",
+        help="instance, faults and process logs (default: a temp dir)")
+    add("--startup-timeout", type=float, default=120.0, metavar="S",
+        help="give up when the processes have not all joined after S wall seconds")
 
 
 def run_zenoh(args: argparse.Namespace) -> int:

@@ -1,32 +1,137 @@
-"""Entry point: assembles the subcommands each package owns into one `gcbha` program."""
+"""The `gcbha` program: assembles the subcommands each package owns, importing only the
+package of the command being run so that `gcbha --help` answers at once."""
 from __future__ import annotations
 
 import argparse
 import importlib
+import logging
 import sys
 
-# Each module exposes `register(subparsers)`; a subcommand sets `func(args) -> int`.
-COMMAND_MODULES = (
-    "gcbha.scenarios.cli",
-    "gcbha.planner.cli",
-    "gcbha.agents.cli",
-    "gcbha.agents.zenoh_cli",
-    "gcbha.experiments.cli",
-)
+DESCRIPTION = """\
+Allocate tasks to a heterogeneous warehouse robot fleet with the group consensus-driven
+auction (GCBHA), plan collision-free paths for robots of different size and speed, and run
+the fleet as a coordinator-free swarm, in one process or as OS processes over Zenoh.
+
+Typical sessions:
+  gcbha-swarm --agents 50                     the whole job on a generated instance
+  gcbha instance --seed 1 --agents 20 --tasks 40 -o inst.json
+  gcbha allocate inst.json -o alloc.json      then: gcbha plan inst.json alloc.json -o plan.json
+  gcbha experiment run inst.json -o run.json  then: gcbha render run.json -o routes.png
+
+`gcbha COMMAND --help` describes a command and its flags."""
+
+# command -> (module that registers it, the line `gcbha --help` shows). A module exposes
+# `register(subparsers)`, which adds all of its commands; each sets `func(args) -> int`.
+COMMANDS: dict[str, tuple[str, str]] = {
+    "swarm": ("gcbha.agents.cli", "run the robot swarm (in-process, virtual clock)"),
+    "instance": ("gcbha.scenarios.cli", "generate a Table III instance (gcbha.instance/1)"),
+    "show": ("gcbha.scenarios.cli", "print an instance: map, agents and tasks"),
+    "allocate": ("gcbha.agents.cli", "allocate an instance's tasks (gcbha.allocation/1)"),
+    "check": ("gcbha.agents.cli", "validate an allocation against its instance"),
+    "plan": ("gcbha.planner.cli", "plan collision-free paths (gcbha.plan/1)"),
+    "check-plan": ("gcbha.planner.cli", "validate a gcbha.plan/1 against an instance"),
+    "distance": ("gcbha.planner.cli", "distances between cell pairs"),
+    "experiment": ("gcbha.experiments.cli", "run Experiment 1 or 2 of the paper"),
+    "render": ("gcbha.experiments.cli", "draw a run: routes, schedule or animation"),
+    "agent": ("gcbha.agents.zenoh_cli", "run robots of a Zenoh swarm in this process"),
+    "planner": ("gcbha.agents.zenoh_cli", "serve path requests of a Zenoh swarm"),
+    "router": ("gcbha.transport.router", "run a standalone Zenoh router for a swarm"),
+}
+
+LOG_LEVELS = ("debug", "info", "warning", "error")
 
 
-def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="gcbha", description=__doc__)
+class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter, argparse.RawDescriptionHelpFormatter):
+    """Shows a flag's default where it says something: not for unset (None) options or
+    switches, and not where the help already explains its default in words."""
+
+    def _get_help_string(self, action: argparse.Action) -> str | None:
+        text = action.help or ""
+        if action.default in (None, False, argparse.SUPPRESS) or "default" in text.lower():
+            return action.help
+        return super()._get_help_string(action)
+
+
+def _version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("gcbha")
+    except PackageNotFoundError:
+        return "unknown (not installed)"
+
+
+def _add_logging_flags(parser: argparse.ArgumentParser, default) -> None:
+    """-v/--log-level, at the top and after any command (`default` SUPPRESS there, so a
+    command's parser does not reset what was given before it)."""
+    g = parser.add_argument_group("logging")
+    g.add_argument("-v", "--verbose", action="count", default=default,
+                   help="log more: -v info, -vv debug (to stderr)")
+    g.add_argument("--log-level", choices=LOG_LEVELS, default=default,
+                   help="log messages of this level and above (default warning; overrides -v)")
+
+
+def _command_of(argv: list[str]) -> str | None:
+    """The command named on a command line, found without building any command's parser."""
+    pre = argparse.ArgumentParser(add_help=False)
+    pre.add_argument("-v", "--verbose", action="count")
+    pre.add_argument("--log-level")
+    _, rest = pre.parse_known_args(argv)
+    return next((a for a in rest if not a.startswith("-")), None)
+
+
+def build_parser(command: str | None = None) -> argparse.ArgumentParser:
+    """The parser with the module of `command` registered; every other command is only
+    listed, by name and summary, so no other package is imported."""
+    parser = argparse.ArgumentParser(prog="gcbha", description=DESCRIPTION,
+                                     formatter_class=HelpFormatter)
+    parser.add_argument("--version", action="version", version=f"gcbha {_version()}")
+    _add_logging_flags(parser, None)
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    for name in COMMAND_MODULES:
-        importlib.import_module(name).register(sub)
+    if command in COMMANDS:
+        importlib.import_module(COMMANDS[command][0]).register(sub)
+    for name, child in sub.choices.items():
+        _finish(child)
+        if child.description is None and name in COMMANDS:
+            child.description = COMMANDS[name][1][0].upper() + COMMANDS[name][1][1:] + "."
+    for name, (_, summary) in COMMANDS.items():
+        if name not in sub.choices:  # listed by `gcbha --help`, never parsed
+            sub.add_parser(name, help=summary, add_help=False)
     return parser
 
 
+def _finish(parser: argparse.ArgumentParser) -> None:
+    """One help style for every command (and nested subcommand), and the logging flags."""
+    parser.formatter_class = HelpFormatter
+    for action in parser._actions:  # noqa: SLF001 - argparse has no public walk
+        if isinstance(action, argparse._SubParsersAction):  # noqa: SLF001
+            for child in action.choices.values():
+                _finish(child)
+    if "--log-level" not in parser._option_string_actions:  # noqa: SLF001
+        _add_logging_flags(parser, argparse.SUPPRESS)
+
+
+def configure_logging(args: argparse.Namespace) -> None:
+    """The one place logging is set up: library code only asks for its module's logger."""
+    if getattr(args, "log_level", None):
+        level = getattr(logging, args.log_level.upper())
+    else:
+        level = {0: logging.WARNING, 1: logging.INFO}.get(getattr(args, "verbose", None) or 0,
+                                                          logging.DEBUG)
+    logging.basicConfig(level=level, stream=sys.stderr,
+                        format="%(asctime)s %(levelname)s %(name)s: %(message)s")
+
+
 def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
+    argv = sys.argv[1:] if argv is None else list(argv)
+    parser = build_parser(_command_of(argv))
     args = parser.parse_args(argv)
-    return int(args.func(args) or 0)
+    configure_logging(args)
+    try:
+        return int(args.func(args) or 0)
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
 
 
 def swarm_main(argv: list[str] | None = None) -> int:

@@ -6,16 +6,15 @@ import sys
 from pathlib import Path
 
 from rich.console import Console
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
-from .render import KINDS, render
-from .runview import RunFileError, load_run
 from .spec import Spec, exp1_spec, exp2_spec, parse_points, parse_variants
 
 SOLVERS = ("dsfc-hcbs", "cbs", "ecbs", "prioritized")  # gcbha.planner.api.SOLVERS, import-free
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
+    from .render import KINDS
+
     p = subparsers.add_parser("experiment", help="run Experiment 1 or 2 of the paper",
                               description="Run the paper's Experiment 1 (allocation runtime and "
                                           "score) or 2 (allocate, plan, execute) and write CSV "
@@ -29,7 +28,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                        help="repetitions per point (default 10, --quick 1)")
         e.add_argument("--seed", type=int, default=0,
                        help="base seed; repetition r uses seed + r")
-        e.add_argument("--out", default=f"experiments/results/{name}", metavar="DIR")
+        e.add_argument("--out", default=f"experiments/results/{name}", metavar="DIR",
+                       help="where the CSV, summaries and plots go")
         e.add_argument("--quick", action="store_true",
                        help="few small points, one repetition: a CI-sized run")
         e.add_argument("--points", default=None, metavar="TxA[,TxA...]",
@@ -52,15 +52,19 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                          description="Allocate, plan and execute one instance and write the "
                                      "run as gcbha.report/1 (with its instance), the file "
                                      "`gcbha render` draws.")
-    one.add_argument("instance", metavar="INSTANCE")
+    one.add_argument("instance", metavar="INSTANCE", help="a gcbha.instance/1 file")
     one.add_argument("--algorithm", default="gcbha-50", metavar="LABEL",
                      help="e.g. gcbha-50, cbga, central, ta-priority")
-    one.add_argument("--seed", type=int, default=0)
-    one.add_argument("--time-limit", type=float, default=60.0, metavar="S")
-    one.add_argument("--solver", choices=SOLVERS, default="dsfc-hcbs")
+    one.add_argument("--seed", type=int, default=0,
+                     help="seed of the allocator's random communication graphs")
+    one.add_argument("--time-limit", type=float, default=60.0, metavar="S",
+                     help="planner budget in wall seconds")
+    one.add_argument("--solver", choices=SOLVERS, default="dsfc-hcbs",
+                     help="the lifelong planner's solver for the first legs")
     one.add_argument("--allocate-only", action="store_true",
                      help="write the gcbha.allocation/1 file only (no planning)")
-    one.add_argument("-o", "--output", required=True, metavar="FILE")
+    one.add_argument("-o", "--output", required=True, metavar="FILE",
+                     help="write the report (or the allocation) here")
     one.set_defaults(func=cmd_run)
 
     r = subparsers.add_parser("render", help="draw a run: routes, schedule or animation",
@@ -73,7 +77,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="the instance the file refers to (unless the file holds it)")
     r.add_argument("--kind", choices=KINDS, default=None,
                    help="default: routes for .png outputs, animation for .gif/.html")
-    r.add_argument("-o", "--output", required=True, metavar="FILE")
+    r.add_argument("-o", "--output", required=True, metavar="FILE",
+                   help="the picture: FILE.png, or FILE.gif / FILE.html for an animation")
     r.set_defaults(func=cmd_render)
 
 
@@ -96,6 +101,9 @@ def _spec(args: argparse.Namespace) -> Spec:
 
 
 def cmd_experiment(args: argparse.Namespace) -> int:
+    from rich.progress import (BarColumn, MofNCompleteColumn, Progress, TextColumn,
+                               TimeElapsedColumn)
+
     from .runner import rebuild, run  # the heavy imports only when an experiment runs
 
     try:
@@ -133,6 +141,9 @@ def cmd_experiment(args: argparse.Namespace) -> int:
 
 
 def cmd_render(args: argparse.Namespace) -> int:
+    from .render import render
+    from .runview import RunFileError, load_run
+
     out = Path(args.output)
     kind = args.kind or ("animation" if out.suffix.lower() in (".gif", ".html") else "routes")
     if kind != "animation" and out.suffix.lower() != ".png":

@@ -39,31 +39,38 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
     p = subparsers.add_parser("plan", help="plan collision-free paths (gcbha.plan/1)",
                               description="Plan every agent through its targets in order.")
-    p.add_argument("instance", metavar="INSTANCE")
+    p.add_argument("instance", metavar="INSTANCE", help="a gcbha.instance/1 file")
     p.add_argument("allocation", metavar="ALLOCATION", nargs="?",
                    help="gcbha.allocation/1 (or give --targets)")
     p.add_argument("--targets", metavar="TARGETS.json", help="gcbha.targets/1 target lists")
-    p.add_argument("--solver", choices=SOLVERS, default="dsfc-hcbs")
+    p.add_argument("--solver", choices=SOLVERS, default="dsfc-hcbs",
+                   help="the search for the first legs (later legs are planned one by one "
+                        "against the others' paths)")
     p.add_argument("--w", type=float, default=1.2, help="ecbs suboptimality bound (>= 1)")
-    p.add_argument("--time-limit", type=float, default=60.0, metavar="S")
-    p.add_argument("--node-limit", type=int, default=None, metavar="N")
+    p.add_argument("--time-limit", type=float, default=60.0, metavar="S",
+                   help="planning budget in wall seconds")
+    p.add_argument("--node-limit", type=int, default=None, metavar="N",
+                   help="stop the search after N high-level nodes (default: no limit)")
     p.add_argument("--no-fallback", action="store_true",
                    help="fail instead of falling back to prioritized planning")
-    p.add_argument("-o", "--output", required=True, metavar="FILE")
+    p.add_argument("-o", "--output", required=True, metavar="FILE",
+                   help="write the plan (gcbha.plan/1) here")
     p.set_defaults(func=cmd_plan)
 
     c = subparsers.add_parser("check-plan", help="validate a gcbha.plan/1 against an instance")
-    c.add_argument("instance", metavar="INSTANCE")
-    c.add_argument("plan", metavar="PLAN")
+    c.add_argument("instance", metavar="INSTANCE", help="a gcbha.instance/1 file")
+    c.add_argument("plan", metavar="PLAN", help="a gcbha.plan/1 file")
     g = c.add_mutually_exclusive_group()
     g.add_argument("--allocation", metavar="FILE", help="also check route targets in order")
     g.add_argument("--targets", metavar="FILE", help="also check these targets in order")
     c.set_defaults(func=cmd_check)
 
     d = subparsers.add_parser("distance", help="distances between cell pairs")
-    d.add_argument("instance", metavar="INSTANCE")
-    d.add_argument("--estimator", required=True, choices=("euclid", "manhattan", "eq8", "exact"))
-    d.add_argument("--pairs", required=True, metavar="PAIRS.json")
+    d.add_argument("instance", metavar="INSTANCE", help="a gcbha.instance/1 file")
+    d.add_argument("--estimator", required=True, choices=("euclid", "manhattan", "eq8", "exact"),
+                   help="straight line, grid, the shelf-aware Eq. 8, or the exact grid search")
+    d.add_argument("--pairs", required=True, metavar="PAIRS.json",
+                   help="a JSON list [[[x0, y0], [x1, y1]], ...]")
     d.add_argument("--size", type=int, default=1, help="footprint size (exact)")
     d.set_defaults(func=cmd_distance)
 

@@ -23,39 +23,52 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                               description="Generate a random instance with the paper's Table III "
                                           "parameters and write it as gcbha.instance/1.")
     p.add_argument("--seed", type=int, required=True, help="random seed (same seed, same file)")
-    p.add_argument("--agents", type=int, required=True, metavar="N")
-    p.add_argument("--tasks", type=int, required=True, metavar="M")
+    p.add_argument("--agents", type=int, required=True, metavar="N", help="fleet size")
+    p.add_argument("--tasks", type=int, required=True, metavar="M",
+                   help="orders (a large one is later split into pieces)")
     p.add_argument("--map", default="warehouse", metavar="warehouse|FILE.map",
                    help="the default 80x80 warehouse, or a MovingAI .map file")
     p.add_argument("--no-capacity", action="store_true",
                    help="ignore capacities: every task is worth 100")
-    p.add_argument("--large-agents", type=float, default=0.1, metavar="SHARE")
-    p.add_argument("--large-tasks", type=float, default=0.1, metavar="SHARE")
-    p.add_argument("--special", type=float, default=0.1, metavar="SHARE")
-    p.add_argument("--lambda", dest="lam", type=float, default=0.1)
-    p.add_argument("--request-group", type=float, default=50.0)
+    p.add_argument("--large-agents", type=float, default=0.1, metavar="SHARE",
+                   help="share of large agents (2x2, faster, bigger capacity)")
+    p.add_argument("--large-tasks", type=float, default=0.1, metavar="SHARE",
+                   help="share of orders larger than any capacity")
+    p.add_argument("--special", type=float, default=0.1, metavar="SHARE",
+                   help="share of special-cargo orders (large agents only)")
+    p.add_argument("--lambda", dest="lam", type=float, default=0.1, metavar="L",
+                   help="time discount of Eq. 9's value, in (0, 1]")
+    p.add_argument("--request-group", type=float, default=50.0, metavar="R",
+                   help="request of a group of small orders (Alg. 3)")
     t = p.add_argument_group("Table III figures (defaults are the paper's)")
-    t.add_argument("--small-speed", type=int, default=SMALL.speed)
-    t.add_argument("--small-capacity", type=float, default=SMALL.capacity)
-    t.add_argument("--large-speed", type=int, default=LARGE.speed)
-    t.add_argument("--large-capacity", type=float, default=LARGE.capacity)
-    t.add_argument("--large-size", type=int, default=LARGE.size, help="footprint side")
+    t.add_argument("--small-speed", type=int, default=SMALL.speed, metavar="CELLS",
+                   help="cells per time unit of a small agent")
+    t.add_argument("--small-capacity", type=float, default=SMALL.capacity, metavar="C",
+                   help="request a small agent carries at once")
+    t.add_argument("--large-speed", type=int, default=LARGE.speed, metavar="CELLS",
+                   help="cells per time unit of a large agent")
+    t.add_argument("--large-capacity", type=float, default=LARGE.capacity, metavar="C",
+                   help="request a large agent carries at once")
+    t.add_argument("--large-size", type=int, default=LARGE.size, metavar="K",
+                   help="footprint side of a large agent (KxK cells)")
     t.add_argument("--general-request", type=int, nargs=2, default=GENERAL_REQUEST,
-                   metavar=("LO", "HI"), help="inclusive integer range (default 10 50)")
+                   metavar=("LO", "HI"), help="requests of ordinary orders: an inclusive range")
     t.add_argument("--large-request", type=int, nargs=2, default=LARGE_REQUEST,
-                   metavar=("LO", "HI"), help="inclusive integer range (default 201 300)")
-    t.add_argument("--value-per-request", type=float, default=VALUE_PER_REQUEST)
+                   metavar=("LO", "HI"), help="requests of large orders: an inclusive range")
+    t.add_argument("--value-per-request", type=float, default=VALUE_PER_REQUEST, metavar="V",
+                   help="an order's value per unit of request")
     t.add_argument("--release", type=float, default=0.5,
                    help="t_start is drawn from the first RELEASE share of the horizon")
     t.add_argument("--slack", type=float, default=0.5,
                    help="extra window time, up to SLACK × horizon")
-    p.add_argument("-o", "--output", required=True, metavar="FILE")
+    p.add_argument("-o", "--output", required=True, metavar="FILE",
+                   help="write the instance (gcbha.instance/1 JSON) here")
     p.set_defaults(func=cmd_instance)
 
     s = subparsers.add_parser("show", help="print an instance: map, agents and tasks",
                               description="Print an instance's map (A small agent, B large "
                                           "agent, p pickup, d delivery) and its agents and tasks.")
-    s.add_argument("instance", metavar="INSTANCE")
+    s.add_argument("instance", metavar="INSTANCE", help="a gcbha.instance/1 file")
     s.add_argument("--no-map", action="store_true", help="only the tables")
     s.set_defaults(func=cmd_show)
 

@@ -44,7 +44,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import ndimage
 
 from .grid import Cell, GridMap
 from .model import GENERAL, SPECIAL, Agent, Instance, Params, Task
@@ -187,6 +186,8 @@ def _check_types(small: AgentType, large: AgentType, general: tuple[int, int],
 
 def _roaming_region(grid: GridMap, size: int) -> np.ndarray:
     """Anchors of the largest 4-connected region where a size×size footprint fits."""
+    from scipy import ndimage  # here, not at the top: `gcbha instance --help` needs no scipy
+
     labels, n = ndimage.label(grid.fits(size))
     if n == 0:
         raise ValueError(f"map: no place where a {size}x{size} agent fits")

@@ -7,10 +7,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
-from scipy.sparse import csr_matrix
-from scipy.sparse.csgraph import dijkstra
+
+if TYPE_CHECKING:  # scipy is imported where it is used: it costs 0.4 s, `--help` needs none
+    from scipy.sparse import csr_matrix
 
 from .files import write_text_atomic
 
@@ -96,6 +98,9 @@ class GridMap:
         """Breadth-first moves of a k×k anchor from the nearest source anchor to every anchor
         (`inf` where unreachable or where the footprint does not fit); sources that do not fit
         are ignored. Used to place work where every footprint size can reach it."""
+        from scipy.sparse import csr_matrix
+        from scipy.sparse.csgraph import dijkstra
+
         h, w = self.height, self.width
         graph = self._graphs.get(size)
         if graph is None:

@@ -1,4 +1,5 @@
-"""``python -m gcbha.transport.router [--port P] [--host H]``: a standalone Zenoh router.
+"""``gcbha router [--port P] [--host H]`` (or ``python -m gcbha.transport.router``): a
+standalone Zenoh router.
 
 Prints its endpoint (``tcp/HOST:PORT``) on the first line of stdout, then serves until
 SIGTERM or SIGINT and closes its session in order. The launcher may embed ``start_router``
@@ -15,16 +16,38 @@ import threading
 
 from .zenoh import DEFAULT_LEASE_S, LOOPBACK, start_router
 
+DESCRIPTION = ("A standalone Zenoh router for a swarm: prints its endpoint (tcp/HOST:PORT) on "
+               "the first line of stdout, then serves until SIGTERM or SIGINT.")
 
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="gcbha-router", description=__doc__.splitlines()[0])
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--port", type=int, default=0, help="TCP port (0: a free one)")
-    parser.add_argument("--host", default=LOOPBACK, help="address to listen on")
+    parser.add_argument("--host", default=LOOPBACK,
+                        help="address to listen on (0.0.0.0: every interface)")
     parser.add_argument("--also-listen", action="append", default=[], metavar="ENDPOINT",
                         help="another endpoint to listen on, e.g. tcp/10.213.0.1:7447")
-    parser.add_argument("--lease", type=float, default=DEFAULT_LEASE_S, help="link lease, s")
-    args = parser.parse_args(argv)
+    parser.add_argument("--lease", type=float, default=DEFAULT_LEASE_S, metavar="S",
+                        help="link lease in seconds: a silent link is dropped after it")
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """`gcbha router`."""
+    p = subparsers.add_parser("router", help="run a standalone Zenoh router for a swarm",
+                              description=DESCRIPTION)
+    add_arguments(p)
+    p.set_defaults(func=serve)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m gcbha.transport.router",
+                                     description=DESCRIPTION)
+    add_arguments(parser)
     logging.basicConfig(level=logging.WARNING)
+    return serve(parser.parse_args(argv))
+
+
+def serve(args: argparse.Namespace) -> int:
+    """Runs the router until SIGTERM/SIGINT."""
     stop = threading.Event()
     for sig in (signal.SIGTERM, signal.SIGINT):
         signal.signal(sig, lambda *_: stop.set())
