@@ -54,7 +54,9 @@ def cmd_allocate(args: argparse.Namespace) -> int:
     except (FormatError, ValueError) as exc:
         return _fail(str(exc))
     if args.output:
-        allocation.save(args.output)
+        from .allocation import save_allocation
+
+        save_allocation(allocation, args.output, instance)
     if not args.quiet:
         show_allocation(allocation, Console())
     return 0
@@ -85,7 +87,7 @@ def cmd_check(args: argparse.Namespace) -> int:
 
     try:
         instance = load_instance(args.instance)
-        doc = load_allocation_dict(args.allocation)
+        doc = load_allocation_dict(args.allocation, instance, args.instance)
     except (FormatError, ValueError) as exc:
         return _fail(str(exc))
     problems = check_allocation(instance, doc)

@@ -20,7 +20,6 @@ from __future__ import annotations
 import argparse
 import json
 import math
-from pathlib import Path
 from typing import Any
 
 from rich.console import Console
@@ -70,12 +69,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 # --- input --------------------------------------------------------------------------------------
 def _json(path: str) -> Any:
+    from gcbha.scenarios.jsonio import InputFileError, read_json
     try:
-        return json.loads(Path(path).read_text())
-    except OSError as exc:
-        raise InputError(f"{path}: cannot read: {exc.strerror}") from None
-    except json.JSONDecodeError as exc:
-        raise InputError(f"{path}: not JSON: {exc.msg} at line {exc.lineno}") from None
+        return read_json(path)
+    except InputFileError as exc:
+        raise InputError(str(exc)) from None
 
 
 def _cell(v: Any, src: str, field: str) -> tuple[int, int]:
@@ -104,27 +102,17 @@ def read_targets(path: str) -> dict[int, list[tuple[int, int]]]:
     return out
 
 
-def read_allocation_targets(path: str) -> dict[int, list[tuple[int, int]]]:
-    data = _json(path)
-    if not isinstance(data, dict) or data.get("format") != ALLOCATION_FORMAT:
-        raise InputError(f"{path}: format: expected {ALLOCATION_FORMAT!r}")
-    agents = data.get("agents")
-    if not isinstance(agents, list):
-        raise InputError(f"{path}: agents: expected a list")
-    out = {}
-    for i, a in enumerate(agents):
-        if not isinstance(a, dict) or not isinstance(a.get("id"), int):
-            raise InputError(f"{path}: agents[{i}].id: expected an integer")
-        route = a.get("route", [])
-        if not isinstance(route, list):
-            raise InputError(f"{path}: agents[{i}].route: expected a list")
-        cells = []
-        for j, stop in enumerate(route):
-            if not isinstance(stop, dict):
-                raise InputError(f"{path}: agents[{i}].route[{j}]: expected an object")
-            cells.append(_cell(stop.get("pos"), path, f"agents[{i}].route[{j}].pos"))
-        out[a["id"]] = cells
-    return out
+def read_allocation_targets(path: str, instance=None, instance_source: str = "the instance"
+                            ) -> dict[int, list[tuple[int, int]]]:
+    """Each agent's route stops; the file is checked by the allocation loader (with `instance`:
+    made for it, and naming only its agents and tasks)."""
+    from gcbha.agents.allocation import load_allocation_dict
+    from gcbha.scenarios.jsonio import InputFileError
+    try:
+        doc = load_allocation_dict(path, instance, instance_source)
+    except InputFileError as exc:
+        raise InputError(str(exc)) from None
+    return {a["id"]: [(p["pos"][0], p["pos"][1]) for p in a["route"]] for a in doc["agents"]}
 
 
 def _check_targets(instance, targets: dict, src: str) -> None:
@@ -169,7 +157,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
             targets = read_targets(args.targets)
             src = args.targets
         else:
-            targets = read_allocation_targets(args.allocation)
+            targets = read_allocation_targets(args.allocation, instance, args.instance)
             src = args.allocation
         _check_targets(instance, targets, src)
         budget = Budget(solver=args.solver, time_limit=args.time_limit,
@@ -184,7 +172,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
     except PlanningError as exc:
         err.print(f"[red]no plan:[/red] {escape(str(exc))}", highlight=False, soft_wrap=True)
         return 1
-    write_plan(args.output, result)
+    write_plan(args.output, result, instance)
     lb = "-" if result.lower_bound is None else str(result.lower_bound)
     out.print(f"{escape(args.output)}: {result.solver} ({result.status}), sum of costs "
               f"{result.soc} ticks, lower bound {lb}, {result.nodes} nodes, "
@@ -201,12 +189,12 @@ def cmd_check(args: argparse.Namespace) -> int:
     out = Console()
     try:
         instance = _load_instance(args.instance)
-        plan = read_plan(args.plan)
+        plan = read_plan(args.plan, instance, args.instance)
         targets = None
         if args.targets:
             targets = read_targets(args.targets)
         elif args.allocation:
-            targets = read_allocation_targets(args.allocation)
+            targets = read_allocation_targets(args.allocation, instance, args.instance)
     except (InputError, PlanFormatError) as exc:
         return _fail(err, str(exc))
     moves = {a.id: a.moves for a in plan.agents}

@@ -1,6 +1,8 @@
 """`gcbha.plan/1`: the JSON form of a `Plan`, checked completely on load.
 
-    {"format": "gcbha.plan/1", "tick": 0.5,            # time units per tick
+    {"format": "gcbha.plan/1",
+     "made_for": {"fingerprint": "...", "generator": {...}},  # the instance it plans
+     "tick": 0.5,                                       # time units per tick
      "solver": "dsfc-hcbs", "requested": "dsfc-hcbs", "status": "optimal",
      "cost": 123, "lower_bound": 123,                   # sum of costs, in ticks
      "fallback": null,                                  # why the requested solver was not used
@@ -8,29 +10,41 @@
      "agents": [{"id": 0, "cost": 17, "arrivals": [9, 17],
                  "moves": [[t_depart, x0, y0, t_arrive, x1, y1], ...]}]}
 
-A wait is a move to the same cell; positions are footprint anchors (top-left cells).
+A wait is a move to the same cell; positions are footprint anchors (top-left cells). Only
+`format`, `tick` and `agents[i].id`/`moves` are required; docs/formats.md has every field.
 """
 from __future__ import annotations
 
-import json
-import math
 from pathlib import Path as FsPath
 from typing import Any
 
 from gcbha.scenarios.files import write_json_atomic
+from gcbha.scenarios.formats import check_made_for, made_for
+from gcbha.scenarios.jsonio import InputFileError, read_json
+from gcbha.scenarios.limits import LIMITS
+from gcbha.scenarios.model import Instance
+from gcbha.scenarios.fields import Fields
 
 from .plan import AgentPlan, Plan
 
 FORMAT = "gcbha.plan/1"
+_TOP = ("format", "made_for", "tick", "solver", "requested", "status", "cost", "lower_bound",
+        "fallback", "stats", "agents")
+_AGENT = ("id", "cost", "arrivals", "moves")
+_COUNTERS = ("nodes", "generated", "replans")
 
 
-class PlanFormatError(ValueError):
+class PlanFormatError(InputFileError):
     """A plan file that cannot be used; the message is one line: `file: field: reason`."""
 
 
-def plan_to_dict(plan: Plan) -> dict[str, Any]:
+def plan_to_dict(plan: Plan, instance: Instance | None = None) -> dict[str, Any]:
+    """The file form; with `instance`, it names the instance it was planned on."""
+    head: dict[str, Any] = {"format": FORMAT}
+    if instance is not None:
+        head["made_for"] = made_for(instance)
     return {
-        "format": FORMAT,
+        **head,
         "tick": plan.tick,
         "solver": plan.solver,
         "requested": plan.requested,
@@ -45,79 +59,75 @@ def plan_to_dict(plan: Plan) -> dict[str, Any]:
     }
 
 
-def write_plan(path: str | FsPath, plan: Plan) -> None:
-    write_json_atomic(path, plan_to_dict(plan))
+def write_plan(path: str | FsPath, plan: Plan, instance: Instance | None = None) -> None:
+    write_json_atomic(path, plan_to_dict(plan, instance))
 
 
-def _int(v: Any, src: str, field: str) -> int:
-    if isinstance(v, bool) or not isinstance(v, int):
-        raise PlanFormatError(f"{src}: {field}: expected an integer, got {json.dumps(v)[:40]}")
-    return v
-
-
-def plan_from_dict(data: Any, src: str = "<plan>") -> Plan:
-    if not isinstance(data, dict):
-        raise PlanFormatError(f"{src}: expected a JSON object")
-    if data.get("format") != FORMAT:
-        raise PlanFormatError(f"{src}: format: expected {FORMAT!r}, got "
-                              f"{json.dumps(data.get('format'))[:40]}")
-    tick = data.get("tick")
-    if isinstance(tick, bool) or not isinstance(tick, (int, float)) or not math.isfinite(tick) \
-            or tick <= 0:
-        raise PlanFormatError(f"{src}: tick: expected a positive number")
-    agents = data.get("agents")
-    if not isinstance(agents, list):
-        raise PlanFormatError(f"{src}: agents: expected a list")
+def plan_from_dict(data: Any, src: str = "<plan>", instance: Instance | None = None,
+                   instance_source: str = "the instance") -> Plan:
+    """Check `data` completely and build the plan. With `instance`, a plan made for another
+    instance, or naming an agent the instance does not have, is refused too."""
+    f = Fields(src, PlanFormatError)
+    doc = f.obj(f.tagged(data, FORMAT), "", required=("format", "tick", "agents"), optional=_TOP)
+    if instance is not None:
+        try:
+            check_made_for(doc, instance, src, instance_source)
+        except InputFileError as exc:
+            raise PlanFormatError(exc.source, exc.field, exc.reason) from None
+    elif "made_for" in doc:
+        f.obj(doc["made_for"], "made_for", required=("fingerprint",),
+              optional=("fingerprint", "generator"))
+    tick = f.number(doc["tick"], "tick", positive=True, maximum=LIMITS.max_time)
+    known = None if instance is None else {a.id for a in instance.agents}
     out = []
-    seen = set()
-    for i, a in enumerate(agents):
-        f = f"agents[{i}]"
-        if not isinstance(a, dict):
-            raise PlanFormatError(f"{src}: {f}: expected an object")
-        aid = _int(a.get("id"), src, f + ".id")
+    seen: set[int] = set()
+    for i, a in enumerate(f.array(doc["agents"], "agents", maximum=LIMITS.max_agents)):
+        at = f"agents[{i}]"
+        entry = f.obj(a, at, required=("id", "moves"), optional=_AGENT)
+        aid = f.ident(entry["id"], f"{at}.id")
         if aid in seen:
-            raise PlanFormatError(f"{src}: {f}.id: agent {aid} appears twice")
+            raise f.fail(f"{at}.id", f"agent {aid} appears twice")
+        if known is not None and aid not in known:
+            raise f.fail(f"{at}.id", f"agent {aid} is not an agent of {instance_source}")
         seen.add(aid)
-        moves = a.get("moves")
-        if not isinstance(moves, list):
-            raise PlanFormatError(f"{src}: {f}.moves: expected a list")
-        ms = []
-        for j, m in enumerate(moves):
-            if not isinstance(m, list) or len(m) != 6:
-                raise PlanFormatError(f"{src}: {f}.moves[{j}]: expected "
-                                      "[t_depart, x0, y0, t_arrive, x1, y1]")
-            ms.append(tuple(_int(v, src, f"{f}.moves[{j}]") for v in m))
-        arrivals = a.get("arrivals", [])
-        if not isinstance(arrivals, list):
-            raise PlanFormatError(f"{src}: {f}.arrivals: expected a list")
-        out.append(AgentPlan(aid, ms, [_int(v, src, f"{f}.arrivals") for v in arrivals],
-                             _int(a.get("cost", 0), src, f + ".cost")))
-    stats = data.get("stats") or {}
-    if not isinstance(stats, dict):
-        raise PlanFormatError(f"{src}: stats: expected an object")
-    lb = data.get("lower_bound")
-    return Plan(agents=out, tick=float(tick), solver=str(data.get("solver", "")),
-                requested=str(data.get("requested", data.get("solver", ""))),
-                status=str(data.get("status", "")),
-                soc=_int(data.get("cost", sum(a.cost for a in out)), src, "cost"),
-                lower_bound=None if lb is None else _int(lb, src, "lower_bound"),
-                nodes=int(stats.get("nodes", 0) or 0),
-                generated=int(stats.get("generated", 0) or 0),
-                replans=int(stats.get("replans", 0) or 0),
-                runtime_s=float(stats.get("runtime_s", 0.0) or 0.0),
-                fallback=data.get("fallback"),
-                stats={k: v for k, v in stats.items()
-                       if k not in ("nodes", "generated", "replans", "runtime_s")})
+        moves = []
+        for j, m in enumerate(f.array(entry["moves"], f"{at}.moves")):
+            where = f"{at}.moves[{j}]"
+            row = f.array(m, where)
+            if len(row) != 6:
+                raise f.fail(where, "expected [t_depart, x0, y0, t_arrive, x1, y1], got "
+                                    f"{len(row)} numbers")
+            move = tuple(f.integer(v, f"{where}[{k}]", minimum=0, maximum=LIMITS.max_id)
+                         for k, v in enumerate(row))
+            if move[3] < move[0]:
+                raise f.fail(where, f"arrives at tick {move[3]}, before it departs at {move[0]}")
+            moves.append(move)
+        arrivals = [f.integer(v, f"{at}.arrivals[{k}]", minimum=0, maximum=LIMITS.max_id)
+                    for k, v in enumerate(f.array(entry.get("arrivals", []), f"{at}.arrivals"))]
+        cost = f.integer(entry.get("cost", 0), f"{at}.cost", minimum=0, maximum=LIMITS.max_id)
+        out.append(AgentPlan(aid, moves, arrivals, cost))
+    stats = f.obj(doc.get("stats", {}), "stats", open_=True)
+    counters = {k: f.integer(stats.get(k, 0), f"stats.{k}", minimum=0) for k in _COUNTERS}
+    runtime = f.number(stats.get("runtime_s", 0.0), "stats.runtime_s", minimum=0.0)
+    lb = doc.get("lower_bound")
+    solver = f.text(doc.get("solver", ""), "solver", empty=True)
+    fallback = doc.get("fallback")
+    return Plan(agents=out, tick=tick, solver=solver,
+                requested=f.text(doc.get("requested", solver), "requested", empty=True),
+                status=f.text(doc.get("status", ""), "status", empty=True),
+                soc=f.integer(doc.get("cost", sum(a.cost for a in out)), "cost", minimum=0),
+                lower_bound=None if lb is None else f.integer(lb, "lower_bound", minimum=0),
+                nodes=counters["nodes"], generated=counters["generated"],
+                replans=counters["replans"], runtime_s=runtime,
+                fallback=None if fallback is None else f.text(fallback, "fallback", empty=True),
+                stats={k: v for k, v in stats.items() if k not in (*_COUNTERS, "runtime_s")})
 
 
-def read_plan(path: str | FsPath) -> Plan:
-    path = FsPath(path)
+def read_plan(path: str | FsPath, instance: Instance | None = None,
+              instance_source: str = "the instance") -> Plan:
+    """Read and check a plan file (see `plan_from_dict` for what `instance` adds)."""
     try:
-        text = path.read_text()
-    except OSError as exc:
-        raise PlanFormatError(f"{path}: cannot read: {exc.strerror}") from None
-    try:
-        data = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise PlanFormatError(f"{path}: not JSON: {exc.msg} at line {exc.lineno}") from None
-    return plan_from_dict(data, str(path))
+        data = read_json(path)
+    except InputFileError as exc:
+        raise PlanFormatError(exc.source, exc.field, exc.reason) from None
+    return plan_from_dict(data, str(path), instance, instance_source)

@@ -11,7 +11,8 @@ from rich.console import Console
 from rich.markup import escape
 from rich.table import Table
 
-from .formats import FormatError, load_instance, save_instance
+from .formats import (FormatError, describe_generator, fingerprint, load_instance,
+                      save_instance)
 from .generate import (GENERAL_REQUEST, LARGE, LARGE_REQUEST, SMALL, VALUE_PER_REQUEST,
                        AgentType, generate_instance)
 from .grid import GridMap, MapFormatError
@@ -97,12 +98,14 @@ def cmd_instance(args: argparse.Namespace) -> int:
             value_per_request=args.value_per_request)
     except ValueError as exc:
         return _fail(f"instance: {exc}")
+    instance.generator = {**(instance.generator or {}), "seed": args.seed, "map": args.map}
     try:
         save_instance(instance, args.output)
     except OSError as exc:
         return _fail(f"{args.output}: cannot write: {exc.strerror or exc}")
     console = Console()
-    console.print(f"wrote [bold]{escape(args.output)}[/] (gcbha.instance/1, seed {args.seed})")
+    console.print(f"wrote [bold]{escape(args.output)}[/] (gcbha.instance/1, seed {args.seed}, "
+                  f"fingerprint {fingerprint(instance)[:12]})")
     _summary(console, instance)
     return 0
 
@@ -113,7 +116,9 @@ def cmd_show(args: argparse.Namespace) -> int:
     except FormatError as exc:
         return _fail(str(exc))
     console = Console()
-    console.print(f"[bold]{escape(Path(args.instance).name)}[/]")
+    console.print(f"[bold]{escape(Path(args.instance).name)}[/]  fingerprint "
+                  f"{fingerprint(instance)[:12]}{escape(describe_generator(instance.generator))}",
+                  highlight=False)
     _summary(console, instance)
     if not args.no_map:
         console.print(render_map(instance), markup=False, highlight=False, soft_wrap=True)

@@ -15,6 +15,7 @@ Layout of a file::
 """
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 from dataclasses import fields
@@ -24,6 +25,7 @@ from typing import Any
 import numpy as np
 
 from .files import write_json_atomic
+from .jsonio import InputFileError, canonical_json, read_json
 from .grid import Cell, GridMap
 from .model import Agent, Instance, Params, Task
 from .warehouse import Layout
@@ -39,33 +41,96 @@ _PARAM_FIELDS = ("lambda", "request_group", "capacity")
 _LAYOUT_FIELDS = tuple(f.name for f in fields(Layout))
 
 
-class FormatError(ValueError):
+class FormatError(InputFileError):
     """A file that is not a valid instance; `str()` is exactly one line `file: field: reason`."""
-
-    def __init__(self, source: str, field: str, reason: str) -> None:
-        self.source, self.field, self.reason = str(source), field, " ".join(str(reason).split())
-        super().__init__(f"{self.source}: {self.field}: {self.reason}")
 
 
 # --- writing --------------------------------------------------------------------------------
 def instance_to_dict(instance: Instance) -> dict[str, Any]:
+    """The file form, with its fingerprint (and its generator's arguments when generated)."""
+    data = _contents(instance)
+    head: dict[str, Any] = {"format": FORMAT, "fingerprint": _hash(data)}
+    if instance.generator is not None:
+        head["generator"] = instance.generator
+    return {**head, **data}
+
+
+def _contents(instance: Instance) -> dict[str, Any]:
+    """What the instance is, with every number in one type (a fingerprint must not depend on
+    whether a time was written 5 or 5.0)."""
     grid = instance.grid
     map_: dict[str, Any] = {"width": grid.width, "height": grid.height, "grid": grid.to_rows()}
     if instance.layout is not None:
         map_["layout"] = instance.layout.to_dict()
     return {
-        "format": FORMAT,
         "map": map_,
-        "agents": [{"id": a.id, "pos": list(a.pos), "capacity": a.capacity,
-                    "cargo": list(a.cargo), "speed": a.speed, "size": a.size}
+        "agents": [{"id": int(a.id), "pos": [int(a.pos[0]), int(a.pos[1])],
+                    "capacity": float(a.capacity), "cargo": list(a.cargo),
+                    "speed": int(a.speed), "size": int(a.size)}
                    for a in instance.agents],
-        "tasks": [{"id": t.id, "pickup": list(t.pickup), "delivery": list(t.delivery),
-                   "t_start": t.t_start, "t_end": t.t_end, "request": t.request,
-                   "cargo": t.cargo, "value": t.value, "parent": t.parent}
+        "tasks": [{"id": int(t.id), "pickup": [int(t.pickup[0]), int(t.pickup[1])],
+                   "delivery": [int(t.delivery[0]), int(t.delivery[1])],
+                   "t_start": float(t.t_start), "t_end": float(t.t_end),
+                   "request": float(t.request), "cargo": t.cargo, "value": float(t.value),
+                   "parent": None if t.parent is None else int(t.parent)}
                   for t in instance.tasks],
-        "params": {"lambda": instance.params.lam, "request_group": instance.params.request_group,
-                   "capacity": instance.params.capacity},
+        "params": {"lambda": float(instance.params.lam),
+                   "request_group": float(instance.params.request_group),
+                   "capacity": bool(instance.params.capacity)},
     }
+
+
+def _hash(contents: dict[str, Any]) -> str:
+    return hashlib.sha256(canonical_json(contents).encode("ascii")).hexdigest()
+
+
+def fingerprint(instance: Instance) -> str:
+    """SHA-256 of the instance's canonical JSON (map, agents, tasks, params; not how it was
+    made): every file made for an instance carries it, so a file is never read against
+    another instance."""
+    return _hash(_contents(instance))
+
+
+def made_for(instance: Instance) -> dict[str, Any]:
+    """The `made_for` field of a file made for `instance`: its fingerprint, and its
+    generator's arguments when it was generated (enough to make it again)."""
+    out: dict[str, Any] = {"fingerprint": fingerprint(instance)}
+    if instance.generator is not None:
+        out["generator"] = instance.generator
+    return out
+
+
+def check_made_for(doc: Any, instance: Instance, source: str, instance_source: str) -> None:
+    """Refuse a document whose `made_for` names another instance than `instance` (one line:
+    `ALLOC.json: made for instance 3f2a9c1b0d4e..., not INST.json (9c1b...)`). A document
+    without `made_for` (written by hand or by another tool) is not refused here."""
+    if not isinstance(doc, dict) or "made_for" not in doc:
+        return
+    ref = doc["made_for"]
+    if not isinstance(ref, dict):
+        raise InputFileError(source, "made_for", f"expected an object, got {_kind(ref)}")
+    want = ref.get("fingerprint")
+    if not isinstance(want, str) or not _is_fingerprint(want):
+        raise InputFileError(source, "made_for.fingerprint",
+                             f"expected 64 hexadecimal digits, got {_show(want)}")
+    have = fingerprint(instance)
+    if want != have:
+        how = describe_generator(ref.get("generator"))
+        raise InputFileError(source, "", f"made for instance {want[:12]}...{how}, not "
+                                         f"{instance_source} ({have[:12]}...)")
+
+
+def describe_generator(generator: Any) -> str:
+    """` (gcbha instance --seed 1 --agents 50 --tasks 100)` when a generator record says so."""
+    if not isinstance(generator, dict):
+        return ""
+    parts = [f"--{k} {generator[k]}" for k in ("seed", "agents", "tasks")
+             if isinstance(generator.get(k), (int, float)) and not isinstance(generator[k], bool)]
+    return f" (generated with {' '.join(parts)})" if parts else ""
+
+
+def _is_fingerprint(text: str) -> bool:
+    return len(text) == 64 and all(c in "0123456789abcdef" for c in text)
 
 
 def save_instance(instance: Instance, path: str | Path) -> None:
@@ -77,16 +142,9 @@ def save_instance(instance: Instance, path: str | Path) -> None:
 def load_instance(path: str | Path) -> Instance:
     source = str(path)
     try:
-        text = Path(path).read_text()
-    except OSError as exc:
-        raise FormatError(source, "file", f"cannot read: {exc.strerror or exc}") from None
-    except UnicodeDecodeError:
-        raise FormatError(source, "file", "not UTF-8 text") from None
-    try:
-        data = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise FormatError(source, f"line {exc.lineno} column {exc.colno}",
-                          f"invalid JSON: {exc.msg}") from None
+        data = read_json(path)
+    except InputFileError as exc:
+        raise FormatError(exc.source, exc.field, exc.reason) from None
     return instance_from_dict(data, source)
 
 
@@ -163,12 +221,23 @@ class _Reader:
         if not isinstance(data, dict):
             raise self.fail("(top level)", f"expected an object, got {_kind(data)}")
         self.check_format(data.get("format"))
-        doc = self.obj(data, "", ("format", "map", "agents", "tasks", "params"))
+        doc = self.obj(data, "", ("format", "map", "agents", "tasks", "params"),
+                       optional=("fingerprint", "generator"))
         grid, layout = self.map(doc["map"])
         agents = self.agents(doc["agents"], grid)
         tasks = self.tasks(doc["tasks"], grid)
         params = self.params(doc["params"])
-        return Instance(grid=grid, agents=agents, tasks=tasks, params=params, layout=layout)
+        generator = doc.get("generator")
+        if generator is not None and not isinstance(generator, dict):
+            raise self.fail("generator", f"expected an object, got {_kind(generator)}")
+        instance = Instance(grid=grid, agents=agents, tasks=tasks, params=params, layout=layout,
+                            generator=generator)
+        if "fingerprint" in doc:  # for readers of the file; always recomputed, so a hand
+            stated = doc["fingerprint"]  # edit needs no change here
+            if not isinstance(stated, str) or not _is_fingerprint(stated):
+                raise self.fail("fingerprint",
+                                f"expected 64 hexadecimal digits, got {_show(stated)}")
+        return instance
 
     def check_format(self, value: Any) -> None:
         if value is None:

@@ -42,6 +42,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from scipy import ndimage
@@ -65,6 +66,7 @@ GENERAL_REQUEST = (10, 50)  # inclusive
 LARGE_REQUEST = (201, 300)  # inclusive: (200, 300] in integers
 VALUE_PER_REQUEST = 10.0
 UNIFORM_VALUE = 100.0
+GENERATOR = "gcbha.generate/table3"  # names the generator in an instance's `generator` record
 
 
 def generate_instance(rng: np.random.Generator, n_agents: int, n_tasks: int,
@@ -85,6 +87,7 @@ def generate_instance(rng: np.random.Generator, n_agents: int, n_tasks: int,
     small for the fleet."""
     _check(n_agents, n_tasks, large_agent_share, large_task_share, special_share, release, slack)
     _check_types(small, large, general_request, large_request, value_per_request, uniform_value)
+    own_map = grid is None
     if grid is None:
         grid, layout = warehouse(layout)
     elif layout is not None and not np.array_equal(layout.blocked(), grid.blocked):
@@ -120,9 +123,29 @@ def generate_instance(rng: np.random.Generator, n_agents: int, n_tasks: int,
         tasks.append(Task(id=j, pickup=pickup, delivery=delivery, t_start=0.0, t_end=0.0,
                           request=request, cargo=cargo, value=value))
     tasks = _with_windows(rng, grid, agents, tasks, capacity, release, slack)
+    record = {"program": GENERATOR, "seed": None, "agents": n_agents, "tasks": n_tasks,
+              "map": "warehouse" if own_map else "given", "capacity": capacity,
+              "large_agent_share": large_agent_share, "large_task_share": large_task_share,
+              "special_share": special_share, "lambda": lam, "request_group": request_group,
+              "release": release, "slack": slack, "small": _type_record(small),
+              "large": _type_record(large), "general_request": list(general_request),
+              "large_request": list(large_request), "value_per_request": value_per_request,
+              "uniform_value": uniform_value}
     return Instance(grid=grid, agents=agents, tasks=tasks,
                     params=Params(lam=lam, request_group=request_group, capacity=capacity),
-                    layout=layout)
+                    layout=layout, generator=record)
+
+
+def seeded_instance(seed: int, n_agents: int, n_tasks: int, **kwargs: Any) -> Instance:
+    """`generate_instance` from `np.random.default_rng(seed)`, with the seed in its generator
+    record: the record then says everything needed to make the same instance again."""
+    instance = generate_instance(np.random.default_rng(seed), n_agents, n_tasks, **kwargs)
+    instance.generator = {**(instance.generator or {}), "seed": seed}
+    return instance
+
+
+def _type_record(t: AgentType) -> dict[str, Any]:
+    return {"speed": t.speed, "capacity": t.capacity, "size": t.size, "cargo": list(t.cargo)}
 
 
 def large_agent_count(n_agents: int, share: float) -> int:

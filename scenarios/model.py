@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
+from typing import Any
 
 from .grid import Cell, GridMap
 from .warehouse import Layout
@@ -69,6 +70,9 @@ class Instance:
     tasks: list[Task]
     params: Params = field(default_factory=Params)
     layout: Layout | None = None
+    # how the instance was made (generator name and arguments, seed); not part of its contents:
+    # two instances with the same map, agents, tasks and params are the same instance
+    generator: dict[str, Any] | None = field(default=None, compare=False)
 
     def agent(self, agent_id: int) -> Agent:
         for a in self.agents:

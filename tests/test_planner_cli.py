@@ -10,7 +10,7 @@ from gcbha.main import main
 
 from gcbha.scenarios.formats import save_instance
 from gcbha.scenarios.grid import GridMap
-from gcbha.scenarios.model import Agent, Instance
+from gcbha.scenarios.model import Agent, Instance, Task
 
 @dataclass
 class Run:
@@ -32,7 +32,8 @@ def gcbha(capsys):
 def files(tmp_path):
     grid = GridMap.from_rows(["@@@@@@@@@@@@", "............", "............", "............",
                               "@@@@@@@@@@@@"])
-    inst = Instance(grid, [Agent(0, (0, 1), speed=2, size=2), Agent(1, (11, 2), speed=1)], [])
+    tasks = [Task(1, (6, 1), (11, 3), 0.0, 100.0, 10.0), Task(2, (0, 3), (5, 3), 0.0, 100.0, 10.0)]
+    inst = Instance(grid, [Agent(0, (0, 1), speed=2, size=2), Agent(1, (11, 2), speed=1)], tasks)
     save_instance(inst, tmp_path / "inst.json")
     (tmp_path / "targets.json").write_text(json.dumps(
         {"format": "gcbha.targets/1", "targets": {"0": [[11, 2]], "1": [[0, 2], [5, 3]]}}))
