@@ -242,7 +242,7 @@ def test_plan_file_round_trip_and_errors(tmp_path):
     with pytest.raises(PlanFormatError, match=r"agents\[0\]\.moves\[0\]"):
         read_plan(f)
     f.write_text("{")
-    with pytest.raises(PlanFormatError, match="not JSON"):
+    with pytest.raises(PlanFormatError, match="invalid JSON"):
         read_plan(f)
 
 
