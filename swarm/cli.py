@@ -1,5 +1,5 @@
 """The swarm's subcommands: `gcbha swarm` (in one process, or `--transport zenoh` as OS
-processes), `gcbha agent` and `gcbha planner` (processes of a Zenoh swarm), `gcbha router`.
+processes), `gcbha agent` and `gcbha planner` (processes of a Zenoh swarm).
 
 One machine (the launcher starts everything, an embedded router included)::
 
@@ -41,7 +41,7 @@ from rich.table import Table
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
-    """`gcbha swarm`, `gcbha agent`, `gcbha planner` and `gcbha router`."""
+    """`gcbha swarm`, `gcbha agent` and `gcbha planner` (`gcbha router`: transport/router.py)."""
     from .process import add_process_arguments
 
     register_swarm(subparsers)
@@ -56,11 +56,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser("planner", help="serve path requests of a Zenoh swarm")
     add_process_arguments(p)
     p.set_defaults(func=planner_main)
-    r = subparsers.add_parser("router", help="a standalone Zenoh router (prints its endpoint)")
-    from gcbha.transport.router import add_router_arguments, router_main
-
-    add_router_arguments(r)
-    r.set_defaults(func=router_main)
 
 
 def _ids(text: str) -> tuple[int, ...]:
@@ -108,8 +103,7 @@ def add_zenoh_arguments(p: argparse.ArgumentParser) -> None:
 
 def register_swarm(subparsers: argparse._SubParsersAction) -> None:
     """`gcbha swarm`."""
-    p = subparsers.add_parser("swarm", help="run the robot swarm (in-process or over Zenoh)",
-                              formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    p = subparsers.add_parser("swarm", help="run the robot swarm (in-process or over Zenoh)")
     p.add_argument("--agents", type=int, default=50, help="robots of a generated instance")
     p.add_argument("--tasks", type=int, default=100, help="orders of a generated instance")
     p.add_argument("--seed", type=int, default=1,
@@ -332,7 +326,7 @@ def _fail(msg: str) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """`python -m gcbha.swarm.cli {swarm,agent,planner,router} ...` (what the launcher spawns)."""
+    """`python -m gcbha.swarm.cli {swarm,agent,planner} ...` (what the launcher spawns)."""
     parser = argparse.ArgumentParser(prog="gcbha")
     register(parser.add_subparsers(dest="command", required=True))
     args = parser.parse_args(argv)
