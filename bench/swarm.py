@@ -1,6 +1,6 @@
 """In-process swarm figures: wall time to first consensus and messages, clean and lossy-30.
 
-    /work/venv/bin/python bench/swarm.py [--agents 10,50,100] [--tasks 100,200]
+    python bench/swarm.py [--agents 10,50,100] [--tasks 100,200]
         [--scenarios clean,lossy-30] [--seed 1] [--horizon 40] [--relay auto|on|off]
 
 Each run is the in-process swarm (`run_inprocess`, memory bus, virtual clock) on a

@@ -1,6 +1,6 @@
 """Transport figures: Zenoh latency and throughput on loopback, in-memory bus throughput.
 
-    /work/venv/bin/python bench/transport.py [--pings 2000] [--flood 20000] [--quick]
+    python bench/transport.py [--pings 2000] [--flood 20000] [--quick]
 
 Zenoh runs use a real router process and a real probe process (``gcbha.transport.probe``);
 "via router" means both ends are clients, so every message crosses the router; "peer mesh"

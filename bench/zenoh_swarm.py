@@ -1,7 +1,7 @@
 """Multi-process swarm figures: wall time to first consensus, messages, memory per process,
 beside the in-process swarm on the same instance.
 
-    /work/venv/bin/python bench/zenoh_swarm.py [--robots 10,25,50] [--tasks 100]
+    python bench/zenoh_swarm.py [--robots 10,25,50] [--tasks 100]
         [--time-unit 0.1] [--agents-per-process 1|K|auto] [--mode auto|peer|client] [--horizon 30]
         [--seed 1] [--no-memory]
 
