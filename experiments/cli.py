@@ -13,12 +13,13 @@ SOLVERS = ("dsfc-hcbs", "cbs", "ecbs", "prioritized")  # gcbha.planner.api.SOLVE
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
+    from .plots import FORMATS
     from .render import KINDS
 
     p = subparsers.add_parser("experiment", help="run Experiment 1 or 2 of the paper",
                               description="Run the paper's Experiment 1 (allocation runtime and "
                                           "score) or 2 (allocate, plan, execute) and write CSV "
-                                          "tables, Markdown summaries and PNG plots.")
+                                          "tables, Markdown summaries and figures.")
     sub = p.add_subparsers(dest="experiment", required=True, metavar="EXPERIMENT")
     for name, helptext in (("exp1", "allocation: gcbha-50/100, cbga, ncar (Table III)"),
                            ("exp2", "allocation + planning + execution: central, cbga, "
@@ -46,6 +47,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                        help="run nothing: rebuild the summaries and plots from runs CSVs "
                             "(merged; e.g. sweeps over other points or seeds, or the "
                             ".partial.csv of a sweep cut short)")
+        e.add_argument("--format", choices=FORMATS, default="png",
+                       help="file format of the figures")
         e.set_defaults(func=cmd_experiment)
 
     one = sub.add_parser("run", help="one GMAPD run (allocate, plan, execute) as a report",
@@ -76,9 +79,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     r.add_argument("--instance", default=None, metavar="INSTANCE",
                    help="the instance the file refers to (unless the file holds it)")
     r.add_argument("--kind", choices=KINDS, default=None,
-                   help="default: routes for .png outputs, animation for .gif/.html")
+                   help="default: animation for .gif/.html outputs, routes otherwise")
     r.add_argument("-o", "--output", required=True, metavar="FILE",
-                   help="the picture: FILE.png, or FILE.gif / FILE.html for an animation")
+                   help="the picture: FILE.png, .pdf or .svg; FILE.gif or .html for an "
+                        "animation")
     r.set_defaults(func=cmd_render)
 
 
@@ -113,7 +117,8 @@ def cmd_experiment(args: argparse.Namespace) -> int:
     console = Console(stderr=True)
     if args.from_csv:
         try:
-            outcome = rebuild(spec, [Path(p) for p in args.from_csv.split(",")], Path(args.out))
+            outcome = rebuild(spec, [Path(p) for p in args.from_csv.split(",")], Path(args.out),
+                              args.format)
         except (OSError, KeyError, ValueError) as exc:
             return _fail(f"{args.from_csv}: {getattr(exc, 'strerror', None) or exc}")
         for f in outcome.files:
@@ -131,7 +136,7 @@ def cmd_experiment(args: argparse.Namespace) -> int:
                                                  f"{row['agents']}){cap} rep {row['rep']}{status}")
 
         try:
-            outcome = run(spec, Path(args.out), on_row)
+            outcome = run(spec, Path(args.out), on_row, args.format)
         except OSError as exc:
             return _fail(f"{args.out}: {exc.strerror or exc}")
     console.print(f"{len(outcome.rows)} runs, {len(outcome.failed)} failed; wrote:")
@@ -141,16 +146,14 @@ def cmd_experiment(args: argparse.Namespace) -> int:
 
 
 def cmd_render(args: argparse.Namespace) -> int:
-    from .render import render
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeRemainingColumn
+
+    from .render import output_kind, render
     from .runview import RunFileError, load_run
 
     out = Path(args.output)
-    kind = args.kind or ("animation" if out.suffix.lower() in (".gif", ".html") else "routes")
-    if kind != "animation" and out.suffix.lower() != ".png":
-        return _fail(f"-o: {kind} is drawn as PNG; name the output FILE.png")
-    if kind == "animation" and out.suffix.lower() not in (".gif", ".html"):
-        return _fail("-o: an animation is a .gif or a self-contained .html page")
     try:
+        kind = output_kind(args.kind, out)
         view = load_run(args.file, args.instance)
         if kind == "animation" and view.moves is None:
             return _fail(f"{args.file}: plan: an animation needs a plan or a report, "
@@ -158,12 +161,27 @@ def cmd_render(args: argparse.Namespace) -> int:
         if kind != "animation" and not view.stops:
             return _fail(f"{args.file}: allocation: a plan file has no routes; "
                          f"render its report, or use --kind animation")
-        render(view, kind, out)
+        console = Console(stderr=True)
+        progress = Progress(f"drawing {out.name}", BarColumn(), MofNCompleteColumn(),
+                            TimeRemainingColumn(), console=console, transient=True)
+        bar = []
+
+        def on_progress(done: int, total: int) -> None:  # shown once a render reports
+            if not bar:
+                progress.start()
+                bar.append(progress.add_task("frames", total=total))
+            progress.update(bar[0], completed=done)
+
+        try:
+            render(view, kind, out, on_progress)
+        finally:
+            if bar:
+                progress.stop()
     except (RunFileError, ValueError) as exc:
         return _fail(str(exc))
     except OSError as exc:
         return _fail(f"{out}: {exc.strerror or exc}")
-    Console(stderr=True).print(f"wrote {out}")
+    console.print(f"wrote {out}")
     return 0
 
 

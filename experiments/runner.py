@@ -4,7 +4,7 @@ Output folder (`--out`):
 
 - `<exp>_runs.csv`: one row per variant × point × repetition (with the seed), the raw figures;
 - `<exp>_summary.csv` and `<exp>_summary.md`: mean ± std over the repetitions;
-- `<exp>_fig*.png`: the plots mirroring the paper's figures (see `plots.py`);
+- `<exp>_fig*.png` (or .pdf, .svg): the plots mirroring the paper's figures (see `plots.py`);
 - `<exp>_spec.json`: the parameters, so the folder says how it was made.
 
 Library code never prints: progress goes to the `on_row` callback (the CLI draws rich bars).
@@ -57,7 +57,8 @@ def iter_rows(spec: Spec) -> Iterator[Row]:
                 yield module.measure(instance, job, variant)
 
 
-def run(spec: Spec, out: str | Path, on_row: OnRow | None = None) -> Outcome:
+def run(spec: Spec, out: str | Path, on_row: OnRow | None = None,
+        fmt: str = "png") -> Outcome:
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     rows: list[Row] = []
@@ -67,12 +68,12 @@ def run(spec: Spec, out: str | Path, on_row: OnRow | None = None) -> Outcome:
         write_csv(partial, rows, _module(spec).COLUMNS)  # a long sweep cut short keeps its rows
         if on_row is not None:
             on_row(row)
-    outcome = write_outputs(spec, rows, out)
+    outcome = write_outputs(spec, rows, out, fmt=fmt)
     partial.unlink(missing_ok=True)
     return outcome
 
 
-def rebuild(spec: Spec, runs_csv: Path | list[Path], out: Path) -> Outcome:
+def rebuild(spec: Spec, runs_csv: Path | list[Path], out: Path, fmt: str = "png") -> Outcome:
     """Summaries and plots again from the rows of earlier (or interrupted) sweeps; several
     tables (sweeps over different points or seeds) are merged in job order."""
     rows: list[Row] = []
@@ -89,10 +90,12 @@ def rebuild(spec: Spec, runs_csv: Path | list[Path], out: Path) -> Outcome:
     paths = runs_csv if isinstance(runs_csv, list) else [runs_csv]
     return write_outputs(spec, rows, out, {"rebuilt_from": [str(p) for p in paths],
                                            "note": "rows come from the tables named here; "
-                                                   "points, reps and seeds are theirs"})
+                                                   "points, reps and seeds are theirs"},
+                         fmt=fmt)
 
 
-def write_outputs(spec: Spec, rows: list[Row], out: Path, note: dict | None = None) -> Outcome:
+def write_outputs(spec: Spec, rows: list[Row], out: Path, note: dict | None = None,
+                  fmt: str = "png") -> Outcome:
     module = _module(spec)
     if hasattr(module, "derive"):
         rows = module.derive(rows)
@@ -103,7 +106,7 @@ def write_outputs(spec: Spec, rows: list[Row], out: Path, note: dict | None = No
     write_csv(files[1], summary, summary_columns(module.KEYS, module.METRICS))
     write_text_atomic(files[2], summary_markdown(spec, summary, rows))
     write_json_atomic(files[3], {**spec.to_dict(), **(note or {})})
-    files += plots.plot_experiment(spec.name, summary, rows, out)
+    files += plots.plot_experiment(spec.name, summary, rows, out, fmt)
     return Outcome(rows, summary, files)
 
 
