@@ -138,3 +138,21 @@ def test_router_command_serves_and_stops_on_sigterm():
         if proc.poll() is None:
             proc.kill()
             proc.wait()
+
+
+@pytest.mark.zenoh
+def test_router_on_a_taken_port_or_a_bad_one_is_one_line():
+    first = subprocess.Popen(["gcbha", "router"], stdout=subprocess.PIPE, text=True,
+                             env={**os.environ, "PYTHONUNBUFFERED": "1"})
+    try:
+        port = first.stdout.readline().strip().rsplit(":", 1)[1]
+        for argv in (["--port", port], ["--port", "70000"]):
+            out = subprocess.run(["gcbha", "router", *argv], capture_output=True, text=True,
+                                 timeout=60)
+            assert out.returncode == 2
+            assert "Traceback" not in out.stderr and out.stderr.strip()
+            if argv[1] == port:  # argparse's own errors come with the usage line
+                assert len(out.stderr.strip().splitlines()) == 1 and port in out.stderr
+    finally:
+        first.send_signal(signal.SIGTERM)
+        first.wait(timeout=30)

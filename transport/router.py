@@ -20,8 +20,18 @@ DESCRIPTION = ("A standalone Zenoh router for a swarm: prints its endpoint (tcp/
                "the first line of stdout, then serves until SIGTERM or SIGINT.")
 
 
+def _port(text: str) -> int:
+    try:
+        port = int(text)
+    except ValueError:
+        port = -1
+    if not 0 <= port <= 65535:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected a TCP port, 0 to 65535")
+    return port
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--port", type=int, default=0, help="TCP port (0: a free one)")
+    parser.add_argument("--port", type=_port, default=0, help="TCP port (0: a free one)")
     parser.add_argument("--host", default=LOOPBACK,
                         help="address to listen on (0.0.0.0: every interface)")
     parser.add_argument("--also-listen", action="append", default=[], metavar="ENDPOINT",
@@ -51,8 +61,14 @@ def serve(args: argparse.Namespace) -> int:
     stop = threading.Event()
     for sig in (signal.SIGTERM, signal.SIGINT):
         signal.signal(sig, lambda *_: stop.set())
-    session, endpoint = start_router(args.port, host=args.host, lease_s=args.lease,
-                                     also_listen=args.also_listen)
+    try:
+        session, endpoint = start_router(args.port, host=args.host, lease_s=args.lease,
+                                         also_listen=args.also_listen)
+    except OSError as exc:  # the port is taken, the address is not this machine's, ...
+        reason = (f"cannot listen on {args.host}:{args.port}: {exc.strerror}" if exc.strerror
+                  else str(exc).split(" at /")[0])  # Zenoh's own message, without its source
+        print(f"router: {reason}", file=sys.stderr)
+        return 2
     try:
         sys.stdout.write(endpoint + "\n")
         sys.stdout.flush()
