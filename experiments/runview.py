@@ -6,12 +6,13 @@ the instance: their window is their parent's (Alg. 2 keeps it).
 """
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from gcbha.scenarios.formats import FormatError, instance_from_dict, load_instance
+from gcbha.scenarios.formats import (FormatError, check_made_for, fingerprint,
+                                     instance_from_dict, load_instance)
+from gcbha.scenarios.jsonio import InputFileError, read_json
 from gcbha.scenarios.grid import Cell
 from gcbha.scenarios.model import Instance
 
@@ -108,20 +109,28 @@ def view_from_objects(instance: Instance, allocation: dict, plan: dict | None = 
 # --- parts -----------------------------------------------------------------------------------
 def _read_json(source: str) -> Any:
     try:
-        return json.loads(Path(source).read_text())
-    except OSError as exc:
-        raise RunFileError(f"{source}: cannot read: {exc.strerror}") from None
-    except json.JSONDecodeError as exc:
-        raise RunFileError(f"{source}: not JSON: {exc.msg} at line {exc.lineno}") from None
+        return read_json(source)
+    except InputFileError as exc:
+        raise RunFileError(str(exc)) from None
 
 
 def _instance(source: str, data: dict, instance_path: str | Path | None) -> Instance:
+    """The instance the file is drawn against: `--instance` (refused when the file says it was
+    made for another one) or the one a report holds."""
     try:
+        held = (instance_from_dict(data["instance"], f"{source}: instance")
+                if isinstance(data.get("instance"), dict) else None)
         if instance_path is not None:
-            return load_instance(instance_path)
-        if isinstance(data.get("instance"), dict):
-            return instance_from_dict(data["instance"], f"{source}: instance")
-    except FormatError as exc:
+            instance = load_instance(instance_path)
+            for doc in (data, data.get("allocation"), data.get("plan")):
+                check_made_for(doc, instance, source, str(instance_path))
+            if held is not None and fingerprint(held) != fingerprint(instance):
+                raise RunFileError(f"{source}: holds instance {fingerprint(held)[:12]}..., not "
+                                   f"{instance_path} ({fingerprint(instance)[:12]}...)")
+            return instance
+        if held is not None:
+            return held
+    except (FormatError, InputFileError) as exc:
         raise RunFileError(str(exc)) from None
     raise RunFileError(f"{source}: instance: the file does not hold its instance; "
                        "pass --instance INSTANCE")

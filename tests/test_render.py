@@ -375,3 +375,26 @@ def test_html_player_moves_agents_between_frames(hand_report, tmp_path):
     assert seen["n"] == 2 * len(inst.agents)  # a footprint and an id per agent
     assert seen["t"] != "t = 0.0"
     assert all(isinstance(v, (int, float)) for xy in seen["xy"] for v in xy)
+
+
+def test_render_refuses_a_file_made_for_another_instance(tiny_instance, hand_report, tmp_path,
+                                                         capsys):
+    from conftest import TINY_LAYOUT
+
+    from gcbha.agents.allocation import save_allocation
+    from gcbha.scenarios.generate import generate_instance
+
+    other = generate_instance(np.random.default_rng(99), 4, 8, layout=TINY_LAYOUT)
+    save_instance(tiny_instance, tmp_path / "inst.json")
+    save_instance(other, tmp_path / "other.json")
+    save_allocation(allocate(tiny_instance, AllocConfig(algorithm="gcbha", seed=0)),
+                    tmp_path / "alloc.json", tiny_instance)
+    report, *_ = hand_report  # holds its own instance, the hand-made one
+    for doc in (tmp_path / "alloc.json", report):
+        assert main(["render", str(doc), "--instance", str(tmp_path / "other.json"),
+                     "-o", str(tmp_path / "x.png")]) == 2
+        err = capsys.readouterr().err.strip()
+        assert "\n" not in err and str(doc) in err and "other.json" in err
+        assert not (tmp_path / "x.png").exists()
+    assert main(["render", str(tmp_path / "alloc.json"), "--instance", str(tmp_path / "inst.json"),
+                 "-o", str(tmp_path / "x.png")]) == 0
