@@ -73,7 +73,7 @@ def _add_logging_flags(parser: argparse.ArgumentParser, default) -> None:
 
 def _command_of(argv: list[str]) -> str | None:
     """The command named on a command line, found without building any command's parser."""
-    pre = argparse.ArgumentParser(add_help=False)
+    pre = argparse.ArgumentParser(add_help=False, allow_abbrev=False)
     pre.add_argument("-v", "--verbose", action="count")
     pre.add_argument("--log-level")
     _, rest = pre.parse_known_args(argv)

@@ -114,9 +114,10 @@ def write_outputs(spec: Spec, rows: list[Row], out: Path, note: dict | None = No
 
 def summary_markdown(spec: Spec, summary: list[Row], rows: list[Row]) -> str:
     module = _module(spec)
-    reps = len({r.get("rep") for r in rows})
+    # n counted per point: merged shards all number their one repetition 0
+    runs = plots.runs_per_point([int(r["n"]) for r in summary])
     seeds = sorted({int(r["seed"]) for r in rows if r.get("seed") is not None})
-    text = (f"# {spec.name}: mean ± std over {reps} repetition(s) (seeds "
+    text = (f"# {spec.name}: mean ± std over the runs of each point ({runs}; seeds "
             f"{', '.join(map(str, seeds))}){' (quick)' if spec.quick else ''}\n\n")
     text += markdown_table(summary, module.KEYS, module.METRICS, module.HEADERS)
     failed = [r for r in rows if r.get("status") != "ok"]

@@ -316,6 +316,8 @@ def test_sweep_figures_redrawn_from_csv_in_every_format(tmp_path):
     svg = (tmp_path / "svg" / "exp1_fig8.svg").read_text()
     assert "interquartile range" in svg and "n = 2–3 runs per point" in svg
     assert "Fig. 8" not in svg  # no title baked in
+    # the merged shards each number their repetition 0: n is counted per point
+    assert "(n = 2–3; seeds 0, 1, 2)" in (tmp_path / "svg" / "exp1_summary.md").read_text()
 
 
 def test_runtime_axes_are_logarithmic_and_bars_stay_above_zero(monkeypatch, tmp_path):
