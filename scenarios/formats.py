@@ -16,8 +16,6 @@ Layout of a file::
 from __future__ import annotations
 
 import hashlib
-import json
-import math
 from dataclasses import fields
 from pathlib import Path
 from typing import Any
@@ -26,19 +24,23 @@ import numpy as np
 
 from .files import write_json_atomic
 from .jsonio import InputFileError, canonical_json, read_json
+from .fields import Fields, kind, show
 from .grid import Cell, GridMap
-from .model import Agent, Instance, Params, Task
+from .model import GENERAL, Agent, Instance, Params, Task, default_value
 from .warehouse import Layout
 
 KIND = "gcbha.instance"
 VERSION = 1
 FORMAT = f"{KIND}/{VERSION}"
 
+_TOP_FIELDS = ("format", "fingerprint", "generator", "map", "agents", "tasks", "params")
 _AGENT_FIELDS = ("id", "pos", "capacity", "cargo", "speed", "size")
 _TASK_FIELDS = ("id", "pickup", "delivery", "t_start", "t_end", "request", "cargo", "value",
                 "parent")
 _PARAM_FIELDS = ("lambda", "request_group", "capacity")
 _LAYOUT_FIELDS = tuple(f.name for f in fields(Layout))
+AGENT = Agent(id=0, pos=(0, 0))  # the defaults of an agent's optional fields
+PARAMS = Params()
 
 
 class FormatError(InputFileError):
@@ -153,56 +155,11 @@ def instance_from_dict(data: Any, source: str = "<instance>") -> Instance:
     return _Reader(source).instance(data)
 
 
-class _Reader:
-    """Type checks that name the field path; one object per file so that errors carry its name."""
+class _Reader(Fields):
+    """The instance checks; one object per file so that errors carry its name."""
 
     def __init__(self, source: str) -> None:
-        self.source = source
-
-    def fail(self, field: str, reason: str) -> FormatError:
-        return FormatError(self.source, field, reason)
-
-    # primitive checks
-    def obj(self, value: Any, field: str, keys: tuple[str, ...],
-            optional: tuple[str, ...] = ()) -> dict[str, Any]:
-        if not isinstance(value, dict):
-            raise self.fail(field, f"expected an object, got {_kind(value)}")
-        for key in keys:
-            if key not in value:
-                raise self.fail(_join(field, key), "missing")
-        for key in value:
-            if key not in keys and key not in optional:
-                raise self.fail(_join(field, str(key)), "unknown field")
-        return value
-
-    def array(self, value: Any, field: str) -> list[Any]:
-        if not isinstance(value, list):
-            raise self.fail(field, f"expected a list, got {_kind(value)}")
-        return value
-
-    def integer(self, value: Any, field: str, minimum: int | None = None) -> int:
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise self.fail(field, f"expected an integer, got {_show(value)}")
-        if minimum is not None and value < minimum:
-            raise self.fail(field, f"must be at least {minimum}, got {value}")
-        return value
-
-    def number(self, value: Any, field: str) -> float:
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise self.fail(field, f"expected a number, got {_show(value)}")
-        if not math.isfinite(value):
-            raise self.fail(field, f"must be a finite number, got {value}")
-        return float(value)
-
-    def string(self, value: Any, field: str) -> str:
-        if not isinstance(value, str) or not value:
-            raise self.fail(field, f"expected a non-empty string, got {_show(value)}")
-        return value
-
-    def boolean(self, value: Any, field: str) -> bool:
-        if not isinstance(value, bool):
-            raise self.fail(field, f"expected true or false, got {_show(value)}")
-        return value
+        super().__init__(source, FormatError)
 
     def cell(self, value: Any, field: str, grid: GridMap, size: int = 1) -> Cell:
         pair = self.array(value, field)
@@ -218,30 +175,24 @@ class _Reader:
 
     # the document
     def instance(self, data: Any) -> Instance:
-        if not isinstance(data, dict):
-            raise self.fail("(top level)", f"expected an object, got {_kind(data)}")
-        self.check_format(data.get("format"))
-        doc = self.obj(data, "", ("format", "map", "agents", "tasks", "params"),
-                       optional=("fingerprint", "generator"))
+        self.check_format(self.obj(data, "").get("format", FORMAT))
+        doc = self.obj(data, "", required=("map", "agents", "tasks"), optional=_TOP_FIELDS)
         grid, layout = self.map(doc["map"])
+        params = self.params(doc.get("params", {}))
         agents = self.agents(doc["agents"], grid)
-        tasks = self.tasks(doc["tasks"], grid)
-        params = self.params(doc["params"])
+        tasks = self.tasks(doc["tasks"], grid, params)
         generator = doc.get("generator")
-        if generator is not None and not isinstance(generator, dict):
-            raise self.fail("generator", f"expected an object, got {_kind(generator)}")
-        instance = Instance(grid=grid, agents=agents, tasks=tasks, params=params, layout=layout,
-                            generator=generator)
+        if generator is not None:
+            self.obj(generator, "generator")
         if "fingerprint" in doc:  # for readers of the file; always recomputed, so a hand
             stated = doc["fingerprint"]  # edit needs no change here
             if not isinstance(stated, str) or not _is_fingerprint(stated):
                 raise self.fail("fingerprint",
                                 f"expected 64 hexadecimal digits, got {_show(stated)}")
-        return instance
+        return Instance(grid=grid, agents=agents, tasks=tasks, params=params, layout=layout,
+                        generator=generator)
 
     def check_format(self, value: Any) -> None:
-        if value is None:
-            raise self.fail("format", f"missing (expected {FORMAT!r})")
         if not isinstance(value, str):
             raise self.fail("format", f"expected a string, got {_show(value)}")
         kind, _, version = value.partition("/")
@@ -252,10 +203,13 @@ class _Reader:
                                       f"(this program reads version {VERSION})")
 
     def map(self, value: Any) -> tuple[GridMap, Layout | None]:
-        m = self.obj(value, "map", ("width", "height", "grid"), optional=("layout",))
-        width = self.integer(m["width"], "map.width", minimum=1)
-        height = self.integer(m["height"], "map.height", minimum=1)
+        m = self.obj(value, "map", required=("grid",), optional=("width", "height", "layout"))
         rows = self.array(m["grid"], "map.grid")
+        if not rows:
+            raise self.fail("map.grid", "no rows")
+        first = rows[0] if isinstance(rows[0], str) else ""
+        height = self.integer(m.get("height", len(rows)), "map.height", minimum=1)
+        width = self.integer(m.get("width", len(first)), "map.width", minimum=1)
         if len(rows) != height:
             raise self.fail("map.grid", f"{len(rows)} rows, but map.height is {height}")
         blocked = np.zeros((height, width), dtype=bool)
@@ -276,15 +230,15 @@ class _Reader:
         return grid, layout
 
     def layout(self, value: Any, grid: GridMap) -> Layout:
-        raw = self.obj(value, "map.layout", _LAYOUT_FIELDS)
+        raw = self.obj(value, "map.layout", required=_LAYOUT_FIELDS)
         args = {k: self.integer(raw[k], f"map.layout.{k}") for k in _LAYOUT_FIELDS}
+        if (args["width"], args["height"]) != (grid.width, grid.height):
+            raise self.fail("map.layout", f"is {args['width']}x{args['height']}, "
+                                          f"the map {grid.width}x{grid.height}")
         try:
             layout = Layout(**args)
         except ValueError as exc:
             raise self.fail("map.layout", str(exc).removeprefix("layout: ")) from None
-        if (layout.width, layout.height) != (grid.width, grid.height):
-            raise self.fail("map.layout", f"is {layout.width}x{layout.height}, "
-                                          f"the map {grid.width}x{grid.height}")
         diff = np.argwhere(layout.blocked() != grid.blocked)
         if len(diff):
             y, x = (int(v) for v in diff[0])
@@ -297,20 +251,19 @@ class _Reader:
         seen: set[int] = set()
         for i, item in enumerate(items):
             f = f"agents[{i}]"
-            a = self.obj(item, f, _AGENT_FIELDS)
+            a = self.obj(item, f, required=("id", "pos"), optional=_AGENT_FIELDS)
             agent_id = self.integer(a["id"], f"{f}.id")
             if agent_id in seen:
                 raise self.fail(f"{f}.id", f"duplicate agent id {agent_id}")
             seen.add(agent_id)
-            size = self.integer(a["size"], f"{f}.size", minimum=1)
-            speed = self.integer(a["speed"], f"{f}.speed", minimum=1)
-            capacity = self.number(a["capacity"], f"{f}.capacity")
-            if capacity < 0:
-                raise self.fail(f"{f}.capacity", f"must not be negative, got {capacity:g}")
-            cargo = self.array(a["cargo"], f"{f}.cargo")
+            size = self.integer(a.get("size", AGENT.size), f"{f}.size", minimum=1)
+            speed = self.integer(a.get("speed", AGENT.speed), f"{f}.speed", minimum=1)
+            capacity = self.number(a.get("capacity", AGENT.capacity), f"{f}.capacity",
+                                   minimum=0.0)
+            cargo = self.array(a.get("cargo", list(AGENT.cargo)), f"{f}.cargo")
             if not cargo:
                 raise self.fail(f"{f}.cargo", "must list at least one cargo type")
-            cargo_t = tuple(self.string(c, f"{f}.cargo[{j}]") for j, c in enumerate(cargo))
+            cargo_t = tuple(self.text(c, f"{f}.cargo[{j}]") for j, c in enumerate(cargo))
             pos = self.cell(a["pos"], f"{f}.pos", grid, size)
             agents.append(Agent(id=agent_id, pos=pos, capacity=capacity, cargo=cargo_t,
                                 speed=speed, size=size))
@@ -323,59 +276,44 @@ class _Reader:
                                     "(the planner needs whole ticks per cell)")
         return agents
 
-    def tasks(self, value: Any, grid: GridMap) -> list[Task]:
+    def tasks(self, value: Any, grid: GridMap, params: Params) -> list[Task]:
         items = self.array(value, "tasks")
         tasks: list[Task] = []
         seen: set[int] = set()
         for i, item in enumerate(items):
             f = f"tasks[{i}]"
-            t = self.obj(item, f, _TASK_FIELDS)
+            t = self.obj(item, f, required=("id", "pickup", "delivery", "t_end", "request"),
+                         optional=_TASK_FIELDS)
             task_id = self.integer(t["id"], f"{f}.id")
             if task_id in seen:
                 raise self.fail(f"{f}.id", f"duplicate task id {task_id}")
             seen.add(task_id)
             pickup = self.cell(t["pickup"], f"{f}.pickup", grid)
             delivery = self.cell(t["delivery"], f"{f}.delivery", grid)
-            t_start = self.number(t["t_start"], f"{f}.t_start")
-            if t_start < 0:
-                raise self.fail(f"{f}.t_start", f"must not be negative, got {t_start:g}")
+            t_start = self.number(t.get("t_start", 0.0), f"{f}.t_start", minimum=0.0)
             t_end = self.number(t["t_end"], f"{f}.t_end")
             if t_end < t_start:
                 raise self.fail(f"{f}.t_end", f"{t_end:g} is before t_start {t_start:g}")
-            request = self.number(t["request"], f"{f}.request")
-            if request <= 0:
-                raise self.fail(f"{f}.request", f"must be positive, got {request:g}")
-            value_ = self.number(t["value"], f"{f}.value")
-            if value_ < 0:
-                raise self.fail(f"{f}.value", f"must not be negative, got {value_:g}")
-            cargo = self.string(t["cargo"], f"{f}.cargo")
-            parent = None if t["parent"] is None else self.integer(t["parent"], f"{f}.parent")
+            request = self.number(t["request"], f"{f}.request", positive=True)
+            value_ = self.number(t.get("value", default_value(request, params.capacity)), f"{f}.value",
+                                 minimum=0.0)
+            cargo = self.text(t.get("cargo", GENERAL), f"{f}.cargo")
+            parent = t.get("parent")
+            parent = None if parent is None else self.integer(parent, f"{f}.parent")
             tasks.append(Task(id=task_id, pickup=pickup, delivery=delivery, t_start=t_start,
                               t_end=t_end, request=request, cargo=cargo, value=value_,
                               parent=parent))
         return tasks
 
     def params(self, value: Any) -> Params:
-        p = self.obj(value, "params", _PARAM_FIELDS)
-        lam = self.number(p["lambda"], "params.lambda")
+        p = self.obj(value, "params", optional=_PARAM_FIELDS)
+        lam = self.number(p.get("lambda", PARAMS.lam), "params.lambda")
         if not 0 < lam <= 1:
             raise self.fail("params.lambda", f"must be in (0, 1], got {lam:g}")
-        group = self.number(p["request_group"], "params.request_group")
-        if group <= 0:
-            raise self.fail("params.request_group", f"must be positive, got {group:g}")
-        capacity = self.boolean(p["capacity"], "params.capacity")
+        group = self.number(p.get("request_group", PARAMS.request_group),
+                            "params.request_group", positive=True)
+        capacity = self.boolean(p.get("capacity", PARAMS.capacity), "params.capacity")
         return Params(lam=lam, request_group=group, capacity=capacity)
 
 
-def _join(field: str, key: str) -> str:
-    return f"{field}.{key}" if field else key
-
-
-def _kind(value: Any) -> str:
-    return {dict: "an object", list: "a list", str: "a string", bool: "a boolean",
-            type(None): "null"}.get(type(value), "a number")
-
-
-def _show(value: Any) -> str:
-    text = json.dumps(value)
-    return text if len(text) <= 40 else text[:37] + "..."
+_kind, _show = kind, show

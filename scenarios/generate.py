@@ -48,7 +48,8 @@ import numpy as np
 from scipy import ndimage
 
 from .grid import Cell, GridMap
-from .model import GENERAL, SPECIAL, Agent, Instance, Params, Task
+from .model import (GENERAL, SPECIAL, UNIFORM_VALUE, VALUE_PER_REQUEST, Agent, Instance, Params,
+                    Task)
 from .warehouse import Layout, warehouse
 
 
@@ -64,8 +65,6 @@ SMALL = AgentType(speed=1, capacity=100.0, size=1, cargo=(GENERAL,))
 LARGE = AgentType(speed=2, capacity=200.0, size=2, cargo=(GENERAL, SPECIAL))
 GENERAL_REQUEST = (10, 50)  # inclusive
 LARGE_REQUEST = (201, 300)  # inclusive: (200, 300] in integers
-VALUE_PER_REQUEST = 10.0
-UNIFORM_VALUE = 100.0
 GENERATOR = "gcbha.generate/table3"  # names the generator in an instance's `generator` record
 
 

@@ -9,6 +9,13 @@ from .warehouse import Layout
 
 GENERAL = "general"
 SPECIAL = "special"
+VALUE_PER_REQUEST = 10.0  # Table III: a task is worth 10 per unit of request ...
+UNIFORM_VALUE = 100.0  # ... or 100, every task alike, when capacities are ignored
+
+
+def default_value(request: float, capacity: bool = True) -> float:
+    """A task's value by Table III's rule (the generator's, and a file's default)."""
+    return VALUE_PER_REQUEST * request if capacity else UNIFORM_VALUE
 
 
 @dataclass(frozen=True)

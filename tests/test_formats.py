@@ -63,7 +63,6 @@ def _grid_row(y, row):
 
 BAD = [
     # (id, mutation, field, reason pattern)
-    ("missing format", _set(("format",), _DELETE), "format", "missing"),
     ("unknown format", _set(("format",), "gcbha.plan/1"), "format", "unknown format"),
     ("unknown version", _set(("format",), "gcbha.instance/2"), "format", "unsupported version"),
     ("format not a string", _set(("format",), 1), "format", "expected a string"),
@@ -161,3 +160,50 @@ def test_format_error_is_a_value_error_with_parts():
     assert isinstance(err, ValueError)
     assert str(err) == "f.json: tasks[3].pickup: is on a blocked cell"
     assert (err.source, err.field) == ("f.json", "tasks[3].pickup")
+
+
+MINIMAL = {
+    "map": {"grid": ["......", ".@@@@.", "......"]},
+    "agents": [{"id": 0, "pos": [0, 0]}, {"id": 1, "pos": [5, 2]}],
+    "tasks": [{"id": 0, "pickup": [1, 0], "delivery": [4, 2], "t_start": 0, "t_end": 40,
+               "request": 20}],
+}
+
+
+def test_minimal_hand_written_instance_gets_its_defaults(tmp_path):
+    path = tmp_path / "min.json"
+    path.write_text(json.dumps(MINIMAL))
+    inst = load_instance(path)
+    assert (inst.grid.width, inst.grid.height) == (6, 3) and inst.layout is None
+    a = inst.agents[0]
+    assert (a.capacity, a.cargo, a.speed, a.size) == (100.0, ("general",), 1, 1)
+    t = inst.tasks[0]
+    assert (t.cargo, t.value, t.parent, t.root) == ("general", 200.0, None, 0)
+    assert (inst.params.lam, inst.params.request_group, inst.params.capacity) == (0.1, 50.0, True)
+    # writing it out spells every default, and reads back as the same instance
+    save_instance(inst, tmp_path / "full.json")
+    assert load_instance(tmp_path / "full.json") == inst
+    off = copy.deepcopy(MINIMAL)
+    off["params"] = {"capacity": False}
+    del off["tasks"][0]["t_start"]
+    no_capacity = instance_from_dict(off)
+    assert no_capacity.tasks[0].value == 100.0 and no_capacity.tasks[0].t_start == 0.0
+
+
+def test_minimal_instance_allocates_and_plans(tmp_path, capsys):
+    from gcbha.main import main
+
+    inst, alloc, plan = (str(tmp_path / n) for n in ("i.json", "a.json", "p.json"))
+    (tmp_path / "i.json").write_text(json.dumps(MINIMAL))
+    assert main(["allocate", inst, "-o", alloc, "--quiet"]) == 0
+    assert main(["check", inst, alloc]) == 0
+    assert main(["plan", inst, alloc, "-o", plan]) == 0
+    assert main(["check-plan", inst, plan, "--allocation", alloc]) == 0
+    assert "valid" in capsys.readouterr().out
+
+
+def test_stated_width_and_height_must_match_the_grid():
+    bad = copy.deepcopy(MINIMAL)
+    bad["map"]["width"] = 7
+    with pytest.raises(FormatError, match=r"map\.grid\[0\]: 6 cells, but map\.width is 7"):
+        instance_from_dict(bad)
