@@ -11,8 +11,8 @@ from rich.console import Console
 from rich.markup import escape
 from rich.table import Table
 
-from .formats import (FormatError, describe_generator, fingerprint, load_instance,
-                      save_instance)
+from .formats import (FormatError, describe_generator, fingerprint, instance_from_dict,
+                      instance_to_dict, load_instance, save_instance)
 from .generate import (GENERAL_REQUEST, LARGE, LARGE_REQUEST, SMALL, VALUE_PER_REQUEST,
                        AgentType, generate_instance)
 from .grid import GridMap, MapFormatError
@@ -99,6 +99,10 @@ def cmd_instance(args: argparse.Namespace) -> int:
     except ValueError as exc:
         return _fail(f"instance: {exc}")
     instance.generator = {**(instance.generator or {}), "seed": args.seed, "map": args.map}
+    try:  # what is written must read back: the bounds of every input file hold for it too
+        instance_from_dict(instance_to_dict(instance), "instance")
+    except FormatError as exc:
+        return _fail(str(exc))
     try:
         save_instance(instance, args.output)
     except OSError as exc:

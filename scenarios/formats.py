@@ -16,6 +16,7 @@ Layout of a file::
 from __future__ import annotations
 
 import hashlib
+import math
 from dataclasses import fields
 from pathlib import Path
 from typing import Any
@@ -24,6 +25,7 @@ import numpy as np
 
 from .files import write_json_atomic
 from .jsonio import InputFileError, canonical_json, read_json
+from .limits import LIMITS
 from .fields import Fields, kind, show
 from .grid import Cell, GridMap
 from .model import GENERAL, Agent, Instance, Params, Task, default_value
@@ -150,6 +152,15 @@ def load_instance(path: str | Path) -> Instance:
     return instance_from_dict(data, source)
 
 
+def piece_counts(tasks: list[Task], agents: list[Agent]) -> list[int]:
+    """How many pieces each task decomposes into under Alg. 2 as `agents.tasks.decompose`
+    splits it: one if the largest capacity holds it, else pieces of the smallest capacity."""
+    if not agents:
+        return [1] * len(tasks)
+    big, small = max(a.capacity for a in agents), min(a.capacity for a in agents)
+    return [1 if t.request <= big else math.ceil(t.request / small) for t in tasks]
+
+
 def instance_from_dict(data: Any, source: str = "<instance>") -> Instance:
     """Validate `data` completely and build the instance; raises `FormatError` on the first fault."""
     return _Reader(source).instance(data)
@@ -181,6 +192,8 @@ class _Reader(Fields):
         params = self.params(doc.get("params", {}))
         agents = self.agents(doc["agents"], grid)
         tasks = self.tasks(doc["tasks"], grid, params)
+        if params.capacity:
+            self.check_pieces(tasks, agents)
         generator = doc.get("generator")
         if generator is not None:
             self.obj(generator, "generator")
@@ -191,6 +204,18 @@ class _Reader(Fields):
                                 f"expected 64 hexadecimal digits, got {_show(stated)}")
         return Instance(grid=grid, agents=agents, tasks=tasks, params=params, layout=layout,
                         generator=generator)
+
+    def check_pieces(self, tasks: list[Task], agents: list[Agent]) -> None:
+        """Refuse work that decomposes (Alg. 2) into more pieces than the bound."""
+        counts = piece_counts(tasks, agents)
+        total = sum(counts)
+        if total > LIMITS.max_pieces:
+            i = max(range(len(counts)), key=counts.__getitem__)
+            smallest = min(a.capacity for a in agents)
+            raise self.fail("tasks", f"decompose into {total} pieces, more than "
+                                     f"{LIMITS.max_pieces}; tasks[{i}] alone (request "
+                                     f"{tasks[i].request:g}) into {counts[i]} pieces of the "
+                                     f"smallest capacity {smallest:g}")
 
     def check_format(self, value: Any) -> None:
         if not isinstance(value, str):
@@ -204,12 +229,17 @@ class _Reader(Fields):
 
     def map(self, value: Any) -> tuple[GridMap, Layout | None]:
         m = self.obj(value, "map", required=("grid",), optional=("width", "height", "layout"))
-        rows = self.array(m["grid"], "map.grid")
+        rows = self.array(m["grid"], "map.grid", maximum=LIMITS.max_side)
         if not rows:
             raise self.fail("map.grid", "no rows")
         first = rows[0] if isinstance(rows[0], str) else ""
-        height = self.integer(m.get("height", len(rows)), "map.height", minimum=1)
-        width = self.integer(m.get("width", len(first)), "map.width", minimum=1)
+        height = self.integer(m.get("height", len(rows)), "map.height", minimum=1,
+                              maximum=LIMITS.max_side)
+        width = self.integer(m.get("width", len(first)), "map.width", minimum=1,
+                             maximum=LIMITS.max_side)
+        if width * height > LIMITS.max_cells:
+            raise self.fail("map", f"{width}x{height} is {width * height} cells, more than "
+                                   f"{LIMITS.max_cells}")
         if len(rows) != height:
             raise self.fail("map.grid", f"{len(rows)} rows, but map.height is {height}")
         blocked = np.zeros((height, width), dtype=bool)
@@ -231,7 +261,8 @@ class _Reader(Fields):
 
     def layout(self, value: Any, grid: GridMap) -> Layout:
         raw = self.obj(value, "map.layout", required=_LAYOUT_FIELDS)
-        args = {k: self.integer(raw[k], f"map.layout.{k}") for k in _LAYOUT_FIELDS}
+        args = {k: self.integer(raw[k], f"map.layout.{k}", minimum=0, maximum=LIMITS.max_side)
+                for k in _LAYOUT_FIELDS}
         if (args["width"], args["height"]) != (grid.width, grid.height):
             raise self.fail("map.layout", f"is {args['width']}x{args['height']}, "
                                           f"the map {grid.width}x{grid.height}")
@@ -246,21 +277,26 @@ class _Reader(Fields):
         return layout
 
     def agents(self, value: Any, grid: GridMap) -> list[Agent]:
-        items = self.array(value, "agents")
+        items = self.array(value, "agents", maximum=LIMITS.max_agents)
+        if not items:
+            raise self.fail("agents", "must list at least one agent")
         agents: list[Agent] = []
         seen: set[int] = set()
         for i, item in enumerate(items):
             f = f"agents[{i}]"
             a = self.obj(item, f, required=("id", "pos"), optional=_AGENT_FIELDS)
-            agent_id = self.integer(a["id"], f"{f}.id")
+            agent_id = self.ident(a["id"], f"{f}.id")
             if agent_id in seen:
                 raise self.fail(f"{f}.id", f"duplicate agent id {agent_id}")
             seen.add(agent_id)
-            size = self.integer(a.get("size", AGENT.size), f"{f}.size", minimum=1)
-            speed = self.integer(a.get("speed", AGENT.speed), f"{f}.speed", minimum=1)
+            size = self.integer(a.get("size", AGENT.size), f"{f}.size", minimum=1,
+                                maximum=LIMITS.max_size)
+            speed = self.integer(a.get("speed", AGENT.speed), f"{f}.speed", minimum=1,
+                                 maximum=LIMITS.max_speed)
             capacity = self.number(a.get("capacity", AGENT.capacity), f"{f}.capacity",
-                                   minimum=0.0)
-            cargo = self.array(a.get("cargo", list(AGENT.cargo)), f"{f}.cargo")
+                                   positive=True, maximum=LIMITS.max_capacity)
+            cargo = self.array(a.get("cargo", list(AGENT.cargo)), f"{f}.cargo",
+                               maximum=LIMITS.max_cargo_types)
             if not cargo:
                 raise self.fail(f"{f}.cargo", "must list at least one cargo type")
             cargo_t = tuple(self.text(c, f"{f}.cargo[{j}]") for j, c in enumerate(cargo))
@@ -277,29 +313,31 @@ class _Reader(Fields):
         return agents
 
     def tasks(self, value: Any, grid: GridMap, params: Params) -> list[Task]:
-        items = self.array(value, "tasks")
+        items = self.array(value, "tasks", maximum=LIMITS.max_tasks)
         tasks: list[Task] = []
         seen: set[int] = set()
         for i, item in enumerate(items):
             f = f"tasks[{i}]"
             t = self.obj(item, f, required=("id", "pickup", "delivery", "t_end", "request"),
                          optional=_TASK_FIELDS)
-            task_id = self.integer(t["id"], f"{f}.id")
+            task_id = self.ident(t["id"], f"{f}.id")
             if task_id in seen:
                 raise self.fail(f"{f}.id", f"duplicate task id {task_id}")
             seen.add(task_id)
             pickup = self.cell(t["pickup"], f"{f}.pickup", grid)
             delivery = self.cell(t["delivery"], f"{f}.delivery", grid)
-            t_start = self.number(t.get("t_start", 0.0), f"{f}.t_start", minimum=0.0)
-            t_end = self.number(t["t_end"], f"{f}.t_end")
+            t_start = self.number(t.get("t_start", 0.0), f"{f}.t_start", minimum=0.0,
+                                  maximum=LIMITS.max_time)
+            t_end = self.number(t["t_end"], f"{f}.t_end", maximum=LIMITS.max_time)
             if t_end < t_start:
                 raise self.fail(f"{f}.t_end", f"{t_end:g} is before t_start {t_start:g}")
-            request = self.number(t["request"], f"{f}.request", positive=True)
-            value_ = self.number(t.get("value", default_value(request, params.capacity)), f"{f}.value",
-                                 minimum=0.0)
+            request = self.number(t["request"], f"{f}.request", positive=True,
+                                  maximum=LIMITS.max_request)
+            value_ = self.number(t.get("value", default_value(request, params.capacity)),
+                                 f"{f}.value", minimum=0.0, maximum=LIMITS.max_value)
             cargo = self.text(t.get("cargo", GENERAL), f"{f}.cargo")
             parent = t.get("parent")
-            parent = None if parent is None else self.integer(parent, f"{f}.parent")
+            parent = None if parent is None else self.ident(parent, f"{f}.parent")
             tasks.append(Task(id=task_id, pickup=pickup, delivery=delivery, t_start=t_start,
                               t_end=t_end, request=request, cargo=cargo, value=value_,
                               parent=parent))
@@ -311,7 +349,7 @@ class _Reader(Fields):
         if not 0 < lam <= 1:
             raise self.fail("params.lambda", f"must be in (0, 1], got {lam:g}")
         group = self.number(p.get("request_group", PARAMS.request_group),
-                            "params.request_group", positive=True)
+                            "params.request_group", positive=True, maximum=LIMITS.max_request)
         capacity = self.boolean(p.get("capacity", PARAMS.capacity), "params.capacity")
         return Params(lam=lam, request_group=group, capacity=capacity)
 

@@ -48,6 +48,7 @@ import numpy as np
 from scipy import ndimage
 
 from .grid import Cell, GridMap
+from .limits import LIMITS
 from .model import (GENERAL, SPECIAL, UNIFORM_VALUE, VALUE_PER_REQUEST, Agent, Instance, Params,
                     Task)
 from .warehouse import Layout, warehouse
@@ -175,10 +176,10 @@ def window_horizon(tasks: list[Task], agents: list[Agent], direct: list[float],
 
 # --- helpers ---------------------------------------------------------------------------------
 def _check(n_agents: int, n_tasks: int, *shares: float) -> None:
-    if n_agents < 1:
-        raise ValueError(f"agents: need at least one agent, got {n_agents}")
-    if n_tasks < 0:
-        raise ValueError(f"tasks: must not be negative, got {n_tasks}")
+    if not 1 <= n_agents <= LIMITS.max_agents:
+        raise ValueError(f"agents: need 1 to {LIMITS.max_agents} agents, got {n_agents}")
+    if not 0 <= n_tasks <= LIMITS.max_tasks:
+        raise ValueError(f"tasks: need 0 to {LIMITS.max_tasks} tasks, got {n_tasks}")
     names = ("large agent share", "large task share", "special share", "release", "slack")
     for name, share in zip(names, shares):
         if not 0.0 <= share <= 1.0:
@@ -190,10 +191,12 @@ def _check(n_agents: int, n_tasks: int, *shares: float) -> None:
 def _check_types(small: AgentType, large: AgentType, general: tuple[int, int],
                  big: tuple[int, int], per_request: float, uniform: float) -> None:
     for name, t in (("small agents", small), ("large agents", large)):
-        if t.speed < 1 or t.size < 1:
-            raise ValueError(f"{name}: speed and size must be at least 1")
-        if t.capacity < 0:
-            raise ValueError(f"{name}: capacity must not be negative")
+        if not (1 <= t.speed <= LIMITS.max_speed and 1 <= t.size <= LIMITS.max_size):
+            raise ValueError(f"{name}: speed must be in 1..{LIMITS.max_speed} and size in "
+                             f"1..{LIMITS.max_size}")
+        if not 0 < t.capacity <= LIMITS.max_capacity:
+            raise ValueError(f"{name}: capacity must be positive and at most "
+                             f"{LIMITS.max_capacity:g}")
         if not t.cargo:
             raise ValueError(f"{name}: must carry at least one cargo type")
     fast, slow = max(small.speed, large.speed), min(small.speed, large.speed)
@@ -201,8 +204,9 @@ def _check_types(small: AgentType, large: AgentType, general: tuple[int, int],
         raise ValueError(f"speeds: {slow} does not divide {fast} (the planner needs whole ticks "
                          "per cell)")
     for name, (lo, hi) in (("general request", general), ("large request", big)):
-        if not 0 < lo <= hi:
-            raise ValueError(f"{name}: need 0 < low <= high, got [{lo}, {hi}]")
+        if not 0 < lo <= hi <= LIMITS.max_request:
+            raise ValueError(f"{name}: need 0 < low <= high <= {LIMITS.max_request:g}, "
+                             f"got [{lo}, {hi}]")
     if per_request < 0 or uniform < 0:
         raise ValueError("value: must not be negative")
 

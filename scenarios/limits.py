@@ -13,9 +13,11 @@ from dataclasses import dataclass
 @dataclass(frozen=True)
 class Limits:
     max_id: int = 2**31 - 1  # ids and ticks: 0 <= id <= max_id
-    max_agents: int = 10_000
-    max_tasks: int = 100_000
-    max_pieces: int = 20_000  # pieces all tasks decompose into together (Alg. 2)
+    max_agents: int = 1_000
+    max_tasks: int = 5_000
+    # pieces all tasks decompose into together (Alg. 2); grouping (Alg. 3) holds a distance
+    # matrix of 2 x pieces squared entries: 5,000 pieces are 800 MB
+    max_pieces: int = 5_000
     max_side: int = 4096  # map width and height
     max_cells: int = 4096 * 1024
     max_speed: int = 64  # cells per time unit

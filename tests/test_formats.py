@@ -102,7 +102,7 @@ BAD = [
     ("request not a number", _set(("tasks", 0, "request"), "20"), r"tasks\[0\]\.request",
      "expected a number"),
     ("negative capacity", _set(("agents", 0, "capacity"), -1), r"agents\[0\]\.capacity",
-     "negative"),
+     "positive"),
     ("t_end before t_start", _set(("tasks", 1, "t_end"), 4), r"tasks\[1\]\.t_end", "before"),
     ("negative t_start", _set(("tasks", 0, "t_start"), -1), r"tasks\[0\]\.t_start", "negative"),
     ("NaN time", _set(("tasks", 0, "t_start"), float("nan")), r"tasks\[0\]\.t_start", "finite"),
