@@ -128,8 +128,7 @@ def allocation_doc_from_dict(data: Any, source: str = "<allocation>",
     keep windows, capacities and their stated ETAs is the validator's (`validate.py`) job."""
     f = Fields(source)
     doc = f.obj(f.tagged(data, FORMAT), "", required=("format", "agents"), open_=True)
-    if instance is not None:
-        check_made_for(doc, instance, source, instance_source)
+    check_made_for(doc, instance, source, instance_source)
     for key in ("algorithm", "estimator"):
         if key in doc:
             f.text(doc[key], key)

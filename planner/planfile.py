@@ -69,14 +69,10 @@ def plan_from_dict(data: Any, src: str = "<plan>", instance: Instance | None = N
     instance, or naming an agent the instance does not have, is refused too."""
     f = Fields(src, PlanFormatError)
     doc = f.obj(f.tagged(data, FORMAT), "", required=("format", "tick", "agents"), optional=_TOP)
-    if instance is not None:
-        try:
-            check_made_for(doc, instance, src, instance_source)
-        except InputFileError as exc:
-            raise PlanFormatError(exc.source, exc.field, exc.reason) from None
-    elif "made_for" in doc:
-        f.obj(doc["made_for"], "made_for", required=("fingerprint",),
-              optional=("fingerprint", "generator"))
+    try:
+        check_made_for(doc, instance, src, instance_source)
+    except InputFileError as exc:
+        raise PlanFormatError(exc.source, exc.field, exc.reason) from None
     tick = f.number(doc["tick"], "tick", positive=True, maximum=LIMITS.max_time)
     known = None if instance is None else {a.id for a in instance.agents}
     out = []

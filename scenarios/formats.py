@@ -104,19 +104,24 @@ def made_for(instance: Instance) -> dict[str, Any]:
     return out
 
 
-def check_made_for(doc: Any, instance: Instance, source: str, instance_source: str) -> None:
+def check_made_for(doc: Any, instance: Instance | None, source: str,
+                   instance_source: str = "the instance") -> None:
     """Refuse a document whose `made_for` names another instance than `instance` (one line:
-    `ALLOC.json: made for instance 3f2a9c1b0d4e..., not INST.json (9c1b...)`). A document
-    without `made_for` (written by hand or by another tool) is not refused here."""
+    `ALLOC.json: made for instance 3f2a9c1b0d4e..., not INST.json (9c1b...)`), or is not a
+    `made_for` at all (checked also without `instance`). A document without `made_for`
+    (written by hand or by another tool) is not refused here."""
     if not isinstance(doc, dict) or "made_for" not in doc:
         return
-    ref = doc["made_for"]
-    if not isinstance(ref, dict):
-        raise InputFileError(source, "made_for", f"expected an object, got {_kind(ref)}")
-    want = ref.get("fingerprint")
+    f = Fields(source)
+    ref = f.obj(doc["made_for"], "made_for", required=("fingerprint",),
+                optional=("generator",))
+    want = ref["fingerprint"]
     if not isinstance(want, str) or not _is_fingerprint(want):
-        raise InputFileError(source, "made_for.fingerprint",
-                             f"expected 64 hexadecimal digits, got {_show(want)}")
+        raise f.fail("made_for.fingerprint", f"expected 64 hexadecimal digits, got {_show(want)}")
+    if "generator" in ref:
+        f.obj(ref["generator"], "made_for.generator")
+    if instance is None:
+        return
     have = fingerprint(instance)
     if want != have:
         how = describe_generator(ref.get("generator"))

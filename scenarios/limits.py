@@ -33,10 +33,15 @@ class Limits:
         """All bounds in one line (for the documentation and `--help`)."""
         return (f"ids 0..{self.max_id}; 1..{self.max_agents} agents; at most {self.max_tasks} "
                 f"tasks and {self.max_pieces} pieces; maps up to {self.max_side}x{self.max_side} "
-                f"({self.max_cells} cells); speeds 1..{self.max_speed}; sizes 1..{self.max_size}; "
-                f"capacities and requests positive, at most {self.max_capacity:g} and "
-                f"{self.max_request:g}; times 0..{self.max_time:g}; values 0..{self.max_value:g}; "
-                f"names up to {self.max_text} characters; every number finite")
+                f"and {self.max_cells} cells; speeds 1..{self.max_speed}; sizes "
+                f"1..{self.max_size}; capacities and requests positive, at most "
+                f"{_e(self.max_capacity)} and {_e(self.max_request)}; times "
+                f"0..{_e(self.max_time)}; values 0..{_e(self.max_value)}; names up to "
+                f"{self.max_text} characters; every number finite")
+
+
+def _e(x: float) -> str:
+    return f"{x:g}".replace("e+0", "e").replace("e+", "e")
 
 
 LIMITS = Limits()
