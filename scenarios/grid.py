@@ -13,6 +13,8 @@ from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
 from .files import write_text_atomic
+from .jsonio import InputFileError, read_text
+from .limits import LIMITS
 
 Cell = tuple[int, int]
 
@@ -151,9 +153,9 @@ class GridMap:
     def read_movingai(cls, path: str | Path) -> "GridMap":
         path = Path(path)
         try:
-            lines = path.read_text().splitlines()
-        except OSError as exc:
-            raise MapFormatError(f"{path}: cannot read: {exc.strerror}") from None
+            lines = read_text(path).splitlines()
+        except InputFileError as exc:
+            raise MapFormatError(f"{path}: {exc.reason}") from None
         header: dict[str, str] = {}
         i = 0
         while i < len(lines) and lines[i].strip().lower() != "map":
@@ -169,6 +171,10 @@ class GridMap:
             height, width = int(header["height"]), int(header["width"])
         except (KeyError, ValueError):
             raise MapFormatError(f"{path}: header needs integer 'height' and 'width'") from None
+        if not (1 <= height <= LIMITS.max_side and 1 <= width <= LIMITS.max_side
+                and width * height <= LIMITS.max_cells):
+            raise MapFormatError(f"{path}: header: {width}x{height} is outside 1..{LIMITS.max_side}"
+                                 f" a side and {LIMITS.max_cells} cells")
         rows = [ln.rstrip("\r\n") for ln in lines[i + 1: i + 1 + height]]
         if len(rows) != height:
             raise MapFormatError(f"{path}: {len(rows)} map rows, header says {height}")

@@ -43,6 +43,13 @@ class _Bad:
 def read_json(path: str | Path, *, max_bytes: int = MAX_BYTES,
               max_depth: int = MAX_DEPTH) -> Any:
     """The parsed contents of `path`, or `InputFileError` naming the file."""
+    return parse_json(read_text(path, max_bytes=max_bytes), str(path), max_depth=max_depth)
+
+
+def read_text(path: str | Path, *, max_bytes: int = MAX_BYTES) -> str:
+    """The UTF-8 text of a regular file of at most `max_bytes`, or `InputFileError`. Opened
+    without blocking and checked with `fstat` first, so a FIFO or a device is refused rather
+    than read forever."""
     source = str(path)
     try:
         fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0))
@@ -66,11 +73,10 @@ def read_json(path: str | Path, *, max_bytes: int = MAX_BYTES,
     if len(raw) > max_bytes:
         raise InputFileError(source, "file", f"more than the {max_bytes} bytes this program reads")
     try:
-        text = raw.decode("utf-8-sig")
+        return raw.decode("utf-8-sig")
     except UnicodeDecodeError as exc:
         raise InputFileError(source, "file", f"not UTF-8 text (byte {exc.start}: "
                                              f"0x{raw[exc.start]:02x}); a binary file?") from None
-    return parse_json(text, source, max_depth=max_depth)
 
 
 def parse_json(text: str, source: str, *, max_depth: int = MAX_DEPTH) -> Any:

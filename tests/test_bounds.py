@@ -239,3 +239,14 @@ def test_a_saved_instance_at_the_bounds_reads_back(tmp_path):
     inst.agents[0] = replace(inst.agents[0], id=LIMITS.max_id)
     save_instance(inst, tmp_path / "i.json")
     assert main(["show", str(tmp_path / "i.json"), "--no-map"]) == 0
+
+
+def test_map_files_are_read_as_safely(tmp_path, capsys):
+    binary = tmp_path / "bin.map"
+    binary.write_bytes(b"type octile\n\x80\x81")
+    huge = tmp_path / "huge.map"
+    huge.write_text("type octile\nheight 100000000\nwidth 100000000\nmap\n....\n")
+    for path, pattern in ((binary, "bin.map: not UTF-8 text"),
+                          (huge, "huge.map: header: 100000000x100000000 is outside")):
+        refused(capsys, ["instance", "--seed", "1", "--agents", "2", "--tasks", "2", "--map",
+                         str(path), "-o", str(tmp_path / "o.json")], pattern)
