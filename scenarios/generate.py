@@ -45,7 +45,6 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from scipy import ndimage
 
 from .grid import Cell, GridMap
 from .limits import LIMITS
@@ -213,6 +212,8 @@ def _check_types(small: AgentType, large: AgentType, general: tuple[int, int],
 
 def _roaming_region(grid: GridMap, size: int) -> np.ndarray:
     """Anchors of the largest 4-connected region where a size×size footprint fits."""
+    from scipy import ndimage  # here, not at the top: `gcbha instance --help` needs no scipy
+
     labels, n = ndimage.label(grid.fits(size))
     if n == 0:
         raise ValueError(f"map: no place where a {size}x{size} agent fits")
