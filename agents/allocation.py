@@ -175,7 +175,7 @@ def allocation_doc_from_dict(data: Any, source: str = "<allocation>",
                                       maximum=2 * LIMITS.max_pieces)):
             rt = f"{at}.route[{j}]"
             p = f.obj(p, rt, required=("task", "kind", "pos", "eta"), open_=True)
-            task = f.ident(p["task"], f"{rt}.task")
+            task = f.integer(p["task"], f"{rt}.task", minimum=0, maximum=LIMITS.max_piece_id)
             if p["kind"] not in ("pickup", "delivery"):
                 raise f.fail(f"{rt}.kind", f"expected \"pickup\" or \"delivery\", "
                                            f"got {f.show(p['kind'])}")
@@ -196,8 +196,9 @@ def allocation_doc_from_dict(data: Any, source: str = "<allocation>",
         for j, t in enumerate(f.array(listed or [], f"{at}.tasks", maximum=LIMITS.max_pieces)):
             tt = f"{at}.tasks[{j}]"
             t = f.obj(t, tt, required=("id",), open_=True)
-            tid = f.ident(t["id"], f"{tt}.id")
-            parent = f.ident(t.get("parent", tid), f"{tt}.parent")
+            tid = f.integer(t["id"], f"{tt}.id", minimum=0, maximum=LIMITS.max_piece_id)
+            parent = f.ident(t.get("parent", tid), f"{tt}.parent" if "parent" in t else
+                             f"{tt}.id (its own order: no parent given)")
             if orders is not None and parent not in orders:
                 field = "parent" if "parent" in t else "id"
                 raise f.fail(f"{tt}.{field}", f"task {parent} is not a task of {instance_source}")

@@ -13,6 +13,9 @@ from dataclasses import dataclass
 @dataclass(frozen=True)
 class Limits:
     max_id: int = 2**31 - 1  # ids and ticks: 0 <= id <= max_id
+    # ids the program gives pieces of decomposed orders (in allocation files): any integer
+    # JSON carries exactly
+    max_piece_id: int = 2**53 - 1
     max_agents: int = 1_000
     max_tasks: int = 5_000
     # pieces all tasks decompose into together (Alg. 2); grouping (Alg. 3) holds a distance

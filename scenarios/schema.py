@@ -126,13 +126,15 @@ def instance_schema() -> dict[str, Any]:
 
 
 def allocation_schema() -> dict[str, Any]:
+    piece_id = {"type": "integer", "minimum": 0, "maximum": LIMITS.max_piece_id,
+                "description": "an order's id, or the id the program gave one of its pieces"}
     stop = {"type": "object", "required": ["task", "kind", "pos", "eta"],
-            "properties": {"task": {"$ref": "#/$defs/id"},
+            "properties": {"task": {"$ref": "#/$defs/piece_id"},
                            "kind": {"enum": ["pickup", "delivery"]},
                            "pos": {"$ref": "#/$defs/cell"},
                            "eta": {"$ref": "#/$defs/time"}}}
     piece = {"type": "object", "required": ["id"],
-             "properties": {"id": {"$ref": "#/$defs/id"},
+             "properties": {"id": {"$ref": "#/$defs/piece_id"},
                             "parent": {"$ref": "#/$defs/id", "description": "default: id"},
                             "request": {"type": "number", "exclusiveMinimum": 0,
                                         "maximum": LIMITS.max_request,
@@ -161,7 +163,7 @@ def allocation_schema() -> dict[str, Any]:
                 "stats": {"type": "object", "default": {}}}}
     return _doc("allocation", "Which robot serves which tasks, in which order, with ETAs "
                               "(fields not listed are kept and ignored).", body,
-                {"agent": agent, "piece": piece, "stop": stop})
+                {"agent": agent, "piece": piece, "stop": stop, "piece_id": piece_id})
 
 
 def _plan_agent(closed: bool) -> dict[str, Any]:
