@@ -16,6 +16,7 @@ from .formats import (FormatError, describe_generator, fingerprint, instance_fro
 from .generate import (GENERAL_REQUEST, LARGE, LARGE_REQUEST, SMALL, VALUE_PER_REQUEST,
                        AgentType, generate_instance)
 from .grid import GridMap, MapFormatError
+from .limits import LIMITS
 from .model import Instance
 
 
@@ -80,10 +81,10 @@ def _fail(message: str) -> int:
 
 
 def cmd_instance(args: argparse.Namespace) -> int:
-    if args.agents < 1:
-        return _fail(f"--agents: must be at least 1, got {args.agents}")
-    if args.tasks < 0:
-        return _fail(f"--tasks: must not be negative, got {args.tasks}")
+    if not 1 <= args.agents <= LIMITS.max_agents:
+        return _fail(f"--agents: must be in 1..{LIMITS.max_agents}, got {args.agents}")
+    if not 0 <= args.tasks <= LIMITS.max_tasks:
+        return _fail(f"--tasks: must be in 0..{LIMITS.max_tasks}, got {args.tasks}")
     for flag, share in (("--large-agents", args.large_agents), ("--large-tasks", args.large_tasks),
                         ("--special", args.special), ("--release", args.release),
                         ("--slack", args.slack)):
@@ -91,8 +92,12 @@ def cmd_instance(args: argparse.Namespace) -> int:
             return _fail(f"{flag}: must be in [0, 1], got {share:g}")
     if not 0.0 < args.lam <= 1.0:
         return _fail(f"--lambda: must be in (0, 1], got {args.lam:g}")
-    if args.request_group <= 0:
-        return _fail(f"--request-group: must be positive, got {args.request_group:g}")
+    if not 0 < args.request_group <= LIMITS.max_request:
+        return _fail(f"--request-group: must be in (0, {LIMITS.max_request:g}], "
+                     f"got {args.request_group:g}")
+    if not 0 <= args.value_per_request <= LIMITS.max_value:
+        return _fail(f"--value-per-request: must be in [0, {LIMITS.max_value:g}], "
+                     f"got {args.value_per_request:g}")
     grid = None
     if args.map != "warehouse":
         try:

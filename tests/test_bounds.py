@@ -222,7 +222,7 @@ def test_generated_files_stay_within_the_bounds(tmp_path, capsys):
                      "--small-capacity", "0", "-o", str(tmp_path / "o.json")],
             "small agents: capacity must be positive")
     refused(capsys, ["instance", "--seed", "1", "--agents", "3", "--tasks",
-                     str(LIMITS.max_tasks + 1), "-o", str(tmp_path / "o.json")], "tasks: need 0 to")
+                     str(LIMITS.max_tasks + 1), "-o", str(tmp_path / "o.json")], "--tasks: must be in")
     refused(capsys, ["instance", "--seed", "1", "--agents", "3", "--tasks", "40",
                      "--large-tasks", "0.9", "--large-request", "100000", "100000",
                      "-o", str(tmp_path / "o.json")], "tasks: decompose into")

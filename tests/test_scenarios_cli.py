@@ -64,7 +64,11 @@ def test_show_prints_map_and_tables(tmp_path, capsys):
     (["instance", "--seed", "1", "--agents", "3", "--tasks", "3", "--large-agents", "1.5",
       "-o", "{tmp}/o.json"], "--large-agents: must be in"),
     (["instance", "--seed", "1", "--agents", "0", "--tasks", "3", "-o", "{tmp}/o.json"],
-     "--agents: must be at least 1"),
+     "--agents: must be in 1..1000"),
+    (["instance", "--seed", "1", "--agents", "3", "--tasks", "3", "--request-group", "nan",
+      "-o", "{tmp}/o.json"], "--request-group: must be in"),
+    (["instance", "--seed", "1", "--agents", "3", "--tasks", "3", "--value-per-request", "inf",
+      "-o", "{tmp}/o.json"], "--value-per-request: must be in"),
     (["instance", "--seed", "1", "--agents", "3", "--tasks", "3",
       "-o", "{tmp}/no/such/dir/o.json"], "cannot write"),
 ])
