@@ -114,9 +114,21 @@ def _walk(data: Any, source: str, max_depth: int) -> None:
 
 
 def canonical_json(data: Any) -> str:
-    """Sorted keys, no whitespace, ASCII only: equal documents give equal text."""
-    return json.dumps(data, sort_keys=True, separators=(",", ":"), ensure_ascii=True,
+    """Sorted keys, no whitespace, ASCII only, and a whole number written as an integer
+    (`5.0` as `5`; other numbers in Python's shortest form): equal documents give equal text,
+    whichever tool wrote their numbers."""
+    return json.dumps(_whole(data), sort_keys=True, separators=(",", ":"), ensure_ascii=True,
                       allow_nan=False)
+
+
+def _whole(value: Any) -> Any:
+    if isinstance(value, float) and value.is_integer() and abs(value) < 2**53:
+        return int(value)
+    if isinstance(value, dict):
+        return {k: _whole(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_whole(v) for v in value]
+    return value
 
 
 def _no_constant(name: str) -> Any:

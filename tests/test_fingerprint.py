@@ -131,3 +131,21 @@ def test_instance_of_a_document(tiny_hand_instance, tmp_path):
         instance_of({**other, "instance": instance_to_dict(tiny_hand_instance)}, "r.json")
     with pytest.raises(InputFileError, match=r"^r\.json: instance: the file does not hold"):
         instance_of(mine, "r.json")
+
+
+def test_canonical_json_is_the_documented_text():
+    """So that another tool can compute the same fingerprint from docs/formats.md alone."""
+    import hashlib
+
+    from gcbha.scenarios.formats import instance_from_dict
+    from gcbha.scenarios.jsonio import canonical_json
+
+    assert canonical_json({"b": [1.0, 0.5, "é"], "a": {"z": None, "y": True}}) == \
+        '{"a":{"y":true,"z":null},"b":[1,0.5,"\\u00e9"]}'
+    minimal = {"map": {"grid": ["..", ".."]}, "agents": [{"id": 0, "pos": [0, 0]}], "tasks": []}
+    contents = {"agents": [{"capacity": 100, "cargo": ["general"], "id": 0, "pos": [0, 0],
+                            "size": 1, "speed": 1}],
+                "map": {"grid": ["..", ".."], "height": 2, "width": 2},
+                "params": {"capacity": True, "lambda": 0.1, "request_group": 50}, "tasks": []}
+    text = json.dumps(contents, sort_keys=True, separators=(",", ":"))
+    assert fingerprint(instance_from_dict(minimal)) == hashlib.sha256(text.encode()).hexdigest()
