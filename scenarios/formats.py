@@ -1,17 +1,20 @@
-"""`gcbha.instance/1`: the JSON form of an `Instance`, and its validation on load.
+"""`gcbha.instance/1`: the JSON form of an `Instance`, its fingerprint, and its validation on load.
 
 A file is checked completely before anything uses it, so that a bad file is refused with one line
 `file: field: reason` (field paths like `tasks[3].pickup`) instead of failing deep inside an
 allocator. Unknown fields are refused too: a misspelt key would otherwise be silently ignored.
+Every optional field has its default, and every number its bound (`limits.LIMITS`).
+docs/formats.md describes each field; in short::
 
-Layout of a file::
+    {"format": "gcbha.instance/1"?, "fingerprint": "64 hex digits"?, "generator": {...}?,
+     "map": {"grid": ["..@.", ...], "width"?, "height"?, "layout": {Layout fields}?},
+     "agents": [{"id", "pos": [x, y], "capacity"?, "cargo": [str]?, "speed"?, "size"?}],
+     "tasks": [{"id", "pickup", "delivery", "t_start"?, "t_end", "request", "cargo"?, "value"?,
+                "parent": int | null ?}],
+     "params": {"lambda"?, "request_group"?, "capacity": bool ?}?}
 
-    {"format": "gcbha.instance/1",
-     "map": {"width": W, "height": H, "grid": ["..@.", ...], "layout": {Layout fields}?},
-     "agents": [{"id", "pos": [x, y], "capacity", "cargo": [str], "speed", "size"}],
-     "tasks": [{"id", "pickup", "delivery", "t_start", "t_end", "request", "cargo", "value",
-                "parent": int | null}],
-     "params": {"lambda", "request_group", "capacity": bool}}
+Files made for an instance (allocation, plan, report) name it by `made_for` (`made_for()`,
+`check_made_for()`, `instance_of()`).
 """
 from __future__ import annotations
 
@@ -24,10 +27,10 @@ from typing import Any
 import numpy as np
 
 from .files import write_json_atomic
-from .jsonio import InputFileError, canonical_json, read_json
-from .limits import LIMITS
 from .fields import Fields, kind, show
 from .grid import Cell, GridMap
+from .jsonio import InputFileError, canonical_json, read_json
+from .limits import LIMITS
 from .model import GENERAL, Agent, Instance, Params, Task, default_value
 from .warehouse import Layout
 
@@ -147,7 +150,8 @@ def instance_of(doc: Any, source: str, instance_path: str | Path | None = None) 
 
 
 def describe_generator(generator: Any) -> str:
-    """` (gcbha instance --seed 1 --agents 50 --tasks 100)` when a generator record says so."""
+    """` (generated with --seed 1 --agents 50 --tasks 100)` from a generator record, so that a
+    mismatch says how to make the instance the file wants; empty when there is no record."""
     if not isinstance(generator, dict):
         return ""
     parts = [f"--{k} {generator[k]}" for k in ("seed", "agents", "tasks")
@@ -174,13 +178,19 @@ def load_instance(path: str | Path) -> Instance:
     return instance_from_dict(data, source)
 
 
-def piece_counts(tasks: list[Task], agents: list[Agent]) -> list[int]:
+def piece_counts(tasks: list[Task], agents: list[Agent]) -> list[float]:
     """How many pieces each task decomposes into under Alg. 2 as `agents.tasks.decompose`
-    splits it: one if the largest capacity holds it, else pieces of the smallest capacity."""
+    splits it: one if the largest capacity holds it, else pieces of the smallest capacity.
+    Floats, so that an absurd ratio (1e9 over 1e-300) counts as infinitely many, not an error."""
     if not agents:
-        return [1] * len(tasks)
+        return [1.0] * len(tasks)
     big, small = max(a.capacity for a in agents), min(a.capacity for a in agents)
-    return [1 if t.request <= big else math.ceil(t.request / small) for t in tasks]
+    out = []
+    for t in tasks:
+        ratio = t.request / small
+        out.append(1.0 if t.request <= big else ratio if ratio >= 2**52 else
+                   float(math.ceil(ratio)))
+    return out
 
 
 def instance_from_dict(data: Any, source: str = "<instance>") -> Instance:
@@ -234,10 +244,10 @@ class _Reader(Fields):
         if total > LIMITS.max_pieces:
             i = max(range(len(counts)), key=counts.__getitem__)
             smallest = min(a.capacity for a in agents)
-            raise self.fail("tasks", f"decompose into {total} pieces, more than "
+            raise self.fail("tasks", f"decompose into {total:.6g} pieces, more than "
                                      f"{LIMITS.max_pieces}; tasks[{i}] alone (request "
-                                     f"{tasks[i].request:g}) into {counts[i]} pieces of the "
-                                     f"smallest capacity {smallest:g}")
+                                     f"{tasks[i].request:g}) into {counts[i]:.6g} pieces of "
+                                     f"the smallest capacity {smallest:g}")
 
     def check_format(self, value: Any) -> None:
         if not isinstance(value, str):

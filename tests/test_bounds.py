@@ -93,6 +93,8 @@ def test_former_hangs_are_refused_by_the_swarm(files, capsys, name, change, patt
     (lambda d: d.update(agents=[]), "agents: must list at least one agent"),
     (lambda d: d["tasks"][0].update(request=1e6), "tasks: decompose into"),
     (lambda d: d["agents"][0].update(capacity=1e-9), "tasks: decompose into"),
+    (lambda d: (d["agents"][0].update(capacity=1e-300), d["tasks"][0].update(request=1e9)),
+     "tasks: decompose into inf pieces"),
     (lambda d: d["agents"][0].update(size=100), "agents[0].size: must be at most"),
     (lambda d: d["tasks"][0].update(t_end=1e12), "tasks[0].t_end: must be at most"),
     (lambda d: d["agents"][0].update(cargo=["x"] * 100), "agents[0].cargo: 100 entries"),
