@@ -1,6 +1,6 @@
 """In-process swarm figures: wall time to first consensus and messages, clean and lossy-30.
 
-    /work/venv/bin/python bench/swarm.py [--agents 10,50,100] [--tasks 100,200]
+    python bench/swarm.py [--agents 10,50,100] [--tasks 100,200]
         [--scenarios clean,lossy-30] [--seed 1] [--horizon 40] [--relay auto|on|off]
 
 Each run is the in-process swarm (`run_inprocess`, memory bus, virtual clock) on a
@@ -19,10 +19,10 @@ import time
 
 import numpy as np
 
-from gcbha.agents.launcher import SwarmOptions
+from gcbha.swarm.options import SwarmOptions
 from gcbha.agents.member import RELAY_MODES
-from gcbha.agents.scenario import Scenario, load_scenario
-from gcbha.agents.swarm import run_inprocess
+from gcbha.swarm.scenario import Scenario, load_scenario
+from gcbha.swarm.memory_fleet import run_inprocess
 from gcbha.scenarios.generate import generate_instance
 from gcbha.transport.clock import run_virtual
 

@@ -1,7 +1,7 @@
 """Multi-process swarm figures: wall time to first consensus, messages, memory per process,
 beside the in-process swarm on the same instance.
 
-    /work/venv/bin/python bench/zenoh_swarm.py [--robots 10,25,50] [--tasks 100]
+    python bench/zenoh_swarm.py [--robots 10,25,50] [--tasks 100]
         [--time-unit 0.1] [--agents-per-process 1|K|auto] [--mode auto|peer|client] [--horizon 30]
         [--seed 1] [--no-memory]
 
@@ -34,14 +34,11 @@ sys.path.insert(0, str(Path(__file__).parent))
 
 from swarm import fmt, ints, run_memory  # noqa: E402 - bench/swarm.py beside this file
 
-from gcbha.agents.launcher import SwarmOptions  # noqa: E402
-from gcbha.agents.scenario import Scenario  # noqa: E402
-from gcbha.agents.zenoh_swarm import (  # noqa: E402
-    SwarmStartError,
-    ZenohOptions,
-    run_zenoh_swarm,
-    usable_cores,
-)
+from gcbha.swarm.options import SwarmOptions  # noqa: E402
+from gcbha.swarm.scenario import Scenario  # noqa: E402
+from gcbha.swarm.options import ZenohOptions  # noqa: E402
+from gcbha.swarm.procs import usable_cores  # noqa: E402
+from gcbha.swarm.zenoh_fleet import SwarmStartError, run_zenoh_swarm  # noqa: E402
 from gcbha.scenarios.generate import generate_instance  # noqa: E402
 
 
