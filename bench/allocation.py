@@ -99,7 +99,7 @@ def optimal_table(console: Console, reps: int) -> None:
         for seed in range(max(reps, 3)):
             inst = generate_instance(np.random.default_rng(seed), n, m)
             opt = allocate(inst, AllocConfig("optimal", seed=seed)).total_score
-            vals = [allocate(inst, AllocConfig(a, seed=seed, max_trips=1,
+            vals = [allocate(inst, AllocConfig(a, seed=seed, max_trips=1, trips="one",
                                                estimator="eq8")).total_score
                     for a in ("gcbha", "cbga", "cbba", "ncar", "central")]
             table.add_row(f"{m}×{n}", str(seed), f"{opt:.0f}", *(f"{v:.0f}" for v in vals),
