@@ -195,6 +195,11 @@ def targets(console: Console, seeds: list[int], points: str, old: str | None) ->
                 misses.append(f"{point} seed {seed}: score below cbga's")
             if g.score < 0.95 * best_score:
                 misses.append(f"{point} seed {seed}: score {g.score / best_score:.3f} of best")
+            console.print(f"{point} seed {seed}: gcbha on time {g.orders_on_time}, best "
+                          f"baseline {best_on}; score gcbha {g.score:.0f}, cbga {c.score:.0f}, "
+                          f"best {best_score:.0f}; runtime gcbha/cbga {ratio:.2f}"
+                          + ("" if old_ratio is None else f", old {old_ratio:.2f}")
+                          + f"; load {os.getloadavg()[0]:.1f}")
             table.add_row(point, str(seed), str(g.orders_on_time), str(best_on),
                           f"{on_ratio:.3f}", f"{g.score:.0f}", f"{c.score:.0f}",
                           f"{best_score:.0f}", f"{g.score / best_score:.3f}",
