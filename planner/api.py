@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, replace
+from dataclasses import asdict, dataclass, replace
 
 from gcbha.scenarios.grid import Cell, GridMap
 from gcbha.scenarios.model import Agent
@@ -225,6 +225,7 @@ def plan(grid: GridMap, agents: list[Agent], targets: dict[int, list[Cell]],
         lb, nodes, generated, replans = None, lr.nodes, lr.generated, lr.replans
         stats["first_legs_status"] = box.get("status")
         stats["sidings"] = lr.sidings
+        stats["legs"] = [asdict(leg) for leg in lr.legs]
         if unfinished:
             stats["unfinished"] = unfinished
     soc = sum(p.cost for p in paths)

@@ -192,6 +192,13 @@ class LegPlanner:
         while len(r.arrivals) and r.arrivals[-1] > tick:
             r.arrivals.pop()
 
+    def undo(self, key: int, since: int) -> None:
+        """Take back what was committed for the robot after tick `since` (where it stood
+        then, at its last state): it is held there again, as before those legs."""
+        self.release(key, since)
+        t, anchor = self.robots[key].states[-1]
+        self.reserved.park(key, self.world.footprints(self.robots[key].size)[anchor], t)
+
     def stand(self, key: int, anchor: int, tick: int) -> int:
         """The robot stands at `anchor` at `tick` and stays until it plans again: reserve it
         there from the last tick its plan had it there (or from `tick`, if never), releasing
@@ -291,13 +298,16 @@ class LegPlanner:
 
     def plan(self, key: int, goals: Sequence[int], t: int, hold: int = 0,
              node_limit: int | None = None, wait_for_goal: bool = False,
-             targets: bool = True) -> Path | Failure:
+             targets: bool = True, keep: bool = True) -> Path | Failure:
         """The robot's leg from where it stands, leaving no earlier than tick `t`, through
         `goals` (flat cells) in order, staying put until tick `hold` first. On success it is
         reserved (and held at its end) and returned, else the robot stays held where it is.
         With `wait_for_goal` it also leaves no earlier than needed to find the (first) goal
         free on arrival, so that the search need not wait on the way. With `targets` False
-        the goals are no targets of the robot's (a siding): `track()` lists no arrival."""
+        the goals are no targets of the robot's (a siding): `track()` lists no arrival.
+        With `keep` False the last goal need only be free on arrival, not for good: the
+        caller must plan the robot on from there at once (`free_between` tells until when
+        it may stay)."""
         self.calls += 1
         r = self.robots[key]
         w, res = self.world, self.reserved
@@ -319,16 +329,32 @@ class LegPlanner:
                                 res)
         limit = self.node_limit if node_limit is None else node_limit
         before = self.stats.expanded
-        path = search(w, spec, table, None, node_limit=min(self.quick, limit), stats=self.stats)
+        path = search(w, spec, table, None, node_limit=min(self.quick, limit), stats=self.stats,
+                      hold=keep)
         if (path is None and limit > self.quick and self.stats.expanded - before >= self.quick
                 and goals and not walled_in(w, spec, res, t0)):
-            path = search(w, spec, table, None, node_limit=limit, stats=self.stats)
+            path = search(w, spec, table, None, node_limit=limit, stats=self.stats, hold=keep)
         if path is None:
             self.failures += 1
             res.park(key, w.footprints(r.size)[here], t_end)
             return Failure("no path within the node limit")
         self.commit(key, path, targets)
         return path
+
+    def free_between(self, key: int, anchor: int, t0: int, t1: int) -> bool:
+        """Is the robot's footprint at `anchor` used by no other robot at ticks t0..t1?"""
+        res, NC, own = self.reserved, self.world.NC, self.robots[key].keys
+        for c in self.world.footprints(self.robots[key].size)[anchor]:
+            if robot_of(res.parked_by.get(c, key)) != key and res.parked.get(c, INF) <= t1:
+                return False
+            if res.last.get(c, -1) < t0:
+                continue
+            for t in range(t0, t1 + 1):
+                q = t * NC + c
+                if q in res.cells and (q not in own or any(
+                        q in r.keys for k, r in self.robots.items() if k != key)):
+                    return False
+        return True
 
     def commit(self, key: int, path: Path, targets: bool = True) -> None:
         """Reserve `path` (it starts where the robot stands, at or after its last tick) and

@@ -8,7 +8,14 @@ planned. So legs planned later never conflict with legs planned earlier, and pla
 frequency follows the number of targets, not agents x targets.
 
 Release times: an agent does not leave target `i` before its release tick (a pickup is not
-served before the task's `t_start`; the agent waits on it, held there).
+served before the task's `t_start`; the agent waits on it, held there). It sets out for a
+pickup so as to arrive a little before then, not to stand on it (in others' way) for long.
+
+A leg must end where its agent may stay for good, so it would wait until everyone planned to
+pass over its target has passed. Two things keep that from making deliveries late: a leg
+held up so passes through instead, its next leg planned at once (so it leaves before they
+come); and when a target is held by an agent waiting there for a later event, that agent's
+next leg is planned at once, so whoever needs the target can come just after it leaves.
 
 An agent whose next leg cannot be planned yet waits where it is and retries when an agent
 holding its target moves on, or else when the next other agent arrives somewhere. Three
@@ -96,6 +103,21 @@ def add_parking(world: World, specs: list[AgentSpec]) -> list[AgentSpec]:
 
 
 @dataclass
+class LegLog:
+    """How an agent's leg to one of its targets came about (ticks): the record that execution
+    time beyond the path's own length is accounted against."""
+
+    agent: int  # agent id
+    target: int  # index into its goals
+    ready: int  # the earliest tick it could leave for it (previous arrival, or release)
+    planned: int = -1  # the tick the leg that was planned may leave from (-1: never planned)
+    held: int = 0  # attempts refused because a robot parked for good holds the target
+    failed: int = 0  # attempts that found no path within the node limit
+    asides: int = 0  # step-asides it took while waiting for this leg
+    parked_holder: bool = False  # a refusal's holder had finished its route
+
+
+@dataclass
 class LifelongResult:
     paths: list[Path]
     replans: int
@@ -106,25 +128,36 @@ class LifelongResult:
     generated: int = 0
     ll: SearchStats = field(default_factory=SearchStats)
     sidings: int = 0
+    legs: list[LegLog] = field(default_factory=list)
 
 
 MAX_EVASIONS = 20  # side-steps per agent to break deadlocks
 MAX_RETRIES = 60  # failed searches for one target before the agent gives it up
 SIDING_AFTER = 3  # waits for a held target before the waiting agent steps aside
 MAX_DEFERRALS = 2000  # waits for a held target before the agent gives it up
+JIT_MARGIN = 4  # cells of margin before t_start with which an agent reaches a pickup
+RELAX_AFTER = 4  # cells of waiting for its target after which a leg tries to pass through
+AHEAD_SLACK = 4  # cells a leg planned ahead may take beyond its exact length (or a quarter)
 
 
 def lifelong(world: World, specs: list[AgentSpec], first_legs: Callable | None,
              reserved: Reservations | None = None, leg_node_limit: int = 30_000,
              release: Sequence[Sequence[int]] | None = None,
              route_len: Sequence[int] | None = None,
-             deadline: float | None = None) -> LifelongResult:
+             deadline: float | None = None, ahead: bool = True, relax: bool = True,
+             just_in_time: bool = True) -> LifelongResult:
     """`first_legs(specs_with_one_goal, reservations) -> (paths | None, solver name, note,
     nodes, generated)` plans the first legs jointly (None: every leg one by one; so too when
     it finds none). `release[k][i]`: the tick before which agent k does not leave its target i.
     `route_len[k]`: how many of k's goals are its route (a parking stop may follow); an agent
     that gives up its route still drives there. `deadline` (perf_counter) ends the loop, and
-    the targets not reached by then are reported."""
+    the targets not reached by then are reported. What keeps execution close to the exact
+    estimate (each can be switched off to measure it): `ahead`, a target held by an agent
+    waiting there has that agent's next leg planned at once, so the one who needs it comes
+    just after; `relax`, a leg kept from its target by others passing over it later passes
+    through (its next leg planned at once leaves before they come); `just_in_time`, an
+    agent leaves for a pickup so as to reach it shortly before `t_start` instead of standing
+    on it (in others' way) until then."""
     n = len(specs)
     lp = LegPlanner(world, reserved=reserved, node_limit=leg_node_limit)
     for k, s in enumerate(specs):
@@ -172,10 +205,29 @@ def lifelong(world: World, specs: list[AgentSpec], first_legs: Callable | None,
         pending[k] = tick
         heapq.heappush(events, (tick, k))
 
+    logs: dict[tuple[int, int], LegLog] = {}
+    ready = [s.start_t for s in specs]  # when each agent may leave for its next target
     for k, s in enumerate(specs):
+        if nxt[k]:
+            logs[k, 0] = LegLog(s.id, 0, s.start_t, s.start_t)
+            ready[k] = max(lp.where(k)[0], release_of(k, 0))
         if nxt[k] < len(s.goals):
-            end_t = lp.where(k)[0]
-            schedule(max(end_t, release_of(k, nxt[k] - 1)) if nxt[k] else s.start_t, k)
+            schedule(ready[k], k)
+
+    def log_of(k: int) -> LegLog:
+        return logs.setdefault((k, nxt[k]), LegLog(specs[k].id, nxt[k], ready[k]))
+
+    def advance(k: int, leg: Path, t: int) -> None:
+        """The leg to target nxt[k], planned to leave from tick t: log it, and schedule the
+        agent's next leg for when it may leave that target."""
+        log_of(k).planned = t
+        nxt[k] += 1
+        if nxt[k] >= len(specs[k].goals):
+            pending.pop(k, None)  # (planned ahead of an event it had)
+            return
+        ready[k] = max(leg.end, release_of(k, nxt[k] - 1))
+        schedule(ready[k], k)
+
     unfinished: dict[int, str] = {}
     blocked: set[int] = set()  # agents that failed since the last leg was planned
     evasions = [0] * n
@@ -203,10 +255,63 @@ def lifelong(world: World, specs: list[AgentSpec], first_legs: Callable | None,
             return False
         evasions[j] += 1
         sidings += 1
+        if nxt[j] < len(specs[j].goals):
+            log_of(j).asides += 1
         blocked.clear()
         if nxt[j] < len(specs[j].goals):
             schedule(leg.end, j)
         return True
+
+    def plan_ahead(holders: Sequence[int], t: int) -> bool:
+        """Plan now the next leg of holders that wait on a target until a later event, so
+        that whoever needs their cell knows when it is free again and can be on its way.
+        A leg much longer than its exact length (others not yet planned stand in its way)
+        is taken back: the holder then plans at its own time, as it would have."""
+        planned = False
+        for h in holders:
+            th = pending.get(h, -1) if 0 <= h < n else -1
+            if th <= t or nxt[h] >= len(specs[h].goals):
+                continue
+            goal_h = specs[h].goals[nxt[h]]
+            since, here = lp.where(h)
+            size, period = specs[h].size, specs[h].period
+            dist = world.hfield(goal_h, size)[here] * period
+            leg_h = lp.plan(h, (goal_h,), th, wait_for_goal=True)
+            if not leg_h:
+                continue
+            if leg_h.end - th > dist + max(AHEAD_SLACK * period, dist // 4):
+                lp.undo(h, since)
+                continue
+            advance(h, leg_h, th)
+            planned = True
+        return planned
+
+    def pass_through(k: int, leg: Path, t: int, before: tuple[int, int]) -> bool:
+        """A leg that arrives late because its target is used after it (others pass over it
+        later, and a leg must end where it may stay for good): try instead to arrive as soon
+        as the target is free, and leave it by the next leg planned at once, before anyone
+        comes by. True when that was done (both legs planned), else `leg` stands."""
+        i, spec = nxt[k], specs[k]
+        if i + 1 >= len(spec.goals):
+            return False
+        since, here = before
+        dist = world.hfield(spec.goals[i], spec.size)[here] * spec.period
+        if leg.end - max(t, since) - dist <= RELAX_AFTER * spec.period:
+            return False
+        lp.undo(k, since)
+        first = lp.plan(k, (spec.goals[i],), t, keep=False)
+        if first and first.end < leg.end:
+            t_next = max(first.end, release_of(k, i))
+            second = lp.plan(k, (spec.goals[i + 1],), t_next, wait_for_goal=True)
+            if second:
+                leaves = next((ts for ts, a in second.states if a != first.final), t_next)
+                if lp.free_between(k, first.final, first.end, leaves):
+                    advance(k, first, t)
+                    advance(k, second, t_next)
+                    return True
+        lp.undo(k, since)
+        lp.commit(k, leg)
+        return False
 
     while events:
         t, k = heapq.heappop(events)
@@ -219,18 +324,28 @@ def lifelong(world: World, specs: list[AgentSpec], first_legs: Callable | None,
                 unfinished.setdefault(j, f"target {nxt[j]}: time limit reached")
             break
         goal = spec.goals[nxt[k]]
-        leg = lp.plan(k, (goal,), t, wait_for_goal=True)
+        t_go = t
+        if just_in_time and release_of(k, nxt[k]) > t:
+            here = lp.where(k)[1]
+            way = world.hfield(goal, spec.size)[here] * spec.period
+            t_go = max(t, release_of(k, nxt[k]) - way - JIT_MARGIN * spec.period)
+        before = lp.where(k)
+        leg = lp.plan(k, (goal,), t_go, wait_for_goal=True)
+        if not leg and leg.holders and ahead and plan_ahead(leg.holders, t):
+            leg = lp.plan(k, (goal,), t_go, wait_for_goal=True)  # now it knows when they leave
         if leg:
             blocked.clear()
             retries[k] = deferred[k] = 0
-            nxt[k] += 1
-            if nxt[k] < len(spec.goals):
-                schedule(max(leg.end, release_of(k, nxt[k] - 1)), k)
+            if not (relax and pass_through(k, leg, t_go, before)):
+                advance(k, leg, t)
             continue
         assert isinstance(leg, Failure)
         blocked.add(k)
         where = f"target {nxt[k]} {world.xy(goal)}"
+        entry = log_of(k)
         if leg.holders:  # its target is held: retry when a holder moves on
+            entry.held += 1
+            entry.parked_holder |= any(nxt[h] >= route_len[h] for h in leg.holders if 0 <= h < n)
             deferred[k] += 1
             if deferred[k] % SIDING_AFTER == 0 and aside(k, t):
                 continue  # holders waiting for this agent's cell can go now
@@ -242,6 +357,7 @@ def lifelong(world: World, specs: list[AgentSpec], first_legs: Callable | None,
                 schedule(max(t + 1, min(moving)), k)
                 continue
         else:
+            entry.failed += 1
             retries[k] += 1
             if retries[k] > MAX_RETRIES:
                 give_up(k, t, f"{where}: no path after {MAX_RETRIES} tries")
@@ -265,4 +381,4 @@ def lifelong(world: World, specs: list[AgentSpec], first_legs: Callable | None,
         give_up(k, t, f"{where}: no path (its way or target stays held)")
     full = [lp.track(k) for k in range(n)]
     return LifelongResult(full, lp.calls, unfinished, solver, note, nodes, generated, lp.stats,
-                          sidings)
+                          sidings, [logs[key] for key in sorted(logs)])
