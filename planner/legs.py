@@ -23,6 +23,9 @@ What it adds to a single-agent search:
   plan, which stays reserved (a robot that is only cut off still drives it). The robots whose
   reserved paths cross the body are returned: they must re-plan. `resume` drops the hold
   again, and so does the robot's next request.
+- `late(etas, deadlines)`, `etas_of(moves, ...)`, `Leg.etas`, `etas(robot)`: when the
+  planned path really reaches each target, and which deadlines it now misses (a robot that
+  will deliver late can release the task while someone else can still make it).
 - `confirm(robot)`: the robot has its new path. Until then it may still stand where it
   asked from (the reply can be lost), so that anchor is held too; robots that never confirm
   have it lifted by their next request.
@@ -75,6 +78,43 @@ class Leg:
     tick: float = 1.0
     reason: str = ""
     crossers: tuple[int, ...] = ()  # robots whose reserved paths cross where it stands
+    etas: list[float] = field(default_factory=list)  # time units each target is reached
+
+
+def late(etas: Sequence[float | None], deadlines: Sequence[float | None],
+         margin: float = 0.0) -> list[int]:
+    """Indices of the targets a planned path reaches after their deadline less `margin`, or
+    never (ETA None). A robot holding a delivery its path now brings after `t_end` can give
+    it up while someone else may still make it; deadline None: no deadline."""
+    out = []
+    for i, d in enumerate(deadlines):
+        if d is None:
+            continue
+        eta = etas[i] if i < len(etas) else None
+        if eta is None or eta > d - margin + 1e-9:
+            out.append(i)
+    return out
+
+
+def etas_of(moves: Sequence[Sequence[int]], tick: float, size: int, start: Cell,
+            targets: Sequence[Cell], t0: float = 0.0) -> list[float | None]:
+    """When a path in wire terms (moves in ticks of `tick` time units, from `start`) first
+    stands with each target inside its footprint, in order (None: not reached). For a robot
+    that has only the moves of its leg, e.g. to check them against its deadlines."""
+    def covers(anchor: Cell, c: Cell) -> bool:
+        return anchor[0] <= c[0] < anchor[0] + size and anchor[1] <= c[1] < anchor[1] + size
+
+    stands = [(t0 / tick, tuple(start))]
+    for m in moves:
+        if (m[1], m[2]) != (m[4], m[5]):
+            stands.append((m[3], (m[4], m[5])))
+    out: list[float | None] = []
+    k = 0
+    for c in targets:
+        while k < len(stands) and not covers(stands[k][1], tuple(c)):
+            k += 1
+        out.append(stands[k][0] * tick if k < len(stands) else None)
+    return out
 
 
 @dataclass
@@ -447,4 +487,10 @@ class LegPlanner:
         r.asked = (tick0, a0)  # until it confirms, it may still stand there
         self.reserved.park(BODY + key, w.footprints(size)[a0], tick0)
         moves = [(t_dep, *w.xy(u), t_arr, *w.xy(v)) for t_dep, u, t_arr, v in out.moves()]
-        return Leg(True, moves, tick, crossers=crossers)  # type: ignore[arg-type]
+        return Leg(True, moves, tick, crossers=crossers,  # type: ignore[arg-type]
+                   etas=[a * tick for a in out.arrivals])
+
+    def etas(self, key: int) -> list[float]:
+        """Time units at which the robot's committed path reaches each of its targets so far
+        (every leg it was given), the planner's real arrivals rather than an estimate."""
+        return [a / self.tpu for a in self.robots[key].arrivals]

@@ -287,3 +287,27 @@ def test_where_a_robot_asked_from_is_held_until_it_confirms_its_path():
     assert lp.request(0, 1, 1, (4, 1), 5.0, [(2, 1)]).ok
     assert lp.request(0, 1, 1, (4, 1), 6.0, [(1, 1)]).ok  # the next request lifts it too
     assert set(res.owner_parked[BODY]) == {x((4, 1))}
+
+
+def test_etas_are_the_planned_arrivals_and_late_names_the_deadlines_missed():
+    from gcbha.planner.legs import etas_of, late
+    lp = LegPlanner(corridor(), [agent(0, (0, 1)), agent(1, (8, 1))])
+    leg = lp.request(0, 1, 1, (0, 1), 0.0, [(3, 1), (1, 1)], hold_until=2.0)
+    assert leg.ok and leg.etas == [5.0, 7.0]  # held 2, three cells, back two
+    assert etas_of(leg.moves, leg.tick, 1, (0, 1), [(3, 1), (1, 1)]) == leg.etas
+    assert lp.etas(0) == leg.etas
+    assert late(leg.etas, [6.0, 6.5]) == [1]
+    assert late(leg.etas, [None, 8.0], margin=1.5) == [1]  # within the margin of t_end
+    assert late([None], [100.0]) == [0]  # never reached: missed
+    # robot 1 comes down the corridor into the bay at ticks 12-17: robot 0's path to (7, 1)
+    # waits for it, and its ETA says so where a distance estimate (6 cells) would not
+    assert lp.request(1, 1, 1, (8, 1), 0.0, [(4, 2)], hold_until=12.0).ok
+    leg = lp.request(0, 1, 1, (1, 1), 7.0, [(7, 1)])
+    assert leg.ok and leg.etas[0] > 7.0 + 6
+    assert late(leg.etas, [15.0]) == [0]
+
+
+def test_etas_of_a_2x2_footprint_count_a_target_under_any_of_its_cells():
+    from gcbha.planner.legs import etas_of
+    moves = [(0, 0, 0, 1, 1, 0), (1, 1, 0, 2, 2, 0), (2, 2, 0, 5, 2, 0)]
+    assert etas_of(moves, 0.5, 2, (0, 0), [(2, 1), (3, 0), (9, 9)]) == [0.5, 1.0, None]

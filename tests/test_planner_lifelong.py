@@ -79,3 +79,72 @@ def test_finished_agents_park_off_every_target():
         assert q.goals[:len(s.goals)] == s.goals
         if len(q.goals) > len(s.goals):
             assert q.goals[-1] not in zone
+
+
+def _corridor_world(width: int, bay: int):
+    """Row 1 a 1-wide corridor; one free bay below it at x = `bay`."""
+    from gcbha.planner.world import World
+    from gcbha.scenarios.grid import GridMap
+    return World(GridMap.from_rows(["@" * width, "." * width,
+                                    "@" * bay + "." + "@" * (width - bay - 1)]))
+
+
+def _arrivals(world, specs, **flags):
+    from gcbha.planner.lifelong import lifelong
+    out = lifelong(world, specs, None, **flags)
+    moves = {}
+    for s, p in zip(specs, out.paths):
+        moves[s.id] = [(t0, *world.xy(u), t1, *world.xy(v)) for t0, u, t1, v in p.moves()]
+    return out, moves
+
+
+def test_a_leg_passes_through_a_target_others_cross_later():
+    """Agent 1's target lies on agent 0's way, crossed at tick 10: it need not wait for that
+    (a leg must end where it may stay, so it would); it comes at once and leaves by its next
+    leg before agent 0 passes."""
+    from gcbha.planner.world import AgentSpec
+    from gcbha.scenarios.model import Agent
+    world = _corridor_world(16, 11)
+    f = world.flat
+    specs = [AgentSpec(0, f((0, 1)), 1, 1, (f((15, 1)),)),
+             AgentSpec(1, f((11, 2)), 1, 1, (f((10, 1)), f((11, 2))))]
+    agents = [Agent(0, (0, 1)), Agent(1, (11, 2))]
+    fast, moves = _arrivals(world, specs)
+    assert fast.paths[1].arrivals[0] <= 3
+    assert validate(world.grid, agents, moves, 1.0) == []
+    slow, moves = _arrivals(world, specs, relax=False)
+    assert slow.paths[1].arrivals[0] >= 11
+    assert validate(world.grid, agents, moves, 1.0) == []
+
+
+def test_an_agent_waiting_on_a_target_is_planned_on_so_the_next_comes_just_after():
+    """Agent 0 waits on its pickup (3, 1) until tick 20; agent 1 needs that cell. Planning
+    agent 0's next leg at once tells agent 1 when the cell is free: it drives meanwhile and
+    arrives just after, not a whole journey after agent 0's own event."""
+    from gcbha.planner.world import AgentSpec
+    from gcbha.scenarios.model import Agent
+    world = _corridor_world(16, 8)
+    f = world.flat
+    specs = [AgentSpec(0, f((3, 1)), 1, 1, (f((3, 1)), f((0, 1)))),
+             AgentSpec(1, f((14, 1)), 1, 1, (f((3, 1)), f((8, 2))))]
+    agents = [Agent(0, (3, 1)), Agent(1, (14, 1))]
+    release = [[20, 0], [0, 0]]
+    fast, moves = _arrivals(world, specs, release=release)
+    assert 20 < fast.paths[1].arrivals[0] <= 23
+    assert validate(world.grid, agents, moves, 1.0) == []
+    assert (fast.legs[2].agent, fast.legs[2].target, fast.legs[2].planned) == (1, 0, 0)
+    slow, moves = _arrivals(world, specs, release=release, ahead=False)
+    assert slow.paths[1].arrivals[0] >= 30
+    assert validate(world.grid, agents, moves, 1.0) == []
+
+
+def test_an_agent_reaches_a_pickup_shortly_before_t_start_instead_of_standing_on_it():
+    from gcbha.planner.lifelong import JIT_MARGIN
+    from gcbha.planner.world import AgentSpec
+    world = _corridor_world(16, 8)
+    f = world.flat
+    specs = [AgentSpec(0, f((0, 1)), 1, 1, (f((10, 1)), f((8, 2))))]
+    out, _ = _arrivals(world, specs, release=[[40, 0]])
+    assert out.paths[0].arrivals[0] == 40 - JIT_MARGIN
+    early, _ = _arrivals(world, specs, release=[[40, 0]], just_in_time=False)
+    assert early.paths[0].arrivals[0] == 10
