@@ -300,15 +300,23 @@ def lifelong(world: World, specs: list[AgentSpec], first_legs: Callable | None,
             return False
         lp.undo(k, since)
         first = lp.plan(k, (spec.goals[i],), t, keep=False)
-        if first and first.end < leg.end:
-            t_next = max(first.end, release_of(k, i))
-            second = lp.plan(k, (spec.goals[i + 1],), t_next, wait_for_goal=True)
+        t_next = max(first.end, release_of(k, i)) if first else 0
+        # until t_next it stands on the target (unchecked by the next search: check it here;
+        # reserving a wait over another's path and taking it back would free their cells)
+        if first and first.end < leg.end and lp.free_between(k, first.final, first.end, t_next):
+            second = lp.plan(k, (spec.goals[i + 1],), t_next)
+            if not second and second.holders and ahead and plan_ahead(second.holders, t):
+                second = lp.plan(k, (spec.goals[i + 1],), t_next)
+            siding = not second
+            if siding:  # its next target is not to be had yet: out of the way meanwhile
+                second = lp.step_aside(k, t_next, avoid, roomy)
             if second:
-                leaves = next((ts for ts, a in second.states if a != first.final), t_next)
-                if lp.free_between(k, first.final, first.end, leaves):
-                    advance(k, first, t)
+                advance(k, first, t)
+                if siding:
+                    log_of(k).asides += 1
+                else:
                     advance(k, second, t_next)
-                    return True
+                return True
         lp.undo(k, since)
         lp.commit(k, leg)
         return False
