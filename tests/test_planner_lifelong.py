@@ -60,9 +60,26 @@ def test_lifelong_50_agents_200_tasks_conflict_free():
     moves = {a.id: a.moves for a in p.agents}
     assert validate(inst.grid, inst.agents, moves, p.tick, targets) == []
     assert p.replans >= 400
-    assert p.stats["sidings"] > 0
     for a in p.agents:  # arrivals are the route's targets (and a parking stop), no sidings
         assert len(targets[a.id]) <= len(a.arrivals) <= len(targets[a.id]) + 1
+
+
+def test_lifelong_deadlocks_are_broken_by_a_waiting_robot_stepping_aside():
+    """Seed 1 of the Exp.-2 size, each leg planned only at its agent's own event (no legs
+    planned ahead or through targets): robots wait for each other's targets, and one steps
+    aside to let the others go."""
+    from gcbha.planner.api import make_specs
+    from gcbha.planner.lifelong import add_parking, lifelong
+    from gcbha.planner.world import World
+    inst = generate_instance(np.random.default_rng(1), 50, 200)
+    targets = nearest_task_targets(inst)
+    world = World(inst.grid)
+    specs = add_parking(world, make_specs(world, inst.agents, targets, 2))
+    out = lifelong(world, specs, None, ahead=False, relax=False, just_in_time=False)
+    assert out.sidings > 0 and not out.unfinished
+    moves = {s.id: [(t0, *world.xy(u), t1, *world.xy(v)) for t0, u, t1, v in p.moves()]
+             for s, p in zip(specs, out.paths)}
+    assert validate(inst.grid, inst.agents, moves, 0.5, targets) == []
 
 
 def test_finished_agents_park_off_every_target():
