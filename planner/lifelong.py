@@ -136,6 +136,7 @@ MAX_RETRIES = 60  # failed searches for one target before the agent gives it up
 SIDING_AFTER = 3  # waits for a held target before the waiting agent steps aside
 MAX_DEFERRALS = 2000  # waits for a held target before the agent gives it up
 JIT_MARGIN = 4  # cells of margin before t_start with which an agent reaches a pickup
+MAX_THROUGH = 3  # targets in a row a leg may pass through (each next leg planned at once)
 RELAX_AFTER = 4  # cells of waiting for its target after which a leg tries to pass through
 AHEAD_SLACK = 4  # cells a leg planned ahead may take beyond its exact length (or a quarter)
 
@@ -262,31 +263,51 @@ def lifelong(world: World, specs: list[AgentSpec], first_legs: Callable | None,
             schedule(leg.end, j)
         return True
 
+    nested: set[bool] = set()
+
     def plan_ahead(holders: Sequence[int], t: int) -> bool:
         """Plan now the next leg of holders that wait on a target until a later event, so
         that whoever needs their cell knows when it is free again and can be on its way.
         A leg much longer than its exact length (others not yet planned stand in its way)
         is taken back: the holder then plans at its own time, as it would have."""
-        planned = False
-        for h in holders:
-            th = pending.get(h, -1) if 0 <= h < n else -1
-            if th <= t or nxt[h] >= len(specs[h].goals):
-                continue
-            goal_h = specs[h].goals[nxt[h]]
-            since, here = lp.where(h)
-            size, period = specs[h].size, specs[h].period
-            dist = world.hfield(goal_h, size)[here] * period
-            leg_h = lp.plan(h, (goal_h,), th, wait_for_goal=True)
-            if not leg_h:
-                continue
-            if leg_h.end - th > dist + max(AHEAD_SLACK * period, dist // 4):
-                lp.undo(h, since)
-                continue
-            advance(h, leg_h, th)
-            planned = True
-        return planned
+        if nested:  # (a holder's own pass-through plans no further ahead)
+            return False
+        nested.add(True)
+        try:
+            return any([ahead_of(h, t) for h in holders])
+        finally:
+            nested.clear()
 
-    def pass_through(k: int, leg: Path, t: int, before: tuple[int, int]) -> bool:
+    def ahead_of(h: int, t: int) -> bool:
+        """Holder h's next leg now, if it has a later event: True when it was planned."""
+        th = pending.get(h, -1) if 0 <= h < n else -1
+        if th <= t or nxt[h] >= len(specs[h].goals):
+            return False
+        before = lp.where(h)
+        size, period = specs[h].size, specs[h].period
+        dist = world.hfield(specs[h].goals[nxt[h]], size)[before[1]] * period
+        th, leg_h = leg_from(h, th)
+        if not leg_h:
+            return False
+        if leg_h.end - th > dist + max(AHEAD_SLACK * period, dist // 4):
+            if relax and pass_through(h, leg_h, th, before):
+                return True
+            lp.undo(h, before[0])
+            return False
+        advance(h, leg_h, th)
+        return True
+
+    def leg_from(k: int, t: int) -> tuple[int, Path | Failure]:
+        """Agent k's leg to its next target from tick t (later for a pickup it would reach
+        long before `t_start`), and the tick it was planned from."""
+        goal, spec = specs[k].goals[nxt[k]], specs[k]
+        if just_in_time and release_of(k, nxt[k]) > t:
+            way = world.hfield(goal, spec.size)[lp.where(k)[1]] * spec.period
+            t = max(t, release_of(k, nxt[k]) - way - JIT_MARGIN * spec.period)
+        return t, lp.plan(k, (goal,), t, wait_for_goal=True)
+
+    def pass_through(k: int, leg: Path, t: int, before: tuple[int, int],
+                     depth: int = 0) -> bool:
         """A leg that arrives late because its target is used after it (others pass over it
         later, and a leg must end where it may stay for good): try instead to arrive as soon
         as the target is free, and leave it by the next leg planned at once, before anyone
@@ -314,8 +335,9 @@ def lifelong(world: World, specs: list[AgentSpec], first_legs: Callable | None,
                 advance(k, first, t)
                 if siding:
                     log_of(k).asides += 1
-                else:
-                    advance(k, second, t_next)
+                elif not (depth < MAX_THROUGH and pass_through(
+                        k, second, t_next, (first.end, first.final), depth + 1)):
+                    advance(k, second, t_next)  # (unless it passes through its target too)
                 return True
         lp.undo(k, since)
         lp.commit(k, leg)
@@ -332,15 +354,10 @@ def lifelong(world: World, specs: list[AgentSpec], first_legs: Callable | None,
                 unfinished.setdefault(j, f"target {nxt[j]}: time limit reached")
             break
         goal = spec.goals[nxt[k]]
-        t_go = t
-        if just_in_time and release_of(k, nxt[k]) > t:
-            here = lp.where(k)[1]
-            way = world.hfield(goal, spec.size)[here] * spec.period
-            t_go = max(t, release_of(k, nxt[k]) - way - JIT_MARGIN * spec.period)
         before = lp.where(k)
-        leg = lp.plan(k, (goal,), t_go, wait_for_goal=True)
+        t_go, leg = leg_from(k, t)
         if not leg and leg.holders and ahead and plan_ahead(leg.holders, t):
-            leg = lp.plan(k, (goal,), t_go, wait_for_goal=True)  # now it knows when they leave
+            t_go, leg = leg_from(k, t)  # now it knows when they leave
         if leg:
             blocked.clear()
             retries[k] = deferred[k] = 0
