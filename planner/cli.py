@@ -20,7 +20,6 @@ from __future__ import annotations
 import argparse
 import json
 import math
-from pathlib import Path
 from typing import Any
 
 from rich.console import Console
@@ -39,43 +38,49 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
     p = subparsers.add_parser("plan", help="plan collision-free paths (gcbha.plan/1)",
                               description="Plan every agent through its targets in order.")
-    p.add_argument("instance", metavar="INSTANCE")
+    p.add_argument("instance", metavar="INSTANCE", help="a gcbha.instance/1 file")
     p.add_argument("allocation", metavar="ALLOCATION", nargs="?",
                    help="gcbha.allocation/1 (or give --targets)")
     p.add_argument("--targets", metavar="TARGETS.json", help="gcbha.targets/1 target lists")
-    p.add_argument("--solver", choices=SOLVERS, default="dsfc-hcbs")
+    p.add_argument("--solver", choices=SOLVERS, default="dsfc-hcbs",
+                   help="the search for the first legs (later legs are planned one by one "
+                        "against the others' paths)")
     p.add_argument("--w", type=float, default=1.2, help="ecbs suboptimality bound (>= 1)")
-    p.add_argument("--time-limit", type=float, default=60.0, metavar="S")
-    p.add_argument("--node-limit", type=int, default=None, metavar="N")
+    p.add_argument("--time-limit", type=float, default=60.0, metavar="S",
+                   help="planning budget in wall seconds")
+    p.add_argument("--node-limit", type=int, default=None, metavar="N",
+                   help="stop the search after N high-level nodes (default: no limit)")
     p.add_argument("--no-fallback", action="store_true",
                    help="fail instead of falling back to prioritized planning")
-    p.add_argument("-o", "--output", required=True, metavar="FILE")
+    p.add_argument("-o", "--output", required=True, metavar="FILE",
+                   help="write the plan (gcbha.plan/1) here")
     p.set_defaults(func=cmd_plan)
 
     c = subparsers.add_parser("check-plan", help="validate a gcbha.plan/1 against an instance")
-    c.add_argument("instance", metavar="INSTANCE")
-    c.add_argument("plan", metavar="PLAN")
+    c.add_argument("instance", metavar="INSTANCE", help="a gcbha.instance/1 file")
+    c.add_argument("plan", metavar="PLAN", help="a gcbha.plan/1 file")
     g = c.add_mutually_exclusive_group()
     g.add_argument("--allocation", metavar="FILE", help="also check route targets in order")
     g.add_argument("--targets", metavar="FILE", help="also check these targets in order")
     c.set_defaults(func=cmd_check)
 
     d = subparsers.add_parser("distance", help="distances between cell pairs")
-    d.add_argument("instance", metavar="INSTANCE")
-    d.add_argument("--estimator", required=True, choices=("euclid", "manhattan", "eq8", "exact"))
-    d.add_argument("--pairs", required=True, metavar="PAIRS.json")
+    d.add_argument("instance", metavar="INSTANCE", help="a gcbha.instance/1 file")
+    d.add_argument("--estimator", required=True, choices=("euclid", "manhattan", "eq8", "exact"),
+                   help="straight line, grid, the shelf-aware Eq. 8, or the exact grid search")
+    d.add_argument("--pairs", required=True, metavar="PAIRS.json",
+                   help="a JSON list [[[x0, y0], [x1, y1]], ...]")
     d.add_argument("--size", type=int, default=1, help="footprint size (exact)")
     d.set_defaults(func=cmd_distance)
 
 
 # --- input --------------------------------------------------------------------------------------
 def _json(path: str) -> Any:
+    from gcbha.scenarios.jsonio import InputFileError, read_json
     try:
-        return json.loads(Path(path).read_text())
-    except OSError as exc:
-        raise InputError(f"{path}: cannot read: {exc.strerror}") from None
-    except json.JSONDecodeError as exc:
-        raise InputError(f"{path}: not JSON: {exc.msg} at line {exc.lineno}") from None
+        return read_json(path)
+    except InputFileError as exc:
+        raise InputError(str(exc)) from None
 
 
 def _cell(v: Any, src: str, field: str) -> tuple[int, int]:
@@ -104,27 +109,17 @@ def read_targets(path: str) -> dict[int, list[tuple[int, int]]]:
     return out
 
 
-def read_allocation_targets(path: str) -> dict[int, list[tuple[int, int]]]:
-    data = _json(path)
-    if not isinstance(data, dict) or data.get("format") != ALLOCATION_FORMAT:
-        raise InputError(f"{path}: format: expected {ALLOCATION_FORMAT!r}")
-    agents = data.get("agents")
-    if not isinstance(agents, list):
-        raise InputError(f"{path}: agents: expected a list")
-    out = {}
-    for i, a in enumerate(agents):
-        if not isinstance(a, dict) or not isinstance(a.get("id"), int):
-            raise InputError(f"{path}: agents[{i}].id: expected an integer")
-        route = a.get("route", [])
-        if not isinstance(route, list):
-            raise InputError(f"{path}: agents[{i}].route: expected a list")
-        cells = []
-        for j, stop in enumerate(route):
-            if not isinstance(stop, dict):
-                raise InputError(f"{path}: agents[{i}].route[{j}]: expected an object")
-            cells.append(_cell(stop.get("pos"), path, f"agents[{i}].route[{j}].pos"))
-        out[a["id"]] = cells
-    return out
+def read_allocation_targets(path: str, instance=None, instance_source: str = "the instance"
+                            ) -> dict[int, list[tuple[int, int]]]:
+    """Each agent's route stops; the file is checked by the allocation loader (with `instance`:
+    made for it, and naming only its agents and tasks)."""
+    from gcbha.agents.allocation import load_allocation_dict
+    from gcbha.scenarios.jsonio import InputFileError
+    try:
+        doc = load_allocation_dict(path, instance, instance_source)
+    except InputFileError as exc:
+        raise InputError(str(exc)) from None
+    return {a["id"]: [(p["pos"][0], p["pos"][1]) for p in a["route"]] for a in doc["agents"]}
 
 
 def _check_targets(instance, targets: dict, src: str) -> None:
@@ -169,7 +164,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
             targets = read_targets(args.targets)
             src = args.targets
         else:
-            targets = read_allocation_targets(args.allocation)
+            targets = read_allocation_targets(args.allocation, instance, args.instance)
             src = args.allocation
         _check_targets(instance, targets, src)
         budget = Budget(solver=args.solver, time_limit=args.time_limit,
@@ -184,7 +179,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
     except PlanningError as exc:
         err.print(f"[red]no plan:[/red] {escape(str(exc))}", highlight=False, soft_wrap=True)
         return 1
-    write_plan(args.output, result)
+    write_plan(args.output, result, instance)
     lb = "-" if result.lower_bound is None else str(result.lower_bound)
     out.print(f"{escape(args.output)}: {result.solver} ({result.status}), sum of costs "
               f"{result.soc} ticks, lower bound {lb}, {result.nodes} nodes, "
@@ -201,12 +196,12 @@ def cmd_check(args: argparse.Namespace) -> int:
     out = Console()
     try:
         instance = _load_instance(args.instance)
-        plan = read_plan(args.plan)
+        plan = read_plan(args.plan, instance, args.instance)
         targets = None
         if args.targets:
             targets = read_targets(args.targets)
         elif args.allocation:
-            targets = read_allocation_targets(args.allocation)
+            targets = read_allocation_targets(args.allocation, instance, args.instance)
     except (InputError, PlanFormatError) as exc:
         return _fail(err, str(exc))
     moves = {a.id: a.moves for a in plan.agents}

@@ -42,12 +42,14 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
-from scipy import ndimage
 
 from .grid import Cell, GridMap
-from .model import GENERAL, SPECIAL, Agent, Instance, Params, Task
+from .limits import LIMITS
+from .model import (GENERAL, SPECIAL, UNIFORM_VALUE, VALUE_PER_REQUEST, Agent, Instance, Params,
+                    Task)
 from .warehouse import Layout, warehouse
 
 
@@ -63,8 +65,7 @@ SMALL = AgentType(speed=1, capacity=100.0, size=1, cargo=(GENERAL,))
 LARGE = AgentType(speed=2, capacity=200.0, size=2, cargo=(GENERAL, SPECIAL))
 GENERAL_REQUEST = (10, 50)  # inclusive
 LARGE_REQUEST = (201, 300)  # inclusive: (200, 300] in integers
-VALUE_PER_REQUEST = 10.0
-UNIFORM_VALUE = 100.0
+GENERATOR = "gcbha.generate/table3"  # names the generator in an instance's `generator` record
 
 
 def generate_instance(rng: np.random.Generator, n_agents: int, n_tasks: int,
@@ -85,6 +86,7 @@ def generate_instance(rng: np.random.Generator, n_agents: int, n_tasks: int,
     small for the fleet."""
     _check(n_agents, n_tasks, large_agent_share, large_task_share, special_share, release, slack)
     _check_types(small, large, general_request, large_request, value_per_request, uniform_value)
+    own_map = grid is None
     if grid is None:
         grid, layout = warehouse(layout)
     elif layout is not None and not np.array_equal(layout.blocked(), grid.blocked):
@@ -120,9 +122,29 @@ def generate_instance(rng: np.random.Generator, n_agents: int, n_tasks: int,
         tasks.append(Task(id=j, pickup=pickup, delivery=delivery, t_start=0.0, t_end=0.0,
                           request=request, cargo=cargo, value=value))
     tasks = _with_windows(rng, grid, agents, tasks, capacity, release, slack)
+    record = {"program": GENERATOR, "seed": None, "agents": n_agents, "tasks": n_tasks,
+              "map": "warehouse" if own_map else "given", "capacity": capacity,
+              "large_agent_share": large_agent_share, "large_task_share": large_task_share,
+              "special_share": special_share, "lambda": lam, "request_group": request_group,
+              "release": release, "slack": slack, "small": _type_record(small),
+              "large": _type_record(large), "general_request": list(general_request),
+              "large_request": list(large_request), "value_per_request": value_per_request,
+              "uniform_value": uniform_value}
     return Instance(grid=grid, agents=agents, tasks=tasks,
                     params=Params(lam=lam, request_group=request_group, capacity=capacity),
-                    layout=layout)
+                    layout=layout, generator=record)
+
+
+def seeded_instance(seed: int, n_agents: int, n_tasks: int, **kwargs: Any) -> Instance:
+    """`generate_instance` from `np.random.default_rng(seed)`, with the seed in its generator
+    record: the record then says everything needed to make the same instance again."""
+    instance = generate_instance(np.random.default_rng(seed), n_agents, n_tasks, **kwargs)
+    instance.generator = {**(instance.generator or {}), "seed": seed}
+    return instance
+
+
+def _type_record(t: AgentType) -> dict[str, Any]:
+    return {"speed": t.speed, "capacity": t.capacity, "size": t.size, "cargo": list(t.cargo)}
 
 
 def large_agent_count(n_agents: int, share: float) -> int:
@@ -153,10 +175,10 @@ def window_horizon(tasks: list[Task], agents: list[Agent], direct: list[float],
 
 # --- helpers ---------------------------------------------------------------------------------
 def _check(n_agents: int, n_tasks: int, *shares: float) -> None:
-    if n_agents < 1:
-        raise ValueError(f"agents: need at least one agent, got {n_agents}")
-    if n_tasks < 0:
-        raise ValueError(f"tasks: must not be negative, got {n_tasks}")
+    if not 1 <= n_agents <= LIMITS.max_agents:
+        raise ValueError(f"agents: need 1 to {LIMITS.max_agents} agents, got {n_agents}")
+    if not 0 <= n_tasks <= LIMITS.max_tasks:
+        raise ValueError(f"tasks: need 0 to {LIMITS.max_tasks} tasks, got {n_tasks}")
     names = ("large agent share", "large task share", "special share", "release", "slack")
     for name, share in zip(names, shares):
         if not 0.0 <= share <= 1.0:
@@ -168,10 +190,12 @@ def _check(n_agents: int, n_tasks: int, *shares: float) -> None:
 def _check_types(small: AgentType, large: AgentType, general: tuple[int, int],
                  big: tuple[int, int], per_request: float, uniform: float) -> None:
     for name, t in (("small agents", small), ("large agents", large)):
-        if t.speed < 1 or t.size < 1:
-            raise ValueError(f"{name}: speed and size must be at least 1")
-        if t.capacity < 0:
-            raise ValueError(f"{name}: capacity must not be negative")
+        if not (1 <= t.speed <= LIMITS.max_speed and 1 <= t.size <= LIMITS.max_size):
+            raise ValueError(f"{name}: speed must be in 1..{LIMITS.max_speed} and size in "
+                             f"1..{LIMITS.max_size}")
+        if not 0 < t.capacity <= LIMITS.max_capacity:
+            raise ValueError(f"{name}: capacity must be positive and at most "
+                             f"{LIMITS.max_capacity:g}")
         if not t.cargo:
             raise ValueError(f"{name}: must carry at least one cargo type")
     fast, slow = max(small.speed, large.speed), min(small.speed, large.speed)
@@ -179,14 +203,17 @@ def _check_types(small: AgentType, large: AgentType, general: tuple[int, int],
         raise ValueError(f"speeds: {slow} does not divide {fast} (the planner needs whole ticks "
                          "per cell)")
     for name, (lo, hi) in (("general request", general), ("large request", big)):
-        if not 0 < lo <= hi:
-            raise ValueError(f"{name}: need 0 < low <= high, got [{lo}, {hi}]")
+        if not 0 < lo <= hi <= LIMITS.max_request:
+            raise ValueError(f"{name}: need 0 < low <= high <= {LIMITS.max_request:g}, "
+                             f"got [{lo}, {hi}]")
     if per_request < 0 or uniform < 0:
         raise ValueError("value: must not be negative")
 
 
 def _roaming_region(grid: GridMap, size: int) -> np.ndarray:
     """Anchors of the largest 4-connected region where a size×size footprint fits."""
+    from scipy import ndimage  # here, not at the top: `gcbha instance --help` needs no scipy
+
     labels, n = ndimage.label(grid.fits(size))
     if n == 0:
         raise ValueError(f"map: no place where a {size}x{size} agent fits")

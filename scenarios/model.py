@@ -2,12 +2,20 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
+from typing import Any
 
 from .grid import Cell, GridMap
 from .warehouse import Layout
 
 GENERAL = "general"
 SPECIAL = "special"
+VALUE_PER_REQUEST = 10.0  # Table III: a task is worth 10 per unit of request ...
+UNIFORM_VALUE = 100.0  # ... or 100, every task alike, when capacities are ignored
+
+
+def default_value(request: float, capacity: bool = True) -> float:
+    """A task's value by Table III's rule (the generator's, and a file's default)."""
+    return VALUE_PER_REQUEST * request if capacity else UNIFORM_VALUE
 
 
 @dataclass(frozen=True)
@@ -69,6 +77,9 @@ class Instance:
     tasks: list[Task]
     params: Params = field(default_factory=Params)
     layout: Layout | None = None
+    # how the instance was made (generator name and arguments, seed); not part of its contents:
+    # two instances with the same map, agents, tasks and params are the same instance
+    generator: dict[str, Any] | None = field(default=None, compare=False)
 
     def agent(self, agent_id: int) -> Agent:
         for a in self.agents:
