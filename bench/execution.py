@@ -20,18 +20,23 @@ the plan never delivered. `t_start` waits are part of the estimate too and are r
 
     python bench/execution.py                        # seed 1, 100 tasks, 50 agents
     python bench/execution.py --seeds 0-4 --quiet    # the headline over five instances
+    git worktree add /tmp/old main && python bench/execution.py --baseline /tmp/old
 """
 from __future__ import annotations
 
 import argparse
+import json
 import os
+import subprocess
 import sys
+import tempfile
 import time
 from collections import defaultdict
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from gcbha.agents.evaluate import evaluate
 from gcbha.experiments.pipeline import RunResult, run_once
 from gcbha.experiments.spec import parse_variants
 from gcbha.planner.distance import Exact
@@ -59,7 +64,9 @@ class Account:
 
 
 def exact_times(instance: Instance, result: RunResult, d: Exact) -> dict[int, list[float]]:
-    """Per agent, the time each route stop is reached by exact distances (Eq. 9's timing)."""
+    """Per agent, the time each route stop is reached by exact distances, stop by stop (what
+    `agents.evaluate` decides on time from, which gives the headline's set; here the times
+    tell how far behind execution was at each stop)."""
     out = {}
     for ar in result.allocation.agents:
         agent = instance.agent(ar.id)
@@ -137,6 +144,8 @@ def account(instance: Instance, result: RunResult) -> Account:
             acc.excess[cat] += ticks * tick
     d = Exact(instance.grid)
     exact = exact_times(instance, result, d)
+    missed = {m.task for m in evaluate(instance, result.allocation).misses
+              if m.agent is not None}  # late or unreachable by exact distances
     ex = result.execution.per_task
     for ar in result.allocation.agents:
         xs = exact[ar.id]
@@ -160,7 +169,7 @@ def account(instance: Instance, result: RunResult) -> Account:
             acc.pieces += 1
             on_time = ex[p.task.id].on_time if p.task.id in ex else False
             acc.delivered_on_time += on_time
-            if xs[i] > p.task.t_end + 1e-9:
+            if p.task.id in missed:
                 continue
             acc.promised += 1
             if on_time:
@@ -189,6 +198,31 @@ def _seeds(text: str) -> list[int]:
     return [int(s) for s in text.split(",")]
 
 
+def _load() -> str:
+    one, five, fifteen = os.getloadavg()
+    return f"load average {one:.2f} {five:.2f} {fifteen:.2f}"
+
+
+def _baseline(tree: str, args: argparse.Namespace) -> dict[tuple[int, str], dict]:
+    """The headline of the code in `tree` (a checkout of the package, e.g. main's), run in a
+    process that imports gcbha from there."""
+    tree = os.path.abspath(tree)
+    if not os.path.isfile(os.path.join(tree, "planner", "lifelong.py")):
+        raise ValueError(f"--baseline: {tree} is not a checkout of the package")
+    with tempfile.TemporaryDirectory() as tmp:
+        os.symlink(tree, os.path.join(tmp, "gcbha"))
+        env = {**os.environ, "PYTHONPATH": tmp}
+        cmd = [sys.executable, os.path.abspath(__file__), "--json", "--seeds", args.seeds,
+               "--tasks", str(args.tasks), "--agents", str(args.agents),
+               "--algorithms", args.algorithms, "--time-limit", str(args.time_limit)]
+        out = subprocess.run(cmd, env=env, capture_output=True, text=True, check=False)
+    if out.returncode != 0:
+        raise RuntimeError(f"--baseline: the run in {tree} failed: "
+                           f"{(out.stderr.strip().splitlines() or ['no output'])[-1]}")
+    rows = [json.loads(line) for line in out.stdout.splitlines() if line.startswith("{")]
+    return {(r["seed"], r["algorithm"]): r for r in rows}
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", default="1", help="instance seeds, e.g. 1 or 0-4 (default 1)")
@@ -197,30 +231,60 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--algorithms", default="ta-priority,gcbha-50,central")
     ap.add_argument("--time-limit", type=float, default=60.0)
     ap.add_argument("--quiet", action="store_true", help="headline only")
+    ap.add_argument("--baseline", default=None, metavar="TREE",
+                    help="also run the code of this checkout (e.g. `git worktree add "
+                         "/tmp/old main`) in the same run, and print before/after")
+    ap.add_argument("--json", action="store_true", help=argparse.SUPPRESS)  # (baseline runs)
     args = ap.parse_args(argv)
     try:
         seeds = _seeds(args.seeds)
         variants = parse_variants(args.algorithms)
+        if args.tasks < 1 or args.agents < 1 or not args.time_limit > 0:
+            raise ValueError("--tasks, --agents and --time-limit must be positive")
     except ValueError as exc:
         print(f"execution: {exc}", file=sys.stderr)
         return 2
-    print(f"load average {os.getloadavg()[0]:.2f} {os.getloadavg()[1]:.2f} "
-          f"{os.getloadavg()[2]:.2f} (start)")
-    totals: dict[str, list[int]] = defaultdict(lambda: [0, 0])
+    if not args.json:
+        print(f"{_load()} (start)")
+    base: dict[tuple[int, str], dict] = {}
+    if args.baseline:
+        try:
+            base = _baseline(args.baseline, args)
+        except (ValueError, RuntimeError) as exc:
+            print(f"execution: {exc}", file=sys.stderr)
+            return 2
+        print(f"{_load()} (baseline done)")
+    totals: dict[str, list[int]] = defaultdict(lambda: [0, 0, 0, 0])
+    failed = 0
     for seed in seeds:
         inst = generate_instance(np.random.default_rng(seed), args.agents, args.tasks)
         for v in variants:
             t0 = time.perf_counter()
             result = run_once(inst, v.config(0), args.time_limit)
             acc = account(inst, result)
-            totals[v.label][0] += acc.kept
-            totals[v.label][1] += acc.promised
+            ok = result.plan.status == "feasible" and not result.plan.conflicts
+            failed += not ok
+            if args.json:
+                print(json.dumps({"seed": seed, "algorithm": v.label, "kept": acc.kept,
+                                  "promised": acc.promised, "plan_s": acc.plan_s,
+                                  "status": result.plan.status,
+                                  "conflicts": result.plan.conflicts}))
+                continue
+            t = totals[v.label]
+            t[0], t[1] = t[0] + acc.kept, t[1] + acc.promised
             share = acc.kept / acc.promised if acc.promised else float("nan")
             print(f"seed {seed} {v.label:12s} kept {acc.kept}/{acc.promised} ({share:.0%}) of "
                   f"the pieces on time by exact distances; {acc.delivered_on_time}/{acc.pieces} "
                   f"pieces on time in all; plan {result.plan.status}, {acc.replans} legs, "
                   f"{acc.sidings} step-asides, {result.plan.conflicts} conflicts, planner "
                   f"{acc.plan_s:.1f} s, run {time.perf_counter() - t0:.1f} s")
+            b = base.get((seed, v.label))
+            if b:
+                t[2], t[3] = t[2] + b["kept"], t[3] + b["promised"]
+                print(f"  before: kept {b['kept']}/{b['promised']} "
+                      f"({b['kept'] / b['promised'] if b['promised'] else float('nan'):.0%}), "
+                      f"plan {b['status']}, {b['conflicts']} conflicts, planner "
+                      f"{b['plan_s']:.1f} s (now {acc.plan_s / b['plan_s']:.2f}x)")
             if args.quiet:
                 continue
             print(f"  {'category':12s} {'excess (time units)':>20s} {'pieces made late':>17s}")
@@ -229,12 +293,17 @@ def main(argv: list[str] | None = None) -> int:
                       f"{acc.late_by.get(cat, 0):17d}")
             print(f"  waits for t_start at pickups (not excess): {acc.tstart_wait_exact:.1f} by "
                   f"exact distances, {acc.tstart_wait_executed:.1f} as planned")
-    for label, (kept, promised) in totals.items():
-        if len(seeds) > 1:
-            print(f"all seeds {label:12s} kept {kept}/{promised} "
-                  f"({kept / promised if promised else float('nan'):.0%})")
-    print(f"load average {os.getloadavg()[0]:.2f} {os.getloadavg()[1]:.2f} "
-          f"{os.getloadavg()[2]:.2f} (end)")
+    if not args.json:
+        for label, (kept, promised, b_kept, b_promised) in totals.items():
+            line = (f"all seeds {label:12s} kept {kept}/{promised} "
+                    f"({kept / promised if promised else float('nan'):.0%})")
+            if b_promised:
+                line += f"; before {b_kept}/{b_promised} ({b_kept / b_promised:.0%})"
+            print(line)
+        print(f"{_load()} (end)")
+    if failed:
+        print(f"execution: {failed} run(s) planned partially or with conflicts", file=sys.stderr)
+        return 1
     return 0
 
 
