@@ -385,7 +385,9 @@ class LegPlanner:
         """Is the robot's footprint at `anchor` used by no other robot at ticks t0..t1?"""
         res, NC, own = self.reserved, self.world.NC, self.robots[key].keys
         for c in self.world.footprints(self.robots[key].size)[anchor]:
-            if robot_of(res.parked_by.get(c, key)) != key and res.parked.get(c, INF) <= t1:
+            holds = [(res.parked_by[c], res.parked[c])] if c in res.parked_by else []
+            holds += res.under.get(c, [])  # (a hold of its own may lie over another's)
+            if any(robot_of(o) != key and since <= t1 for o, since in holds):
                 return False
             if res.last.get(c, -1) < t0:
                 continue

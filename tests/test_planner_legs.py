@@ -311,3 +311,15 @@ def test_etas_of_a_2x2_footprint_count_a_target_under_any_of_its_cells():
     from gcbha.planner.legs import etas_of
     moves = [(0, 0, 0, 1, 1, 0), (1, 1, 0, 2, 2, 0), (2, 2, 0, 5, 2, 0)]
     assert etas_of(moves, 0.5, 2, (0, 0), [(2, 1), (3, 0), (9, 9)]) == [0.5, 1.0, None]
+
+
+def test_free_between_sees_paths_and_holds_of_others_even_under_its_own():
+    lp = LegPlanner(corridor(), [agent(0, (0, 1)), agent(1, (8, 1))])
+    w = lp.world
+    x = w.flat((5, 1))
+    assert lp.plan(1, [w.flat((2, 1))], 0)  # robot 1 crosses (5, 1) at tick 3, parks at (2, 1)
+    assert lp.free_between(0, x, 4, 9) and not lp.free_between(0, x, 0, 3)
+    y = w.flat((2, 1))
+    assert lp.free_between(0, y, 0, 5) and not lp.free_between(0, y, 0, 6)
+    lp.reserved.park(0, [y], 1)  # its own hold over robot 1's: robot 1's still counts
+    assert lp.free_between(0, y, 0, 5) and not lp.free_between(0, y, 0, 6)
