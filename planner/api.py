@@ -23,6 +23,7 @@ from gcbha.scenarios.model import Agent
 
 from . import cbs as cbsmod
 from .astar import SearchStats, search
+from .check import check_input, path_moves, plan_violation
 from .constraints import ConstraintTable, Reservations
 from .lifelong import add_parking, lifelong
 from .paths import Path
@@ -92,14 +93,6 @@ def reservations(world: World, reserved) -> Reservations | None:
     return res
 
 
-def path_moves(world: World, path: Path) -> list[Move]:
-    out = []
-    for t0, u, t1, v in path.moves():
-        (x0, y0), (x1, y1) = world.xy(u), world.xy(v)
-        out.append((t0, x0, y0, t1, x1, y1))
-    return out
-
-
 def _agent_plan(world: World, aid: int, path: Path) -> AgentPlan:
     return AgentPlan(aid, path_moves(world, path), list(path.arrivals), path.cost)
 
@@ -108,6 +101,9 @@ def make_specs(world: World, agents: list[Agent], targets: dict[int, list[Cell]]
                tpu: int, start_tick: int = 0) -> list[AgentSpec]:
     specs = []
     for a in agents:
+        if not world.grid.in_bounds(tuple(a.pos)):
+            raise ValueError(f"agent {a.id}: start {tuple(a.pos)} is off the "
+                             f"{world.W}x{world.H} map")
         if a.speed < 1 or tpu % a.speed:
             raise ValueError(f"agent {a.id}: speed {a.speed} does not divide {tpu} ticks per unit")
         if not world.grid.footprint_free(tuple(a.pos), a.size):
@@ -116,6 +112,9 @@ def make_specs(world: World, agents: list[Agent], targets: dict[int, list[Cell]]
         goals = []
         for i, c in enumerate(targets.get(a.id, [])):
             c = (int(c[0]), int(c[1]))
+            if not world.grid.in_bounds(c):
+                raise ValueError(f"agent {a.id}: target {i} {c} is off the "
+                                 f"{world.W}x{world.H} map")
             if not world.grid.is_free(c):
                 raise ValueError(f"agent {a.id}: target {i} {c} is not a free cell")
             goals.append(world.flat(c))
@@ -140,15 +139,16 @@ def _joint(world: World, specs: list[AgentSpec], res: Reservations | None, budge
         nodes, generated = r.expanded, r.generated
         if r.paths is not None:
             return r.paths, budget.solver, r.status, r.lower_bound, None, nodes, generated
-        note = f"{budget.solver}: {r.status} after {r.expanded} nodes"
+        note = f"{budget.solver}: {r.status} after {r.expanded} nodes" + \
+            (f" ({r.reason})" if r.reason else "")
         if not budget.fallback:
             raise PlanningError(note)
         deadline = None  # the fallback gets its chance even when the budget is spent
     pp = prioritized(world, specs, res, deadline=deadline)
     if pp.paths is None:
-        raise PlanningError((note + "; " if note else "") +
-                            f"prioritized: agent {specs[pp.failed].id} has no path"
-                            if pp.failed is not None else "prioritized: no plan")
+        why = pp.reason or (f"agent {specs[pp.failed].id} has no path"
+                            if pp.failed is not None else "no plan")
+        raise PlanningError((note + "; " if note else "") + "prioritized: " + why)
     return pp.paths, "prioritized", "feasible", None, note, nodes, generated
 
 
@@ -189,6 +189,7 @@ def plan(grid: GridMap, agents: list[Agent], targets: dict[int, list[Cell]],
     res = reservations(world, constraints)
     is_lifelong = budget.lifelong if budget.lifelong is not None else any(
         len(targets.get(a.id, [])) > 1 for a in agents)
+    check_input(world, specs, stays=not is_lifelong)
     stats: dict = {}
     if not is_lifelong:
         paths, solver, status, lb, note, nodes, generated = _joint(world, specs, res, budget,

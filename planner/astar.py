@@ -14,6 +14,7 @@ low level): it returns a path of cost <= w * lb with few conflicts, and lb.
 from __future__ import annotations
 
 import heapq
+import time
 from dataclasses import dataclass, field
 
 from .constraints import ConstraintTable
@@ -40,6 +41,10 @@ class CAT:
             if p.end + 1 > cat.horizon:
                 cat.horizon = p.end + 1
         return cat
+
+
+class Timeout(Exception):
+    """The deadline passed inside a search; the caller reports its own best bound."""
 
 
 @dataclass
@@ -117,6 +122,8 @@ def make_successors(world: World, spec: AgentSpec, table: ConstraintTable, cat: 
                 n += 1
         return n
 
+    closed = table.closed
+
     if unit and res is None:
         cticks = set(table.forbid) | set(table.forbid_rest) | set(landmarks)
         single_goal = goals_n == 1
@@ -129,6 +136,8 @@ def make_successors(world: World, spec: AgentSpec, table: ConstraintTable, cat: 
             check = t1 in cticks
             for b in nbrs[a] + (a,):
                 if check and not rest_ok(b, t1):
+                    continue
+                if closed and closed.get(b, INF) <= t1:
                     continue
                 if b != a and edges and (t, a, b) in edges:
                     continue
@@ -170,6 +179,8 @@ def make_successors(world: World, spec: AgentSpec, table: ConstraintTable, cat: 
                         f = fget(m)
                         base = m * NC
                         if (m in landmarks or (f is not None and (a in f or b in f))
+                                or (closed and (closed.get(a, INF) <= m
+                                                or closed.get(b, INF) <= m))
                                 or base + a in rcells or base + b in rcells
                                 or rpget(a, INF) <= m or rpget(b, INF) <= m):
                             bad = True
@@ -181,6 +192,8 @@ def make_successors(world: World, spec: AgentSpec, table: ConstraintTable, cat: 
                         continue
                 f = fget(tb)
                 if f is not None and b in f:
+                    continue
+                if closed and closed.get(b, INF) <= tb:
                     continue
                 if tb * NC + b in rcells or rpget(b, INF) <= tb:
                     continue
@@ -238,13 +251,18 @@ def make_successors(world: World, spec: AgentSpec, table: ConstraintTable, cat: 
 def search(world: World, spec: AgentSpec, table: ConstraintTable, cat: CAT | None = None,
            w: float = 1.0, node_limit: int = 2_000_000, lb_floor: int = 0,
            stats: SearchStats | None = None, tie_cap: int = 3000, hold: bool = True,
-           f_limit: int | None = None) -> Path | None:
+           f_limit: int | None = None, deadline: float | None = None) -> Path | None:
     """The best path (w = 1) or a bounded-suboptimal one (w > 1); None if none exists within
-    `node_limit` expansions. The path's `lb` is a lower bound on the optimal cost."""
+    `node_limit` expansions. The path's `lb` is a lower bound on the optimal cost.
+    Raises `Timeout` once `deadline` (a time.perf_counter() instant) has passed."""
+    clock = time.perf_counter
     size, p = spec.size, spec.period
     fits = world.fits(size)
     NC = world.NC
-    L1 = len(spec.goals) + 1
+    # with a MinEnd constraint, label n + 1 marks "complete, but settled here before min_end":
+    # such a state is no goal, and only moving off clears it (the cost is the settling tick)
+    me = table.min_end if hold else 0
+    L1 = len(spec.goals) + (2 if me else 1)
     h = Heuristic(world, spec)
     t0 = spec.start_t
     a0 = spec.start
@@ -260,7 +278,7 @@ def search(world: World, spec: AgentSpec, table: ConstraintTable, cat: CAT | Non
     last_goal_ = spec.goals[-1] if spec.goals else -1
     ends_at = {al: al >= 0 and (last_goal_ < 0 or world.reached(al, last_goal_, size))
                for _, al in landmarks}
-    goals_n = L1 - 1
+    goals_n = len(spec.goals)
     last_goal = spec.goals[-1] if spec.goals else -1
     reached = world.reached
 
@@ -295,6 +313,8 @@ def search(world: World, spec: AgentSpec, table: ConstraintTable, cat: CAT | Non
             hold_from = 0
     else:
         hold_from = 0
+    if me > hold_from:
+        hold_from = me
     f_cap = INF if f_limit is None else f_limit
 
     def hval(a: int, lab: int, t: int) -> int:
@@ -373,8 +393,12 @@ def search(world: World, spec: AgentSpec, table: ConstraintTable, cat: CAT | Non
                 expanded += 1
                 if expanded > cap:
                     break
+                if deadline is not None and not expanded & 255 and clock() > deadline:
+                    raise Timeout
                 conf = k1 if conflict_first else k3
                 for b, tb, nl, c in successors(a, t, lab):
+                    if me and nl >= goals_n:
+                        nl = goals_n + 1 if b == a and (lab > goals_n or t < me) else goals_n
                     kb = (tb if tb <= horizon else horizon + 1) * NC * L1 + b * L1 + nl
                     if kb in closed:
                         continue
@@ -436,7 +460,11 @@ def search(world: World, spec: AgentSpec, table: ConstraintTable, cat: CAT | Non
         expanded += 1
         if expanded > node_limit:
             break
+        if deadline is not None and not expanded & 255 and clock() > deadline:
+            raise Timeout
         for b, tb, nl, c in successors(a, t, lab):
+            if me and nl >= goals_n:
+                nl = goals_n + 1 if b == a and (lab > goals_n or t < me) else goals_n
             kb = (tb if tb <= horizon else horizon + 1) * NC * L1 + b * L1 + nl
             if kb in closed:
                 continue

@@ -22,25 +22,32 @@ from __future__ import annotations
 
 import heapq
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
-from .astar import CAT, SearchStats, search
-from .conflicts import CARDINAL, NON, Conflict, all_conflicts, conflicts_of
-from .constraints import Area, At, ConstraintTable, Edge, NotAt, Reservations
+from .astar import CAT, SearchStats, Timeout, search
+from .check import input_errors, plan_violation
+from .conflicts import CARDINAL, NON, SEMI, Conflict, all_conflicts, conflicts_of
+from .constraints import FOREVER, Area, At, ConstraintTable, Edge, MinEnd, NotAt, Reservations
 from .mdd import MDD
 from .paths import Path
 from .corridor import find_corridor
 from .rectangle import find_rectangle
-from .world import AgentSpec, World
+from .wdg import min_vertex_cover
+from .world import INF, AgentSpec, World
 
 
 @dataclass(frozen=True)
 class Options:
-    disjoint: bool = True
-    prioritize: bool = True
+    """Every switch of the solver, by name (bench/planner.py ablates them one by one)."""
+
+    disjoint: bool = False  # disjoint splitting (with conflict forecasting)
+    prioritize: bool = True  # cardinal > semi-cardinal > non-cardinal, from MDDs
     bypass: bool = True
     rectangle: bool = True
     corridor: bool = True
+    target: bool = True  # target reasoning: a conflict on a goal after its agent settled
+    wdg: bool = True  # the WDG admissible heuristic (pairwise 2-agent sub-searches)
+    wdg_node_limit: int = 4  # high-level nodes a pair's sub-search may expand
     w: float = 1.0
     node_limit: int | None = None
     deadline: float | None = None  # a time.perf_counter() instant
@@ -48,8 +55,9 @@ class Options:
 
 
 PLAIN = Options(disjoint=False, prioritize=False, bypass=False, rectangle=False,
-                corridor=False)
+                corridor=False, target=False, wdg=False)
 DSFC = Options()
+SWITCHES = ("disjoint", "prioritize", "bypass", "rectangle", "corridor", "target", "wdg")
 
 
 @dataclass
@@ -62,12 +70,18 @@ class Result:
     expanded: int = 0
     generated: int = 0
     ll: SearchStats = field(default_factory=SearchStats)
+    reason: str = ""  # for infeasible / invalid: why, in one line
 
 
 class Node:
-    __slots__ = ("paths", "cons", "cid", "cost", "lb", "conflicts", "nconf", "depth", "id")
+    """`lb` sums the agents' lower bounds (their costs when optimal); `h` is admissible on top
+    of it, so `lb + h` bounds every solution below the node. `h_done`: the WDG was computed
+    (until then `h` is inherited from the parent)."""
 
-    def __init__(self, paths, cons, cid, conflicts, depth, nid):
+    __slots__ = ("paths", "cons", "cid", "cost", "lb", "conflicts", "nconf", "depth", "id",
+                 "h", "h_done", "picked")
+
+    def __init__(self, paths, cons, cid, conflicts, depth, nid, h=0):
         self.paths = paths
         self.cons = cons
         self.cid = cid
@@ -77,12 +91,19 @@ class Node:
         self.lb = sum(p.lb for p in paths)
         self.depth = depth
         self.id = nid
+        self.h = h
+        self.h_done = False
+        self.picked = None  # per pair: (priority, conflict to split), once classified
+
+    @property
+    def f(self) -> int:
+        return self.lb + self.h
 
 
 def violates(path: Path, c) -> bool:
     if isinstance(c, Area):
         cells = c.cells
-        for t in range(max(c.t0, path.start_t), c.t1 + 1):
+        for t in range(max(c.t0, path.start_t), min(c.t1, max(c.t0, path.end)) + 1):
             occ = path.cells_at(t)
             for x in occ:
                 if x in cells:
@@ -92,6 +113,8 @@ def violates(path: Path, c) -> bool:
         return path.anchor_at(c.t) != c.anchor
     if isinstance(c, NotAt):
         return path.anchor_at(c.t) == c.anchor
+    if isinstance(c, MinEnd):
+        return path.cost <= c.t
     if isinstance(c, Edge):
         if path.size == 1 and path.period == 1:
             return (c.t, c.u, c.v) in path.edges
@@ -101,14 +124,22 @@ def violates(path: Path, c) -> bool:
 
 
 class CBS:
+    """One search. `initial`: constraints each agent starts with, and `root_paths` optimal
+    paths under them (a WDG pair sub-search starts from its parent node's state)."""
+
     def __init__(self, world: World, specs: list[AgentSpec], reserved: Reservations | None = None,
-                 options: Options = DSFC) -> None:
+                 options: Options = DSFC, initial: list[tuple] | None = None,
+                 root_paths: list[Path] | None = None,
+                 mdds: dict[tuple[int, int, int], MDD] | None = None) -> None:
         self.world = world
         self.specs = specs
         self.reserved = reserved
         self.opt = options
+        self.initial = initial
+        self.root_paths = root_paths
         self._tables: dict[tuple[int, int], ConstraintTable] = {}
-        self._mdds: dict[tuple[int, int, int], MDD] = {}
+        self._mdds: dict[tuple[int, int, int], MDD] = mdds if mdds is not None else {}
+        self._wdg: dict[tuple[int, int, int, int], int] = {}
         self._next_cid = 0
         self._next_id = 0
         self.ll = SearchStats()
@@ -143,7 +174,8 @@ class CBS:
     def plan(self, k: int, paths: list, cons: tuple, cid: int, lb_floor: int = 0) -> Path | None:
         cat = CAT.of(p for j, p in enumerate(paths) if j != k)
         return search(self.world, self.specs[k], self.table(k, cons, cid), cat, w=self.opt.w,
-                      node_limit=self.opt.ll_node_limit, lb_floor=lb_floor, stats=self.ll)
+                      node_limit=self.opt.ll_node_limit, lb_floor=lb_floor, stats=self.ll,
+                      deadline=self.opt.deadline)
 
     def node(self, paths, cons, cid, conflicts, depth) -> Node:
         self._next_id += 1
@@ -161,34 +193,110 @@ class CBS:
             k2 = m2.singleton(c.t) and m2.singleton(c.t + 1)
         return int(k1) + int(k2)
 
-    def choose(self, node: Node) -> Conflict:
-        if not self.opt.prioritize and not self.opt.rectangle:
-            return min((cs[0] for cs in node.conflicts.values()), key=lambda c: (c.t, c.a1, c.a2))
-        best, best_key = None, None
+    def target_conflict(self, node: Node, c: Conflict) -> Conflict | None:
+        """A conflict where one agent already settled on its goal for good: either it settles
+        later than the conflict tick, or the other never covers that goal from then on."""
+        for x, y in ((c.a1, c.a2), (c.a2, c.a1)):
+            sx = self.specs[x]
+            if not sx.goals:
+                continue
+            g = sx.goals[-1]
+            Px = node.paths[x]
+            if Px.cost > c.t or g not in node.paths[y].cells_at(c.t):
+                continue
+            pr = CARDINAL if self.mdd(node, y).all_occupy(c.t, g) \
+                else SEMI
+            cx, cy = (MinEnd(x, c.t),), (Area(y, (g,), c.t, FOREVER),)
+            c1, c2 = (cx, cy) if x == c.a1 else (cy, cx)
+            return Conflict(c.a1, c.a2, c.t, "target", cell=g, priority=pr, c1=c1, c2=c2)
+        return None
+
+    def pick(self, node: Node) -> dict:
+        """Per conflicting pair, the conflict to split on and its priority (cached on the
+        node: the WDG uses the cardinal pairs, the split the best one)."""
+        if node.picked is not None:
+            return node.picked
+        opt = self.opt
         W = self.world.W
+        out = {}
         for (i, j), cs in node.conflicts.items():
             unit = self.specs[i].unit and self.specs[j].unit
+            best, best_key = None, None
             for c in cs[:3]:
-                pr = self.classify(node, c) if self.opt.prioritize else NON
-                cand = c
-                if self.opt.rectangle and unit and c.kind == "vertex":
+                cand, pr = c, NON
+                if opt.target and c.kind == "vertex":
+                    tc = self.target_conflict(node, c)
+                    if tc is not None:
+                        cand, pr = tc, tc.priority
+                if cand is c and (opt.prioritize or opt.wdg):
+                    pr = self.classify(node, c)
+                if cand is c and opt.rectangle and unit and c.kind == "vertex":
                     r = find_rectangle(c, node.paths[i], node.paths[j], self.mdd(node, i),
                                        self.mdd(node, j), W)
                     if r is not None and r.priority >= pr:
                         cand, pr = r, r.priority
-                key = (-pr, 0 if cand.kind == "rect" else 1, c.t)
+                key = (-pr, 0 if cand.kind in ("rect", "target") else 1, c.t)
                 if best_key is None or key < best_key:
-                    best, best_key = (cand, pr), key
-                if pr == CARDINAL and cand.kind == "rect":
-                    return cand
-        chosen = best[0]
+                    best, best_key = (pr, cand), key
+                if pr == CARDINAL and cand.kind != "vertex" and cand.kind != "edge":
+                    break
+            out[(i, j)] = best
+        node.picked = out
+        return out
+
+    def choose(self, node: Node) -> Conflict:
+        if not self.opt.prioritize and not self.opt.rectangle and not self.opt.target:
+            return min((cs[0] for cs in node.conflicts.values()), key=lambda c: (c.t, c.a1, c.a2))
+        picked = self.pick(node)
+        pr, chosen = min(picked.values(), key=lambda pc: (
+            -pc[0], 0 if pc[1].kind in ("rect", "target") else 1, pc[1].t, pc[1].a1, pc[1].a2))
         if self.opt.corridor and chosen.kind in ("vertex", "edge") \
                 and self.specs[chosen.a1].unit and self.specs[chosen.a2].unit:
-            chosen.priority = best[1]
+            chosen.priority = pr
             cor = find_corridor(self.world, chosen, self.specs, node.paths, node.cons)
             if cor is not None:
                 return cor
         return chosen
+
+    # --- the WDG heuristic --------------------------------------------------------------------
+    def pair_delta(self, node: Node, i: int, j: int) -> int:
+        """How much more the pair's optimal joint cost is than the sum of their optimal costs
+        under this node's constraints (a 2-agent CBS; its lower bound if it runs out of nodes).
+        Memoised by the two agents' constraint sets."""
+        key = (i, j, node.cid[i], node.cid[j])
+        v = self._wdg.get(key)
+        if v is not None:
+            return v
+        opt = self.opt
+        sub = CBS(self.world, [self.specs[i], self.specs[j]], self.reserved,
+                  replace(opt, wdg=False, w=1.0, node_limit=opt.wdg_node_limit),
+                  initial=[node.cons[i], node.cons[j]],
+                  root_paths=[node.paths[i], node.paths[j]] if opt.w <= 1.0 else None)
+        r = sub.search()
+        self.ll.expanded += sub.ll.expanded
+        self.ll.calls += sub.ll.calls
+        if r.status == "infeasible":
+            v = INF
+        else:
+            v = max(0, (r.cost if r.status == "optimal" else r.lower_bound) - r.root_cost)
+        if len(self._wdg) > 200_000:
+            self._wdg.clear()
+        self._wdg[key] = v
+        return v
+
+    def heuristic(self, node: Node) -> int:
+        if not node.conflicts:
+            return 0
+        picked = self.pick(node)
+        weights = {}
+        for (i, j), (pr, _) in picked.items():
+            if pr == CARDINAL:
+                d = self.pair_delta(node, i, j)
+                if d >= INF:
+                    return INF
+                if d > 0:
+                    weights[(i, j)] = d
+        return min_vertex_cover(weights) if weights else 0
 
     # --- branching ----------------------------------------------------------------------------
     def positive_agent(self, node: Node, c: Conflict) -> int:
@@ -222,7 +330,7 @@ class CBS:
         return i, pos, others, (Edge(i, u, v, t0),)
 
     def branches(self, node: Node, c: Conflict) -> list[dict[int, tuple]]:
-        if c.kind in ("rect", "corridor"):
+        if c.kind in ("rect", "corridor", "target"):
             return [{c.a1: c.c1}, {c.a2: c.c2}]
         if self.opt.disjoint:
             i, pos, others, neg = self.disjoint_split(node, c)
@@ -255,81 +363,139 @@ class CBS:
         conflicts = dict(node.conflicts)
         for k in replan:
             conflicts_of(k, paths, conflicts)
-        return self.node(paths, cons, cid, conflicts, node.depth + 1)
+        ch = self.node(paths, cons, cid, conflicts, node.depth + 1)
+        ch.h = max(0, node.f - ch.lb)  # path-max: the parent's bound holds below it
+        return ch
 
     # --- search -------------------------------------------------------------------------------
     def solve(self) -> Result:
+        """The search, with the input checked first and the plan checked last."""
+        errs = input_errors(self.world, self.specs, stays=True)
+        if errs:
+            return Result(None, "infeasible", None, 0, 0, 0, 0, self.ll, reason=errs[0])
+        r = self.search()
+        if r.paths is not None:
+            bad = plan_violation(self.world, self.specs, r.paths)
+            if bad is not None:
+                return Result(None, "invalid", None, r.lower_bound, r.root_cost, r.expanded,
+                              r.generated, r.ll, reason=f"plan rejected by the validator: {bad}")
+        return r
+
+    def search(self) -> Result:
         n = len(self.specs)
         paths: list = [None] * n
-        cons: list[tuple] = [()] * n
+        cons: list[tuple] = [tuple(c) for c in self.initial] if self.initial else [()] * n
         cid = [0] * n
-        for k in range(n):
-            p = self.plan(k, paths, (), 0)
-            if p is None:
-                return Result(None, "infeasible", None, 0, 0, 0, self.generated, self.ll)
-            paths[k] = p
+        box = {"lb": 0, "expanded": 0, "root": 0}
+        try:
+            for k in range(n):
+                if self.root_paths is not None:
+                    paths[k] = self.root_paths[k]
+                    continue
+                p = self.plan(k, paths, cons[k], 0)
+                if p is None:
+                    return Result(None, "infeasible", None, 0, 0, 0, self.generated, self.ll,
+                                  reason=f"agent {self.specs[k].id} has no path")
+                paths[k] = p
+            return self._search(paths, cons, cid, box)
+        except Timeout:
+            return Result(None, "timeout", None, box["lb"], box["root"], box["expanded"],
+                          self.generated, self.ll)
+
+    def _search(self, paths, cons, cid, box) -> Result:
+        """Best-first over nodes by lb + h (w = 1), or focal (w > 1): OPEN by lb + h gives the
+        bound, FOCAL = {cost <= w * bound} is expanded fewest-conflicts first. `box` keeps the
+        best bound and counts where a Timeout can still read them."""
         root = self.node(paths, cons, cid, all_conflicts(paths), 0)
-        root_cost = root.cost
-        w = self.opt.w
-        expanded = 0
+        root_cost = box["root"] = root.cost
+        box["lb"] = root.lb
+        opt = self.opt
+        w = opt.w
         seq = 0
-        open_lb: list = []  # (lb, seq, node)
+        open_lb: list = []  # (f, nconf, seq, node)
         pending: list = []  # (cost, seq, node), not yet in focal
         focal: list = []  # (nconf, cost, seq, node)
         closed: set[int] = set()
 
-        def push(nd: Node, thr: float) -> None:
+        def push(nd: Node) -> None:
             nonlocal seq
             seq += 1
-            if w <= 1.0:
-                heapq.heappush(open_lb, (nd.cost, nd.nconf, seq, nd))
-                return
-            heapq.heappush(open_lb, (nd.lb, 0, seq, nd))
-            if nd.cost <= thr:
-                heapq.heappush(focal, (nd.nconf, nd.cost, seq, nd))
-            else:
-                heapq.heappush(pending, (nd.cost, 0, seq, nd))
+            heapq.heappush(open_lb, (nd.f, nd.nconf, seq, nd))
+            if w > 1.0:
+                if nd.cost <= w * box["lb"]:
+                    heapq.heappush(focal, (nd.nconf, nd.cost, seq, nd))
+                else:
+                    heapq.heappush(pending, (nd.cost, seq, nd))
 
-        thr = w * root.lb
-        push(root, thr)
+        def settle_top() -> None:
+            """Focal mode: make OPEN's head an expandable node with its WDG computed, so its f
+            is the tightest bound known (the bound rises as the search goes)."""
+            while open_lb:
+                f, _, _, nd = open_lb[0]
+                if nd.id in closed:
+                    heapq.heappop(open_lb)
+                    continue
+                if opt.wdg and not nd.h_done and nd.conflicts:
+                    nd.h_done = True
+                    hv = self.heuristic(nd)
+                    if nd.lb + hv > f:
+                        nd.h = hv
+                        heapq.heapreplace(open_lb, (nd.f, nd.nconf, open_lb[0][2], nd))
+                        continue
+                break
 
-        def best_lb() -> int:
-            while open_lb and open_lb[0][-1].id in closed:
-                heapq.heappop(open_lb)
-            return open_lb[0][0] if open_lb else 0
+        def raise_lb(v: int) -> None:
+            if v > box["lb"]:
+                box["lb"] = v
 
-        opt = self.opt
+        push(root)
+        expanded = 0
         while open_lb:
             if opt.deadline is not None and time.perf_counter() > opt.deadline:
-                return Result(None, "timeout", None, best_lb(), root_cost, expanded,
-                              self.generated, self.ll)
+                raise Timeout
             if opt.node_limit is not None and expanded >= opt.node_limit:
-                return Result(None, "node-limit", None, best_lb(), root_cost, expanded,
+                if w > 1.0:
+                    settle_top()
+                    if open_lb:
+                        raise_lb(open_lb[0][0])
+                return Result(None, "node-limit", None, box["lb"], root_cost, expanded,
                               self.generated, self.ll)
             if w <= 1.0:
-                node = heapq.heappop(open_lb)[-1]
+                f, _, _, node = heapq.heappop(open_lb)
+                if node.id in closed:
+                    continue
+                if opt.wdg and not node.h_done and node.conflicts:
+                    node.h_done = True
+                    hv = self.heuristic(node)
+                    if hv >= INF:
+                        closed.add(node.id)
+                        continue  # some pair has no joint solution under these constraints
+                    if node.lb + hv > f:
+                        node.h = hv
+                        push(node)
+                        continue
+                raise_lb(f)
             else:
-                lb = best_lb()
+                settle_top()
                 if not open_lb:
                     break
-                thr = max(thr, w * lb)
+                raise_lb(open_lb[0][0])
+                thr = w * box["lb"]
                 while pending and pending[0][0] <= thr:
                     e = heapq.heappop(pending)
                     if e[-1].id not in closed:
-                        heapq.heappush(focal, (e[-1].nconf, e[-1].cost, e[2], e[-1]))
+                        heapq.heappush(focal, (e[-1].nconf, e[-1].cost, e[1], e[-1]))
                 while focal and focal[0][-1].id in closed:
                     heapq.heappop(focal)
-                if not focal:
-                    node = open_lb[0][-1]
-                else:
-                    node = heapq.heappop(focal)[-1]
-                closed.add(node.id)
+                node = heapq.heappop(focal)[-1] if focal else open_lb[0][-1]
+            closed.add(node.id)
             if node.nconf == 0:
-                lb = node.cost if w <= 1.0 else min(best_lb() or node.lb, node.lb)
                 status = "optimal" if w <= 1.0 else "bounded"
+                lb = node.cost if w <= 1.0 else min(box["lb"], node.cost)
                 return Result(node.paths, status, node.cost, lb, root_cost, expanded,
                               self.generated, self.ll)
             expanded += 1
+            box["expanded"] = expanded
             con = self.choose(node)
             kids = []
             adopted = False
@@ -338,20 +504,25 @@ class CBS:
                 if ch is None:
                     continue
                 if (opt.bypass and w <= 1.0 and ch.cost == node.cost
-                        and ch.nconf < node.nconf and con.kind not in ("rect", "corridor")):
+                        and ch.nconf < node.nconf
+                        and con.kind not in ("rect", "corridor", "target")):
                     # bypass: keep the parent's constraints, take the child's better paths
                     node.paths = ch.paths
                     node.conflicts = ch.conflicts
                     node.nconf = ch.nconf
-                    push(node, thr)
+                    node.picked = None
+                    node.h_done = False
+                    closed.discard(node.id)
+                    push(node)
                     adopted = True
                     break
                 kids.append(ch)
             if adopted:
                 continue
             for ch in kids:
-                push(ch, thr)
-        return Result(None, "infeasible", None, 0, root_cost, expanded, self.generated, self.ll)
+                push(ch)
+        return Result(None, "infeasible", None, box["lb"], root_cost, expanded, self.generated,
+                      self.ll, reason="every branch ran out of paths")
 
 
 def solve(world: World, specs: list[AgentSpec], reserved: Reservations | None = None,

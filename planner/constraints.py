@@ -7,6 +7,10 @@ High-level constraints (immutable, hashable):
   constraints are areas over intervals). Mid-move ticks count: a slow agent occupies both
   footprints then.
 - `Edge(agent, u, v, t)`: the agent does not start the move anchor `u` -> `v` at tick `t`.
+- `Area(..., t1=FOREVER)`: never again from `t0` on (target reasoning: another agent's goal
+  after that agent has settled there).
+- `MinEnd(agent, t)`: the agent's cost exceeds `t`: it does not settle on its final anchor at
+  or before tick `t` (the other branch of a target conflict).
 - `At(agent, anchor, t)`: positive: at tick `t` the agent is at rest (or at a move boundary) at
   `anchor`. `NotAt` is its negation, the other branch of a disjoint split.
 
@@ -37,6 +41,12 @@ class Edge:
 
 
 @dataclass(frozen=True)
+class MinEnd:
+    agent: int
+    t: int
+
+
+@dataclass(frozen=True)
 class At:
     agent: int
     anchor: int
@@ -50,7 +60,8 @@ class NotAt:
     t: int
 
 
-Constraint = Area | Edge | At | NotAt
+Constraint = Area | Edge | At | NotAt | MinEnd
+FOREVER = INF  # Area.t1 for a constraint without end
 
 
 @dataclass
@@ -122,7 +133,7 @@ class ConstraintTable:
     """One agent's constraints, translated to its anchors for O(1) checks in the search."""
 
     __slots__ = ("world", "size", "forbid", "forbid_rest", "edges", "landmarks", "last",
-                 "horizon", "res", "fp")
+                 "horizon", "res", "fp", "closed", "min_end")
 
     def __init__(self, world: World, size: int, constraints=(),
                  reserved: Reservations | None = None) -> None:
@@ -135,9 +146,21 @@ class ConstraintTable:
         self.landmarks: dict[int, int] = {}
         self.last: dict[int, int] = {}  # anchor -> last tick it is forbidden
         self.res = reserved
+        self.closed: dict[int, int] = {}  # anchor -> tick from which it is forbidden forever
+        self.min_end = 0  # the agent may settle on its final anchor only from this tick on
         horizon = reserved.horizon if reserved is not None else 0
         for c in constraints:
-            if isinstance(c, Area):
+            if isinstance(c, Area) and c.t1 >= FOREVER:
+                anchors = world.anchors_over(c.cells, size) if size > 1 else set(c.cells)
+                for a in anchors:
+                    if self.closed.get(a, INF) > c.t0:
+                        self.closed[a] = c.t0
+                    self.last[a] = INF
+                horizon = max(horizon, c.t0 + 1)
+            elif isinstance(c, MinEnd):
+                self.min_end = max(self.min_end, c.t + 1)
+                horizon = max(horizon, c.t + 2)
+            elif isinstance(c, Area):
                 anchors = world.anchors_over(c.cells, size) if size > 1 else set(c.cells)
                 for t in range(c.t0, c.t1 + 1):
                     self.forbid.setdefault(t, set()).update(anchors)
@@ -167,6 +190,8 @@ class ConstraintTable:
         f = self.forbid.get(t)
         if f is not None and a in f:
             return False
+        if self.closed and self.closed.get(a, INF) <= t:
+            return False
         res = self.res
         if res is not None:
             NC = res.NC
@@ -190,7 +215,7 @@ class ConstraintTable:
 
     def holdable(self, a: int, t: int) -> bool:
         """Can the agent stay at `a` from tick `t` on forever?"""
-        if self.last.get(a, -1) >= t:
+        if t < self.min_end or self.last.get(a, -1) >= t:
             return False
         for tl, al in self.landmarks.items():
             if tl > t and al != a:

@@ -83,7 +83,8 @@ class MDD:
         t0, goal, start = spec.start_t, spec.goals[0], spec.start
         hg = world.hfield(goal, 1)
         self.mids = {}
-        unconstrained = not (table.forbid or table.forbid_rest or table.edges or table.landmarks)
+        unconstrained = not (table.forbid or table.forbid_rest or table.edges or table.landmarks
+                             or table.closed or table.min_end)
         if unconstrained and hg[start] == cost - t0:
             ds = world.exact.field(world.xy(start), 1).ravel()
             dg = world.exact.field(world.xy(goal), 1).ravel()
@@ -96,6 +97,7 @@ class MDD:
             return
         nbrs = world.neighbours(1)
         cticks = set(table.forbid) | set(table.forbid_rest) | set(table.landmarks)
+        closed = table.closed
         rest_ok = table.rest_ok
         edges = table.edges
         fwd: list[set[int]] = [{start}]
@@ -109,6 +111,8 @@ class MDD:
                     if b in nxt or hg[b] > slack:
                         continue
                     if check and not rest_ok(b, t1):
+                        continue
+                    if closed and closed.get(b, INF) <= t1:
                         continue
                     if edges and (t, c, b) in edges:
                         continue

@@ -10,6 +10,7 @@ import time
 from dataclasses import dataclass
 
 from .astar import SearchStats, search
+from .check import input_errors, plan_violation
 from .constraints import ConstraintTable, Reservations, copy_reservations
 from .paths import Path
 from .world import AgentSpec, World
@@ -22,6 +23,7 @@ class PPResult:
     failed: int | None  # index of the agent that could not be planned, if any
     restarts: int
     ll: SearchStats
+    reason: str = ""  # why there is no plan, when it is not one agent's missing path
 
 
 def default_order(world: World, specs: list[AgentSpec]) -> list[int]:
@@ -37,6 +39,9 @@ def default_order(world: World, specs: list[AgentSpec]) -> list[int]:
 def prioritized(world: World, specs: list[AgentSpec], reserved: Reservations | None = None,
                 order: list[int] | None = None, deadline: float | None = None,
                 max_restarts: int | None = None, ll_node_limit: int = 300_000) -> PPResult:
+    errs = input_errors(world, specs, stays=True)
+    if errs:
+        return PPResult(None, list(order or ()), None, 0, SearchStats(), errs[0])
     order = list(order) if order is not None else default_order(world, specs)
     max_restarts = len(specs) if max_restarts is None else max_restarts
     stats = SearchStats()
@@ -56,6 +61,9 @@ def prioritized(world: World, specs: list[AgentSpec], reserved: Reservations | N
             paths[k] = p
             res.add_path(k, p, park=True)
         if failed is None:
+            bad = plan_violation(world, specs, paths)
+            if bad is not None:
+                return PPResult(None, order, None, restarts, stats, f"invalid plan: {bad}")
             return PPResult(paths, order, None, restarts, stats)
         if restarts >= max_restarts or order[0] == failed:
             return PPResult(None, order, failed, restarts, stats)

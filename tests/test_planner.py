@@ -260,5 +260,7 @@ def test_budget_and_fallback_are_reported():
     from gcbha.planner.api import PlanningError
     tight = Budget(solver="cbs", node_limit=0, fallback=False)
     clash = {0: [(1, 1)], 1: [(1, 1)]}
-    with pytest.raises(PlanningError):
+    with pytest.raises(ValueError, match="agents 0 and 1: share the goal"):
         plan(grid, agents[:2], clash, budget=tight)
+    with pytest.raises(PlanningError):  # a budget of no nodes: no plan, and no fallback
+        plan(grid, agents, targets, budget=tight)
