@@ -35,7 +35,15 @@ SOLVERS = ("dsfc-hcbs", "cbs", "ecbs", "prioritized")
 
 
 class PlanningError(RuntimeError):
-    """No plan within the budget (and no fallback allowed, or the fallback failed too)."""
+    """No plan within the budget (and no fallback allowed, or the fallback failed too).
+    `status`, `lower_bound` and `nodes` say how far the requested solver got."""
+
+    def __init__(self, message: str, status: str = "failed", lower_bound: int | None = None,
+                 nodes: int = 0) -> None:
+        super().__init__(message)
+        self.status = status
+        self.lower_bound = lower_bound
+        self.nodes = nodes
 
 
 @dataclass(frozen=True)
@@ -142,7 +150,7 @@ def _joint(world: World, specs: list[AgentSpec], res: Reservations | None, budge
         note = f"{budget.solver}: {r.status} after {r.expanded} nodes" + \
             (f" ({r.reason})" if r.reason else "")
         if not budget.fallback:
-            raise PlanningError(note)
+            raise PlanningError(note, r.status, r.lower_bound, r.expanded)
         deadline = None  # the fallback gets its chance even when the budget is spent
     pp = prioritized(world, specs, res, deadline=deadline)
     if pp.paths is None:

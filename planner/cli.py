@@ -4,6 +4,8 @@
     gcbha plan INSTANCE --targets TARGETS.json [...] -o PLAN
     gcbha check-plan INSTANCE PLAN [--allocation FILE | --targets FILE]
     gcbha distance INSTANCE --estimator euclid|manhattan|eq8|exact --pairs PAIRS.json
+    gcbha mapf MAP.map SCEN.scen --agents K [--solver S] [--w W] [--time-limit S]
+               [-o PLAN.json] [--paths PATHS.txt] [--csv]
 
 An allocation (`gcbha.allocation/1`) gives each agent a route; the agent is planned through
 the `pos` of its route stops in order, in lifelong mode. A targets file gives the target lists
@@ -13,6 +15,10 @@ directly:
 
 Agents of the instance missing from either file stay where they are (and are avoided).
 A pairs file is a JSON list `[[[x0, y0], [x1, y1]], ...]`; distance prints a JSON list.
+`mapf` is the one-shot MovingAI benchmark: the first K agents of a .scen on its .map, unit
+agents that stay at their goals; an agent's cost is the tick from which it stays, the sum of
+costs their sum. It never falls back to another solver: a timeout is reported as one, with the
+best lower bound found and the nodes expanded.
 Exit codes: 0 done / valid, 1 no plan found / plan invalid, 2 bad input (one line on stderr).
 """
 from __future__ import annotations
@@ -66,6 +72,20 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     d.add_argument("--pairs", required=True, metavar="PAIRS.json")
     d.add_argument("--size", type=int, default=1, help="footprint size (exact)")
     d.set_defaults(func=cmd_distance)
+
+    m = subparsers.add_parser("mapf", help="one-shot MovingAI MAPF: MAP.map SCEN.scen, K agents",
+                              description="Solve the first K agents of a MovingAI scenario.")
+    m.add_argument("map", metavar="MAP.map")
+    m.add_argument("scen", metavar="SCEN.scen")
+    m.add_argument("--agents", type=int, required=True, metavar="K")
+    m.add_argument("--solver", choices=[s for s in SOLVERS if s != "prioritized"],
+                   default="dsfc-hcbs")
+    m.add_argument("--w", type=float, default=1.2, help="ecbs suboptimality bound (>= 1)")
+    m.add_argument("--time-limit", type=float, default=60.0, metavar="S")
+    m.add_argument("-o", "--output", metavar="PLAN.json", help="write the plan (gcbha.plan/1)")
+    m.add_argument("--paths", metavar="PATHS.txt", help="write the plan for mapf-visualizer")
+    m.add_argument("--csv", action="store_true", help="print one CSV row (with a header)")
+    m.set_defaults(func=cmd_mapf)
 
 
 # --- input --------------------------------------------------------------------------------------
@@ -245,4 +265,80 @@ def cmd_distance(args: argparse.Namespace) -> int:
         d = est(a, b, args.size)
         values.append(None if math.isinf(d) else d)
     Console().print(json.dumps(values), highlight=False, soft_wrap=True)
+    return 0
+
+
+MAPF_CSV = ("map", "scen", "agents", "solver", "w", "status", "soc", "lower_bound", "nodes",
+            "runtime_s")
+
+
+def cmd_mapf(args: argparse.Namespace) -> int:
+    import time
+
+    from gcbha.scenarios.grid import GridMap, MapFormatError
+    from gcbha.scenarios.model import Agent
+    from gcbha.scenarios.movingai import ScenFormatError, read_scen, write_visualizer
+
+    from .api import Budget, PlanningError, plan
+    from .planfile import write_plan
+    err = Console(stderr=True)
+    out = Console()
+    try:
+        if args.agents < 1:
+            raise InputError(f"--agents: must be at least 1, got {args.agents}")
+        if args.w < 1.0 or not math.isfinite(args.w):
+            raise InputError(f"--w: must be >= 1, got {args.w}")
+        if not args.time_limit > 0 or not math.isfinite(args.time_limit):
+            raise InputError(f"--time-limit: must be positive, got {args.time_limit}")
+        try:
+            grid = GridMap.read_movingai(args.map)
+        except (MapFormatError, ValueError) as exc:
+            raise InputError(str(exc).splitlines()[0]) from None
+        try:
+            rows = read_scen(args.scen, args.agents)
+        except ScenFormatError as exc:
+            raise InputError(str(exc)) from None
+        for i, r in enumerate(rows):
+            if r.width and (r.width, r.height) != (grid.width, grid.height):
+                raise InputError(f"{args.scen}: line {i + 2}: scenario is for a {r.width}x"
+                                 f"{r.height} map, {args.map} is {grid.width}x{grid.height}")
+        agents = [Agent(i, r.start) for i, r in enumerate(rows)]
+        targets = {i: [r.goal] for i, r in enumerate(rows)}
+        solver = "ecbs" if args.solver == "ecbs" else args.solver
+        budget = Budget(solver=solver, time_limit=args.time_limit, w=args.w, fallback=False,
+                        lifelong=False)
+    except (InputError, ValueError) as exc:
+        return _fail(err, str(exc))
+    began = time.perf_counter()
+    result = None
+    try:
+        result = plan(grid, agents, targets, budget=budget)
+        status, soc, lb, nodes = result.status, result.soc, result.lower_bound, result.nodes
+        runtime = result.runtime_s
+    except ValueError as exc:
+        return _fail(err, f"{args.scen}: {exc}")
+    except PlanningError as exc:
+        status, soc, lb, nodes = exc.status, None, exc.lower_bound, exc.nodes
+        runtime = time.perf_counter() - began
+    if result is not None:
+        if args.output:
+            write_plan(args.output, result)
+        if args.paths:
+            write_visualizer(args.paths, [tuple(a.pos) for a in agents],
+                             [result.agent(a.id).moves for a in agents])
+    w = args.w if args.solver == "ecbs" else 1.0
+    if args.csv:
+        vals = (Path(args.map).stem, Path(args.scen).stem, args.agents, args.solver, w, status,
+                "" if soc is None else soc, "" if lb is None else lb, nodes, f"{runtime:.3f}")
+        out.print(",".join(MAPF_CSV), highlight=False)
+        out.print(",".join(str(v) for v in vals), highlight=False, soft_wrap=True)
+    else:
+        ratio = f" (cost / bound {soc / lb:.4f})" if soc and lb else ""
+        out.print(f"{escape(Path(args.scen).name)}, {args.agents} agents, {args.solver}: "
+                  f"{status}, sum of costs {'-' if soc is None else soc}, lower bound "
+                  f"{'-' if lb is None else lb}{ratio}, {nodes} nodes, {runtime:.2f} s",
+                  highlight=False, soft_wrap=True)
+    if result is None:
+        err.print(f"[red]no plan:[/red] {status} after {nodes} nodes", highlight=False)
+        return 1
     return 0
