@@ -1,19 +1,24 @@
-"""Planner benchmark: MovingAI warehouse-10-20-10-2-1 (one-shot, optimal and bounded) and the
-lifelong Experiment-2 case on the paper's 80×80 warehouse. Prints tables; asserts nothing.
+"""Planner benchmark on the MovingAI warehouse maps (one-shot optimal, ablation of the CBS
+switches, focal mode, held-out reference rows) and the lifelong Experiment-2 case on the
+paper's 80x80 warehouse. Prints tables and the load average; asserts nothing.
 
-    python bench/planner.py                         # everything (long: hours on 2 cores)
-    python bench/planner.py --scens 5 --agents 30,50 --solvers cbs,dsfc-hcbs
-    python bench/planner.py --only ecbs --scens 5
-    python bench/planner.py --only lifelong --lifelong 20:50,50:200
+    python bench/planner.py oneshot --scens 1-25 --agents 100 --time-limit 60
+    python bench/planner.py ablation --scens 1-5 --agents 60 --time-limit 30
+    python bench/planner.py focal --scens 1-25 --agents 200,300 --w 1.2 --time-limit 60
+    python bench/planner.py heldout --max-agents 50 --time-limit 60
+    python bench/planner.py lifelong --lifelong 20:50,50:200
+
+Every solved plan has passed the validator inside the solver (status "invalid" otherwise).
+The data set: $GCBHA_MOVINGAI, else ../shared/data/movingai from the checkout's parent.
 """
 from __future__ import annotations
 
 import argparse
 import csv
+import os
 import statistics
 import time
 from dataclasses import replace
-import os
 from pathlib import Path
 
 import numpy as np
@@ -26,92 +31,214 @@ from gcbha.planner.validate import validate
 from gcbha.planner.world import AgentSpec, World
 from gcbha.scenarios.generate import generate_instance
 from gcbha.scenarios.grid import GridMap
+from gcbha.scenarios.movingai import read_scen
 
-# the full MovingAI set (25 scenarios of 1000 agents); GCBHA_MOVINGAI overrides the place
-DATA = Path(os.environ.get("GCBHA_MOVINGAI", Path(__file__).parents[2] / "shared" / "data" / "movingai"))
+
+def _data() -> Path:
+    env = os.environ.get("GCBHA_MOVINGAI")
+    if env:
+        return Path(env)
+    here = Path(__file__).resolve()
+    for up in here.parents:
+        cand = up / "shared" / "data" / "movingai"
+        if cand.is_dir():
+            return cand
+    return here.parents[2] / "shared" / "data" / "movingai"
+
+
+DATA = _data()
 MAP = "warehouse-10-20-10-2-1"
 OPTIONS = {"cbs": cbs.PLAIN, "dsfc-hcbs": cbs.DSFC}
 
 
-def load(scen: int, n: int, world: World) -> list[AgentSpec]:
-    path = DATA / "scen-random" / f"{MAP}-random-{scen}.scen"
-    specs = []
-    for i, line in enumerate(path.read_text().splitlines()[1:1 + n]):
-        f = line.split("\t")
-        sx, sy, gx, gy = map(int, f[4:8])
-        specs.append(AgentSpec(i, world.flat((sx, sy)), 1, 1, (world.flat((gx, gy)),)))
-    return specs
+def load_avg() -> str:
+    return "load average " + ", ".join(f"{x:.2f}" for x in os.getloadavg())
 
 
-def references() -> dict[tuple[int, int], dict]:
+def load(scen: int, n: int, world: World, map_name: str = MAP, kind: str = "random"
+         ) -> list[AgentSpec]:
+    rows = read_scen(DATA / f"scen-{kind}" / f"{map_name}-{kind}-{scen}.scen", n)
+    return [AgentSpec(i, world.flat(r.start), 1, 1, (world.flat(r.goal),))
+            for i, r in enumerate(rows)]
+
+
+def references() -> dict[tuple[str, str, int, int], dict]:
     out = {}
     for r in csv.DictReader(open(DATA / "reference_soc_cbsh2rtc.csv")):
-        if r["map"] == MAP and r["scen_type"] == "random":
-            out[(int(r["scen_id"]), int(r["agents"]))] = r
+        out[(r["map"], r["scen_type"], int(r["scen_id"]), int(r["agents"]))] = r
     return out
+
+
+def run(world: World, specs: list[AgentSpec], opts: cbs.Options, limit: float):
+    t0 = time.perf_counter()
+    r = cbs.solve(world, specs, None, replace(opts, deadline=t0 + limit))
+    return r, time.perf_counter() - t0
 
 
 def one_shot(console: Console, world: World, scens: list[int], agents: list[int],
              solvers: list[str], limit: float) -> None:
     ref = references()
+    console.print(f"one-shot optimal, {MAP} random, start: {load_avg()}", highlight=False)
     table = Table(title=f"{MAP}, random scens {scens[0]}..{scens[-1]}, optimal, {limit:.0f} s each")
-    for col in ("solver", "agents", "solved", "= ref soc", "root = ref", "mean SoC",
-                "mean s", "max s", "mean HL nodes"):
+    for col in ("solver", "agents", "optimal", "= ref soc", "ref optimal", "root = ref",
+                "mean s", "max s", "mean HL nodes", "timeouts: best lb / ref"):
         table.add_column(col, justify="right", overflow="fold")
-    nodes: dict[tuple[str, int, int], int] = {}
     for n in agents:
         for solver in solvers:
-            ok = match = root_ok = 0
-            socs, times, hl = [], [], []
+            ok = match = root_ok = ref_opt = 0
+            times, hl, gaps = [], [], []
             for s in scens:
-                specs = load(s, n, world)
-                t0 = time.perf_counter()
-                r = cbs.solve(world, specs, None,
-                              replace(OPTIONS[solver], deadline=t0 + limit))
-                dt = time.perf_counter() - t0
-                rr = ref.get((s, n), {})
+                r, dt = run(world, load(s, n, world), OPTIONS[solver], limit)
+                rr = ref.get((MAP, "random", s, n), {})
+                ref_opt += int(rr.get("optimal") == "1")
                 root_ok += int(str(r.root_cost) == rr.get("sum_individual_shortest"))
                 if r.status == "optimal":
                     ok += 1
-                    socs.append(r.cost)
                     times.append(dt)
                     hl.append(r.expanded)
-                    nodes[(solver, n, s)] = r.expanded
                     match += int(str(r.cost) == rr.get("soc"))
+                elif rr.get("lower_bound"):
+                    gaps.append(f"{r.lower_bound}/{rr['lower_bound']}")
                 console.print(f"  {solver} n={n} scen {s}: {r.status} soc={r.cost} "
-                              f"ref={rr.get('soc')} nodes={r.expanded} {dt:.2f}s",
+                              f"lb={r.lower_bound} ref={rr.get('soc')} (optimal="
+                              f"{rr.get('optimal')}) nodes={r.expanded} {dt:.2f}s {r.reason}",
                               highlight=False)
-            table.add_row(solver, str(n), f"{ok}/{len(scens)}", str(match), str(root_ok),
-                          f"{statistics.mean(socs):.0f}" if socs else "-",
-                          f"{statistics.mean(times):.2f}" if times else "-",
+            table.add_row(solver, str(n), f"{ok}/{len(scens)}", str(match), str(ref_opt),
+                          str(root_ok), f"{statistics.mean(times):.2f}" if times else "-",
                           f"{max(times):.2f}" if times else "-",
-                          f"{statistics.mean(hl):.1f}" if hl else "-")
+                          f"{statistics.mean(hl):.1f}" if hl else "-", " ".join(gaps) or "-")
     console.print(table)
-    if "cbs" in solvers and "dsfc-hcbs" in solvers:
-        for n in agents:
-            both = [s for s in scens if ("cbs", n, s) in nodes and ("dsfc-hcbs", n, s) in nodes]
-            if both:
-                a = sum(nodes[("cbs", n, s)] for s in both)
-                b = sum(nodes[("dsfc-hcbs", n, s)] for s in both)
-                console.print(f"n={n}: {len(both)} scens solved by both; HL nodes cbs {a}, "
-                              f"dsfc-hcbs {b} ({a / max(b, 1):.1f}x fewer)", highlight=False)
+    console.print(f"end: {load_avg()}", highlight=False)
 
 
-def bounded(console: Console, world: World, scens: list[int], n: int, w: float,
-            limit: float) -> None:
+def ablation_configs() -> dict[str, cbs.Options]:
+    out = {"full": cbs.DSFC}
+    for sw in cbs.SWITCHES:
+        flipped = not getattr(cbs.DSFC, sw)
+        out[f"{'+' if flipped else '-'}{sw}"] = replace(cbs.DSFC, **{sw: flipped})
+    # the flag set of the solver before the WDG and target reasoning existed
+    out["DS+PC+BP+R+C"] = replace(cbs.DSFC, disjoint=True, wdg=False, target=False)
+    out["plain CBS"] = cbs.PLAIN
+    return out
+
+
+def ablation(console: Console, world: World, scens: list[int], n: int, limit: float,
+             only: list[str] | None) -> None:
     ref = references()
-    table = Table(title=f"{MAP}, {n} agents, ecbs w={w}, {limit:.0f} s each")
-    for col in ("scen", "status", "cost", "lower bound", "cost / lb", "ref soc", "s", "HL"):
-        table.add_column(col, justify="right", overflow="fold")
-    for s in scens:
-        specs = load(s, n, world)
-        t0 = time.perf_counter()
-        r = cbs.solve(world, specs, None, replace(cbs.PLAIN, w=w, deadline=t0 + limit))
-        dt = time.perf_counter() - t0
-        ratio = f"{r.cost / r.lower_bound:.3f}" if r.cost and r.lower_bound else "-"
-        table.add_row(str(s), r.status, str(r.cost), str(r.lower_bound), ratio,
-                      ref.get((s, n), {}).get("soc") or "-", f"{dt:.2f}", str(r.expanded))
+    configs = ablation_configs()
+    if only:
+        configs = {k: v for k, v in configs.items() if k in only or k == "full"}
+    console.print(f"ablation, {MAP} random, {n} agents, start: {load_avg()}", highlight=False)
+    res: dict[str, dict[int, tuple]] = {}
+    for name, opts in configs.items():
+        res[name] = {}
+        for s in scens:
+            r, dt = run(world, load(s, n, world), opts, limit)
+            res[name][s] = (r.status, r.cost, r.expanded, dt, r.ll.calls)
+            console.print(f"  {name} scen {s}: {r.status} soc={r.cost} nodes={r.expanded} "
+                          f"ll={r.ll.calls} {dt:.2f}s", highlight=False)
+    common = [s for s in scens if all(res[c][s][0] == "optimal" for c in res)]
+    table = Table(title=f"ablation: {MAP} random scens {scens[0]}..{scens[-1]}, {n} agents, "
+                        f"{limit:.0f} s each; nodes and time summed over the {len(common)} "
+                        "scens every config solved")
+    for col in ("config", "optimal", "= ref soc", "HL nodes", "low-level calls", "s",
+                "s vs full"):
+        table.add_column(col, justify="right")
+    base_t = sum(res["full"][s][3] for s in common) or 1.0
+    for name in res:
+        ok = sum(1 for s in scens if res[name][s][0] == "optimal")
+        eq = sum(1 for s in scens if res[name][s][0] == "optimal" and str(res[name][s][1]) ==
+                 ref.get((MAP, "random", s, n), {}).get("soc"))
+        t = sum(res[name][s][3] for s in common)
+        table.add_row(name, f"{ok}/{len(scens)}", str(eq),
+                      str(sum(res[name][s][2] for s in common)),
+                      str(sum(res[name][s][4] for s in common)), f"{t:.1f}",
+                      f"{t / base_t:.2f}x")
     console.print(table)
+    console.print(f"end: {load_avg()}", highlight=False)
+
+
+def focal(console: Console, world: World, scens: list[int], agents: list[int], w: float,
+          limit: float) -> None:
+    ref = references()
+    console.print(f"focal w={w}, {MAP} random, start: {load_avg()}", highlight=False)
+    summary = Table(title=f"focal (ecbs) w={w}: {MAP} random scens {scens[0]}..{scens[-1]}, "
+                          f"{limit:.0f} s each")
+    for col in ("agents", "bounded", "max cost / lb", "mean cost / lb", "mean cost / ref",
+                "mean lb - root", "mean s", "max s"):
+        summary.add_column(col, justify="right")
+    for n in agents:
+        ratios, vs_ref, rises, times = [], [], [], []
+        ok = 0
+        for s in scens:
+            r, dt = run(world, load(s, n, world), cbs.focal(w), limit)
+            rr = ref.get((MAP, "random", s, n), {})
+            if r.status == "bounded":
+                ok += 1
+                ratios.append(r.cost / r.lower_bound)
+                rises.append(r.lower_bound - r.root_cost)
+                times.append(dt)
+                if rr.get("optimal") == "1":
+                    vs_ref.append(r.cost / int(rr["soc"]))
+            console.print(f"  n={n} scen {s}: {r.status} cost={r.cost} lb={r.lower_bound} "
+                          f"root={r.root_cost} ref={rr.get('soc')} nodes={r.expanded} "
+                          f"{dt:.2f}s {r.reason}", highlight=False)
+        summary.add_row(str(n), f"{ok}/{len(scens)}", f"{max(ratios):.4f}" if ratios else "-",
+                        f"{statistics.mean(ratios):.4f}" if ratios else "-",
+                        f"{statistics.mean(vs_ref):.4f}" if vs_ref else "-",
+                        f"{statistics.mean(rises):.1f}" if rises else "-",
+                        f"{statistics.mean(times):.2f}" if times else "-",
+                        f"{max(times):.2f}" if times else "-")
+    console.print(summary)
+    console.print(f"end: {load_avg()}", highlight=False)
+
+
+def heldout(console: Console, max_agents: int, limit: float, maps: list[str] | None) -> None:
+    """Every proven-optimal reference row up to `max_agents`, solved by dsfc-hcbs."""
+    rows = [r for r in csv.DictReader(open(DATA / "reference_soc_cbsh2rtc.csv"))
+            if r["optimal"] == "1" and int(r["agents"]) <= max_agents
+            and (not maps or r["map"] in maps)]
+    console.print(f"held-out reference rows: {len(rows)}, start: {load_avg()}", highlight=False)
+    worlds: dict[str, World] = {}
+    table = Table(title=f"dsfc-hcbs on every optimal reference row up to {max_agents} agents "
+                        f"({limit:.0f} s each)")
+    for col in ("map", "scen type", "agents", "rows", "optimal", "= ref soc", "root = ref",
+                "max s"):
+        table.add_column(col, justify="right")
+    groups: dict[tuple, list] = {}
+    for r in rows:
+        m = r["map"]
+        if m not in worlds:
+            worlds[m] = World(GridMap.read_movingai(DATA / "maps" / f"{m}.map"))
+        specs = load(int(r["scen_id"]), int(r["agents"]), worlds[m], m, r["scen_type"])
+        res, dt = run(worlds[m], specs, cbs.DSFC, limit)
+        groups.setdefault((m, r["scen_type"], int(r["agents"])), []).append(
+            (res.status == "optimal", str(res.cost) == r["soc"],
+             str(res.root_cost) == r["sum_individual_shortest"], dt))
+        if res.status != "optimal" or str(res.cost) != r["soc"]:
+            console.print(f"  MISS {m} {r['scen_type']} {r['scen_id']} n={r['agents']}: "
+                          f"{res.status} soc={res.cost} ref={r['soc']} {dt:.1f}s {res.reason}",
+                          highlight=False)
+    tot = [0, 0, 0, 0]
+    for (m, kind, n), g in sorted(groups.items()):
+        a, b, c = (sum(x[k] for x in g) for k in range(3))
+        tot = [tot[0] + len(g), tot[1] + a, tot[2] + b, tot[3] + c]
+        table.add_row(m, kind, str(n), str(len(g)), str(a), str(b), str(c),
+                      f"{max(x[3] for x in g):.2f}")
+    table.add_row("all", "", "", str(tot[0]), str(tot[1]), str(tot[2]), str(tot[3]), "")
+    console.print(table)
+    console.print(f"end: {load_avg()}", highlight=False)
+
+
+def scen_list(text: str) -> list[int]:
+    out: list[int] = []
+    for part in text.split(","):
+        if "-" in part:
+            a, b = part.split("-")
+            out += list(range(int(a), int(b) + 1))
+        else:
+            out.append(int(part))
+    return out
 
 
 def nearest_task_targets(instance) -> dict[int, list[tuple[int, int]]]:
@@ -162,27 +289,37 @@ def lifelong_case(console: Console, cases: list[tuple[int, int]], solver: str, l
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
-    ap.add_argument("--scens", type=int, default=25, help="first N random scenarios")
-    ap.add_argument("--agents", default="10,20,30,40,50,60")
-    ap.add_argument("--solvers", default="cbs,dsfc-hcbs")
+    ap.add_argument("what", nargs="*", default=["oneshot", "ablation", "focal", "heldout"],
+                    choices=("oneshot", "ablation", "focal", "heldout", "lifelong"))
+    ap.add_argument("--scens", default="1-25", help="scenario ids: 1-10 or 1,4,7")
+    ap.add_argument("--agents", default="100", help="agent counts (oneshot, ablation: first)")
+    ap.add_argument("--solvers", default="dsfc-hcbs", help="oneshot: dsfc-hcbs,cbs")
     ap.add_argument("--time-limit", type=float, default=60.0)
-    ap.add_argument("--ecbs-agents", type=int, default=100)
+    ap.add_argument("--configs", default="", help="ablation: only these configs (and full)")
+    ap.add_argument("--focal-agents", default="200,300")
     ap.add_argument("--w", type=float, default=1.2)
+    ap.add_argument("--max-agents", type=int, default=50, help="heldout: rows up to this many")
+    ap.add_argument("--maps", default="", help="heldout: only these maps")
     ap.add_argument("--lifelong", default="20:50,20:100,20:200,50:50,50:100,50:200",
                     help="AGENTS:TASKS cases")
     ap.add_argument("--seeds", type=int, default=1, help="lifelong instances per case")
-    ap.add_argument("--only", choices=("oneshot", "ecbs", "lifelong"), action="append")
     args = ap.parse_args()
-    console = Console()
-    only = set(args.only or ("oneshot", "ecbs", "lifelong"))
+    console = Console(width=200)
     world = World(GridMap.read_movingai(DATA / "maps" / f"{MAP}.map"))
-    scens = list(range(1, args.scens + 1))
-    if "oneshot" in only:
-        one_shot(console, world, scens, [int(x) for x in args.agents.split(",")],
-                 args.solvers.split(","), args.time_limit)
-    if "ecbs" in only:
-        bounded(console, world, scens, args.ecbs_agents, args.w, args.time_limit)
-    if "lifelong" in only:
+    scens = scen_list(args.scens)
+    agents = [int(x) for x in args.agents.split(",")]
+    if "oneshot" in args.what:
+        one_shot(console, world, scens, agents, args.solvers.split(","), args.time_limit)
+    if "ablation" in args.what:
+        ablation(console, world, scens, agents[0], args.time_limit,
+                 [c for c in args.configs.split(",") if c])
+    if "focal" in args.what:
+        focal(console, world, scens, [int(x) for x in args.focal_agents.split(",")], args.w,
+              args.time_limit)
+    if "heldout" in args.what:
+        heldout(console, args.max_agents, args.time_limit,
+                [m for m in args.maps.split(",") if m])
+    if "lifelong" in args.what:
         cases = [tuple(int(v) for v in c.split(":")) for c in args.lifelong.split(",")]
         lifelong_case(console, cases, "dsfc-hcbs", args.time_limit, args.seeds)
 

@@ -133,7 +133,7 @@ def make_specs(world: World, agents: list[Agent], targets: dict[int, list[Cell]]
 
 def _options(budget: Budget, deadline: float | None) -> cbsmod.Options:
     base = {"dsfc-hcbs": cbsmod.DSFC, "cbs": cbsmod.PLAIN,
-            "ecbs": replace(cbsmod.PLAIN, w=budget.w)}[budget.solver]
+            "ecbs": cbsmod.focal(budget.w)}[budget.solver]
     return replace(base, deadline=deadline, node_limit=budget.node_limit)
 
 

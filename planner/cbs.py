@@ -57,6 +57,14 @@ class Options:
 PLAIN = Options(disjoint=False, prioritize=False, bypass=False, rectangle=False,
                 corridor=False, target=False, wdg=False)
 DSFC = Options()
+
+
+def focal(w: float) -> Options:
+    """Focal mode's defaults: the earliest conflict (no MDDs per node: focal search expands
+    many cheap nodes), target reasoning, and the WDG on OPEN's head for a rising bound."""
+    return replace(DSFC, w=w, prioritize=False, rectangle=False, corridor=False, bypass=False)
+
+
 SWITCHES = ("disjoint", "prioritize", "bypass", "rectangle", "corridor", "target", "wdg")
 
 
@@ -193,7 +201,8 @@ class CBS:
             k2 = m2.singleton(c.t) and m2.singleton(c.t + 1)
         return int(k1) + int(k2)
 
-    def target_conflict(self, node: Node, c: Conflict) -> Conflict | None:
+    def target_conflict(self, node: Node, c: Conflict, classify: bool = True
+                        ) -> Conflict | None:
         """A conflict where one agent already settled on its goal for good: either it settles
         later than the conflict tick, or the other never covers that goal from then on."""
         for x, y in ((c.a1, c.a2), (c.a2, c.a1)):
@@ -204,8 +213,7 @@ class CBS:
             Px = node.paths[x]
             if Px.cost > c.t or g not in node.paths[y].cells_at(c.t):
                 continue
-            pr = CARDINAL if self.mdd(node, y).all_occupy(c.t, g) \
-                else SEMI
+            pr = CARDINAL if classify and self.mdd(node, y).all_occupy(c.t, g) else SEMI
             cx, cy = (MinEnd(x, c.t),), (Area(y, (g,), c.t, FOREVER),)
             c1, c2 = (cx, cy) if x == c.a1 else (cy, cx)
             return Conflict(c.a1, c.a2, c.t, "target", cell=g, priority=pr, c1=c1, c2=c2)
@@ -245,8 +253,13 @@ class CBS:
         return out
 
     def choose(self, node: Node) -> Conflict:
-        if not self.opt.prioritize and not self.opt.rectangle and not self.opt.target:
-            return min((cs[0] for cs in node.conflicts.values()), key=lambda c: (c.t, c.a1, c.a2))
+        opt = self.opt
+        if not opt.prioritize and not opt.rectangle:
+            # the earliest conflict; no MDDs (focal mode's default: its nodes are many)
+            c = min((cs[0] for cs in node.conflicts.values()), key=lambda c: (c.t, c.a1, c.a2))
+            if opt.target and c.kind == "vertex":
+                return self.target_conflict(node, c, classify=False) or c
+            return c
         picked = self.pick(node)
         pr, chosen = min(picked.values(), key=lambda pc: (
             -pc[0], 0 if pc[1].kind in ("rect", "target") else 1, pc[1].t, pc[1].a1, pc[1].a2))

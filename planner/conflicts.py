@@ -39,6 +39,13 @@ def pair_conflicts(i: int, j: int, P: Path, Q: Path) -> list[Conflict]:
     for A, B in ((P, Q), (Q, P)):
         if B.end > A.end:
             fin = A.final_cells
+            lastb = B.last_at
+            aend = A.end
+            for c in fin:
+                if lastb.get(c, -1) > aend:
+                    break
+            else:
+                continue  # B never comes onto A's final cells after A stopped
             for t in range(max(A.end + 1, B.start_t), B.end + 1):
                 if t in at:
                     continue

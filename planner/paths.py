@@ -12,7 +12,7 @@ from .world import World
 
 class Path:
     __slots__ = ("states", "size", "period", "start_t", "end", "cost", "final", "final_cells",
-                 "occ", "keys", "edges", "redges", "arrivals", "NC", "lb")
+                 "occ", "keys", "edges", "redges", "arrivals", "NC", "lb", "last_at")
 
     def __init__(self, world: World, states: list[tuple[int, int]], size: int, period: int,
                  arrivals: tuple[int, ...] = (), lb: int | None = None) -> None:
@@ -47,10 +47,13 @@ class Path:
             occ.append(fp[a])
             prev_t, prev_a = t, a
         t0 = self.start_t
+        last_at: dict[int, int] = {}
         for dt, cells in enumerate(occ):
             base = (t0 + dt) * NC
             for c in cells:
                 keys.add(base + c)
+                last_at[c] = t0 + dt
+        self.last_at = last_at  # cell -> last tick it is occupied (before staying at the end)
         self.occ = occ  # occ[t - start_t]: occupied cells at tick t
         self.keys = frozenset(keys)
         self.edges = frozenset(edges)

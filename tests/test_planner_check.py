@@ -163,7 +163,7 @@ def test_wdg_and_target_reasoning_cut_nodes_on_a_hard_micro():
 def test_focal_bound_rises_and_holds(name):
     row = next(r for r in MICRO if r["instance"] == name)
     world, specs = load(name, int(row["agents"]))
-    r = cbs.solve(world, specs, None, replace(cbs.DSFC, w=1.2, deadline=time.perf_counter() + 60))
+    r = cbs.solve(world, specs, None, replace(cbs.focal(1.2), deadline=time.perf_counter() + 60))
     opt = int(row["optimal_soc"])
     assert r.status == "bounded"
     assert r.lower_bound <= opt <= r.cost <= 1.2 * r.lower_bound
