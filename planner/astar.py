@@ -35,12 +35,20 @@ class CAT:
         ps = [p for p in paths if p is not None]
         cat = cls(set().union(*(p.keys for p in ps)) if ps else set())
         for p in ps:
-            for c in p.final_cells:
-                if cat.parked.get(c, INF) > p.end:
-                    cat.parked[c] = p.end
-            if p.end + 1 > cat.horizon:
-                cat.horizon = p.end + 1
+            cat._park(p)
         return cat
+
+    def add(self, p) -> None:
+        """One more path (the root adds them one by one instead of rebuilding)."""
+        self.cells |= p.keys
+        self._park(p)
+
+    def _park(self, p) -> None:
+        for c in p.final_cells:
+            if self.parked.get(c, INF) > p.end:
+                self.parked[c] = p.end
+        if p.end + 1 > self.horizon:
+            self.horizon = p.end + 1
 
 
 class Timeout(Exception):
@@ -335,6 +343,22 @@ def search(world: World, spec: AgentSpec, table: ConstraintTable, cat: CAT | Non
                 break
         return hv
 
+    hraw = h
+    if not lm_fields and len(spec.goals) == 1:
+        # one target, no positive constraints: h is the distance field itself (the hot case)
+        fld0 = h.fields[0]
+
+        def hval(a: int, lab: int, t: int) -> int:  # noqa: F811
+            d = fld0[a]
+            if d >= INF:
+                return INF
+            d *= p
+            r = hold_from - t
+            return r if r > d else d
+
+        def hraw(a: int, lab: int) -> int:
+            return fld0[a] * p
+
     successors = make_successors(world, spec, table, cat)
 
     hs = hval(a0, lab0, t0)
@@ -407,11 +431,11 @@ def search(world: World, spec: AgentSpec, table: ConstraintTable, cat: CAT | Non
                         continue
                     seq += 1
                     if conflict_first:
-                        heapq.heappush(openh, (tb + hb, conf + c, h(b, nl), -tb, seq, tb, b,
-                                               nl, key))
+                        heapq.heappush(openh, (tb + hb, conf + c, hraw(b, nl), -tb, seq, tb,
+                                               b, nl, key))
                     else:
-                        heapq.heappush(openh, (tb + hb, h(b, nl), -tb, conf + c, seq, tb, b,
-                                               nl, key))
+                        heapq.heappush(openh, (tb + hb, hraw(b, nl), -tb, conf + c, seq, tb,
+                                               b, nl, key))
             if stats is not None:
                 stats.expanded += expanded
             if expanded <= cap:

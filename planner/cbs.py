@@ -28,8 +28,9 @@ from .astar import CAT, SearchStats, Timeout, search
 from .check import input_errors, plan_violation
 from .conflicts import CARDINAL, NON, SEMI, Conflict, all_conflicts, conflicts_of
 from .constraints import FOREVER, Area, At, ConstraintTable, Edge, MinEnd, NotAt, Reservations
-from .mdd import MDD
+from .mdd import MDD, joint_mdd_breaks
 from .paths import Path
+from .prioritized import prioritized
 from .corridor import find_corridor
 from .rectangle import find_rectangle
 from .wdg import min_vertex_cover
@@ -48,6 +49,8 @@ class Options:
     target: bool = True  # target reasoning: a conflict on a goal after its agent settled
     wdg: bool = True  # the WDG admissible heuristic (pairwise 2-agent sub-searches)
     wdg_node_limit: int = 4  # high-level nodes a pair's sub-search may expand
+    dependency: bool = True  # WDG: also pairs whose joint MDD breaks, not only cardinal ones
+    seed: bool = True  # focal mode: accept prioritized paths when they are within w * bound
     w: float = 1.0
     node_limit: int | None = None
     deadline: float | None = None  # a time.perf_counter() instant
@@ -55,17 +58,18 @@ class Options:
 
 
 PLAIN = Options(disjoint=False, prioritize=False, bypass=False, rectangle=False,
-                corridor=False, target=False, wdg=False)
+                corridor=False, target=False, wdg=False, dependency=False, seed=False)
 DSFC = Options()
 
 
 def focal(w: float) -> Options:
     """Focal mode's defaults: the earliest conflict (no MDDs per node: focal search expands
     many cheap nodes), target reasoning, and the WDG on OPEN's head for a rising bound."""
-    return replace(DSFC, w=w, prioritize=False, rectangle=False, corridor=False, bypass=False)
+    return replace(DSFC, w=w, prioritize=False, rectangle=False, corridor=False)
 
 
-SWITCHES = ("disjoint", "prioritize", "bypass", "rectangle", "corridor", "target", "wdg")
+SWITCHES = ("disjoint", "prioritize", "bypass", "rectangle", "corridor", "target", "wdg",
+            "dependency", "seed")
 
 
 @dataclass
@@ -148,6 +152,7 @@ class CBS:
         self._tables: dict[tuple[int, int], ConstraintTable] = {}
         self._mdds: dict[tuple[int, int, int], MDD] = mdds if mdds is not None else {}
         self._wdg: dict[tuple[int, int, int, int], int] = {}
+        self._dep: dict[tuple, bool] = {}
         self._next_cid = 0
         self._next_id = 0
         self.ll = SearchStats()
@@ -179,8 +184,10 @@ class CBS:
         self._next_cid += 1
         return self._next_cid
 
-    def plan(self, k: int, paths: list, cons: tuple, cid: int, lb_floor: int = 0) -> Path | None:
-        cat = CAT.of(p for j, p in enumerate(paths) if j != k)
+    def plan(self, k: int, paths: list, cons: tuple, cid: int, lb_floor: int = 0,
+             cat: CAT | None = None) -> Path | None:
+        if cat is None:
+            cat = CAT.of(p for j, p in enumerate(paths) if j != k)
         return search(self.world, self.specs[k], self.table(k, cons, cid), cat, w=self.opt.w,
                       node_limit=self.opt.ll_node_limit, lb_floor=lb_floor, stats=self.ll,
                       deadline=self.opt.deadline)
@@ -284,7 +291,8 @@ class CBS:
         sub = CBS(self.world, [self.specs[i], self.specs[j]], self.reserved,
                   replace(opt, wdg=False, w=1.0, node_limit=opt.wdg_node_limit),
                   initial=[node.cons[i], node.cons[j]],
-                  root_paths=[node.paths[i], node.paths[j]] if opt.w <= 1.0 else None)
+                  root_paths=[p if p.cost == p.lb else None
+                              for p in (node.paths[i], node.paths[j])])
         r = sub.search()
         self.ll.expanded += sub.ll.expanded
         self.ll.calls += sub.ll.calls
@@ -297,13 +305,27 @@ class CBS:
         self._wdg[key] = v
         return v
 
+    def dependent(self, node: Node, i: int, j: int) -> bool:
+        """Do the pair's MDDs admit no pair of conflict-free paths (their joint MDD breaks)?
+        Then their joint cost exceeds the sum, as for a cardinal conflict."""
+        key = (i, j, node.cid[i], node.cid[j], node.paths[i].end, node.paths[j].end)
+        v = self._dep.get(key)
+        if v is None:
+            v = self._dep[key] = joint_mdd_breaks(self.mdd(node, i), self.mdd(node, j),
+                                                  self.world.neighbours(1))
+            if len(self._dep) > 200_000:
+                self._dep.clear()
+        return v
+
     def heuristic(self, node: Node) -> int:
         if not node.conflicts:
             return 0
         picked = self.pick(node)
         weights = {}
+        unit = [s.unit and len(s.goals) == 1 for s in self.specs]
         for (i, j), (pr, _) in picked.items():
-            if pr == CARDINAL:
+            if pr == CARDINAL or (self.opt.dependency and unit[i] and unit[j]
+                                  and self.dependent(node, i, j)):
                 d = self.pair_delta(node, i, j)
                 if d >= INF:
                     return INF
@@ -401,15 +423,17 @@ class CBS:
         cid = [0] * n
         box = {"lb": 0, "expanded": 0, "root": 0}
         try:
+            cat = CAT()
             for k in range(n):
-                if self.root_paths is not None:
+                if self.root_paths is not None and self.root_paths[k] is not None:
                     paths[k] = self.root_paths[k]
-                    continue
-                p = self.plan(k, paths, cons[k], 0)
-                if p is None:
-                    return Result(None, "infeasible", None, 0, 0, 0, self.generated, self.ll,
-                                  reason=f"agent {self.specs[k].id} has no path")
-                paths[k] = p
+                else:
+                    p = self.plan(k, paths, cons[k], 0, cat=cat)
+                    if p is None:
+                        return Result(None, "infeasible", None, 0, 0, 0, self.generated,
+                                      self.ll, reason=f"agent {self.specs[k].id} has no path")
+                    paths[k] = p
+                cat.add(paths[k])
             return self._search(paths, cons, cid, box)
         except Timeout:
             return Result(None, "timeout", None, box["lb"], box["root"], box["expanded"],
@@ -463,6 +487,17 @@ class CBS:
 
         push(root)
         expanded = 0
+        if w > 1.0 and opt.seed and root.nconf:
+            # prioritized paths are a bounded solution as soon as their cost is within w times
+            # the bound (the root's, with its WDG): often so on warehouse maps, and fast
+            settle_top()
+            raise_lb(open_lb[0][0])
+            pp = prioritized(self.world, self.specs, self.reserved, deadline=opt.deadline)
+            if pp.paths is not None:
+                cost = sum(p.cost for p in pp.paths)
+                if cost <= w * box["lb"]:
+                    return Result(pp.paths, "bounded", cost, box["lb"], root_cost, 0,
+                                  self.generated, self.ll, reason="prioritized seed")
         while open_lb:
             if opt.deadline is not None and time.perf_counter() > opt.deadline:
                 raise Timeout
@@ -516,11 +551,13 @@ class CBS:
                 ch = self.child(node, add)
                 if ch is None:
                     continue
-                if (opt.bypass and w <= 1.0 and ch.cost == node.cost
-                        and ch.nconf < node.nconf
+                if (opt.bypass and ch.nconf < node.nconf
+                        and (ch.cost == node.cost if w <= 1.0 else ch.cost <= w * box["lb"])
                         and con.kind not in ("rect", "corridor", "target")):
-                    # bypass: keep the parent's constraints, take the child's better paths
+                    # bypass: keep the parent's constraints (and bound), take the child's
+                    # better paths
                     node.paths = ch.paths
+                    node.cost = ch.cost
                     node.conflicts = ch.conflicts
                     node.nconf = ch.nconf
                     node.picked = None

@@ -162,3 +162,30 @@ class MDD:
         if t >= self.cost:
             return anchor in self.anchors.get(self.cost, ())
         return anchor in self.anchors.get(t, ())
+
+
+def joint_mdd_breaks(m1: MDD, m2: MDD, nbrs: list[tuple[int, ...]]) -> bool:
+    """Unit agents: does every pair of optimal paths (one from each MDD) collide? Walks the
+    joint MDD level by level; consecutive MDD nodes are taken as linked when adjacent (an
+    over-approximation, so a "yes" is always right)."""
+    t0 = max(m1.start_t, m2.start_t)
+    T = max(m1.cost, m2.cost)
+
+    def level(m: MDD, t: int):
+        return m.anchors.get(m.cost if t >= m.cost else t, ())
+
+    cur = {(a, b) for a in level(m1, t0) for b in level(m2, t0) if a != b}
+    for t in range(t0, T):
+        n1, n2 = level(m1, t + 1), level(m2, t + 1)
+        nxt = set()
+        for a, b in cur:
+            for a2 in nbrs[a] + (a,):
+                if a2 not in n1:
+                    continue
+                for b2 in nbrs[b] + (b,):
+                    if b2 in n2 and a2 != b2 and not (a2 == b and b2 == a):
+                        nxt.add((a2, b2))
+        if not nxt:
+            return True
+        cur = nxt
+    return not cur
