@@ -24,7 +24,7 @@ import heapq
 import time
 from dataclasses import dataclass, field, replace
 
-from .astar import CAT, SearchStats, Timeout, search
+from .astar import CAT, Heuristic, SearchStats, Timeout, advance, search
 from .check import input_errors, plan_violation
 from .conflicts import CARDINAL, NON, SEMI, Conflict, all_conflicts, conflicts_of
 from .constraints import FOREVER, Area, At, ConstraintTable, Edge, MinEnd, NotAt, Reservations
@@ -153,6 +153,7 @@ class CBS:
         self._mdds: dict[tuple[int, int, int], MDD] = mdds if mdds is not None else {}
         self._wdg: dict[tuple[int, int, int, int], int] = {}
         self._dep: dict[tuple, bool] = {}
+        self._seed: tuple[list[Path], int] | None = None
         self._next_cid = 0
         self._next_id = 0
         self.ll = SearchStats()
@@ -234,10 +235,15 @@ class CBS:
         opt = self.opt
         W = self.world.W
         out = {}
+        deadline = opt.deadline
         for (i, j), cs in node.conflicts.items():
+            if deadline is not None and time.perf_counter() > deadline:
+                raise Timeout
             unit = self.specs[i].unit and self.specs[j].unit
             best, best_key = None, None
-            for c in cs[:3]:
+            for ci, c in enumerate(cs):
+                if ci >= 3 and not (opt.wdg and best[0] < CARDINAL):
+                    break  # beyond the first three, only looking for a cardinal one (WDG)
                 cand, pr = c, NON
                 if opt.target and c.kind == "vertex":
                     tc = self.target_conflict(node, c)
@@ -245,7 +251,7 @@ class CBS:
                         cand, pr = tc, tc.priority
                 if cand is c and (opt.prioritize or opt.wdg):
                     pr = self.classify(node, c)
-                if cand is c and opt.rectangle and unit and c.kind == "vertex":
+                if cand is c and opt.rectangle and unit and c.kind == "vertex" and ci < 3:
                     r = find_rectangle(c, node.paths[i], node.paths[j], self.mdd(node, i),
                                        self.mdd(node, j), W)
                     if r is not None and r.priority >= pr:
@@ -273,7 +279,8 @@ class CBS:
         if self.opt.corridor and chosen.kind in ("vertex", "edge") \
                 and self.specs[chosen.a1].unit and self.specs[chosen.a2].unit:
             chosen.priority = pr
-            cor = find_corridor(self.world, chosen, self.specs, node.paths, node.cons)
+            cor = find_corridor(self.world, chosen, self.specs, node.paths, node.cons,
+                                deadline=self.opt.deadline)
             if cor is not None:
                 return cor
         return chosen
@@ -323,7 +330,10 @@ class CBS:
         picked = self.pick(node)
         weights = {}
         unit = [s.unit and len(s.goals) == 1 for s in self.specs]
+        deadline = self.opt.deadline
         for (i, j), (pr, _) in picked.items():
+            if deadline is not None and time.perf_counter() > deadline:
+                raise Timeout
             if pr == CARDINAL or (self.opt.dependency and unit[i] and unit[j]
                                   and self.dependent(node, i, j)):
                 d = self.pair_delta(node, i, j)
@@ -422,6 +432,11 @@ class CBS:
         cons: list[tuple] = [tuple(c) for c in self.initial] if self.initial else [()] * n
         cid = [0] * n
         box = {"lb": 0, "expanded": 0, "root": 0}
+        self._seed = None
+        if self.opt.w > 1.0 and self.opt.seed and self.initial is None:
+            self._seed = self.seed(box)
+            if self._seed is not None and self._seed[1] <= self.opt.w * box["lb"]:
+                box["seed_ok"] = True  # a bounded answer stands; the search only raises lb
         try:
             cat = CAT()
             for k in range(n):
@@ -436,8 +451,26 @@ class CBS:
                 cat.add(paths[k])
             return self._search(paths, cons, cid, box)
         except Timeout:
+            if box.get("seed_ok"):
+                return Result(self._seed[0], "bounded", self._seed[1], box["lb"], box["root"],
+                              box["expanded"], self.generated, self.ll,
+                              reason="prioritized seed")
             return Result(None, "timeout", None, box["lb"], box["root"], box["expanded"],
                           self.generated, self.ll)
+
+    def seed(self, box: dict) -> tuple[list[Path], int] | None:
+        """Focal mode: prioritized paths and their cost, and the trivial bound (each agent's
+        distance through its targets) in box["lb"]. Prioritized planning is fast on warehouse
+        maps and its plans are usually well within w of the optimum."""
+        lb0 = 0
+        for s in self.specs:
+            h = Heuristic(self.world, s)
+            lb0 += s.start_t + max(0, min(h(s.start, advance(self.world, s, s.start, 0)), INF))
+        box["lb"] = max(box["lb"], lb0)
+        pp = prioritized(self.world, self.specs, self.reserved, deadline=self.opt.deadline)
+        if pp.paths is None:
+            return None
+        return pp.paths, sum(p.cost for p in pp.paths)
 
     def _search(self, paths, cons, cid, box) -> Result:
         """Best-first over nodes by lb + h (w = 1), or focal (w > 1): OPEN by lb + h gives the
@@ -445,7 +478,7 @@ class CBS:
         best bound and counts where a Timeout can still read them."""
         root = self.node(paths, cons, cid, all_conflicts(paths), 0)
         root_cost = box["root"] = root.cost
-        box["lb"] = root.lb
+        box["lb"] = max(box["lb"], root.lb)
         opt = self.opt
         w = opt.w
         seq = 0
@@ -487,17 +520,14 @@ class CBS:
 
         push(root)
         expanded = 0
-        if w > 1.0 and opt.seed and root.nconf:
-            # prioritized paths are a bounded solution as soon as their cost is within w times
-            # the bound (the root's, with its WDG): often so on warehouse maps, and fast
+        seed = self._seed
+        if seed is not None:
+            # the root's bound with its WDG, then the seed if it is within w of it
             settle_top()
             raise_lb(open_lb[0][0])
-            pp = prioritized(self.world, self.specs, self.reserved, deadline=opt.deadline)
-            if pp.paths is not None:
-                cost = sum(p.cost for p in pp.paths)
-                if cost <= w * box["lb"]:
-                    return Result(pp.paths, "bounded", cost, box["lb"], root_cost, 0,
-                                  self.generated, self.ll, reason="prioritized seed")
+            if seed[1] <= w * box["lb"]:
+                return Result(seed[0], "bounded", seed[1], box["lb"], root_cost, 0,
+                              self.generated, self.ll, reason="prioritized seed")
         while open_lb:
             if opt.deadline is not None and time.perf_counter() > opt.deadline:
                 raise Timeout

@@ -59,7 +59,7 @@ def _length(path: Path, t0: int, target: int) -> tuple[int, tuple[int, int] | No
 
 
 def _travel(world: World, spec: AgentSpec, cons: tuple, to: int, block=None,
-            limit: int | None = None) -> int:
+            limit: int | None = None, deadline: float | None = None) -> int:
     """Earliest tick the agent can be at `to` under its constraints (optionally without the
     corridor edge `block`, in both directions, up to `limit`)."""
     extra = ()
@@ -70,12 +70,12 @@ def _travel(world: World, spec: AgentSpec, cons: tuple, to: int, block=None,
                       for a, b in ((u, v), (v, u)))
     table = ConstraintTable(world, 1, tuple(cons) + extra)
     p = search(world, replace(spec, goals=(to,)), table, None, hold=False, f_limit=limit,
-               node_limit=50_000)
+               node_limit=50_000, deadline=deadline)
     return INF if p is None else p.end
 
 
 def find_corridor(world: World, con: Conflict, specs: list[AgentSpec], paths: list[Path],
-                  cons: list[tuple]) -> Conflict | None:
+                  cons: list[tuple], deadline: float | None = None) -> Conflict | None:
     """A corridor conflict replacing vertex/edge conflict `con` of two unit agents, or None."""
     deg = world.neighbours(1)
     if con.kind == "vertex":
@@ -109,12 +109,12 @@ def find_corridor(world: World, con: Conflict, specs: list[AgentSpec], paths: li
     if edge is None or k < 1:
         return None
     s0, s1 = specs[a[0]], specs[a[1]]
-    T0 = _travel(world, s0, cons[a[0]], entry[1])
-    T1 = _travel(world, s1, cons[a[1]], entry[0])
+    T0 = _travel(world, s0, cons[a[0]], entry[1], deadline=deadline)
+    T1 = _travel(world, s1, cons[a[1]], entry[0], deadline=deadline)
     if T0 >= INF or T1 >= INF or abs(T0 - T1) > k:
         return None
-    T0b = _travel(world, s0, cons[a[0]], entry[1], edge, T0 + 2 * k + 1)
-    T1b = _travel(world, s1, cons[a[1]], entry[0], edge, T1 + 2 * k + 1)
+    T0b = _travel(world, s0, cons[a[0]], entry[1], edge, T0 + 2 * k + 1, deadline)
+    T1b = _travel(world, s1, cons[a[1]], entry[0], edge, T1 + 2 * k + 1, deadline)
     if not (T0b > T0 and T1b > T1):
         return None
     r0 = Area(a[0], (entry[1],), 0, min(T0b - 1, T1 + k))

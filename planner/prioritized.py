@@ -9,7 +9,7 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass
 
-from .astar import SearchStats, search
+from .astar import SearchStats, Timeout, search
 from .check import input_errors, plan_violation
 from .constraints import ConstraintTable, Reservations, copy_reservations
 from .paths import Path
@@ -54,7 +54,11 @@ def prioritized(world: World, specs: list[AgentSpec], reserved: Reservations | N
             if deadline is not None and time.perf_counter() > deadline:
                 return PPResult(None, order, k, restarts, stats)
             table = ConstraintTable(world, specs[k].size, (), res)
-            p = search(world, specs[k], table, None, node_limit=ll_node_limit, stats=stats)
+            try:
+                p = search(world, specs[k], table, None, node_limit=ll_node_limit, stats=stats,
+                           deadline=deadline)
+            except Timeout:
+                return PPResult(None, order, k, restarts, stats, "out of time")
             if p is None:
                 failed = k
                 break
