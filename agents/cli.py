@@ -12,8 +12,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     from .allocators import ALGORITHMS
 
     p = subparsers.add_parser("allocate", help="allocate an instance's tasks (gcbha.allocation/1)")
-    p.add_argument("instance")
-    p.add_argument("--algorithm", default="gcbha", choices=sorted(ALGORITHMS))
+    p.add_argument("instance", metavar="INSTANCE", help="a gcbha.instance/1 file")
+    p.add_argument("--algorithm", default="gcbha", choices=sorted(ALGORITHMS),
+                   help="the allocator (README: Commands, allocate)")
     p.add_argument("--group", type=float, default=None, metavar="R",
                    help="request_group of Alg. 3 (default: the instance's, 50)")
     p.add_argument("--group-bid", default="virtual", choices=("virtual", "route"),
@@ -22,15 +23,18 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="distance estimator (default: the algorithm's own)")
     p.add_argument("--topology", default="full",
                    help="communication graph: full, ring, line, geometric:R, dynamic:P")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--max-trips", type=int, default=None)
-    p.add_argument("-o", "--output", help="write the allocation here")
-    p.add_argument("--quiet", action="store_true")
+    p.add_argument("--seed", type=int, default=0,
+                   help="seed of random communication graphs (geometric, dynamic topologies)")
+    p.add_argument("--max-trips", type=int, default=None, metavar="K",
+                   help="at most K trips per agent (default: until nothing more can be assigned)")
+    p.add_argument("-o", "--output", metavar="FILE",
+                   help="write the allocation (gcbha.allocation/1) here")
+    p.add_argument("--quiet", action="store_true", help="print no table")
     p.set_defaults(func=cmd_allocate)
 
     c = subparsers.add_parser("check", help="validate an allocation against its instance")
-    c.add_argument("instance")
-    c.add_argument("allocation")
+    c.add_argument("instance", metavar="INSTANCE", help="a gcbha.instance/1 file")
+    c.add_argument("allocation", metavar="ALLOCATION", help="a gcbha.allocation/1 file")
     c.set_defaults(func=cmd_check)
     register_swarm(subparsers)
 
@@ -54,13 +58,17 @@ def cmd_allocate(args: argparse.Namespace) -> int:
     except (FormatError, ValueError) as exc:
         return _fail(str(exc))
     if args.output:
-        allocation.save(args.output)
+        from .allocation import save_allocation
+
+        save_allocation(allocation, args.output, instance)
     if not args.quiet:
-        show_allocation(allocation, Console())
+        from .evaluate import evaluate
+
+        show_allocation(allocation, evaluate(instance, allocation), Console())
     return 0
 
 
-def show_allocation(allocation, console: Console) -> None:
+def show_allocation(allocation, evaluation, console: Console) -> None:
     table = Table(title=f"{allocation.algorithm} allocation ({allocation.estimator} estimates)")
     for col in ("agent", "tasks", "route", "predicted length", "score"):
         table.add_column(col, justify="right" if col != "route" else "left")
@@ -72,20 +80,35 @@ def show_allocation(allocation, console: Console) -> None:
                       f"{a.predicted_length:.0f}", f"{a.score:.1f}")
     console.print(table)
     s = allocation.stats
-    console.print(f"total score [bold]{allocation.total_score:.1f}[/]  runtime {s['runtime_s']:.3f} s"
-                  f"  rounds {s.get('rounds', 0)}  messages {s.get('messages', 0)}"
-                  f"  unassigned {len(allocation.unassigned)}")
+    console.print(f"runtime {s['runtime_s']:.3f} s  rounds {s.get('rounds', 0)}"
+                  f"  messages {s.get('messages', 0)}")
+    show_evaluation(evaluation, console)
+
+
+def show_evaluation(ev, console: Console) -> None:
+    """The evaluated figures: orders (what a customer placed) and pieces (what a robot carries:
+    an order larger than the smallest capacity is split, Alg. 2), and why the rest is missed."""
+    console.print(f"score [bold]{ev.score:.1f}[/] (exact re-timing; the allocator predicted "
+                  f"{ev.score_predicted:.1f})")
+    console.print(f"orders on time {ev.orders_on_time} of {ev.orders}  pieces on time "
+                  f"{ev.pieces_on_time} of {ev.pieces} ({ev.pieces_routed} routed, "
+                  f"{len(ev.late)} late)")
+    reasons = ev.reasons()
+    if reasons:
+        console.print("orders missed, by reason: " + "; ".join(
+            f"{n} {reason}" for reason, n in reasons.most_common()))
 
 
 def cmd_check(args: argparse.Namespace) -> int:
     from gcbha.scenarios.formats import FormatError, load_instance
 
-    from .allocation import load_allocation_dict
+    from .allocation import allocation_from_dict, load_allocation_dict
+    from .evaluate import evaluate
     from .validate import check_allocation
 
     try:
         instance = load_instance(args.instance)
-        doc = load_allocation_dict(args.allocation)
+        doc = load_allocation_dict(args.allocation, instance, args.instance)
     except (FormatError, ValueError) as exc:
         return _fail(str(exc))
     problems = check_allocation(instance, doc)
@@ -95,18 +118,25 @@ def cmd_check(args: argparse.Namespace) -> int:
         return 1
     print(f"{args.allocation}: valid ({sum(len(a['tasks']) for a in doc['agents'])} tasks "
           f"assigned, {len(doc.get('unassigned', []))} unassigned)")
+    show_evaluation(evaluate(instance, allocation_from_dict(instance, doc)), Console())
     return 0
 
 
 # --- the swarm ------------------------------------------------------------------------------
 def register_swarm(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser("swarm", help="run the robot swarm (in-process, virtual clock)")
-    p.add_argument("--agents", type=int, default=50)
-    p.add_argument("--tasks", type=int, default=100)
-    p.add_argument("--seed", type=int, default=1)
-    p.add_argument("--instance", help="load this gcbha.instance/1 file instead of generating")
-    p.add_argument("--algorithm", default="gcbha", choices=("gcbha", "cbga", "cbba"))
-    p.add_argument("--group", type=float, default=None, metavar="R")
+    p.add_argument("--agents", type=int, default=50, metavar="N",
+                   help="robots of the generated instance")
+    p.add_argument("--tasks", type=int, default=100, metavar="M",
+                   help="orders of the generated instance")
+    p.add_argument("--seed", type=int, default=1,
+                   help="seed of the generated instance, the faults and the auction")
+    p.add_argument("--instance", metavar="FILE",
+                   help="load this gcbha.instance/1 file instead of generating")
+    p.add_argument("--algorithm", default="gcbha", choices=("gcbha", "cbga", "cbba"),
+                   help="the robots' auction")
+    p.add_argument("--group", type=float, default=None, metavar="R",
+                   help="request_group of Alg. 3 (default: the instance's)")
     p.add_argument("--loss", type=float, default=None, help="message loss probability")
     p.add_argument("--delay", type=float, default=None, metavar="MS",
                    help="message delay in ms of the swarm clock")
@@ -121,9 +151,10 @@ def register_swarm(subparsers: argparse._SubParsersAction) -> None:
                    help="run on the wall clock instead of the virtual one")
     p.add_argument("--time-unit", type=float, default=0.05, metavar="S",
                    help="seconds of wall clock per time unit with --realtime")
-    p.add_argument("--swarm-key", default=None, help="sign messages (or GCBHA_SWARM_KEY)")
-    p.add_argument("--report", help="write gcbha.report/1 here")
-    p.add_argument("--quiet", action="store_true")
+    p.add_argument("--swarm-key", default=None, metavar="KEY",
+                   help="sign messages (or GCBHA_SWARM_KEY)")
+    p.add_argument("--report", metavar="FILE", help="write gcbha.report/1 here")
+    p.add_argument("--quiet", action="store_true", help="no live view and no summary table")
     from .zenoh_cli import add_zenoh_arguments
 
     add_zenoh_arguments(p)  # --transport zenoh, --router, --agents-per-process, ...
