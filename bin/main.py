@@ -31,6 +31,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "plan": ("gcbha.planner.cli", "plan collision-free paths (gcbha.plan/1)"),
     "check-plan": ("gcbha.planner.cli", "validate a gcbha.plan/1 against an instance"),
     "distance": ("gcbha.planner.cli", "distances between cell pairs"),
+    "mapf": ("gcbha.planner.cli", "one-shot MovingAI MAPF: MAP.map SCEN.scen, K agents"),
     "experiment": ("gcbha.experiments.cli", "run Experiment 1 or 2 of the paper"),
     "render": ("gcbha.experiments.cli", "draw a run: routes, schedule or animation"),
     "agent": ("gcbha.agents.zenoh_cli", "run robots of a Zenoh swarm in this process"),

@@ -26,6 +26,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+from pathlib import Path
 from typing import Any
 
 from rich.console import Console
@@ -81,13 +82,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
     m = subparsers.add_parser("mapf", help="one-shot MovingAI MAPF: MAP.map SCEN.scen, K agents",
                               description="Solve the first K agents of a MovingAI scenario.")
-    m.add_argument("map", metavar="MAP.map")
-    m.add_argument("scen", metavar="SCEN.scen")
-    m.add_argument("--agents", type=int, required=True, metavar="K")
+    m.add_argument("map", metavar="MAP.map", help="a MovingAI map")
+    m.add_argument("scen", metavar="SCEN.scen", help="a MovingAI scenario for that map")
+    m.add_argument("--agents", type=int, required=True, metavar="K",
+                   help="plan the scenario's first K agents")
     m.add_argument("--solver", choices=[s for s in SOLVERS if s != "prioritized"],
-                   default="dsfc-hcbs")
+                   default="dsfc-hcbs", help="optimal (dsfc-hcbs, cbs) or focal (ecbs)")
     m.add_argument("--w", type=float, default=1.2, help="ecbs suboptimality bound (>= 1)")
-    m.add_argument("--time-limit", type=float, default=60.0, metavar="S")
+    m.add_argument("--time-limit", type=float, default=60.0, metavar="S",
+                   help="search budget in wall seconds")
     m.add_argument("-o", "--output", metavar="PLAN.json", help="write the plan (gcbha.plan/1)")
     m.add_argument("--paths", metavar="PATHS.txt", help="write the plan for mapf-visualizer")
     m.add_argument("--csv", action="store_true", help="print one CSV row (with a header)")
