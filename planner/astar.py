@@ -29,11 +29,13 @@ class CAT:
     cells: set[int] = field(default_factory=set)
     parked: dict[int, int] = field(default_factory=dict)
     horizon: int = 0
+    swaps: set[tuple[int, int, int]] = field(default_factory=set)  # (t, v, u) of a move u->v
 
     @classmethod
     def of(cls, paths) -> "CAT":
         ps = [p for p in paths if p is not None]
-        cat = cls(set().union(*(p.keys for p in ps)) if ps else set())
+        cat = cls(set().union(*(p.keys for p in ps)) if ps else set(),
+                  swaps=set().union(*(p.redges for p in ps)) if ps else set())
         for p in ps:
             cat._park(p)
         return cat
@@ -41,6 +43,7 @@ class CAT:
     def add(self, p) -> None:
         """One more path (the root adds them one by one instead of rebuilding)."""
         self.cells |= p.keys
+        self.swaps |= p.redges
         self._park(p)
 
     def _park(self, p) -> None:
@@ -119,6 +122,7 @@ def make_successors(world: World, spec: AgentSpec, table: ConstraintTable, cat: 
     landmarks = table.landmarks
     cat_cells = cat.cells if cat is not None else None
     cat_parked = cat.parked if cat is not None else None
+    cat_swaps = cat.swaps if cat is not None and cat.swaps else None
 
     def conflicts(a: int, t: int) -> int:
         if cat_cells is None:
@@ -159,6 +163,8 @@ def make_successors(world: World, spec: AgentSpec, table: ConstraintTable, cat: 
                     c = 0
                 else:
                     c = 1 if (base + b in cat_cells or cat_parked.get(b, INF) <= t1) else 0
+                    if cat_swaps is not None and b != a and (t, a, b) in cat_swaps:
+                        c += 1  # a swap with another agent's move
                 out.append((b, t1, nl, c))
             return out
 

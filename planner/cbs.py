@@ -26,7 +26,8 @@ from dataclasses import dataclass, field, replace
 
 from .astar import CAT, Heuristic, SearchStats, Timeout, advance, search
 from .check import input_errors, plan_violation
-from .conflicts import CARDINAL, NON, SEMI, Conflict, all_conflicts, conflicts_of
+from .conflicts import (CARDINAL, NON, SEMI, Conflict, all_conflicts, conflicts_of,
+                        pair_conflicts)
 from .constraints import FOREVER, Area, At, ConstraintTable, Edge, MinEnd, NotAt, Reservations
 from .mdd import MDD, joint_mdd_breaks
 from .paths import Path
@@ -50,7 +51,8 @@ class Options:
     wdg: bool = True  # the WDG admissible heuristic (pairwise 2-agent sub-searches)
     wdg_node_limit: int = 4  # high-level nodes a pair's sub-search may expand
     dependency: bool = True  # WDG: also pairs whose joint MDD breaks, not only cardinal ones
-    seed: bool = True  # focal mode: accept prioritized paths when they are within w * bound
+    seed: bool = False  # focal mode: accept prioritized paths when they are within w * bound
+    repair: bool = True  # focal mode: replan conflicting root agents against all the others
     w: float = 1.0
     node_limit: int | None = None
     deadline: float | None = None  # a time.perf_counter() instant
@@ -58,7 +60,8 @@ class Options:
 
 
 PLAIN = Options(disjoint=False, prioritize=False, bypass=False, rectangle=False,
-                corridor=False, target=False, wdg=False, dependency=False, seed=False)
+                corridor=False, target=False, wdg=False, dependency=False, seed=False,
+                repair=False)
 DSFC = Options()
 
 
@@ -69,7 +72,7 @@ def focal(w: float) -> Options:
 
 
 SWITCHES = ("disjoint", "prioritize", "bypass", "rectangle", "corridor", "target", "wdg",
-            "dependency", "seed")
+            "dependency", "seed", "repair")
 
 
 @dataclass
@@ -232,38 +235,40 @@ class CBS:
         node: the WDG uses the cardinal pairs, the split the best one)."""
         if node.picked is not None:
             return node.picked
-        opt = self.opt
-        W = self.world.W
+        deadline = self.opt.deadline
         out = {}
-        deadline = opt.deadline
         for (i, j), cs in node.conflicts.items():
             if deadline is not None and time.perf_counter() > deadline:
                 raise Timeout
-            unit = self.specs[i].unit and self.specs[j].unit
-            best, best_key = None, None
-            for ci, c in enumerate(cs):
-                if ci >= 3 and not (opt.wdg and best[0] < CARDINAL):
-                    break  # beyond the first three, only looking for a cardinal one (WDG)
-                cand, pr = c, NON
-                if opt.target and c.kind == "vertex":
-                    tc = self.target_conflict(node, c)
-                    if tc is not None:
-                        cand, pr = tc, tc.priority
-                if cand is c and (opt.prioritize or opt.wdg):
-                    pr = self.classify(node, c)
-                if cand is c and opt.rectangle and unit and c.kind == "vertex" and ci < 3:
-                    r = find_rectangle(c, node.paths[i], node.paths[j], self.mdd(node, i),
-                                       self.mdd(node, j), W)
-                    if r is not None and r.priority >= pr:
-                        cand, pr = r, r.priority
-                key = (-pr, 0 if cand.kind in ("rect", "target") else 1, c.t)
-                if best_key is None or key < best_key:
-                    best, best_key = (pr, cand), key
-                if pr == CARDINAL and cand.kind != "vertex" and cand.kind != "edge":
-                    break
-            out[(i, j)] = best
+            out[(i, j)] = self.pick_pair(node, i, j, cs)
         node.picked = out
         return out
+
+    def pick_pair(self, node: Node, i: int, j: int, cs: list[Conflict]) -> tuple[int, Conflict]:
+        opt = self.opt
+        unit = self.specs[i].unit and self.specs[j].unit
+        best, best_key = None, None
+        for ci, c in enumerate(cs):
+            if ci >= 3 and not (opt.wdg and best[0] < CARDINAL):
+                break  # beyond the first three, only looking for a cardinal one (WDG)
+            cand, pr = c, NON
+            if opt.target and c.kind == "vertex":
+                tc = self.target_conflict(node, c)
+                if tc is not None:
+                    cand, pr = tc, tc.priority
+            if cand is c and (opt.prioritize or opt.wdg):
+                pr = self.classify(node, c)
+            if cand is c and opt.rectangle and unit and c.kind == "vertex" and ci < 3:
+                r = find_rectangle(c, node.paths[i], node.paths[j], self.mdd(node, i),
+                                   self.mdd(node, j), self.world.W)
+                if r is not None and r.priority >= pr:
+                    cand, pr = r, r.priority
+            key = (-pr, 0 if cand.kind in ("rect", "target") else 1, c.t)
+            if best_key is None or key < best_key:
+                best, best_key = (pr, cand), key
+            if pr == CARDINAL and cand.kind != "vertex" and cand.kind != "edge":
+                break
+        return best
 
     def choose(self, node: Node) -> Conflict:
         opt = self.opt
@@ -327,13 +332,18 @@ class CBS:
     def heuristic(self, node: Node) -> int:
         if not node.conflicts:
             return 0
-        picked = self.pick(node)
+        focal = self.opt.w > 1.0
+        picked = node.picked if node.picked is not None or focal else self.pick(node)
         weights = {}
         unit = [s.unit and len(s.goals) == 1 for s in self.specs]
         deadline = self.opt.deadline
-        for (i, j), (pr, _) in picked.items():
+        paths = node.paths
+        for (i, j), cs in node.conflicts.items():
             if deadline is not None and time.perf_counter() > deadline:
                 raise Timeout
+            if focal and (paths[i].cost != paths[i].lb or paths[j].cost != paths[j].lb):
+                continue  # focal mode: only pairs on optimal paths (their MDDs are exact)
+            pr = picked[(i, j)][0] if picked is not None else self.pick_pair(node, i, j, cs)[0]
             if pr == CARDINAL or (self.opt.dependency and unit[i] and unit[j]
                                   and self.dependent(node, i, j)):
                 d = self.pair_delta(node, i, j)
@@ -433,6 +443,7 @@ class CBS:
         cid = [0] * n
         box = {"lb": 0, "expanded": 0, "root": 0}
         self._seed = None
+        box["lb"] = self.distance_bound()
         if self.opt.w > 1.0 and self.opt.seed and self.initial is None:
             self._seed = self.seed(box)
             if self._seed is not None and self._seed[1] <= self.opt.w * box["lb"]:
@@ -449,6 +460,8 @@ class CBS:
                                       self.ll, reason=f"agent {self.specs[k].id} has no path")
                     paths[k] = p
                 cat.add(paths[k])
+            if self.opt.w > 1.0 and self.opt.repair and self.root_paths is None:
+                self.repair(paths, cons)
             return self._search(paths, cons, cid, box)
         except Timeout:
             if box.get("seed_ok"):
@@ -458,15 +471,48 @@ class CBS:
             return Result(None, "timeout", None, box["lb"], box["root"], box["expanded"],
                           self.generated, self.ll)
 
-    def seed(self, box: dict) -> tuple[list[Path], int] | None:
-        """Focal mode: prioritized paths and their cost, and the trivial bound (each agent's
-        distance through its targets) in box["lb"]. Prioritized planning is fast on warehouse
-        maps and its plans are usually well within w of the optimum."""
+    def repair(self, paths: list[Path], cons: list[tuple], passes: int = 3) -> None:
+        """Focal mode: replan each conflicting root agent against all the others' paths (the
+        first pass only saw the agents before it), keeping a path when it has fewer
+        conflicts. Every focal path is within w of its own bound, so the root stays a valid
+        focal node; far fewer conflicts are left to split on."""
+        table = all_conflicts(paths)
+        for _ in range(passes):
+            involved = sorted({k for pair in table for k in pair})
+            better = 0
+            for k in involved:
+                old = sum(len(table.get((min(k, j), max(k, j)), ())) for j in range(len(paths))
+                          if j != k)
+                if not old:
+                    continue
+                p = self.plan(k, paths, cons[k], 0)
+                if p is None:
+                    continue
+                new = 0
+                for j, q in enumerate(paths):
+                    if j != k:
+                        new += len(pair_conflicts(k, j, p, q))
+                        if new >= old:
+                            break
+                if new < old:
+                    paths[k] = p
+                    conflicts_of(k, paths, table)
+                    better += 1
+            if not better or not table:
+                break
+
+    def distance_bound(self) -> int:
+        """Each agent's distance through its targets, summed: the bound before any search."""
         lb0 = 0
         for s in self.specs:
             h = Heuristic(self.world, s)
-            lb0 += s.start_t + max(0, min(h(s.start, advance(self.world, s, s.start, 0)), INF))
-        box["lb"] = max(box["lb"], lb0)
+            d = h(s.start, advance(self.world, s, s.start, 0))
+            lb0 += s.start_t + (d if d < INF else 0)
+        return lb0
+
+    def seed(self, box: dict) -> tuple[list[Path], int] | None:
+        """Focal mode: prioritized paths and their cost. Prioritized planning is fast on warehouse
+        maps and its plans are usually well within w of the optimum."""
         pp = prioritized(self.world, self.specs, self.reserved, deadline=self.opt.deadline)
         if pp.paths is None:
             return None

@@ -167,4 +167,5 @@ def test_focal_bound_rises_and_holds(name):
     opt = int(row["optimal_soc"])
     assert r.status == "bounded"
     assert r.lower_bound <= opt <= r.cost <= 1.2 * r.lower_bound
-    assert r.lower_bound > r.root_cost  # above the sum of individual shortest paths
+    # risen above the bound a search starts from: the sum of individual shortest paths
+    assert r.lower_bound > int(row["sum_individual_shortest"])
