@@ -69,6 +69,12 @@ def references() -> dict[tuple[str, str, int, int], dict]:
     return out
 
 
+def plan_ok(world: World, specs: list[AgentSpec], paths) -> bool:
+    """The validator's verdict on the paths, checked again here, outside the solver."""
+    from gcbha.planner.check import plan_violation
+    return plan_violation(world, specs, paths) is None
+
+
 def run(world: World, specs: list[AgentSpec], opts: cbs.Options, limit: float):
     t0 = time.perf_counter()
     r = cbs.solve(world, specs, None, replace(opts, deadline=t0 + limit))
@@ -158,32 +164,47 @@ def ablation(console: Console, world: World, scens: list[int], n: int, limit: fl
     console.print(f"end: {load_avg()}", highlight=False)
 
 
+def focal_configs(w: float, ablate: bool) -> dict[str, cbs.Options]:
+    base = cbs.focal(w)
+    out = {"focal": base}
+    if ablate:
+        for sw in ("repair", "target", "wdg", "bypass", "seed"):
+            flipped = not getattr(base, sw)
+            out[f"{'+' if flipped else '-'}{sw}"] = replace(base, **{sw: flipped})
+        out["plain ECBS"] = replace(cbs.PLAIN, w=w)
+    return out
+
+
 def focal(console: Console, world: World, scens: list[int], agents: list[int], w: float,
-          limit: float) -> None:
+          limit: float, ablate: bool = False) -> None:
     ref = references()
     console.print(f"focal w={w}, {MAP} random, start: {load_avg()}", highlight=False)
     summary = Table(title=f"focal (ecbs) w={w}: {MAP} random scens {scens[0]}..{scens[-1]}, "
-                          f"{limit:.0f} s each")
-    for col in ("agents", "bounded", "max cost / lb", "mean cost / lb", "mean cost / ref",
-                "mean lb - root", "mean s", "max s"):
+                          f"{limit:.0f} s each; lb - dist: bound above the sum of distances")
+    for col in ("config", "agents", "bounded", "valid", "max cost / lb", "mean cost / lb",
+                "mean cost / ref", "mean lb - dist", "mean s", "max s"):
         summary.add_column(col, justify="right")
-    for n in agents:
+    for n, (name, opts) in ((n, c) for n in agents for c in focal_configs(w, ablate).items()):
         ratios, vs_ref, rises, times = [], [], [], []
-        ok = 0
+        ok = valid = 0
         for s in scens:
-            r, dt = run(world, load(s, n, world), cbs.focal(w), limit)
+            specs = load(s, n, world)
+            dist = sum(world.hfield(sp.goals[0], 1)[sp.start] for sp in specs)
+            r, dt = run(world, specs, opts, limit)
             rr = ref.get((MAP, "random", s, n), {})
             if r.status == "bounded":
                 ok += 1
+                valid += int(plan_ok(world, specs, r.paths))
                 ratios.append(r.cost / r.lower_bound)
-                rises.append(r.lower_bound - r.root_cost)
+                rises.append(r.lower_bound - dist)
                 times.append(dt)
                 if rr.get("optimal") == "1":
                     vs_ref.append(r.cost / int(rr["soc"]))
-            console.print(f"  n={n} scen {s}: {r.status} cost={r.cost} lb={r.lower_bound} "
-                          f"root={r.root_cost} ref={rr.get('soc')} nodes={r.expanded} "
-                          f"{dt:.2f}s {r.reason}", highlight=False)
-        summary.add_row(str(n), f"{ok}/{len(scens)}", f"{max(ratios):.4f}" if ratios else "-",
+            console.print(f"  {name} n={n} scen {s}: {r.status} cost={r.cost} "
+                          f"lb={r.lower_bound} dist={dist} ref={rr.get('soc')} "
+                          f"nodes={r.expanded} {dt:.2f}s {r.reason}", highlight=False)
+        summary.add_row(name, str(n), f"{ok}/{len(scens)}", f"{valid}/{ok}",
+                        f"{max(ratios):.4f}" if ratios else "-",
                         f"{statistics.mean(ratios):.4f}" if ratios else "-",
                         f"{statistics.mean(vs_ref):.4f}" if vs_ref else "-",
                         f"{statistics.mean(rises):.1f}" if rises else "-",
@@ -298,6 +319,7 @@ def main() -> None:
     ap.add_argument("--configs", default="", help="ablation: only these configs (and full)")
     ap.add_argument("--focal-agents", default="200,300")
     ap.add_argument("--w", type=float, default=1.2)
+    ap.add_argument("--focal-ablation", action="store_true", help="focal: each switch flipped")
     ap.add_argument("--max-agents", type=int, default=50, help="heldout: rows up to this many")
     ap.add_argument("--maps", default="", help="heldout: only these maps")
     ap.add_argument("--lifelong", default="20:50,20:100,20:200,50:50,50:100,50:200",
@@ -315,7 +337,7 @@ def main() -> None:
                  [c for c in args.configs.split(",") if c])
     if "focal" in args.what:
         focal(console, world, scens, [int(x) for x in args.focal_agents.split(",")], args.w,
-              args.time_limit)
+              args.time_limit, args.focal_ablation)
     if "heldout" in args.what:
         heldout(console, args.max_agents, args.time_limit,
                 [m for m in args.maps.split(",") if m])

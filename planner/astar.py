@@ -109,6 +109,7 @@ def make_successors(world: World, spec: AgentSpec, table: ConstraintTable, cat: 
     size, p = spec.size, spec.period
     fp = world.footprints(size)
     nbrs = world.neighbours(size)
+    moves = world.moves(size)
     NC = world.NC
     edges = table.edges
     res = table.res
@@ -146,7 +147,7 @@ def make_successors(world: World, spec: AgentSpec, table: ConstraintTable, cat: 
             t1 = t + 1
             base = t1 * NC
             check = t1 in cticks
-            for b in nbrs[a] + (a,):
+            for b in moves[a]:
                 if check and not rest_ok(b, t1):
                     continue
                 if closed and closed.get(b, INF) <= t1:
@@ -180,7 +181,7 @@ def make_successors(world: World, spec: AgentSpec, table: ConstraintTable, cat: 
         def small_successors(a: int, t: int, lab: int):
             out = []
             tp = t + p
-            for b in nbrs[a] + (a,):
+            for b in moves[a]:
                 tb = t + 1 if b == a else tp
                 if b != a:
                     if edges and (t, a, b) in edges:

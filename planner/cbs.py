@@ -1,22 +1,33 @@
 """Conflict-based search for heterogeneous agents: plain CBS, DSFC-HCBS, and focal (ECBS) mode.
 
-DSFC-HCBS = CBS plus
-- disjoint splitting: the positive constraint goes to the larger, then faster, then closer-to-goal
-  agent; every other agent gets the implied negative constraints;
-- conflict forecasting: those negative constraints cover the positive agent's whole footprint
-  area over the whole interval it holds it (both footprints for every tick of a move in
-  progress), not one cell at one tick. (Forecasting an area over an interval in *both* branches
-  of a plain split would cut off valid solutions, e.g. one agent leaving a cell the tick the other
-  enters it, so the interval goes to the implied side of the disjoint split, where it is sound);
-- prioritised conflicts: cardinal before semi-cardinal before non-cardinal, from MDDs;
-- bypass: a child with the parent's cost and fewer conflicts hands its paths to the parent;
-- rectangle reasoning for unit agents (rectangle.py);
-- corridor reasoning for unit agents (corridor.py).
+DSFC-HCBS = CBS plus the improvements of CBSH2-RTC (Li, Felner, Boyarski, Ma, Koenig et al.),
+each a named switch of `Options` (bench/planner.py ablates them):
+- `wdg`: the weighted pairwise dependency graph heuristic. For each pair with a cardinal
+  conflict (and, with `dependency`, each pair whose joint MDD breaks) a 2-agent CBS under the
+  node's constraints (at most `wdg_node_limit` nodes; its lower bound if it runs out) says how
+  much the pair's joint cost exceeds their own; memoised by the pair's constraint sets. h is
+  the minimum weighted vertex cover of those weights (wdg.py). Nodes are ordered by lb + h,
+  h computed when a node is first popped (path-max from the parent until then);
+- `target`: a conflict where one agent already settled on its goal splits into "it settles
+  after that tick" (MinEnd) and "the other never covers that goal from that tick on";
+- `prioritize`: cardinal before semi-cardinal before non-cardinal, from MDDs;
+- `bypass`: a child with the parent's cost and fewer conflicts hands its paths to the parent;
+- `rectangle` (rectangle.py) and `corridor` (corridor.py) reasoning for unit agents;
+- `disjoint`: disjoint splitting with conflict forecasting: the positive constraint goes to the
+  larger, then faster, then closer-to-goal agent; every other agent gets the implied negative
+  constraints, which cover the positive agent's whole footprint area over the whole interval it
+  holds it. (Forecasting in *both* branches of a plain split would cut off valid solutions, so
+  the interval goes to the implied side of the disjoint split, where it is sound.) Off by
+  default: every agent's constraint set changes in one branch, so MDDs and the WDG memo are
+  rebuilt for all of them, which costs more than the splits save at 100 agents.
 Plain CBS picks the earliest conflict and splits it with one vertex/edge constraint per branch.
 
-With `w > 1` the high level is ECBS's: OPEN is ordered by the lower bound, FOCAL holds the nodes
-with cost <= w * (least lower bound) and the one with fewest conflicts is expanded; the low level
-is a focal search with the same w. The result carries the lower bound beside the cost.
+With `w > 1` (focal mode, `focal(w)`) the high level is ECBS's: OPEN is ordered by lb + h with
+the admissible WDG computed for OPEN's head, so the bound (OPEN's least lb + h) rises as the
+search goes, and FOCAL = {cost <= w * bound} is expanded fewest-conflicts first; the low level is
+a focal search with the same w. `repair` first replans conflicting root agents against all the
+others; `seed` (off by default) tries prioritized paths against the bound. The result carries
+the bound beside the cost, and cost <= w * bound always holds.
 """
 from __future__ import annotations
 

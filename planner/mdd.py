@@ -96,6 +96,7 @@ class MDD:
             self.final = goal
             return
         nbrs = world.neighbours(1)
+        moves = world.moves(1)
         cticks = set(table.forbid) | set(table.forbid_rest) | set(table.landmarks)
         closed = table.closed
         rest_ok = table.rest_ok
@@ -107,7 +108,7 @@ class MDD:
             check = t1 in cticks
             slack = cost - t1
             for c in fwd[-1]:
-                for b in nbrs[c] + (c,):
+                for b in moves[c]:
                     if b in nxt or hg[b] > slack:
                         continue
                     if check and not rest_ok(b, t1):
@@ -125,7 +126,7 @@ class MDD:
             t = t0 + i
             keep = set()
             for c in fwd[i]:
-                for b in nbrs[c] + (c,):
+                for b in moves[c]:
                     if b in alive and not (edges and (t, c, b) in edges):
                         keep.add(c)
                         break

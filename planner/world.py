@@ -59,6 +59,7 @@ class World:
         self.exact = exact or Exact(grid)
         self._fits: dict[int, list[bool]] = {}
         self._nbrs: dict[int, list[tuple[int, ...]]] = {}
+        self._moves: dict[int, list[tuple[int, ...]]] = {}
         self._fp: dict[int, list[tuple[int, ...]]] = {}
         self._hfield: dict[tuple[int, int], list[int]] = {}
         self._afield: dict[tuple[int, int], list[int]] = {}
@@ -134,6 +135,13 @@ class World:
                 nb.append(tuple(out))
             self._nbrs[size] = nb
         return nb
+
+    def moves(self, size: int) -> list[tuple[int, ...]]:
+        """`moves(k)[a]`: the neighbours of `a` and `a` itself (a wait), built once."""
+        mv = self._moves.get(size)
+        if mv is None:
+            mv = self._moves[size] = [nb + (a,) for a, nb in enumerate(self.neighbours(size))]
+        return mv
 
     # --- distances ----------------------------------------------------------------------------
     def hfield(self, target: int, size: int) -> list[int]:
