@@ -76,9 +76,15 @@ def plan_ok(world: World, specs: list[AgentSpec], paths) -> bool:
 
 
 def run(world: World, specs: list[AgentSpec], opts: cbs.Options, limit: float):
-    t0 = time.perf_counter()
+    """(result, wall seconds); the CPU seconds go to CPU[0] (on a loaded machine the wall
+    clock, which the time limit counts, runs several times faster than this process)."""
+    t0, c0 = time.perf_counter(), time.process_time()
     r = cbs.solve(world, specs, None, replace(opts, deadline=t0 + limit))
+    CPU[0] = time.process_time() - c0
     return r, time.perf_counter() - t0
+
+
+CPU = [0.0]
 
 
 def one_shot(console: Console, world: World, scens: list[int], agents: list[int],
@@ -107,8 +113,8 @@ def one_shot(console: Console, world: World, scens: list[int], agents: list[int]
                     gaps.append(f"{r.lower_bound}/{rr['lower_bound']}")
                 console.print(f"  {solver} n={n} scen {s}: {r.status} soc={r.cost} "
                               f"lb={r.lower_bound} ref={rr.get('soc')} (optimal="
-                              f"{rr.get('optimal')}) nodes={r.expanded} {dt:.2f}s {r.reason}",
-                              highlight=False)
+                              f"{rr.get('optimal')}) nodes={r.expanded} {dt:.2f}s "
+                              f"(cpu {CPU[0]:.2f}s) {r.reason}", highlight=False)
             table.add_row(solver, str(n), f"{ok}/{len(scens)}", str(match), str(ref_opt),
                           str(root_ok), f"{statistics.mean(times):.2f}" if times else "-",
                           f"{max(times):.2f}" if times else "-",
@@ -142,7 +148,7 @@ def ablation(console: Console, world: World, scens: list[int], n: int, limit: fl
             r, dt = run(world, load(s, n, world), opts, limit)
             res[name][s] = (r.status, r.cost, r.expanded, dt, r.ll.calls)
             console.print(f"  {name} scen {s}: {r.status} soc={r.cost} nodes={r.expanded} "
-                          f"ll={r.ll.calls} {dt:.2f}s", highlight=False)
+                          f"ll={r.ll.calls} {dt:.2f}s (cpu {CPU[0]:.2f}s)", highlight=False)
     common = [s for s in scens if all(res[c][s][0] == "optimal" for c in res)]
     table = Table(title=f"ablation: {MAP} random scens {scens[0]}..{scens[-1]}, {n} agents, "
                         f"{limit:.0f} s each; nodes and time summed over the {len(common)} "
@@ -202,7 +208,8 @@ def focal(console: Console, world: World, scens: list[int], agents: list[int], w
                     vs_ref.append(r.cost / int(rr["soc"]))
             console.print(f"  {name} n={n} scen {s}: {r.status} cost={r.cost} "
                           f"lb={r.lower_bound} dist={dist} ref={rr.get('soc')} "
-                          f"nodes={r.expanded} {dt:.2f}s {r.reason}", highlight=False)
+                          f"nodes={r.expanded} {dt:.2f}s (cpu {CPU[0]:.2f}s) {r.reason}",
+                          highlight=False)
         summary.add_row(name, str(n), f"{ok}/{len(scens)}", f"{valid}/{ok}",
                         f"{max(ratios):.4f}" if ratios else "-",
                         f"{statistics.mean(ratios):.4f}" if ratios else "-",

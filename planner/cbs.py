@@ -105,7 +105,7 @@ class Node:
     (until then `h` is inherited from the parent)."""
 
     __slots__ = ("paths", "cons", "cid", "cost", "lb", "conflicts", "nconf", "depth", "id",
-                 "h", "h_done", "picked")
+                 "h", "h_done", "picked", "inherited")
 
     def __init__(self, paths, cons, cid, conflicts, depth, nid, h=0):
         self.paths = paths
@@ -120,6 +120,8 @@ class Node:
         self.h = h
         self.h_done = False
         self.picked = None  # per pair: (priority, conflict to split), once classified
+        self.inherited = None  # the parent's entries for pairs whose paths and constraints
+        # did not change (classification is the costly part of a node)
 
     @property
     def f(self) -> int:
@@ -248,11 +250,17 @@ class CBS:
             return node.picked
         deadline = self.opt.deadline
         out = {}
+        old = node.inherited or {}
         for (i, j), cs in node.conflicts.items():
+            v = old.get((i, j))
+            if v is not None:
+                out[(i, j)] = v
+                continue
             if deadline is not None and time.perf_counter() > deadline:
                 raise Timeout
             out[(i, j)] = self.pick_pair(node, i, j, cs)
         node.picked = out
+        node.inherited = None
         return out
 
     def pick_pair(self, node: Node, i: int, j: int, cs: list[Conflict]) -> tuple[int, Conflict]:
@@ -431,6 +439,9 @@ class CBS:
             conflicts_of(k, paths, conflicts)
         ch = self.node(paths, cons, cid, conflicts, node.depth + 1)
         ch.h = max(0, node.f - ch.lb)  # path-max: the parent's bound holds below it
+        if node.picked is not None:
+            ch.inherited = {pr: v for pr, v in node.picked.items()
+                            if pr[0] not in add and pr[1] not in add}
         return ch
 
     # --- search -------------------------------------------------------------------------------
