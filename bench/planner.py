@@ -93,12 +93,13 @@ def one_shot(console: Console, world: World, scens: list[int], agents: list[int]
     console.print(f"one-shot optimal, {MAP} random, start: {load_avg()}", highlight=False)
     table = Table(title=f"{MAP}, random scens {scens[0]}..{scens[-1]}, optimal, {limit:.0f} s each")
     for col in ("solver", "agents", "optimal", "= ref soc", "ref optimal", "root = ref",
-                "mean s", "max s", "mean HL nodes", "timeouts: best lb / ref"):
+                "mean s", "max s", "mean HL nodes", "timeouts: best lb / ref",
+                "worst overrun s"):
         table.add_column(col, justify="right", overflow="fold")
     for n in agents:
         for solver in solvers:
             ok = match = root_ok = ref_opt = 0
-            times, hl, gaps = [], [], []
+            times, hl, gaps, over = [], [], [], [0.0]
             for s in scens:
                 r, dt = run(world, load(s, n, world), OPTIONS[solver], limit)
                 rr = ref.get((MAP, "random", s, n), {})
@@ -109,8 +110,10 @@ def one_shot(console: Console, world: World, scens: list[int], agents: list[int]
                     times.append(dt)
                     hl.append(r.expanded)
                     match += int(str(r.cost) == rr.get("soc"))
-                elif rr.get("lower_bound"):
-                    gaps.append(f"{r.lower_bound}/{rr['lower_bound']}")
+                else:
+                    over.append(dt - limit)
+                    if rr.get("lower_bound"):
+                        gaps.append(f"{r.lower_bound}/{rr['lower_bound']}")
                 console.print(f"  {solver} n={n} scen {s}: {r.status} soc={r.cost} "
                               f"lb={r.lower_bound} ref={rr.get('soc')} (optimal="
                               f"{rr.get('optimal')}) nodes={r.expanded} {dt:.2f}s "
@@ -118,7 +121,8 @@ def one_shot(console: Console, world: World, scens: list[int], agents: list[int]
             table.add_row(solver, str(n), f"{ok}/{len(scens)}", str(match), str(ref_opt),
                           str(root_ok), f"{statistics.mean(times):.2f}" if times else "-",
                           f"{max(times):.2f}" if times else "-",
-                          f"{statistics.mean(hl):.1f}" if hl else "-", " ".join(gaps) or "-")
+                          f"{statistics.mean(hl):.1f}" if hl else "-", " ".join(gaps) or "-",
+                          f"{max(over):.2f}")
     console.print(table)
     console.print(f"end: {load_avg()}", highlight=False)
 
