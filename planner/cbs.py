@@ -62,6 +62,8 @@ class Options:
     wdg: bool = True  # the WDG admissible heuristic (pairwise 2-agent sub-searches)
     wdg_node_limit: int = 4  # high-level nodes a pair's sub-search may expand
     dependency: bool = True  # WDG: also pairs whose joint MDD breaks, not only cardinal ones
+    cg: bool = False  # the cardinal-graph heuristic (each cardinal pair weighs 1), where the
+    # WDG is off: a WDG pair's own 2-agent search uses it for a tighter bound
     seed: bool = False  # focal mode: accept prioritized paths when they are within w * bound
     repair: bool = True  # focal mode: replan conflicting root agents against all the others
     w: float = 1.0
@@ -83,7 +85,7 @@ def focal(w: float) -> Options:
 
 
 SWITCHES = ("disjoint", "prioritize", "bypass", "rectangle", "corridor", "target", "wdg",
-            "dependency", "seed", "repair")
+            "dependency", "cg", "seed", "repair")
 
 
 @dataclass
@@ -320,7 +322,7 @@ class CBS:
             return v
         opt = self.opt
         sub = CBS(self.world, [self.specs[i], self.specs[j]], self.reserved,
-                  replace(opt, wdg=False, w=1.0, node_limit=opt.wdg_node_limit),
+                  replace(opt, wdg=False, cg=True, w=1.0, node_limit=opt.wdg_node_limit),
                   initial=[node.cons[i], node.cons[j]],
                   root_paths=[p if p.cost == p.lb else None
                               for p in (node.paths[i], node.paths[j])])
@@ -363,6 +365,10 @@ class CBS:
             if focal and (paths[i].cost != paths[i].lb or paths[j].cost != paths[j].lb):
                 continue  # focal mode: only pairs on optimal paths (their MDDs are exact)
             pr = picked[(i, j)][0] if picked is not None else self.pick_pair(node, i, j, cs)[0]
+            if not self.opt.wdg:
+                if pr == CARDINAL:
+                    weights[(i, j)] = 1
+                continue
             if pr == CARDINAL or (self.opt.dependency and unit[i] and unit[j]
                                   and self.dependent(node, i, j)):
                 d = self.pair_delta(node, i, j)
@@ -573,7 +579,7 @@ class CBS:
                 if nd.id in closed:
                     heapq.heappop(open_lb)
                     continue
-                if opt.wdg and not nd.h_done and nd.conflicts:
+                if (opt.wdg or opt.cg) and not nd.h_done and nd.conflicts:
                     nd.h_done = True
                     hv = self.heuristic(nd)
                     if nd.lb + hv > f:
@@ -610,7 +616,7 @@ class CBS:
                 f, _, _, node = heapq.heappop(open_lb)
                 if node.id in closed:
                     continue
-                if opt.wdg and not node.h_done and node.conflicts:
+                if (opt.wdg or opt.cg) and not node.h_done and node.conflicts:
                     node.h_done = True
                     hv = self.heuristic(node)
                     if hv >= INF:
