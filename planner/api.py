@@ -236,6 +236,10 @@ def plan(grid: GridMap, agents: list[Agent], targets: dict[int, list[Cell]],
         stats["sidings"] = lr.sidings
         if unfinished:
             stats["unfinished"] = unfinished
+        if not unfinished:  # the joint solvers check their own plans; this one is assembled
+            bad = plan_violation(world, specs, paths)
+            if bad is not None:
+                raise PlanningError(f"lifelong: plan rejected by the validator: {bad}")
     soc = sum(p.cost for p in paths)
     return Plan(agents=[_agent_plan(world, s.id, p) for s, p in zip(specs, paths)],
                 tick=1.0 / tpu, solver=solver, requested=budget.solver, status=status, soc=soc,
