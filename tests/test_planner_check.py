@@ -169,3 +169,21 @@ def test_focal_bound_rises_and_holds(name):
     assert r.lower_bound <= opt <= r.cost <= 1.2 * r.lower_bound
     # risen above the bound a search starts from: the sum of individual shortest paths
     assert r.lower_bound > int(row["sum_individual_shortest"])
+
+
+# --- target reasoning's constraints in the low level ---------------------------------------------
+def test_min_end_and_forever_constraints():
+    from gcbha.planner.astar import search
+    from gcbha.planner.constraints import FOREVER, Area, ConstraintTable, MinEnd
+    world = World(CORRIDOR)
+    spec = AgentSpec(0, world.flat((0, 1)), 1, 1, (world.flat((3, 1)),))
+    free = search(world, spec, ConstraintTable(world, 1, ()))
+    assert free.cost == 3
+    late = search(world, spec, ConstraintTable(world, 1, (MinEnd(0, 5),)))
+    assert late.cost == 6  # it may not settle on its goal at or before tick 5
+    assert [s for s in late.states if s[0] >= late.cost] == [(late.cost, world.flat((3, 1)))]
+    # a cell barred from tick 2 on forever: the agent in row 1 steps around it through row 2
+    spec2 = AgentSpec(0, world.flat((0, 1)), 1, 1, (world.flat((6, 1)),))
+    table = ConstraintTable(world, 1, (Area(0, (world.flat((4, 1)),), 2, FOREVER),))
+    p = search(world, spec2, table)
+    assert p.cost == 8 and all(a != world.flat((4, 1)) for t, a in p.states if t >= 2)
