@@ -37,6 +37,22 @@ def _entering(world: World, path: Path, other: Path, t: int) -> int:
     return t
 
 
+def _end_behind(world: World, path: Path, start: int) -> int | None:
+    """Walking from `start` away from where the path first moves, the first cell that is not a
+    corridor cell (two free neighbours): the corridor's end behind the agent."""
+    deg = world.neighbours(1)
+    ahead = next((a for _, a in path.states if a != start), None)
+    if ahead is None:
+        return None
+    prev, curr = ahead, start
+    for _ in range(world.NC):
+        nxt = [c for c in deg[curr] if c != prev]
+        if len(deg[curr]) != 2 or len(nxt) != 1:
+            return curr
+        prev, curr = curr, nxt[0]
+    return None
+
+
 def _length(path: Path, t0: int, target: int) -> tuple[int, tuple[int, int] | None]:
     """Corridor length from the agent's entry to `target` along its path, and its first edge."""
     curr, prev = _pos(path, t0), -1
@@ -100,6 +116,13 @@ def find_corridor(world: World, con: Conflict, specs: list[AgentSpec], paths: li
         P.reverse()
         t.reverse()
     entry = [_pos(P[0], t[0]), _pos(P[1], t[1])]
+    for i in (0, 1):
+        if t[i] == P[i].start_t and len(deg[entry[i]]) == 2:
+            # it starts inside the corridor: for the argument it enters at the end behind it
+            e = _end_behind(world, P[i], entry[i])
+            if e is None:
+                return None
+            entry[i] = e
     if entry[0] == entry[1]:
         return None
     for i in (0, 1):  # each must come through to the other's entry
