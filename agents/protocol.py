@@ -10,6 +10,9 @@ from gcbha.transport.messages import BID_ROW, F64S, Message
 
 from .core import ConsensusState
 
+LAUNCHER = "launcher"  # the only sender of orders (`tasks`), and of `start` and `stop`
+PLANNER = "planner"
+
 
 def task_body(t: Task) -> dict[str, Any]:
     return {"id": t.id, "pickup": list(t.pickup), "delivery": list(t.delivery),

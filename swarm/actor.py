@@ -9,16 +9,18 @@ from __future__ import annotations
 
 import asyncio
 import logging
-from dataclasses import dataclass, field, replace
+import math
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from gcbha.planner.distance import Estimator
 from gcbha.transport.base import NoResponder, RequestTimeout, Transport, TransportError
+from gcbha.transport.freshness import Freshness
 from gcbha.transport.messages import F64S, Decoder, Message, Sender
 
 from gcbha.agents.member import EXECUTING, Commit, SwarmMember
-from gcbha.agents.protocol import message_state, state_body, task_from_body
+from gcbha.agents.protocol import LAUNCHER, PLANNER, message_state, state_body, task_from_body
 from gcbha.agents.tasks import RoutePoint
 from gcbha.agents.trip import Move, Trip
 
@@ -47,16 +49,15 @@ class Executed:
 class RobotActor:
     def __init__(self, member: SwarmMember, transport: Transport, sender: Sender,
                  decoder: Decoder, time_unit: float = 1.0, plan_timeout: float = 5.0,
-                 travel: Estimator | None = None) -> None:
+                 travel: Estimator | None = None, max_skew: float = math.inf) -> None:
         self.member = member
         # a lower bound on travel (the exact grid distance) times departures so that robots
         # arrive at pickups no earlier than the tasks start
         self.travel = travel or member.distance
         self.transport = transport
         self.sender = sender
-        # states are numbered on their own, so that a receiver's gaps are states it missed
-        self.state_sender = replace(sender, seq=0)
         self.decoder = decoder
+        self.fresh = Freshness(self.now, max_skew)  # replays and stale stamps are refused
         self.time_unit = time_unit
         self.plan_timeout = plan_timeout
         self.pos = member.agent.pos
@@ -82,9 +83,11 @@ class RobotActor:
 
     # --- inputs -----------------------------------------------------------------------------
     def _on_message(self, _topic: str, msg: Message) -> None:
+        if not self.fresh.accept(msg):
+            return
         now = self.now()
         m = self.member
-        if msg.type == "tasks":  # re-announced every few time units: convert only news
+        if msg.type == "tasks" and msg.src == LAUNCHER:  # re-announced: convert only news
             fresh = [t for t in msg.body["tasks"] if t["id"] not in m.announced]
             if fresh:
                 m.on_tasks([task_from_body(t) for t in fresh], now)
@@ -101,9 +104,9 @@ class RobotActor:
                 return  # a heartbeat: nothing to merge (and no need to build its state)
             self._last[msg.src] = key
             m.on_state(msg.src, msg.inc, message_state(msg), b["delivered"], now)
-        elif msg.type == "delivery":
+        elif msg.type == "delivery" and msg.src == msg.body["agent"]:  # only its own
             m.on_delivered(msg.body["task"], msg.body["agent"], now)
-        elif msg.type == "replan" and msg.src == "planner":
+        elif msg.type == "replan" and msg.src == PLANNER:
             # (a path asked for after the planner saw the robot stop already avoids it)
             if any(r == m.id and t >= self._asked_at for r, t in msg.body["robots"]):
                 self._replan.set()
@@ -159,7 +162,7 @@ class RobotActor:
         body = state_body(m.state(), [t for t, a in m.delivered.items() if a == m.id],
                           m.believed_dead(), m.status)
         try:
-            await self.transport.publish("state", self.state_sender.encode("state", body, now))
+            await self.transport.publish("state", self.sender.encode("state", body, now))
         except TransportError as exc:
             log.debug("robot %s: state not sent: %s", m.id, exc)
 
@@ -300,7 +303,11 @@ class RobotActor:
                         return None
                     continue  # it waited for the reply: ask again at once
                 reply = None
-            if reply is not None and reply.type == "plan_reply" and reply.body["ok"]:
+            if reply is not None and not (reply.type == "plan_reply" and reply.src == PLANNER
+                                          and reply.body["agent"] == m.id
+                                          and self.fresh.accept(reply)):
+                reply = None  # not the planner's answer to this robot
+            if reply is not None and reply.body["ok"]:
                 try:  # (until it hears this, the planner holds where the robot asked from)
                     await self.transport.publish("plan_ack", self.sender.encode(
                         "plan_ack", {"agent": m.id, "t0": now}, self.now()))

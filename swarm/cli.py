@@ -134,7 +134,10 @@ def register_swarm(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--swarm-key", default=None,
                    help="sign messages with this key (or GCBHA_SWARM_KEY)")
     p.add_argument("--report", help="write gcbha.report/1 here")
-    p.add_argument("--quiet", action="store_true", help="no live view and no summary table")
+    p.add_argument("--quiet", action="store_true",
+                   help="no live view; the outcome in one line instead of the table")
+    p.add_argument("--json", action="store_true",
+                   help="no live view; the outcome as JSON on stdout instead of the table")
     add_zenoh_arguments(p)
     p.set_defaults(func=cmd_swarm)
 
@@ -150,6 +153,7 @@ def swarm_inputs(args: argparse.Namespace):
     from gcbha.scenarios.generate import generate_instance
 
     from .options import SwarmOptions
+    from .run import check_instance
     from .scenario import Scenario, load_scenario
 
     if args.instance:
@@ -169,6 +173,7 @@ def swarm_inputs(args: argparse.Namespace):
                            dead_after=args.dead_after, time_unit=args.time_unit if wall else 1.0,
                            time_limit=args.time_limit, relay=args.relay,
                            swarm_key=args.swarm_key or os.environ.get("GCBHA_SWARM_KEY"))
+    check_instance(instance, args.instance or "the generated instance")
     options.distance(instance)  # an estimator that cannot apply: refused before the run
     return instance, scenario, options
 
@@ -185,6 +190,11 @@ def cmd_swarm(args: argparse.Namespace) -> int:
     from .scenario import ScenarioError
     from .zenoh_fleet import SwarmStartError
 
+    err = Console(stderr=True)
+
+    def say(line: str) -> None:  # a death, the moment it is known
+        err.print(line, style="bold red", markup=False, highlight=False)
+
     try:
         instance, scenario, options = swarm_inputs(args)
         if args.transport == "zenoh":
@@ -197,25 +207,31 @@ def cmd_swarm(args: argparse.Namespace) -> int:
             loop_run = run_realtime
 
             def start(progress):
-                return run_zenoh_swarm(instance, options, scenario, zopts, progress)
+                return run_zenoh_swarm(instance, options, scenario, zopts, progress, say)
         else:
             from .memory_fleet import run_inprocess
 
             loop_run = run_realtime if args.realtime else run_virtual
 
             def start(progress):
-                return run_inprocess(instance, options, scenario, progress)
-        if args.quiet:
+                return run_inprocess(instance, options, scenario, progress, say)
+        if args.quiet or args.json:
             facts, extra = loop_run(start(None))
         else:
-            with Live(console=Console(stderr=True), refresh_per_second=4) as live:
+            with Live(console=err, refresh_per_second=4) as live:
                 facts, extra = loop_run(start(lambda p: live.update(progress_line(p))))
     except (FormatError, ScenarioError, FaultConfigError, ValueError, SwarmStartError) as exc:
         return _fail(str(exc))
-    finish_swarm(args, instance, facts, scenario.name)
-    if args.transport == "zenoh" and not args.quiet:
-        Console(stderr=True).print(f"process logs: {extra['run_dir']}")
-    return 130 if extra.get("interrupted") else 0
+    report = finish_swarm(args, instance, facts, scenario.name)
+    if args.transport == "zenoh" and extra.get("kept_logs"):
+        err.print(f"process logs: {extra['run_dir']}")
+    if extra.get("interrupted"):
+        return 130
+    if report["deaths"]:
+        err.print(f"the run went wrong: {len(report['deaths'])} of the swarm's actors died "
+                  "(see above and the report's deaths)", style="bold red", markup=False)
+        return 3
+    return 0
 
 
 def progress_line(p: dict) -> str:
@@ -229,44 +245,32 @@ def progress_line(p: dict) -> str:
 
 def finish_swarm(args: argparse.Namespace, instance, facts, scenario_name: str) -> dict:
     """The end of a swarm run on either transport: the report, written atomically when
-    `--report` asks for it, and the summary table unless `--quiet`."""
+    `--report` asks for it, and the outcome: a table, one line (`--quiet`) or JSON on
+    stdout (`--json`)."""
+    import json
+
     from gcbha.scenarios.files import write_json_atomic
 
+    from .outcome import one_line, rows, summarize
     from .report import build_report
 
     report = build_report(instance, facts, args.algorithm, scenario_name)
     if args.report:
         write_json_atomic(args.report, report)
-    if not args.quiet:
-        show_report(report, Console())
+    summary = summarize(report)
+    if args.json:
+        print(json.dumps(summary, indent=2))
+    elif args.quiet:
+        print(one_line(summary))
+    else:
+        table = Table(title=f"swarm run: {summary['algorithm']}, scenario "
+                            f"{summary['scenario']}")
+        table.add_column("figure")
+        table.add_column("value", justify="right")
+        for k, v in rows(summary):
+            table.add_row(k, v)
+        Console().print(table)
     return report
-
-
-def show_report(report: dict, console: Console) -> None:
-    ex, st = report["execution"], report["stats"]
-    views = report["final_views"]
-    agree = all(v["winners"] == views[0]["winners"] for v in views) if views else True
-    table = Table(title=f"swarm run: {report['algorithm']}, scenario {report['scenario']}")
-    table.add_column("figure")
-    table.add_column("value", justify="right")
-    rows = [
-        ("tasks delivered", len(ex["delivered"])),
-        ("tasks missed", len(ex["missed"])),
-        ("tasks open", len(ex["open"])),
-        ("delivered twice", len(report["duplicates"])),
-        ("total score (Eq. 9, actual times)", f"{st['total_score']:.1f}"),
-        ("path length predicted / actual", f"{ex['predicted_length']:.0f} / "
-                                           f"{ex['actual_length']}"),
-        ("conflicts", st["conflicts"]),
-        ("live robots agree", "yes" if agree else "NO"),
-        ("first consensus at (time units)", st["consensus_at"]),
-        ("messages sent / delivered / lost", f"{st['sent']} / {st['delivered']} / {st['lost']}"),
-        ("dropped as malformed", sum(st["dropped"].values())),
-        ("swarm time / wall time", f"{st['end_time']:.1f} / {st['wall_s']:.1f} s"),
-    ]
-    for k, v in rows:
-        table.add_row(k, str(v))
-    console.print(table)
 
 
 def agent_main(args: argparse.Namespace) -> int:
@@ -293,6 +297,10 @@ def agent_main(args: argparse.Namespace) -> int:
             print(f"gcbha agent: --pos {spec!r}: expected ID:X,Y", file=sys.stderr)
             return 2
     cfg = config_from_args(args)
+    if not cfg.options.swarm_key:
+        print("gcbha agent: no swarm key: give the launcher's, --swarm-key or GCBHA_SWARM_KEY",
+              file=sys.stderr)
+        return 2
     known = {a.id for a in load_instance(cfg.instance).agents}
     bad = [i for i in ids if i not in known]
     if bad:
@@ -301,9 +309,9 @@ def agent_main(args: argparse.Namespace) -> int:
     specs = [RobotSpec(i, args.inc, positions.get(i)) for i in dict.fromkeys(ids)]
     logging.basicConfig(level=logging.WARNING, format=f"robots {ids}: %(message)s")
     diagnostics()
-    run_main(lambda: run_robots(cfg, specs, ready_line("robots " + ",".join(map(str, ids)))),
-              "robots-" + "-".join(map(str, ids)))
-    return 0
+    say = ready_line("robots " + ",".join(map(str, ids)))
+    out = run_main(lambda: run_robots(cfg, specs, say), "robots-" + "-".join(map(str, ids)))
+    return 1 if out and out.get("died") else 0
 
 
 def planner_main(args: argparse.Namespace) -> int:
@@ -314,6 +322,10 @@ def planner_main(args: argparse.Namespace) -> int:
     from .service import run_planner
 
     cfg = config_from_args(args)
+    if not cfg.options.swarm_key:
+        print("gcbha planner: no swarm key: give the launcher's, --swarm-key or "
+              "GCBHA_SWARM_KEY", file=sys.stderr)
+        return 2
     logging.basicConfig(level=logging.WARNING, format="planner: %(message)s")
     diagnostics()
     run_main(lambda: run_planner(cfg, ready_line("planner")), "planner")

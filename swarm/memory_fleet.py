@@ -4,11 +4,14 @@ once; a restart is a new actor with the next incarnation where the old one stopp
 from __future__ import annotations
 
 import asyncio
+from collections import Counter
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from gcbha.agents.member import SwarmMember
+from gcbha.agents.protocol import LAUNCHER, PLANNER
 from gcbha.planner.distance import Exact
 from gcbha.planner.legs import LegPlanner
 from gcbha.scenarios.model import Agent, Instance
@@ -17,7 +20,7 @@ from gcbha.transport.memory import MemoryBus, MemoryEndpoint
 from gcbha.transport.messages import Decoder, Sender
 
 from .actor import RobotActor
-from .options import SwarmOptions
+from .options import SwarmOptions, with_credentials
 from .report import RobotRecord, RunFacts
 from .run import Observer, ProgressFn, parking, real_tasks, restarted, run
 from .scenario import Crash, Scenario, link_faults
@@ -39,12 +42,16 @@ class MemoryFleet:
     """The `Fleet` of robots on this loop (see `run.Fleet`)."""
 
     def __init__(self, instance: Instance, options: SwarmOptions, scenario: Scenario) -> None:
+        options = with_credentials(options, np.random.default_rng([options.seed, 17]))
         self.instance, self.options = instance, options
-        self.observer = Observer({t.id: t for t in real_tasks(instance)})
+        self.observer = Observer({t.id: t for t in real_tasks(instance)},
+                                 {a.id for a in instance.agents},
+                                 options.freshness(self.now))
         self.faults: list[dict] = []
+        self.notify: Callable[[str], None] | None = None  # told at once of a robot's death
         self.epoch = 0.0
         self.slots: dict[int, RobotSlot] = {}
-        self.decoder = Decoder(options.swarm, key=options.swarm_key)
+        self.decoder = Decoder(options.swarm, key=options.swarm_key, run=options.run)
         rng = np.random.default_rng(options.seed)
         self.bus = MemoryBus(options.swarm, np.random.default_rng(rng.integers(2**63)),
                              link_faults(scenario.link, options.time_unit),
@@ -55,7 +62,7 @@ class MemoryFleet:
         self._exact = Exact(instance.grid)
         self._homes = parking(instance)
         self._groupings: dict = {}  # Alg. 3 once per announcement batch, not once per robot
-        self._announcer = Sender(options.swarm, "observer", 0, options.swarm_key)
+        self._announcer = Sender(options.swarm, LAUNCHER, 0, options.swarm_key, options.run)
         self._t0 = 0.0
         self._stopped = False
 
@@ -70,12 +77,12 @@ class MemoryFleet:
     async def start(self) -> None:
         o = self.options
         self._t0 = asyncio.get_running_loop().time()
-        self._obs = self.bus.endpoint("observer")
+        self._obs = self.bus.endpoint(LAUNCHER)
         for topic in ("state", "delivery"):
             self._obs.subscribe_messages(topic, self.observer.on_message)
         self.planner = PlannerService(
-            LegPlanner(self.instance.grid, self.instance.agents), self.bus.endpoint("planner"),
-            Sender(o.swarm, "planner", 0, o.swarm_key), self.decoder, clock=self.now,
+            LegPlanner(self.instance.grid, self.instance.agents), self.bus.endpoint(PLANNER),
+            Sender(o.swarm, PLANNER, 0, o.swarm_key, o.run), self.decoder, clock=self.now,
             notice_every_s=o.time_unit)
         for a in self.instance.agents:
             self._start_robot(a, 0, 0.0)
@@ -86,12 +93,30 @@ class MemoryFleet:
         ep.declare_member(member_token(agent.id, inc))  # the planner watches who leaves
         member = SwarmMember(agent, self.instance.agents, self._est, self._config, inc=inc,
                              started=now, home=self._homes[agent.id], groupings=self._groupings)
-        actor = RobotActor(member, ep, Sender(o.swarm, agent.id, inc, o.swarm_key),
-                           self.decoder, o.time_unit, travel=self._exact)
+        actor = RobotActor(member, ep, Sender(o.swarm, agent.id, inc, o.swarm_key, o.run),
+                           self.decoder, o.time_unit, travel=self._exact,
+                           max_skew=2 * o.dead_after)
         task = asyncio.create_task(actor.run(self._t0), name=f"robot-{agent.id}")
+        task.add_done_callback(lambda t: self._ended(agent.id, inc, t))
         old = self.slots.get(agent.id)
         self.slots[agent.id] = RobotSlot(agent, inc, actor, task, ep,
                                          history=(old.history + [old.actor]) if old else [])
+
+    def _ended(self, rid: int, inc: int, task: asyncio.Task) -> None:
+        """A robot's actor ended: cancelled (a crash, the end of the run), or it died of an
+        exception, which is said at once and reported: no robot dies in silence."""
+        if task.cancelled() or task.exception() is None:
+            return
+        exc = task.exception()
+        slot = self.slots.get(rid)
+        if slot is not None and slot.inc == inc:
+            slot.alive = False
+            slot.endpoint.crash()
+        line = f"robot {rid} died: {type(exc).__name__}: {exc}"
+        self.faults.append({"t": self.now(), "event": "died", "robot": rid, "inc": inc,
+                            "error": line})
+        if self.notify is not None:
+            self.notify(line)
 
     async def publish(self, type: str, body: dict) -> None:
         await self._obs.publish(type, self._announcer.encode(type, body, self.now()))
@@ -145,14 +170,20 @@ class MemoryFleet:
                 for _, s in sorted(self.slots.items())]
 
     def counters(self) -> tuple[dict[str, int], dict[str, int]]:
-        return self.bus.stats.as_dict(), dict(self.decoder.dropped)
+        dropped = Counter(self.decoder.dropped)
+        for s in self.slots.values():
+            for actor in (*s.history, s.actor):
+                dropped.update(actor.fresh.dropped)
+        dropped.update(self.observer.fresh.dropped)
+        return self.bus.stats.as_dict(), dict(dropped)
 
     def extra(self) -> dict:
         return {"slots": self.slots, "bus": self.bus, "planner": self.planner}
 
 
 async def run_inprocess(instance: Instance, options: SwarmOptions, scenario: Scenario,
-                        progress: ProgressFn | None = None) -> tuple[RunFacts, dict]:
+                        progress: ProgressFn | None = None,
+                        notify: Callable[[str], None] | None = None) -> tuple[RunFacts, dict]:
     """One in-process swarm on the running loop (`run` with a `MemoryFleet`)."""
-    return await run(instance, options, scenario, MemoryFleet(instance, options, scenario),
-                     progress)
+    fleet = MemoryFleet(instance, options, scenario)
+    return await run(instance, fleet.options, scenario, fleet, progress, notify)

@@ -3,16 +3,24 @@ Zenoh fleet is spread over processes (`ZenohOptions`), and the rules derived fro
 estimator, dead-after on the wall clock)."""
 from __future__ import annotations
 
+import secrets
 import sys
+from collections.abc import Callable
 from dataclasses import dataclass, replace
+
+import numpy as np
 
 from gcbha.agents.allocators import AllocConfig
 from gcbha.agents.member import SwarmConfig
 from gcbha.planner.distance import Estimator, make_estimator
 from gcbha.scenarios.model import Instance
+from gcbha.transport.freshness import Freshness
 
 DEAD_AFTER_S = 10.0  # see wall_dead_after
 CLOSE_TIMEOUT_S = 10.0  # the most a robot process waits for its Zenoh session to close
+# the most a process's wall clock may differ from the epoch of the `start` it accepts: a
+# `start` recorded in an earlier run and replayed is older than that
+START_SKEW_S = 30.0
 
 
 @dataclass
@@ -29,13 +37,20 @@ class SwarmOptions:
     time_unit: float = 1.0  # loop seconds per time unit (1 on the virtual clock)
     announce_every: float = 2.0
     time_limit: float | None = None  # default: the last deadline + 10
-    swarm_key: str | None = None
+    swarm_key: str | None = None  # None: a fresh random one per run (`with_credentials`)
     relay: str = "auto"  # see SwarmConfig.relay
+    run: str | None = None  # the run's id (None: a fresh one; a hand-started process
+    # learns it from the launcher's `start`)
 
     def swarm_config(self, instance: Instance) -> SwarmConfig:
         return SwarmConfig(self.algorithm, self.request_group or instance.params.request_group,
                            self.group_bid, instance.params.lam, instance.params.capacity,
                            self.quiet, self.rebroadcast, self.dead_after, relay=self.relay)
+
+    def freshness(self, clock: Callable[[], float | None]) -> Freshness:
+        """A receiver's replay and skew check: a message stamped more than twice dead-after
+        away from the receiver's clock is news of nothing (and a replay)."""
+        return Freshness(clock, max_skew=2 * self.dead_after)
 
     def estimator_name(self, instance: Instance) -> str:
         """The allocators' rule (the algorithm's own unless told; Eq. 8 needs a layout); an
@@ -50,6 +65,20 @@ class SwarmOptions:
     def limit(self, instance: Instance) -> float:
         """When the run stops at the latest (time units)."""
         return self.time_limit or max((t.t_end for t in instance.tasks), default=0.0) + 10.0
+
+
+def with_credentials(options: SwarmOptions, rng: np.random.Generator | None = None
+                     ) -> SwarmOptions:
+    """`options` with a key and a run id: the ones given, else fresh ones, drawn from `rng`
+    (one process: a seeded run stays reproducible, and its bus is nobody else's) or from the
+    OS (a Zenoh run: the key must be secret)."""
+    def fresh(nbytes: int) -> str:
+        if rng is None:
+            return secrets.token_hex(nbytes)
+        return bytes(rng.integers(0, 256, nbytes, dtype=np.uint8)).hex()
+
+    return replace(options, swarm_key=options.swarm_key or fresh(32),
+                   run=options.run or fresh(8))
 
 
 def wall_dead_after(options: SwarmOptions, liveliness: bool, floor_s: float) -> SwarmOptions:

@@ -8,6 +8,8 @@ import json
 import os
 import signal
 import sys
+import time
+from collections import Counter
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -16,11 +18,13 @@ from typing import Any
 import numpy as np
 
 from gcbha.agents.member import RELAY_MODES
+from gcbha.agents.protocol import LAUNCHER, PLANNER
 from gcbha.scenarios.formats import load_instance
+from gcbha.transport.freshness import Freshness
+from gcbha.transport.messages import Decoder, Message, Sender
 
-from .options import CLOSE_TIMEOUT_S, DEAD_AFTER_S, SwarmOptions, wall_dead_after
-
-PLANNER = "planner"
+from .options import (CLOSE_TIMEOUT_S, DEAD_AFTER_S, START_SKEW_S, SwarmOptions,
+                      wall_dead_after)
 
 
 @dataclass
@@ -47,6 +51,36 @@ class RobotSpec:
     id: int
     inc: int = 0
     pos: tuple[int, int] | None = None
+
+
+class Control:
+    """The launcher's `start` and `stop` as a process hears them: only the launcher's, each
+    once, of this run. A process not told its run (started by hand) adopts the run of the
+    first `start` sent within `START_SKEW_S` of its own wall clock (one recorded in an
+    earlier run and replayed is older), and until then heeds no `stop`."""
+
+    def __init__(self, decoder: Decoder, senders: list[Sender], time_unit: float,
+                 stop: asyncio.Event) -> None:
+        self.decoder, self.senders, self.time_unit, self.stop = decoder, senders, time_unit, stop
+        self.epoch: asyncio.Future[float] = asyncio.get_running_loop().create_future()
+        self.fresh = Freshness()
+        self.refused: Counter = Counter()
+
+    def on_message(self, _topic: str, msg: Message) -> None:
+        if msg.src != LAUNCHER or not self.fresh.accept(msg):
+            return
+        if msg.type == "start" and not self.epoch.done():
+            sent = msg.body["epoch"] + msg.sent_at * self.time_unit  # wall time it was sent
+            if abs(sent - time.time()) > START_SKEW_S:
+                self.refused["stale_start"] += 1
+                return
+            if self.decoder.run is None:
+                self.decoder.adopt_run(msg.run)
+                for sender in self.senders:
+                    sender.run = msg.run
+            self.epoch.set_result(msg.body["epoch"])
+        elif msg.type == "stop" and self.decoder.run is not None:
+            self.stop.set()
 
 
 class StopSignals:
@@ -134,6 +168,9 @@ def add_process_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--relay", default=d.relay, choices=RELAY_MODES,
                    help="re-send news adopted from another robot at once (auto: once states "
                         "are seen missing)")
+    p.add_argument("--run", default=None, metavar="ID",
+                   help="the run's id (what the launcher passes; by hand, leave it out: the "
+                        "process takes the run of the launcher's start)")
     p.add_argument("--summary-every", type=float, default=2.0, metavar="T",
                    help="time units between the summaries a process publishes for the report")
     p.add_argument("--no-liveliness", action="store_true",
@@ -150,7 +187,8 @@ def config_from_args(args: argparse.Namespace) -> ProcessConfig:
                            estimator=args.estimator, seed=args.seed, quiet=args.quiet_period,
                            rebroadcast=args.rebroadcast, dead_after=args.dead_after,
                            time_unit=args.time_unit, relay=args.relay,
-                           swarm_key=args.swarm_key or os.environ.get("GCBHA_SWARM_KEY"))
+                           swarm_key=args.swarm_key or os.environ.get("GCBHA_SWARM_KEY"),
+                           run=args.run)
     options = wall_dead_after(options, not args.no_liveliness, args.dead_after_s)
     link = None
     if args.faults:
@@ -174,6 +212,8 @@ def process_argv(cfg: ProcessConfig, faults_path: str | None = None) -> list[str
              "--quiet-period", repr(o.quiet), "--rebroadcast", repr(o.rebroadcast),
              "--dead-after", repr(o.dead_after), "--dead-after-s", "0", "--relay", o.relay,
              "--summary-every", repr(cfg.summary_every)]
+    if o.run:
+        argv += ["--run", o.run]
     if o.request_group is not None:
         argv += ["--group", repr(o.request_group)]
     if o.estimator:
@@ -196,18 +236,18 @@ def diagnostics() -> None:
     faulthandler.register(signal.SIGUSR1, all_threads=True)
 
 
-def run_main(coro_fn: Callable[[], Any], name: str) -> None:
-    """`asyncio.run` the process; with `GCBHA_PROFILE=DIR` in the environment, under
-    cProfile (the loop's thread only), the stats written to `DIR/<name>-<pid>.prof`."""
+def run_main(coro_fn: Callable[[], Any], name: str) -> Any:
+    """`asyncio.run` the process and return what it returned; with `GCBHA_PROFILE=DIR` in
+    the environment, under cProfile (the loop's thread only), the stats written to
+    `DIR/<name>-<pid>.prof`."""
     out = os.environ.get("GCBHA_PROFILE")
     if not out:
-        asyncio.run(coro_fn())
-        return
+        return asyncio.run(coro_fn())
     import cProfile
 
     prof = cProfile.Profile()
     try:
-        prof.runcall(lambda: asyncio.run(coro_fn()))
+        return prof.runcall(lambda: asyncio.run(coro_fn()))
     finally:
         Path(out).mkdir(parents=True, exist_ok=True)
         prof.dump_stats(str(Path(out) / f"{name}-{os.getpid()}.prof"))

@@ -1,5 +1,5 @@
 """`gcbha.report/1`: what a swarm run did, assembled from what each robot executed and what
-the observer saw on the bus. The in-process and the Zenoh launchers both fill `RunFacts`."""
+the observer saw on the bus. Both fleets fill `RunFacts` (swarm/run.py)."""
 from __future__ import annotations
 
 import math
@@ -9,6 +9,8 @@ from gcbha.planner.distance import Estimator
 from gcbha.scenarios.model import Agent, Instance, Task
 
 from gcbha.agents.score import eq9
+
+from .evidence import Track, judge
 
 FORMAT = "gcbha.report/1"
 
@@ -36,10 +38,15 @@ class RunFacts:
     faults: list[dict] = field(default_factory=list)
     transport: dict = field(default_factory=dict)  # message counters
     dropped: dict = field(default_factory=dict)  # malformed messages by reason
+    rejected: dict = field(default_factory=dict)  # what the observer did not believe, by reason
 
 
 def build_report(instance: Instance, facts: RunFacts, algorithm: str, scenario_name: str) -> dict:
+    """The report; a delivery counts only when the robot's executed moves support it
+    (`evidence`), and every claim or message the observer did not believe is counted by
+    reason under `rejected`."""
     est, pieces, end = facts.estimator, facts.pieces, facts.end
+    instance_ids = {a.id for a in instance.agents}
     records = {r.agent.id: r for r in facts.records}
     actors = {rid: r.executed for rid, r in records.items()}
     routes, moves, predicted, actual = [], [], 0.0, 0
@@ -66,11 +73,22 @@ def build_report(instance: Instance, facts: RunFacts, algorithm: str, scenario_n
                       "start": list(agent.pos)})
     tick = next((a.tick for acts in actors.values() for a in acts if a.moves),
                 1.0 / instance.max_speed)
+    claims: dict[int, set[tuple[int, float]]] = {}  # piece -> (robot, time) claimed
+    for j, got in facts.deliveries.items():
+        claims.setdefault(j, set()).update(got)
+    for rid, acts in actors.items():
+        for e in (e for a in acts for e in a.events if e["kind"] == "delivery"):
+            claims.setdefault(e["task"], set()).add((rid, float(e["t"])))
+    tracks = {rid: Track.of(instance.agent(rid), instance.agent(rid).pos,
+                            [m for a in acts for m in a.moves], tick)
+              for rid, acts in actors.items() if rid in instance_ids}
+    accepted, rejected = judge(claims, tracks, pieces, end)
+    rejected.update(facts.rejected)
     delivered, missed, open_ = [], [], []
     duplicates = []
     dead = {rid for rid, r in records.items() if not r.alive}
     for j, t in sorted(pieces.items()):
-        got = facts.deliveries.get(j)
+        got = accepted.get(j)
         if got:
             first = min(got, key=lambda e: e[1])
             delivered.append({"task": t.root, "piece": j, "agent": first[0], "t": first[1],
@@ -99,7 +117,8 @@ def build_report(instance: Instance, facts: RunFacts, algorithm: str, scenario_n
         picks = {e["task"]: e["t"] for e in events if e["kind"] == "pickup"}
         for e in events:
             t = pieces.get(e["task"])
-            if e["kind"] == "delivery" and t is not None and e["t"] <= t.t_end:
+            if e["kind"] == "delivery" and t is not None and e["t"] <= t.t_end \
+                    and (rid, float(e["t"])) in accepted.get(e["task"], []):
                 score += eq9(t, picks.get(e["task"], e["t"]), e["t"], instance.params.lam)
     return {
         "format": FORMAT,
@@ -113,6 +132,8 @@ def build_report(instance: Instance, facts: RunFacts, algorithm: str, scenario_n
                       "predicted_length": predicted, "actual_length": actual},
         "final_views": views,
         "faults": facts.faults,
+        "deaths": [f["error"] for f in facts.faults if f["event"] in ("died", "exited")],
+        "rejected": dict(rejected),
         "duplicates": duplicates,
         "stats": {"wall_s": facts.wall_s, "end_time": end,
                   "consensus_at": facts.consensus_at, **facts.transport,

@@ -39,6 +39,7 @@ from __future__ import annotations
 import asyncio
 import logging
 import time
+from collections import Counter
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, replace
 from typing import Any
@@ -53,7 +54,8 @@ from gcbha.transport.base import member_token, parse_token
 from gcbha.transport.messages import Decoder, Message, Sender
 
 from .actor import RobotActor
-from .process import ProcessConfig, RobotSpec, StopSignals, close_session, open_session
+from .process import (Control, ProcessConfig, RobotSpec, StopSignals, close_session,
+                      open_session)
 from .run import parking
 from .scenario import link_faults
 from .summary import summary_body
@@ -90,12 +92,12 @@ async def run_robots(cfg: ProcessConfig, specs: list[RobotSpec],
     homes = parking(instance)
     exact = Exact(instance.grid)  # the actor's travel-time lower bound, as in run_swarm
     link = link_faults(cfg.link, opts.time_unit)
-    decoder = Decoder(opts.swarm, key=opts.swarm_key)
+    decoder = Decoder(opts.swarm, key=opts.swarm_key, run=opts.run)
     loop = asyncio.get_running_loop()
     stop = asyncio.Event()
     signals = StopSignals(stop, cfg.stop_on_eof)
-    epoch: asyncio.Future[float] = loop.create_future()
     robots: list[_Robot] = []
+    died: list[str] = []  # robots whose actor died of an exception
     summaries: asyncio.Task | None = None
     watch: TokenWatch | None = None
     hello: asyncio.Future | None = None
@@ -106,19 +108,13 @@ async def run_robots(cfg: ProcessConfig, specs: list[RobotSpec],
             rng = np.random.default_rng([opts.seed, spec.id, spec.inc])
             t = ZenohTransport(session, str(spec.id), opts.swarm, faults=link, rng=rng,
                                decoder=decoder, owns_session=False, shared=shared)
-            robots.append(_Robot(spec, t, Sender(opts.swarm, spec.id, spec.inc, opts.swarm_key)))
+            robots.append(_Robot(spec, t, Sender(opts.swarm, spec.id, spec.inc, opts.swarm_key,
+                                                 opts.run or "")))
         control = robots[0].transport
-
-        def on_control(_topic: str, msg: Message) -> None:
-            if msg.src != "observer":
-                return
-            if msg.type == "start" and not epoch.done():
-                epoch.set_result(msg.body["epoch"])
-            elif msg.type == "stop":
-                stop.set()
-
-        control.subscribe_messages("start", on_control)
-        control.subscribe_messages("stop", on_control)
+        heard = Control(decoder, [r.sender for r in robots], opts.time_unit, stop)
+        epoch = heard.epoch
+        control.subscribe_messages("start", heard.on_message)
+        control.subscribe_messages("stop", heard.on_message)
         if cfg.liveliness:
             watch = TokenWatch(robots, cfg.lease_s)
             control.watch_members(watch.on_member)
@@ -146,8 +142,9 @@ async def run_robots(cfg: ProcessConfig, specs: list[RobotSpec],
                                      groupings=groupings)
                 r.actor = RobotActor(member, r.transport, r.sender, decoder, opts.time_unit,
                                      plan_timeout=max(5.0, cfg.plan_timeout_s / opts.time_unit),
-                                     travel=exact)
+                                     travel=exact, max_skew=2 * opts.dead_after)
                 r.task = asyncio.create_task(r.actor.run(t0), name=f"robot-{agent.id}")
+                r.task.add_done_callback(lambda t, rid=agent.id: _ended(rid, t, died, stop))
             summaries = asyncio.create_task(_summaries(robots, decoder, cfg, stop))
             await stop.wait()
     finally:
@@ -171,6 +168,7 @@ async def run_robots(cfg: ProcessConfig, specs: list[RobotSpec],
         shared.close()
         await close_session(session)
     return {"robots": [r.spec.id for r in robots], "dropped": dict(decoder.dropped),
+            "died": died,
             **{f"robot {r.spec.id}": r.transport.stats.as_dict() for r in robots}}
 
 
@@ -275,9 +273,21 @@ async def _hello(robots: list[_Robot], instance: Instance) -> None:
         await asyncio.sleep(0.5)
 
 
+def _ended(rid: int, task: asyncio.Task, died: list[str], stop: asyncio.Event) -> None:
+    """A robot's actor died of an exception: said at once (the process log, which the
+    launcher shows), and the process stops and exits non-zero: no robot dies in silence."""
+    if task.cancelled() or task.exception() is None:
+        return
+    exc = task.exception()
+    died.append(f"robot {rid} died: {type(exc).__name__}: {exc}")
+    log.error("%s", died[-1])
+    stop.set()
+
+
 async def _publish_summary(r: _Robot, final: bool, drops: Mapping[str, int]) -> None:
     counters = sorted(r.transport.stats.as_dict().items())
-    counters += sorted((f"dropped:{k}", int(v)) for k, v in drops.items())
+    counters += sorted((f"dropped:{k}", int(v))
+                       for k, v in (Counter(drops) + r.actor.fresh.dropped).items())
     body = summary_body(r.spec.id, r.actor.pos, final, r.actor, counters)
     await r.transport.publish("summary", r.sender.encode("summary", body, r.actor.now()))
 
@@ -290,9 +300,12 @@ async def _summaries(robots: list[_Robot], decoder: Decoder, cfg: ProcessConfig,
         await asyncio.sleep(period)
         for n, r in enumerate(robots):
             ex = r.actor.executed
+            # (the views too: should the final summary be lost, the record still shows what
+            # the robot last believed, not what it believed before it heard the orders)
             sig = (len(ex.moves), len(ex.events), len(ex.committed), ex.plan_failures,
                    len(r.actor.leg), r.actor.leg[:1],
-                   sum(decoder.dropped.values()) if n == 0 else 0)
+                   sum(decoder.dropped.values()) if n == 0 else 0,
+                   hash(tuple(sorted(r.actor.member.views(r.actor.now()).items()))))
             if sig != r.sent:
                 r.sent = sig
                 try:

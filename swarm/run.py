@@ -7,15 +7,17 @@ the report. Nobody here allocates. The fleet is a backend (`Fleet`): robots on o
 from __future__ import annotations
 
 import asyncio
+import math
 import time
-from collections import defaultdict
+from collections import Counter, defaultdict
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
-from gcbha.agents.member import EXECUTING, pieces
+from gcbha.agents.member import EXECUTING, PIECE_ID_BASE, pieces
 from gcbha.agents.protocol import bid_winners, task_body
 from gcbha.scenarios.model import Agent, Instance, Task
+from gcbha.transport.freshness import Freshness
 from gcbha.transport.messages import Message
 
 from .options import SwarmOptions
@@ -23,6 +25,34 @@ from .report import RobotRecord, RunFacts
 from .scenario import Crash, Scenario
 
 ProgressFn = Callable[[dict], None]
+
+
+MAX_PIECES = 1000  # pieces of one order: beyond, its request is nonsense for this fleet
+MAX_ROBOT_ID = 1 << 31
+
+
+def check_instance(instance: Instance, source: str = "instance") -> None:
+    """What the swarm needs of an instance besides its format, checked before any robot
+    starts (one line naming the field): robot and task ids in the range piece and group ids
+    leave them, positive finite capacities and speeds, and orders of a bounded number of
+    pieces."""
+    if not instance.agents:
+        raise ValueError(f"{source}: agents: the swarm needs at least one robot")
+    for n, a in enumerate(instance.agents):
+        if type(a.id) is not int or not 0 <= a.id < MAX_ROBOT_ID:
+            raise ValueError(f"{source}: agents[{n}].id: {a.id!r} is not in 0..{MAX_ROBOT_ID - 1}")
+        if not (math.isfinite(a.capacity) and a.capacity > 0):
+            raise ValueError(f"{source}: agents[{n}].capacity: {a.capacity!r} is not positive")
+        if not (type(a.speed) is int and 1 <= a.speed <= 1000):
+            raise ValueError(f"{source}: agents[{n}].speed: {a.speed!r} is not in 1..1000")
+    smallest = min(a.capacity for a in instance.agents)
+    for n, t in enumerate(instance.tasks):
+        if type(t.id) is not int or not 0 <= t.id < PIECE_ID_BASE:
+            raise ValueError(f"{source}: tasks[{n}].id: {t.id!r} is not in 0..{PIECE_ID_BASE - 1}")
+        if not (math.isfinite(t.request) and t.request > 0) \
+                or t.request / smallest > MAX_PIECES:
+            raise ValueError(f"{source}: tasks[{n}].request: {t.request!r} is not positive or "
+                             f"needs more than {MAX_PIECES} pieces of the smallest capacity")
 
 
 def real_tasks(instance: Instance) -> list[Task]:
@@ -53,7 +83,11 @@ class Observer:
     the swarm first reached consensus."""
 
     pieces: dict[int, Task]
-    deliveries: dict[int, list[tuple[int, float]]] = field(default_factory=lambda: defaultdict(list))
+    robots: set[int] = field(default_factory=set)  # the fleet
+    fresh: Freshness = field(default_factory=Freshness)
+    deliveries: dict[int, list[tuple[int, float]]] = field(
+        default_factory=lambda: defaultdict(list))
+    rejected: Counter = field(default_factory=Counter)  # what it did not believe, by reason
     status: dict[int, str] = field(default_factory=dict)
     winners: dict[int, dict[int, int]] = field(default_factory=dict)
     committed: dict[int, bool] = field(default_factory=dict)  # robot -> has committed a task
@@ -62,11 +96,22 @@ class Observer:
     declared_dead: set[tuple[int, int, int]] = field(default_factory=set)  # (by, robot, inc)
 
     def on_message(self, _topic: str, msg: Message) -> None:
+        if not self.fresh.accept(msg):
+            return
+        if msg.src not in self.robots:
+            self.rejected[f"{msg.type} from outside the fleet"] += 1
+            return
         if msg.type == "delivery":
+            if msg.body["agent"] != msg.src:
+                self.rejected["delivery claimed for another robot"] += 1
+                return
+            if msg.body["task"] not in self.pieces:
+                self.rejected["delivery of an unknown piece"] += 1
+                return
             entry = (msg.body["agent"], float(msg.body["t"]))
             if entry not in self.deliveries[msg.body["task"]]:
                 self.deliveries[msg.body["task"]].append(entry)
-        elif msg.type == "state" and isinstance(msg.src, int):
+        elif msg.type == "state":
             b = msg.body
             self.states += 1
             self.status[msg.src] = b["status"]
@@ -101,7 +146,8 @@ class Fleet(Protocol):
     crashes and restarts robots, and reports what they executed."""
 
     observer: Observer
-    faults: list[dict]
+    faults: list[dict]  # crashes, restarts, deaths (`died`, `exited`), as they happen
+    notify: Callable[[str], None] | None  # told at once of a death
     epoch: float  # the Unix time of time zero (processes that join late set their clocks by it)
 
     async def start(self) -> None:
@@ -144,10 +190,13 @@ class Fleet(Protocol):
 
 
 async def run(instance: Instance, options: SwarmOptions, scenario: Scenario, fleet: Fleet,
-              progress: ProgressFn | None = None) -> tuple[RunFacts, dict]:
+              progress: ProgressFn | None = None,
+              notify: Callable[[str], None] | None = None) -> tuple[RunFacts, dict]:
     """Run one swarm on the running loop. Returns the facts the report needs, and the
-    fleet's `extra()`."""
+    fleet's `extra()`. `notify(line)` hears at once of a robot or the planner that died."""
+    check_instance(instance)
     est = options.distance(instance)
+    fleet.notify = notify
     observer = fleet.observer
     ids = [a.id for a in instance.agents]
     live: set[int] = set(ids)
@@ -185,7 +234,8 @@ async def run(instance: Instance, options: SwarmOptions, scenario: Scenario, fle
         await fleet.stop()
     transport, dropped = fleet.counters()
     facts = RunFacts(fleet.records(end, live), dict(observer.deliveries), observer.pieces, est,
-                     end, wall_s, consensus_at, fleet.faults, transport, dropped)
+                     end, wall_s, consensus_at, fleet.faults, transport, dropped,
+                     dict(observer.rejected))
     return facts, fleet.extra()
 
 

@@ -19,6 +19,7 @@ restart_after = 4.0            # optional: they come back under a new incarnatio
 """
 from __future__ import annotations
 
+import math
 import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
@@ -28,7 +29,7 @@ from typing import Any
 
 import numpy as np
 
-from gcbha.transport.faults import Delay, FaultModel
+from gcbha.transport.faults import Delay, FaultConfigError, FaultModel
 
 
 class ScenarioError(ValueError):
@@ -83,49 +84,117 @@ def load_scenario(spec: str | Path, agent_ids: list[int], rng: np.random.Generat
     except OSError as exc:
         raise ScenarioError(f"{spec}: cannot read: {exc.strerror}; built-in scenarios: "
                             f"{', '.join(builtin_names())}") from None
+    except UnicodeDecodeError:
+        raise ScenarioError(f"{path}: not TOML: not UTF-8 text") from None
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(f"{path}: not TOML: {exc}") from None
     return scenario_from_dict(data, agent_ids, rng, str(path))
 
 
-def scenario_from_dict(data: dict, agent_ids: list[int], rng: np.random.Generator,
-                       source: str = "scenario") -> Scenario:
-    known = {"name", "expect", "link", "crash"}
-    extra = set(data) - known
-    if extra:
-        raise ScenarioError(f"{source}: {sorted(extra)[0]}: unknown field")
-    link = dict(data.get("link", {}))
-    parts = []
-    for n, p in enumerate(link.get("partitions", [])):
+MAX_DELAY = 60.0  # time units: a link slower than this is a cut, not a delay
+MAX_TIME = 1e9  # time units: crash and restart times beyond are nonsense
+
+
+def _time(value: Any, where: str, positive: bool = False) -> float:
+    """A finite time in time units (> 0 with `positive`, else >= 0); bools are not times."""
+    if type(value) not in (int, float) or not math.isfinite(value) or value < 0 \
+            or (positive and value == 0) or value > MAX_TIME:
+        raise ScenarioError(f"{where}: expected a {'positive' if positive else 'non-negative'}"
+                            f" finite time in time units, got {value!r}")
+    return float(value)
+
+
+def _partitions(parts: Any, agent_ids: list[int], where: str) -> list[dict]:
+    if not isinstance(parts, list):
+        raise ScenarioError(f"{where}: expected a list of tables ([[link.partitions]])")
+    out = []
+    known = {str(i) for i in agent_ids}
+    for n, p in enumerate(parts):
+        at = f"{where}[{n}]"
+        if not isinstance(p, dict):
+            raise ScenarioError(f"{at}: expected a table, got {p!r}")
         p = dict(p)
-        if p.get("groups") == "halves":
+        groups = p.get("groups")
+        if groups == "halves":
             half = len(agent_ids) // 2
             p["groups"] = [[str(i) for i in agent_ids[:half]], [str(i) for i in agent_ids[half:]]]
-        elif not isinstance(p.get("groups"), list):
-            raise ScenarioError(f"{source}: link.partitions[{n}].groups: a list of lists "
-                                "or \"halves\"")
+        elif isinstance(groups, list) and all(isinstance(g, list) for g in groups):
+            if any(type(x) is not int for g in groups for x in g):
+                raise ScenarioError(f"{at}.groups: robot ids are integers")
+            p["groups"] = [[str(x) for x in g] for g in groups]
+            bad = [x for g in p["groups"] for x in g if x not in known]
+            if bad:
+                raise ScenarioError(f"{at}.groups: no robot {bad[0]}")
         else:
-            p["groups"] = [[str(x) for x in g] for g in p["groups"]]
-        parts.append(p)
-    if parts:
-        link["partitions"] = parts
-    crashes = []
-    for n, c in enumerate(data.get("crash", [])):
+            raise ScenarioError(f"{at}.groups: a list of lists of robot ids, or \"halves\"")
+        out.append(p)
+    return out
+
+
+def scenario_from_dict(data: dict, agent_ids: list[int], rng: np.random.Generator,
+                       source: str = "scenario") -> Scenario:
+    """A scenario from its parsed TOML; every field is checked, and every error is one line
+    naming `source` and the field."""
+    extra = set(data) - {"name", "expect", "link", "crash"}
+    if extra:
+        raise ScenarioError(f"{source}: {sorted(extra)[0]}: unknown field")
+    for key in ("name", "expect"):
+        if key in data and type(data[key]) is not str:
+            raise ScenarioError(f"{source}: {key}: expected a string, got {data[key]!r}")
+    link = data.get("link", {})
+    if not isinstance(link, dict):
+        raise ScenarioError(f"{source}: link: expected a table ([link]), got {link!r}")
+    link = dict(link)
+    if "partitions" in link:
+        link["partitions"] = _partitions(link["partitions"], agent_ids,
+                                         f"{source}: link.partitions")
+    try:
+        model = FaultModel.from_dict(link)
+    except FaultConfigError as exc:
+        raise ScenarioError(f"{source}: link.{exc}") from None
+    for name, d in (("delay", model.delay), ("reorder_delay", model.reorder_delay)):
+        worst = d.a if d.dist in ("fixed", "exponential") else \
+            d.b if d.dist == "uniform" else d.a + 3 * d.b if d.dist == "normal" else d.a
+        if worst > MAX_DELAY:
+            raise ScenarioError(f"{source}: link.{name}: at most {MAX_DELAY:g} time units "
+                                f"({MAX_DELAY * 1000:g} in delay_ms)")
+    crashes = data.get("crash", [])
+    if not isinstance(crashes, list):
+        raise ScenarioError(f"{source}: crash: expected a list of tables ([[crash]]), "
+                            f"got {crashes!r}")
+    out = []
+    for n, c in enumerate(crashes):
         where = f"{source}: crash[{n}]"
-        if not isinstance(c.get("at"), (int, float)) or c["at"] < 0:
-            raise ScenarioError(f"{where}.at: a time >= 0 is required")
+        if not isinstance(c, dict):
+            raise ScenarioError(f"{where}: expected a table, got {c!r}")
+        unknown = set(c) - {"at", "ids", "count", "restart_after"}
+        if unknown:
+            raise ScenarioError(f"{where}.{sorted(unknown)[0]}: unknown field")
+        if "at" not in c:
+            raise ScenarioError(f"{where}.at: required (time units after the start)")
+        at = _time(c["at"], f"{where}.at")
+        if "ids" in c and "count" in c:
+            raise ScenarioError(f"{where}: give ids or count, not both")
         if "ids" in c:
-            ids = tuple(int(i) for i in c["ids"])
+            ids = c["ids"]
+            if not isinstance(ids, list) or not ids or any(type(i) is not int for i in ids):
+                raise ScenarioError(f"{where}.ids: expected a list of robot ids (integers), "
+                                    f"got {ids!r}")
             bad = [i for i in ids if i not in agent_ids]
             if bad:
                 raise ScenarioError(f"{where}.ids: no robot {bad[0]}")
-        elif isinstance(c.get("count"), int) and 0 < c["count"] <= len(agent_ids):
-            ids = tuple(sorted(int(i) for i in rng.choice(agent_ids, c["count"], replace=False)))
+            chosen = tuple(sorted(set(ids)))
+        elif "count" in c:
+            count = c["count"]
+            if type(count) is not int or not 0 < count <= len(agent_ids):
+                raise ScenarioError(f"{where}.count: expected an integer in 1..{len(agent_ids)}"
+                                    f", got {count!r}")
+            chosen = tuple(sorted(int(i) for i in rng.choice(agent_ids, count, replace=False)))
         else:
-            raise ScenarioError(f"{where}: needs ids = [...] or 1 <= count <= {len(agent_ids)}")
+            raise ScenarioError(f"{where}: needs ids = [...] or count = N")
         restart = c.get("restart_after")
-        if restart is not None and (not isinstance(restart, (int, float)) or restart <= 0):
-            raise ScenarioError(f"{where}.restart_after: a positive time")
-        crashes.append(Crash(float(c["at"]), ids, None if restart is None else float(restart)))
-    return Scenario(str(data.get("name", Path(source).stem)),
-                    str(data.get("expect", Scenario.expect)), link, crashes)
+        if restart is not None:
+            restart = _time(restart, f"{where}.restart_after", positive=True)
+        out.append(Crash(at, chosen, restart))
+    return Scenario(data.get("name", Path(source).stem), data.get("expect", Scenario.expect),
+                    link, out)

@@ -30,7 +30,8 @@ from gcbha.scenarios.formats import load_instance
 from gcbha.transport.base import TransportError, parse_token
 from gcbha.transport.messages import Decoder, Message, Sender
 
-from .process import PLANNER, ProcessConfig, StopSignals, close_session, open_session
+from .process import (PLANNER, Control, ProcessConfig, StopSignals, close_session,
+                      open_session)
 
 __all__ = ["Leg", "LegPlanner", "PlannerService", "run_planner"]
 
@@ -52,6 +53,7 @@ class PlannerService:
         self.clock = clock
         self.notice_every_s = notice_every_s
         self.stale = 0
+        self.refused = 0  # requests not from the robot they name
         self.halts = 0
         self.notices = 0  # `replan` messages sent
         self._latest: dict[int, tuple[int, int]] = {}  # robot -> (incarnation, seq) served
@@ -75,6 +77,9 @@ class PlannerService:
             return self._reply(-1, Leg(False, reason="not a valid plan_request"), 0.0)
         b = msg.body
         agent, t0 = int(b["agent"]), float(b["t0"])
+        if msg.src != agent or agent not in self.planner.robots:
+            self.refused += 1  # a robot asks for itself, and only a robot of the fleet
+            return self._reply(agent, Leg(False, reason="not a robot of this fleet"), t0)
         order = (msg.inc, msg.seq)
         if order <= self._latest.get(agent, (-1, -1)):
             self.stale += 1
@@ -92,7 +97,8 @@ class PlannerService:
 
     def _on_ack(self, _topic: str, msg) -> None:
         """A robot got the path it asked for at `t0`: it is not where it asked from."""
-        if msg.type == "plan_ack" and self._asked.get(msg.body["agent"]) == msg.body["t0"]:
+        if msg.type == "plan_ack" and msg.src == msg.body["agent"] \
+                and self._asked.get(msg.body["agent"]) == msg.body["t0"]:
             self.planner.confirm(msg.body["agent"])
 
     def _now(self, default: float = 0.0) -> float:
@@ -166,29 +172,21 @@ async def run_planner(cfg: ProcessConfig, ready: Callable[[], None] | None = Non
     session = await open_session(cfg)
     transport = service = None
     try:
-        decoder = Decoder(opts.swarm, key=opts.swarm_key)
+        decoder = Decoder(opts.swarm, key=opts.swarm_key, run=opts.run)
         transport = ZenohTransport(session, PLANNER, opts.swarm, decoder=decoder,
                                    owns_session=False)
         planner = LegPlanner(instance.grid, instance.agents)
-        epoch: list[float] = []  # the swarm's time zero (wall clock), once it has started
+        sender = Sender(opts.swarm, PLANNER, 0, opts.swarm_key, opts.run or "")
+        heard = Control(decoder, [sender], opts.time_unit, stop)
 
-        def clock() -> float | None:
-            return (time.time() - epoch[0]) / opts.time_unit if epoch else None
+        def clock() -> float | None:  # the swarm's time, once it has started
+            epoch = heard.epoch.result() if heard.epoch.done() else None
+            return None if epoch is None else (time.time() - epoch) / opts.time_unit
 
-        service = PlannerService(planner, transport, Sender(opts.swarm, PLANNER, 0,
-                                                            opts.swarm_key), decoder,
-                                 clock=clock, notice_every_s=opts.time_unit)
-
-        def on_control(_topic: str, msg: Message) -> None:
-            if msg.src != "observer":
-                return
-            if msg.type == "start" and not epoch:
-                epoch.append(msg.body["epoch"])
-            elif msg.type == "stop":
-                stop.set()
-
-        transport.subscribe_messages("start", on_control)
-        transport.subscribe_messages("stop", on_control)
+        service = PlannerService(planner, transport, sender, decoder, clock=clock,
+                                 notice_every_s=opts.time_unit)
+        transport.subscribe_messages("start", heard.on_message)
+        transport.subscribe_messages("stop", heard.on_message)
         transport.declare_member(PLANNER)
         if ready is not None:
             ready()

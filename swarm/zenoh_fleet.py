@@ -18,8 +18,9 @@ last periodic summary (at most `summary_every` time units old) and the moves of 
 was walking (the summary's `leg`) that it had finished when it was killed: it drove its plan
 until then, and there its body stays.
 
-Run folder (`run_dir`, a temporary folder by default): `instance.json`, `faults.json`, and
-one log file per process (`planner.log`, `robots-<ids>-inc<N>.log`: their stderr).
+Run folder (`run_dir`, a temporary folder by default, removed after a run that went well):
+`instance.json`, `faults.json`, and one log file per process (`planner.log`,
+`robots-<ids>-inc<N>.log`: their stderr).
 
 Shutdown, also on Ctrl-C (SIGINT ends the watch early; the report then shows the open
 tasks): `stop` is published, the processes send their final summaries and close in order,
@@ -32,6 +33,7 @@ from __future__ import annotations
 import asyncio
 import json
 import logging
+import shutil
 import signal
 import tempfile
 import time
@@ -40,12 +42,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from gcbha.agents.protocol import LAUNCHER
 from gcbha.scenarios.formats import save_instance
 from gcbha.scenarios.model import Instance
 from gcbha.transport.base import member_token, parse_token
 from gcbha.transport.messages import Decoder, Message, Sender
 
-from .options import SwarmOptions, ZenohOptions, wall_dead_after
+from .options import SwarmOptions, ZenohOptions, wall_dead_after, with_credentials
 from .procs import Processes, auto_agents_per_process, zenoh_mode
 from .process import PLANNER, ProcessConfig
 from .report import RobotRecord, RunFacts
@@ -70,8 +73,8 @@ class Collector:
     token_losses: list[str] = field(default_factory=list)  # tokens withdrawn, in order
 
     def on_summary(self, _topic: str, msg: Message) -> None:
-        if msg.type != "summary" or not isinstance(msg.src, int):
-            return
+        if msg.type != "summary" or msg.src != msg.body["agent"]:
+            return  # a robot speaks only for itself
         key = (msg.body["agent"], msg.inc)
         if key in self.final:
             return
@@ -109,10 +112,18 @@ class ZenohFleet:
         unknown = set(zopts.external) - set(self.ids)
         if unknown:
             raise ValueError(f"external: no robot {sorted(unknown)[0]}")
+        if (zopts.external or zopts.external_planner) and not options.swarm_key:
+            raise ValueError("--external-agents/--external-planner: hand-started processes "
+                             "sign with the launcher's key: give --swarm-key (or "
+                             "GCBHA_SWARM_KEY) to both")
+        options = with_credentials(options)  # a fresh random key and run id, unless given
         self.instance, self.options, self.scenario = instance, options, scenario
-        self.observer = Observer({t.id: t for t in real_tasks(instance)})
+        self.observer = Observer({t.id: t for t in real_tasks(instance)}, set(self.ids),
+                                 options.freshness(self._clock))
         self.collector = Collector()
         self.faults: list[dict] = []
+        self.notify: Callable[[str], None] | None = None
+        self._started = False
         self.epoch = 0.0
         self.external = set(zopts.external)
         self.procs: Processes | None = None
@@ -122,7 +133,7 @@ class ZenohFleet:
         self.run_dir = Path(zopts.run_dir or tempfile.mkdtemp(prefix="gcbha-zenoh-"))
         self.endpoint = zopts.router
         self._router = self._transport = None
-        self._announcer = Sender(options.swarm, "observer", 0, options.swarm_key)
+        self._announcer = Sender(options.swarm, LAUNCHER, 0, options.swarm_key, options.run)
         self._interrupted = asyncio.Event()
         self._t0 = 0.0
         self._last_rss = 0.0
@@ -130,6 +141,10 @@ class ZenohFleet:
 
     def now(self) -> float:
         return (asyncio.get_running_loop().time() - self._t0) / self.options.time_unit
+
+    def _clock(self) -> float | None:
+        """The swarm's time once it has started (stamps before then are not compared)."""
+        return self.now() if self._started else None
 
     @property
     def interrupted(self) -> bool:
@@ -156,8 +171,8 @@ class ZenohFleet:
                              summary_every=zopts.summary_every, stop_on_eof=True)
         self.procs = Processes(pcfg, zopts, self.run_dir, faults_path)
         self._transport = t = await ZenohTransport.open(
-            "observer", options.swarm, router=self.endpoint, mode=mode, lease_s=zopts.lease_s,
-            decoder=Decoder(options.swarm, key=options.swarm_key))
+            LAUNCHER, options.swarm, router=self.endpoint, mode=mode, lease_s=zopts.lease_s,
+            decoder=Decoder(options.swarm, key=options.swarm_key, run=options.run))
         for topic in ("state", "delivery"):
             t.subscribe_messages(topic, self.observer.on_message)
         t.subscribe_messages("summary", self.collector.on_summary)
@@ -171,6 +186,7 @@ class ZenohFleet:
         self.cpu["start"] = self._cpu_sample()
         self.epoch = time.time() + 0.05
         self._t0 = loop.time() + (self.epoch - time.time())
+        self._started = True
 
     async def _wait_ready(self, expected: set[str]) -> None:
         """Until every expected token is declared; fail fast when a process died on the way."""
@@ -214,11 +230,17 @@ class ZenohFleet:
             elif self.procs.host(rid) is not None:
                 live.add(rid)
         for p in self.procs.procs:
-            if p.ids and not p.running and not p.killed:
+            if not p.running and not p.killed:
                 p.killed = True  # report once
-                for rid in p.ids:
+                who = f"robots {','.join(map(str, p.ids))}" if p.ids else "the planner"
+                line = (f"{who} exited with {p.popen.returncode}: "
+                        f"{self.procs.log_tail(p, 2) or 'no log'}")
+                for rid in p.ids or (None,):
                     self.faults.append({"t": now, "event": "exited", "robot": rid,
-                                        "inc": p.inc, "code": p.popen.returncode})
+                                        "inc": p.inc, "code": p.popen.returncode,
+                                        "error": line})
+                if self.notify is not None:
+                    self.notify(line)
         return live
 
     def crash(self, crash: Crash, now: float) -> tuple[int, ...]:
@@ -303,6 +325,14 @@ class ZenohFleet:
             await self._transport.close()
         if self._router is not None:
             await asyncio.to_thread(self._router.close)
+        if not self.kept_logs:  # a temporary folder of a run that went well: nothing to read
+            shutil.rmtree(self.run_dir, ignore_errors=True)
+
+    @property
+    def kept_logs(self) -> bool:
+        """The run folder stays when it was asked for, or when something went wrong."""
+        return self.zopts.run_dir is not None or self.interrupted or any(
+            f["event"] in ("died", "exited") for f in self.faults)
 
     async def _keep_stopping(self) -> None:
         """Publish `stop` now and every 0.3 s until cancelled: one lost or early copy must
@@ -354,19 +384,22 @@ class ZenohFleet:
                 "endpoint": self.endpoint, "run_dir": self.run_dir,
                 "consensus_wall_s": self.consensus_wall,
                 "consensus_messages": self.consensus_messages, "cpu": self.cpu,
+                "kept_logs": self.kept_logs,
                 "interrupted": self.interrupted}
 
 
 async def run_zenoh_swarm(instance: Instance, options: SwarmOptions, scenario: Scenario,
                           zopts: ZenohOptions | None = None,
-                          progress: ProgressFn | None = None) -> tuple[RunFacts, dict]:
+                          progress: ProgressFn | None = None,
+                          notify: Callable[[str], None] | None = None
+                          ) -> tuple[RunFacts, dict]:
     """One multi-process swarm (`run` with a `ZenohFleet`); returns the report's facts and
     what tests and benches look at (`processes`, `collector`, `endpoint`, `run_dir`, ...)."""
     zopts = zopts or ZenohOptions()
     options = wall_dead_after(options, zopts.liveliness, zopts.dead_after_s)
     fleet = ZenohFleet(instance, options, scenario, zopts)
     fleet.progress = progress
-    return await run(instance, options, scenario, fleet, progress)
+    return await run(instance, fleet.options, scenario, fleet, progress, notify)
 
 
 async def _until(cond: Callable[[], bool], timeout: float) -> bool:

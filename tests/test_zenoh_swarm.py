@@ -301,7 +301,7 @@ async def test_foreign_publisher_without_the_key_changes_nothing(tmp_path):
                      "t_end": 1e6, "request": 10.0, "cargo": "general", "value": 1e6,
                      "parent": None}
         senders = [Sender("gcbha", 0, 99), Sender("gcbha", 0, 99, key="wrong")]
-        observers = [Sender("gcbha", "observer", 0), Sender("gcbha", "observer", 0, "wrong")]
+        observers = [Sender("gcbha", "launcher", 0), Sender("gcbha", "launcher", 0, "wrong")]
         sent = 0
         # for the whole run (bounded): on a busy machine the robot processes may take
         # longer to come up than any fixed burst would last
@@ -322,7 +322,8 @@ async def test_foreign_publisher_without_the_key_changes_nothing(tmp_path):
     check(report, inst)
     assert len(report["final_views"]) == 10  # the forged stop stopped nobody
     dropped = report["stats"]["dropped"]
-    assert dropped.get("unsigned", 0) > 0 and dropped.get("bad_signature", 0) > 0
+    assert dropped.get("unsigned", 0) > 0  # (signed with a wrong key, and of no run:)
+    assert dropped.get("bad_signature", 0) + dropped.get("foreign_run", 0) > 0
     assert all("999" not in v["winners"] for v in report["final_views"])
     mine = [w for w in report["final_views"][0]["winners"].values()]
     assert mine.count(0) < len(mine) or len(mine) <= 1  # robot 0 did not take everything
@@ -405,7 +406,7 @@ async def run_with_a_namespaced_robot(tmp_path: Path, *, loss: float = 0.0,
     `cut_s` wall seconds and healed. Everything it created is removed, also on failure:
     the robot process (by pid), the router, the namespace with its link and rules."""
     inst = instance(agents=6, tasks=10)
-    opts = options(time_unit=NS_TIME_UNIT)
+    opts = options(time_unit=NS_TIME_UNIT, swarm_key=KEY)  # (the hand-started robot's too)
     inst_path = tmp_path / "inst.json"
     save_instance(inst, inst_path)
     netns.remove_stale()  # what a killed earlier run may have left
@@ -424,7 +425,8 @@ async def run_with_a_namespaced_robot(tmp_path: Path, *, loss: float = 0.0,
                 *process_argv(pcfg)]
         logf = open(tmp_path / "namespaced-robot.log", "w")  # noqa: SIM115 - closed below
         robot = subprocess.Popen(link.command(argv), stdin=subprocess.PIPE, stdout=logf,
-                                 stderr=subprocess.STDOUT, env={**os.environ, "RUST_LOG": "error"})
+                                 stderr=subprocess.STDOUT,
+                                 env={**os.environ, "RUST_LOG": "error", "GCBHA_SWARM_KEY": KEY})
         if loss:
             link.set_loss(loss)
         running = asyncio.Event()

@@ -5,16 +5,18 @@ not a well-formed message of this swarm (and, with a key, correctly signed) is d
 counted by reason in ``Decoder.dropped``. Senders use ``encode`` (or ``Sender``), which
 validates the body too, so schema mistakes surface at the sender, not as silent drops.
 
-Envelope fields: ``v`` (schema version), ``type``, ``swarm``, ``src`` (agent id or service
-name), ``inc`` (sender incarnation), ``seq``, ``sent_at``, ``body``, and with a swarm key
-``mac`` = HMAC-SHA256 over the canonical encoding of all other fields.
+Envelope fields: ``v`` (schema version), ``type``, ``swarm``, ``run`` (the id of one run:
+a message of another run is foreign), ``src`` (agent id or service name), ``inc`` (sender
+incarnation), ``seq`` (numbered per sender, incarnation and type), ``sent_at``, ``body``, and
+with a swarm key ``mac`` = HMAC-SHA256 over the canonical encoding of all other fields.
 
 Canonical encoding: the envelope normalised by its schema (numbers where floats are expected
 become floats), then msgpack with map keys sorted at every level, str as str, floats as
 float64 (msgpack-python's defaults). The receiver validates, normalises and re-encodes what
 it decoded and checks the MAC against that, so a non-Python sender must sign the same form.
-A MAC proves membership of the swarm, not freshness: replays of a signed message are
-possible and are handled by the protocol (``inc``/``seq``, idempotent state merges).
+A MAC proves membership of the swarm, not freshness: a replay within a run is caught by the
+receiver's ``Freshness`` (transport/freshness.py: ``seq`` seen before, ``sent_at`` too far
+from its clock), one from another run by ``run``.
 """
 
 from __future__ import annotations
@@ -35,10 +37,10 @@ import numpy as np
 
 log = logging.getLogger(__name__)
 
-VERSION = 3  # 3: `replan`, `plan_ack`, and the summary's `leg`
+VERSION = 4  # 4: the envelope's `run`; `seq` per type
 MAX_BYTES = 1 << 20
 MAC_FIELD = "mac"
-ENVELOPE_FIELDS = ("v", "type", "swarm", "src", "inc", "seq", "sent_at", "body")
+ENVELOPE_FIELDS = ("v", "type", "swarm", "run", "src", "inc", "seq", "sent_at", "body")
 MAX_NAME = 64
 
 
@@ -418,6 +420,7 @@ class Message:
     seq: int
     sent_at: float
     body: dict[str, Any]
+    run: str = ""
     v: int = VERSION
     signed: bool = False
     # what receivers derive from the body, kept with it: a decoder hands one broadcast to
@@ -430,6 +433,7 @@ class Message:
             "v": self.v,
             "type": self.type,
             "swarm": self.swarm,
+            "run": self.run,
             "src": self.src,
             "inc": self.inc,
             "seq": self.seq,
@@ -486,6 +490,8 @@ def _check_src(src: Any, path: str = "src") -> int | str:
 def _check_header(d: Mapping[str, Any]) -> None:
     """Envelope fields other than ``v``, ``type``, ``swarm`` and ``body``."""
     src, inc, seq, sent_at = d["src"], d["inc"], d["seq"], d["sent_at"]
+    if type(d["run"]) is not str or len(d["run"]) > MAX_NAME:
+        raise Invalid(f"run: expected str of at most {MAX_NAME} characters")
     if type(src) is not int or src < 0:
         _check_src(src)
     if type(inc) is not int or inc < 0:
@@ -513,17 +519,20 @@ def encode(msg: Message, key: bytes | str | None = None) -> bytes:
 
 @dataclass
 class Sender:
-    """Stamps outgoing messages of one endpoint: swarm, source, incarnation and a sequence."""
+    """Stamps outgoing messages of one endpoint: swarm, run, source, incarnation, and a
+    sequence number per message type (so a receiver's gaps in one type are messages of that
+    type it missed)."""
 
     swarm: str
     src: int | str
     inc: int = 0
     key: bytes | str | None = None
-    seq: int = 0
+    run: str = ""
+    seqs: dict[str, int] = field(default_factory=dict)
 
     def encode(self, type: str, body: Mapping[str, Any], sent_at: float) -> bytes:
-        self.seq += 1
-        msg = Message(type, self.swarm, self.src, self.inc, self.seq, sent_at, dict(body))
+        seq = self.seqs[type] = self.seqs.get(type, 0) + 1
+        msg = Message(type, self.swarm, self.src, self.inc, seq, sent_at, dict(body), self.run)
         return encode(msg, self.key)
 
 
@@ -537,13 +546,15 @@ class Decoder:
 
     Reasons: ``oversized``, ``malformed`` (not msgpack, or trailing bytes), ``not_map``,
     ``bad_envelope`` (missing, extra or ill-typed envelope fields), ``bad_version``,
-    ``unknown_type``, ``foreign_swarm``, ``unsigned``, ``bad_signature``, ``bad_body``.
-    Without a key, a ``mac`` field is ignored (not checked). A small cache lets one decoder
-    shared by many endpoints decode a broadcast once.
+    ``unknown_type``, ``foreign_swarm``, ``foreign_run``, ``unsigned``, ``bad_signature``,
+    ``bad_body``. Without a key, a ``mac`` field is ignored (not checked); with ``run`` None,
+    messages of any run pass (a process that has not yet learnt its run's id). A small cache
+    lets one decoder shared by many endpoints decode a broadcast once.
     """
 
     swarm: str
     key: bytes | str | None = None
+    run: str | None = None
     max_bytes: int = MAX_BYTES
     cache_size: int = 64
     dropped: Counter = field(default_factory=Counter)
@@ -552,6 +563,11 @@ class Decoder:
 
     def __post_init__(self) -> None:
         self.key = _key(self.key)
+
+    def adopt_run(self, run: str) -> None:
+        """From now on only messages of run `run` pass."""
+        self.run = run
+        self._cache.clear()
 
     def decode(self, data: Any) -> Message | None:
         """Return the validated message, or ``None`` (and count why). Never raises."""
@@ -608,6 +624,8 @@ class Decoder:
             body = validate_body(obj["type"], obj["body"])
         except Invalid as exc:
             return self._drop("bad_body", str(exc))
+        if self.run is not None and obj["run"] != self.run:
+            return self._drop("foreign_run", obj["run"][:40])
         if self.key is not None:
             obj["body"], obj["sent_at"] = body, float(obj["sent_at"])
             expected = hmac.new(self.key, _pack(_canonical_env(obj)), hashlib.sha256).digest()
@@ -617,6 +635,7 @@ class Decoder:
         return Message(
             type=obj["type"],
             swarm=obj["swarm"],
+            run=obj["run"],
             src=obj["src"],
             inc=obj["inc"],
             seq=obj["seq"],

@@ -1,0 +1,82 @@
+"""A swarm run's outcome in a few figures: one summary body, shown as the terminal table,
+as one line (`--quiet`) or as JSON (`--json`)."""
+from __future__ import annotations
+
+from collections import Counter
+from typing import Any
+
+
+def summarize(report: dict) -> dict[str, Any]:
+    """The figures a reader checks first, from a gcbha.report/1."""
+    ex, st = report["execution"], report["stats"]
+    views = report["final_views"]
+    pieces_of: Counter = Counter()
+    for e in ex["delivered"] + ex["missed"] + ex["open"]:
+        pieces_of[e["task"]] += 1
+    done: Counter = Counter(e["task"] for e in ex["delivered"])
+    consensus = st["consensus_at"]
+    return {
+        "algorithm": report["algorithm"],
+        "scenario": report["scenario"],
+        "orders": len(pieces_of),
+        "orders_delivered": sum(1 for t, n in pieces_of.items() if done[t] == n),
+        "pieces": sum(pieces_of.values()),
+        "pieces_delivered": len(ex["delivered"]),
+        "pieces_on_time": sum(1 for e in ex["delivered"] if not e["late"]),
+        "pieces_missed": len(ex["missed"]),
+        "missed_by_reason": dict(Counter(e["reason"] for e in ex["missed"]).most_common()),
+        "pieces_open": len(ex["open"]),
+        "delivered_twice": len(report["duplicates"]),
+        "conflicts": st["conflicts"],
+        "live_robots_agree": all(v["winners"] == views[0]["winners"] for v in views),
+        "first_consensus_at": None if consensus is None else round(consensus, 1),
+        "total_score": round(st["total_score"], 1),
+        "path_length_predicted": round(ex["predicted_length"]),
+        "path_length_actual": ex["actual_length"],
+        "messages_sent": st.get("sent", 0),
+        "messages_lost": st.get("lost", 0),
+        "dropped": sum(st["dropped"].values()),
+        "rejected": sum(report.get("rejected", {}).values()),
+        "deaths": list(report.get("deaths", [])),
+        "swarm_time": round(st["end_time"], 1),
+        "wall_s": round(st["wall_s"], 1),
+    }
+
+
+def one_line(s: dict[str, Any]) -> str:
+    """`--quiet`: the outcome in one line."""
+    line = (f"delivered {s['pieces_delivered']}/{s['pieces']} pieces ({s['pieces_on_time']} on "
+            f"time; {s['orders_delivered']}/{s['orders']} orders whole), missed "
+            f"{s['pieces_missed']}, open {s['pieces_open']}, conflicts {s['conflicts']}, "
+            f"live robots {'agree' if s['live_robots_agree'] else 'DISAGREE'}")
+    if s["deaths"]:
+        line += f", {len(s['deaths'])} died"
+    return line
+
+
+def rows(s: dict[str, Any]) -> list[tuple[str, str]]:
+    """The terminal table's rows."""
+    out = [
+        ("orders delivered whole", f"{s['orders_delivered']} of {s['orders']}"),
+        ("pieces delivered (on time)", f"{s['pieces_delivered']} of {s['pieces']} "
+                                       f"({s['pieces_on_time']})"),
+        ("pieces missed", str(s["pieces_missed"])),
+    ]
+    out += [(f"  {reason}", str(n)) for reason, n in s["missed_by_reason"].items()]
+    consensus = s["first_consensus_at"]
+    out += [
+        ("pieces open", str(s["pieces_open"])),
+        ("delivered twice", str(s["delivered_twice"])),
+        ("total score (Eq. 9, actual times)", f"{s['total_score']:.1f}"),
+        ("path length predicted / actual", f"{s['path_length_predicted']} / "
+                                           f"{s['path_length_actual']}"),
+        ("conflicts", str(s["conflicts"])),
+        ("live robots agree", "yes" if s["live_robots_agree"] else "NO"),
+        ("first consensus at (time units)", "never" if consensus is None else f"{consensus:.1f}"),
+        ("messages sent / lost", f"{s['messages_sent']} / {s['messages_lost']}"),
+        ("dropped / rejected by the observer", f"{s['dropped']} / {s['rejected']}"),
+        ("swarm time / wall time", f"{s['swarm_time']:.1f} / {s['wall_s']:.1f} s"),
+    ]
+    if s["deaths"]:
+        out.append(("died", "; ".join(s["deaths"])))
+    return out
