@@ -1,20 +1,25 @@
 """One JSON reader for every input file, and the canonical JSON that fingerprints hash.
 
-Every file the program reads goes through `read_json`, so that each refusal is the same one
-line `file: field: reason` whatever the file: not a regular file, larger than `MAX_BYTES`, not
-UTF-8, not JSON, nested deeper than `MAX_DEPTH`, a NaN or infinite number (JSON has neither;
-Python's parser would accept `NaN` and turn `1e400` into infinity), an integer of more than
-`MAX_INT_DIGITS` digits, or an object with a key given twice (the parser keeps the last one
-silently).
+Every JSON file the program reads goes through `read_json` (other text files through
+`read_text`), so that each refusal is the same one line `file: field: reason` whatever the file:
+not a regular file, larger than `MAX_BYTES`, not UTF-8, not JSON, nested deeper than
+`MAX_DEPTH`, a NaN or infinite number (JSON has neither; Python's parser would accept `NaN` and
+turn `1e400` into infinity), an integer of more than `MAX_INT_DIGITS` digits, or an object with
+a key given twice (the parser keeps the last one silently). The checks cost a regular
+expression and a numpy pass over the text; the document is walked only when a number may be
+out of range.
 """
 from __future__ import annotations
 
 import json
 import math
 import os
+import re
 import stat
 from pathlib import Path
 from typing import Any
+
+import numpy as np
 
 MAX_BYTES = 64 * 1024 * 1024
 MAX_DEPTH = 64
@@ -33,11 +38,12 @@ class InputFileError(ValueError):
 
 
 class _Bad:
-    """Put by the parser's hooks where a value is refused, so that the walk after parsing can
-    name the field it stood in."""
+    """A refused value and why; `value` is what stands in the document (the marker itself,
+    put there by a parser hook, or the parsed number), so that its field can be named."""
 
-    def __init__(self, reason: str) -> None:
+    def __init__(self, reason: str, value: Any = None) -> None:
         self.reason = reason
+        self.value = self if value is None else value
 
 
 def read_json(path: str | Path, *, max_bytes: int = MAX_BYTES,
@@ -81,36 +87,92 @@ def read_text(path: str | Path, *, max_bytes: int = MAX_BYTES) -> str:
 
 def parse_json(text: str, source: str, *, max_depth: int = MAX_DEPTH) -> Any:
     """`text` parsed under the rules of the module docstring."""
+    refused: list[_Bad] = []  # filled by the hooks; the document is walked only if needed
+
+    def bad(reason: str) -> _Bad:
+        refused.append(_Bad(reason))
+        return refused[-1]
+
+    def unique(pairs: list[tuple[str, Any]]) -> Any:
+        out = dict(pairs)
+        if len(out) == len(pairs):
+            return out
+        seen: set[str] = set()
+        dup = next(k for k, _ in pairs if k in seen or seen.add(k))
+        return bad(f"key {json.dumps(dup)[:40]} appears twice in one object")
+
     try:
-        data = json.loads(text, parse_constant=_no_constant, parse_float=_finite_float,
-                          parse_int=_bounded_int, object_pairs_hook=_unique_keys)
+        data = json.loads(text, object_pairs_hook=unique, parse_constant=lambda name: bad(
+            f"{name} is not a JSON number (use a finite number)"))
     except json.JSONDecodeError as exc:
         raise InputFileError(source, f"line {exc.lineno} column {exc.colno}",
                              f"invalid JSON: {exc.msg}") from None
     except RecursionError:
         raise InputFileError(source, "file", f"JSON nested more than {max_depth} levels") \
             from None
-    _walk(data, source, max_depth)
+    except ValueError:  # Python's own bound on an integer's digits
+        raise InputFileError(source, "file", f"an integer of more than {MAX_INT_DIGITS} "
+                                             "digits") from None
+    bare = _STRING.sub('""', text)  # the text without the contents of its strings
+    if _depth(bare) > max_depth:
+        raise InputFileError(source, "file", f"JSON nested more than {max_depth} levels")
+    if not refused and _SUSPECT.search(bare):  # only then can a number be out of range
+        refused.extend(_out_of_range(data))
+    if refused:
+        raise InputFileError(source, _find(data, refused[0].value), refused[0].reason)
     return data
 
 
-def _walk(data: Any, source: str, max_depth: int) -> None:
-    """Refuse the first refused value (naming its field) and nesting beyond `max_depth`;
-    iterative, so any depth is safe to walk."""
-    stack: list[tuple[Any, str, int]] = [(data, "", 0)]
+_STRING = re.compile(r'"(?:[^"\\]|\\.)*"')
+# a literal that may not fit: 3-digit exponents (1e400) or more than MAX_INT_DIGITS digits
+_SUSPECT = re.compile(r"[eE][+-]?\d{3}|\d{%d}" % (MAX_INT_DIGITS + 1))
+_OPEN = np.frombuffer(b"[{", dtype=np.uint8)
+_CLOSE = np.frombuffer(b"]}", dtype=np.uint8)
+
+
+def _depth(bare: str) -> int:
+    """Levels of lists and objects in JSON text whose strings are emptied."""
+    raw = np.frombuffer(bare.encode("utf-8"), dtype=np.uint8)
+    step = np.isin(raw, _OPEN).astype(np.int32) - np.isin(raw, _CLOSE).astype(np.int32)
+    return int(np.cumsum(step).max(initial=0))
+
+
+def _out_of_range(data: Any) -> list[_Bad]:
+    """The first number that JSON may hold but this program does not: infinite once parsed
+    (1e400) or an integer of more than MAX_INT_DIGITS digits."""
+    stack = [data]
     while stack:
-        value, path, level = stack.pop()
-        if isinstance(value, _Bad):
-            raise InputFileError(source, path or "(top level)", value.reason)
+        value = stack.pop()
         if isinstance(value, dict):
-            items = [(f"{path}.{k}" if path else str(k), v) for k, v in value.items()]
+            stack.extend(value.values())
         elif isinstance(value, list):
-            items = [(f"{path}[{i}]", v) for i, v in enumerate(value)]
-        else:
-            continue
-        if level + 1 > max_depth:
-            raise InputFileError(source, "file", f"JSON nested more than {max_depth} levels")
-        stack.extend((v, p, level + 1) for p, v in reversed(items))
+            stack.extend(value)
+        elif isinstance(value, float) and not math.isfinite(value):
+            return [_Bad("a number too large for a float", value)]
+        elif isinstance(value, int) and len(str(abs(value))) > MAX_INT_DIGITS:
+            return [_Bad(f"an integer of more than {MAX_INT_DIGITS} digits", value)]
+    return []
+
+
+def _find(data: Any, target: Any) -> str:
+    """The field path of the value `target` is (iterative: any depth is safe)."""
+    stack: list[tuple[Any, tuple]] = [(data, ())]
+    while stack:
+        value, path = stack.pop()
+        if value is target:
+            return _spell(path)
+        if isinstance(value, dict):
+            stack.extend((v, (*path, k)) for k, v in reversed(value.items()))
+        elif isinstance(value, list):
+            stack.extend((v, (*path, i)) for i, v in reversed(list(enumerate(value))))
+    return "(top level)"
+
+
+def _spell(path: tuple) -> str:
+    out = ""
+    for key in path:
+        out += f"[{key}]" if isinstance(key, int) else (f".{key}" if out else str(key))
+    return out or "(top level)"
 
 
 def canonical_json(data: Any) -> str:
@@ -129,27 +191,3 @@ def _whole(value: Any) -> Any:
     if isinstance(value, list):
         return [_whole(v) for v in value]
     return value
-
-
-def _no_constant(name: str) -> Any:
-    return _Bad(f"{name} is not a JSON number (use a finite number)")
-
-
-def _finite_float(text: str) -> Any:
-    value = float(text)
-    return value if math.isfinite(value) else _Bad(f"number {text[:20]} is too large")
-
-
-def _bounded_int(text: str) -> Any:
-    if len(text.lstrip("-")) > MAX_INT_DIGITS:
-        return _Bad(f"an integer of {len(text)} digits (at most {MAX_INT_DIGITS})")
-    return int(text)
-
-
-def _unique_keys(pairs: list[tuple[str, Any]]) -> Any:
-    out: dict[str, Any] = {}
-    for key, value in pairs:
-        if key in out:
-            return _Bad(f"key {json.dumps(key)[:40]} appears twice in one object")
-        out[key] = value
-    return out

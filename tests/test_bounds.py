@@ -196,9 +196,11 @@ def test_plan_is_checked_before_use(files, capsys, change, pattern):
 @pytest.mark.parametrize("text, pattern", [
     ('{"a": NaN}', "a: NaN is not a JSON number"),
     ('{"a": [1, -Infinity]}', "a[1]: -Infinity is not a JSON number"),
-    ('{"a": 1e400}', "a: number 1e400 is too large"),
+    ('{"a": 1e400}', "a: a number too large for a float"),
+    ('{"a": "1e400", "b": [0, -2e308]}', "b[1]: a number too large for a float"),
     ('{"a": {"b": 1, "b": 2}}', 'a: key "b" appears twice'),
-    ('{"a": ' + "9" * 500 + "}", "a: an integer of 500 digits"),
+    ('{"a": ' + "9" * 500 + "}", "a: an integer of more than 100 digits"),
+    ("9" * 5000, "file: an integer of more than 100 digits"),
     (DEEP, "file: JSON nested more than 64 levels"),
     ("[" * 65 + "]" * 65, "file: JSON nested more than 64 levels"),
 ])
