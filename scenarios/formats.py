@@ -14,7 +14,7 @@ docs/formats.md describes each field; in short::
      "params": {"lambda"?, "request_group"?, "capacity": bool ?}?}
 
 Files made for an instance (allocation, plan, report) name it by `made_for` (`made_for()`,
-`check_made_for()`, `instance_of()`).
+`check_made_for()`).
 """
 from __future__ import annotations
 
@@ -130,23 +130,6 @@ def check_made_for(doc: Any, instance: Instance | None, source: str,
         how = describe_generator(ref.get("generator"))
         raise InputFileError(source, "", f"made for instance {want[:12]}...{how}, not "
                                          f"{instance_source} ({have[:12]}...)")
-
-
-def instance_of(doc: Any, source: str, instance_path: str | Path | None = None) -> Instance:
-    """The instance a document (allocation, plan, report) was made for: the file at
-    `instance_path`, else the whole instance the document embeds under `instance`; either way
-    refused when the document's `made_for` names another. What `render` and every reader of
-    a report needs; raises `InputFileError` (one line)."""
-    if instance_path is not None:
-        instance = load_instance(instance_path)
-        check_made_for(doc, instance, source, str(instance_path))
-        return instance
-    if isinstance(doc, dict) and isinstance(doc.get("instance"), dict):
-        instance = instance_from_dict(doc["instance"], f"{source}: instance")
-        check_made_for(doc, instance, source, "the instance it holds")
-        return instance
-    raise InputFileError(source, "instance", "the file does not hold its instance; pass "
-                                             "--instance INSTANCE")
 
 
 def describe_generator(generator: Any) -> str:

@@ -115,24 +115,6 @@ def test_show_prints_the_fingerprint(two_instances, capsys):
 
 
 
-def test_instance_of_a_document(tiny_hand_instance, tmp_path):
-    from gcbha.scenarios.formats import instance_of
-
-    path = tmp_path / "i.json"
-    save_instance(tiny_hand_instance, path)
-    mine = {"format": "gcbha.report/1", "made_for": made_for(tiny_hand_instance)}
-    assert instance_of(mine, "r.json", path) == tiny_hand_instance
-    embedded = {**mine, "instance": instance_to_dict(tiny_hand_instance)}
-    assert instance_of(embedded, "r.json") == tiny_hand_instance
-    other = {"format": "gcbha.report/1", "made_for": made_for(seeded_instance(1, 2, 2))}
-    with pytest.raises(InputFileError, match=rf"^r\.json: made for instance .*, not {path} \("):
-        instance_of(other, "r.json", path)
-    with pytest.raises(InputFileError, match="not the instance it holds"):
-        instance_of({**other, "instance": instance_to_dict(tiny_hand_instance)}, "r.json")
-    with pytest.raises(InputFileError, match=r"^r\.json: instance: the file does not hold"):
-        instance_of(mine, "r.json")
-
-
 def test_canonical_json_is_the_documented_text():
     """So that another tool can compute the same fingerprint from docs/formats.md alone."""
     import hashlib
