@@ -52,13 +52,23 @@ class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter, argparse.RawDescript
         return super()._get_help_string(action)
 
 
-def _version() -> str:
-    from importlib.metadata import PackageNotFoundError, version
+class _Version(argparse.Action):
+    """`--version`, looked up only when asked for (importlib.metadata costs more than the
+    rest of `gcbha --help`)."""
 
-    try:
-        return version("gcbha")
-    except PackageNotFoundError:
-        return "unknown (not installed)"
+    def __init__(self, option_strings, dest, **kw) -> None:
+        super().__init__(option_strings, dest, nargs=0, default=argparse.SUPPRESS,
+                         help="print the program's version and exit")
+
+    def __call__(self, parser, namespace, values, option_string=None) -> None:
+        from importlib.metadata import PackageNotFoundError, version
+
+        try:
+            text = version("gcbha")
+        except PackageNotFoundError:
+            text = "unknown (not installed)"
+        print(f"gcbha {text}")  # on stdout, as argparse's own version action
+        parser.exit()
 
 
 def _add_logging_flags(parser: argparse.ArgumentParser, default) -> None:
@@ -85,7 +95,7 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     listed, by name and summary, so no other package is imported."""
     parser = argparse.ArgumentParser(prog="gcbha", description=DESCRIPTION,
                                      formatter_class=HelpFormatter)
-    parser.add_argument("--version", action="version", version=f"gcbha {_version()}")
+    parser.add_argument("--version", action=_Version)
     _add_logging_flags(parser, None)
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     if command in COMMANDS:
