@@ -23,7 +23,7 @@ Typical sessions:
 # command -> (module that registers it, the line `gcbha --help` shows). A module exposes
 # `register(subparsers)`, which adds all of its commands; each sets `func(args) -> int`.
 COMMANDS: dict[str, tuple[str, str]] = {
-    "swarm": ("gcbha.agents.cli", "run the robot swarm (in-process, virtual clock)"),
+    "swarm": ("gcbha.swarm.cli", "run the robot swarm (in-process or over Zenoh)"),
     "instance": ("gcbha.scenarios.cli", "generate a Table III instance (gcbha.instance/1)"),
     "show": ("gcbha.scenarios.cli", "print an instance: map, agents and tasks"),
     "allocate": ("gcbha.agents.cli", "allocate an instance's tasks (gcbha.allocation/1)"),
@@ -33,8 +33,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "distance": ("gcbha.planner.cli", "distances between cell pairs"),
     "experiment": ("gcbha.experiments.cli", "run Experiment 1 or 2 of the paper"),
     "render": ("gcbha.experiments.cli", "draw a run: routes, schedule or animation"),
-    "agent": ("gcbha.agents.zenoh_cli", "run robots of a Zenoh swarm in this process"),
-    "planner": ("gcbha.agents.zenoh_cli", "serve path requests of a Zenoh swarm"),
+    "agent": ("gcbha.swarm.cli", "run robots of a Zenoh swarm in this process"),
+    "planner": ("gcbha.swarm.cli", "serve path requests of a Zenoh swarm"),
     "router": ("gcbha.transport.router", "run a standalone Zenoh router for a swarm"),
 }
 

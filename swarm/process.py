@@ -1,0 +1,220 @@
+"""What every process of a Zenoh swarm shares: its configuration and flags (the launcher
+passes the same, `process_argv`), its Zenoh session, its stop signals, and how it runs."""
+from __future__ import annotations
+
+import argparse
+import asyncio
+import json
+import os
+import signal
+import sys
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from gcbha.agents.member import RELAY_MODES
+from gcbha.scenarios.formats import load_instance
+
+from .options import CLOSE_TIMEOUT_S, DEAD_AFTER_S, SwarmOptions, wall_dead_after
+
+PLANNER = "planner"
+
+
+@dataclass
+class ProcessConfig:
+    """What every swarm process needs besides its role: the `gcbha agent/planner` flags."""
+
+    router: tuple[str, ...]
+    instance: str
+    options: SwarmOptions = field(default_factory=SwarmOptions)
+    mode: str = "peer"
+    lease_s: float = 1.0
+    listen: tuple[str, ...] | None = None  # Zenoh endpoints (default: loopback only)
+    link: Mapping[str, Any] | None = None  # a scenario's [link] table
+    liveliness: bool = True  # a withdrawn token counts as silence (noticed at once)
+    summary_every: float = 2.0  # time units between periodic summaries
+    stop_on_eof: bool = False
+    plan_timeout_s: float = 3.0  # wall seconds a robot waits for the planner
+
+
+@dataclass(frozen=True)
+class RobotSpec:
+    """One robot of a process: its id, incarnation, and where it stands (None: its start)."""
+
+    id: int
+    inc: int = 0
+    pos: tuple[int, int] | None = None
+
+
+class StopSignals:
+    """SIGTERM, SIGINT (and optionally end of stdin) set `event`; `remove` undoes it."""
+
+    def __init__(self, event: asyncio.Event, stop_on_eof: bool) -> None:
+        self.loop = asyncio.get_running_loop()
+        self.event = event
+        self.eof = stop_on_eof
+        for sig in (signal.SIGTERM, signal.SIGINT):
+            self.loop.add_signal_handler(sig, event.set)
+        if stop_on_eof:
+            self.loop.add_reader(sys.stdin.fileno(), self._read)
+
+    def _read(self) -> None:
+        if not sys.stdin.buffer.read1(4096):
+            self.event.set()
+            self.loop.remove_reader(sys.stdin.fileno())
+            self.eof = False
+
+    def remove(self) -> None:
+        for sig in (signal.SIGTERM, signal.SIGINT):
+            self.loop.remove_signal_handler(sig)
+        if self.eof:
+            self.loop.remove_reader(sys.stdin.fileno())
+
+
+async def open_session(cfg: ProcessConfig):
+    import zenoh
+
+    from gcbha.transport.zenoh import zenoh_config
+
+    zcfg = zenoh_config(cfg.mode, connect=list(cfg.router), lease_s=cfg.lease_s,
+                        listen=list(cfg.listen) if cfg.listen else None)
+    return await asyncio.to_thread(zenoh.open, zcfg)
+
+
+async def close_session(session, timeout: float = CLOSE_TIMEOUT_S) -> None:
+    async with asyncio.timeout(timeout):
+        await asyncio.to_thread(session.close)
+
+
+
+
+def add_process_arguments(p: argparse.ArgumentParser) -> None:
+    """The flags every swarm process takes; the launcher passes the same (`process_argv`)."""
+    d = SwarmOptions()
+    p.add_argument("--router", action="append", required=True, metavar="tcp/HOST:PORT",
+                   help="a Zenoh router (repeatable)")
+    p.add_argument("--instance", required=True, help="the gcbha.instance/1 file of the swarm")
+    p.add_argument("--swarm", default=d.swarm, help="swarm name (key prefix gcbha/<swarm>)")
+    p.add_argument("--mode", default="peer", choices=("peer", "client"),
+                   help="peer: mesh with the other processes; client: everything through "
+                        "the router (behind NAT)")
+    p.add_argument("--listen", action="append", default=None, metavar="ENDPOINT",
+                   help="where this process listens for peers (default tcp/127.0.0.1:0); "
+                        "across machines e.g. tcp/0.0.0.0:0")
+    p.add_argument("--lease", type=float, default=1.0, help="Zenoh link lease, s")
+    p.add_argument("--time-unit", type=float, default=0.05, metavar="S",
+                   help="wall seconds per time unit (the same in every process)")
+    p.add_argument("--swarm-key", default=None, help="sign messages (or GCBHA_SWARM_KEY)")
+    p.add_argument("--scenario", default=None,
+                   help="fault scenario (TOML file or built-in name): its [link] faults")
+    p.add_argument("--faults", default=None, metavar="JSON",
+                   help="a link-fault table as a JSON file (what the launcher passes)")
+    p.add_argument("--seed", type=int, default=d.seed,
+                   help="the swarm's seed (the same in every process)")
+    p.add_argument("--algorithm", default=d.algorithm, choices=("gcbha", "cbga", "cbba"),
+                   help="the robots' auction (the same in every process)")
+    p.add_argument("--group", type=float, default=None, metavar="R",
+                   help="request_group of Alg. 3 (default: the instance's)")
+    p.add_argument("--group-bid", default=d.group_bid, choices=("virtual", "route"),
+                   help="score a group as its virtual task (paper) or as its members' route")
+    p.add_argument("--estimator", default=None, choices=("euclid", "manhattan", "eq8", "exact"),
+                   help="distance estimator (default: the algorithm's own)")
+    p.add_argument("--quiet-period", type=float, default=d.quiet, metavar="T",
+                   help="time units a robot's view must stay unchanged before it commits")
+    p.add_argument("--rebroadcast", type=float, default=d.rebroadcast, metavar="T",
+                   help="time units between heartbeats (a robot's state re-sent)")
+    p.add_argument("--dead-after", type=float, default=d.dead_after, metavar="T",
+                   help="time units of silence before a robot is declared dead")
+    p.add_argument("--dead-after-s", type=float, default=DEAD_AFTER_S, metavar="S",
+                   help="with liveliness, silence declares a member dead only after at least "
+                        "this many wall seconds")
+    p.add_argument("--relay", default=d.relay, choices=RELAY_MODES,
+                   help="re-send news adopted from another robot at once (auto: once states "
+                        "are seen missing)")
+    p.add_argument("--summary-every", type=float, default=2.0, metavar="T",
+                   help="time units between the summaries a process publishes for the report")
+    p.add_argument("--no-liveliness", action="store_true",
+                   help="notice dead peers by silence only (dead-after), not by Zenoh tokens")
+    p.add_argument("--stop-on-eof", action="store_true",
+                   help="stop at the end of stdin (the launcher's pipe)")
+
+
+def config_from_args(args: argparse.Namespace) -> ProcessConfig:
+    from .scenario import load_scenario
+
+    options = SwarmOptions(swarm=args.swarm, algorithm=args.algorithm,
+                           request_group=args.group, group_bid=args.group_bid,
+                           estimator=args.estimator, seed=args.seed, quiet=args.quiet_period,
+                           rebroadcast=args.rebroadcast, dead_after=args.dead_after,
+                           time_unit=args.time_unit, relay=args.relay,
+                           swarm_key=args.swarm_key or os.environ.get("GCBHA_SWARM_KEY"))
+    options = wall_dead_after(options, not args.no_liveliness, args.dead_after_s)
+    link = None
+    if args.faults:
+        link = json.loads(Path(args.faults).read_text())
+    elif args.scenario:
+        ids = sorted(a.id for a in load_instance(args.instance).agents)
+        link = load_scenario(args.scenario, ids, np.random.default_rng(args.seed)).link
+    return ProcessConfig(tuple(args.router), args.instance, options, args.mode, args.lease,
+                         tuple(args.listen) if args.listen else None, link,
+                         not args.no_liveliness, args.summary_every, args.stop_on_eof)
+
+
+def process_argv(cfg: ProcessConfig, faults_path: str | None = None) -> list[str]:
+    """The flags that make a process of `cfg` (the inverse of `config_from_args`); the
+    swarm key is left out (pass it as GCBHA_SWARM_KEY)."""
+    o = cfg.options
+    argv = [f"--router={r}" for r in cfg.router]
+    argv += ["--instance", cfg.instance, "--swarm", o.swarm, "--mode", cfg.mode,
+             "--lease", repr(cfg.lease_s), "--time-unit", repr(o.time_unit),
+             "--seed", str(o.seed), "--algorithm", o.algorithm, "--group-bid", o.group_bid,
+             "--quiet-period", repr(o.quiet), "--rebroadcast", repr(o.rebroadcast),
+             "--dead-after", repr(o.dead_after), "--dead-after-s", "0", "--relay", o.relay,
+             "--summary-every", repr(cfg.summary_every)]
+    if o.request_group is not None:
+        argv += ["--group", repr(o.request_group)]
+    if o.estimator:
+        argv += ["--estimator", o.estimator]
+    if faults_path:
+        argv += ["--faults", faults_path]
+    argv += [f"--listen={e}" for e in cfg.listen or ()]
+    if not cfg.liveliness:
+        argv.append("--no-liveliness")
+    if cfg.stop_on_eof:
+        argv.append("--stop-on-eof")
+    return argv
+
+
+def diagnostics() -> None:
+    """SIGUSR1 dumps every thread's stack to stderr (the process log): how to see where a
+    process that does not stop is stuck, without a debugger."""
+    import faulthandler
+
+    faulthandler.register(signal.SIGUSR1, all_threads=True)
+
+
+def run_main(coro_fn: Callable[[], Any], name: str) -> None:
+    """`asyncio.run` the process; with `GCBHA_PROFILE=DIR` in the environment, under
+    cProfile (the loop's thread only), the stats written to `DIR/<name>-<pid>.prof`."""
+    out = os.environ.get("GCBHA_PROFILE")
+    if not out:
+        asyncio.run(coro_fn())
+        return
+    import cProfile
+
+    prof = cProfile.Profile()
+    try:
+        prof.runcall(lambda: asyncio.run(coro_fn()))
+    finally:
+        Path(out).mkdir(parents=True, exist_ok=True)
+        prof.dump_stats(str(Path(out) / f"{name}-{os.getpid()}.prof"))
+
+
+def ready_line(what: str) -> Callable[[], None]:
+    def say() -> None:
+        sys.stdout.write(f"READY {what}\n")
+        sys.stdout.flush()
+    return say

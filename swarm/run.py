@@ -1,0 +1,218 @@
+"""One swarm run, whatever the fleet: `run(instance, options, scenario, fleet)` starts the
+fleet, announces the orders, injects the scenario's robot faults, watches the bus with the
+`Observer` until every piece is accounted for (or the time limit), and gathers the facts of
+the report. Nobody here allocates. The fleet is a backend (`Fleet`): robots on one loop
+(`memory_fleet.MemoryFleet`) or OS processes over Zenoh (`zenoh_fleet.ZenohFleet`).
+"""
+from __future__ import annotations
+
+import asyncio
+import time
+from collections import defaultdict
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+from gcbha.agents.member import EXECUTING, pieces
+from gcbha.agents.protocol import bid_winners, task_body
+from gcbha.scenarios.model import Agent, Instance, Task
+from gcbha.transport.messages import Message
+
+from .options import SwarmOptions
+from .report import RobotRecord, RunFacts
+from .scenario import Crash, Scenario
+
+ProgressFn = Callable[[dict], None]
+
+
+def real_tasks(instance: Instance) -> list[Task]:
+    """The pieces robots will auction, with the ids every robot derives alone."""
+    return pieces(list(instance.tasks), instance.agents, instance.params.capacity)
+
+
+def parking(instance: Instance) -> dict[int, tuple[int, int]]:
+    """Each robot's home between trips: its start, unless that covers a pickup or station
+    (a robot parked there would block the task forever); then a parking slot in the side
+    strips. Derived from the roster alone, so every process assigns the same."""
+    lay = instance.layout
+    if lay is None:
+        return {a.id: a.pos for a in instance.agents}
+    targets = set(lay.pickup_cells()) | set(lay.endpoint_cells())
+    fleet = sorted(instance.agents, key=lambda a: a.id)
+    slots = iter(lay.parking_cells(max(a.size for a in fleet)))
+    homes = {}
+    for a in fleet:
+        cover = {(a.pos[0] + dx, a.pos[1] + dy) for dx in range(a.size) for dy in range(a.size)}
+        homes[a.id] = next(slots, a.pos) if cover & targets else a.pos
+    return homes
+
+
+@dataclass
+class Observer:
+    """Watches deliveries and states on the bus (read-only): when the run is over, and when
+    the swarm first reached consensus."""
+
+    pieces: dict[int, Task]
+    deliveries: dict[int, list[tuple[int, float]]] = field(default_factory=lambda: defaultdict(list))
+    status: dict[int, str] = field(default_factory=dict)
+    winners: dict[int, dict[int, int]] = field(default_factory=dict)
+    committed: dict[int, bool] = field(default_factory=dict)  # robot -> has committed a task
+    committed_items: set[int] = field(default_factory=set)
+    states: int = 0  # robot states seen
+    declared_dead: set[tuple[int, int, int]] = field(default_factory=set)  # (by, robot, inc)
+
+    def on_message(self, _topic: str, msg: Message) -> None:
+        if msg.type == "delivery":
+            entry = (msg.body["agent"], float(msg.body["t"]))
+            if entry not in self.deliveries[msg.body["task"]]:
+                self.deliveries[msg.body["task"]].append(entry)
+        elif msg.type == "state" and isinstance(msg.src, int):
+            b = msg.body
+            self.states += 1
+            self.status[msg.src] = b["status"]
+            self.winners[msg.src] = bid_winners(b)
+            for m, inc in b["dead"]:
+                self.declared_dead.add((msg.src, m, inc))
+            mine = [j for j, w in b["committed"] if w == msg.src]
+            self.committed_items.update(mine)
+            if mine:
+                self.committed[msg.src] = True
+
+    def first_consensus(self, live: set[int]) -> bool:
+        """Some live robot committed, and every live robot has committed or wins nothing
+        (seen from the bus: at most one rebroadcast period late)."""
+        return any(self.committed.get(a) for a in live) and all(
+            self.committed.get(a) or a not in self.winners.get(a, {a: a}).values()
+            for a in live)
+
+    def finished(self, now: float, live: set[int]) -> bool:
+        """Every task delivered or past its deadline, nobody executing, and the latest states
+        of the live robots show the same winners."""
+        if any(self.status.get(a) == EXECUTING for a in live):
+            return False
+        if not all(j in self.deliveries or t.t_end < now for j, t in self.pieces.items()):
+            return False
+        views = [self.winners.get(a) for a in live]
+        return all(v == views[0] for v in views)
+
+
+class Fleet(Protocol):
+    """A fleet backend: it brings the planner and robots up, publishes what `run` announces,
+    crashes and restarts robots, and reports what they executed."""
+
+    observer: Observer
+    faults: list[dict]
+    epoch: float  # the Unix time of time zero (processes that join late set their clocks by it)
+
+    async def start(self) -> None:
+        """Planner and robots up and subscribed, the observer watching; fixes time zero."""
+
+    def now(self) -> float:
+        """The swarm's time (time units since time zero)."""
+
+    async def publish(self, type: str, body: dict) -> None:
+        """Publish a control message of the launcher (`start`, `tasks`)."""
+
+    def live(self, now: float) -> set[int]:
+        """Robots alive now (a fleet reports a robot that died on its own in `faults`)."""
+
+    def crash(self, crash: Crash, now: float) -> tuple[int, ...]:
+        """Kill the crash's robots; return every robot that went down with them."""
+
+    def restart(self, robots: tuple[int, ...], now: float) -> None:
+        """Bring robots back under their next incarnation, where they died."""
+
+    def tick(self, now: float, progress: dict) -> None:
+        """Once per watch period: fill in the fleet's counters of `progress`."""
+
+    def consensus(self, wall_s: float) -> None:
+        """The swarm reached its first consensus now."""
+
+    @property
+    def interrupted(self) -> bool: ...
+
+    async def stop(self) -> None:
+        """Stop every robot and the planner, in order (idempotent, also after a failed start)."""
+
+    def records(self, end: float, live: set[int]) -> list[RobotRecord]: ...
+
+    def counters(self) -> tuple[dict[str, int], dict[str, int]]:
+        """Message counters, and messages dropped by reason."""
+
+    def extra(self) -> dict[str, Any]:
+        """What tests and benches look inside."""
+
+
+async def run(instance: Instance, options: SwarmOptions, scenario: Scenario, fleet: Fleet,
+              progress: ProgressFn | None = None) -> tuple[RunFacts, dict]:
+    """Run one swarm on the running loop. Returns the facts the report needs, and the
+    fleet's `extra()`."""
+    est = options.distance(instance)
+    observer = fleet.observer
+    ids = [a.id for a in instance.agents]
+    live: set[int] = set(ids)
+    consensus_at = None
+    background: list[asyncio.Task] = []
+    try:
+        await fleet.start()
+        wall0 = time.perf_counter()
+        background = [asyncio.create_task(_announce(instance, options, fleet)),
+                      asyncio.create_task(_inject(scenario, fleet, options.time_unit))]
+        limit = options.limit(instance)
+        while fleet.now() < limit and not fleet.interrupted:
+            await asyncio.sleep(options.rebroadcast * options.time_unit)
+            now = fleet.now()
+            live = fleet.live(now)
+            if consensus_at is None and observer.first_consensus(live):
+                consensus_at = now
+                fleet.consensus(time.perf_counter() - wall0)
+            line = {"t": now, "robots": len(live), "tasks": len(observer.pieces),
+                    "executing": sum(observer.status.get(a) == EXECUTING for a in live),
+                    "delivered": len(observer.deliveries),
+                    "committed": len(observer.committed_items)}
+            fleet.tick(now, line)
+            if progress is not None:
+                progress(line)
+            if observer.finished(now, live) and now > options.quiet * 2:
+                break
+        if fleet.interrupted:
+            fleet.faults.append({"t": fleet.now(), "event": "interrupted"})
+        end, wall_s = fleet.now(), time.perf_counter() - wall0
+    finally:
+        for b in background:
+            b.cancel()
+        await asyncio.gather(*background, return_exceptions=True)
+        await fleet.stop()
+    transport, dropped = fleet.counters()
+    facts = RunFacts(fleet.records(end, live), dict(observer.deliveries), observer.pieces, est,
+                     end, wall_s, consensus_at, fleet.faults, transport, dropped)
+    return facts, fleet.extra()
+
+
+async def _announce(instance: Instance, options: SwarmOptions, fleet: Fleet) -> None:
+    """The orders, and the swarm's time zero for processes that join late, re-sent every
+    `announce_every` (announcements are idempotent: robots keep what they know)."""
+    body = {"tasks": [task_body(t) for t in instance.tasks]}
+    while True:
+        await fleet.publish("start", {"epoch": fleet.epoch})
+        await fleet.publish("tasks", body)
+        await asyncio.sleep(options.announce_every * options.time_unit)
+
+
+async def _inject(scenario: Scenario, fleet: Fleet, time_unit: float) -> None:
+    """The scenario's crashes and restarts, each at its time (time units)."""
+    events = sorted([(c.at, 0, n, c) for n, c in enumerate(scenario.crashes)]
+                    + [(c.at + c.restart_after, 1, n, c) for n, c in enumerate(scenario.crashes)
+                       if c.restart_after is not None], key=lambda e: e[:3])
+    down: dict[int, tuple[int, ...]] = {}  # crash -> the robots it took down
+    for at, restart, n, crash in events:
+        await asyncio.sleep(max(0.0, (at - fleet.now()) * time_unit))
+        if restart:
+            fleet.restart(down.get(n, ()), fleet.now())
+        else:
+            down[n] = fleet.crash(crash, fleet.now())
+
+
+def restarted(agent: Agent, pos: tuple[int, int]) -> Agent:
+    """A robot back under a new incarnation, standing where it died."""
+    return Agent(agent.id, pos, agent.capacity, agent.cargo, agent.speed, agent.size)
