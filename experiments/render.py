@@ -211,6 +211,7 @@ def gantt(view: RunView, path: Path) -> Path:
     cols = colours(len(agents))
     executed = any(s.actual is not None for ss in view.stops.values() for s in ss)
     never = False
+    ids = []  # (task id label, its bar)
     for row, (a, c) in enumerate(zip(agents, cols)):
         spans = _intervals(view.stops.get(a.id, []), executed)
         lane, lanes = _lanes(spans)
@@ -222,12 +223,11 @@ def gantt(view: RunView, path: Path) -> Path:
                 down is not None and window is not None and down > window[1] + 1e-9))
             y = row - 0.35 + height * (lane[task] + 0.5)
             if up is not None and down is not None:
-                ax.barh(y, down - up, left=up, height=height * 0.9, color=c, alpha=0.85,
-                        edgecolor="red" if late else "black", lw=1.4 if late else 0.4,
-                        hatch="////" if late else None)
-                if lanes < 3:
-                    ax.text((up + down) / 2, y, str(task), ha="center", va="center",
-                            fontsize=6, clip_on=True)
+                bar = ax.barh(y, down - up, left=up, height=height * 0.9, color=c, alpha=0.85,
+                              edgecolor="red" if late else "black", lw=1.4 if late else 0.4,
+                              hatch="////" if late else None)
+                ids.append((ax.text((up + down) / 2, y, str(task), ha="center", va="center",
+                                    fontsize=6 if lanes < 3 else 4.5), bar.patches[0]))
             elif up is not None:  # picked up, never delivered
                 ax.plot(up, y, ">", color="red", ms=6)
                 never = True
@@ -257,6 +257,11 @@ def gantt(view: RunView, path: Path) -> Path:
                frameon=False)
     legend_in = 0.12 + 0.2 * -(-len(handles) // 5)
     fig.tight_layout(rect=(0, legend_in / fig.get_figheight(), 1, 1))
+    renderer = fig.canvas.get_renderer()
+    for text, bar in ids:  # a task id wider or taller than its bar is left out
+        box, room = text.get_window_extent(renderer), bar.get_window_extent(renderer)
+        if box.width > room.width - 2 or box.height > room.height:
+            text.remove()
     return save_figure(fig, path)
 
 
