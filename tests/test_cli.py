@@ -156,3 +156,24 @@ def test_router_on_a_taken_port_or_a_bad_one_is_one_line():
     finally:
         first.send_signal(signal.SIGTERM)
         first.wait(timeout=30)
+
+
+def test_no_machine_paths_in_the_repository():
+    """Docs, benches and code run from any checkout: no absolute path of one machine."""
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    listed = subprocess.run(["git", "ls-files", "-z"], cwd=root, capture_output=True)
+    if listed.returncode != 0:
+        pytest.skip("not a git checkout")
+    marks = ("/" + "work/", "/" + "root/", "/" + "home/")  # spelt apart: this file is listed
+    found = []
+    for name in listed.stdout.decode().split("\0"):
+        path = root / name
+        if not name or not path.is_file() or path.stat().st_size > 2_000_000:
+            continue
+        text = path.read_bytes()
+        if b"\0" in text[:1024]:
+            continue  # binary
+        found += [f"{name}: {m}" for m in marks if m.encode() in text]
+    assert found == []
