@@ -6,7 +6,7 @@ send. The synchronous round runner, the asyncio actor and the Zenoh process all 
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from enum import IntFlag
 from functools import cached_property
@@ -17,6 +17,10 @@ from gcbha.scenarios.model import Agent, Task
 
 from .consensus import Action, action, beats
 from .score import Scorer, Stop
+
+
+TRIPS = ("multi", "one")
+MIN_BID = 1e-6  # a bid below this is not made: near-zero gains are noise, not preferences
 
 
 class Change(IntFlag):
@@ -48,11 +52,29 @@ class ConsensusState:
 
 @dataclass
 class AuctionCore:
+    """One agent of the auction.
+
+    `trips="one"` is the paper's bundle: one trip, its summed request within the capacity
+    (Eq. 2), unpacked and sorted afterwards (Alg. 5). `trips="multi"` lets the path run over
+    several trips, one per item served in order (its members carried together), each within
+    the capacity; the route is then the path's points as scored (`route_points`).
+
+    Bids are warped (Johnson, Choi, Ponda, How, CDC 2012): a new bid never exceeds this
+    agent's bids on the tasks won before it, so the scores behave as diminishing marginal
+    gains and consensus converges also where the true gains are not (e.g. `group_bid=route`).
+    `reach(agent, item)`, when given, says whether the agent's footprint can reach every
+    point of an item; an item it cannot reach is never bid on."""
+
     agent: Agent
     scorer: Scorer
     start: Stop
     capacity: bool = True  # False: the capacity constraint (Eq. 2) is ignored
     fleet: Sequence[int] = ()  # every member's id, in the order of the stamp rows
+    trips: str = "one"
+    reach: Callable[[Agent, Task], bool] | None = None
+    fixed: set[int] = field(default_factory=set)  # on the path from an earlier auction
+    max_items: int | None = None  # multi-trip: at most this many trips on the path
+    bonus: float = 0.0  # added to every gain: > 0 serves an order even at some loss of score
     items: dict[int, Task] = field(default_factory=dict)
     bundle: list[int] = field(default_factory=list)  # in the order the tasks were won
     path: list[int] = field(default_factory=list)  # in the order they will be served
@@ -64,6 +86,10 @@ class AuctionCore:
     _static: dict[int, tuple[bool, float]] = field(default_factory=dict, repr=False)
     # the items this agent could ever serve, by id: (id, task, upper bound); None = rebuild
     _candidates: list[tuple[int, Task, float]] | None = field(default=None, repr=False)
+    _candidates_at: Stop | None = field(default=None, repr=False)
+    # lazy greedy: the gains found since the path last lost a task (a path only grows in
+    # between, and a growing path seldom offers a task more): they bound the gains to come
+    _lazy: dict[int, float] = field(default_factory=dict, repr=False)
     _z: dict[int, int] | None = field(default=None, repr=False)
     # `bids.items()` as a set, kept with it: set against set reuses the stored hashes (4×
     # cheaper than against the dict's view, on every message)
@@ -75,6 +101,17 @@ class AuctionCore:
         if self.agent.id not in self.pos:
             raise ValueError(f"fleet: agent {self.agent.id} is not in it")
         self.s = np.full(len(self.fleet), -math.inf)
+        if self.trips not in TRIPS:
+            raise ValueError(f"trips: unknown {self.trips!r}; choose one of {', '.join(TRIPS)}")
+
+    def seed(self, tasks: list[Task]) -> None:
+        """Put tasks won in an earlier auction on the path, in this order: they stay there,
+        outside the bundle and the consensus, and new tasks may be inserted among them."""
+        for t in tasks:
+            self.items[t.id] = t
+            self.path.append(t.id)
+            self.fixed.add(t.id)
+        self._candidates = None
 
     @property
     def id(self) -> int:
@@ -100,6 +137,7 @@ class AuctionCore:
         for t in tasks:
             self.items.setdefault(t.id, t)
         self._candidates = None
+        self._lazy.clear()
 
     def drop_item(self, j: int) -> None:
         """`j` leaves the auction (it expired): its bid goes, and if this agent held it, so
@@ -116,32 +154,61 @@ class AuctionCore:
     def eligible(self, task: Task) -> bool:
         if not self._facts(task)[0]:
             return False
-        return not self.capacity or self.load() + task.request <= self.agent.capacity + 1e-9
+        return not self.capacity or task.request <= self.room() + 1e-9
+
+    def room(self) -> float:
+        """What a new item may request: the capacity left in the one trip, or a trip's own."""
+        if not self.capacity:
+            return math.inf
+        if self.trips == "multi":
+            return self.agent.capacity
+        return self.agent.capacity - self.load()
 
     def _facts(self, task: Task) -> tuple[bool, float]:
         facts = self._static.get(task.id)
         if facts is None:
             carries = all(self.agent.carries(t.cargo) for t in task.real_tasks())
+            if carries and self.reach is not None:
+                carries = self.reach(self.agent, task)
             facts = self._static[task.id] = (carries, self._upper_bound(task))
         return facts
 
     def _upper_bound(self, task: Task) -> float:
         """No insertion can gain more than the task scores when picked at `t_start`."""
         best = 0.0
-        for t in (task.real_tasks() if self.scorer.group_bid == "route" else (task,)):
+        for t in (task.real_tasks() if self.scorer.group_bid != "virtual" else (task,)):
             slack = t.t_end - t.t_start - self.scorer.d(t.pickup, t.delivery) / self.agent.speed
             if slack < 0:
                 return -math.inf
             best += t.value * math.log(self.scorer.lam * slack + 1.0)
         return best
 
+    def _bound_from(self, task: Task, bound: float) -> float:
+        """The bound tightened by the start: no pickup is earlier than going there straight
+        from it (the estimate's triangle inequality), and Eq. 9 only falls with time."""
+        if bound == -math.inf:
+            return bound
+        sc, v, lam, start = self.scorer, self.agent.speed, self.scorer.lam, self.start
+        best = 0.0
+        for t in (task.real_tasks() if sc.group_bid != "virtual" else (task,)):
+            t_pick = max(t.t_start, start.time + sc.d(start.pos, t.pickup) / v)
+            left = t.t_end - t_pick - sc.d(t.pickup, t.delivery) / v
+            if not left >= 0:
+                return -math.inf
+            best += t.value * math.exp(-lam * (t_pick - t.t_start)) * math.log(lam * left + 1.0)
+        return min(bound, best)
+
     def _servable(self) -> list[tuple[int, Task, float]]:
         """Items of a cargo this agent carries whose window it could meet at all (a negative
-        bound: even served alone from the pickup at its start it would be late)."""
-        if self._candidates is None:
-            self._candidates = [(j, t, bound) for j, t in sorted(self.items.items())
-                                for carries, bound in (self._facts(t),)
-                                if carries and bound > -math.inf]
+        bound: even served alone straight from its start it would be late), the highest bound
+        first, so that the search stops at the first bound no better than a gain found."""
+        if self._candidates is None or self._candidates_at != self.start:
+            found = [(j, t, self._bound_from(t, bound)) for j, t in sorted(self.items.items())
+                     for carries, bound in (self._facts(t),) if carries]
+            found.sort(key=lambda c: (-c[2], c[0]))
+            self._candidates = [c for c in found if c[2] > -math.inf]
+            self._candidates_at = self.start
+            self._lazy.clear()
         return self._candidates
 
     # --- Alg. 4: bundle construction --------------------------------------------------------
@@ -149,33 +216,43 @@ class AuctionCore:
         return [self.items[j] for j in self.path]
 
     def build_bundle(self, now: float) -> bool:
-        """Add the task with the best marginal gain while one outbids the current winner."""
+        """Add the task with the best marginal gain while one outbids the current winner.
+        The bid made is the gain warped under the bids already in the bundle."""
         changed = False
-        room = self.agent.capacity - self.load() + 1e-9 if self.capacity else math.inf
+        room = self.room() + 1e-9
         me, items, bids, final = self.id, self.items, self.bids, self.final
-        while True:
+        ceiling = min((bids[j][1] for j in self.bundle if j in bids), default=math.inf)
+        lazy = self._lazy
+        while self.max_items is None or len(self.path) < self.max_items:
             path, key = self.path_tasks(), tuple(self.path)
-            base = self.scorer.path_score(path, self.start)
-            if base is None:
-                return changed
             best: tuple[float, int, int] | None = None  # (gain, task, position)
-            for j, task, bound in self._servable():
-                if j in final:
-                    continue
+            order = sorted(((min(bound, lazy.get(j, bound)), j, task)
+                            for j, task, bound in self._servable()
+                            if j not in final and j not in self.fixed),
+                           key=lambda c: (-c[0], c[1]))
+            for bound, j, task in order:
+                bound += self.bonus
+                if best is not None and bound <= best[0]:
+                    break  # no later candidate can gain more than the best found
                 bid = bids.get(j)
                 if bid is not None and bid[0] == me:
                     continue
                 if task.request > room:
                     continue
-                if bid is not None and not beats(bound, me, bid[1], bid[0]):
+                cap = min(bound, ceiling)
+                if cap < MIN_BID or (bid is not None and not beats(cap, me, bid[1], bid[0])):
                     continue
-                found = self.scorer.insertion(key, path, self.start, task, base)
+                found = self.scorer.insertion(key, path, self.start, task)
                 if found is None:
+                    lazy[j] = -math.inf
                     continue
                 gain, pos = found
-                if bid is None and gain <= 0:
+                lazy[j] = gain
+                gain += self.bonus
+                warped = min(gain, ceiling)
+                if warped < MIN_BID:
                     continue
-                if bid is not None and not beats(gain, me, bid[1], bid[0]):
+                if bid is not None and not beats(warped, me, bid[1], bid[0]):
                     continue
                 if best is None or gain > best[0]:
                     best = (gain, j, pos)
@@ -184,10 +261,18 @@ class AuctionCore:
             gain, j, pos = best
             self.bundle.append(j)
             self.path.insert(pos, j)
-            room -= items[j].request
-            self._set(j, me, gain)
+            if self.trips == "one":
+                room -= items[j].request
+            ceiling = min(gain, ceiling)
+            self._set(j, me, ceiling)
             self.stamp(me, now)
             changed = True
+        return changed
+
+    def route_points(self) -> list[list[tuple[Task, str]]]:
+        """The path as trips of real tasks' points, in the order scored (multi-trip routes:
+        each item is one trip; a swarm robot executes them one after another)."""
+        return [list(self.scorer.points(self.items[j])) for j in self.path]
 
     # --- Table I: consensus -----------------------------------------------------------------
     def outbox(self) -> ConsensusState:
@@ -261,6 +346,7 @@ class AuctionCore:
         for later in self.bundle[n + 1:]:
             if self.bids.get(later, (None,))[0] == me:
                 self._set(later, None, 0.0)
+        self._lazy.clear()
         released = set(self.bundle[n:])
         self.bundle = self.bundle[:n]
         self.path = [j for j in self.path if j not in released]

@@ -37,6 +37,22 @@ def _entering(world: World, path: Path, other: Path, t: int) -> int:
     return t
 
 
+def _end_behind(world: World, path: Path, start: int) -> int | None:
+    """Walking from `start` away from where the path first moves, the first cell that is not a
+    corridor cell (two free neighbours): the corridor's end behind the agent."""
+    deg = world.neighbours(1)
+    ahead = next((a for _, a in path.states if a != start), None)
+    if ahead is None:
+        return None
+    prev, curr = ahead, start
+    for _ in range(world.NC):
+        nxt = [c for c in deg[curr] if c != prev]
+        if len(deg[curr]) != 2 or len(nxt) != 1:
+            return curr
+        prev, curr = curr, nxt[0]
+    return None
+
+
 def _length(path: Path, t0: int, target: int) -> tuple[int, tuple[int, int] | None]:
     """Corridor length from the agent's entry to `target` along its path, and its first edge."""
     curr, prev = _pos(path, t0), -1
@@ -59,7 +75,7 @@ def _length(path: Path, t0: int, target: int) -> tuple[int, tuple[int, int] | No
 
 
 def _travel(world: World, spec: AgentSpec, cons: tuple, to: int, block=None,
-            limit: int | None = None) -> int:
+            limit: int | None = None, deadline: float | None = None) -> int:
     """Earliest tick the agent can be at `to` under its constraints (optionally without the
     corridor edge `block`, in both directions, up to `limit`)."""
     extra = ()
@@ -70,12 +86,12 @@ def _travel(world: World, spec: AgentSpec, cons: tuple, to: int, block=None,
                       for a, b in ((u, v), (v, u)))
     table = ConstraintTable(world, 1, tuple(cons) + extra)
     p = search(world, replace(spec, goals=(to,)), table, None, hold=False, f_limit=limit,
-               node_limit=50_000)
+               node_limit=50_000, deadline=deadline)
     return INF if p is None else p.end
 
 
 def find_corridor(world: World, con: Conflict, specs: list[AgentSpec], paths: list[Path],
-                  cons: list[tuple]) -> Conflict | None:
+                  cons: list[tuple], deadline: float | None = None) -> Conflict | None:
     """A corridor conflict replacing vertex/edge conflict `con` of two unit agents, or None."""
     deg = world.neighbours(1)
     if con.kind == "vertex":
@@ -100,6 +116,13 @@ def find_corridor(world: World, con: Conflict, specs: list[AgentSpec], paths: li
         P.reverse()
         t.reverse()
     entry = [_pos(P[0], t[0]), _pos(P[1], t[1])]
+    for i in (0, 1):
+        if t[i] == P[i].start_t and len(deg[entry[i]]) == 2:
+            # it starts inside the corridor: for the argument it enters at the end behind it
+            e = _end_behind(world, P[i], entry[i])
+            if e is None:
+                return None
+            entry[i] = e
     if entry[0] == entry[1]:
         return None
     for i in (0, 1):  # each must come through to the other's entry
@@ -109,12 +132,12 @@ def find_corridor(world: World, con: Conflict, specs: list[AgentSpec], paths: li
     if edge is None or k < 1:
         return None
     s0, s1 = specs[a[0]], specs[a[1]]
-    T0 = _travel(world, s0, cons[a[0]], entry[1])
-    T1 = _travel(world, s1, cons[a[1]], entry[0])
+    T0 = _travel(world, s0, cons[a[0]], entry[1], deadline=deadline)
+    T1 = _travel(world, s1, cons[a[1]], entry[0], deadline=deadline)
     if T0 >= INF or T1 >= INF or abs(T0 - T1) > k:
         return None
-    T0b = _travel(world, s0, cons[a[0]], entry[1], edge, T0 + 2 * k + 1)
-    T1b = _travel(world, s1, cons[a[1]], entry[0], edge, T1 + 2 * k + 1)
+    T0b = _travel(world, s0, cons[a[0]], entry[1], edge, T0 + 2 * k + 1, deadline)
+    T1b = _travel(world, s1, cons[a[1]], entry[0], edge, T1 + 2 * k + 1, deadline)
     if not (T0b > T0 and T1b > T1):
         return None
     r0 = Area(a[0], (entry[1],), 0, min(T0b - 1, T1 + k))
