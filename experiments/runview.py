@@ -11,7 +11,7 @@ from pathlib import Path
 from typing import Any
 
 from gcbha.scenarios.formats import (FormatError, check_made_for, fingerprint,
-                                     instance_from_dict, instance_of)
+                                     instance_from_dict, load_instance)
 from gcbha.scenarios.jsonio import InputFileError, read_json
 from gcbha.scenarios.grid import Cell
 from gcbha.scenarios.model import Instance
@@ -115,22 +115,25 @@ def _read_json(source: str) -> Any:
 
 
 def _instance(source: str, data: dict, instance_path: str | Path | None) -> Instance:
-    """The instance the file is drawn against (`instance_of`: `--instance`, or the one a
-    report holds), refused too when a report's allocation or plan was made for another, or
-    when `--instance` is not the instance the report holds."""
+    """The instance the file is drawn against: `--instance` (refused when the file says it was
+    made for another one) or the one a report holds."""
     try:
-        instance = instance_of(data, source, instance_path)
-        for part in ("allocation", "plan"):
-            check_made_for(data.get(part), instance, f"{source}: {part}",
-                           str(instance_path or "the instance it holds"))
-        if instance_path is not None and isinstance(data.get("instance"), dict):
-            held = fingerprint(instance_from_dict(data["instance"], f"{source}: instance"))
-            if held != fingerprint(instance):
-                raise RunFileError(f"{source}: holds instance {held[:12]}..., not "
+        held = (instance_from_dict(data["instance"], f"{source}: instance")
+                if isinstance(data.get("instance"), dict) else None)
+        if instance_path is not None:
+            instance = load_instance(instance_path)
+            for doc in (data, data.get("allocation"), data.get("plan")):
+                check_made_for(doc, instance, source, str(instance_path))
+            if held is not None and fingerprint(held) != fingerprint(instance):
+                raise RunFileError(f"{source}: holds instance {fingerprint(held)[:12]}..., not "
                                    f"{instance_path} ({fingerprint(instance)[:12]}...)")
-        return instance
+            return instance
+        if held is not None:
+            return held
     except (FormatError, InputFileError) as exc:
         raise RunFileError(str(exc)) from None
+    raise RunFileError(f"{source}: instance: the file does not hold its instance; "
+                       "pass --instance INSTANCE")
 
 
 def _read_allocation(view: RunView, doc: dict) -> None:
