@@ -16,7 +16,8 @@ has finished its route, or one still working), `no path` (waiting to plan becaus
 found), `free target` (planned, but leaving late so as to find the target free), `en route`
 (waits after leaving: conflicts resolved by waiting), `step-aside` and `detour` (moves beyond
 the exact distance, with and without a step-aside to break a deadlock). `unfinished`: a piece
-the plan never delivered. `t_start` waits are part of the estimate too and are reported apart.
+the plan never delivered. Waits that still reach a pickup by its `t_start` are no excess (the
+estimate waits there too); the `t_start` waits of both are reported apart.
 
     python bench/execution.py                        # seed 1, 100 tasks, 50 agents
     python bench/execution.py --seeds 0-4 --quiet    # the headline over five instances
@@ -96,6 +97,7 @@ def leg_excess(instance: Instance, world: World, result: RunResult) -> dict[tupl
     """(agent id, target index) -> category -> ticks the leg took beyond its exact length."""
     doc = result.plan.doc
     logs = {(g["agent"], g["target"]): g for g in doc["stats"].get("legs", [])}
+    routes = {a.id: a.route for a in result.allocation.agents}
     targets = {a.id: [p.pos for p in a.route] for a in result.allocation.agents}
     out: dict[tuple[int, int], dict] = {}
     for ap in doc["agents"]:
@@ -128,6 +130,15 @@ def leg_excess(instance: Instance, world: World, result: RunResult) -> dict[tupl
                 else:
                     acc["en route" if departed else "free target"] += t1 - t0
             acc["step-aside" if log["asides"] else "detour"] += moves * period - dist * period
+            # at a pickup, idling that still arrives by t_start costs nothing (the estimate
+            # waits there too): only waits beyond that are excess
+            stop = routes[agent.id][i]
+            if stop.kind == "pickup":
+                spare = max(0, round(stop.task.t_start / doc["tick"]) - ready - dist * period)
+                for cat in ("free target", "en route", "held", "parking", "no path"):
+                    cut = min(spare, acc.get(cat, 0))
+                    acc[cat] -= cut
+                    spare -= cut
             out[agent.id, i] = acc
     return out
 

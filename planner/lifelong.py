@@ -263,20 +263,20 @@ def lifelong(world: World, specs: list[AgentSpec], first_legs: Callable | None,
             schedule(leg.end, j)
         return True
 
-    nested: set[bool] = set()
+    ahead_busy = [False]  # a holder planned ahead plans no holders of its own ahead
 
     def plan_ahead(holders: Sequence[int], t: int) -> bool:
         """Plan now the next leg of holders that wait on a target until a later event, so
         that whoever needs their cell knows when it is free again and can be on its way.
         A leg much longer than its exact length (others not yet planned stand in its way)
         is taken back: the holder then plans at its own time, as it would have."""
-        if nested:  # (a holder's own pass-through plans no further ahead)
+        if ahead_busy[0]:
             return False
-        nested.add(True)
+        ahead_busy[0] = True
         try:
-            return any([ahead_of(h, t) for h in holders])
+            return any([ahead_of(h, t) for h in holders])  # (each of them, not the first)
         finally:
-            nested.clear()
+            ahead_busy[0] = False
 
     def ahead_of(h: int, t: int) -> bool:
         """Holder h's next leg now, if it has a later event: True when it was planned."""
