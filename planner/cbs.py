@@ -471,12 +471,12 @@ class CBS:
         cid = [0] * n
         box = {"lb": 0, "expanded": 0, "root": 0}
         self._seed = None
-        box["lb"] = self.distance_bound()
-        if self.opt.w > 1.0 and self.opt.seed and self.initial is None:
-            self._seed = self.seed(box)
-            if self._seed is not None and self._seed[1] <= self.opt.w * box["lb"]:
-                box["seed_ok"] = True  # a bounded answer stands; the search only raises lb
         try:
+            box["lb"] = self.distance_bound()
+            if self.opt.w > 1.0 and self.opt.seed and self.initial is None:
+                self._seed = self.seed(box)
+                if self._seed is not None and self._seed[1] <= self.opt.w * box["lb"]:
+                    box["seed_ok"] = True  # a bounded answer stands; the search raises lb
             cat = CAT()
             for k in range(n):
                 if self.root_paths is not None and self.root_paths[k] is not None:
@@ -504,7 +504,7 @@ class CBS:
         first pass only saw the agents before it), keeping a path when it has fewer
         conflicts. Every focal path is within w of its own bound, so the root stays a valid
         focal node; far fewer conflicts are left to split on."""
-        table = all_conflicts(paths)
+        table = all_conflicts(paths, self.opt.deadline)
         for _ in range(passes):
             involved = sorted({k for pair in table for k in pair})
             better = 0
@@ -532,7 +532,10 @@ class CBS:
     def distance_bound(self) -> int:
         """Each agent's distance through its targets, summed: the bound before any search."""
         lb0 = 0
+        deadline = self.opt.deadline
         for s in self.specs:
+            if deadline is not None and time.perf_counter() > deadline:
+                raise Timeout
             h = Heuristic(self.world, s)
             d = h(s.start, advance(self.world, s, s.start, 0))
             lb0 += s.start_t + (d if d < INF else 0)
@@ -550,7 +553,7 @@ class CBS:
         """Best-first over nodes by lb + h (w = 1), or focal (w > 1): OPEN by lb + h gives the
         bound, FOCAL = {cost <= w * bound} is expanded fewest-conflicts first. `box` keeps the
         best bound and counts where a Timeout can still read them."""
-        root = self.node(paths, cons, cid, all_conflicts(paths), 0)
+        root = self.node(paths, cons, cid, all_conflicts(paths, self.opt.deadline), 0)
         root_cost = box["root"] = root.cost
         box["lb"] = max(box["lb"], root.lb)
         opt = self.opt

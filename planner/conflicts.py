@@ -8,8 +8,10 @@ the cell it left, so any crossing with it is an overlap at a tick.
 """
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass, field
 
+from .astar import Timeout
 from .paths import Path
 
 CARDINAL, SEMI, NON = 2, 1, 0
@@ -73,11 +75,15 @@ def first_conflict(paths: list[Path]) -> Conflict | None:
     return best
 
 
-def all_conflicts(paths: list[Path]) -> dict[tuple[int, int], list[Conflict]]:
-    """Conflicts per pair of agents (pairs without any are left out)."""
+def all_conflicts(paths: list[Path], deadline: float | None = None
+                  ) -> dict[tuple[int, int], list[Conflict]]:
+    """Conflicts per pair of agents (pairs without any are left out). Past `deadline` (a
+    time.perf_counter() instant) it raises astar.Timeout: n^2 pairs take a while at 300."""
     out: dict[tuple[int, int], list[Conflict]] = {}
     n = len(paths)
     for i in range(n):
+        if deadline is not None and time.perf_counter() > deadline:
+            raise Timeout
         for j in range(i + 1, n):
             cs = pair_conflicts(i, j, paths[i], paths[j])
             if cs:
