@@ -13,12 +13,13 @@ SOLVERS = ("dsfc-hcbs", "cbs", "ecbs", "prioritized")  # gcbha.planner.api.SOLVE
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
+    from .plots import FORMATS
     from .render import KINDS
 
     p = subparsers.add_parser("experiment", help="run Experiment 1 or 2 of the paper",
                               description="Run the paper's Experiment 1 (allocation runtime and "
                                           "score) or 2 (allocate, plan, execute) and write CSV "
-                                          "tables, Markdown summaries and PNG plots.")
+                                          "tables, Markdown summaries and figures.")
     sub = p.add_subparsers(dest="experiment", required=True, metavar="EXPERIMENT")
     for name, helptext in (("exp1", "allocation: gcbha-50/100, cbga, ncar (Table III)"),
                            ("exp2", "allocation + planning + execution: central, cbga, "
@@ -36,6 +37,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                        help="override the (tasks x agents) points, e.g. 50x20,100x20")
         e.add_argument("--algorithms", default=None, metavar="LABEL[,LABEL...]",
                        help="override the variants, e.g. gcbha-50,cbga")
+        e.add_argument("--jobs", type=int, default=1, metavar="N",
+                       help="run the instances in N processes (default 1)")
+        if name == "exp1":
+            e.add_argument("--capacity", default="both", choices=("both", "on", "off"),
+                           help="capacity modes to run (default both; one to shard a sweep)")
         if name == "exp2":
             e.add_argument("--time-limit", type=float, default=None, metavar="S",
                            help="planner budget per run in seconds (default 60, --quick 10)")
@@ -46,6 +52,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                        help="run nothing: rebuild the summaries and plots from runs CSVs "
                             "(merged; e.g. sweeps over other points or seeds, or the "
                             ".partial.csv of a sweep cut short)")
+        e.add_argument("--format", choices=FORMATS, default="png",
+                       help="file format of the figures")
         e.set_defaults(func=cmd_experiment)
 
     one = sub.add_parser("run", help="one GMAPD run (allocate, plan, execute) as a report",
@@ -76,9 +84,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     r.add_argument("--instance", default=None, metavar="INSTANCE",
                    help="the instance the file refers to (unless the file holds it)")
     r.add_argument("--kind", choices=KINDS, default=None,
-                   help="default: routes for .png outputs, animation for .gif/.html")
+                   help="default: animation for .gif/.html outputs, routes otherwise")
     r.add_argument("-o", "--output", required=True, metavar="FILE",
-                   help="the picture: FILE.png, or FILE.gif / FILE.html for an animation")
+                   help="the picture: FILE.png, .pdf or .svg; FILE.gif or .html for an "
+                        "animation")
     r.set_defaults(func=cmd_render)
 
 
@@ -93,7 +102,7 @@ def _spec(args: argparse.Namespace) -> Spec:
     points = parse_points(args.points) if args.points else None
     variants = parse_variants(args.algorithms) if args.algorithms else None
     if args.experiment == "exp1":
-        return exp1_spec(args.reps, args.seed, args.quick, points, variants)
+        return exp1_spec(args.reps, args.seed, args.quick, points, variants, args.capacity)
     if args.time_limit is not None and not args.time_limit > 0:
         raise ValueError(f"--time-limit: must be positive, got {args.time_limit:g}")
     return exp2_spec(args.reps, args.seed, args.quick, points, variants, args.time_limit,
@@ -102,7 +111,7 @@ def _spec(args: argparse.Namespace) -> Spec:
 
 def cmd_experiment(args: argparse.Namespace) -> int:
     from rich.progress import (BarColumn, MofNCompleteColumn, Progress, TextColumn,
-                               TimeElapsedColumn)
+                               TimeElapsedColumn, TimeRemainingColumn)
 
     from .runner import rebuild, run  # the heavy imports only when an experiment runs
 
@@ -113,14 +122,18 @@ def cmd_experiment(args: argparse.Namespace) -> int:
     console = Console(stderr=True)
     if args.from_csv:
         try:
-            outcome = rebuild(spec, [Path(p) for p in args.from_csv.split(",")], Path(args.out))
+            outcome = rebuild(spec, [Path(p) for p in args.from_csv.split(",")], Path(args.out),
+                              args.format)
         except (OSError, KeyError, ValueError) as exc:
             return _fail(f"{args.from_csv}: {getattr(exc, 'strerror', None) or exc}")
         for f in outcome.files:
             console.print(f"  {f}")
         return 0
+    if args.jobs < 1:
+        return _fail(f"--jobs: must be at least 1, got {args.jobs}")
     columns = (TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
-               TimeElapsedColumn(), TextColumn("{task.fields[last]}"))
+               TimeElapsedColumn(), TextColumn("ETA"), TimeRemainingColumn(),
+               TextColumn("{task.fields[last]}"))
     with Progress(*columns, console=console) as progress:
         bar = progress.add_task(spec.name, total=spec.runs, last="")
 
@@ -131,26 +144,29 @@ def cmd_experiment(args: argparse.Namespace) -> int:
                                                  f"{row['agents']}){cap} rep {row['rep']}{status}")
 
         try:
-            outcome = run(spec, Path(args.out), on_row)
+            outcome = run(spec, Path(args.out), on_row, args.format, args.jobs)
         except OSError as exc:
             return _fail(f"{args.out}: {exc.strerror or exc}")
-    console.print(f"{len(outcome.rows)} runs, {len(outcome.failed)} failed; wrote:")
+    stuck = outcome.unconverged
+    console.print(f"{len(outcome.rows)} runs, {len(outcome.failed)} failed, {len(stuck)} did "
+                  f"not converge (max_rounds); wrote:")
     for f in outcome.files:
         console.print(f"  {f}")
-    return 1 if outcome.failed else 0
+    for r in stuck:
+        console.print(f"[red]not converged:[/] {r['algorithm']} ({r['tasks']},{r['agents']}) "
+                      f"capacity {'on' if r.get('capacity') else 'off'} seed {r['seed']}")
+    return 1 if outcome.failed or stuck else 0
 
 
 def cmd_render(args: argparse.Namespace) -> int:
-    from .render import render
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeRemainingColumn
+
+    from .render import output_kind, render
     from .runview import RunFileError, load_run
 
     out = Path(args.output)
-    kind = args.kind or ("animation" if out.suffix.lower() in (".gif", ".html") else "routes")
-    if kind != "animation" and out.suffix.lower() != ".png":
-        return _fail(f"-o: {kind} is drawn as PNG; name the output FILE.png")
-    if kind == "animation" and out.suffix.lower() not in (".gif", ".html"):
-        return _fail("-o: an animation is a .gif or a self-contained .html page")
     try:
+        kind = output_kind(args.kind, out)
         view = load_run(args.file, args.instance)
         if kind == "animation" and view.moves is None:
             return _fail(f"{args.file}: plan: an animation needs a plan or a report, "
@@ -158,12 +174,27 @@ def cmd_render(args: argparse.Namespace) -> int:
         if kind != "animation" and not view.stops:
             return _fail(f"{args.file}: allocation: a plan file has no routes; "
                          f"render its report, or use --kind animation")
-        render(view, kind, out)
+        console = Console(stderr=True)
+        progress = Progress(f"drawing {out.name}", BarColumn(), MofNCompleteColumn(),
+                            TimeRemainingColumn(), console=console, transient=True)
+        bar = []
+
+        def on_progress(done: int, total: int) -> None:  # shown once a render reports
+            if not bar:
+                progress.start()
+                bar.append(progress.add_task("frames", total=total))
+            progress.update(bar[0], completed=done)
+
+        try:
+            render(view, kind, out, on_progress)
+        finally:
+            if bar:
+                progress.stop()
     except (RunFileError, ValueError) as exc:
         return _fail(str(exc))
     except OSError as exc:
         return _fail(f"{out}: {exc.strerror or exc}")
-    Console(stderr=True).print(f"wrote {out}")
+    console.print(f"wrote {out}")
     return 0
 
 

@@ -43,6 +43,13 @@ class _Bad:
 def read_json(path: str | Path, *, max_bytes: int = MAX_BYTES,
               max_depth: int = MAX_DEPTH) -> Any:
     """The parsed contents of `path`, or `InputFileError` naming the file."""
+    return parse_json(read_text(path, max_bytes=max_bytes), str(path), max_depth=max_depth)
+
+
+def read_text(path: str | Path, *, max_bytes: int = MAX_BYTES) -> str:
+    """The UTF-8 text of a regular file of at most `max_bytes`, or `InputFileError`. Opened
+    without blocking and checked with `fstat` first, so a FIFO or a device is refused rather
+    than read forever."""
     source = str(path)
     try:
         fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0))
@@ -66,11 +73,10 @@ def read_json(path: str | Path, *, max_bytes: int = MAX_BYTES,
     if len(raw) > max_bytes:
         raise InputFileError(source, "file", f"more than the {max_bytes} bytes this program reads")
     try:
-        text = raw.decode("utf-8-sig")
+        return raw.decode("utf-8-sig")
     except UnicodeDecodeError as exc:
         raise InputFileError(source, "file", f"not UTF-8 text (byte {exc.start}: "
                                              f"0x{raw[exc.start]:02x}); a binary file?") from None
-    return parse_json(text, source, max_depth=max_depth)
 
 
 def parse_json(text: str, source: str, *, max_depth: int = MAX_DEPTH) -> Any:
@@ -108,9 +114,21 @@ def _walk(data: Any, source: str, max_depth: int) -> None:
 
 
 def canonical_json(data: Any) -> str:
-    """Sorted keys, no whitespace, ASCII only: equal documents give equal text."""
-    return json.dumps(data, sort_keys=True, separators=(",", ":"), ensure_ascii=True,
+    """Sorted keys, no whitespace, ASCII only, and a whole number written as an integer
+    (`5.0` as `5`; other numbers in Python's shortest form): equal documents give equal text,
+    whichever tool wrote their numbers."""
+    return json.dumps(_whole(data), sort_keys=True, separators=(",", ":"), ensure_ascii=True,
                       allow_nan=False)
+
+
+def _whole(value: Any) -> Any:
+    if isinstance(value, float) and value.is_integer() and abs(value) < 2**53:
+        return int(value)
+    if isinstance(value, dict):
+        return {k: _whole(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_whole(v) for v in value]
+    return value
 
 
 def _no_constant(name: str) -> Any:

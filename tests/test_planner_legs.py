@@ -10,7 +10,7 @@ import pytest
 
 from gcbha.planner.api import Budget, PlanningError, plan
 from gcbha.planner.legs import BODY, Failure, LegPlanner
-from gcbha.planner.service import PlannerService
+from gcbha.swarm.service import PlannerService
 from gcbha.planner.validate import validate
 from gcbha.scenarios.generate import generate_instance
 from gcbha.scenarios.grid import GridMap
@@ -193,10 +193,10 @@ def test_swarm_with_late_planner_replies_stays_conflict_free(seed, monkeypatch):
     """Every third reply of the planner service comes after the robot stopped waiting for it
     (the path was planned and reserved all the same): the robot asks again at once, from
     where it still stands, and the service reserves it there. No footprints overlap."""
-    from gcbha.agents.launcher import SwarmOptions
-    from gcbha.agents.report import build_report
-    from gcbha.agents.scenario import Scenario
-    from gcbha.agents.swarm import run_inprocess
+    from gcbha.swarm.options import SwarmOptions
+    from gcbha.swarm.report import build_report
+    from gcbha.swarm.scenario import Scenario
+    from gcbha.swarm.memory_fleet import run_inprocess
     from gcbha.transport.clock import run_virtual
 
     handle = PlannerService._handle
@@ -287,3 +287,39 @@ def test_where_a_robot_asked_from_is_held_until_it_confirms_its_path():
     assert lp.request(0, 1, 1, (4, 1), 5.0, [(2, 1)]).ok
     assert lp.request(0, 1, 1, (4, 1), 6.0, [(1, 1)]).ok  # the next request lifts it too
     assert set(res.owner_parked[BODY]) == {x((4, 1))}
+
+
+def test_etas_are_the_planned_arrivals_and_late_names_the_deadlines_missed():
+    from gcbha.planner.legs import etas_of, late
+    lp = LegPlanner(corridor(), [agent(0, (0, 1)), agent(1, (8, 1))])
+    leg = lp.request(0, 1, 1, (0, 1), 0.0, [(3, 1), (1, 1)], hold_until=2.0)
+    assert leg.ok and leg.etas == [5.0, 7.0]  # held 2, three cells, back two
+    assert etas_of(leg.moves, leg.tick, 1, (0, 1), [(3, 1), (1, 1)]) == leg.etas
+    assert lp.etas(0) == leg.etas
+    assert late(leg.etas, [6.0, 6.5]) == [1]
+    assert late(leg.etas, [None, 8.0], margin=1.5) == [1]  # within the margin of t_end
+    assert late([None], [100.0]) == [0]  # never reached: missed
+    # robot 1 comes down the corridor into the bay at ticks 12-17: robot 0's path to (7, 1)
+    # waits for it, and its ETA says so where a distance estimate (6 cells) would not
+    assert lp.request(1, 1, 1, (8, 1), 0.0, [(4, 2)], hold_until=12.0).ok
+    leg = lp.request(0, 1, 1, (1, 1), 7.0, [(7, 1)])
+    assert leg.ok and leg.etas[0] > 7.0 + 6
+    assert late(leg.etas, [15.0]) == [0]
+
+
+def test_etas_of_a_2x2_footprint_count_a_target_under_any_of_its_cells():
+    from gcbha.planner.legs import etas_of
+    moves = [(0, 0, 0, 1, 1, 0), (1, 1, 0, 2, 2, 0), (2, 2, 0, 5, 2, 0)]
+    assert etas_of(moves, 0.5, 2, (0, 0), [(2, 1), (3, 0), (9, 9)]) == [0.5, 1.0, None]
+
+
+def test_free_between_sees_paths_and_holds_of_others_even_under_its_own():
+    lp = LegPlanner(corridor(), [agent(0, (0, 1)), agent(1, (8, 1))])
+    w = lp.world
+    x = w.flat((5, 1))
+    assert lp.plan(1, [w.flat((2, 1))], 0)  # robot 1 crosses (5, 1) at tick 3, parks at (2, 1)
+    assert lp.free_between(0, x, 4, 9) and not lp.free_between(0, x, 0, 3)
+    y = w.flat((2, 1))
+    assert lp.free_between(0, y, 0, 5) and not lp.free_between(0, y, 0, 6)
+    lp.reserved.park(0, [y], 1)  # its own hold over robot 1's: robot 1's still counts
+    assert lp.free_between(0, y, 0, 5) and not lp.free_between(0, y, 0, 6)
