@@ -153,23 +153,23 @@ def ablation(console: Console, world: World, scens: list[int], n: int, limit: fl
             res[name][s] = (r.status, r.cost, r.expanded, dt, r.ll.calls)
             console.print(f"  {name} scen {s}: {r.status} soc={r.cost} nodes={r.expanded} "
                           f"ll={r.ll.calls} {dt:.2f}s (cpu {CPU[0]:.2f}s)", highlight=False)
-    common = [s for s in scens if all(res[c][s][0] == "optimal" for c in res)]
-    table = Table(title=f"ablation: {MAP} random scens {scens[0]}..{scens[-1]}, {n} agents, "
-                        f"{limit:.0f} s each; nodes and time summed over the {len(common)} "
-                        "scens every config solved")
-    for col in ("config", "optimal", "= ref soc", "HL nodes", "low-level calls", "s",
-                "s vs full"):
+    table = Table(title=f"ablation: {MAP} random scens {','.join(map(str, scens))}, {n} agents, "
+                        f"{limit:.0f} s each; nodes, calls and time summed over the scens both "
+                        "this config and full solved")
+    for col in ("config", "optimal", "= ref soc", "both solved", "HL nodes", "full's HL nodes",
+                "low-level calls", "s", "full's s"):
         table.add_column(col, justify="right")
-    base_t = sum(res["full"][s][3] for s in common) or 1.0
+    full = res["full"]
     for name in res:
-        ok = sum(1 for s in scens if res[name][s][0] == "optimal")
-        eq = sum(1 for s in scens if res[name][s][0] == "optimal" and str(res[name][s][1]) ==
+        mine = res[name]
+        ok = sum(1 for s in scens if mine[s][0] == "optimal")
+        eq = sum(1 for s in scens if mine[s][0] == "optimal" and str(mine[s][1]) ==
                  ref.get((MAP, "random", s, n), {}).get("soc"))
-        t = sum(res[name][s][3] for s in common)
-        table.add_row(name, f"{ok}/{len(scens)}", str(eq),
-                      str(sum(res[name][s][2] for s in common)),
-                      str(sum(res[name][s][4] for s in common)), f"{t:.1f}",
-                      f"{t / base_t:.2f}x")
+        both = [s for s in scens if mine[s][0] == "optimal" and full[s][0] == "optimal"]
+        table.add_row(name, f"{ok}/{len(scens)}", str(eq), str(len(both)),
+                      str(sum(mine[s][2] for s in both)), str(sum(full[s][2] for s in both)),
+                      str(sum(mine[s][4] for s in both)), f"{sum(mine[s][3] for s in both):.1f}",
+                      f"{sum(full[s][3] for s in both):.1f}")
     console.print(table)
     console.print(f"end: {load_avg()}", highlight=False)
 
