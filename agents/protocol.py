@@ -5,8 +5,11 @@ from typing import Any
 
 import numpy as np
 
+from collections.abc import Mapping
+from types import MappingProxyType
+
 from gcbha.scenarios.model import Task
-from gcbha.transport.messages import BID_ROW, F64S, Message
+from gcbha.transport.messages import Body, Count, Finite, Message, packed_problem
 
 from .core import ConsensusState
 
@@ -63,6 +66,85 @@ def state_from_body(src: int, b: dict[str, Any]) -> ConsensusState:
         sender=src,
         winners=dict(zip(rows["task"].tolist(), zip(rows["winner"].tolist(),
                                                     rows["bid"].tolist()))),
-        stamps=np.frombuffer(b["stamps"], dtype=F64S.dtype),
+        stamps=np.frombuffer(b["stamps"], dtype=STAMP),
         final=dict(b["committed"]),
     )
+
+
+# --- the bodies of the robots' messages (typed: gcbha.transport.messages.Body) -----------
+BID_ROW = np.dtype([("task", "<i8"), ("winner", "<i8"), ("bid", "<f8")])  # packed bids
+STAMP = np.dtype("<f8")  # packed stamps: one per fleet member, in the fleet's order
+XY = tuple[Finite, Finite]
+MOVE = tuple[Finite, Finite, Finite, Finite, Finite, Finite]
+
+
+class TaskBody(Body):
+    id: Count
+    pickup: XY
+    delivery: XY
+    t_start: Finite
+    t_end: Finite
+    request: Finite
+    cargo: str
+    value: Finite
+    parent: int | None
+
+
+class Tasks(Body):
+    tasks: list[TaskBody]
+
+
+class State(Body):
+    bids: bytes  # BID_ROW rows
+    stamps: bytes  # STAMP rows (-inf: never heard of)
+    committed: list[tuple[int, int]]
+    delivered: list[int]
+    dead: list[tuple[int, int]]
+    status: str
+
+    def problem(self) -> str | None:
+        return (packed_problem(self.bids, 3, (2,), "body.bids")  # BID_ROW: the bid floats
+                or packed_problem(self.stamps, 1, (0,), "body.stamps", neg_inf=True))
+
+
+class Delivery(Body):
+    task: int
+    agent: int
+    t: Finite
+    pickup_t: Finite
+
+
+class PlanRequest(Body):
+    agent: int
+    size: int
+    speed: int
+    start: XY
+    t0: Finite
+    targets: list[XY]
+    hold_until: Finite  # stay at `start` until then first (0: no hold)
+
+
+class PlanAck(Body):  # got the path asked for at `t0`
+    agent: int
+    t0: Finite
+
+
+class PlanReply(Body):
+    agent: int
+    ok: bool
+    moves: list[MOVE]
+    tick: Finite
+    solver: str
+    reason: str
+
+
+class Replan(Body):
+    """The planner to robots whose reserved paths cross a robot that went silent (a body it
+    holds now), each with the time it did: stop before it and ask again."""
+
+    robots: list[tuple[int, Finite]]
+
+
+BODIES: Mapping[str, type[Body]] = MappingProxyType({
+    "tasks": Tasks, "state": State, "delivery": Delivery, "plan_request": PlanRequest,
+    "plan_ack": PlanAck, "plan_reply": PlanReply, "replan": Replan})

@@ -1,6 +1,11 @@
 """Transport figures: Zenoh latency and throughput on loopback, in-memory bus throughput.
 
-    /work/venv/bin/python bench/transport.py [--pings 2000] [--flood 20000] [--quick]
+    python bench/transport.py [--pings 2000] [--flood 20000] [--quick]
+        [--old-messages OLD/transport/messages.py] [--decode-only]
+
+With `--old-messages` (the module of an older checkout, e.g. `git worktree add /tmp/old
+main`), it also times decoding one signed state (3.6 KB of bids) with the old module and
+this one, in the same run.
 
 Zenoh runs use a real router process and a real probe process (``gcbha.transport.probe``);
 "via router" means both ends are clients, so every message crosses the router; "peer mesh"
@@ -22,7 +27,9 @@ import numpy as np
 
 from gcbha.transport.clock import run_virtual
 from gcbha.transport.memory import MemoryBus
-from gcbha.transport.messages import BID_ROW, Decoder, Sender
+from gcbha.agents.protocol import BID_ROW
+from gcbha.swarm.summary import PROTOCOL
+from gcbha.transport.messages import Decoder, Sender
 from gcbha.transport.zenoh import ZenohTransport, free_port
 
 ROWS: list[tuple[str, str]] = []
@@ -164,7 +171,7 @@ def state_payload(sender: Sender, tasks: int) -> bytes:
 def memory_bus(endpoints: int, messages: int, faults: dict | None, decode: bool,
                tasks: int) -> tuple[int, float]:
     async def main() -> int:
-        dec = Decoder("bench") if decode else None
+        dec = Decoder("bench", protocol=PROTOCOL) if decode else None
         bus = MemoryBus("bench", np.random.default_rng(0), faults, decoder=dec)
         eps = [bus.endpoint(str(i)) for i in range(endpoints)]
         count = 0
@@ -175,7 +182,7 @@ def memory_bus(endpoints: int, messages: int, faults: dict | None, decode: bool,
 
         for ep in eps:
             (ep.subscribe_messages if decode else ep.subscribe)("state", on)
-        senders = [Sender("bench", i) for i in range(endpoints)]
+        senders = [Sender("bench", i, protocol=PROTOCOL) for i in range(endpoints)]
         payloads = [state_payload(s, tasks) for s in senders]
         for k in range(messages):
             i = k % endpoints
@@ -191,16 +198,62 @@ def memory_bus(endpoints: int, messages: int, faults: dict | None, decode: bool,
     return count, time.perf_counter() - t0
 
 
+def state_body(rows: int = 150, fleet: int = 50) -> dict:
+    """A robot's state as the swarm sends it: `rows` bids packed (24 bytes each), stamps."""
+    return {"bids": np.array([(j, j % fleet, 10.0 + j) for j in range(rows)],
+                             dtype=BID_ROW).tobytes(),
+            "stamps": np.ones(fleet).tobytes(), "committed": [[j, j % fleet] for j in range(20)],
+            "delivered": list(range(10)), "dead": [[3, 0]], "status": "bidding"}
+
+
+def decode_times(old_path: str | None, n: int) -> None:
+    """Microseconds per decode (validated, signed) of one state, old module vs this one."""
+    import importlib.util
+
+    body = state_body()
+    timings = {}
+    new_dec = Decoder("bench", key="k", run="r", protocol=PROTOCOL, cache_size=0)
+    new_payload = Sender("bench", 3, 0, "k", "r", protocol=PROTOCOL).encode("state", body, 1.0)
+    cases = [("this checkout (msgspec)", new_dec, new_payload)]
+    if old_path:
+        spec = importlib.util.spec_from_file_location("old_messages", old_path)
+        old = sys.modules["old_messages"] = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(old)
+        old_dec = old.Decoder("bench", key="k", cache_size=0)
+        old_sender = old.Sender("bench", 3, 0, "k")
+        cases.insert(0, ("old schema language", old_dec, old_sender.encode("state", body, 1.0)))
+    for label, dec, payload in cases:
+        assert dec.decode(payload) is not None, label
+        best = float("inf")
+        for _ in range(5):
+            t0 = time.perf_counter()
+            for _ in range(n):
+                dec.decode(payload)
+            best = min(best, (time.perf_counter() - t0) / n * 1e6)
+        timings[label] = best
+        row(f"decode a signed state of {len(payload)} B, {label}", f"{best:.1f} us")
+    if len(timings) == 2:
+        old_us, new_us = timings.values()
+        row("decode time, old / this", f"{old_us / new_us:.2f}x")
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--pings", type=int, default=2000)
     ap.add_argument("--flood", type=int, default=20000)
     ap.add_argument("--size", type=int, default=256, help="payload bytes")
     ap.add_argument("--quick", action="store_true", help="a tenth of the work")
+    ap.add_argument("--old-messages", default=None, metavar="FILE",
+                    help="transport/messages.py of an older checkout, to time decoding against")
+    ap.add_argument("--decode-only", action="store_true", help="only the decode timings")
     args = ap.parse_args()
     if args.quick:
         args.pings, args.flood = args.pings // 10, args.flood // 10
-    print(f"gcbha transport bench: {os.cpu_count()} cores, payload {args.size} B")
+    print(f"gcbha transport bench: {os.cpu_count()} cores, payload {args.size} B, "
+          f"load average {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
+    decode_times(args.old_messages, 2000 if args.quick else 20000)
+    if args.decode_only:
+        return 0
 
     r, ep = router()
     try:

@@ -2,8 +2,8 @@
 
 Entry points (pure functions, see api.py): `plan(grid, agents, targets, constraints, budget,
 release=...)` and `plan_leg(...)` for one robot's next leg; `legs.LegPlanner` is the one leg
-planner with reservations (lifelong mode and the swarm's planner service, gcbha.swarm.service, both drive it);
-`validate.validate` checks any plan;
+planner with reservations (lifelong mode and the swarm's planner service,
+gcbha.swarm.service, both drive it); `validate.validate` checks any plan;
 `planfile.read_plan` / `write_plan` do `gcbha.plan/1`.
 
 Modules, one job each: world (flat grid tables), paths (a path and its occupancy), constraints,

@@ -17,10 +17,11 @@ import numpy as np
 from gcbha.planner.distance import Estimator
 from gcbha.transport.base import NoResponder, RequestTimeout, Transport, TransportError
 from gcbha.transport.freshness import Freshness
-from gcbha.transport.messages import F64S, Decoder, Message, Sender
+from gcbha.transport.messages import Decoder, Message, Sender
 
 from gcbha.agents.member import EXECUTING, Commit, SwarmMember
-from gcbha.agents.protocol import LAUNCHER, PLANNER, message_state, state_body, task_from_body
+from gcbha.agents.protocol import (LAUNCHER, PLANNER, STAMP, message_state, state_body,
+                                   task_from_body)
 from gcbha.agents.tasks import RoutePoint
 from gcbha.agents.trip import Move, Trip
 
@@ -93,14 +94,14 @@ class RobotActor:
                 m.on_tasks([task_from_body(t) for t in fresh], now)
         elif msg.type == "state" and isinstance(msg.src, int) and msg.src != m.id:
             b = msg.body
-            if len(b["stamps"]) != F64S.dtype.itemsize * len(m.roster) \
+            if len(b["stamps"]) != STAMP.itemsize * len(m.roster) \
                     or msg.src not in m.core.pos:
                 self.transport.stats.dropped_malformed += 1  # not of this fleet
                 return
             m.count_state(msg.src, msg.inc, msg.seq)
             key = (msg.inc, b["bids"], b["committed"], b["delivered"])
             if self._last.get(msg.src) == key and m.on_repeat(
-                    msg.src, msg.inc, now, np.frombuffer(b["stamps"], dtype=F64S.dtype)):
+                    msg.src, msg.inc, now, np.frombuffer(b["stamps"], dtype=STAMP)):
                 return  # a heartbeat: nothing to merge (and no need to build its state)
             self._last[msg.src] = key
             m.on_state(msg.src, msg.inc, message_state(msg), b["delivered"], now)

@@ -17,7 +17,6 @@ from gcbha.planner.legs import LegPlanner
 from gcbha.scenarios.model import Agent, Instance
 from gcbha.transport.base import member_token
 from gcbha.transport.memory import MemoryBus, MemoryEndpoint
-from gcbha.transport.messages import Decoder, Sender
 
 from .actor import RobotActor
 from .options import SwarmOptions, with_credentials
@@ -25,6 +24,7 @@ from .report import RobotRecord, RunFacts
 from .run import Observer, ProgressFn, parking, real_tasks, restarted, run
 from .scenario import Crash, Scenario, link_faults
 from .service import PlannerService
+from .summary import make_decoder, make_sender
 
 
 @dataclass
@@ -51,7 +51,7 @@ class MemoryFleet:
         self.notify: Callable[[str], None] | None = None  # told at once of a robot's death
         self.epoch = 0.0
         self.slots: dict[int, RobotSlot] = {}
-        self.decoder = Decoder(options.swarm, key=options.swarm_key, run=options.run)
+        self.decoder = make_decoder(options.swarm, options.swarm_key, options.run)
         rng = np.random.default_rng(options.seed)
         self.bus = MemoryBus(options.swarm, np.random.default_rng(rng.integers(2**63)),
                              link_faults(scenario.link, options.time_unit),
@@ -62,7 +62,8 @@ class MemoryFleet:
         self._exact = Exact(instance.grid)
         self._homes = parking(instance)
         self._groupings: dict = {}  # Alg. 3 once per announcement batch, not once per robot
-        self._announcer = Sender(options.swarm, LAUNCHER, 0, options.swarm_key, options.run)
+        self._announcer = make_sender(options.swarm, LAUNCHER, 0, options.swarm_key,
+                                      options.run)
         self._t0 = 0.0
         self._stopped = False
 
@@ -82,7 +83,8 @@ class MemoryFleet:
             self._obs.subscribe_messages(topic, self.observer.on_message)
         self.planner = PlannerService(
             LegPlanner(self.instance.grid, self.instance.agents), self.bus.endpoint(PLANNER),
-            Sender(o.swarm, PLANNER, 0, o.swarm_key, o.run), self.decoder, clock=self.now,
+            make_sender(o.swarm, PLANNER, 0, o.swarm_key, o.run), self.decoder,
+            clock=self.now,
             notice_every_s=o.time_unit)
         for a in self.instance.agents:
             self._start_robot(a, 0, 0.0)
@@ -93,7 +95,8 @@ class MemoryFleet:
         ep.declare_member(member_token(agent.id, inc))  # the planner watches who leaves
         member = SwarmMember(agent, self.instance.agents, self._est, self._config, inc=inc,
                              started=now, home=self._homes[agent.id], groupings=self._groupings)
-        actor = RobotActor(member, ep, Sender(o.swarm, agent.id, inc, o.swarm_key, o.run),
+        actor = RobotActor(member, ep,
+                           make_sender(o.swarm, agent.id, inc, o.swarm_key, o.run),
                            self.decoder, o.time_unit, travel=self._exact,
                            max_skew=2 * o.dead_after)
         task = asyncio.create_task(actor.run(self._t0), name=f"robot-{agent.id}")

@@ -51,14 +51,14 @@ from gcbha.planner.distance import Exact
 from gcbha.scenarios.formats import load_instance
 from gcbha.scenarios.model import Instance
 from gcbha.transport.base import member_token, parse_token
-from gcbha.transport.messages import Decoder, Message, Sender
+from gcbha.transport.messages import Decoder, Sender
 
 from .actor import RobotActor
 from .process import (Control, ProcessConfig, RobotSpec, StopSignals, close_session,
                       open_session)
 from .run import parking
 from .scenario import link_faults
-from .summary import summary_body
+from .summary import make_decoder, make_sender, summary_body
 
 log = logging.getLogger(__name__)
 
@@ -92,7 +92,7 @@ async def run_robots(cfg: ProcessConfig, specs: list[RobotSpec],
     homes = parking(instance)
     exact = Exact(instance.grid)  # the actor's travel-time lower bound, as in run_swarm
     link = link_faults(cfg.link, opts.time_unit)
-    decoder = Decoder(opts.swarm, key=opts.swarm_key, run=opts.run)
+    decoder = make_decoder(opts.swarm, opts.swarm_key, opts.run)
     loop = asyncio.get_running_loop()
     stop = asyncio.Event()
     signals = StopSignals(stop, cfg.stop_on_eof)
@@ -108,8 +108,8 @@ async def run_robots(cfg: ProcessConfig, specs: list[RobotSpec],
             rng = np.random.default_rng([opts.seed, spec.id, spec.inc])
             t = ZenohTransport(session, str(spec.id), opts.swarm, faults=link, rng=rng,
                                decoder=decoder, owns_session=False, shared=shared)
-            robots.append(_Robot(spec, t, Sender(opts.swarm, spec.id, spec.inc, opts.swarm_key,
-                                                 opts.run or "")))
+            robots.append(_Robot(spec, t, make_sender(opts.swarm, spec.id, spec.inc,
+                                                      opts.swarm_key, opts.run)))
         control = robots[0].transport
         heard = Control(decoder, [r.sender for r in robots], opts.time_unit, stop)
         epoch = heard.epoch

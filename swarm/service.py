@@ -28,10 +28,10 @@ from typing import Any
 from gcbha.planner.legs import Leg, LegPlanner
 from gcbha.scenarios.formats import load_instance
 from gcbha.transport.base import TransportError, parse_token
-from gcbha.transport.messages import Decoder, Message, Sender
 
 from .process import (PLANNER, Control, ProcessConfig, StopSignals, close_session,
                       open_session)
+from .summary import make_decoder, make_sender
 
 __all__ = ["Leg", "LegPlanner", "PlannerService", "run_planner"]
 
@@ -172,11 +172,11 @@ async def run_planner(cfg: ProcessConfig, ready: Callable[[], None] | None = Non
     session = await open_session(cfg)
     transport = service = None
     try:
-        decoder = Decoder(opts.swarm, key=opts.swarm_key, run=opts.run)
+        decoder = make_decoder(opts.swarm, opts.swarm_key, opts.run)
         transport = ZenohTransport(session, PLANNER, opts.swarm, decoder=decoder,
                                    owns_session=False)
         planner = LegPlanner(instance.grid, instance.agents)
-        sender = Sender(opts.swarm, PLANNER, 0, opts.swarm_key, opts.run or "")
+        sender = make_sender(opts.swarm, PLANNER, 0, opts.swarm_key, opts.run)
         heard = Control(decoder, [sender], opts.time_unit, stop)
 
         def clock() -> float | None:  # the swarm's time, once it has started

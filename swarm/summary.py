@@ -1,11 +1,19 @@
-"""A robot's `summary`, both ways: what a robot process sends of what its actor executed,
-and how the launcher rebuilds the actor's `Executed` record from it (the report's input)."""
+"""The processes' messages: `start`, `stop`, and a robot's `summary` both ways (what a robot
+process sends of what its actor executed, and how the launcher rebuilds the actor's
+`Executed` record from it, the report's input); and `PROTOCOL`, every message type of a
+swarm."""
 from __future__ import annotations
 
 import math
 from typing import Any
 
+from collections.abc import Mapping
+from types import MappingProxyType
+
+from gcbha.agents.protocol import BODIES as ROBOT_BODIES
+from gcbha.agents.protocol import MOVE, XY
 from gcbha.agents.tasks import RoutePoint
+from gcbha.transport.messages import Body, Decoder, Finite, Sender
 
 from .actor import Executed, RobotActor
 
@@ -65,3 +73,42 @@ def executed_from_summary(body: dict, pieces: dict, killed_at: float | None = No
 def killed_at(faults: list[dict]) -> dict[tuple[int, int], float]:
     """(robot, incarnation) -> when the launcher killed it (time units)."""
     return {(f["robot"], f["inc"]): f["t"] for f in faults if f["event"] == "crash"}
+
+
+class Start(Body):
+    epoch: Finite  # the Unix time of the swarm's time zero
+
+
+class Stop(Body):
+    reason: str
+
+
+class Summary(Body):
+    agent: int
+    final: bool
+    pos: XY
+    moves: list[MOVE]
+    leg: list[MOVE]  # the path being walked
+    tick: Finite
+    events: list[tuple[int, str, Finite]]
+    committed: list[tuple[int, str, Finite, Finite, Finite]]
+    plan_failures: int
+    views: list[tuple[int, int]]
+    counters: list[tuple[str, int]]
+
+
+BODIES: Mapping[str, type[Body]] = MappingProxyType(
+    {"start": Start, "stop": Stop, "summary": Summary})
+# every message of a swarm: the robots' and the processes'
+PROTOCOL: Mapping[str, type[Body]] = MappingProxyType({**ROBOT_BODIES, **BODIES})
+
+
+def make_sender(swarm: str, src: int | str, inc: int, key: str | bytes | None, run: str | None
+           ) -> Sender:
+    """A sender of this swarm's messages."""
+    return Sender(swarm, src, inc, key, run or "", protocol=PROTOCOL)
+
+
+def make_decoder(swarm: str, key: str | bytes | None, run: str | None) -> Decoder:
+    """A decoder of this swarm's messages (of run `run`; None: of any run until told)."""
+    return Decoder(swarm, key=key, run=run, protocol=PROTOCOL)

@@ -46,7 +46,7 @@ from gcbha.agents.protocol import LAUNCHER
 from gcbha.scenarios.formats import save_instance
 from gcbha.scenarios.model import Instance
 from gcbha.transport.base import member_token, parse_token
-from gcbha.transport.messages import Decoder, Message, Sender
+from gcbha.transport.messages import Message
 
 from .options import SwarmOptions, ZenohOptions, wall_dead_after, with_credentials
 from .procs import Processes, auto_agents_per_process, zenoh_mode
@@ -54,7 +54,7 @@ from .process import PLANNER, ProcessConfig
 from .report import RobotRecord, RunFacts
 from .run import Observer, ProgressFn, real_tasks, run
 from .scenario import Crash, Scenario
-from .summary import executed_from_summary, killed_at, stood
+from .summary import make_decoder, make_sender, executed_from_summary, killed_at, stood
 
 log = logging.getLogger(__name__)
 
@@ -133,7 +133,8 @@ class ZenohFleet:
         self.run_dir = Path(zopts.run_dir or tempfile.mkdtemp(prefix="gcbha-zenoh-"))
         self.endpoint = zopts.router
         self._router = self._transport = None
-        self._announcer = Sender(options.swarm, LAUNCHER, 0, options.swarm_key, options.run)
+        self._announcer = make_sender(options.swarm, LAUNCHER, 0, options.swarm_key,
+                                      options.run)
         self._interrupted = asyncio.Event()
         self._t0 = 0.0
         self._last_rss = 0.0
@@ -172,7 +173,7 @@ class ZenohFleet:
         self.procs = Processes(pcfg, zopts, self.run_dir, faults_path)
         self._transport = t = await ZenohTransport.open(
             LAUNCHER, options.swarm, router=self.endpoint, mode=mode, lease_s=zopts.lease_s,
-            decoder=Decoder(options.swarm, key=options.swarm_key, run=options.run))
+            decoder=make_decoder(options.swarm, options.swarm_key, options.run))
         for topic in ("state", "delivery"):
             t.subscribe_messages(topic, self.observer.on_message)
         t.subscribe_messages("summary", self.collector.on_summary)

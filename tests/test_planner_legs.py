@@ -11,6 +11,7 @@ import pytest
 from gcbha.planner.api import Budget, PlanningError, plan
 from gcbha.planner.legs import BODY, Failure, LegPlanner
 from gcbha.swarm.service import PlannerService
+from gcbha.swarm.summary import PROTOCOL
 from gcbha.planner.validate import validate
 from gcbha.scenarios.generate import generate_instance
 from gcbha.scenarios.grid import GridMap
@@ -93,13 +94,14 @@ def test_service_drops_a_stale_request_and_keeps_the_newer_path():
     grid = corridor()
     lp = LegPlanner(grid, [agent(0, (0, 1))])
     bus = Bus()
-    PlannerService(lp, bus, Sender("s", "planner"), Decoder("s"))
-    robot = Sender("s", 0)
+    PlannerService(lp, bus, Sender("s", "planner", protocol=PROTOCOL),
+                   Decoder("s", protocol=PROTOCOL))
+    robot = Sender("s", 0, protocol=PROTOCOL)
     body = {"agent": 0, "size": 1, "speed": 1, "start": [0, 1], "t0": 0.0,
             "targets": [[3, 1]], "hold_until": 0.0}
     old = robot.encode("plan_request", body, 0.0)
     new = robot.encode("plan_request", {**body, "targets": [[5, 1]]}, 0.0)
-    dec = Decoder("s")
+    dec = Decoder("s", protocol=PROTOCOL)
     first = dec.decode(asyncio.run(bus.handler(new)))
     assert first.body["ok"]
     stale = dec.decode(asyncio.run(bus.handler(old)))  # delivered late: must not replace it

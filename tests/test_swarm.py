@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from gcbha.swarm.summary import PROTOCOL
 from gcbha.swarm.options import SwarmOptions
 from gcbha.swarm.run import real_tasks
 from gcbha.swarm.report import build_report
@@ -101,10 +102,11 @@ def test_a_robot_cancelled_as_it_is_woken_stops():
 
     inst = generate_instance(np.random.default_rng(3), 2, 2)
     agent = inst.agents[0]
-    decoder = Decoder("gcbha")
+    decoder = Decoder("gcbha", protocol=PROTOCOL)
     bus = MemoryBus("gcbha", np.random.default_rng(0), decoder=decoder)
     member = SwarmMember(agent, inst.agents, make_estimator("eq8", inst.grid, inst.layout))
-    actor = RobotActor(member, bus.endpoint(str(agent.id)), Sender("gcbha", agent.id), decoder)
+    actor = RobotActor(member, bus.endpoint(str(agent.id)),
+                       Sender("gcbha", agent.id, protocol=PROTOCOL), decoder)
 
     async def main() -> bool:
         robot = asyncio.create_task(actor.run(asyncio.get_running_loop().time()))
@@ -247,17 +249,18 @@ def test_a_state_from_outside_the_fleet_is_dropped_and_counted():
     inst = generate_instance(np.random.default_rng(0), 3, 2)
     d = make_estimator("eq8", inst.grid, inst.layout)
     member = SwarmMember(inst.agents[0], inst.agents, d)
-    decoder = Decoder("sw")
+    decoder = Decoder("sw", protocol=PROTOCOL)
 
     async def main():
         bus = MemoryBus("sw", np.random.default_rng(0), {})
-        actor = RobotActor(member, bus.endpoint("0"), Sender("sw", 0, 0), decoder)
+        actor = RobotActor(member, bus.endpoint("0"), Sender("sw", 0, 0, protocol=PROTOCOL),
+                           decoder)
         forged = {5: (1, 1e9)}
         cases = [(1, np.zeros(2)),  # a fleet of two
                  (999, np.zeros(3))]  # a sender outside the fleet
         for src, stamps in cases:
             body = state_body(ConsensusState(src, forged, stamps), [], [], "bidding")
-            msg = decoder.decode(Sender("sw", src, 0).encode("state", body, 0.0))
+            msg = decoder.decode(Sender("sw", src, 0, protocol=PROTOCOL).encode("state", body, 0.0))
             assert msg is not None
             actor._on_message("state", msg)
         return actor.transport.stats.dropped_malformed

@@ -9,6 +9,7 @@ import json
 import numpy as np
 import pytest
 
+from gcbha.swarm.summary import PROTOCOL
 from gcbha.agents.protocol import LAUNCHER, task_body
 from gcbha.scenarios.formats import save_instance
 from gcbha.scenarios.generate import generate_instance
@@ -62,8 +63,8 @@ def test_unsigned_and_wrongly_signed_deliveries_are_dropped(clean):
     async def attack(fleet):
         ep = fleet.bus.endpoint("intruder")
         for key in (None, "wrong"):
-            for payload in forged_deliveries(fleet.instance, Sender("gcbha", 0, 0, key,
-                                                                    fleet.options.run)):
+            sender = Sender("gcbha", 0, 0, key, fleet.options.run, protocol=PROTOCOL)
+            for payload in forged_deliveries(fleet.instance, sender):
                 await ep.publish("delivery", payload)
     inst, fleet, report = swarm(key=None, attack=attack)
     _, _, unkeyed_clean = swarm(key=None)
@@ -78,8 +79,9 @@ def test_signed_deliveries_no_move_supports_are_not_counted(clean):
     async def attack(fleet):
         await asyncio.sleep(4.0)
         ep = fleet.bus.endpoint("intruder")
-        for payload in forged_deliveries(fleet.instance, Sender(
-                "gcbha", 0, 0, KEY, fleet.options.run, seqs={"delivery": 10_000})):
+        sender = Sender("gcbha", 0, 0, KEY, fleet.options.run, seqs={"delivery": 10_000},
+                        protocol=PROTOCOL)
+        for payload in forged_deliveries(fleet.instance, sender):
             await ep.publish("delivery", payload)
     inst, fleet, report = swarm(attack=attack)
     pieces = {t.id: t for t in real_tasks(inst)}
@@ -141,13 +143,13 @@ def test_orders_come_from_the_launcher_alone():
         for t in fake:
             t["id"] += 500
         for src in (0, "planner", "observer"):
-            await ep.publish("tasks", Sender("gcbha", src, 0, KEY, fleet.options.run).encode(
-                "tasks", {"tasks": fake}, 0.5))
+            sender = Sender("gcbha", src, 0, KEY, fleet.options.run, protocol=PROTOCOL)
+            await ep.publish("tasks", sender.encode("tasks", {"tasks": fake}, 0.5))
     inst, fleet, report = swarm(attack=attack)
     known = {t.id for t in real_tasks(inst)}
     for s in fleet.slots.values():
         assert set(s.actor.member.tasks) <= known
-    launcher = Sender("gcbha", LAUNCHER, 0, KEY, fleet.options.run)
+    launcher = Sender("gcbha", LAUNCHER, 0, KEY, fleet.options.run, protocol=PROTOCOL)
     assert launcher.src == "launcher"
 
 
@@ -194,4 +196,4 @@ def test_the_cli_refuses_nonsense_ids_and_sizes_in_one_line(tmp_path, capsys, fi
     code = main(["swarm", "--instance", str(path), "--quiet"])
     err = capsys.readouterr().err.strip()
     assert code == 2 and len(err.splitlines()) == 1, err
-    assert "Traceback" not in err and "instance" in err
+    assert "Traceback" not in err and str(path) in err

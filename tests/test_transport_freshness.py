@@ -2,6 +2,7 @@
 stamps within a skew of the receiver's clock."""
 from __future__ import annotations
 
+from gcbha.swarm.summary import PROTOCOL
 from gcbha.transport.freshness import Freshness
 from gcbha.transport.messages import Decoder, Message, Sender
 
@@ -40,14 +41,15 @@ def test_stamps_far_from_the_receivers_clock_are_refused():
 
 
 def test_a_message_of_another_run_is_foreign():
-    ours, theirs = Sender("sw", 1, 0, "k", "run-a"), Sender("sw", 1, 0, "k", "run-b")
-    d = Decoder("sw", key="k", run="run-a")
+    ours = Sender("sw", 1, 0, "k", "run-a", protocol=PROTOCOL)
+    theirs = Sender("sw", 1, 0, "k", "run-b", protocol=PROTOCOL)
+    d = Decoder("sw", key="k", run="run-a", protocol=PROTOCOL)
     assert d.decode(ours.encode("delivery", {"task": 1, "agent": 1, "t": 1.0,
                                              "pickup_t": 0.0}, 1.0)) is not None
     assert d.decode(theirs.encode("delivery", {"task": 1, "agent": 1, "t": 1.0,
                                                "pickup_t": 0.0}, 1.0)) is None
     assert d.dropped["foreign_run"] == 1
-    anyone = Decoder("sw", key="k")  # not yet told its run
+    anyone = Decoder("sw", key="k", protocol=PROTOCOL)  # not yet told its run
     assert anyone.decode(theirs.encode("stop", {"reason": "x"}, 0.0)).run == "run-b"
     anyone.adopt_run("run-a")
     assert anyone.decode(theirs.encode("stop", {"reason": "x"}, 0.0)) is None

@@ -7,6 +7,7 @@ import asyncio
 import numpy as np
 import pytest
 
+from gcbha.swarm.summary import PROTOCOL
 from gcbha.transport.base import NoResponder, RequestFailed, RequestTimeout, TransportClosed
 from gcbha.transport.clock import run_virtual
 from gcbha.transport.memory import MemoryBus
@@ -130,9 +131,10 @@ def test_range_changes_as_robots_move():
 
 
 def test_decoder_drops_malformed_and_delivers_messages():
-    dec = Decoder("sw", key=b"k")
+    dec = Decoder("sw", key=b"k", protocol=PROTOCOL)
     good = encode(Message("delivery", "sw", 1, 0, 1, 0.0,
-                          {"task": 1, "agent": 1, "t": 2.0, "pickup_t": 1.0}), key=b"k")
+                          {"task": 1, "agent": 1, "t": 2.0, "pickup_t": 1.0}), key=b"k",
+                  protocol=PROTOCOL)
 
     async def main():
         b = bus(decoder=dec)
@@ -140,7 +142,8 @@ def test_decoder_drops_malformed_and_delivers_messages():
         msgs, raw = [], inbox(c)
         c.subscribe_messages("delivery", lambda t, m: msgs.append(m))
         for payload in (b"junk", good, encode(Message("delivery", "sw", 1, 0, 2, 0.0,
-                        {"task": 1, "agent": 1, "t": 2.0, "pickup_t": 1.0}))):
+                        {"task": 1, "agent": 1, "t": 2.0, "pickup_t": 1.0}),
+                                                 protocol=PROTOCOL)):
             await a.publish("delivery", payload)
         await asyncio.sleep(0)
         return msgs, raw, b.stats, c.stats

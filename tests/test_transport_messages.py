@@ -1,4 +1,5 @@
-"""Envelope, schemas and HMAC: every drop reason with crafted bytes, round trips, fuzzing."""
+"""Envelope, typed bodies and HMAC: every drop reason with crafted bytes, round trips,
+fuzzing."""
 
 from __future__ import annotations
 
@@ -10,19 +11,23 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from gcbha.swarm.summary import PROTOCOL
+from gcbha.agents.protocol import BID_ROW
 from gcbha.transport.messages import (
-    BID_ROW,
-    BODY_SCHEMAS,
     VERSION,
     Decoder,
     Invalid,
     Message,
     Sender,
     canonical,
-    encode,
     sign,
     swarm_key,
 )
+from gcbha.transport.messages import encode as encode_with
+
+
+def encode(msg, key=None):
+    return encode_with(msg, key, PROTOCOL)
 
 KEY = b"swarm-secret"
 
@@ -74,28 +79,28 @@ def envelope(**over) -> dict:
 
 
 def test_every_type_round_trips_and_ints_widen_to_floats():
-    assert set(BODIES) == set(BODY_SCHEMAS)
-    dec = Decoder("sw")
+    assert set(BODIES) == set(PROTOCOL)
+    dec = Decoder("sw", protocol=PROTOCOL)
     for t in BODIES:
         out = dec.decode(encode(msg(t)))
         assert out is not None and out.type == t and out.src == 3
     reply = dec.decode(encode(msg("plan_reply")))
-    assert reply.body["moves"][0] == [0.0] * 3 + [1.0, 1.0, 0.0]
+    assert list(reply.body["moves"][0]) == [0.0] * 3 + [1.0, 1.0, 0.0]
     assert all(type(v) is float for v in reply.body["moves"][0])
     assert type(dec.decode(encode(msg("delivery"))).body["t"]) is float
     assert not dec.dropped
 
 
 def test_service_source_and_sender_sequence():
-    s = Sender("sw", "planner", inc=2, key=KEY)
-    a, b = (Decoder("sw", key=KEY).decode(s.encode("delivery", BODIES["delivery"], 1.0))
+    s = Sender("sw", "planner", inc=2, key=KEY, protocol=PROTOCOL)
+    a, b = (Decoder("sw", key=KEY, protocol=PROTOCOL).decode(s.encode("delivery", BODIES["delivery"], 1.0))
             for _ in range(2))
     assert a.src == "planner" and a.inc == 2 and a.signed and b.seq == a.seq + 1
 
 
 def test_signed_round_trip_and_canonical_mac():
     data = encode(msg(), key=KEY)
-    out = Decoder("sw", key=KEY).decode(data)
+    out = Decoder("sw", key=KEY, protocol=PROTOCOL).decode(data)
     assert out is not None and out.signed
     obj = msgpack.unpackb(data)
     mac = obj.pop("mac")
@@ -105,7 +110,7 @@ def test_signed_round_trip_and_canonical_mac():
 
 
 def test_encode_rejects_bad_bodies():
-    with pytest.raises(Invalid, match=r"body.bids: expected bytes of 24-byte rows"):
+    with pytest.raises(Invalid, match=r"bids"):
         encode(msg(body={**BODIES["state"], "bids": [[1, 2]]}))
     with pytest.raises(Invalid, match="unknown message type"):
         encode(Message("bogus", "sw", 1, 0, 1, 0.0, {}))
@@ -114,7 +119,7 @@ def test_encode_rejects_bad_bodies():
 
 
 def _reason(data, decoder=None) -> str:
-    dec = decoder or Decoder("sw")
+    dec = decoder or Decoder("sw", protocol=PROTOCOL)
     assert dec.decode(data) is None
     assert sum(dec.dropped.values()) == 1, dec.dropped
     return next(iter(dec.dropped))
@@ -183,12 +188,12 @@ def test_body_field_by_field():
 
 def test_oversized():
     big = encode(msg())
-    assert _reason(big, Decoder("sw", max_bytes=len(big) - 1)) == "oversized"
-    assert Decoder("sw", max_bytes=len(big)).decode(big) is not None
+    assert _reason(big, Decoder("sw", max_bytes=len(big) - 1, protocol=PROTOCOL)) == "oversized"
+    assert Decoder("sw", max_bytes=len(big), protocol=PROTOCOL).decode(big) is not None
 
 
 def test_signatures():
-    keyed = lambda: Decoder("sw", key=KEY)  # noqa: E731
+    keyed = lambda: Decoder("sw", key=KEY, protocol=PROTOCOL)  # noqa: E731
     assert _reason(encode(msg()), keyed()) == "unsigned"
     assert _reason(encode(msg(), key=b"other key"), keyed()) == "bad_signature"
     tampered = msgpack.unpackb(encode(msg(), key=KEY))
@@ -198,7 +203,7 @@ def test_signatures():
     not_bytes["mac"] = "x" * 32
     assert _reason(raw(not_bytes), keyed()) == "bad_signature"
     # without a key a signed message is accepted (the mac is not checked)
-    assert Decoder("sw").decode(encode(msg(), key=KEY)) is not None
+    assert Decoder("sw", protocol=PROTOCOL).decode(encode(msg(), key=KEY)) is not None
 
 
 finite = st.floats(allow_nan=False, allow_infinity=False, width=64)
@@ -221,7 +226,7 @@ def test_round_trip_property(bids, stamps, delivered, status, src, inc, seq, sen
     body = {"bids": bids, "stamps": stamps, "committed": [], "delivered": delivered,
             "dead": [], "status": status}
     m = Message("state", "sw", src, inc, seq, sent_at, body)
-    out = Decoder("sw", key=key, cache_size=0).decode(encode(m, key=key))
+    out = Decoder("sw", key=key, cache_size=0, protocol=PROTOCOL).decode(encode(m, key=key))
     assert out is not None
     assert (out.src, out.inc, out.seq, out.sent_at) == (src, inc, seq, float(sent_at))
     assert out.body == body
@@ -230,7 +235,7 @@ def test_round_trip_property(bids, stamps, delivered, status, src, inc, seq, sen
 @settings(max_examples=300, deadline=None)
 @given(st.binary(max_size=400))
 def test_random_bytes_never_raise(data):
-    dec = Decoder("sw", key=KEY)
+    dec = Decoder("sw", key=KEY, protocol=PROTOCOL)
     assert dec.decode(data) is None
     assert sum(dec.dropped.values()) == 1
 
@@ -249,8 +254,8 @@ json_like = st.recursive(
     st.sampled_from(["v", "type", "swarm", "src", "inc", "seq", "sent_at", "mac"]), json_like))
 def test_structured_garbage_never_raises(type_, body, overrides):
     env = {**msg(type_).fields(), "body": body, **overrides}
-    Decoder("sw").decode(raw(env))
-    Decoder("sw", key=KEY).decode(raw(env))
+    Decoder("sw", protocol=PROTOCOL).decode(raw(env))
+    Decoder("sw", key=KEY, protocol=PROTOCOL).decode(raw(env))
 
 
 def test_swarm_key_from_flag_or_environment():

@@ -19,9 +19,11 @@ from collections.abc import Callable, Sequence
 import numpy as np
 import pytest
 
-from gcbha.transport import netns
+from gcbha.transport import netns, probe
 from gcbha.transport.base import NoResponder, RequestTimeout
-from gcbha.transport.messages import BID_ROW, Decoder
+from gcbha.agents.protocol import BID_ROW
+from gcbha.swarm.summary import PROTOCOL
+from gcbha.transport.messages import Decoder
 from gcbha.transport.messages import Sender
 from gcbha.transport.zenoh import (
     SharedSubscriptions,
@@ -220,15 +222,15 @@ async def test_router_restart_peers_and_clients_recover(procs):
 
 async def test_foreign_publisher_is_dropped_and_counted(procs, router_port):
     ep = f"tcp/127.0.0.1:{router_port}"
-    dec = Decoder("t", key=KEY)
+    dec = Decoder("t", key=KEY, protocol=probe.PROTOCOL)
     t = await open_t("robot", router_port, decoder=dec)
     try:
         accepted = []
-        t.subscribe_messages("state", lambda topic, m: accepted.append(m.src))
+        t.subscribe_messages("note", lambda topic, m: accepted.append(m.src))
         await asyncio.sleep(0.3)
-        procs.probe("intruder", ep, "--send-state", "5")                    # unsigned
-        procs.probe("forger", ep, "--send-state", "4", "--key", "guess")   # wrong key
-        procs.probe("friend", ep, "--send-state", "3", "--key", KEY)
+        procs.probe("intruder", ep, "--send-note", "5")                    # unsigned
+        procs.probe("forger", ep, "--send-note", "4", "--key", "guess")   # wrong key
+        procs.probe("friend", ep, "--send-note", "3", "--key", KEY)
         assert await until(lambda: t.stats.dropped_malformed == 9 and len(accepted) == 3)
         assert dec.dropped == {"unsigned": 5, "bad_signature": 4}
         assert set(accepted) == {"friend"}
@@ -354,7 +356,7 @@ async def test_endpoints_of_one_session_share_subscribers():
     try:
         session = await asyncio.to_thread(zenoh.open, zenoh_config("client", connect=[ep]))
         shared = SharedSubscriptions(session)
-        dec = CountingDecoder("t")
+        dec = CountingDecoder("t", protocol=PROTOCOL)
         eps = [ZenohTransport(session, str(i), "t", decoder=dec, owns_session=False,
                               shared=shared, rng=np.random.default_rng(i),
                               faults={"loss": 1.0} if i == 3 else None) for i in range(4)]
@@ -364,7 +366,7 @@ async def test_endpoints_of_one_session_share_subscribers():
         other = await ZenohTransport.open("9", "t", router=ep, mode="client")
         body = {"bids": np.array([(1, 9, 5.0)], dtype=BID_ROW).tobytes(), "stamps": b"", "committed": [], "delivered": [],
                 "dead": [], "status": "bidding"}
-        far, near = Sender("t", 9), Sender("t", 0)
+        far, near = Sender("t", 9, protocol=PROTOCOL), Sender("t", 0, protocol=PROTOCOL)
         assert await other.wait_for_subscribers("state", 10)
         for n in range(20):
             await other.publish("state", far.encode("state", body, float(n)))

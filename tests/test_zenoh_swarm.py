@@ -34,7 +34,9 @@ from gcbha.scenarios.generate import generate_instance
 from gcbha.scenarios.warehouse import Layout
 from gcbha.transport.clock import run_virtual
 from gcbha.transport import netns
-from gcbha.transport.messages import BID_ROW, Sender
+from gcbha.agents.protocol import BID_ROW
+from gcbha.swarm.summary import PROTOCOL
+from gcbha.transport.messages import Sender
 from gcbha.transport.zenoh import ZenohTransport, free_port, start_router
 
 pytestmark = pytest.mark.zenoh
@@ -300,8 +302,10 @@ async def test_foreign_publisher_without_the_key_changes_nothing(tmp_path):
         fake_task = {"id": 999, "pickup": [1, 1], "delivery": [2, 2], "t_start": 0.0,
                      "t_end": 1e6, "request": 10.0, "cargo": "general", "value": 1e6,
                      "parent": None}
-        senders = [Sender("gcbha", 0, 99), Sender("gcbha", 0, 99, key="wrong")]
-        observers = [Sender("gcbha", "launcher", 0), Sender("gcbha", "launcher", 0, "wrong")]
+        senders = [Sender("gcbha", 0, 99, protocol=PROTOCOL),
+                   Sender("gcbha", 0, 99, key="wrong", protocol=PROTOCOL)]
+        observers = [Sender("gcbha", "launcher", 0, protocol=PROTOCOL),
+                     Sender("gcbha", "launcher", 0, "wrong", protocol=PROTOCOL)]
         sent = 0
         # for the whole run (bounded): on a busy machine the robot processes may take
         # longer to come up than any fixed burst would last

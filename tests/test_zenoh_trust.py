@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 import zenoh
 
+from gcbha.swarm.summary import PROTOCOL
 from gcbha.scenarios.generate import generate_instance
 from gcbha.scenarios.warehouse import Layout
 from gcbha.swarm.options import SwarmOptions, ZenohOptions
@@ -92,7 +93,8 @@ async def test_deliveries_forged_by_a_key_holder_are_not_believed(tmp_path):
         forged = 0
         while not run.done() and time.monotonic() < deadline:
             if runs:
-                sender = Sender("gcbha", 0, 0, KEY, runs[-1], seqs={"delivery": 10**6 + forged})
+                sender = Sender("gcbha", 0, 0, KEY, runs[-1], seqs={"delivery": 10**6 + forged},
+                                protocol=PROTOCOL)
                 for t in real_tasks(inst):
                     session.put("gcbha/gcbha/delivery", sender.encode(
                         "delivery", {"task": t.id, "agent": 0, "t": 3.0, "pickup_t": 1.0}, 3.0))

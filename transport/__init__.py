@@ -1,7 +1,8 @@
 """Transport: validated messages between topics, in one process or across many.
 
 - ``base``: the ``Transport`` interface both transports implement, and its exceptions;
-- ``messages``: the msgpack envelope, body schemas, HMAC, the never-raising ``Decoder``;
+- ``messages``: the msgpack envelope, typed bodies (``Body``, registered by their owners as
+  a ``protocol``), HMAC, the never-raising ``Decoder``; ``freshness``: replay and skew checks;
 - ``faults``: the seeded ``FaultModel`` (loss, delay, duplication, reordering, partitions,
   communication range) both transports apply;
 - ``memory``: ``MemoryBus``, the in-process bus; ``clock``: the virtual-time loop it runs on;
@@ -10,15 +11,15 @@
 
 Knows nothing of auctions, agents or planners. In one process::
 
-    bus = MemoryBus("demo", np.random.default_rng(seed), faults_dict, decoder=Decoder("demo"))
+    bus = MemoryBus("demo", np.random.default_rng(seed), faults_dict, decoder=Decoder("demo", protocol=P))
     robot = bus.endpoint("3")
     robot.subscribe_messages("state", lambda topic, msg: ...)   # runs in the loop
-    sender = Sender("demo", 3, inc=0)
+    sender = Sender("demo", 3, inc=0, protocol=P)              # P: type -> Body
     await robot.publish("state", sender.encode("state", body, loop.time()))
     run_virtual(main())                                         # on the virtual clock
 
 Across processes the same calls go to ``await ZenohTransport.open("3", "demo",
-router="tcp/127.0.0.1:7447", decoder=Decoder("demo", key))``.
+router="tcp/127.0.0.1:7447", decoder=Decoder("demo", key, protocol=P))``.
 """
 
 from .base import (

@@ -6,7 +6,7 @@ real OS processes and how an operator checks that a machine can reach a router:
 - ``--member``: declare a liveliness token under its name;
 - ``--echo``: republish every payload received on ``ping`` to ``pong/<name>``;
 - ``--serve``: answer requests on ``echo`` with the request payload;
-- ``--send-state N``: publish N ``state`` messages (signed with ``--key`` when given);
+- ``--send-note N``: publish N ``note`` messages (signed with ``--key`` when given);
 - ``--flood N --size B``: publish N payloads of B bytes on ``flood`` as fast as it can.
 
 It prints ``READY <name>`` once set up, and ``CLOSED {stats}`` after an orderly shutdown on
@@ -25,11 +25,17 @@ import sys
 
 import numpy as np
 
-from .messages import BID_ROW, Sender
+from .messages import Body, Sender
 from .zenoh import ZenohTransport
 
-STATE_BODY = {"bids": np.array([(1, 1, 10.0)], dtype=BID_ROW).tobytes(), "stamps": np.array([-np.inf, 0.0]).tobytes(),
-              "committed": [], "delivered": [], "dead": [], "status": "bidding"}
+
+class Note(Body):
+    """The probe's own message (the transport knows no swarm's)."""
+
+    text: str
+
+
+PROTOCOL = {"note": Note}
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -44,7 +50,7 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--member", action="store_true")
     p.add_argument("--echo", action="store_true")
     p.add_argument("--serve", action="store_true")
-    p.add_argument("--send-state", type=int, default=0, metavar="N")
+    p.add_argument("--send-note", type=int, default=0, metavar="N")
     p.add_argument("--flood", type=int, default=0, metavar="N",
                    help="publish N payloads of --size bytes on flood, as fast as possible")
     p.add_argument("--size", type=int, default=256)
@@ -73,11 +79,11 @@ async def run(args: argparse.Namespace) -> dict:
             async def answer(payload: bytes) -> bytes:
                 return payload
             t.serve("echo", answer)
-        sender = Sender(args.swarm, args.name, key=args.key)
-        if args.send_state:
-            await t.wait_for_subscribers("state", timeout=10)
-        for _ in range(args.send_state):
-            await t.publish("state", sender.encode("state", STATE_BODY, loop.time()))
+        sender = Sender(args.swarm, args.name, key=args.key, protocol=PROTOCOL)
+        if args.send_note:
+            await t.wait_for_subscribers("note", timeout=10)
+        for _ in range(args.send_note):
+            await t.publish("note", sender.encode("note", {"text": "hello"}, loop.time()))
         if args.flood:
             await t.wait_for_subscribers("flood", timeout=10)
             filler = bytes(max(0, args.size - 8))
