@@ -14,6 +14,7 @@ low level): it returns a path of cost <= w * lb with few conflicts, and lb.
 from __future__ import annotations
 
 import heapq
+import time
 from dataclasses import dataclass, field
 
 from .constraints import ConstraintTable
@@ -28,18 +29,33 @@ class CAT:
     cells: set[int] = field(default_factory=set)
     parked: dict[int, int] = field(default_factory=dict)
     horizon: int = 0
+    swaps: set[tuple[int, int, int]] = field(default_factory=set)  # (t, v, u) of a move u->v
 
     @classmethod
     def of(cls, paths) -> "CAT":
         ps = [p for p in paths if p is not None]
-        cat = cls(set().union(*(p.keys for p in ps)) if ps else set())
+        cat = cls(set().union(*(p.keys for p in ps)) if ps else set(),
+                  swaps=set().union(*(p.redges for p in ps)) if ps else set())
         for p in ps:
-            for c in p.final_cells:
-                if cat.parked.get(c, INF) > p.end:
-                    cat.parked[c] = p.end
-            if p.end + 1 > cat.horizon:
-                cat.horizon = p.end + 1
+            cat._park(p)
         return cat
+
+    def add(self, p) -> None:
+        """One more path (the root adds them one by one instead of rebuilding)."""
+        self.cells |= p.keys
+        self.swaps |= p.redges
+        self._park(p)
+
+    def _park(self, p) -> None:
+        for c in p.final_cells:
+            if self.parked.get(c, INF) > p.end:
+                self.parked[c] = p.end
+        if p.end + 1 > self.horizon:
+            self.horizon = p.end + 1
+
+
+class Timeout(Exception):
+    """The deadline passed inside a search; the caller reports its own best bound."""
 
 
 @dataclass
@@ -93,6 +109,7 @@ def make_successors(world: World, spec: AgentSpec, table: ConstraintTable, cat: 
     size, p = spec.size, spec.period
     fp = world.footprints(size)
     nbrs = world.neighbours(size)
+    moves = world.moves(size)
     NC = world.NC
     edges = table.edges
     res = table.res
@@ -106,6 +123,7 @@ def make_successors(world: World, spec: AgentSpec, table: ConstraintTable, cat: 
     landmarks = table.landmarks
     cat_cells = cat.cells if cat is not None else None
     cat_parked = cat.parked if cat is not None else None
+    cat_swaps = cat.swaps if cat is not None and cat.swaps else None
 
     def conflicts(a: int, t: int) -> int:
         if cat_cells is None:
@@ -117,6 +135,8 @@ def make_successors(world: World, spec: AgentSpec, table: ConstraintTable, cat: 
                 n += 1
         return n
 
+    closed = table.closed
+
     if unit and res is None:
         cticks = set(table.forbid) | set(table.forbid_rest) | set(landmarks)
         single_goal = goals_n == 1
@@ -127,8 +147,10 @@ def make_successors(world: World, spec: AgentSpec, table: ConstraintTable, cat: 
             t1 = t + 1
             base = t1 * NC
             check = t1 in cticks
-            for b in nbrs[a] + (a,):
+            for b in moves[a]:
                 if check and not rest_ok(b, t1):
+                    continue
+                if closed and closed.get(b, INF) <= t1:
                     continue
                 if b != a and edges and (t, a, b) in edges:
                     continue
@@ -142,6 +164,8 @@ def make_successors(world: World, spec: AgentSpec, table: ConstraintTable, cat: 
                     c = 0
                 else:
                     c = 1 if (base + b in cat_cells or cat_parked.get(b, INF) <= t1) else 0
+                    if cat_swaps is not None and b != a and (t, a, b) in cat_swaps:
+                        c += 1  # a swap with another agent's move
                 out.append((b, t1, nl, c))
             return out
 
@@ -157,7 +181,7 @@ def make_successors(world: World, spec: AgentSpec, table: ConstraintTable, cat: 
         def small_successors(a: int, t: int, lab: int):
             out = []
             tp = t + p
-            for b in nbrs[a] + (a,):
+            for b in moves[a]:
                 tb = t + 1 if b == a else tp
                 if b != a:
                     if edges and (t, a, b) in edges:
@@ -170,6 +194,8 @@ def make_successors(world: World, spec: AgentSpec, table: ConstraintTable, cat: 
                         f = fget(m)
                         base = m * NC
                         if (m in landmarks or (f is not None and (a in f or b in f))
+                                or (closed and (closed.get(a, INF) <= m
+                                                or closed.get(b, INF) <= m))
                                 or base + a in rcells or base + b in rcells
                                 or rpget(a, INF) <= m or rpget(b, INF) <= m):
                             bad = True
@@ -181,6 +207,8 @@ def make_successors(world: World, spec: AgentSpec, table: ConstraintTable, cat: 
                         continue
                 f = fget(tb)
                 if f is not None and b in f:
+                    continue
+                if closed and closed.get(b, INF) <= tb:
                     continue
                 if tb * NC + b in rcells or rpget(b, INF) <= tb:
                     continue
@@ -238,13 +266,18 @@ def make_successors(world: World, spec: AgentSpec, table: ConstraintTable, cat: 
 def search(world: World, spec: AgentSpec, table: ConstraintTable, cat: CAT | None = None,
            w: float = 1.0, node_limit: int = 2_000_000, lb_floor: int = 0,
            stats: SearchStats | None = None, tie_cap: int = 3000, hold: bool = True,
-           f_limit: int | None = None) -> Path | None:
+           f_limit: int | None = None, deadline: float | None = None) -> Path | None:
     """The best path (w = 1) or a bounded-suboptimal one (w > 1); None if none exists within
-    `node_limit` expansions. The path's `lb` is a lower bound on the optimal cost."""
+    `node_limit` expansions. The path's `lb` is a lower bound on the optimal cost.
+    Raises `Timeout` once `deadline` (a time.perf_counter() instant) has passed."""
+    clock = time.perf_counter
     size, p = spec.size, spec.period
     fits = world.fits(size)
     NC = world.NC
-    L1 = len(spec.goals) + 1
+    # with a MinEnd constraint, label n + 1 marks "complete, but settled here before min_end":
+    # such a state is no goal, and only moving off clears it (the cost is the settling tick)
+    me = table.min_end if hold else 0
+    L1 = len(spec.goals) + (2 if me else 1)
     h = Heuristic(world, spec)
     t0 = spec.start_t
     a0 = spec.start
@@ -260,7 +293,7 @@ def search(world: World, spec: AgentSpec, table: ConstraintTable, cat: CAT | Non
     last_goal_ = spec.goals[-1] if spec.goals else -1
     ends_at = {al: al >= 0 and (last_goal_ < 0 or world.reached(al, last_goal_, size))
                for _, al in landmarks}
-    goals_n = L1 - 1
+    goals_n = len(spec.goals)
     last_goal = spec.goals[-1] if spec.goals else -1
     reached = world.reached
 
@@ -295,6 +328,8 @@ def search(world: World, spec: AgentSpec, table: ConstraintTable, cat: CAT | Non
             hold_from = 0
     else:
         hold_from = 0
+    if me > hold_from:
+        hold_from = me
     f_cap = INF if f_limit is None else f_limit
 
     def hval(a: int, lab: int, t: int) -> int:
@@ -314,6 +349,22 @@ def search(world: World, spec: AgentSpec, table: ConstraintTable, cat: CAT | Non
                     hv = tl - t  # it must still be moving then (or it could stop at al)
                 break
         return hv
+
+    hraw = h
+    if not lm_fields and len(spec.goals) == 1:
+        # one target, no positive constraints: h is the distance field itself (the hot case)
+        fld0 = h.fields[0]
+
+        def hval(a: int, lab: int, t: int) -> int:  # noqa: F811
+            d = fld0[a]
+            if d >= INF:
+                return INF
+            d *= p
+            r = hold_from - t
+            return r if r > d else d
+
+        def hraw(a: int, lab: int) -> int:
+            return fld0[a] * p
 
     successors = make_successors(world, spec, table, cat)
 
@@ -373,8 +424,12 @@ def search(world: World, spec: AgentSpec, table: ConstraintTable, cat: CAT | Non
                 expanded += 1
                 if expanded > cap:
                     break
+                if deadline is not None and not expanded & 255 and clock() > deadline:
+                    raise Timeout
                 conf = k1 if conflict_first else k3
                 for b, tb, nl, c in successors(a, t, lab):
+                    if me and nl >= goals_n:
+                        nl = goals_n + 1 if b == a and (lab > goals_n or t < me) else goals_n
                     kb = (tb if tb <= horizon else horizon + 1) * NC * L1 + b * L1 + nl
                     if kb in closed:
                         continue
@@ -383,11 +438,11 @@ def search(world: World, spec: AgentSpec, table: ConstraintTable, cat: CAT | Non
                         continue
                     seq += 1
                     if conflict_first:
-                        heapq.heappush(openh, (tb + hb, conf + c, h(b, nl), -tb, seq, tb, b,
-                                               nl, key))
+                        heapq.heappush(openh, (tb + hb, conf + c, hraw(b, nl), -tb, seq, tb,
+                                               b, nl, key))
                     else:
-                        heapq.heappush(openh, (tb + hb, h(b, nl), -tb, conf + c, seq, tb, b,
-                                               nl, key))
+                        heapq.heappush(openh, (tb + hb, hraw(b, nl), -tb, conf + c, seq, tb,
+                                               b, nl, key))
             if stats is not None:
                 stats.expanded += expanded
             if expanded <= cap:
@@ -436,7 +491,11 @@ def search(world: World, spec: AgentSpec, table: ConstraintTable, cat: CAT | Non
         expanded += 1
         if expanded > node_limit:
             break
+        if deadline is not None and not expanded & 255 and clock() > deadline:
+            raise Timeout
         for b, tb, nl, c in successors(a, t, lab):
+            if me and nl >= goals_n:
+                nl = goals_n + 1 if b == a and (lab > goals_n or t < me) else goals_n
             kb = (tb if tb <= horizon else horizon + 1) * NC * L1 + b * L1 + nl
             if kb in closed:
                 continue

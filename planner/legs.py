@@ -23,6 +23,9 @@ What it adds to a single-agent search:
   plan, which stays reserved (a robot that is only cut off still drives it). The robots whose
   reserved paths cross the body are returned: they must re-plan. `resume` drops the hold
   again, and so does the robot's next request.
+- `late(etas, deadlines)`, `etas_of(moves, ...)`, `Leg.etas`, `etas(robot)`: when the
+  planned path really reaches each target, and which deadlines it now misses (a robot that
+  will deliver late can release the task while someone else can still make it).
 - `confirm(robot)`: the robot has its new path. Until then it may still stand where it
   asked from (the reply can be lost), so that anchor is held too; robots that never confirm
   have it lifted by their next request.
@@ -75,6 +78,43 @@ class Leg:
     tick: float = 1.0
     reason: str = ""
     crossers: tuple[int, ...] = ()  # robots whose reserved paths cross where it stands
+    etas: list[float] = field(default_factory=list)  # time units each target is reached
+
+
+def late(etas: Sequence[float | None], deadlines: Sequence[float | None],
+         margin: float = 0.0) -> list[int]:
+    """Indices of the targets a planned path reaches after their deadline less `margin`, or
+    never (ETA None). A robot holding a delivery its path now brings after `t_end` can give
+    it up while someone else may still make it; deadline None: no deadline."""
+    out = []
+    for i, d in enumerate(deadlines):
+        if d is None:
+            continue
+        eta = etas[i] if i < len(etas) else None
+        if eta is None or eta > d - margin + 1e-9:
+            out.append(i)
+    return out
+
+
+def etas_of(moves: Sequence[Sequence[int]], tick: float, size: int, start: Cell,
+            targets: Sequence[Cell], t0: float = 0.0) -> list[float | None]:
+    """When a path in wire terms (moves in ticks of `tick` time units, from `start`) first
+    stands with each target inside its footprint, in order (None: not reached). For a robot
+    that has only the moves of its leg, e.g. to check them against its deadlines."""
+    def covers(anchor: Cell, c: Cell) -> bool:
+        return anchor[0] <= c[0] < anchor[0] + size and anchor[1] <= c[1] < anchor[1] + size
+
+    stands = [(t0 / tick, tuple(start))]
+    for m in moves:
+        if (m[1], m[2]) != (m[4], m[5]):
+            stands.append((m[3], (m[4], m[5])))
+    out: list[float | None] = []
+    k = 0
+    for c in targets:
+        while k < len(stands) and not covers(stands[k][1], tuple(c)):
+            k += 1
+        out.append(stands[k][0] * tick if k < len(stands) else None)
+    return out
 
 
 @dataclass
@@ -192,6 +232,13 @@ class LegPlanner:
         while len(r.arrivals) and r.arrivals[-1] > tick:
             r.arrivals.pop()
 
+    def undo(self, key: int, since: int) -> None:
+        """Take back what was committed for the robot after tick `since` (where it stood
+        then, at its last state): it is held there again, as before those legs."""
+        self.release(key, since)
+        t, anchor = self.robots[key].states[-1]
+        self.reserved.park(key, self.world.footprints(self.robots[key].size)[anchor], t)
+
     def stand(self, key: int, anchor: int, tick: int) -> int:
         """The robot stands at `anchor` at `tick` and stays until it plans again: reserve it
         there from the last tick its plan had it there (or from `tick`, if never), releasing
@@ -291,13 +338,16 @@ class LegPlanner:
 
     def plan(self, key: int, goals: Sequence[int], t: int, hold: int = 0,
              node_limit: int | None = None, wait_for_goal: bool = False,
-             targets: bool = True) -> Path | Failure:
+             targets: bool = True, keep: bool = True) -> Path | Failure:
         """The robot's leg from where it stands, leaving no earlier than tick `t`, through
         `goals` (flat cells) in order, staying put until tick `hold` first. On success it is
         reserved (and held at its end) and returned, else the robot stays held where it is.
         With `wait_for_goal` it also leaves no earlier than needed to find the (first) goal
         free on arrival, so that the search need not wait on the way. With `targets` False
-        the goals are no targets of the robot's (a siding): `track()` lists no arrival."""
+        the goals are no targets of the robot's (a siding): `track()` lists no arrival.
+        With `keep` False the last goal need only be free on arrival, not for good: the
+        caller must plan the robot on from there at once (`free_between` tells until when
+        it may stay)."""
         self.calls += 1
         r = self.robots[key]
         w, res = self.world, self.reserved
@@ -319,16 +369,34 @@ class LegPlanner:
                                 res)
         limit = self.node_limit if node_limit is None else node_limit
         before = self.stats.expanded
-        path = search(w, spec, table, None, node_limit=min(self.quick, limit), stats=self.stats)
+        path = search(w, spec, table, None, node_limit=min(self.quick, limit), stats=self.stats,
+                      hold=keep)
         if (path is None and limit > self.quick and self.stats.expanded - before >= self.quick
                 and goals and not walled_in(w, spec, res, t0)):
-            path = search(w, spec, table, None, node_limit=limit, stats=self.stats)
+            path = search(w, spec, table, None, node_limit=limit, stats=self.stats, hold=keep)
         if path is None:
             self.failures += 1
             res.park(key, w.footprints(r.size)[here], t_end)
             return Failure("no path within the node limit")
         self.commit(key, path, targets)
         return path
+
+    def free_between(self, key: int, anchor: int, t0: int, t1: int) -> bool:
+        """Is the robot's footprint at `anchor` used by no other robot at ticks t0..t1?"""
+        res, NC, own = self.reserved, self.world.NC, self.robots[key].keys
+        for c in self.world.footprints(self.robots[key].size)[anchor]:
+            holds = [(res.parked_by[c], res.parked[c])] if c in res.parked_by else []
+            holds += res.under.get(c, [])  # (a hold of its own may lie over another's)
+            if any(robot_of(o) != key and since <= t1 for o, since in holds):
+                return False
+            if res.last.get(c, -1) < t0:
+                continue
+            for t in range(t0, t1 + 1):
+                q = t * NC + c
+                if q in res.cells and (q not in own or any(
+                        q in r.keys for k, r in self.robots.items() if k != key)):
+                    return False
+        return True
 
     def commit(self, key: int, path: Path, targets: bool = True) -> None:
         """Reserve `path` (it starts where the robot stands, at or after its last tick) and
@@ -421,4 +489,10 @@ class LegPlanner:
         r.asked = (tick0, a0)  # until it confirms, it may still stand there
         self.reserved.park(BODY + key, w.footprints(size)[a0], tick0)
         moves = [(t_dep, *w.xy(u), t_arr, *w.xy(v)) for t_dep, u, t_arr, v in out.moves()]
-        return Leg(True, moves, tick, crossers=crossers)  # type: ignore[arg-type]
+        return Leg(True, moves, tick, crossers=crossers,  # type: ignore[arg-type]
+                   etas=[a * tick for a in out.arrivals])
+
+    def etas(self, key: int) -> list[float]:
+        """Time units at which the robot's committed path reaches each of its targets so far
+        (every leg it was given), the planner's real arrivals rather than an estimate."""
+        return [a / self.tpu for a in self.robots[key].arrivals]

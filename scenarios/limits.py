@@ -13,9 +13,14 @@ from dataclasses import dataclass
 @dataclass(frozen=True)
 class Limits:
     max_id: int = 2**31 - 1  # ids and ticks: 0 <= id <= max_id
-    max_agents: int = 10_000
-    max_tasks: int = 100_000
-    max_pieces: int = 20_000  # pieces all tasks decompose into together (Alg. 2)
+    # ids the program gives pieces of decomposed orders (in allocation files): any integer
+    # JSON carries exactly
+    max_piece_id: int = 2**53 - 1
+    max_agents: int = 1_000
+    max_tasks: int = 5_000
+    # pieces all tasks decompose into together (Alg. 2); grouping (Alg. 3) holds a distance
+    # matrix of 2 x pieces squared entries: 5,000 pieces are 800 MB
+    max_pieces: int = 5_000
     max_side: int = 4096  # map width and height
     max_cells: int = 4096 * 1024
     max_speed: int = 64  # cells per time unit
@@ -31,10 +36,15 @@ class Limits:
         """All bounds in one line (for the documentation and `--help`)."""
         return (f"ids 0..{self.max_id}; 1..{self.max_agents} agents; at most {self.max_tasks} "
                 f"tasks and {self.max_pieces} pieces; maps up to {self.max_side}x{self.max_side} "
-                f"({self.max_cells} cells); speeds 1..{self.max_speed}; sizes 1..{self.max_size}; "
-                f"capacities and requests positive, at most {self.max_capacity:g} and "
-                f"{self.max_request:g}; times 0..{self.max_time:g}; values 0..{self.max_value:g}; "
-                f"names up to {self.max_text} characters; every number finite")
+                f"and {self.max_cells} cells; speeds 1..{self.max_speed}; sizes "
+                f"1..{self.max_size}; capacities and requests positive, at most "
+                f"{_e(self.max_capacity)} and {_e(self.max_request)}; times "
+                f"0..{_e(self.max_time)}; values 0..{_e(self.max_value)}; names up to "
+                f"{self.max_text} characters; every number finite")
+
+
+def _e(x: float) -> str:
+    return f"{x:g}".replace("e+0", "e").replace("e+", "e")
 
 
 LIMITS = Limits()
