@@ -18,7 +18,9 @@ pytestmark = [pytest.mark.zenoh, pytest.mark.slow]
 SHARED = ["--time-unit", "0.05", "--seed", "1"]  # the same in every process
 # every message through the router, as across machines behind NAT (the README's recipe)
 CLIENT = ["--mode", "client"]
-ENV = {**os.environ, "RUST_LOG": "error", "PYTHONUNBUFFERED": "1"}
+# the same swarm key on every machine (hand-started processes refuse to run without one)
+ENV = {**os.environ, "RUST_LOG": "error", "PYTHONUNBUFFERED": "1",
+       "GCBHA_SWARM_KEY": "recipe-test-key"}
 
 
 def _gcbha(log, *argv: str) -> subprocess.Popen:
