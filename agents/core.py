@@ -339,6 +339,13 @@ class AuctionCore:
         self._release_from(n)
         return True
 
+    def release(self) -> None:
+        """Give up every bid of the bundle: the agent can no longer serve it as it bid."""
+        for j in self.bundle:
+            if self.bids.get(j, (None,))[0] == self.id:
+                self._set(j, None, 0.0)
+        self._release_from(0)
+
     def _release_from(self, n: int) -> None:
         """Bundle entries from position `n` on leave the bundle and the path; the later ones
         this agent still held lose their bids."""

@@ -7,6 +7,7 @@ carries out what `step(now)` returns; nothing here knows about asyncio or a tran
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -14,9 +15,12 @@ import numpy as np
 from gcbha.planner.distance import Estimator
 from gcbha.scenarios.model import Agent, Task
 
+from .allocators.auction import SERVE_BONUS
 from .core import AuctionCore, Change, ConsensusState
 from .score import Scorer, Stop
 from .tasks import RoutePoint, decompose, group, unpack_and_sort
+
+Reach = Callable[[Agent, Task], bool]  # can the agent's footprint reach every point of an item
 
 BIDDING, EXECUTING = "bidding", "executing"
 PIECE_ID_BASE = 1_000_000  # piece k of task t: (k + 1) · base + t
@@ -33,11 +37,26 @@ def pieces(tasks: list[Task], roster: list[Agent], capacity: bool = True) -> lis
         [t], roster, piece_id=lambda task, k: PIECE_ID_BASE * (k + 1) + task.id)]
 
 
+def timed(points: list[tuple[Task, str]], agent: Agent, start: Stop, d: Estimator
+          ) -> list[RoutePoint]:
+    """Estimated arrival times along a fixed order of points from `start`, waiting for each
+    pickup's `t_start` (late deliveries keep their late times: the robot still serves them)."""
+    t, pos, route = start.time, start.pos, []
+    for task, kind in points:
+        target = task.pickup if kind == "pickup" else task.delivery
+        t += d(pos, target, agent.size) / agent.speed
+        if kind == "pickup":
+            t = max(t, task.t_start)
+        route.append(RoutePoint(task, kind, target, t))
+        pos = target
+    return route
+
+
 @dataclass(frozen=True)
 class SwarmConfig:
     algorithm: str = "gcbha"  # gcbha groups the tasks; cbga and cbba auction them as they are
     request_group: float = 50.0
-    group_bid: str = "virtual"
+    group_bid: str | None = None  # None: "carry" with multi-trip routes, else "virtual"
     lam: float = 0.1
     capacity: bool = True
     quiet: float = 1.5  # own y, z unchanged this long before committing
@@ -49,6 +68,21 @@ class SwarmConfig:
     # relay once this robot has seen states go missing (README: relays repair heavy loss
     # sooner; on a clean bus they are only more messages)
     relay: str = "auto"
+    # "multi": a robot's route runs over several trips, and it keeps bidding while it drives
+    # (from where and when its committed route is expected to end), so it wins orders it
+    # picks up after its first delivery; "one": the paper's one-trip bundle, bid on again
+    # only once the trip is over
+    trips: str = "multi"
+    # multi-trip: every gain is raised by SERVE_BONUS × the largest order value, so that an
+    # order a robot can serve on time is won even where it costs the route some score (the
+    # allocator's last auction does the same for its leftovers; a swarm has no "last")
+    serve_all: bool = True
+
+    @property
+    def bid_rule(self) -> str:
+        """How a group is scored: carried together as the robot serves it on multi-trip
+        routes (the bid is what the route earns), the paper's virtual task otherwise."""
+        return self.group_bid or ("carry" if self.trips == "multi" else "virtual")
 
 
 RELAY_MODES = ("auto", "on", "off")
@@ -90,6 +124,7 @@ class SwarmMember:
     started: float = 0.0
     home: tuple[int, int] | None = None  # where it parks between trips (default: its start)
     groupings: dict | None = None  # Alg. 3 results, shared by the robots of one process
+    reach: Reach | None = None  # items whose points this footprint cannot reach are not bid on
     core: AuctionCore = field(init=False)
     peers: dict[int, Peer] = field(default_factory=dict)
     dead: dict[int, int] = field(default_factory=dict)  # member -> incarnation declared dead
@@ -106,6 +141,9 @@ class SwarmMember:
     state_seq: dict[tuple[int, int], int] = field(default_factory=dict)
     states_heard: int = 0
     states_missed: int = 0
+    # items that expired while this robot held the winning bid (never settled in time):
+    # item -> its real tasks' ids
+    expired_held: dict[int, tuple[int, ...]] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         c = self.config
@@ -115,9 +153,10 @@ class SwarmMember:
             self.home = self.agent.pos
         if self.home != self.agent.pos:
             self.status = EXECUTING  # the actor takes it home before it bids
-        self.core = AuctionCore(self.agent, Scorer(self.agent, self.distance, c.lam, c.group_bid),
+        self.core = AuctionCore(self.agent, Scorer(self.agent, self.distance, c.lam, c.bid_rule),
                                 Stop(self.agent.pos, self.started), capacity=c.capacity,
-                                fleet=[a.id for a in self.roster])
+                                fleet=[a.id for a in self.roster], trips=c.trips,
+                                reach=self.reach)
         self.seen = np.full(len(self.roster), -math.inf)
         self.last_change = self.started
 
@@ -136,6 +175,8 @@ class SwarmMember:
         real = pieces(fresh, self.roster, self.config.capacity)
         for t in real:
             self.tasks[t.id] = t
+        if self.config.serve_all and self.config.trips == "multi":
+            self.core.bonus = SERVE_BONUS * max(t.value for t in self.tasks.values())
         items = self._group(real) if self.config.algorithm == "gcbha" else real
         self.core.add_items(items)
         self._changed(now)
@@ -148,9 +189,25 @@ class SwarmMember:
             return self.groupings[key]
         items = group(real, self.config.request_group, self.distance, None,
                       group_id=lambda ms: GROUP_ID_BASE + min(m.id for m in ms)).groups
+        if self.config.trips == "multi":
+            items = [i for g in items for i in self._carriable(g)]
         if self.groupings is not None:
             self.groupings[key] = items
         return items
+
+    def _carriable(self, item: Task) -> list[Task]:
+        """A group is auctioned as one only if some robot of the fleet, leaving its start at
+        time 0, could carry it on time as scored; else its members are auctioned one by one
+        (nobody would ever win it whole). The roster alone decides, so every robot agrees."""
+        if not item.members:
+            return [item]
+        for a in self.roster:
+            if all(a.carries(m.cargo) for m in item.members) and (
+                    self.reach is None or self.reach(a, item)) and Scorer(
+                    a, self.distance, self.config.lam, self.config.bid_rule).visit(
+                    item, Stop(a.pos, 0.0)) is not None:
+                return [item]
+        return list(item.members)
 
     def on_state(self, src: int, inc: int, state: ConsensusState, delivered: list[int],
                  now: float) -> None:
@@ -252,10 +309,29 @@ class SwarmMember:
 
     def trip_done(self, pos: tuple[int, int], now: float) -> None:
         """Back to bidding from where and when the last delivery happened."""
+        if self.config.trips == "multi":  # it bid on while it drove: keep what still fits
+            self.status = BIDDING
+            self.expect(Stop(pos, now), now)
+            self._changed(now)
+            return
         self.core.bundle, self.core.path = [], []
         self.core.start = Stop(pos, now)
         self.status = BIDDING
         self._changed(now)
+
+    def expect(self, free: Stop, now: float) -> None:
+        """The committed route is now expected to end at `free` (by the planner's real
+        paths where the robot has them): bidding goes on from there, and a bundle that no
+        longer fits on time from there is given up at once, while others can still take it."""
+        core = self.core
+        if free == core.start:
+            return
+        core.start = free
+        if core.bundle and core.scorer.path_score(core.path_tasks(), free) is None:
+            core.release()
+            self._changed(now)
+        else:
+            self.rebuild = True
 
     # --- decisions --------------------------------------------------------------------------
     def alive(self, now: float) -> list[int]:
@@ -265,7 +341,7 @@ class SwarmMember:
         """Detect dead members, bid, and commit when the swarm has settled."""
         self._detect_dead(now)
         rebuild, self.rebuild = self.rebuild, False
-        if self.status == BIDDING:
+        if self.status == BIDDING or self.config.trips == "multi":
             if self._drop_expired(now):
                 self._changed(now)
                 self.rebuild = rebuild = True
@@ -293,6 +369,8 @@ class SwarmMember:
         return True
 
     def _commit(self, now: float) -> Commit:
+        if self.config.trips == "multi":
+            return self._commit_route(now)
         items = list(self.core.path)
         self.core.finalize(items)
         real = [t for j in items for t in self.core.items[j].real_tasks()
@@ -300,6 +378,23 @@ class SwarmMember:
         route, dropped = unpack_and_sort(real, self.agent, self.core.start.pos,
                                          self.core.start.time, self.distance, self.config.lam,
                                          self.config.capacity)
+        self.status = EXECUTING
+        self._changed(now)
+        return Commit(items, route)
+
+    def _commit_route(self, now: float) -> Commit:
+        """Multi-trip: the path's items in order, each one trip whose points are served as
+        scored; they are appended to what the robot already drives, and bidding goes on from
+        where and when they are expected to end."""
+        core = self.core
+        items = list(core.path)
+        core.finalize(items)
+        points = [p for j in items for p in core.scorer.points(core.items[j])
+                  if p[0].id not in self.delivered]
+        route = timed(points, self.agent, core.start, self.distance)
+        core.bundle, core.path = [], []
+        if route:
+            core.start = Stop(route[-1].pos, route[-1].eta)
         self.status = EXECUTING
         self._changed(now)
         return Commit(items, route)
@@ -353,6 +448,8 @@ class SwarmMember:
         expired = [j for j, item in self.core.items.items()
                    if item.t_end < now and j not in self.core.final]
         for j in expired:
+            if self.core.bids.get(j, (None,))[0] == self.id:
+                self.expired_held[j] = tuple(t.id for t in self.core.items[j].real_tasks())
             self.core.drop_item(j)
         return bool(expired)
 

@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 from gcbha.planner.distance import Estimator
 from gcbha.scenarios.model import Agent
 
+from .score import Stop
 from .tasks import RoutePoint
 
 Cell = tuple[int, int]
@@ -39,6 +40,7 @@ class Trip:
     home: Cell
     travel: Estimator  # a lower bound on travel (the exact grid distance)
     targets: list[RoutePoint] = field(default_factory=list)  # what is left to reach
+    served: set[Cell] = field(default_factory=set)  # cells of the points it has reached
 
     def segment(self, pos: Cell) -> Segment | None:
         """The next segment from `pos`; None once the robot is home with nothing left."""
@@ -63,6 +65,18 @@ class Trip:
                 leave = max(leave, p.task.t_start - travel)
         return leave
 
+    def wait_away(self, pos: Cell, now: float, seg: Segment) -> bool:
+        """Whether to drive home before waiting for the segment's departure: the robot
+        stands on a cell of its route (a pickup or a delivery station, which others need:
+        their plans fail while it holds it) and the wait is longer than going home and back."""
+        if pos == self.home or not seg.points:
+            return False
+        cells = [p.pos for p in self.targets] + list(self.served)
+        if not any(self.agent.covers(pos, c) for c in cells):
+            return False
+        there = self.travel(pos, self.home, self.agent.size) / self.agent.speed
+        return self.departure(pos, seg) - now > 2 * there
+
     def earliness(self, moves: list[Move], tick: float, seg: Segment) -> float:
         """How much earlier than its `t_start` the path reaches the segment's first pickup
         that it reaches early (0 if none)."""
@@ -73,6 +87,30 @@ class Trip:
                 if point.kind == "pickup" and t_arr * tick < point.task.t_start - EPS:
                     return point.task.t_start - t_arr * tick
         return 0.0
+
+    def expected_end(self, moves: list[Move], tick: float, seg: Segment, now: float
+                     ) -> Stop | None:
+        """Where and when the trip's last point will be reached: along the planned path to
+        the segment's points, then by the lower bound on travel over the rest of the trip
+        (None when the path does not reach them all, or the segment has no points)."""
+        if not seg.points:
+            return None
+        pending, t = list(seg.points), now
+        for _, _, _, t_arr, x1, y1 in moves:
+            while pending and self.agent.covers((int(x1), int(y1)), pending[0].pos):
+                point = pending.pop(0)
+                t = t_arr * tick
+                if point.kind == "pickup":
+                    t = max(t, point.task.t_start)
+        if pending:
+            return None
+        here = seg.points[-1].pos
+        for p in self.targets[len(seg.points):]:
+            t += self.travel(here, p.pos, self.agent.size) / self.agent.speed
+            if p.kind == "pickup":
+                t = max(t, p.task.t_start)
+            here = p.pos
+        return Stop(here, t)
 
     def held_on_pickup(self, pos: Cell, seg: Segment, hold: float) -> bool:
         """Whether a path with `hold` starts by holding the robot on the pickup it covers."""
@@ -91,6 +129,7 @@ class Trip:
                 return reached, point.task.t_start
             goal.pop(0)
             self.targets.remove(point)
+            self.served.add(point.pos)
             reached.append(point)
         return reached, 0.0
 

@@ -42,6 +42,9 @@ class Executed:
     late_departures: int = 0  # paths that reached a pickup early despite the departure bound
     early_stops: int = 0  # pickups reached before their start anyway (the robot stopped there)
     replans: int = 0  # walks cut short by the planner's `replan` (a robot stopped in the way)
+    extensions: int = 0  # commitments added to the route while the robot drove it
+    waits_away: int = 0  # waits for a departure spent at home rather than on a station
+    commits: list[tuple[float, list[int]]] = field(default_factory=list)  # (t, pieces)
 
 
 class RobotActor:
@@ -70,6 +73,9 @@ class RobotActor:
         self.leg: list[Move] = []  # the moves of the path being walked
         self._replan = asyncio.Event()  # the planner says: a robot stopped across the path
         self._asked_at = -float("inf")  # when the last plan request was sent
+        self._trip: Trip | None = None  # the route being driven
+        self._homing = False  # on the way home: nothing left on the trip
+        self._extended = False  # a walk home cut short because the route grew
 
     # --- clock ------------------------------------------------------------------------------
     def now(self) -> float:
@@ -125,7 +131,7 @@ class RobotActor:
                 now = self.now()
                 commit = self.member.step(now)
                 if commit is not None:
-                    self._tasks.append(asyncio.create_task(self._execute(commit)))
+                    self._commit(commit, now)
                 # a settled robot only needs to show it is alive: heartbeats slow down to a
                 # third of dead-after once nothing has changed for a while
                 cfg = self.member.config
@@ -164,16 +170,61 @@ class RobotActor:
             log.debug("robot %s: state not sent: %s", m.id, exc)
 
     # --- execution (the rules: gcbha.agents.trip) ------------------------------------------
+    def _commit(self, commit: Commit, now: float) -> None:
+        """Drive a new commitment: a new trip, or (multi-trip routes, bid on while driving)
+        the rest of the route the robot is on; a walk home is cut short for it."""
+        self.executed.commits.append((now, [p.task.id for p in commit.route
+                                            if p.kind == "pickup"]))
+        if self._trip is None:
+            self._tasks.append(asyncio.create_task(self._execute(commit)))
+            return
+        self._trip.targets.extend(commit.route)
+        self.executed.committed.extend(commit.route)
+        self.executed.extensions += 1
+        if self._homing:
+            self._extended = True
+            self._replan.set()
+
     async def _execute(self, commit: Commit | None) -> None:
         """Walk the committed route and then home (with no commit, only home), one segment
         per delivery, on paths from the planner service, as `Trip` decides."""
         m = self.member
-        trip = Trip(m.agent, m.home, self.travel, list(commit.route) if commit else [])
+        trip = self._trip = Trip(m.agent, m.home, self.travel,
+                                 list(commit.route) if commit else [])
+        try:
+            await self._drive(trip)
+        finally:
+            self._trip, self._homing = None, False
+        m.trip_done(self.pos, self.now())
+        self._wake.set()
+
+    async def _drive(self, trip: Trip) -> None:
+        m = self.member
         self.executed.committed.extend(trip.targets)
-        hold = 0.0
+        hold, cut = 0.0, False
         while (seg := trip.segment(self.pos)) is not None:
+            self._homing = seg.last
+            if not hold and trip.wait_away(self.pos, self.now(), seg):
+                # (a wait on a station blocks every robot that needs it: wait at home)
+                planned = await self._request_plan([m.home], 0.0, self.now() + 30.0)
+                if planned is not None:
+                    self.executed.waits_away += 1
+                    self.leg = planned[0]
+                    walked = await self._walk(trip, planned[0], planned[1], [])
+                    self.leg = []
+                    if walked is None:
+                        cut = True
+                        self._extended = False
+                    continue
             if not hold:
-                await self.sleep_until(trip.departure(self.pos, seg))
+                leave = trip.departure(self.pos, seg)
+                if cut and leave > self.now():
+                    # (its last path was given up: a wait unplanned would stand where the
+                    # planner still has it driving on, so the wait is planned too)
+                    hold = leave
+                else:
+                    await self.sleep_until(leave)
+            cut = False
             deadline = seg.deadline if seg.deadline is not None else self.now() + 30.0
             planned = await self._request_plan(seg.cells, hold, deadline)
             early = 0.0 if planned is None or hold else trip.earliness(*planned, seg)
@@ -190,20 +241,25 @@ class RobotActor:
             moves, tick = planned
             self.executed.tick = tick
             self.leg = moves
+            free = trip.expected_end(moves, tick, seg, self.now())
+            if free is not None:  # bids from where the planned path says it will be free
+                m.expect(free, self.now())
             held = trip.held_on_pickup(self.pos, seg, hold)
             walked = await self._walk(trip, moves, tick, list(seg.points), held)
             self.leg = []
-            if walked is None:  # a robot stopped across the path: a new one from here
-                self.executed.replans += 1
+            if walked is None:  # a robot stopped across the path, or the route grew
+                if self._extended:
+                    self._extended = False
+                else:
+                    self.executed.replans += 1
                 if not (held and self.now() < hold):
                     hold = 0.0
+                cut = True
                 continue
             hold = walked
             self.executed.early_stops += hold > 0
-            if seg.last and not hold:
+            if seg.last and not hold and not trip.targets:
                 break
-        m.trip_done(self.pos, self.now())
-        self._wake.set()
 
     async def _walk(self, trip: Trip, moves: list[Move], tick: float,
                     goal: list[RoutePoint], held: bool = False) -> float | None:

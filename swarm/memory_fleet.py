@@ -9,6 +9,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from gcbha.agents.member import SwarmMember
+from gcbha.agents.reach import Reach
 from gcbha.planner.distance import Exact
 from gcbha.planner.legs import LegPlanner
 from gcbha.scenarios.model import Agent, Instance
@@ -55,6 +56,7 @@ class MemoryFleet:
         self._exact = Exact(instance.grid)
         self._homes = parking(instance)
         self._groupings: dict = {}  # Alg. 3 once per announcement batch, not once per robot
+        self._reach = Reach(instance.grid)  # one labelling per footprint for the fleet
         self._announcer = Sender(options.swarm, "observer", 0, options.swarm_key)
         self._t0 = 0.0
         self._stopped = False
@@ -85,7 +87,8 @@ class MemoryFleet:
         ep = self.bus.endpoint(str(agent.id))
         ep.declare_member(member_token(agent.id, inc))  # the planner watches who leaves
         member = SwarmMember(agent, self.instance.agents, self._est, self._config, inc=inc,
-                             started=now, home=self._homes[agent.id], groupings=self._groupings)
+                             started=now, home=self._homes[agent.id], groupings=self._groupings,
+                             reach=self._reach)
         actor = RobotActor(member, ep, Sender(o.swarm, agent.id, inc, o.swarm_key),
                            self.decoder, o.time_unit, travel=self._exact)
         task = asyncio.create_task(actor.run(self._t0), name=f"robot-{agent.id}")

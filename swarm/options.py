@@ -20,7 +20,7 @@ class SwarmOptions:
     swarm: str = "gcbha"
     algorithm: str = "gcbha"
     request_group: float | None = None
-    group_bid: str = "virtual"
+    group_bid: str | None = None  # None: SwarmConfig.bid_rule
     estimator: str | None = None  # None: the algorithm's own (`estimator_name`)
     seed: int = 0
     quiet: float = 1.5

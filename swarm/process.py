@@ -118,8 +118,9 @@ def add_process_arguments(p: argparse.ArgumentParser) -> None:
                    help="the robots' auction (the same in every process)")
     p.add_argument("--group", type=float, default=None, metavar="R",
                    help="request_group of Alg. 3 (default: the instance's)")
-    p.add_argument("--group-bid", default=d.group_bid, choices=("virtual", "route"),
-                   help="score a group as its virtual task (paper) or as its members' route")
+    p.add_argument("--group-bid", default=d.group_bid, choices=("virtual", "route", "carry"),
+                   help="score a group as its virtual task (paper), its members' route, or its "
+                        "members carried together (default: carry on multi-trip routes)")
     p.add_argument("--estimator", default=None, choices=("euclid", "manhattan", "eq8", "exact"),
                    help="distance estimator (default: the algorithm's own)")
     p.add_argument("--quiet-period", type=float, default=d.quiet, metavar="T",
@@ -170,12 +171,14 @@ def process_argv(cfg: ProcessConfig, faults_path: str | None = None) -> list[str
     argv = [f"--router={r}" for r in cfg.router]
     argv += ["--instance", cfg.instance, "--swarm", o.swarm, "--mode", cfg.mode,
              "--lease", repr(cfg.lease_s), "--time-unit", repr(o.time_unit),
-             "--seed", str(o.seed), "--algorithm", o.algorithm, "--group-bid", o.group_bid,
+             "--seed", str(o.seed), "--algorithm", o.algorithm,
              "--quiet-period", repr(o.quiet), "--rebroadcast", repr(o.rebroadcast),
              "--dead-after", repr(o.dead_after), "--dead-after-s", "0", "--relay", o.relay,
              "--summary-every", repr(cfg.summary_every)]
     if o.request_group is not None:
         argv += ["--group", repr(o.request_group)]
+    if o.group_bid is not None:
+        argv += ["--group-bid", o.group_bid]
     if o.estimator:
         argv += ["--estimator", o.estimator]
     if faults_path:

@@ -46,6 +46,7 @@ from typing import Any
 import numpy as np
 
 from gcbha.agents.member import SwarmMember
+from gcbha.agents.reach import Reach
 from gcbha.planner.distance import Exact
 from gcbha.scenarios.formats import load_instance
 from gcbha.scenarios.model import Instance
@@ -136,6 +137,7 @@ async def run_robots(cfg: ProcessConfig, specs: list[RobotSpec],
             t0 = loop.time() - (time.time() - epoch.result())
             now = max(0.0, (loop.time() - t0) / opts.time_unit)
             groupings: dict = {}  # one Alg. 3 per announcement batch for the whole process
+            reach = Reach(instance.grid)
             for r in robots:
                 r.transport.epoch = epoch.result()
                 agent = instance.agent(r.spec.id)
@@ -143,7 +145,7 @@ async def run_robots(cfg: ProcessConfig, specs: list[RobotSpec],
                     agent = replace(agent, pos=r.spec.pos)
                 member = SwarmMember(agent, roster, est, config, inc=r.spec.inc,
                                      started=now if r.spec.inc else 0.0, home=homes[agent.id],
-                                     groupings=groupings)
+                                     groupings=groupings, reach=reach)
                 r.actor = RobotActor(member, r.transport, r.sender, decoder, opts.time_unit,
                                      plan_timeout=max(5.0, cfg.plan_timeout_s / opts.time_unit),
                                      travel=exact)

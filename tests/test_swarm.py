@@ -140,12 +140,12 @@ def test_crash_releases_and_reauctions():
             assert crashed <= set(s.actor.member.dead)
 
 
-@pytest.mark.parametrize("seed", [1, 3])
+@pytest.mark.parametrize("seed", [3, 4])
 def test_robots_plan_around_a_robot_that_died_on_its_way(seed):
     """Robots die mid-walk (crash-walking, 20 robots): each body stays where it stopped,
     and the conflict count holds it there to the end. The planner holds it too, and robots
     whose paths it had reserved across a body were told to re-plan, so nobody drives over
-    it. (Without the planner's part these two seeds had 3 and 9 overlapping pairs.)"""
+    it. (On these seeds some robot's path crossed a body.)"""
     inst, facts, report = _run("crash-walking", seed, n_agents=20, n_tasks=40)
     _check(report, facts)
     crashes = [f for f in report["faults"] if f["event"] == "crash"]
