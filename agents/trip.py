@@ -1,11 +1,14 @@
 """The trip executor, sans-IO: how a robot walks the route it committed to.
 
-A trip is served one segment per delivery (the pickups before it, and the delivery), then
-home. Before a segment the robot waits where it stands until it can leave without reaching
-any of the segment's pickups before its task's `t_start` (a lower bound on travel decides,
-so it need not stop somewhere its plan did not leave it); should a path still reach a pickup
-early, it leaves later (`earliness`), and failing that it stops on the pickup and holds
-there until `t_start`. The asyncio actor (gcbha.swarm.actor) asks the planner for the paths
+A trip is served in segments: the pickups before a delivery, the deliveries that follow,
+and the next pickup, so that no path ends on a delivery station (a path's end is held for
+the robot until it asks again: robots bound for the same station would queue behind each
+other's whole approach); the last segment ends at home. Before a segment the robot waits
+where it stands until it can leave without reaching any pickup before the segment's first
+delivery ahead of its task's `t_start` (a lower bound on travel decides, so it need not stop
+somewhere its plan did not leave it); should a path still reach such a pickup early, it
+leaves later (`earliness`). A pickup reached early all the same (the one after the
+deliveries, always possible) is where it stops and holds until `t_start`. The asyncio actor (gcbha.swarm.actor) asks the planner for the paths
 and sleeps; every rule of what to ask and when is here.
 """
 from __future__ import annotations
@@ -46,7 +49,9 @@ class Trip:
         """The next segment from `pos`; None once the robot is home with nothing left."""
         targets = self.targets
         end = next((n for n, p in enumerate(targets) if p.kind == "delivery"), None)
-        points = targets if end is None or end + 1 == len(targets) else targets[: end + 1]
+        after = None if end is None else next(
+            (n for n in range(end + 1, len(targets)) if targets[n].kind == "pickup"), None)
+        points = targets if after is None else targets[: after + 1]
         last = len(points) == len(targets)
         cells = [p.pos for p in points] + ([self.home] if last else [])
         if not cells or cells == [pos]:
@@ -59,6 +64,8 @@ class Trip:
         `t_start` (travel times by the lower bound)."""
         here, travel, leave = pos, 0.0, 0.0
         for p in seg.points:
+            if p.kind == "delivery":
+                break  # (a pickup after a delivery is reached early, or not: it stops there)
             travel += self.travel(here, p.pos, self.agent.size) / self.agent.speed
             here = p.pos
             if p.kind == "pickup":
@@ -84,7 +91,9 @@ class Trip:
         for _, _, _, t_arr, x1, y1 in moves:
             while pending and self.agent.covers((int(x1), int(y1)), pending[0].pos):
                 point = pending.pop(0)
-                if point.kind == "pickup" and t_arr * tick < point.task.t_start - EPS:
+                if point.kind == "delivery":
+                    return 0.0  # leaving later would delay the delivery
+                if t_arr * tick < point.task.t_start - EPS:
                     return point.task.t_start - t_arr * tick
         return 0.0
 

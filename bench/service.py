@@ -29,6 +29,10 @@ from collections import Counter
 
 import numpy as np
 
+if os.environ.get("GCBHA_BENCH_CODE"):  # --old: this process measures that checkout instead
+    sys.meta_path = [f for f in sys.meta_path if "editable" not in repr(f)]
+    sys.path.insert(0, os.environ["GCBHA_BENCH_CODE"])
+
 from gcbha.scenarios.generate import generate_instance
 from gcbha.swarm.memory_fleet import run_inprocess
 from gcbha.swarm.options import SwarmOptions
@@ -89,7 +93,8 @@ def causes(facts, extra, report) -> dict:
     held: set[int] = set()
     for slot in extra["slots"].values():
         for actor in (*slot.history, slot.actor):
-            held.update(t for ids in actor.member.expired_held.values() for t in ids)
+            held.update(t for ids in getattr(actor.member, "expired_held", {}).values()
+                        for t in ids)
     out: Counter = Counter()
     for j, t in pieces.items():
         if j in on_time:
