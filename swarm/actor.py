@@ -27,6 +27,10 @@ log = logging.getLogger(__name__)
 MAX_BACKOFF = 4.0  # time units between plan requests that found no path
 PLAN_WAIT_FLOOR_S = 2.0  # loop seconds: below this a busy planner's reply is often late
 PLAN_WAIT_FACTOR = 4.0  # times the slowest reply seen
+# a delivery report is sent when the piece is delivered and again with this many of the
+# robot's next states: nobody acknowledges it, and on a link losing 30 % of messages one
+# report in three never reached the observer (a piece delivered on time, reported missed)
+DELIVERY_REPEATS = 5
 
 
 @dataclass
@@ -76,6 +80,7 @@ class RobotActor:
         self._trip: Trip | None = None  # the route being driven
         self._homing = False  # on the way home: nothing left on the trip
         self._extended = False  # a walk home cut short because the route grew
+        self._reports: list[list] = []  # [delivery body, repeats left]
 
     # --- clock ------------------------------------------------------------------------------
     def now(self) -> float:
@@ -141,6 +146,7 @@ class RobotActor:
                     self.member.dirty = False
                     last_sent = now
                     await self._publish_state(now)
+                    await self._repeat_reports(now)
                 # what arrives within the next `send_gap` is merged into one step and at most
                 # one send: answering every delayed arrival at once made a message storm
                 self._wake.clear()
@@ -159,6 +165,19 @@ class RobotActor:
                 t.cancel()
             for s in self._subs:
                 s.cancel()
+
+    async def _repeat_reports(self, now: float) -> None:
+        """Each delivery report again, with the next few states."""
+        for entry in self._reports:
+            entry[1] -= 1
+            await self._report(entry[0], now)
+        self._reports = [e for e in self._reports if e[1] > 0]
+
+    async def _report(self, body: dict, now: float) -> None:
+        try:
+            await self.transport.publish("delivery", self.sender.encode("delivery", body, now))
+        except TransportError as exc:
+            log.debug("robot %s: delivery report not sent: %s", self.member.id, exc)
 
     async def _publish_state(self, now: float) -> None:
         m = self.member
@@ -312,10 +331,8 @@ class RobotActor:
         pick = next((e["t"] for e in self.executed.events
                      if e["task"] == point.task.id and e["kind"] == "pickup"), now)
         body = {"task": point.task.id, "agent": m.id, "t": now, "pickup_t": pick}
-        try:
-            await self.transport.publish("delivery", self.sender.encode("delivery", body, now))
-        except TransportError as exc:
-            log.debug("robot %s: delivery report not sent: %s", m.id, exc)
+        await self._report(body, now)
+        self._reports.append([body, DELIVERY_REPEATS])
 
     def plan_wait(self) -> float:
         """Loop seconds to wait for the planner's reply: the configured timeout, but never
