@@ -124,3 +124,85 @@ def test_a_withdrawn_token_is_a_death_only_when_the_rest_is_heard_but_not_it():
     assert member.token_verdict(3, 1, lost) == "moot"
     member.peers[3].heard = 2.1
     assert member.token_verdict(3, 0, lost) == "alive"
+
+
+def settle(members, until=40.0):
+    """Step and exchange states until `until`; every commit per robot, in order."""
+    commits: dict[int, list] = {m.id: [] for m in members}
+    t = 0.0
+    while t < until:
+        t += 0.5
+        for m in members:
+            c = m.step(t)
+            if c is not None:
+                commits[m.id].append(c)
+        exchange(members, t)
+    return commits
+
+
+def test_a_multi_trip_route_is_committed_whole_and_bidding_goes_on_from_its_end():
+    inst, d = world(agents=2, tasks=8)
+    members = [SwarmMember(a, inst.agents, d, SwarmConfig(algorithm="cbba")) for a in inst.agents]
+    for m in members:
+        m.on_tasks(list(inst.tasks), 0.0)
+    commits = settle(members)
+    assert members[0].views() == members[1].views()
+    first = [c for cs in commits.values() for c in cs[:1]]
+    assert any(len(c.items) > 1 for c in first)  # several trips in one commitment
+    for m in members:
+        if commits[m.id]:
+            route = [p for c in commits[m.id] for p in c.route]
+            assert m.status == EXECUTING
+            # it keeps bidding from where and when its committed route ends
+            assert m.core.start.pos == route[-1].pos
+            assert m.core.start.time == route[-1].eta
+            assert not m.core.bundle and not m.core.path
+
+
+def test_a_later_order_is_won_while_the_robot_drives():
+    inst, d = world(agents=2, tasks=8)
+    first, later = list(inst.tasks[:6]), [replace(t, t_start=t.t_start + 400.0,
+                                                   t_end=t.t_end + 400.0)
+                                          for t in inst.tasks[6:]]
+    members = [SwarmMember(a, inst.agents, d, SwarmConfig(algorithm="cbba")) for a in inst.agents]
+    for m in members:
+        m.on_tasks(first, 0.0)
+    settle(members)
+    assert any(m.status == EXECUTING for m in members)
+    for m in members:
+        m.on_tasks(later, 40.0)
+    commits = settle(members, 80.0)
+    won = {j for cs in commits.values() for c in cs for j in c.items}
+    assert won and won <= {p.id for p in pieces(later, inst.agents)}
+    assert members[0].views() == members[1].views()
+
+
+def test_a_bundle_that_no_longer_fits_from_the_expected_end_is_given_up():
+    from gcbha.agents.score import Stop
+
+    inst, d = world(agents=1, tasks=4)
+    me = SwarmMember(inst.agents[0], inst.agents, d, SwarmConfig(algorithm="cbba"))
+    me.on_tasks(list(inst.tasks), 0.0)
+    me.step(0.5)
+    assert me.core.bundle
+    held = list(me.core.bundle)
+    me.expect(Stop(me.core.start.pos, me.core.start.time + 0.5), 1.0)  # a little later: kept
+    assert me.core.bundle == held
+    me.expect(Stop(me.core.start.pos, 10_000.0), 2.0)  # far too late for any of them
+    assert not me.core.bundle and not any(w == me.id for w in me.core.z.values())
+    assert me.dirty and me.last_change == 2.0  # said at once
+
+
+def test_groups_no_robot_could_carry_whole_are_auctioned_as_their_members():
+    inst, d = world(seed=100, agents=20, tasks=40)
+    me = SwarmMember(inst.agents[0], inst.agents, d)
+    me.on_tasks(list(inst.tasks), 0.0)
+    from gcbha.agents.score import Scorer, Stop
+
+    for item in me.core.items.values():
+        if item.members:  # a group kept whole: some robot can carry it on time
+            assert any(Scorer(a, d, me.config.lam, "carry").visit(item, Stop(a.pos, 0.0))
+                       for a in inst.agents)
+    real = {t.id for item in me.core.items.values() for t in item.real_tasks()}
+    assert real == set(me.tasks)  # every piece is in the auction, once
+    assert sum(len(item.real_tasks()) for item in me.core.items.values()) == len(real)

@@ -264,3 +264,25 @@ def test_a_state_from_outside_the_fleet_is_dropped_and_counted():
 
     assert run_virtual(main()) == 2
     assert member.core.bids == {} and member.peers == {}
+
+
+def test_on_a_lossy_link_every_delivery_a_robot_made_is_reported():
+    """Delivery reports go unacknowledged: each is sent again with the robot's next states,
+    so that a 30 % lossy link does not turn delivered pieces into missed ones."""
+    _, facts, report = _run("lossy-30", 2, n_agents=10, n_tasks=16)
+    made = {e["task"] for s in facts["slots"].values() for a in (*s.history, s.actor)
+            for e in a.executed.events if e["kind"] == "delivery"}
+    assert made and made == {d["piece"] for d in report["execution"]["delivered"]}
+
+
+def test_robots_win_orders_after_their_first_delivery_and_serve_them():
+    """Multi-trip routes: robots commit routes of several trips and win more while they
+    drive; with the whole fleet's service counted, most pieces arrive on time."""
+    _, facts, report = _run(None, 101, n_agents=20, n_tasks=40)
+    _check(report, facts)
+    ex = report["execution"]
+    trips = [c for s in facts["slots"].values() for c in s.actor.executed.commits]
+    assert any(len(pieces) > 1 for _, pieces in trips)
+    pieces = len(ex["delivered"]) + len(ex["missed"]) + len(ex["open"])
+    on_time = sum(not d["late"] for d in ex["delivered"])
+    assert on_time >= 0.9 * pieces, f"{on_time} of {pieces} on time"

@@ -101,3 +101,26 @@ def test_giving_up_and_abandoning_empty_the_trip():
     assert [p.task.id for p in tr.give_up(goal)] == [1, 1, 2] and goal == []
     assert [(p.task.id, p.kind) for p in tr.targets] == [(2, "delivery")]
     assert [p.task.id for p in tr.abandon()] == [2] and tr.targets == []
+
+
+def test_expected_end_follows_the_planned_path_then_the_bound():
+    a, b = task(1, (2, 0), (4, 0)), task(2, (6, 0), (8, 0), t_start=30.0)
+    tr = trip(route(a, b))
+    seg = tr.segment((0, 0))  # a's pickup and delivery, then b's pickup
+    moves = [(2 * n, n, 0, 2 * n + 2, n + 1, 0) for n in range(6)]  # tick 0.5: a cell a unit
+    end = tr.expected_end(moves, 0.5, seg, 0.0)
+    assert end is not None and end.pos == (8, 0)
+    assert end.time == 30.0 + 2.0  # b picked up at its start, then 2 cells
+    assert tr.expected_end(moves[:3], 0.5, seg, 0.0) is None  # the path falls short
+    assert tr.expected_end([], 1.0, trip([]).segment((3, 3)), 0.0) is None
+
+
+def test_a_long_wait_on_a_served_station_is_spent_at_home():
+    a, b = task(1, (2, 0), (4, 0)), task(2, (6, 0), (8, 0), t_start=200.0)
+    tr = trip(route(a, b))
+    for pos in ((2, 0), (4, 0)):
+        tr.reach(pos, 1.0, [tr.targets[0]])
+    seg = tr.segment((4, 0))
+    assert tr.wait_away((4, 0), 10.0, seg)  # 4 cells from home, ~190 to wait
+    assert not tr.wait_away((4, 0), 190.0, seg)  # leaving soon: it waits where it is
+    assert not tr.wait_away((3, 3), 10.0, seg)  # not on a cell of its route: no need
