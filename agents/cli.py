@@ -32,7 +32,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="seed of random communication graphs (geometric, dynamic topologies)")
     p.add_argument("--max-trips", type=int, default=None, metavar="K",
                    help="at most K trips per agent (default: until nothing more can be assigned)")
-    p.add_argument("--max-rounds", type=int, default=2000,
+    p.add_argument("--max-rounds", type=int, default=2000, metavar="N",
                    help="consensus rounds per auction before it is declared not converged")
     p.add_argument("-o", "--output", metavar="FILE",
                    help="write the allocation (gcbha.allocation/1) here")

@@ -83,7 +83,8 @@ class MDD:
         t0, goal, start = spec.start_t, spec.goals[0], spec.start
         hg = world.hfield(goal, 1)
         self.mids = {}
-        unconstrained = not (table.forbid or table.forbid_rest or table.edges or table.landmarks)
+        unconstrained = not (table.forbid or table.forbid_rest or table.edges or table.landmarks
+                             or table.closed or table.min_end)
         if unconstrained and hg[start] == cost - t0:
             ds = world.exact.field(world.xy(start), 1).ravel()
             dg = world.exact.field(world.xy(goal), 1).ravel()
@@ -95,7 +96,9 @@ class MDD:
             self.final = goal
             return
         nbrs = world.neighbours(1)
+        moves = world.moves(1)
         cticks = set(table.forbid) | set(table.forbid_rest) | set(table.landmarks)
+        closed = table.closed
         rest_ok = table.rest_ok
         edges = table.edges
         fwd: list[set[int]] = [{start}]
@@ -105,10 +108,12 @@ class MDD:
             check = t1 in cticks
             slack = cost - t1
             for c in fwd[-1]:
-                for b in nbrs[c] + (c,):
+                for b in moves[c]:
                     if b in nxt or hg[b] > slack:
                         continue
                     if check and not rest_ok(b, t1):
+                        continue
+                    if closed and closed.get(b, INF) <= t1:
                         continue
                     if edges and (t, c, b) in edges:
                         continue
@@ -121,7 +126,7 @@ class MDD:
             t = t0 + i
             keep = set()
             for c in fwd[i]:
-                for b in nbrs[c] + (c,):
+                for b in moves[c]:
                     if b in alive and not (edges and (t, c, b) in edges):
                         keep.add(c)
                         break
@@ -158,3 +163,30 @@ class MDD:
         if t >= self.cost:
             return anchor in self.anchors.get(self.cost, ())
         return anchor in self.anchors.get(t, ())
+
+
+def joint_mdd_breaks(m1: MDD, m2: MDD, nbrs: list[tuple[int, ...]]) -> bool:
+    """Unit agents: does every pair of optimal paths (one from each MDD) collide? Walks the
+    joint MDD level by level; consecutive MDD nodes are taken as linked when adjacent (an
+    over-approximation, so a "yes" is always right)."""
+    t0 = max(m1.start_t, m2.start_t)
+    T = max(m1.cost, m2.cost)
+
+    def level(m: MDD, t: int):
+        return m.anchors.get(m.cost if t >= m.cost else t, ())
+
+    cur = {(a, b) for a in level(m1, t0) for b in level(m2, t0) if a != b}
+    for t in range(t0, T):
+        n1, n2 = level(m1, t + 1), level(m2, t + 1)
+        nxt = set()
+        for a, b in cur:
+            for a2 in nbrs[a] + (a,):
+                if a2 not in n1:
+                    continue
+                for b2 in nbrs[b] + (b,):
+                    if b2 in n2 and a2 != b2 and not (a2 == b and b2 == a):
+                        nxt.add((a2, b2))
+        if not nxt:
+            return True
+        cur = nxt
+    return not cur
