@@ -1,7 +1,10 @@
 """Where the swarm loses service: per missed or late piece, why; the on-time share per run.
 
     python bench/service.py [--agents 50] [--tasks 100] [--seeds 1]
-        [--scenarios clean,lossy-30,chaos,crash-3]
+        [--scenarios clean,lossy-30,chaos,crash-3] [--old DIR]
+
+With `--old DIR` (a checkout of older code, e.g. `git worktree add /tmp/old main`) the same
+runs are measured with that code too, in a child process, and the on-time shares compared.
 
 Each run is the in-process swarm (memory bus, virtual clock, deterministic) on a generated
 Table III instance; the quick start is `--agents 50 --tasks 100 --seeds 1`, issue 17's fleet
@@ -22,8 +25,11 @@ Targets (issues 14 and 17) are printed with the figures they are checked against
 from __future__ import annotations
 
 import argparse
+import json
 import os
+import subprocess
 import sys
+import tempfile
 import time
 from collections import Counter
 
@@ -117,7 +123,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seeds", type=seeds, default=[1])
     ap.add_argument("--scenarios", default="clean,lossy-30,chaos,crash-3")
     ap.add_argument("--algorithm", default="gcbha", choices=("gcbha", "cbga", "cbba"))
+    ap.add_argument("--old", metavar="DIR", help="also measure this checkout (the baseline)")
     args = ap.parse_args(argv)
+    if args.old and not os.path.isfile(os.path.join(args.old, "swarm", "run.py")):
+        print(f"--old: {args.old} is not a gcbha checkout (no swarm/run.py)", file=sys.stderr)
+        return 2
     print(f"load average (1, 5, 15 min): {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
     print(f"{args.algorithm}, {args.agents} robots x {args.tasks} orders, seeds {args.seeds[0]}-{args.seeds[-1]}"
           f" ({len(args.seeds)}), in-process, virtual clock")
@@ -177,8 +187,45 @@ def main(argv: list[str] | None = None) -> int:
                   f"{verdict}; {name} alone {float(np.mean(on_time[name])):.1%}")
     print("  0 conflicts, live robots agree: " + ("met" if not bad else "MISSED: "
                                                    + "; ".join(bad)))
+    if args.old:
+        old = baseline(args.old, argv if argv is not None else sys.argv[1:])
+        if old is None:
+            print("baseline: the old code's run failed (its output is above)")
+            return 1
+        print("\nagainst the old code, same instances and seeds (on-time share, mean):")
+        for name in names:
+            was = float(np.mean([old[f"{name} {s}"] for s in args.seeds]))
+            now = float(np.mean(on_time[name]))
+            print(f"  {name:<10} old {was:6.1%}   new {now:6.1%}   ({now - was:+.1%})")
     print(f"load average (1, 5, 15 min): {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
+    if os.environ.get("GCBHA_BENCH_CODE"):
+        print("RESULT " + json.dumps({f"{n} {s}": v for (n, s), v in per_seed.items()}))
     return 1 if bad else 0
+
+
+def baseline(checkout: str, argv: list[str]) -> dict | None:
+    """The same bench with the old checkout importable as `gcbha` first (a child process)."""
+    rest, skip = [], False
+    for a in argv:
+        if skip:
+            skip = False
+        elif a == "--old":
+            skip = True
+        elif not a.startswith("--old="):
+            rest.append(a)
+    with tempfile.TemporaryDirectory() as tmp:
+        os.symlink(os.path.abspath(checkout), os.path.join(tmp, "gcbha"))
+        done = subprocess.run([sys.executable, os.path.abspath(__file__), *rest],
+                              env={**os.environ, "GCBHA_BENCH_CODE": tmp},
+                              capture_output=True, text=True)
+    print("\n--- baseline (old code) ---")
+    lines = done.stdout.splitlines()
+    print("\n".join(line for line in lines if not line.startswith("RESULT ")))
+    found = [line for line in lines if line.startswith("RESULT ")]
+    if not found:
+        print(done.stderr[-2000:])
+        return None
+    return json.loads(found[-1][len("RESULT "):])
 
 
 if __name__ == "__main__":
