@@ -1,11 +1,14 @@
 """The trip executor, sans-IO: how a robot walks the route it committed to.
 
-A trip is served one segment per delivery (the pickups before it, and the delivery), then
-home. Before a segment the robot waits where it stands until it can leave without reaching
-any of the segment's pickups before its task's `t_start` (a lower bound on travel decides,
-so it need not stop somewhere its plan did not leave it); should a path still reach a pickup
-early, it leaves later (`earliness`), and failing that it stops on the pickup and holds
-there until `t_start`. The asyncio actor (gcbha.swarm.actor) asks the planner for the paths
+A trip is served in segments: the pickups before a delivery, the deliveries that follow,
+and the next pickup, so that no path ends on a delivery station (a path's end is held for
+the robot until it asks again: robots bound for the same station would queue behind each
+other's whole approach); the last segment ends at home. Before a segment the robot waits
+where it stands until it can leave without reaching any pickup before the segment's first
+delivery ahead of its task's `t_start` (a lower bound on travel decides, so it need not stop
+somewhere its plan did not leave it); should a path still reach such a pickup early, it
+leaves later (`earliness`). A pickup reached early all the same (the one after the
+deliveries, always possible) is where it stops and holds until `t_start`. The asyncio actor (gcbha.swarm.actor) asks the planner for the paths
 and sleeps; every rule of what to ask and when is here.
 """
 from __future__ import annotations
@@ -15,6 +18,7 @@ from dataclasses import dataclass, field
 from gcbha.planner.distance import Estimator
 from gcbha.scenarios.model import Agent
 
+from .score import Stop
 from .tasks import RoutePoint
 
 Cell = tuple[int, int]
@@ -39,12 +43,15 @@ class Trip:
     home: Cell
     travel: Estimator  # a lower bound on travel (the exact grid distance)
     targets: list[RoutePoint] = field(default_factory=list)  # what is left to reach
+    served: set[Cell] = field(default_factory=set)  # cells of the points it has reached
 
     def segment(self, pos: Cell) -> Segment | None:
         """The next segment from `pos`; None once the robot is home with nothing left."""
         targets = self.targets
         end = next((n for n, p in enumerate(targets) if p.kind == "delivery"), None)
-        points = targets if end is None or end + 1 == len(targets) else targets[: end + 1]
+        after = None if end is None else next(
+            (n for n in range(end + 1, len(targets)) if targets[n].kind == "pickup"), None)
+        points = targets if after is None else targets[: after + 1]
         last = len(points) == len(targets)
         cells = [p.pos for p in points] + ([self.home] if last else [])
         if not cells or cells == [pos]:
@@ -57,11 +64,25 @@ class Trip:
         `t_start` (travel times by the lower bound)."""
         here, travel, leave = pos, 0.0, 0.0
         for p in seg.points:
+            if p.kind == "delivery":
+                break  # (a pickup after a delivery is reached early, or not: it stops there)
             travel += self.travel(here, p.pos, self.agent.size) / self.agent.speed
             here = p.pos
             if p.kind == "pickup":
                 leave = max(leave, p.task.t_start - travel)
         return leave
+
+    def wait_away(self, pos: Cell, now: float, seg: Segment) -> bool:
+        """Whether to drive home before waiting for the segment's departure: the robot
+        stands on a cell of its route (a pickup or a delivery station, which others need:
+        their plans fail while it holds it) and the wait is longer than going home and back."""
+        if pos == self.home or not seg.points:
+            return False
+        cells = [p.pos for p in self.targets] + list(self.served)
+        if not any(self.agent.covers(pos, c) for c in cells):
+            return False
+        there = self.travel(pos, self.home, self.agent.size) / self.agent.speed
+        return self.departure(pos, seg) - now > 2 * there
 
     def earliness(self, moves: list[Move], tick: float, seg: Segment) -> float:
         """How much earlier than its `t_start` the path reaches the segment's first pickup
@@ -70,9 +91,35 @@ class Trip:
         for _, _, _, t_arr, x1, y1 in moves:
             while pending and self.agent.covers((int(x1), int(y1)), pending[0].pos):
                 point = pending.pop(0)
-                if point.kind == "pickup" and t_arr * tick < point.task.t_start - EPS:
+                if point.kind == "delivery":
+                    return 0.0  # leaving later would delay the delivery
+                if t_arr * tick < point.task.t_start - EPS:
                     return point.task.t_start - t_arr * tick
         return 0.0
+
+    def expected_end(self, moves: list[Move], tick: float, seg: Segment, now: float
+                     ) -> Stop | None:
+        """Where and when the trip's last point will be reached: along the planned path to
+        the segment's points, then by the lower bound on travel over the rest of the trip
+        (None when the path does not reach them all, or the segment has no points)."""
+        if not seg.points:
+            return None
+        pending, t = list(seg.points), now
+        for _, _, _, t_arr, x1, y1 in moves:
+            while pending and self.agent.covers((int(x1), int(y1)), pending[0].pos):
+                point = pending.pop(0)
+                t = t_arr * tick
+                if point.kind == "pickup":
+                    t = max(t, point.task.t_start)
+        if pending:
+            return None
+        here = seg.points[-1].pos
+        for p in self.targets[len(seg.points):]:
+            t += self.travel(here, p.pos, self.agent.size) / self.agent.speed
+            if p.kind == "pickup":
+                t = max(t, p.task.t_start)
+            here = p.pos
+        return Stop(here, t)
 
     def held_on_pickup(self, pos: Cell, seg: Segment, hold: float) -> bool:
         """Whether a path with `hold` starts by holding the robot on the pickup it covers."""
@@ -91,6 +138,7 @@ class Trip:
                 return reached, point.task.t_start
             goal.pop(0)
             self.targets.remove(point)
+            self.served.add(point.pos)
             reached.append(point)
         return reached, 0.0
 

@@ -142,12 +142,12 @@ def test_crash_releases_and_reauctions():
             assert crashed <= set(s.actor.member.dead)
 
 
-@pytest.mark.parametrize("seed", [1, 3])
+@pytest.mark.parametrize("seed", [3, 4])
 def test_robots_plan_around_a_robot_that_died_on_its_way(seed):
     """Robots die mid-walk (crash-walking, 20 robots): each body stays where it stopped,
     and the conflict count holds it there to the end. The planner holds it too, and robots
     whose paths it had reserved across a body were told to re-plan, so nobody drives over
-    it. (Without the planner's part these two seeds had 3 and 9 overlapping pairs.)"""
+    it. (On these seeds some robot's path crossed a body.)"""
     inst, facts, report = _run("crash-walking", seed, n_agents=20, n_tasks=40)
     _check(report, facts)
     crashes = [f for f in report["faults"] if f["event"] == "crash"]
@@ -267,3 +267,25 @@ def test_a_state_from_outside_the_fleet_is_dropped_and_counted():
 
     assert run_virtual(main()) == 2
     assert member.core.bids == {} and member.peers == {}
+
+
+def test_on_a_lossy_link_every_delivery_a_robot_made_is_reported():
+    """Delivery reports go unacknowledged: each is sent again with the robot's next states,
+    so that a 30 % lossy link does not turn delivered pieces into missed ones."""
+    _, facts, report = _run("lossy-30", 2, n_agents=10, n_tasks=16)
+    made = {e["task"] for s in facts["slots"].values() for a in (*s.history, s.actor)
+            for e in a.executed.events if e["kind"] == "delivery"}
+    assert made and made == {d["piece"] for d in report["execution"]["delivered"]}
+
+
+def test_robots_win_orders_after_their_first_delivery_and_serve_them():
+    """Multi-trip routes: robots commit routes of several trips and win more while they
+    drive; with the whole fleet's service counted, most pieces arrive on time."""
+    _, facts, report = _run(None, 101, n_agents=20, n_tasks=40)
+    _check(report, facts)
+    ex = report["execution"]
+    trips = [c for s in facts["slots"].values() for c in s.actor.executed.commits]
+    assert any(len(pieces) > 1 for _, pieces in trips)
+    pieces = len(ex["delivered"]) + len(ex["missed"]) + len(ex["open"])
+    on_time = sum(not d["late"] for d in ex["delivered"])
+    assert on_time >= 0.9 * pieces, f"{on_time} of {pieces} on time"
