@@ -133,7 +133,9 @@ def register_swarm(subparsers: argparse._SubParsersAction) -> None:
                    help="stop after this many time units (default: the last deadline + 10)")
     p.add_argument("--swarm-key", default=None,
                    help="sign messages with this key (or GCBHA_SWARM_KEY)")
-    p.add_argument("--report", help="write gcbha.report/1 here")
+    p.add_argument("--report", help="write gcbha.report/1 here (it holds its instance)")
+    p.add_argument("--save-instance", metavar="FILE", default=None,
+                   help="write the instance the run uses (gcbha.instance/1) here")
     p.add_argument("--quiet", action="store_true",
                    help="no live view; the outcome in one line instead of the table")
     p.add_argument("--json", action="store_true",
@@ -150,7 +152,7 @@ def swarm_inputs(args: argparse.Namespace):
     import numpy as np
 
     from gcbha.scenarios.formats import load_instance
-    from gcbha.scenarios.generate import generate_instance
+    from gcbha.scenarios.generate import seeded_instance
 
     from .options import SwarmOptions
     from .run import check_instance
@@ -159,7 +161,7 @@ def swarm_inputs(args: argparse.Namespace):
     if args.instance:
         instance = load_instance(args.instance)
     else:
-        instance = generate_instance(np.random.default_rng(args.seed), args.agents, args.tasks)
+        instance = seeded_instance(args.seed, args.agents, args.tasks)
     ids = [a.id for a in instance.agents]
     scenario = (load_scenario(args.scenario, ids, np.random.default_rng(args.seed))
                 if args.scenario else Scenario())
@@ -197,6 +199,10 @@ def cmd_swarm(args: argparse.Namespace) -> int:
 
     try:
         instance, scenario, options = swarm_inputs(args)
+        if args.save_instance:
+            from gcbha.scenarios.formats import save_instance
+
+            save_instance(instance, args.save_instance)
         if args.transport == "zenoh":
             from .zenoh_fleet import run_zenoh_swarm
 
@@ -220,7 +226,8 @@ def cmd_swarm(args: argparse.Namespace) -> int:
         else:
             with Live(console=err, refresh_per_second=4) as live:
                 facts, extra = loop_run(start(lambda p: live.update(progress_line(p))))
-    except (FormatError, ScenarioError, FaultConfigError, ValueError, SwarmStartError) as exc:
+    except (FormatError, ScenarioError, FaultConfigError, ValueError, SwarmStartError,
+            OSError) as exc:
         return _fail(str(exc))
     report = finish_swarm(args, instance, facts, scenario.name)
     if args.transport == "zenoh" and extra.get("kept_logs"):

@@ -6,6 +6,7 @@ import math
 from dataclasses import dataclass, field
 
 from gcbha.planner.distance import Estimator
+from gcbha.scenarios.formats import instance_to_dict, made_for
 from gcbha.scenarios.model import Agent, Instance, Task
 
 from gcbha.agents.score import eq9
@@ -122,6 +123,8 @@ def build_report(instance: Instance, facts: RunFacts, algorithm: str, scenario_n
                 score += eq9(t, picks.get(e["task"], e["t"]), e["t"], instance.params.lam)
     return {
         "format": FORMAT,
+        "made_for": made_for(instance),
+        "instance": instance_to_dict(instance),
         "algorithm": algorithm,
         "scenario": scenario_name,
         "allocation": {"format": "gcbha.allocation/1", "algorithm": algorithm,
