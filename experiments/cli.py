@@ -211,8 +211,9 @@ def cmd_run(args: argparse.Namespace) -> int:
         return _fail(str(exc))
     try:
         if args.allocate_only:
+            from gcbha.agents.allocation import save_allocation
             from gcbha.agents.allocators import allocate
-            allocate(instance, variant.config(args.seed)).save(args.output)
+            save_allocation(allocate(instance, variant.config(args.seed)), args.output, instance)
         else:
             result = run_once(instance, variant.config(args.seed), args.time_limit, args.solver)
             write_json_atomic(args.output, result.report())

@@ -164,6 +164,19 @@ def _load_instance(path: str):
             from None
 
 
+def _search_note(result) -> str:
+    """What the search did, in words: a lifelong plan has no bound over the whole run, and
+    first legs without a conflict never reach the solver's branching, so `--solver` then
+    changes nothing."""
+    if result.solver.startswith("lifelong/"):
+        note = "no lower bound (legs planned one at a time); "
+        if result.nodes == 0:
+            return note + "the first legs had no conflict, so --solver made no difference here"
+        return note + f"first legs resolved in {result.nodes} high-level nodes"
+    lb = "no lower bound" if result.lower_bound is None else f"lower bound {result.lower_bound}"
+    return f"{lb}, {result.nodes} high-level nodes"
+
+
 def _fail(console: Console, msg: str) -> int:
     console.print(f"[red]error:[/red] {escape(msg)}", highlight=False, soft_wrap=True)
     return 2
@@ -203,10 +216,9 @@ def cmd_plan(args: argparse.Namespace) -> int:
         err.print(f"[red]no plan:[/red] {escape(str(exc))}", highlight=False, soft_wrap=True)
         return 1
     write_plan(args.output, result, instance)
-    lb = "-" if result.lower_bound is None else str(result.lower_bound)
     out.print(f"{escape(args.output)}: {result.solver} ({result.status}), sum of costs "
-              f"{result.soc} ticks, lower bound {lb}, {result.nodes} nodes, "
-              f"{result.replans} replans, {result.runtime_s:.2f} s", highlight=False)
+              f"{result.soc} ticks, {_search_note(result)}, {result.replans} replans, "
+              f"{result.runtime_s:.2f} s", highlight=False)
     if result.fallback:
         out.print(f"[yellow]fallback:[/yellow] {escape(result.fallback)}", highlight=False)
     return 0
