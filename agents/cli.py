@@ -81,8 +81,11 @@ def cmd_allocate(args: argparse.Namespace) -> int:
 
 
 def show_allocation(allocation, evaluation, console: Console) -> None:
-    table = Table(title=f"{allocation.algorithm} allocation ({allocation.estimator} estimates)")
-    for col in ("agent", "tasks", "route", "predicted length", "score"):
+    table = Table(title=f"{allocation.algorithm} allocation ({allocation.estimator} estimates)",
+                  caption="pieces: an order, or one piece of an order too big for one robot "
+                          "(its own id); route: pID@ETA = pickup of piece ID at time ETA, "
+                          "dID@ETA = its delivery")
+    for col in ("agent", "pieces", "route", "predicted length", "score"):
         table.add_column(col, justify="right" if col != "route" else "left")
     for a in allocation.agents:
         if not a.route:
