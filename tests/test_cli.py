@@ -164,11 +164,16 @@ def test_no_machine_paths_in_the_repository():
 
     root = Path(__file__).resolve().parents[1]
     listed = subprocess.run(["git", "ls-files", "-z"], cwd=root, capture_output=True)
-    if listed.returncode != 0:
-        pytest.skip("not a git checkout")
+    if listed.returncode == 0:
+        names = listed.stdout.decode().split("\0")
+    else:  # an unpacked source tree: every file but the environment and caches
+        skip = {".venv", ".git", "__pycache__", ".pytest_cache", ".hypothesis", "build", "dist"}
+        names = [str(p.relative_to(root)) for p in root.rglob("*")
+                 if p.is_file() and not skip & set(p.relative_to(root).parts)
+                 and not any(part.endswith(".egg-info") for part in p.parts)]
     marks = ("/" + "work/", "/" + "root/", "/" + "home/")  # spelt apart: this file is listed
     found = []
-    for name in listed.stdout.decode().split("\0"):
+    for name in names:
         path = root / name
         if not name or not path.is_file() or path.stat().st_size > 2_000_000:
             continue
