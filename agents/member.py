@@ -28,13 +28,12 @@ GROUP_ID_BASE = 100_000_000  # a group: base + the smallest id among its members
 
 
 def pieces(tasks: list[Task], roster: list[Agent], capacity: bool = True) -> list[Task]:
-    """The pieces robots auction, each task decomposed on its own: piece k of task t is
-    (k + 1) · PIECE_ID_BASE + t, whatever else was announced with it or before it, so robots
-    and the observer that heard orders in other batches derive the same ids."""
+    """The pieces robots auction: piece k of task t is (k + 1) · PIECE_ID_BASE + t, whatever
+    else was announced with it or before it, so robots and the observer that heard orders in
+    other batches derive the same ids."""
     if not capacity:
         return list(tasks)
-    return [p for t in tasks for p in decompose(
-        [t], roster, piece_id=lambda task, k: PIECE_ID_BASE * (k + 1) + task.id)]
+    return decompose(tasks, roster, piece_id=lambda task, k: PIECE_ID_BASE * (k + 1) + task.id)
 
 
 def timed(points: list[tuple[Task, str]], agent: Agent, start: Stop, d: Estimator

@@ -17,7 +17,8 @@ def decompose(tasks: list[Task], agents: list[Agent],
               piece_id: Callable[[Task, int], int] | None = None) -> list[Task]:
     """Split every task whose request exceeds the largest capacity into pieces of the smallest
     capacity, the last piece the remainder. Pieces keep `parent` and get fresh ids: after the
-    largest id, or `piece_id(parent, k)` where every robot must derive the same ids alone."""
+    largest id, or `piece_id(parent, k)` (k: the piece's index within its task) where every
+    robot must derive the same ids alone."""
     if not agents:
         return list(tasks)
     big, small = max(a.capacity for a in agents), min(a.capacity for a in agents)
@@ -27,13 +28,14 @@ def decompose(tasks: list[Task], agents: list[Agent],
         if task.request <= big:
             out.append(task)
             continue
-        remaining = task.request
+        remaining, k = task.request, 0
         while remaining > 0:
             piece = min(small, remaining)
-            pid = next_id if piece_id is None else piece_id(task, len(out))
+            pid = next_id if piece_id is None else piece_id(task, k)
             out.append(replace(task, id=pid, request=piece, parent=task.root,
                                value=task.value * piece / task.request))
             next_id += 1
+            k += 1
             remaining -= piece
     return out
 
