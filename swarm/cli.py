@@ -131,6 +131,17 @@ def register_swarm(subparsers: argparse._SubParsersAction) -> None:
                    help="wall seconds per time unit (with --realtime, and over Zenoh)")
     p.add_argument("--time-limit", type=float, default=None, metavar="T",
                    help="stop after this many time units (default: the last deadline + 10)")
+    p.add_argument("--online", action="store_true",
+                   help="announce each order only at its release time (t_start): robots "
+                        "bid on it while they work; the summary gives throughput, on-time "
+                        "share and the latency from release to pickup")
+    p.add_argument("--arrivals", default=None, metavar="poisson:RATE",
+                   help="orders arrive at Poisson times, RATE per time unit (seeded by "
+                        "--seed; implies --online): each generated window moves to its "
+                        "arrival")
+    p.add_argument("--horizon", type=float, default=None, metavar="T",
+                   help="with --arrivals: orders arriving after T time units are left out "
+                        "(--tasks orders are drawn)")
     p.add_argument("--swarm-key", default=None,
                    help="sign messages with this key (or GCBHA_SWARM_KEY)")
     p.add_argument("--report", help="write gcbha.report/1 here (it holds its instance)")
@@ -154,6 +165,7 @@ def swarm_inputs(args: argparse.Namespace):
     from gcbha.scenarios.formats import load_instance
     from gcbha.scenarios.generate import seeded_instance
 
+    from .arrivals import parse_arrivals, poisson_arrivals
     from .options import SwarmOptions
     from .run import check_instance
     from .scenario import Scenario, load_scenario
@@ -162,6 +174,11 @@ def swarm_inputs(args: argparse.Namespace):
         instance = load_instance(args.instance)
     else:
         instance = seeded_instance(args.seed, args.agents, args.tasks)
+    if args.horizon is not None and not args.arrivals:
+        raise ValueError("--horizon: only with --arrivals (the orders' own times apply)")
+    if args.arrivals:
+        instance = poisson_arrivals(instance, parse_arrivals(args.arrivals),
+                                    np.random.default_rng([args.seed, 29]), args.horizon)
     ids = [a.id for a in instance.agents]
     scenario = (load_scenario(args.scenario, ids, np.random.default_rng(args.seed))
                 if args.scenario else Scenario())
@@ -174,6 +191,7 @@ def swarm_inputs(args: argparse.Namespace):
                            estimator=args.estimator, seed=args.seed,
                            dead_after=args.dead_after, time_unit=args.time_unit if wall else 1.0,
                            time_limit=args.time_limit, relay=args.relay,
+                           online=args.online or bool(args.arrivals),
                            swarm_key=args.swarm_key or os.environ.get("GCBHA_SWARM_KEY"))
     check_instance(instance, args.instance or "the generated instance")
     options.distance(instance)  # an estimator that cannot apply: refused before the run
@@ -271,7 +289,7 @@ def finish_swarm(args: argparse.Namespace, instance, facts, scenario_name: str) 
         print(one_line(summary))
     else:
         table = Table(title=f"swarm run: {summary['algorithm']}, scenario "
-                            f"{summary['scenario']}")
+                            f"{summary['scenario']}, orders {summary['mode']}")
         table.add_column("figure")
         table.add_column("value", justify="right")
         for k, v in rows(summary):

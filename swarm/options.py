@@ -41,6 +41,7 @@ class SwarmOptions:
     relay: str = "auto"  # see SwarmConfig.relay
     run: str | None = None  # the run's id (None: a fresh one; a hand-started process
     # learns it from the launcher's `start`)
+    online: bool = False  # announce each order only from its release time (swarm/arrivals.py)
 
     def swarm_config(self, instance: Instance) -> SwarmConfig:
         return SwarmConfig(self.algorithm, self.request_group or instance.params.request_group,

@@ -2,6 +2,7 @@
 as one line (`--quiet`) or as JSON (`--json`)."""
 from __future__ import annotations
 
+import math
 from collections import Counter
 from typing import Any
 
@@ -15,6 +16,7 @@ def summarize(report: dict) -> dict[str, Any]:
         pieces_of[e["task"]] += 1
     done: Counter = Counter(e["task"] for e in ex["delivered"])
     consensus = st["consensus_at"]
+    flow = order_flow(report, pieces_of)
     return {
         "algorithm": report["algorithm"],
         "scenario": report["scenario"],
@@ -38,9 +40,38 @@ def summarize(report: dict) -> dict[str, Any]:
         "dropped": sum(st["dropped"].values()),
         "rejected": sum(report.get("rejected", {}).values()),
         "deaths": list(report.get("deaths", [])),
+        **flow,
         "swarm_time": round(st["end_time"], 1),
         "wall_s": round(st["wall_s"], 1),
     }
+
+
+def order_flow(report: dict, pieces_of: Counter) -> dict[str, Any]:
+    """The figures of orders that arrive over time: throughput (orders delivered whole per
+    time unit of the run), the share of orders delivered whole and on time, and the latency
+    from an order's release (its first announcement) to the pickup of each of its pieces."""
+    ex, end = report["execution"], report["stats"]["end_time"]
+    released = {int(k): v for k, v in report.get("orders", {}).get("released", {}).items()}
+    whole: Counter = Counter(e["task"] for e in ex["delivered"])
+    in_time: Counter = Counter(e["task"] for e in ex["delivered"] if not e["late"])
+    done = sum(1 for t, n in pieces_of.items() if whole[t] == n)
+    on_time = sum(1 for t, n in pieces_of.items() if in_time[t] == n)
+    waits = sorted(e["pickup"] - released[e["task"]] for e in ex["delivered"]
+                   if e.get("pickup") is not None and e["task"] in released)
+    return {
+        "mode": report.get("orders", {}).get("mode", "batch"),
+        "throughput": round(done / end, 3) if end > 0 else None,
+        "orders_on_time": on_time,
+        "on_time_share": round(on_time / len(pieces_of), 3) if pieces_of else None,
+        "pickup_latency_mean": round(sum(waits) / len(waits), 1) if waits else None,
+        "pickup_latency_p95": round(percentile(waits, 0.95), 1) if waits else None,
+    }
+
+
+def percentile(sorted_values: list[float], q: float) -> float:
+    """The nearest-rank percentile (the value at or below which a share `q` lies)."""
+    rank = max(1, math.ceil(q * len(sorted_values)))
+    return sorted_values[rank - 1]
 
 
 def one_line(s: dict[str, Any]) -> str:
@@ -49,6 +80,11 @@ def one_line(s: dict[str, Any]) -> str:
             f"time; {s['orders_delivered']}/{s['orders']} orders whole), missed "
             f"{s['pieces_missed']}, open {s['pieces_open']}, conflicts {s['conflicts']}, "
             f"live robots {'agree' if s['live_robots_agree'] else 'DISAGREE'}")
+    if s["mode"] == "online":
+        line += (f"; {_or_dash(s['throughput'], '.3f')} orders/time unit, "
+                 f"{s['orders_on_time']} of {s['orders']} orders on time, pickup latency "
+                 f"{_or_dash(s['pickup_latency_mean'], '.1f')} mean / "
+                 f"{_or_dash(s['pickup_latency_p95'], '.1f')} p95")
     if s["deaths"]:
         line += f", {len(s['deaths'])} died"
     return line
@@ -62,6 +98,8 @@ def rows(s: dict[str, Any]) -> list[tuple[str, str]]:
                                        f"({s['pieces_on_time']})"),
         ("pieces missed", str(s["pieces_missed"])),
     ]
+    out.insert(1, ("orders delivered whole on time", f"{s['orders_on_time']} of {s['orders']}"
+                   f" ({_or_dash(s['on_time_share'], '.1%')})"))
     out += [(f"  {reason}", str(n)) for reason, n in s["missed_by_reason"].items()]
     consensus = s["first_consensus_at"]
     out += [
@@ -70,6 +108,10 @@ def rows(s: dict[str, Any]) -> list[tuple[str, str]]:
         ("total score (Eq. 9, actual times)", f"{s['total_score']:.1f}"),
         ("path length predicted / actual", f"{s['path_length_predicted']} / "
                                            f"{s['path_length_actual']}"),
+        ("throughput (orders delivered whole / time unit)", _or_dash(s["throughput"], ".3f")),
+        ("latency release -> pickup, mean / p95",
+         f"{_or_dash(s['pickup_latency_mean'], '.1f')} / "
+         f"{_or_dash(s['pickup_latency_p95'], '.1f')}"),
         ("conflicts", str(s["conflicts"])),
         ("live robots agree", "yes" if s["live_robots_agree"] else "NO"),
         ("first consensus at (time units)", "never" if consensus is None else f"{consensus:.1f}"),
@@ -80,3 +122,7 @@ def rows(s: dict[str, Any]) -> list[tuple[str, str]]:
     if s["deaths"]:
         out.append(("died", "; ".join(s["deaths"])))
     return out
+
+
+def _or_dash(value: float | None, spec: str) -> str:
+    return "-" if value is None else format(value, spec)

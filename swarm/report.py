@@ -40,6 +40,8 @@ class RunFacts:
     transport: dict = field(default_factory=dict)  # message counters
     dropped: dict = field(default_factory=dict)  # malformed messages by reason
     rejected: dict = field(default_factory=dict)  # what the observer did not believe, by reason
+    released: dict = field(default_factory=dict)  # order -> when it was first announced
+    online: bool = False  # orders announced at their release times (swarm/arrivals.py)
 
 
 def build_report(instance: Instance, facts: RunFacts, algorithm: str, scenario_name: str) -> dict:
@@ -85,6 +87,10 @@ def build_report(instance: Instance, facts: RunFacts, algorithm: str, scenario_n
               for rid, acts in actors.items() if rid in instance_ids}
     accepted, rejected = judge(claims, tracks, pieces, end)
     rejected.update(facts.rejected)
+    picked: dict[tuple[int, int], list[float]] = {}  # (robot, piece) -> its pickup times
+    for rid, acts in actors.items():
+        for e in (e for a in acts for e in a.events if e["kind"] == "pickup"):
+            picked.setdefault((rid, e["task"]), []).append(float(e["t"]))
     delivered, missed, open_ = [], [], []
     duplicates = []
     dead = {rid for rid, r in records.items() if not r.alive}
@@ -92,8 +98,10 @@ def build_report(instance: Instance, facts: RunFacts, algorithm: str, scenario_n
         got = accepted.get(j)
         if got:
             first = min(got, key=lambda e: e[1])
+            pickup = max((p for p in picked.get((first[0], j), []) if p <= first[1] + 1e-9),
+                         default=None)
             delivered.append({"task": t.root, "piece": j, "agent": first[0], "t": first[1],
-                              "late": first[1] > t.t_end + 1e-9})
+                              "late": first[1] > t.t_end + 1e-9, "pickup": pickup})
             if len({a for a, _ in got}) > 1:
                 duplicates.append({"task": t.root, "piece": j,
                                    "deliveries": [{"agent": a, "t": tt} for a, tt in got]})
@@ -133,6 +141,8 @@ def build_report(instance: Instance, facts: RunFacts, algorithm: str, scenario_n
         "plan": {"format": "gcbha.plan/1", "tick": tick, "agents": moves},
         "execution": {"delivered": delivered, "missed": missed, "open": open_,
                       "predicted_length": predicted, "actual_length": actual},
+        "orders": {"mode": "online" if facts.online else "batch",
+                   "released": {str(k): v for k, v in sorted(facts.released.items())}},
         "final_views": views,
         "faults": facts.faults,
         "deaths": [f["error"] for f in facts.faults if f["event"] in ("died", "exited")],

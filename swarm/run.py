@@ -20,6 +20,7 @@ from gcbha.scenarios.model import Agent, Instance, Task
 from gcbha.transport.freshness import Freshness
 from gcbha.transport.messages import Message
 
+from .arrivals import next_release, released
 from .options import SwarmOptions
 from .report import RobotRecord, RunFacts
 from .scenario import Crash, Scenario
@@ -201,11 +202,12 @@ async def run(instance: Instance, options: SwarmOptions, scenario: Scenario, fle
     ids = [a.id for a in instance.agents]
     live: set[int] = set(ids)
     consensus_at = None
+    releases: dict[int, float] = {}  # order -> when it was first announced
     background: list[asyncio.Task] = []
     try:
         await fleet.start()
         wall0 = time.perf_counter()
-        background = [asyncio.create_task(_announce(instance, options, fleet)),
+        background = [asyncio.create_task(_announce(instance, options, fleet, releases)),
                       asyncio.create_task(_inject(scenario, fleet, options.time_unit))]
         limit = options.limit(instance)
         while fleet.now() < limit and not fleet.interrupted:
@@ -235,18 +237,31 @@ async def run(instance: Instance, options: SwarmOptions, scenario: Scenario, fle
     transport, dropped = fleet.counters()
     facts = RunFacts(fleet.records(end, live), dict(observer.deliveries), observer.pieces, est,
                      end, wall_s, consensus_at, fleet.faults, transport, dropped,
-                     dict(observer.rejected))
+                     dict(observer.rejected), releases, options.online)
     return facts, fleet.extra()
 
 
-async def _announce(instance: Instance, options: SwarmOptions, fleet: Fleet) -> None:
-    """The orders, and the swarm's time zero for processes that join late, re-sent every
-    `announce_every` (announcements are idempotent: robots keep what they know)."""
-    body = {"tasks": [task_body(t) for t in instance.tasks]}
+async def _announce(instance: Instance, options: SwarmOptions, fleet: Fleet,
+                    releases: dict[int, float]) -> None:
+    """The orders released so far (online: from their release times; else all of them),
+    and the swarm's time zero for processes that join late, re-sent every `announce_every`
+    and at each release (announcements are idempotent: robots keep what they know).
+    `releases` records when each order was first announced."""
+    bodies: dict[int, dict] = {}
     while True:
+        now = fleet.now()
+        for t in released(instance.tasks, now, options.online):
+            if t.id not in bodies:
+                bodies[t.id] = task_body(t)
+                releases[t.id] = max(0.0, now)
         await fleet.publish("start", {"epoch": fleet.epoch})
-        await fleet.publish("tasks", body)
-        await asyncio.sleep(options.announce_every * options.time_unit)
+        if bodies:
+            await fleet.publish("tasks", {"tasks": list(bodies.values())})
+        wait = options.announce_every
+        nxt = next_release(instance.tasks, now) if options.online else None
+        if nxt is not None:
+            wait = min(wait, nxt - fleet.now())
+        await asyncio.sleep(max(0.0, wait) * options.time_unit)
 
 
 async def _inject(scenario: Scenario, fleet: Fleet, time_unit: float) -> None:

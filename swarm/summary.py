@@ -1,19 +1,21 @@
 """The processes' messages: `start`, `stop`, and a robot's `summary` both ways (what a robot
 process sends of what its actor executed, and how the launcher rebuilds the actor's
 `Executed` record from it, the report's input); and `PROTOCOL`, every message type of a
-swarm."""
+swarm; and the `Collector`, the launcher's view of the processes (their summaries and
+liveliness tokens)."""
 from __future__ import annotations
 
 import math
-from typing import Any
-
 from collections.abc import Mapping
+from dataclasses import dataclass, field
 from types import MappingProxyType
+from typing import Any
 
 from gcbha.agents.protocol import BODIES as ROBOT_BODIES
 from gcbha.agents.protocol import MOVE, XY
 from gcbha.agents.tasks import RoutePoint
-from gcbha.transport.messages import Body, Decoder, Finite, Sender
+from gcbha.transport.base import member_token
+from gcbha.transport.messages import Body, Decoder, Finite, Message, Sender
 
 from .actor import Executed, RobotActor
 
@@ -112,3 +114,40 @@ def make_sender(swarm: str, src: int | str, inc: int, key: str | bytes | None, r
 def make_decoder(swarm: str, key: str | bytes | None, run: str | None) -> Decoder:
     """A decoder of this swarm's messages (of run `run`; None: of any run until told)."""
     return Decoder(swarm, key=key, run=run, protocol=PROTOCOL)
+
+
+@dataclass
+class Collector:
+    """The launcher's view of the processes on the bus: robots' summaries and the tokens."""
+
+    summaries: dict[tuple[int, int], dict] = field(default_factory=dict)
+    final: set[tuple[int, int]] = field(default_factory=set)
+    tokens: set[str] = field(default_factory=set)
+    token_losses: list[str] = field(default_factory=list)  # tokens withdrawn, in order
+
+    def on_summary(self, _topic: str, msg: Message) -> None:
+        if msg.type != "summary" or msg.src != msg.body["agent"]:
+            return  # a robot speaks only for itself
+        key = (msg.body["agent"], msg.inc)
+        if key in self.final:
+            return
+        self.summaries[key] = msg.body
+        if msg.body["final"]:
+            self.final.add(key)
+
+    def on_member(self, name: str, alive: bool) -> None:
+        (self.tokens.add if alive else self.tokens.discard)(name)
+        if not alive:
+            self.token_losses.append(name)
+
+    def joined(self) -> set[str]:
+        """Tokens seen, and robots heard from (their pre-start summaries)."""
+        return self.tokens | {member_token(rid, inc) for rid, inc in self.summaries}
+
+    def latest(self, rid: int) -> tuple[int, dict] | None:
+        incs = sorted(inc for r, inc in self.summaries if r == rid)
+        return (incs[-1], self.summaries[(rid, incs[-1])]) if incs else None
+
+    def inc(self, rid: int) -> int:
+        latest = self.latest(rid)
+        return latest[0] if latest else 0

@@ -38,7 +38,6 @@ import signal
 import tempfile
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -46,7 +45,6 @@ from gcbha.agents.protocol import LAUNCHER
 from gcbha.scenarios.formats import save_instance
 from gcbha.scenarios.model import Instance
 from gcbha.transport.base import member_token, parse_token
-from gcbha.transport.messages import Message
 
 from .options import SwarmOptions, ZenohOptions, wall_dead_after, with_credentials
 from .procs import Processes, auto_agents_per_process, zenoh_mode
@@ -54,50 +52,14 @@ from .process import PLANNER, ProcessConfig
 from .report import RobotRecord, RunFacts
 from .run import Observer, ProgressFn, real_tasks, run
 from .scenario import Crash, Scenario
-from .summary import make_decoder, make_sender, executed_from_summary, killed_at, stood
+from .summary import (Collector, executed_from_summary, killed_at, make_decoder, make_sender,
+                      stood)
 
 log = logging.getLogger(__name__)
 
 
 class SwarmStartError(RuntimeError):
     """The swarm's processes did not all come up (the message says which, and why)."""
-
-
-@dataclass
-class Collector:
-    """The launcher's view of the processes on the bus: robots' summaries and the tokens."""
-
-    summaries: dict[tuple[int, int], dict] = field(default_factory=dict)
-    final: set[tuple[int, int]] = field(default_factory=set)
-    tokens: set[str] = field(default_factory=set)
-    token_losses: list[str] = field(default_factory=list)  # tokens withdrawn, in order
-
-    def on_summary(self, _topic: str, msg: Message) -> None:
-        if msg.type != "summary" or msg.src != msg.body["agent"]:
-            return  # a robot speaks only for itself
-        key = (msg.body["agent"], msg.inc)
-        if key in self.final:
-            return
-        self.summaries[key] = msg.body
-        if msg.body["final"]:
-            self.final.add(key)
-
-    def on_member(self, name: str, alive: bool) -> None:
-        (self.tokens.add if alive else self.tokens.discard)(name)
-        if not alive:
-            self.token_losses.append(name)
-
-    def joined(self) -> set[str]:
-        """Tokens seen, and robots heard from (their pre-start summaries)."""
-        return self.tokens | {member_token(rid, inc) for rid, inc in self.summaries}
-
-    def latest(self, rid: int) -> tuple[int, dict] | None:
-        incs = sorted(inc for r, inc in self.summaries if r == rid)
-        return (incs[-1], self.summaries[(rid, incs[-1])]) if incs else None
-
-    def inc(self, rid: int) -> int:
-        latest = self.latest(rid)
-        return latest[0] if latest else 0
 
 
 class ZenohFleet:

@@ -1,0 +1,172 @@
+"""Orders that arrive over time (`gcbha swarm --online`, swarm/arrivals.py): each order is
+announced only from its release time, robots bid on it while they work, and the report
+accounts for every order and gives throughput, on-time share and pickup latency. Small
+instances on the virtual clock; the Zenoh test runs a few real processes."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from gcbha.scenarios.generate import generate_instance
+from gcbha.swarm.arrivals import parse_arrivals, poisson_arrivals, released
+from gcbha.swarm.cli import main as cli_main
+from gcbha.swarm.memory_fleet import run_inprocess
+from gcbha.swarm.options import SwarmOptions, ZenohOptions
+from gcbha.swarm.outcome import percentile, summarize
+from gcbha.swarm.report import build_report
+from gcbha.swarm.run import real_tasks
+from gcbha.swarm.scenario import Scenario, load_scenario
+from gcbha.transport.clock import run_virtual
+
+
+def _run(inst, scenario_name: str | None = None, seed: int = 1, online: bool = True):
+    ids = [a.id for a in inst.agents]
+    sc = load_scenario(scenario_name, ids, np.random.default_rng(seed)) if scenario_name \
+        else Scenario()
+    facts, extra = run_virtual(run_inprocess(inst, SwarmOptions(seed=seed, online=online), sc))
+    return facts, extra, build_report(inst, facts, "gcbha", sc.name)
+
+
+def _check(report: dict, inst) -> None:
+    """Live robots agree, every piece is delivered, missed or open with a reason, and the
+    executed moves never overlap."""
+    views = report["final_views"]
+    assert views and all(v["winners"] == views[0]["winners"] for v in views)
+    ex = report["execution"]
+    accounted = sorted(e["piece"] for e in ex["delivered"] + ex["missed"] + ex["open"])
+    assert accounted == sorted(t.id for t in real_tasks(inst)), "an order was lost"
+    assert all(e.get("reason") for e in ex["missed"] + ex["open"])
+    assert report["stats"]["conflicts"] == 0
+
+
+def _late_instance(seed: int = 3, agents: int = 6, tasks: int = 12):
+    """Orders released over a long stretch, so that most arrive while robots already work."""
+    inst = generate_instance(np.random.default_rng(seed), agents, tasks)
+    return poisson_arrivals(inst, 0.2, np.random.default_rng(seed))
+
+
+def test_each_order_is_announced_at_its_release_and_never_committed_before():
+    inst = _late_instance()
+    facts, extra, report = _run(inst)
+    _check(report, inst)
+    start = {t.id: t.t_start for t in inst.tasks}
+    assert set(facts.released) == set(start)
+    for order, at in facts.released.items():  # on the virtual clock: at the release itself
+        assert start[order] - 1e-6 <= at <= start[order] + 1e-6
+    assert report["orders"]["mode"] == "online"
+    root = {t.id: t.root for t in real_tasks(inst)}
+    commits = [(t, p) for s in extra["slots"].values()
+               for a in (*s.history, s.actor) for t, ps in a.executed.commits for p in ps]
+    assert commits
+    for t, item in commits:  # a group's id is its smallest member's plus GROUP_ID_BASE
+        piece = item if item in root else item - 100_000_000
+        assert t >= start[root[piece]] - 1e-6, f"{item} committed at {t} before its release"
+    # robots drove before the last orders were out: they bid on those while working
+    first_move = min(m[0] * a.executed.tick for s in extra["slots"].values()
+                     for a in (s.actor,) for m in a.executed.moves)
+    assert first_move < max(start.values())
+
+
+def test_batch_mode_announces_everything_at_once():
+    inst = _late_instance(agents=4, tasks=6)
+    facts, _, report = _run(inst, online=False)
+    _check(report, inst)
+    assert set(facts.released.values()) == {0.0}
+    assert report["orders"]["mode"] == "batch"
+
+
+@pytest.mark.parametrize("name", ["lossy-30", "crash-3"])
+def test_online_orders_survive_loss_and_crashes(name):
+    inst = _late_instance(seed=2, agents=8, tasks=12)
+    _, _, report = _run(inst, name, seed=2)
+    _check(report, inst)
+    if name == "crash-3":
+        assert any(f["event"] == "crash" for f in report["faults"])
+
+
+def test_summary_gives_throughput_on_time_share_and_pickup_latency():
+    inst = _late_instance()
+    _, _, report = _run(inst)
+    s = summarize(report)
+    ex = report["execution"]
+    assert s["mode"] == "online"
+    assert s["throughput"] == round(s["orders_delivered"] / report["stats"]["end_time"], 3)
+    assert 0 <= s["orders_on_time"] <= s["orders_delivered"]
+    waits = [e["pickup"] - report["orders"]["released"][str(e["task"])]
+             for e in ex["delivered"]]
+    assert all(w >= 0 for w in waits)  # nobody picks up what it has not heard of
+    assert s["pickup_latency_mean"] == round(sum(waits) / len(waits), 1)
+    assert s["pickup_latency_p95"] == round(percentile(sorted(waits), 0.95), 1)
+
+
+def test_percentile_is_the_nearest_rank():
+    assert percentile([1.0, 2.0, 3.0, 4.0], 0.95) == 4.0
+    assert percentile([1.0, 2.0, 3.0, 4.0], 0.5) == 2.0
+    assert percentile([7.0], 0.95) == 7.0
+
+
+def test_poisson_arrivals_are_seeded_keep_windows_and_stop_at_the_horizon():
+    inst = generate_instance(np.random.default_rng(1), 4, 30)
+    a = poisson_arrivals(inst, 0.5, np.random.default_rng(9))
+    b = poisson_arrivals(inst, 0.5, np.random.default_rng(9))
+    assert a.tasks == b.tasks
+    length = {t.id: t.t_end - t.t_start for t in inst.tasks}
+    starts = [t.t_start for t in a.tasks]
+    assert starts == sorted(starts) and starts[0] > 0
+    assert all(abs((t.t_end - t.t_start) - length[t.id]) < 1e-9 for t in a.tasks)
+    cut = poisson_arrivals(inst, 0.5, np.random.default_rng(9), horizon=starts[9] + 1e-6)
+    assert [t.id for t in cut.tasks] == [t.id for t in a.tasks[:10]]
+    assert released(a.tasks, starts[4], online=True) == a.tasks[:5]
+    assert released(a.tasks, 0.0, online=False) == a.tasks
+
+
+@pytest.mark.parametrize("text", ["poisson", "poisson:", "poisson:-1", "poisson:nan",
+                                  "uniform:2", "poisson:x"])
+def test_bad_arrivals_are_refused_naming_the_flag(text):
+    with pytest.raises(ValueError, match="--arrivals"):
+        parse_arrivals(text)
+
+
+@pytest.mark.parametrize("argv, field", [
+    (["--arrivals", "poisson:0"], "--arrivals"),
+    (["--horizon", "50"], "--horizon"),
+    (["--arrivals", "poisson:1", "--horizon", "0.0001"], "--horizon"),
+])
+def test_cli_refuses_bad_online_flags_in_one_line(argv, field, capsys):
+    code = cli_main(["swarm", "--agents", "3", "--tasks", "4", "--quiet", *argv])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1 and field in err[0]
+
+
+def test_cli_online_run_prints_the_order_figures(tmp_path, capsys):
+    report = tmp_path / "r.json"
+    code = cli_main(["swarm", "--agents", "4", "--tasks", "6", "--arrivals", "poisson:0.3",
+                     "--quiet", "--report", str(report)])
+    out = capsys.readouterr().out
+    assert code == 0 and "orders/time unit" in out and "pickup latency" in out
+    assert report.exists()
+
+
+@pytest.mark.zenoh
+async def test_online_orders_over_zenoh_processes(tmp_path: Path):
+    from gcbha.swarm.zenoh_fleet import run_zenoh_swarm
+    from gcbha.scenarios.warehouse import Layout
+
+    layout = Layout(x0=4, y0=2, l=6, w=9, h=4, thickness=1, columns=3, rows=4, width=32,
+                    height=18)
+    inst = generate_instance(np.random.default_rng(4), 4, 8, layout=layout)
+    inst = poisson_arrivals(inst, 0.3, np.random.default_rng(4))
+    opts = SwarmOptions(seed=4, time_unit=0.05, online=True)
+    facts, extra = await run_zenoh_swarm(
+        inst, opts, Scenario(),
+        ZenohOptions(run_dir=str(tmp_path / "run"), startup_timeout=60.0,
+                     agents_per_process=1))
+    report = build_report(inst, facts, "gcbha", "clean")
+    _check(report, inst)
+    assert len(report["final_views"]) == 4
+    start = {t.id: t.t_start for t in inst.tasks}
+    for order, at in facts.released.items():  # the wall clock: at or just after release
+        assert at >= start[order] - 1e-6
+    assert report["execution"]["delivered"]
