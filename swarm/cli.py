@@ -35,9 +35,6 @@ from __future__ import annotations
 import argparse
 import sys
 
-from rich.console import Console
-from rich.table import Table
-
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -200,6 +197,7 @@ def swarm_inputs(args: argparse.Namespace):
 
 def cmd_swarm(args: argparse.Namespace) -> int:
     """`gcbha swarm`: one run of either fleet, then the report and the summary."""
+    from rich.console import Console  # here: a robot process (`agent`) needs no rich
     from rich.live import Live
 
     from gcbha.scenarios.formats import FormatError
@@ -288,6 +286,9 @@ def finish_swarm(args: argparse.Namespace, instance, facts, scenario_name: str) 
     elif args.quiet:
         print(one_line(summary))
     else:
+        from rich.console import Console
+        from rich.table import Table
+
         table = Table(title=f"swarm run: {summary['algorithm']}, scenario "
                             f"{summary['scenario']}, orders {summary['mode']}")
         table.add_column("figure")

@@ -25,6 +25,10 @@ class Freshness:
     window: int = WINDOW
     dropped: Counter = field(default_factory=Counter)
     _seen: dict[tuple, tuple[int, int]] = field(default_factory=dict)  # -> (highest, bits)
+    _mask: int = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        self._mask = (1 << self.window) - 1  # (every receiver checks every message)
 
     def accept(self, msg: Message) -> bool:
         """Whether `msg` is fresh; a message accepted once is not accepted again."""
@@ -37,7 +41,7 @@ class Freshness:
         high, bits = self._seen.get(key, (0, 0))
         if seq > high:
             shift = seq - high
-            bits = ((bits << shift) | 1) & ((1 << self.window) - 1) if shift < self.window else 1
+            bits = ((bits << shift) | 1) & self._mask if shift < self.window else 1
             self._seen[key] = (seq, bits)
             return True
         age = high - seq

@@ -207,15 +207,34 @@ class MemoryBus:
 
     def _deliver_all(self, dsts: Sequence[MemoryEndpoint], src: str, topic: str,
                      payload: bytes, digest: str) -> None:
+        """One fan-out: each receiver gets the payload, decoded once per decoder (a broadcast
+        of the swarm reaches every robot; decoding it a hundred times was a fifth of the
+        bus's cost). The trace gets one entry per delivery, hashed in one update."""
         now = self.now()
+        decoded: dict[int, Any] = {}  # id(decoder) -> the message it made of the payload
+        delivered = []
         for dst in dsts:
             if self._endpoints.get(dst.name) is not dst:
                 continue  # crashed or closed while the message was in flight
-            self._record(TraceEntry(now, src, dst.name, topic, digest))
-            if dst._dispatch(topic, payload):
+            self.trace.append(TraceEntry(now, src, dst.name, topic, digest))
+            delivered.append(dst.name)
+            dec = dst.decoder
+            msg = None
+            if dec is not None:
+                msg = decoded.get(id(dec))
+                if msg is None:  # (a drop is decoded, and counted, at every receiver)
+                    msg = dec.decode(payload)
+                    if msg is not None:
+                        decoded[id(dec)] = msg
+                else:
+                    dec.accepted += 1
+            if dst._dispatch(topic, payload, msg):
                 self.stats.delivered += 1
             else:
                 self.stats.dropped_malformed += 1
+        if delivered:  # the same digest as one update per entry (`TraceEntry.line`)
+            head, tail = f"{now!r} {src} ", f" {topic} {digest} deliver\n"
+            self._hash.update("".join(head + name + tail for name in delivered).encode())
 
     def _server_for(self, topic: str) -> MemoryEndpoint | None:
         for ep in self._endpoints.values():
@@ -396,14 +415,12 @@ class MemoryEndpoint(Transport):
     def _wants(self, topic: str) -> bool:
         return bool(self._matching(topic))
 
-    def _dispatch(self, topic: str, payload: bytes) -> bool:
-        """Hand one delivery to the matching handlers; False if validation dropped it."""
-        msg = None
-        if self.decoder is not None:
-            msg = self.decoder.decode(payload)
-            if msg is None:
-                self.stats.dropped_malformed += 1
-                return False
+    def _dispatch(self, topic: str, payload: bytes, msg: Any = None) -> bool:
+        """Hand one delivery to the matching handlers (`msg`: the payload as this endpoint's
+        decoder made it, None if it dropped it); False if validation dropped it."""
+        if self.decoder is not None and msg is None:
+            self.stats.dropped_malformed += 1
+            return False
         self.stats.delivered += 1
         for _, handler, decoded in self._matching(topic):
             try:

@@ -112,7 +112,7 @@ def zenoh_config(
 ) -> zenoh.Config:
     """A Zenoh config for a robot (``peer`` or ``client``) or a ``router``.
 
-    Multicast scouting is off; peers listen on ``tcp/127.0.0.1:0`` unless ``listen`` names
+    Multicast scouting and shared memory are off; peers listen on ``tcp/127.0.0.1:0`` unless ``listen`` names
     endpoints; ``connect`` lists routers (e.g. ``["tcp/127.0.0.1:7447"]``). The link lease is
     ``lease_s`` so that a hung process is noticed within about that time (SIGKILL is noticed
     at once anyway). ``extra`` maps config paths to JSON values, inserted last.
@@ -130,6 +130,10 @@ def zenoh_config(
         "listen/endpoints": list(listen),
         "connect/endpoints": list(connect),
         "transport/link/tx/lease": int(lease_s * 1000),
+        # no shared memory: Zenoh copies every put above 3 KB (a robot's state) into a
+        # 16 MB pool of the sender that each receiver maps; with a few dozen robot processes
+        # on one machine every process held the pages of many pools (146 MB each at 50)
+        "transport/shared_memory/enabled": False,
     }
     if mode != "router" and connect:
         # keep retrying the router for ever: it may restart, or come up after us
