@@ -92,7 +92,9 @@ def measure(n_agents: int, n_tasks: int, seed: int, horizon: float | None) -> di
     wall = time.perf_counter() - wall0
     return {"wall_s": wall, "end": facts.end, "per_unit": wall / max(facts.end, 1e-9),
             "consensus_t": facts.consensus_at,
-            "peak_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}
+            "peak_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+            "code": os.path.dirname(os.path.dirname(os.path.realpath(run_virtual.__code__
+                                                                     .co_filename)))}
 
 
 def measured(code: str | None, n: int, m: int, seed: int, horizon: float | None
@@ -141,6 +143,9 @@ def scale(args: argparse.Namespace) -> int:
                   f"{fmt(new and new['per_unit'], '9.3f')} {fmt(new and new['peak_mb'], '7.0f')} "
                   f"{fmt(old and old['per_unit'], '9.3f')} {fmt(old and old['peak_mb'], '7.0f')} "
                   f"{fmt(ratio, '8.2f')}  {load}", flush=True)
+            if old and old["code"] == new["code"]:
+                print(f"  the old run imported {old['code']}, the same code as the new one")
+                failed = True
     if failed:
         print("some runs failed (see above)")
     return 1 if failed else 0
