@@ -245,18 +245,21 @@ async def _announce(instance: Instance, options: SwarmOptions, fleet: Fleet,
                     releases: dict[int, float]) -> None:
     """The orders released so far (online: from their release times; else all of them),
     and the swarm's time zero for processes that join late, re-sent every `announce_every`
-    and at each release (announcements are idempotent: robots keep what they know).
-    `releases` records when each order was first announced."""
-    bodies: dict[int, dict] = {}
+    and at each release (announcements are idempotent: robots keep what they know). Online,
+    an order past its deadline is no longer re-sent: a lifelong run's announcement would
+    grow without bound, and nobody bids on it any more. `releases` records when each order
+    was first announced."""
+    bodies: dict[int, tuple[float, dict]] = {}  # order -> (deadline, body)
     while True:
         now = fleet.now()
         for t in released(instance.tasks, now, options.online):
             if t.id not in bodies:
-                bodies[t.id] = task_body(t)
+                bodies[t.id] = (t.t_end, task_body(t))
                 releases[t.id] = max(0.0, now)
         await fleet.publish("start", {"epoch": fleet.epoch})
-        if bodies:
-            await fleet.publish("tasks", {"tasks": list(bodies.values())})
+        out = [b for end, b in bodies.values() if not options.online or end >= now]
+        if out:
+            await fleet.publish("tasks", {"tasks": out})
         wait = options.announce_every
         nxt = next_release(instance.tasks, now) if options.online else None
         if nxt is not None:

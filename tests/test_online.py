@@ -69,6 +69,30 @@ def test_each_order_is_announced_at_its_release_and_never_committed_before():
     assert first_move < max(start.values())
 
 
+def test_online_announcements_hold_the_released_orders_not_past_their_deadline():
+    from gcbha.swarm.memory_fleet import MemoryFleet
+    from gcbha.swarm.run import run
+
+    inst = _late_instance(agents=4, tasks=8)
+    fleet = MemoryFleet(inst, SwarmOptions(seed=1, online=True), Scenario())
+    seen: list[tuple[float, set[int]]] = []
+    publish = fleet.publish
+
+    async def spy(type: str, body: dict) -> None:
+        if type == "tasks":
+            seen.append((fleet.now(), {b["id"] for b in body["tasks"]}))
+        await publish(type, body)
+
+    fleet.publish = spy
+    run_virtual(run(inst, fleet.options, Scenario(), fleet))
+    by_id = {t.id: t for t in inst.tasks}
+    assert seen
+    for now, ids in seen:
+        assert all(by_id[i].t_start <= now + 1e-6 <= by_id[i].t_end + 1e-6 for i in ids)
+    out = set().union(*(ids for _, ids in seen))
+    assert out == set(by_id)  # every order went out at some point
+
+
 def test_batch_mode_announces_everything_at_once():
     inst = _late_instance(agents=4, tasks=6)
     facts, _, report = _run(inst, online=False)
