@@ -1,14 +1,14 @@
 """The trip executor, sans-IO: how a robot walks the route it committed to.
 
-A trip is served in segments: the pickups before a delivery, the deliveries that follow,
-and the next pickup, so that no path ends on a delivery station (a path's end is held for
-the robot until it asks again: robots bound for the same station would queue behind each
-other's whole approach); the last segment ends at home. Before a segment the robot waits
-where it stands until it can leave without reaching any pickup before the segment's first
-delivery ahead of its task's `t_start` (a lower bound on travel decides, so it need not stop
-somewhere its plan did not leave it); should a path still reach such a pickup early, it
-leaves later (`earliness`). A pickup reached early all the same (the one after the
-deliveries, always possible) is where it stops and holds until `t_start`. The asyncio actor (gcbha.swarm.actor) asks the planner for the paths
+A trip is served in segments: the pickups before a delivery and the deliveries that follow;
+the last segment ends at home. A path whose last target is a station goes on to a siding the
+planner picks (the robot waits between segments where its path ended, and waiting on a
+station holds it from every robot bound there). Before a segment the robot waits where it
+stands until it can leave without reaching any of the segment's pickups ahead of its task's
+`t_start` (a lower bound on travel decides, so it need not stop somewhere its plan did not
+leave it); should a path still reach a pickup early, it leaves later (`earliness`), and a
+pickup reached early all the same is where it stops and holds until `t_start`.
+The asyncio actor (gcbha.swarm.actor) asks the planner for the paths
 and sleeps; every rule of what to ask and when is here.
 """
 from __future__ import annotations
@@ -51,7 +51,7 @@ class Trip:
         end = next((n for n, p in enumerate(targets) if p.kind == "delivery"), None)
         after = None if end is None else next(
             (n for n in range(end + 1, len(targets)) if targets[n].kind == "pickup"), None)
-        points = targets if after is None else targets[: after + 1]
+        points = targets if after is None else targets[:after]
         last = len(points) == len(targets)
         cells = [p.pos for p in points] + ([self.home] if last else [])
         if not cells or cells == [pos]:
@@ -65,7 +65,7 @@ class Trip:
         here, travel, leave = pos, 0.0, 0.0
         for p in seg.points:
             if p.kind == "delivery":
-                break  # (a pickup after a delivery is reached early, or not: it stops there)
+                break
             travel += self.travel(here, p.pos, self.agent.size) / self.agent.speed
             here = p.pos
             if p.kind == "pickup":

@@ -18,6 +18,11 @@ What it adds to a single-agent search:
   that robot moves on); a quick search first, and a long one only when the way is not walled
   in by parked robots.
 - `step_aside`: a waiting robot moves to a nearby cell that holds no target (deadlocks).
+- the keep-clear zone (`keep_clear`, e.g. every cell a footprint covers on a station): a
+  request whose last target lies in it gets a path that goes on to a siding just outside it.
+  A robot waits between legs where its last leg ended, and one waiting on a station holds it
+  from everyone bound there (robots sharing a pickup station waited for each other for
+  dozens of time units, two of them each on the other's next target for good).
 - `halt(robot, tick)`: the robot went silent at `tick` (its process died, or its link is cut)
   and may stand anywhere its plan had it about then. That body is held for good, beside its
   plan, which stays reserved (a robot that is only cut off still drives it). The robots whose
@@ -49,6 +54,9 @@ from .paths import Path
 from .world import INF, AgentSpec, World, ticks_per_unit
 
 QUICK = 4000  # expansions of the first try at a leg
+SIDING_RANGE = 16  # cells (footprint steps) within which a siding is looked for
+SIDING_TRIES = 6  # nearest sidings tried in turn
+ROOMY_DETOUR = 3  # cells further a siding on open floor may be than the nearest one
 BODY = 1 << 40  # the owner of robot k's body hold (`halt`) is BODY + k
 
 
@@ -155,13 +163,36 @@ def walled_in(world: World, spec: AgentSpec, res: Reservations, t: int) -> bool:
     return True
 
 
+def footprint_zone(world: World, cells: set[int], sizes) -> frozenset[int]:
+    """Every cell (flat) that a footprint of one of `sizes` covers while it stands on one of
+    `cells` (flat): a robot stopped on one of them may block one of those cells."""
+    out = set(cells)
+    for size in set(sizes):
+        if size > 1:
+            fp = world.footprints(size)
+            for a in world.anchors_over(cells, size):
+                out.update(fp[a])
+    return frozenset(out)
+
+
+def open_cells(world: World) -> set[int]:
+    """Cells with two free cells on every side (a 5×5 free window around them): a robot
+    parked there blocks no aisle, not even for a 2×2 neighbour."""
+    f5 = world.fits(5)
+    W = world.W
+    return {a + 2 * W + 2 for a, ok in enumerate(f5) if ok}
+
+
 class LegPlanner:
     """Reservations of a fleet and the legs planned against them."""
 
     def __init__(self, grid: GridMap | World, fleet: Sequence[Agent] = (), *,
                  tpu: int | None = None, reserved: Reservations | None = None,
-                 node_limit: int = 30_000, quick: int = QUICK) -> None:
+                 node_limit: int = 30_000, quick: int = QUICK,
+                 keep_clear: frozenset[int] = frozenset()) -> None:
         self.world = grid if isinstance(grid, World) else World(grid)
+        self.keep_clear = keep_clear  # flat cells (`footprint_zone`) where no leg should end
+        self._roomy: set[int] | None = None  # open_cells(world), on first use
         self.tpu = tpu or ticks_per_unit([a.speed for a in fleet] or [1])
         self.reserved = copy_reservations(reserved, self.world.NC)
         self._ext_last = dict(self.reserved.last)  # what reservations given up front hold
@@ -447,6 +478,41 @@ class LegPlanner:
                 return leg
         return None
 
+    def siding(self, key: int, t: int) -> Path | None:
+        """Move the robot from where its last leg ends, at tick `t`, to the nearest anchor
+        whose footprint is out of the keep-clear zone, neither on nor beside a parked robot
+        (robots parked side by side box each other in) and crossed by no reserved path after
+        the robot could be there (a leg ends where it may stay for good: it would wait to
+        arrive until the last of them had passed, and could ask for its next leg only then),
+        open floor preferred when it is at most `ROOMY_DETOUR` cells further."""
+        r = self.robots[key]
+        w, res = self.world, self.reserved
+        _, here = r.states[-1]
+        fp, fits = w.footprints(r.size), w.fits(r.size)
+        if self._roomy is None:
+            self._roomy = open_cells(w)
+        near = w.afield(here, r.size)
+        avoid, roomy = self.keep_clear, self._roomy
+        last = res.last
+        cands = sorted((d + (0 if set(fp[a]) <= roomy else ROOMY_DETOUR), a)
+                       for a, d in enumerate(near)
+                       if 0 < d < SIDING_RANGE and fits[a] and avoid.isdisjoint(fp[a])
+                       and all(last.get(c, -1) < t + d * r.period for c in fp[a])
+                       and all(robot_of(res.parked_by.get(c, key)) == key
+                               for c in self._ring(a, r.size)))[:SIDING_TRIES]
+        for _, a in cands:
+            leg = self.plan(key, (fp[a][0],), t, node_limit=self.quick, targets=False)
+            if leg:
+                return leg
+        return None
+
+    def _ring(self, anchor: int, size: int) -> list[int]:
+        """The footprint at `anchor` and every cell next to it (diagonals too)."""
+        w = self.world
+        x0, y0 = w.xy(anchor)
+        return [y * w.W + x for y in range(max(0, y0 - 1), min(w.H, y0 + size + 1))
+                for x in range(max(0, x0 - 1), min(w.W, x0 + size + 1))]
+
     # --- the service's terms: cells and time units -----------------------------------------
     def request(self, key: int, size: int, speed: int, start: Cell, t0: float,
                 targets: Sequence[Cell], hold_until: float = 0.0) -> Leg:
@@ -479,7 +545,8 @@ class LegPlanner:
         else:
             since = self.stand(key, a0, tick0)
         hold = math.ceil(hold_until * self.tpu - 1e-9)
-        out = self.plan(key, [w.flat(tuple(c)) for c in targets], tick0, hold)
+        goals = [w.flat(tuple(c)) for c in targets]
+        out, aside = self._leg(key, goals, tick0, hold)
         # until it leaves, it stands where it said: robots planned through there must re-plan
         leaves = next((t for t, a in out.states if a != a0), INF) if out else INF
         crossers = tuple(self.crossing(key, w.footprints(size)[a0], since, leaves))
@@ -488,9 +555,28 @@ class LegPlanner:
         r = self.robots[key]
         r.asked = (tick0, a0)  # until it confirms, it may still stand there
         self.reserved.park(BODY + key, w.footprints(size)[a0], tick0)
-        moves = [(t_dep, *w.xy(u), t_arr, *w.xy(v)) for t_dep, u, t_arr, v in out.moves()]
+        moves = [(t_dep, *w.xy(u), t_arr, *w.xy(v)) for leg in (out, aside) if leg
+                 for t_dep, u, t_arr, v in leg.moves()]
         return Leg(True, moves, tick, crossers=crossers,  # type: ignore[arg-type]
                    etas=[a * tick for a in out.arrivals])
+
+    def _leg(self, key: int, goals: list[int], t: int, hold: int
+             ) -> tuple[Path | Failure, Path | None]:
+        """The leg through `goals` and, when the last one is in the keep-clear zone, the
+        siding after it (None if it needs none). With no siding to be had the leg must end
+        on its last goal for good, as any leg does."""
+        r = self.robots[key]
+        if not goals or goals[-1] not in self.keep_clear:
+            return self.plan(key, goals, t, hold), None
+        before = r.states[-1][0]
+        out = self.plan(key, goals, t, hold, keep=False)
+        if not out:
+            return self.plan(key, goals, t, hold), None
+        aside = self.siding(key, out.end)
+        if aside is not None:
+            return out, aside
+        self.undo(key, before)
+        return self.plan(key, goals, t, hold), None
 
     def etas(self, key: int) -> list[float]:
         """Time units at which the robot's committed path reaches each of its targets so far

@@ -35,7 +35,7 @@ from dataclasses import dataclass, field, replace
 
 from .astar import SearchStats
 from .constraints import Reservations, copy_reservations
-from .legs import Failure, LegPlanner, walled_in  # noqa: F401  (walled_in: re-exported)
+from .legs import Failure, LegPlanner, footprint_zone, open_cells
 from .paths import Path
 from .world import INF, AgentSpec, World
 
@@ -43,22 +43,7 @@ from .world import INF, AgentSpec, World
 def target_zone(world: World, specs: list[AgentSpec]) -> set[int]:
     """Every cell some footprint of the fleet (of any size in it) covers while it stands on
     some agent's target: a robot parked on one of them may block a target for someone."""
-    targets = {g for s in specs for g in s.goals}
-    zone = set(targets)
-    for size in {s.size for s in specs}:
-        if size > 1:
-            fp = world.footprints(size)
-            for a in world.anchors_over(targets, size):
-                zone.update(fp[a])
-    return zone
-
-
-def open_cells(world: World) -> set[int]:
-    """Cells with two free cells on every side (a 5×5 free window around them): a robot
-    parked there blocks no aisle, not even for a 2×2 neighbour."""
-    f5 = world.fits(5)
-    W = world.W
-    return {a + 2 * W + 2 for a, ok in enumerate(f5) if ok}
+    return footprint_zone(world, {g for s in specs for g in s.goals}, [s.size for s in specs])
 
 
 def add_parking(world: World, specs: list[AgentSpec]) -> list[AgentSpec]:

@@ -14,7 +14,6 @@ from gcbha.agents.member import SwarmMember
 from gcbha.agents.protocol import LAUNCHER, PLANNER
 from gcbha.agents.reach import Reach
 from gcbha.planner.distance import Exact
-from gcbha.planner.legs import LegPlanner
 from gcbha.scenarios.model import Agent, Instance
 from gcbha.transport.base import member_token
 from gcbha.transport.memory import MemoryBus, MemoryEndpoint
@@ -24,7 +23,7 @@ from .options import SwarmOptions, with_credentials
 from .report import RobotRecord, RunFacts
 from .run import Observer, ProgressFn, parking, real_tasks, restarted, run
 from .scenario import Crash, Scenario, link_faults
-from .service import PlannerService
+from .service import PlannerService, fleet_planner
 from .summary import make_decoder, make_sender
 
 
@@ -84,7 +83,7 @@ class MemoryFleet:
         for topic in ("state", "delivery"):
             self._obs.subscribe_messages(topic, self.observer.on_message)
         self.planner = PlannerService(
-            LegPlanner(self.instance.grid, self.instance.agents), self.bus.endpoint(PLANNER),
+            fleet_planner(self.instance), self.bus.endpoint(PLANNER),
             make_sender(o.swarm, PLANNER, 0, o.swarm_key, o.run), self.decoder,
             clock=self.now,
             notice_every_s=o.time_unit)

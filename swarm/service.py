@@ -25,7 +25,8 @@ import time
 from collections.abc import Callable
 from typing import Any
 
-from gcbha.planner.legs import Leg, LegPlanner
+from gcbha.planner.legs import Leg, LegPlanner, footprint_zone
+from gcbha.planner.world import World
 from gcbha.scenarios.formats import load_instance
 from gcbha.transport.base import TransportError, parse_token
 
@@ -33,9 +34,18 @@ from .process import (PLANNER, Control, ProcessConfig, StopSignals, close_sessio
                       open_session)
 from .summary import make_decoder, make_sender
 
-__all__ = ["Leg", "LegPlanner", "PlannerService", "run_planner"]
+__all__ = ["Leg", "LegPlanner", "PlannerService", "fleet_planner", "run_planner"]
 
 NOTICES = 20  # times a `replan` is sent to a robot that does not ask again (then given up)
+
+
+def fleet_planner(instance) -> LegPlanner:
+    """The service's leg planner for an instance: no leg ends where a robot of the fleet
+    would stand over a pickup or delivery station (it goes on to a siding)."""
+    world = World(instance.grid)
+    stations = {world.flat(c) for t in instance.tasks for c in (t.pickup, t.delivery)}
+    return LegPlanner(world, instance.agents,
+                      keep_clear=footprint_zone(world, stations, [a.size for a in instance.agents]))
 
 
 class PlannerService:
@@ -175,7 +185,7 @@ async def run_planner(cfg: ProcessConfig, ready: Callable[[], None] | None = Non
         decoder = make_decoder(opts.swarm, opts.swarm_key, opts.run)
         transport = ZenohTransport(session, PLANNER, opts.swarm, decoder=decoder,
                                    owns_session=False)
-        planner = LegPlanner(instance.grid, instance.agents)
+        planner = fleet_planner(instance)
         sender = make_sender(opts.swarm, PLANNER, 0, opts.swarm_key, opts.run)
         heard = Control(decoder, [sender], opts.time_unit, stop)
 

@@ -325,3 +325,36 @@ def test_free_between_sees_paths_and_holds_of_others_even_under_its_own():
     assert lp.free_between(0, y, 0, 5) and not lp.free_between(0, y, 0, 6)
     lp.reserved.park(0, [y], 1)  # its own hold over robot 1's: robot 1's still counts
     assert lp.free_between(0, y, 0, 5) and not lp.free_between(0, y, 0, 6)
+
+
+def test_a_leg_ending_on_a_station_goes_on_to_a_siding_and_frees_the_station():
+    # an open 9x5 floor; a shared station at (4, 2): two robots bound for it
+    grid = GridMap.from_rows(["." * 9] * 5)
+    from gcbha.planner.legs import footprint_zone
+    from gcbha.planner.world import World
+    world = World(grid)
+    station = world.flat((4, 2))
+    zone = footprint_zone(world, {station}, [1])
+    lp = LegPlanner(world, [agent(0, (0, 2)), agent(1, (8, 2))], keep_clear=zone)
+    first = lp.request(0, 1, 1, (0, 2), 0.0, [(4, 2)])
+    assert first.ok and first.etas == [4.0]
+    end = tuple(first.moves[-1][4:6])
+    assert end != (4, 2) and world.flat(end) not in zone  # it did not stop on the station
+    assert max(abs(end[0] - 4), abs(end[1] - 2)) <= 3  # a siding nearby
+    # the other robot gets the station right after, not "target held by robot 0"
+    second = lp.request(1, 1, 1, (8, 2), 0.0, [(4, 2)])
+    assert second.ok and second.etas[0] <= 6.0
+    # without the zone the first robot holds the station for good and the second must wait
+    held = LegPlanner(world, [agent(0, (0, 2)), agent(1, (8, 2))])
+    assert held.request(0, 1, 1, (0, 2), 0.0, [(4, 2)]).ok
+    assert not held.request(1, 1, 1, (8, 2), 0.0, [(4, 2)]).ok
+
+
+def test_no_siding_to_be_had_ends_the_leg_on_its_station_as_before():
+    grid = corridor()  # the only free cells are the corridor and one bay: all in the zone
+    from gcbha.planner.legs import footprint_zone
+    world = LegPlanner(grid).world
+    zone = footprint_zone(world, set(range(world.NC)), [1])
+    lp = LegPlanner(world, [agent(0, (0, 1))], keep_clear=zone)
+    leg = lp.request(0, 1, 1, (0, 1), 0.0, [(3, 1)])
+    assert leg.ok and tuple(leg.moves[-1][4:6]) == (3, 1)

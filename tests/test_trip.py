@@ -26,26 +26,25 @@ def route(*tasks_):
     return out
 
 
-def test_segments_end_at_the_pickup_after_a_delivery_and_the_last_goes_home():
+def test_segments_end_at_the_last_delivery_of_a_run_and_the_last_goes_home():
     a, b = task(1, (2, 0), (4, 0)), task(2, (6, 0), (8, 0), t_end=50.0)
     c = task(3, (9, 0), (9, 5), t_start=40.0)
     tr = trip(route(a, b))
     seg = tr.segment((0, 0))
-    assert [(p.task.id, p.kind) for p in seg.points] == [(1, "pickup"), (1, "delivery"),
-                                                         (2, "pickup")] and not seg.last
-    assert seg.cells == [(2, 0), (4, 0), (6, 0)] and seg.deadline == 100.0
+    assert [(p.task.id, p.kind) for p in seg.points] == [(1, "pickup"), (1, "delivery")] \
+        and not seg.last
+    assert seg.cells == [(2, 0), (4, 0)] and seg.deadline == 100.0
     reached, hold = tr.reach((2, 0), 1.0, list(seg.points))
     assert [p.kind for p in reached] == ["pickup"] and hold == 0.0
     tr.reach((4, 0), 2.0, tr.targets[:1])
-    tr.reach((6, 0), 3.0, tr.targets[:1])
-    seg = tr.segment((6, 0))
-    assert seg.last and seg.cells == [(8, 0), (0, 0)] and seg.deadline == 50.0
+    seg = tr.segment((5, 1))  # (where the planner's siding left it)
+    assert seg.last and seg.cells == [(6, 0), (8, 0), (0, 0)] and seg.deadline == 50.0
     # deliveries in a row stay in one segment; a later pickup's start does not hold it back
     both = trip([RoutePoint(a, "pickup", a.pickup, 0.0), RoutePoint(b, "pickup", b.pickup, 0.0),
                  RoutePoint(a, "delivery", a.delivery, 0.0),
                  RoutePoint(b, "delivery", b.delivery, 0.0), *route(c)])
     seg = both.segment((0, 0))
-    assert seg.cells == [(2, 0), (6, 0), (4, 0), (8, 0), (9, 0)]
+    assert seg.cells == [(2, 0), (6, 0), (4, 0), (8, 0)]
     assert both.departure((0, 0), seg) == 0.0
 
 
@@ -98,15 +97,15 @@ def test_giving_up_and_abandoning_empty_the_trip():
     a, b = task(1, (2, 0), (4, 0)), task(2, (6, 0), (8, 0))
     tr = trip(route(a, b))
     goal = list(tr.segment((0, 0)).points)
-    assert [p.task.id for p in tr.give_up(goal)] == [1, 1, 2] and goal == []
-    assert [(p.task.id, p.kind) for p in tr.targets] == [(2, "delivery")]
-    assert [p.task.id for p in tr.abandon()] == [2] and tr.targets == []
+    assert [p.task.id for p in tr.give_up(goal)] == [1, 1] and goal == []
+    assert [(p.task.id, p.kind) for p in tr.targets] == [(2, "pickup"), (2, "delivery")]
+    assert [p.task.id for p in tr.abandon()] == [2, 2] and tr.targets == []
 
 
 def test_expected_end_follows_the_planned_path_then_the_bound():
     a, b = task(1, (2, 0), (4, 0)), task(2, (6, 0), (8, 0), t_start=30.0)
     tr = trip(route(a, b))
-    seg = tr.segment((0, 0))  # a's pickup and delivery, then b's pickup
+    seg = tr.segment((0, 0))  # a's pickup and delivery
     moves = [(2 * n, n, 0, 2 * n + 2, n + 1, 0) for n in range(6)]  # tick 0.5: a cell a unit
     end = tr.expected_end(moves, 0.5, seg, 0.0)
     assert end is not None and end.pos == (8, 0)
