@@ -111,6 +111,9 @@ class ZenohOptions:
     dead_after_s: float = DEAD_AFTER_S  # with liveliness: silence this long (wall) at least
     run_dir: str | None = None
     python: str = sys.executable
+    # robot processes are forked by a server that imported what a robot needs once
+    # (swarm/forkserver.py) rather than each started from scratch
+    fork_server: bool = True
     # wall seconds for processes to exit after `stop`, before SIGTERM: more than a robot's own
     # bound on closing its session, so that a slow but orderly close is not cut short (a
     # robot killed that way in the middle of its close exited with -15)

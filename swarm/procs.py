@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO
 
+from .forkserver import ForkServer, Forked
 from .options import ZenohOptions
 from .process import ProcessConfig, process_argv
 
@@ -62,10 +63,14 @@ class Proc:
 
     ids: tuple[int, ...]
     inc: int
-    popen: subprocess.Popen
+    popen: subprocess.Popen | Forked
     log: IO
     killed: bool = False
     peak_rss_kb: int = 0
+    # what the process costs the machine: its private pages plus its share of those it
+    # shares (a forked robot shares the fork server's imports with its siblings, and its
+    # RSS counts them whole)
+    peak_pss_kb: int = 0
     cpu_s: float = 0.0  # user + system CPU seconds, as last sampled
 
     @property
@@ -79,6 +84,16 @@ def _rss_kb(pid: int, field_name: str = "VmHWM") -> int:
             if line.startswith(field_name + ":"):
                 return int(line.split()[1])
     except OSError:
+        pass
+    return 0
+
+
+def _pss_kb(pid: int) -> int:
+    try:
+        for line in Path(f"/proc/{pid}/smaps_rollup").read_text().splitlines():
+            if line.startswith("Pss:"):
+                return int(line.split()[1])
+    except (OSError, ValueError, IndexError):
         pass
     return 0
 
@@ -101,6 +116,8 @@ class Processes:
     run_dir: Path
     faults_path: Path
     procs: list[Proc] = field(default_factory=list)
+    server: ForkServer | None = None  # forks the robot processes (`ZenohOptions.fork_server`)
+    _server_log: IO | None = None
 
     def spawn(self, role: str, ids: tuple[int, ...] = (), inc: int = 0,
               positions: dict[int, tuple[int, int]] | None = None) -> Proc:
@@ -117,11 +134,31 @@ class Processes:
         if key:  # by environment, not argv: argv is visible to every user of the machine
             env["GCBHA_SWARM_KEY"] = key
         logf = open(self.run_dir / f"{name}.log", "w")  # noqa: SIM115 - closed in close()
-        popen = subprocess.Popen(argv, stdin=subprocess.PIPE, stdout=logf, stderr=logf,
-                                 env=env, start_new_session=True)
+        if role == "agent" and self.zopts.fork_server:
+            popen = self._forked(argv[3:], env, logf)
+        else:
+            popen = subprocess.Popen(argv, stdin=subprocess.PIPE, stdout=logf, stderr=logf,
+                                     env=env, start_new_session=True)
         proc = Proc(ids, inc, popen, logf)
         self.procs.append(proc)
         return proc
+
+    def _forked(self, argv: list[str], env: dict[str, str], logf: IO) -> Forked:
+        """A robot process forked by the fork server (started on first use)."""
+        if self.server is None:
+            self._server_log = open(self.run_dir / "forkserver.log", "w")  # noqa: SIM115
+            self.server = ForkServer(self.zopts.python, env, self._server_log,
+                                     str(self.run_dir))
+        r, w = os.pipe()
+        try:
+            child = self.server.spawn(argv, env, r, logf)
+        except BaseException:
+            os.close(w)
+            raise
+        finally:
+            os.close(r)
+        child.stdin = os.fdopen(w, "wb")
+        return child
 
     def host(self, rid: int) -> Proc | None:
         """The running process of robot `rid`'s latest incarnation."""
@@ -141,6 +178,7 @@ class Processes:
         for p in self.procs:
             if p.running:
                 p.peak_rss_kb = max(p.peak_rss_kb, _rss_kb(p.popen.pid))
+                p.peak_pss_kb = max(p.peak_pss_kb, _pss_kb(p.popen.pid))
                 p.cpu_s = max(p.cpu_s, _cpu_s(p.popen.pid))
 
     def failed_early(self) -> list[Proc]:
@@ -185,3 +223,6 @@ class Processes:
                 except OSError:
                     pass
             p.log.close()
+        if self.server is not None:
+            self.server.close()
+            self._server_log.close()

@@ -377,5 +377,6 @@ def describe(extra: dict[str, Any]) -> dict[str, Any]:
     procs = extra.get("processes", [])
     return {"run_dir": str(extra.get("run_dir")), "endpoint": extra.get("endpoint"),
             "processes": [{"robots": list(p.ids), "inc": p.inc, "pid": p.popen.pid,
-                           "peak_rss_kb": p.peak_rss_kb, "killed": p.killed,
+                           "peak_rss_kb": p.peak_rss_kb, "peak_pss_kb": p.peak_pss_kb,
+                           "killed": p.killed,
                            "exit": p.popen.returncode} for p in procs]}

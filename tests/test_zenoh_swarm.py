@@ -368,12 +368,13 @@ async def test_ctrl_c_stops_every_process_and_still_reports(tmp_path):
     try:
         deadline = time.monotonic() + 60
         while time.monotonic() < deadline and launcher.poll() is None:
-            logs = list(run_dir.glob("*.log"))
+            logs = [p for p in run_dir.glob("*.log") if p.name != "forkserver.log"]
             if len(logs) == 6 and all("READY" in p.read_text() for p in logs):
                 break
             await asyncio.sleep(0.2)
         children = _descendants(run_dir, launcher.pid)
-        assert len(children) == 6, children  # 5 processes of 2 robots, and the planner
+        # 5 processes of 2 robots, the planner, and the fork server the robots came from
+        assert len(children) == 7, children
         await asyncio.sleep(1.0)  # mid-run
         launcher.send_signal(signal.SIGINT)
         out, err = launcher.communicate(timeout=60)

@@ -1,0 +1,265 @@
+"""A fork server for the robot processes of a Zenoh fleet.
+
+Every robot process pays the interpreter and the imports of numpy, scipy, Zenoh and the
+robot's own modules: about 0.6 CPU s, so fifty of them on two cores took 13 s to join.
+The server (`python -m gcbha.swarm.forkserver FD RUN_DIR`) imports all that once, opens no Zenoh
+session and starts no thread, and forks one child per request; each child is then an
+ordinary `gcbha agent` process (its own session, process group, stdin and log), at the
+cost of a fork. Children share the server's pages until they write them; `ps` shows them
+with the server's command line (the run folder names the run; a robot's log names it).
+
+The launcher's side is `ForkServer`: `spawn(argv, env, stdin, log)` returns a `Forked`,
+which behaves as the `subprocess.Popen` the rest of `procs.py` uses (pid, poll,
+returncode, send_signal, kill, wait, stdin). The server is a child of the launcher, the
+robots its children: it reaps them and reports each exit status on the socket; it exits
+once its stdin is closed and its last child has exited, so it never outlives the launcher
+by more than its children do (and they stop at the end of their own stdin).
+
+Requests and notices are datagrams on a SOCK_SEQPACKET socket pair: a request is JSON
+`{"argv": [...], "env": {...}}` with two descriptors (the child's stdin, and its log for
+stdout and stderr); the answer `{"pid": P}` or `{"error": "..."}`; an exit notice
+`{"exit": P, "code": C}` (C negative: killed by signal -C, as `Popen.returncode`).
+"""
+from __future__ import annotations
+
+import json
+import os
+import select
+import signal
+import socket
+import subprocess
+import sys
+import time
+from collections.abc import Mapping, Sequence
+from typing import IO
+
+MAX_DATAGRAM = 1 << 20
+ANSWER_TIMEOUT_S = 30.0
+# what a robot process imports (`gcbha agent`), loaded once by the server
+PRELOAD = ("gcbha.swarm.cli", "gcbha.swarm.process", "gcbha.swarm.robots",
+           "gcbha.transport.zenoh")
+
+
+class ForkServerError(RuntimeError):
+    """The fork server did not start, or did not answer a request."""
+
+
+class ForkServer:
+    """The launcher's handle on one fork server process."""
+
+    def __init__(self, python: str, env: Mapping[str, str], log: IO, label: str = "") -> None:
+        ours, theirs = socket.socketpair(socket.AF_UNIX, socket.SOCK_SEQPACKET)
+        # (no BLAS thread pool in the server: a fork keeps only the forking thread)
+        env = {**env, "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1"}
+        self.popen = subprocess.Popen(
+            [python, "-m", "gcbha.swarm.forkserver", str(theirs.fileno()),
+             *([label] if label else [])],
+            stdin=subprocess.PIPE, stdout=log, stderr=log, env=env, pass_fds=[theirs.fileno()],
+            start_new_session=True)
+        theirs.close()
+        self.sock = ours
+        self.codes: dict[int, int] = {}  # child pid -> exit code, as reported
+
+    def spawn(self, argv: Sequence[str], env: Mapping[str, str], stdin_fd: int,
+              log: IO) -> Forked:
+        """A child running `python -m gcbha.swarm.cli` with `argv` (after the module)."""
+        request = json.dumps({"argv": list(argv), "env": dict(env)}).encode()
+        try:
+            socket.send_fds(self.sock, [request], [stdin_fd, log.fileno()])
+        except OSError as exc:
+            raise ForkServerError(f"fork server gone: {exc}") from None
+        deadline = time.monotonic() + ANSWER_TIMEOUT_S
+        while True:  # exit notices of earlier children may come first
+            answer = self._receive(max(0.0, deadline - time.monotonic()))
+            if answer is None:
+                raise ForkServerError(f"fork server did not answer within "
+                                      f"{ANSWER_TIMEOUT_S:.0f} s (exit {self.popen.poll()})")
+            if "pid" in answer:
+                return Forked(self, answer["pid"])
+            if "error" in answer:
+                raise ForkServerError(f"fork server: {answer['error']}")
+
+    def drain(self) -> None:
+        """Take in the exit notices that arrived."""
+        while self._receive(0.0) is not None:
+            pass
+
+    def _receive(self, timeout: float) -> dict | None:
+        """One datagram (an exit notice is recorded), or None when none came in time."""
+        ready, _, _ = select.select([self.sock], [], [], timeout)
+        if not ready:
+            return None
+        try:
+            data = self.sock.recv(MAX_DATAGRAM)
+        except OSError:
+            return None
+        if not data:
+            return None
+        msg = json.loads(data)
+        if "exit" in msg:
+            self.codes[msg["exit"]] = msg["code"]
+        return msg
+
+    def close(self, timeout: float = 5.0) -> None:
+        """Close its stdin: it exits once its children have."""
+        if self.popen.stdin:
+            try:
+                self.popen.stdin.close()
+            except OSError:
+                pass
+        try:
+            self.popen.wait(timeout)
+        except subprocess.TimeoutExpired:
+            self.popen.kill()
+            self.popen.wait(5)
+        self.sock.close()
+
+
+class Forked:
+    """A child of the fork server, seen as the `subprocess.Popen` of a spawned process."""
+
+    def __init__(self, server: ForkServer, pid: int) -> None:
+        self.server, self.pid = server, pid
+        self.stdin: IO | None = None  # the write end of its stdin, set by the spawner
+
+    @property
+    def returncode(self) -> int | None:
+        return self.server.codes.get(self.pid)
+
+    def poll(self) -> int | None:
+        if self.returncode is None:
+            self.server.drain()
+        return self.returncode
+
+    def send_signal(self, sig: int) -> None:
+        if self.poll() is None:
+            try:
+                os.kill(self.pid, sig)
+            except ProcessLookupError:
+                pass
+
+    def kill(self) -> None:
+        self.send_signal(signal.SIGKILL)
+
+    def terminate(self) -> None:
+        self.send_signal(signal.SIGTERM)
+
+    def wait(self, timeout: float | None = None) -> int:
+        deadline = None if timeout is None else time.monotonic() + timeout
+        while self.poll() is None:
+            if deadline is not None and time.monotonic() > deadline:
+                raise subprocess.TimeoutExpired(f"pid {self.pid}", timeout)
+            self.server._receive(0.05)
+        return self.returncode
+
+
+# --- the server process ---------------------------------------------------------------------
+def serve(sock: socket.socket) -> int:
+    """Fork a child per request until stdin is closed and no child is left."""
+    import importlib
+
+    for name in PRELOAD:
+        importlib.import_module(name)
+    wake_r, wake_w = os.pipe()
+    os.set_blocking(wake_w, False)
+    signal.set_wakeup_fd(wake_w)
+    signal.signal(signal.SIGCHLD, lambda *_: None)  # (the wakeup fd does the work)
+    children: set[int] = set()
+    stdin_open = True
+    while stdin_open or children:
+        watch = [sock, wake_r] + ([sys.stdin.fileno()] if stdin_open else [])
+        ready, _, _ = select.select(watch, [], [], 1.0)
+        if sys.stdin.fileno() in ready and stdin_open and not os.read(sys.stdin.fileno(), 4096):
+            stdin_open = False
+        if wake_r in ready:
+            os.read(wake_r, 4096)
+        _reap(sock, children)
+        if sock in ready:
+            try:
+                data, fds, _, _ = socket.recv_fds(sock, MAX_DATAGRAM, 2)
+            except OSError:
+                data, fds = b"", []
+            if not data:  # the launcher is gone
+                stdin_open = False
+                continue
+            pid = _fork(data, fds, sock, wake_r, wake_w)
+            for fd in fds:
+                os.close(fd)
+            if pid is not None:
+                children.add(pid)
+                _send(sock, {"pid": pid})
+    return 0
+
+
+def _reap(sock: socket.socket, children: set[int]) -> None:
+    for pid in list(children):
+        try:
+            done, status = os.waitpid(pid, os.WNOHANG)
+        except ChildProcessError:
+            done, status = pid, 0
+        if done:
+            children.discard(pid)
+            _send(sock, {"exit": pid, "code": os.waitstatus_to_exitcode(status)})
+
+
+def _send(sock: socket.socket, msg: dict) -> None:
+    try:
+        sock.send(json.dumps(msg).encode())
+    except OSError:
+        pass  # the launcher is gone: nobody to tell
+
+
+def _fork(data: bytes, fds: list[int], sock: socket.socket, *own: int) -> int | None:
+    try:
+        request = json.loads(data)
+        argv, env = list(request["argv"]), dict(request["env"])
+        stdin_fd, log_fd = fds
+    except (ValueError, KeyError, TypeError) as exc:
+        _send(sock, {"error": f"bad request: {exc}"})
+        return None
+    pid = os.fork()
+    if pid:
+        return pid
+    code = 1
+    try:  # the child: an ordinary `gcbha agent` process from here on
+        os.setsid()
+        signal.set_wakeup_fd(-1)
+        signal.signal(signal.SIGCHLD, signal.SIG_DFL)
+        os.dup2(stdin_fd, 0)
+        os.dup2(log_fd, 1)
+        os.dup2(log_fd, 2)
+        for fd in (stdin_fd, log_fd, sock.fileno(), *own):
+            os.close(fd)
+        os.environ.clear()
+        os.environ.update(env)
+        sys.argv = ["gcbha", *argv]
+        from gcbha.swarm.cli import main
+
+        code = main(argv)
+    except SystemExit as exc:
+        code = exc.code if isinstance(exc.code, int) else 1
+    except BaseException:  # noqa: BLE001 - said on its log, and the exit status says so
+        import traceback
+
+        traceback.print_exc()
+        code = 1
+    finally:
+        for stream in (sys.stdout, sys.stderr):
+            try:
+                stream.flush()
+            except Exception:  # noqa: BLE001
+                pass
+        os._exit(code)
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = sys.argv[1:] if argv is None else argv
+    if len(args) not in (1, 2) or not args[0].isdigit():
+        print("usage: python -m gcbha.swarm.forkserver FD [LABEL] (started by the launcher; "
+              "the label, the run folder, only names the processes in `ps`)", file=sys.stderr)
+        return 2
+    return serve(socket.socket(fileno=int(args[0])))
+
+
+if __name__ == "__main__":
+    sys.exit(main())
