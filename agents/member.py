@@ -72,6 +72,12 @@ class SwarmConfig:
     # picks up after its first delivery; "one": the paper's one-trip bundle, bid on again
     # only once the trip is over
     trips: str = "multi"
+    # when a robot may commit its bundle: "view", once every live member shows the same
+    # winners as its own view, unchanged for `quiet`; "bundle", once every live member names
+    # it the winner of each item of its bundle, unchanged for `quiet`. Orders that keep
+    # arriving (online) keep views moving: on a lossy link whole views were never equal
+    # for `quiet`, and nobody committed anything (lossy-30, 10 robots: 1 of 48 pieces)
+    settle: str = "view"
     # multi-trip: every gain is raised by SERVE_BONUS × the largest order value, so that an
     # order a robot can serve on time is won even where it costs the route some score (the
     # allocator's last auction does the same for its leftovers; a swarm has no "last")
@@ -85,6 +91,7 @@ class SwarmConfig:
 
 
 RELAY_MODES = ("auto", "on", "off")
+SETTLE_MODES = ("view", "bundle")
 LOSS_TO_RELAY = 0.02  # the share of peers' states seen missing that turns relaying on
 
 
@@ -143,11 +150,15 @@ class SwarmMember:
     # items that expired while this robot held the winning bid (never settled in time):
     # item -> its real tasks' ids
     expired_held: dict[int, tuple[int, ...]] = field(default_factory=dict)
+    _bundle_key: tuple = ()  # the bundle and its bids as last seen by `_bundle_settled`
+    _bundle_since: float = 0.0
 
     def __post_init__(self) -> None:
         c = self.config
         if c.relay not in RELAY_MODES:
             raise ValueError(f"relay: {c.relay!r} is not one of {', '.join(RELAY_MODES)}")
+        if c.settle not in SETTLE_MODES:
+            raise ValueError(f"settle: {c.settle!r} is not one of {', '.join(SETTLE_MODES)}")
         if self.home is None:
             self.home = self.agent.pos
         if self.home != self.agent.pos:
@@ -354,7 +365,9 @@ class SwarmMember:
 
     def settled(self, now: float) -> bool:
         """Own view unchanged for the quiet period, and every member believed alive has
-        most recently said the same winners."""
+        most recently said the same winners (`settle="bundle"`: the same of the bundle)."""
+        if self.config.settle == "bundle":
+            return self._bundle_settled(now)
         if now - self.last_change < self.config.quiet:
             return False
         mine, items = self.core.z, self.core.items
@@ -365,6 +378,22 @@ class SwarmMember:
             if peer.winners != mine and {j: w for j, w in peer.winners.items()
                                          if j in items} != mine:
                 return False  # (a peer that has not dropped an expired item yet agrees)
+        return True
+
+    def _bundle_settled(self, now: float) -> bool:
+        """The bundle and its bids unchanged for the quiet period, and every member believed
+        alive has most recently named this robot the winner of each of its items."""
+        core = self.core
+        key = tuple((j, core.bids.get(j)) for j in core.bundle)
+        if key != self._bundle_key:
+            self._bundle_key, self._bundle_since = key, now
+        if now - self._bundle_since < self.config.quiet:
+            return False
+        me = self.id
+        for m in self.alive(now):
+            peer = self.peers.get(m)
+            if peer is None or any(peer.winners.get(j) != me for j in core.bundle):
+                return False
         return True
 
     def _commit(self, now: float) -> Commit:

@@ -169,6 +169,9 @@ def add_process_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--relay", default=d.relay, choices=RELAY_MODES,
                    help="re-send news adopted from another robot at once (auto: once states "
                         "are seen missing)")
+    p.add_argument("--online", action="store_true",
+                   help="orders arrive over time: commit a bundle once the swarm agrees on "
+                        "it, not on every order (the launcher's --online)")
     p.add_argument("--run", default=None, metavar="ID",
                    help="the run's id (what the launcher passes; by hand, leave it out: the "
                         "process takes the run of the launcher's start)")
@@ -189,7 +192,7 @@ def config_from_args(args: argparse.Namespace) -> ProcessConfig:
                            rebroadcast=args.rebroadcast, dead_after=args.dead_after,
                            time_unit=args.time_unit, relay=args.relay,
                            swarm_key=args.swarm_key or os.environ.get("GCBHA_SWARM_KEY"),
-                           run=args.run)
+                           run=args.run, online=args.online)
     options = wall_dead_after(options, not args.no_liveliness, args.dead_after_s)
     link = None
     if args.faults:
@@ -215,6 +218,8 @@ def process_argv(cfg: ProcessConfig, faults_path: str | None = None) -> list[str
              "--summary-every", repr(cfg.summary_every)]
     if o.run:
         argv += ["--run", o.run]
+    if o.online:
+        argv.append("--online")
     if o.request_group is not None:
         argv += ["--group", repr(o.request_group)]
     if o.group_bid is not None:

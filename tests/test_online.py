@@ -17,7 +17,7 @@ from gcbha.swarm.options import SwarmOptions, ZenohOptions
 from gcbha.swarm.outcome import percentile, summarize
 from gcbha.swarm.report import build_report
 from gcbha.swarm.run import real_tasks
-from gcbha.swarm.scenario import Scenario, load_scenario
+from gcbha.swarm.scenario import Scenario, builtin_names, load_scenario
 from gcbha.transport.clock import run_virtual
 
 
@@ -101,13 +101,31 @@ def test_batch_mode_announces_everything_at_once():
     assert report["orders"]["mode"] == "batch"
 
 
-@pytest.mark.parametrize("name", ["lossy-30", "crash-3"])
-def test_online_orders_survive_loss_and_crashes(name):
-    inst = _late_instance(seed=2, agents=8, tasks=12)
-    _, _, report = _run(inst, name, seed=2)
+@pytest.mark.parametrize("name", builtin_names())
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_online_orders_hold_under_every_fault_scenario(name, seed):
+    inst = _late_instance(seed=seed, agents=6, tasks=10)
+    _, extra, report = _run(inst, name, seed=seed)
     _check(report, inst)
-    if name == "crash-3":
-        assert any(f["event"] == "crash" for f in report["faults"])
+    assert not report["duplicates"], report["duplicates"]
+    dead = {f["robot"] for f in report["faults"] if f["event"] == "crash"} - {
+        f["robot"] for f in report["faults"] if f["event"] == "restart"}
+    for slot in extra["slots"].values():  # a dead robot keeps only what it delivered
+        if slot.alive:
+            m = slot.actor.member
+            for j, w in m.views().items():
+                assert w not in dead or all(t.id in m.delivered
+                                            for t in m.core.items[j].real_tasks())
+
+
+def test_online_robots_commit_on_a_lossy_link():
+    """Orders keep arriving, so whole views are seldom equal on a lossy link: robots commit
+    a bundle once every live member names them its winner (`settle="bundle"`)."""
+    inst = generate_instance(np.random.default_rng(1), 10, 30)  # releases over its windows
+    _, _, report = _run(inst, "lossy-30", seed=1)
+    _check(report, inst)
+    # (committing only on equal whole views, as in batch mode: 15 of these 36 pieces)
+    assert len(report["execution"]["delivered"]) >= 0.6 * len(real_tasks(inst))
 
 
 def test_summary_gives_throughput_on_time_share_and_pickup_latency():
@@ -194,3 +212,28 @@ async def test_online_orders_over_zenoh_processes(tmp_path: Path):
     for order, at in facts.released.items():  # the wall clock: at or just after release
         assert at >= start[order] - 1e-6
     assert report["execution"]["delivered"]
+
+
+def test_bundle_settling_needs_every_live_member_to_name_the_robot_for_its_bundle():
+    from dataclasses import replace
+
+    from gcbha.agents.member import Peer, SwarmMember
+
+    inst = generate_instance(np.random.default_rng(5), 3, 6)
+    opts = SwarmOptions(online=True)
+    config = opts.swarm_config(inst)
+    assert config.settle == "bundle" and SwarmOptions().swarm_config(inst).settle == "view"
+    agent = inst.agents[0]
+    m = SwarmMember(agent, inst.agents, opts.distance(inst), replace(config, trips="multi"))
+    m.on_tasks(list(inst.tasks), 0.0)
+    m.step(0.0)
+    bundle = list(m.core.bundle)
+    assert bundle
+    others = [a.id for a in inst.agents if a.id != agent.id]
+    for o in others:  # they agree on the bundle, and differ on everything else
+        m.peers[o] = Peer(0, 0.0, bids={j: (agent.id, 1.0) for j in bundle} | {-1: (o, 2.0)})
+    assert not m.settled(0.0)  # the bundle was just seen: the quiet period starts now
+    assert not m.settled(config.quiet / 2)
+    assert m.settled(config.quiet + 0.01)
+    m.peers[others[0]] = Peer(0, 0.0, bids={j: (others[0], 9.0) for j in bundle})
+    assert not m.settled(config.quiet + 0.02)  # one of them names another winner
