@@ -9,11 +9,15 @@ from gcbha.planner.distance import Estimator
 from gcbha.scenarios.formats import instance_to_dict, made_for
 from gcbha.scenarios.model import Agent, Instance, Task
 
+from gcbha.agents.allocators.reasons import unassigned_reasons
+from gcbha.agents.reach import Reach
 from gcbha.agents.score import eq9
 
 from .evidence import Track, judge
 
 FORMAT = "gcbha.report/1"
+# (what is said of a piece no robot committed to that some robot could have served alone)
+NOT_WON = "not won: an eligible robot could serve it, but no auction gave it a place"
 
 
 @dataclass
@@ -88,6 +92,10 @@ def build_report(instance: Instance, facts: RunFacts, algorithm: str, scenario_n
     delivered, missed, open_ = [], [], []
     duplicates = []
     dead = {rid for rid, r in records.items() if not r.alive}
+    never = [t for j, t in sorted(pieces.items())
+             if not accepted.get(j) and t.t_end < end and holder.get(j) is None]
+    why = dict(unassigned_reasons(instance, never, [], instance.params.capacity,
+                                  reach=Reach(instance.grid), not_won=NOT_WON)) if never else {}
     for j, t in sorted(pieces.items()):
         got = accepted.get(j)
         if got:
@@ -104,7 +112,7 @@ def build_report(instance: Instance, facts: RunFacts, algorithm: str, scenario_n
             reason = ("its robot died before delivering" if who in dead else
                       "the planner found no path to it" if abandoned else
                       "committed but not delivered before the deadline" if who is not None else
-                      "no robot could reach it before the deadline")
+                      why[t.root])
             missed.append({"task": t.root, "piece": j, "reason": reason})
         else:
             open_.append({"task": t.root, "piece": j,

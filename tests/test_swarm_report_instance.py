@@ -33,3 +33,29 @@ def test_render_takes_the_instance_from_the_report(tmp_path, capsys):
     assert main(["render", str(report), "--instance", str(other), "-o", str(out)]) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "Traceback" not in err
+
+
+def test_a_piece_nobody_committed_to_is_called_infeasible_only_when_it_is():
+    """A report's reason for a piece no robot took: "infeasible" only if no eligible robot,
+    leaving its start at once, could meet the window; else it was not won."""
+    from dataclasses import replace
+
+    import numpy as np
+
+    from gcbha.agents.allocators.reasons import INFEASIBLE
+    from gcbha.planner.distance import make_estimator
+    from gcbha.scenarios.generate import generate_instance
+    from gcbha.swarm.actor import Executed
+    from gcbha.swarm.report import NOT_WON, RobotRecord, RunFacts, build_report
+    from gcbha.swarm.run import real_tasks
+
+    inst = generate_instance(np.random.default_rng(2), 3, 3)
+    first = inst.tasks[0]  # its window closes before any robot could bring it
+    inst = replace(inst, tasks=[replace(first, t_start=0.0, t_end=1.0), *inst.tasks[1:]])
+    pieces = {t.id: t for t in real_tasks(inst)}
+    facts = RunFacts([RobotRecord(a, True, [Executed()], {}) for a in inst.agents], {}, pieces,
+                     make_estimator("exact", inst.grid, inst.layout), end=1e4, wall_s=0.0)
+    reasons = {m["task"]: m["reason"] for m in build_report(
+        inst, facts, "gcbha", "idle")["execution"]["missed"]}
+    assert reasons[first.id] == INFEASIBLE
+    assert {reasons[t.id] for t in inst.tasks[1:]} == {NOT_WON}
