@@ -93,15 +93,16 @@ def exited_cleanly(extra: dict) -> None:
             assert p.popen.returncode == 0, (p.ids, p.popen.returncode)
 
 
-@pytest.mark.parametrize("relay", ["auto", "on", "off"])
-def test_process_flags_carry_the_launchers_options(relay):
+@pytest.mark.parametrize("relay, online", [("auto", False), ("on", True), ("off", False)])
+def test_process_flags_carry_the_launchers_options(relay, online):
     """What the launcher passes a process (`process_argv`) parses back into its options."""
     import argparse
 
     from gcbha.swarm.process import add_process_arguments, config_from_args
 
     opts = SwarmOptions(seed=7, algorithm="cbga", request_group=80.0, quiet=2.0,
-                        rebroadcast=0.5, dead_after=4.0, time_unit=0.2, relay=relay)
+                        rebroadcast=0.5, dead_after=4.0, time_unit=0.2, relay=relay,
+                        online=online)
     cfg = ProcessConfig(("tcp/127.0.0.1:7447",), "inst.json", opts, mode="client")
     p = argparse.ArgumentParser()
     add_process_arguments(p)
