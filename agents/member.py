@@ -131,6 +131,7 @@ class SwarmMember:
     delivered: dict[int, int] = field(default_factory=dict)  # real task -> deliverer
     tasks: dict[int, Task] = field(default_factory=dict)  # real tasks known
     announced: set[int] = field(default_factory=set)  # ids of the announced orders
+    split: set[int] = field(default_factory=set)  # unwon groups auctioned member by member
     status: str = BIDDING
     last_change: float = 0.0
     dirty: bool = True  # the state has changed since it was last sent
@@ -209,7 +210,7 @@ class SwarmMember:
         return list(item.members)
 
     def on_state(self, src: int, inc: int, state: ConsensusState, delivered: list[int],
-                 now: float) -> None:
+                 now: float, split: list[int] = ()) -> None:
         peer = self.peers.get(src)
         if peer is not None and inc < peer.inc:
             return  # an older incarnation: ignored
@@ -223,6 +224,9 @@ class SwarmMember:
         self._gossip(state.stamps, now)
         for t in delivered:
             self.delivered.setdefault(t, src)
+        news = [j for j in split if j in self.core.items and j not in self.core.final]
+        if news:  # (before merging: the state may bid on their members)
+            self._split(news, now)
         if state.winners == peer.bids and state.final == peer.final and self._merged(peer):
             self.core.stamp(src, now)  # a heartbeat repeating what was already merged
             return
@@ -348,9 +352,31 @@ class SwarmMember:
                 if self.core.build_bundle(now):
                     self._changed(now)
                     self.rebuild = False
-            if self.core.bundle and self.settled(now):
+            unwon = self._unwon_groups()
+            if (self.core.bundle or unwon) and self.settled(now):
+                if unwon:
+                    self._split(unwon, now)
+                    return None
                 return self._commit(now)
         return None
+
+    def _unwon_groups(self) -> list[int]:
+        core = self.core
+        return [j for j, item in core.items.items()
+                if item.members and j not in core.bids and j not in core.final]
+
+    def _split(self, groups: list[int], now: float) -> None:
+        """Groups (Alg. 3) that the settled swarm left unwon are auctioned again member by
+        member, before anyone commits, as the allocator's later auctions do: nobody would
+        ever win them whole. Every robot splits them on the same settled view, and its
+        states list what it split, so that a robot that settled on another view (cut off,
+        or late) splits them too on hearing it."""
+        for j in groups:
+            self.split.add(j)
+            members = list(self.core.items[j].members)
+            self.core.drop_item(j)
+            self.core.add_items(members)
+        self._changed(now)
 
     def settled(self, now: float) -> bool:
         """Own view unchanged for the quiet period, and every member believed alive has

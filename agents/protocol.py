@@ -31,7 +31,7 @@ def task_from_body(b: dict[str, Any]) -> Task:
 
 
 def state_body(state: ConsensusState, delivered: list[int], dead: list[tuple[int, int]],
-               status: str) -> dict[str, Any]:
+               status: str, split: list[int] | tuple[int, ...] = ()) -> dict[str, Any]:
     return {
         "bids": np.array([(j, w, y) for j, (w, y) in sorted(state.winners.items())],
                          dtype=BID_ROW).tobytes(),
@@ -40,6 +40,7 @@ def state_body(state: ConsensusState, delivered: list[int], dead: list[tuple[int
         "delivered": sorted(delivered),
         "dead": [[m, inc] for m, inc in dead],
         "status": status,
+        "split": sorted(split),
     }
 
 
@@ -101,6 +102,7 @@ class State(Body):
     delivered: list[int]
     dead: list[tuple[int, int]]
     status: str
+    split: list[int] = []  # groups the sender auctions member by member (SwarmMember._split)
 
     def problem(self) -> str | None:
         return (packed_problem(self.bids, 3, (2,), "body.bids")  # BID_ROW: the bid floats

@@ -206,3 +206,39 @@ def test_groups_no_robot_could_carry_whole_are_auctioned_as_their_members():
     real = {t.id for item in me.core.items.values() for t in item.real_tasks()}
     assert real == set(me.tasks)  # every piece is in the auction, once
     assert sum(len(item.real_tasks()) for item in me.core.items.values()) == len(real)
+
+
+def test_a_group_the_settled_swarm_left_unwon_is_auctioned_member_by_member():
+    from gcbha.agents.core import ConsensusState
+    from gcbha.agents.member import GROUP_ID_BASE
+    from gcbha.agents.protocol import state_body
+    from gcbha.agents.tasks import make_group
+
+    inst, d = world(agents=2, tasks=2)
+    general = [replace(a, cargo=("general",)) for a in inst.agents]
+    members = [replace(t, cargo="special") for t in inst.tasks]  # nobody carries them
+    gid = GROUP_ID_BASE + min(t.id for t in members)
+    one, two = (SwarmMember(a, general, d) for a in general)
+    for m in (one, two):
+        m.tasks.update({t.id: t for t in members})
+        m.core.add_items([make_group(gid, members, inst.grid)])
+    t = 0.0
+    while t < 10 and gid in one.core.items:
+        t += 0.5  # (one hears nobody: it settles on its own view)
+        assert one.step(t) is None  # nothing won, nothing to commit
+    assert gid not in one.core.items and one.split == {gid}
+    assert {t.id for t in members} <= set(one.core.items)
+    assert state_body(one.state(), [], [], one.status, sorted(one.split))["split"] == [gid]
+    # a robot that settled on another view splits it on hearing so
+    st = one.state()
+    two.on_state(one.id, 0, ConsensusState(one.id, st.winners, st.stamps, st.final), [], t,
+                 sorted(one.split))
+    assert gid not in two.core.items and two.split == {gid}
+    # a group already committed is never split
+    three = SwarmMember(general[1], general, d)
+    three.tasks.update({t.id: t for t in members})
+    three.core.add_items([make_group(gid, members, inst.grid)])
+    three.core.final[gid] = three.id
+    three.on_state(one.id, 0, ConsensusState(one.id, st.winners, st.stamps, st.final), [], t,
+                   [gid])
+    assert gid in three.core.items and not three.split
