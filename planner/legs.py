@@ -21,8 +21,8 @@ What it adds to a single-agent search:
 - the keep-clear zone (`keep_clear`, e.g. every cell a footprint covers on a station): a
   request whose last target lies in it gets a path that goes on to a siding just outside it.
   A robot waits between legs where its last leg ended, and one waiting on a station holds it
-  from everyone bound there (robots sharing a pickup station waited for each other for
-  dozens of time units, two of them each on the other's next target for good).
+  from everyone bound there: robots sharing a station would wait for each other, or each
+  stand on the other's next target for good.
 - `halt(robot, tick)`: the robot went silent at `tick` (its process died, or its link is cut)
   and may stand anywhere its plan had it about then. That body is held for good, beside its
   plan, which stays reserved (a robot that is only cut off still drives it). The robots whose

@@ -28,6 +28,7 @@ from typing import Any
 from gcbha.planner.legs import Leg, LegPlanner, footprint_zone
 from gcbha.planner.world import World
 from gcbha.scenarios.formats import load_instance
+from gcbha.scenarios.model import Instance
 from gcbha.transport.base import TransportError, parse_token
 
 from .process import (PLANNER, Control, ProcessConfig, StopSignals, close_session,
@@ -39,13 +40,13 @@ __all__ = ["Leg", "LegPlanner", "PlannerService", "fleet_planner", "run_planner"
 NOTICES = 20  # times a `replan` is sent to a robot that does not ask again (then given up)
 
 
-def fleet_planner(instance) -> LegPlanner:
+def fleet_planner(instance: Instance) -> LegPlanner:
     """The service's leg planner for an instance: no leg ends where a robot of the fleet
     would stand over a pickup or delivery station (it goes on to a siding)."""
     world = World(instance.grid)
     stations = {world.flat(c) for t in instance.tasks for c in (t.pickup, t.delivery)}
-    return LegPlanner(world, instance.agents,
-                      keep_clear=footprint_zone(world, stations, [a.size for a in instance.agents]))
+    zone = footprint_zone(world, stations, [a.size for a in instance.agents])
+    return LegPlanner(world, instance.agents, keep_clear=zone)
 
 
 class PlannerService:
