@@ -364,10 +364,10 @@ class SwarmMember:
                     self._changed(now)
                     self.rebuild = False
             unwon = self._unwon_groups()
-            if (self.core.bundle or unwon) and self.settled(now):
-                if unwon:
-                    self._split(unwon, now)
-                    return None
+            if unwon and self.view_settled(now):  # (what the swarm as a whole left unwon)
+                self._split(unwon, now)
+                return None
+            if self.core.bundle and self.settled(now):
                 return self._commit(now)
         return None
 
@@ -390,10 +390,14 @@ class SwarmMember:
         self._changed(now)
 
     def settled(self, now: float) -> bool:
-        """Own view unchanged for the quiet period, and every member believed alive has
-        most recently said the same winners (`settle="bundle"`: the same of the bundle)."""
+        """Whether this robot may commit its bundle (`SwarmConfig.settle`)."""
         if self.config.settle == "bundle":
             return self._bundle_settled(now)
+        return self.view_settled(now)
+
+    def view_settled(self, now: float) -> bool:
+        """Own view unchanged for the quiet period, and every member believed alive has
+        most recently said the same winners."""
         if now - self.last_change < self.config.quiet:
             return False
         mine, items = self.core.z, self.core.items
