@@ -70,6 +70,9 @@ class Options:
     node_limit: int | None = None
     deadline: float | None = None  # a time.perf_counter() instant
     ll_node_limit: int = 1_000_000
+    reuse: bool = True  # one low-level search per (agent, constraint set): WDG pair searches
+    # and the main search replan the same agents under the same constraints again and again
+    reuse_main: bool = True  # the main search, too, takes a path a pair search planned
 
 
 PLAIN = Options(disjoint=False, prioritize=False, bypass=False, rectangle=False,
@@ -85,7 +88,7 @@ def focal(w: float) -> Options:
 
 
 SWITCHES = ("disjoint", "prioritize", "bypass", "rectangle", "corridor", "target", "wdg",
-            "dependency", "cg", "seed", "repair")
+            "dependency", "cg", "seed", "repair", "reuse", "reuse_main")
 
 
 @dataclass
@@ -153,14 +156,25 @@ def violates(path: Path, c) -> bool:
     raise TypeError(c)
 
 
+@dataclass
+class Memo:
+    """What one search and its WDG pair searches share, keyed by `CBS.key` (with `reuse`, an
+    agent's id and constraint set): a pair search replans, classifies and checks the same
+    agents under the same constraints as the main search, again and again."""
+
+    planned: dict = field(default_factory=dict)  # key -> (optimal path or None, by a pair?)
+    mdds: dict = field(default_factory=dict)  # (key, end) -> MDD
+    wdg: dict = field(default_factory=dict)  # (key i, key j) -> the pair's extra cost
+    dep: dict = field(default_factory=dict)  # (key i, end, key j, end) -> joint MDD breaks
+
+
 class CBS:
     """One search. `initial`: constraints each agent starts with, and `root_paths` optimal
     paths under them (a WDG pair sub-search starts from its parent node's state)."""
 
     def __init__(self, world: World, specs: list[AgentSpec], reserved: Reservations | None = None,
                  options: Options = DSFC, initial: list[tuple] | None = None,
-                 root_paths: list[Path] | None = None,
-                 mdds: dict[tuple[int, int, int], MDD] | None = None) -> None:
+                 root_paths: list[Path] | None = None, memo: Memo | None = None) -> None:
         self.world = world
         self.specs = specs
         self.reserved = reserved
@@ -168,9 +182,8 @@ class CBS:
         self.initial = initial
         self.root_paths = root_paths
         self._tables: dict[tuple[int, int], ConstraintTable] = {}
-        self._mdds: dict[tuple[int, int, int], MDD] = mdds if mdds is not None else {}
-        self._wdg: dict[tuple[int, int, int, int], int] = {}
-        self._dep: dict[tuple, bool] = {}
+        self._keys: dict[tuple[int, int], tuple] = {}
+        self.memo = memo if memo is not None else Memo()
         self._seed: tuple[list[Path], int] | None = None
         self._next_cid = 0
         self._next_id = 0
@@ -178,6 +191,17 @@ class CBS:
         self.generated = 0
 
     # --- helpers ------------------------------------------------------------------------------
+    def key(self, k: int, cons: tuple, cid: int) -> tuple:
+        """What agent k's searches depend on: with `reuse` its id and constraint set (the same
+        in every node and pair search that holds it), else this search's (k, cid)."""
+        key = self._keys.get((k, cid))
+        if key is None:
+            key = (self.specs[k].id, frozenset(cons)) if self.opt.reuse else (k, cid)
+            if len(self._keys) > 50_000:
+                self._keys.clear()
+            self._keys[(k, cid)] = key
+        return key
+
     def table(self, k: int, cons: tuple, cid: int) -> ConstraintTable:
         key = (k, cid)
         t = self._tables.get(key)
@@ -190,13 +214,14 @@ class CBS:
 
     def mdd(self, node: Node, k: int) -> MDD:
         p = node.paths[k]
-        key = (k, node.cid[k], p.end)
-        m = self._mdds.get(key)
+        key = (self.key(k, node.cons[k], node.cid[k]), p.end)
+        mdds = self.memo.mdds
+        m = mdds.get(key)
         if m is None:
             m = MDD(self.world, self.specs[k], self.table(k, node.cons[k], node.cid[k]), p.end)
-            if len(self._mdds) > 20000:
-                self._mdds.clear()
-            self._mdds[key] = m
+            if len(mdds) > 20000:
+                mdds.clear()
+            mdds[key] = m
         return m
 
     def new_cid(self) -> int:
@@ -205,11 +230,26 @@ class CBS:
 
     def plan(self, k: int, paths: list, cons: tuple, cid: int, lb_floor: int = 0,
              cat: CAT | None = None) -> Path | None:
+        opt = self.opt
+        key = None
+        planned = self.memo.planned
+        if opt.reuse and opt.w <= 1.0:
+            # every optimal path under the same constraints costs the same; only the conflict
+            # tie-break (the CAT) differs
+            key = self.key(k, cons, cid)
+            hit = planned.get(key)
+            if hit is not None and (self.initial is not None or opt.reuse_main or not hit[1]):
+                return hit[0]
         if cat is None:
             cat = CAT.of(p for j, p in enumerate(paths) if j != k)
-        return search(self.world, self.specs[k], self.table(k, cons, cid), cat, w=self.opt.w,
-                      node_limit=self.opt.ll_node_limit, lb_floor=lb_floor, stats=self.ll,
-                      deadline=self.opt.deadline)
+        p = search(self.world, self.specs[k], self.table(k, cons, cid), cat, w=opt.w,
+                   node_limit=opt.ll_node_limit, lb_floor=lb_floor, stats=self.ll,
+                   deadline=opt.deadline)
+        if key is not None:
+            if len(planned) > 100_000:
+                planned.clear()
+            planned[key] = (p, self.initial is not None)
+        return p
 
     def node(self, paths, cons, cid, conflicts, depth) -> Node:
         self._next_id += 1
@@ -316,8 +356,9 @@ class CBS:
         """How much more the pair's optimal joint cost is than the sum of their optimal costs
         under this node's constraints (a 2-agent CBS; its lower bound if it runs out of nodes).
         Memoised by the two agents' constraint sets."""
-        key = (i, j, node.cid[i], node.cid[j])
-        v = self._wdg.get(key)
+        key = (self.key(i, node.cons[i], node.cid[i]), self.key(j, node.cons[j], node.cid[j]))
+        memo = self.memo.wdg
+        v = memo.get(key)
         if v is not None:
             return v
         opt = self.opt
@@ -325,7 +366,8 @@ class CBS:
                   replace(opt, wdg=False, cg=True, w=1.0, node_limit=opt.wdg_node_limit),
                   initial=[node.cons[i], node.cons[j]],
                   root_paths=[p if p.cost == p.lb else None
-                              for p in (node.paths[i], node.paths[j])])
+                              for p in (node.paths[i], node.paths[j])],
+                  memo=self.memo if opt.reuse else None)
         r = sub.search()
         self.ll.expanded += sub.ll.expanded
         self.ll.calls += sub.ll.calls
@@ -333,21 +375,23 @@ class CBS:
             v = INF
         else:
             v = max(0, (r.cost if r.status == "optimal" else r.lower_bound) - r.root_cost)
-        if len(self._wdg) > 200_000:
-            self._wdg.clear()
-        self._wdg[key] = v
+        if len(memo) > 200_000:
+            memo.clear()
+        memo[key] = v
         return v
 
     def dependent(self, node: Node, i: int, j: int) -> bool:
         """Do the pair's MDDs admit no pair of conflict-free paths (their joint MDD breaks)?
         Then their joint cost exceeds the sum, as for a cardinal conflict."""
-        key = (i, j, node.cid[i], node.cid[j], node.paths[i].end, node.paths[j].end)
-        v = self._dep.get(key)
+        key = (self.key(i, node.cons[i], node.cid[i]), node.paths[i].end,
+               self.key(j, node.cons[j], node.cid[j]), node.paths[j].end)
+        dep = self.memo.dep
+        v = dep.get(key)
         if v is None:
-            v = self._dep[key] = joint_mdd_breaks(self.mdd(node, i), self.mdd(node, j),
-                                                  self.world.neighbours(1))
-            if len(self._dep) > 200_000:
-                self._dep.clear()
+            if len(dep) > 200_000:
+                dep.clear()
+            v = dep[key] = joint_mdd_breaks(self.mdd(node, i), self.mdd(node, j),
+                                            self.world.neighbours(1))
         return v
 
     def heuristic(self, node: Node) -> int:

@@ -168,25 +168,45 @@ class MDD:
 def joint_mdd_breaks(m1: MDD, m2: MDD, nbrs: list[tuple[int, ...]]) -> bool:
     """Unit agents: does every pair of optimal paths (one from each MDD) collide? Walks the
     joint MDD level by level; consecutive MDD nodes are taken as linked when adjacent (an
-    over-approximation, so a "yes" is always right)."""
+    over-approximation, so a "yes" is always right). Only the ticks where the two can meet
+    (a shared cell, or a possible swap) are walked: before the first of them every pair of
+    level nodes is jointly reachable, after the last every surviving pair finishes apart."""
     t0 = max(m1.start_t, m2.start_t)
     T = max(m1.cost, m2.cost)
 
     def level(m: MDD, t: int):
         return m.anchors.get(m.cost if t >= m.cost else t, ())
 
-    cur = {(a, b) for a in level(m1, t0) for b in level(m2, t0) if a != b}
-    for t in range(t0, T):
+    meet = []
+    for t in range(t0, T + 1):
+        a, b = level(m1, t), level(m2, t)
+        if not a.isdisjoint(b):
+            meet.append(t)
+        elif t < T:
+            a1, b1 = level(m1, t + 1), level(m2, t + 1)
+            if not a.isdisjoint(b1) and not a1.isdisjoint(b):
+                meet.append(t)
+    if not meet:
+        return False
+    ts, te = meet[0], meet[-1]
+    cur = {(a, b) for a in level(m1, ts) for b in level(m2, ts) if a != b}
+    for t in range(ts, te + 1):
+        if not cur:
+            return True
         n1, n2 = level(m1, t + 1), level(m2, t + 1)
+        go1: dict[int, list[int]] = {}
+        go2: dict[int, list[int]] = {}
         nxt = set()
         for a, b in cur:
-            for a2 in nbrs[a] + (a,):
-                if a2 not in n1:
-                    continue
-                for b2 in nbrs[b] + (b,):
-                    if b2 in n2 and a2 != b2 and not (a2 == b and b2 == a):
+            g1 = go1.get(a)
+            if g1 is None:
+                g1 = go1[a] = [x for x in nbrs[a] + (a,) if x in n1]
+            g2 = go2.get(b)
+            if g2 is None:
+                g2 = go2[b] = [x for x in nbrs[b] + (b,) if x in n2]
+            for a2 in g1:
+                for b2 in g2:
+                    if a2 != b2 and not (a2 == b and b2 == a):
                         nxt.add((a2, b2))
-        if not nxt:
-            return True
         cur = nxt
     return not cur
