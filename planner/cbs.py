@@ -166,6 +166,7 @@ class Memo:
     mdds: dict = field(default_factory=dict)  # (key, end) -> MDD
     wdg: dict = field(default_factory=dict)  # (key i, key j) -> the pair's extra cost
     dep: dict = field(default_factory=dict)  # (key i, end, key j, end) -> joint MDD breaks
+    travel: dict = field(default_factory=dict)  # corridor reasoning's travel times
 
 
 class CBS:
@@ -345,8 +346,11 @@ class CBS:
         if self.opt.corridor and chosen.kind in ("vertex", "edge") \
                 and self.specs[chosen.a1].unit and self.specs[chosen.a2].unit:
             chosen.priority = pr
+            i, j = chosen.a1, chosen.a2
             cor = find_corridor(self.world, chosen, self.specs, node.paths, node.cons,
-                                deadline=self.opt.deadline)
+                                deadline=self.opt.deadline, memo=self.memo.travel,
+                                keys=(self.key(i, node.cons[i], node.cid[i]),
+                                      self.key(j, node.cons[j], node.cid[j])))
             if cor is not None:
                 return cor
         return chosen

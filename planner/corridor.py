@@ -91,8 +91,11 @@ def _travel(world: World, spec: AgentSpec, cons: tuple, to: int, block=None,
 
 
 def find_corridor(world: World, con: Conflict, specs: list[AgentSpec], paths: list[Path],
-                  cons: list[tuple], deadline: float | None = None) -> Conflict | None:
-    """A corridor conflict replacing vertex/edge conflict `con` of two unit agents, or None."""
+                  cons: list[tuple], deadline: float | None = None,
+                  memo: dict | None = None, keys: tuple | None = None) -> Conflict | None:
+    """A corridor conflict replacing vertex/edge conflict `con` of two unit agents, or None.
+    `memo` keeps travel times by `keys` (what each agent's constraints are known by): the
+    same two agents meet in the same corridor in node after node."""
     deg = world.neighbours(1)
     if con.kind == "vertex":
         if len(deg[con.cell]) != 2:
@@ -132,12 +135,26 @@ def find_corridor(world: World, con: Conflict, specs: list[AgentSpec], paths: li
     if edge is None or k < 1:
         return None
     s0, s1 = specs[a[0]], specs[a[1]]
-    T0 = _travel(world, s0, cons[a[0]], entry[1], deadline=deadline)
-    T1 = _travel(world, s1, cons[a[1]], entry[0], deadline=deadline)
+    if memo is None or keys is None:
+        def travel(x, spec, to, block=None, limit=None):
+            return _travel(world, spec, cons[x], to, block, limit, deadline)
+    else:
+        key_of = {con.a1: keys[0], con.a2: keys[1]}
+
+        def travel(x, spec, to, block=None, limit=None):
+            key = (key_of[x], to, block, limit)
+            v = memo.get(key)
+            if v is None:
+                if len(memo) > 100_000:
+                    memo.clear()
+                v = memo[key] = _travel(world, spec, cons[x], to, block, limit, deadline)
+            return v
+    T0 = travel(a[0], s0, entry[1])
+    T1 = travel(a[1], s1, entry[0])
     if T0 >= INF or T1 >= INF or abs(T0 - T1) > k:
         return None
-    T0b = _travel(world, s0, cons[a[0]], entry[1], edge, T0 + 2 * k + 1, deadline)
-    T1b = _travel(world, s1, cons[a[1]], entry[0], edge, T1 + 2 * k + 1, deadline)
+    T0b = travel(a[0], s0, entry[1], edge, T0 + 2 * k + 1)
+    T1b = travel(a[1], s1, entry[0], edge, T1 + 2 * k + 1)
     if not (T0b > T0 and T1b > T1):
         return None
     r0 = Area(a[0], (entry[1],), 0, min(T0b - 1, T1 + k))
