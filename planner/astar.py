@@ -403,50 +403,60 @@ def search(world: World, spec: AgentSpec, table: ConstraintTable, cat: CAT | Non
         return Path(world, states, size, p, tuple(arrivals), lb=max(lb, lb_floor))
 
     if w <= 1.0:
-        # ties: fewer conflicts, then nearer the target, then later; if that floods a plateau
-        # of equal f, nearer and later first
-        for conflict_first in (True, False):
-            cap = tie_cap if conflict_first else node_limit
-            came.clear()
-            closed.clear()
-            expanded = 0
-            openh = [(t0 + hs, 0, hs, -t0, seq, t0, a0, lab0, -1)]
-            while openh:
-                f, k1, _, k3, _, t, a, lab, pk = heapq.heappop(openh)
-                kt = t if t <= horizon else horizon + 1
-                key = kt * NC * L1 + a * L1 + lab
-                if key in closed:
+        # ties: fewer conflicts, then nearer the target, then later. When one f level floods
+        # (more than `tie_cap` expansions on it), the rest of that level goes nearest-first
+        # instead: the order within a level never changes which f is found, only which path
+        conflict_first = True
+        if cat is None:
+            tie_cap = INF  # no conflicts to break ties by: one order throughout
+        level_f, level_n = t0 + hs, 0
+        openh = [(t0 + hs, 0, hs, -t0, seq, t0, a0, lab0, -1)]
+        while openh:
+            f = openh[0][0]
+            if f > level_f:
+                level_f, level_n = f, 0
+                if not conflict_first:
+                    conflict_first = True
+                    openh = [(e[0], e[3], e[1], e[2]) + e[4:] for e in openh]
+                    heapq.heapify(openh)
+            elif conflict_first and level_n > tie_cap:
+                conflict_first = False
+                openh = [(e[0], e[2], e[3], e[1]) + e[4:] for e in openh]
+                heapq.heapify(openh)
+            f, k1, _, k3, _, t, a, lab, pk = heapq.heappop(openh)
+            kt = t if t <= horizon else horizon + 1
+            key = kt * NC * L1 + a * L1 + lab
+            if key in closed:
+                continue
+            closed.add(key)
+            came[key] = (pk, t, a, lab)
+            if lab == goals_n and holdable(a, t):
+                return finish(key, f)
+            expanded += 1
+            level_n += 1
+            if expanded > node_limit:
+                break
+            if deadline is not None and not expanded & 255 and clock() > deadline:
+                raise Timeout
+            conf = k1 if conflict_first else k3
+            for b, tb, nl, c in successors(a, t, lab):
+                if me and nl >= goals_n:
+                    nl = goals_n + 1 if b == a and (lab > goals_n or t < me) else goals_n
+                kb = (tb if tb <= horizon else horizon + 1) * NC * L1 + b * L1 + nl
+                if kb in closed:
                     continue
-                closed.add(key)
-                came[key] = (pk, t, a, lab)
-                if lab == goals_n and holdable(a, t):
-                    return finish(key, f)
-                expanded += 1
-                if expanded > cap:
-                    break
-                if deadline is not None and not expanded & 255 and clock() > deadline:
-                    raise Timeout
-                conf = k1 if conflict_first else k3
-                for b, tb, nl, c in successors(a, t, lab):
-                    if me and nl >= goals_n:
-                        nl = goals_n + 1 if b == a and (lab > goals_n or t < me) else goals_n
-                    kb = (tb if tb <= horizon else horizon + 1) * NC * L1 + b * L1 + nl
-                    if kb in closed:
-                        continue
-                    hb = hval(b, nl, tb)
-                    if hb >= INF or tb + hb > f_cap:
-                        continue
-                    seq += 1
-                    if conflict_first:
-                        heapq.heappush(openh, (tb + hb, conf + c, hraw(b, nl), -tb, seq, tb,
-                                               b, nl, key))
-                    else:
-                        heapq.heappush(openh, (tb + hb, hraw(b, nl), -tb, conf + c, seq, tb,
-                                               b, nl, key))
-            if stats is not None:
-                stats.expanded += expanded
-            if expanded <= cap:
-                return None  # exhausted: no path
+                hb = hval(b, nl, tb)
+                if hb >= INF or tb + hb > f_cap:
+                    continue
+                seq += 1
+                if conflict_first:
+                    heapq.heappush(openh, (tb + hb, conf + c, hraw(b, nl), -tb, seq, tb,
+                                           b, nl, key))
+                else:
+                    heapq.heappush(openh, (tb + hb, hraw(b, nl), -tb, conf + c, seq, tb,
+                                           b, nl, key))
+        if stats is not None:
+            stats.expanded += expanded
         return None
 
     # focal search: OPEN by f (for the bound), FOCAL = {f <= w * f_min} by conflicts

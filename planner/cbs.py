@@ -56,9 +56,13 @@ class Options:
     disjoint: bool = False  # disjoint splitting (with conflict forecasting)
     prioritize: bool = True  # cardinal > semi-cardinal > non-cardinal, from MDDs
     bypass: bool = True
+    bypass_all: bool = True  # bypass on target, rectangle and corridor splits too (the child's
+    # paths satisfy the parent's constraints whatever the split was)
     rectangle: bool = True
     corridor: bool = True
     target: bool = True  # target reasoning: a conflict on a goal after its agent settled
+    target_all: bool = True  # its no-settling-yet branch keeps every agent whose path covers
+    # the goal later off it, not only the one in conflict
     wdg: bool = True  # the WDG admissible heuristic (pairwise 2-agent sub-searches)
     wdg_node_limit: int = 4  # high-level nodes a pair's sub-search may expand
     dependency: bool = True  # WDG: also pairs whose joint MDD breaks, not only cardinal ones
@@ -70,6 +74,8 @@ class Options:
     node_limit: int | None = None
     deadline: float | None = None  # a time.perf_counter() instant
     ll_node_limit: int = 1_000_000
+    ll_tie_cap: int = 3000  # low level: expansions on one f level before it stops preferring
+    # fewer conflicts (a flooded level goes nearest-first)
     reuse: bool = True  # one low-level search per (agent, constraint set): WDG pair searches
     # and the main search replan the same agents under the same constraints again and again
     reuse_main: bool = True  # the main search, too, takes a path a pair search planned
@@ -88,7 +94,8 @@ def focal(w: float) -> Options:
 
 
 SWITCHES = ("disjoint", "prioritize", "bypass", "rectangle", "corridor", "target", "wdg",
-            "dependency", "cg", "seed", "repair", "reuse", "reuse_main")
+            "dependency", "cg", "seed", "repair", "reuse", "reuse_main",
+            "target_all", "bypass_all")
 
 
 @dataclass
@@ -245,7 +252,7 @@ class CBS:
             cat = CAT.of(p for j, p in enumerate(paths) if j != k)
         p = search(self.world, self.specs[k], self.table(k, cons, cid), cat, w=opt.w,
                    node_limit=opt.ll_node_limit, lb_floor=lb_floor, stats=self.ll,
-                   deadline=opt.deadline)
+                   deadline=opt.deadline, tie_cap=opt.ll_tie_cap)
         if key is not None:
             if len(planned) > 100_000:
                 planned.clear()
@@ -433,6 +440,19 @@ class CBS:
             return (-s.size, s.period, max(0, node.paths[k].end - c.t), k)
         return min((c.a1, c.a2), key=rank)
 
+    def target_branches(self, node: Node, c: Conflict) -> list[dict[int, tuple]]:
+        """Either the settled agent settles after tick t, or nobody covers its goal from t on
+        (it stays there): the second branch keeps off the goal every agent whose path covers
+        it from t on, not only the one in conflict (any subset keeps the split complete)."""
+        (y, (keep,)), (x, settle) = ((c.a2, c.c2), (c.a1, c.c1)) \
+            if isinstance(c.c1[0], MinEnd) else ((c.a1, c.c1), (c.a2, c.c2))
+        g, t = keep.cells[0], keep.t0
+        off = {y: (keep,)}
+        for z, P in enumerate(node.paths):
+            if z != x and z != y and (P.last_at.get(g, -1) >= t or g in P.final_cells):
+                off[z] = (Area(z, (g,), t, FOREVER),)
+        return [{x: settle}, off] if x == c.a1 else [off, {x: settle}]
+
     def disjoint_split(self, node: Node, c: Conflict):
         """(agent, positive constraints, implied negatives for each other agent as factories,
         the negative constraint for the agent)."""
@@ -458,6 +478,8 @@ class CBS:
         return i, pos, others, (Edge(i, u, v, t0),)
 
     def branches(self, node: Node, c: Conflict) -> list[dict[int, tuple]]:
+        if c.kind == "target" and self.opt.target_all:
+            return self.target_branches(node, c)
         if c.kind in ("rect", "corridor", "target"):
             return [{c.a1: c.c1}, {c.a2: c.c2}]
         if self.opt.disjoint:
@@ -708,7 +730,7 @@ class CBS:
                     continue
                 if (opt.bypass and ch.nconf < node.nconf
                         and (ch.cost == node.cost if w <= 1.0 else ch.cost <= w * box["lb"])
-                        and con.kind not in ("rect", "corridor", "target")):
+                        and (opt.bypass_all or con.kind not in ("rect", "corridor", "target"))):
                     # bypass: keep the parent's constraints (and bound), take the child's
                     # better paths
                     node.paths = ch.paths
