@@ -56,6 +56,8 @@ class Options:
     disjoint: bool = False  # disjoint splitting (with conflict forecasting)
     prioritize: bool = True  # cardinal > semi-cardinal > non-cardinal, from MDDs
     bypass: bool = True
+    target_forever: bool = True  # a target conflict is cardinal when every optimal path of the
+    # other agent covers the goal at some tick from the conflict on, not only at its tick
     bypass_all: bool = True  # bypass on target, rectangle and corridor splits too (the child's
     # paths satisfy the parent's constraints whatever the split was)
     rectangle: bool = True
@@ -95,7 +97,7 @@ def focal(w: float) -> Options:
 
 SWITCHES = ("disjoint", "prioritize", "bypass", "rectangle", "corridor", "target", "wdg",
             "dependency", "cg", "seed", "repair", "reuse", "reuse_main",
-            "target_all", "bypass_all")
+            "target_all", "target_forever", "bypass_all")
 
 
 @dataclass
@@ -287,7 +289,14 @@ class CBS:
             Px = node.paths[x]
             if Px.cost > c.t or g not in node.paths[y].cells_at(c.t):
                 continue
-            pr = CARDINAL if classify and self.mdd(node, y).all_occupy(c.t, g) else SEMI
+            pr = SEMI
+            if classify:
+                my = self.mdd(node, y)
+                if self.opt.target_forever and self.specs[y].unit and not my.mids:
+                    hit = my.covers_from(c.t, g, self.world.neighbours(1))
+                else:
+                    hit = my.all_occupy(c.t, g)
+                pr = CARDINAL if hit else SEMI
             cx, cy = (MinEnd(x, c.t),), (Area(y, (g,), c.t, FOREVER),)
             c1, c2 = (cx, cy) if x == c.a1 else (cy, cx)
             return Conflict(c.a1, c.a2, c.t, "target", cell=g, priority=pr, c1=c1, c2=c2)

@@ -159,6 +159,23 @@ class MDD:
                 return False
         return True
 
+    def covers_from(self, t: int, cell: int, nbrs: list[tuple[int, ...]]) -> bool:
+        """Unit MDD: does every optimal path cover `cell` at some tick from `t` on (so keeping
+        the agent off it from then on raises its cost)? Consecutive levels are taken as linked
+        when adjacent (an over-approximation of the MDD's edges, so a "yes" is always right)."""
+        if t >= self.cost:
+            return cell in self.anchors.get(self.cost, ())
+        cur = {a for a in self.anchors.get(t, ()) if a != cell}
+        for tt in range(t + 1, self.cost + 1):
+            if not cur:
+                return True
+            nxt = set()
+            for b in self.anchors.get(tt, ()):
+                if b != cell and (b in cur or any(a in cur for a in nbrs[b])):
+                    nxt.add(b)
+            cur = nxt
+        return not cur
+
     def has(self, t: int, anchor: int) -> bool:
         if t >= self.cost:
             return anchor in self.anchors.get(self.cost, ())
