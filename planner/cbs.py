@@ -73,6 +73,8 @@ class Options:
     seed: bool = False  # focal mode: accept prioritized paths when they are within w * bound
     repair: bool = True  # focal mode: replan conflicting root agents against all the others
     w: float = 1.0
+    ll_w: float | None = None  # focal mode: the low level's own bound (None: w). Below w the
+    # high level alone uses the slack, and each low-level search floods a narrower band
     node_limit: int | None = None
     deadline: float | None = None  # a time.perf_counter() instant
     ll_node_limit: int = 1_000_000
@@ -243,7 +245,8 @@ class CBS:
         opt = self.opt
         key = None
         planned = self.memo.planned
-        if opt.reuse and opt.w <= 1.0:
+        ll_w = opt.w if opt.ll_w is None else min(opt.ll_w, opt.w)
+        if opt.reuse and ll_w <= 1.0:
             # every optimal path under the same constraints costs the same; only the conflict
             # tie-break (the CAT) differs
             key = self.key(k, cons, cid)
@@ -252,7 +255,7 @@ class CBS:
                 return hit[0]
         if cat is None:
             cat = CAT.of(p for j, p in enumerate(paths) if j != k)
-        p = search(self.world, self.specs[k], self.table(k, cons, cid), cat, w=opt.w,
+        p = search(self.world, self.specs[k], self.table(k, cons, cid), cat, w=ll_w,
                    node_limit=opt.ll_node_limit, lb_floor=lb_floor, stats=self.ll,
                    deadline=opt.deadline, tie_cap=opt.ll_tie_cap)
         if key is not None:
