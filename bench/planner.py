@@ -7,6 +7,11 @@ paper's 80x80 warehouse. Prints tables and the load average; asserts nothing.
     python bench/planner.py focal --scens 1-25 --agents 200,300 --w 1.2 --time-limit 60
     python bench/planner.py heldout --max-agents 50 --time-limit 60
     python bench/planner.py lifelong --lifelong 20:50,50:200
+    python bench/planner.py oneshot --scens 11-25 --old /tmp/old-planner
+
+With `--old DIR` (an older checkout, e.g. `git worktree add /tmp/old-planner 940dc2a`) the same
+command also runs on that code, in a child process alongside this one (both see the same load);
+its output follows this run's.
 
 Every solved plan has passed the validator inside the solver (status "invalid" otherwise).
 The data set: $GCBHA_MOVINGAI, else ../shared/data/movingai from the checkout's parent.
@@ -17,9 +22,16 @@ import argparse
 import csv
 import os
 import statistics
+import subprocess
+import sys
+import tempfile
 import time
 from dataclasses import replace
 from pathlib import Path
+
+if os.environ.get("GCBHA_BENCH_CODE"):  # --old: this process measures that checkout instead
+    sys.meta_path = [f for f in sys.meta_path if "editable" not in repr(f)]
+    sys.path.insert(0, os.environ["GCBHA_BENCH_CODE"])
 
 import numpy as np
 from rich.console import Console
@@ -336,8 +348,14 @@ def main() -> None:
     ap.add_argument("--lifelong", default="20:50,20:100,20:200,50:50,50:100,50:200",
                     help="AGENTS:TASKS cases")
     ap.add_argument("--seeds", type=int, default=1, help="lifelong instances per case")
+    ap.add_argument("--old", metavar="DIR", help="also run this older checkout, alongside")
     args = ap.parse_args()
+    if args.old and not os.path.isfile(os.path.join(args.old, "planner", "cbs.py")):
+        print(f"--old: {args.old} is not a gcbha checkout (no planner/cbs.py)", file=sys.stderr)
+        raise SystemExit(2)
+    baseline = start_baseline(args.old, sys.argv[1:]) if args.old else None
     console = Console(width=200)
+    console.print(f"code: {Path(cbs.__file__).resolve().parent}", highlight=False)
     world = World(GridMap.read_movingai(DATA / "maps" / f"{MAP}.map"))
     scens = scen_list(args.scens)
     agents = [int(x) for x in args.agents.split(",")]
@@ -355,6 +373,35 @@ def main() -> None:
     if "lifelong" in args.what:
         cases = [tuple(int(v) for v in c.split(":")) for c in args.lifelong.split(",")]
         lifelong_case(console, cases, "dsfc-hcbs", args.time_limit, args.seeds)
+    if baseline is not None:
+        proc, tmp = baseline
+        out, err = proc.communicate()
+        tmp.cleanup()
+        console.print(f"\n--- baseline: {args.old} (old code, run alongside) ---", highlight=False)
+        print(out, end="")
+        if proc.returncode != 0:
+            print(err[-2000:], end="")
+            print(f"baseline run FAILED (exit {proc.returncode})")
+            raise SystemExit(1)
+
+
+def start_baseline(checkout: str, argv: list[str]):
+    """The same command on an older checkout importable as `gcbha` (a child process)."""
+    rest, skip = [], False
+    for a in argv:
+        if skip:
+            skip = False
+        elif a == "--old":
+            skip = True
+        elif not a.startswith("--old="):
+            rest.append(a)
+    tmp = tempfile.TemporaryDirectory()
+    os.symlink(os.path.abspath(checkout), os.path.join(tmp.name, "gcbha"))
+    proc = subprocess.Popen([sys.executable, os.path.abspath(__file__), *rest],
+                            env={**os.environ, "GCBHA_BENCH_CODE": tmp.name,
+                                 "GCBHA_MOVINGAI": str(DATA)},
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    return proc, tmp
 
 
 if __name__ == "__main__":
