@@ -15,11 +15,12 @@ from .world import INF, AgentSpec, World
 
 
 class MDD:
-    __slots__ = ("cost", "start_t", "anchors", "mids", "final", "fp")
+    __slots__ = ("cost", "start_t", "anchors", "mids", "final", "fp", "covers")
 
     def __init__(self, world: World, spec: AgentSpec, table: ConstraintTable, cost: int) -> None:
         """All optimal paths of cost `cost` (the end tick), under `table`."""
         self.cost = cost
+        self.covers: dict[tuple[int, int], bool] = {}
         self.start_t = t0 = spec.start_t
         self.fp = world.footprints(spec.size)
         if spec.unit and len(spec.goals) == 1 and table.res is None:
@@ -163,15 +164,26 @@ class MDD:
         """Unit MDD: does every optimal path cover `cell` at some tick from `t` on (so keeping
         the agent off it from then on raises its cost)? Consecutive levels are taken as linked
         when adjacent (an over-approximation of the MDD's edges, so a "yes" is always right)."""
-        if t >= self.cost:
-            return cell in self.anchors.get(self.cost, ())
-        cur = {a for a in self.anchors.get(t, ()) if a != cell}
-        for tt in range(t + 1, self.cost + 1):
+        key = (t, cell)
+        v = self.covers.get(key)
+        if v is None:
+            v = self.covers[key] = self._covers_from(t, cell, nbrs)
+        return v
+
+    def _covers_from(self, t: int, cell: int, nbrs: list[tuple[int, ...]]) -> bool:
+        anchors, cost = self.anchors, self.cost
+        if t >= cost:
+            return cell in anchors.get(cost, ())
+        if not any(cell in anchors.get(tt, ()) for tt in range(t, cost + 1)):
+            return False
+        cur = set(anchors.get(t, ()))
+        cur.discard(cell)
+        for tt in range(t + 1, cost + 1):
             if not cur:
                 return True
             nxt = set()
-            for b in self.anchors.get(tt, ()):
-                if b != cell and (b in cur or any(a in cur for a in nbrs[b])):
+            for b in anchors.get(tt, ()):
+                if b != cell and (b in cur or not cur.isdisjoint(nbrs[b])):
                     nxt.add(b)
             cur = nxt
         return not cur
