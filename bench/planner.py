@@ -193,6 +193,8 @@ def focal_configs(w: float, ablate: bool) -> dict[str, cbs.Options]:
         for sw in ("repair", "target", "wdg", "bypass", "seed"):
             flipped = not getattr(base, sw)
             out[f"{'+' if flipped else '-'}{sw}"] = replace(base, **{sw: flipped})
+        if hasattr(base, "ll_w"):
+            out["ll_w=1"] = replace(base, ll_w=1.0)
         out["plain ECBS"] = replace(cbs.PLAIN, w=w)
     return out
 

@@ -10,8 +10,17 @@ each a named switch of `Options` (bench/planner.py ablates them):
   h computed when a node is first popped (path-max from the parent until then);
 - `target`: a conflict where one agent already settled on its goal splits into "it settles
   after that tick" (MinEnd) and "the other never covers that goal from that tick on";
+  `target_all`: that second branch keeps off the goal every agent whose path covers it from
+  that tick on (sound: any set of agents may be kept off a goal its agent holds forever), so
+  one split settles every later visitor of a goal; `target_forever`: the conflict is cardinal
+  when every optimal path of the visitor covers the goal at some tick from then on;
 - `prioritize`: cardinal before semi-cardinal before non-cardinal, from MDDs;
 - `bypass`: a child with the parent's cost and fewer conflicts hands its paths to the parent;
+  `bypass_all`: for target, rectangle and corridor splits too;
+- `reuse`: one low-level search, MDD, WDG delta and joint-MDD check per (agent id, constraint
+  set), shared by the main search and its WDG pair searches (which replan the same agents
+  under the same constraints over and over); `reuse_main`: the main search also takes paths a
+  pair search planned (their conflict tie-break saw only the pair);
 - `rectangle` (rectangle.py) and `corridor` (corridor.py) reasoning for unit agents;
 - `disjoint`: disjoint splitting with conflict forecasting: the positive constraint goes to the
   larger, then faster, then closer-to-goal agent; every other agent gets the implied negative
@@ -25,7 +34,7 @@ Plain CBS picks the earliest conflict and splits it with one vertex/edge constra
 With `w > 1` (focal mode, `focal(w)`) the high level is ECBS's: OPEN is ordered by lb + h with
 the admissible WDG computed for OPEN's head, so the bound (OPEN's least lb + h) rises as the
 search goes, and FOCAL = {cost <= w * bound} is expanded fewest-conflicts first; the low level is
-a focal search with the same w. `repair` first replans conflicting root agents against all the
+a focal search with the same w (`ll_w`: a smaller one of its own). `repair` first replans conflicting root agents against all the
 others; `seed` (off by default) tries prioritized paths against the bound. The result carries
 the bound beside the cost, and cost <= w * bound always holds.
 """
