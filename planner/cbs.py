@@ -10,8 +10,17 @@ each a named switch of `Options` (bench/planner.py ablates them):
   h computed when a node is first popped (path-max from the parent until then);
 - `target`: a conflict where one agent already settled on its goal splits into "it settles
   after that tick" (MinEnd) and "the other never covers that goal from that tick on";
+  `target_all`: that second branch keeps off the goal every agent whose path covers it from
+  that tick on (sound: any set of agents may be kept off a goal its agent holds forever), so
+  one split settles every later visitor of a goal; `target_forever`: the conflict is cardinal
+  when every optimal path of the visitor covers the goal at some tick from then on;
 - `prioritize`: cardinal before semi-cardinal before non-cardinal, from MDDs;
 - `bypass`: a child with the parent's cost and fewer conflicts hands its paths to the parent;
+  `bypass_all`: for target, rectangle and corridor splits too;
+- `reuse`: one low-level search, MDD, WDG delta and joint-MDD check per (agent id, constraint
+  set), shared by the main search and its WDG pair searches (which replan the same agents
+  under the same constraints over and over); `reuse_main`: the main search also takes paths a
+  pair search planned (their conflict tie-break saw only the pair);
 - `rectangle` (rectangle.py) and `corridor` (corridor.py) reasoning for unit agents;
 - `disjoint`: disjoint splitting with conflict forecasting: the positive constraint goes to the
   larger, then faster, then closer-to-goal agent; every other agent gets the implied negative
@@ -25,7 +34,7 @@ Plain CBS picks the earliest conflict and splits it with one vertex/edge constra
 With `w > 1` (focal mode, `focal(w)`) the high level is ECBS's: OPEN is ordered by lb + h with
 the admissible WDG computed for OPEN's head, so the bound (OPEN's least lb + h) rises as the
 search goes, and FOCAL = {cost <= w * bound} is expanded fewest-conflicts first; the low level is
-a focal search with the same w. `repair` first replans conflicting root agents against all the
+a focal search with the same w (`ll_w`: a smaller one of its own). `repair` first replans conflicting root agents against all the
 others; `seed` (off by default) tries prioritized paths against the bound. The result carries
 the bound beside the cost, and cost <= w * bound always holds.
 """
@@ -56,9 +65,15 @@ class Options:
     disjoint: bool = False  # disjoint splitting (with conflict forecasting)
     prioritize: bool = True  # cardinal > semi-cardinal > non-cardinal, from MDDs
     bypass: bool = True
+    target_forever: bool = True  # a target conflict is cardinal when every optimal path of the
+    # other agent covers the goal at some tick from the conflict on, not only at its tick
+    bypass_all: bool = True  # bypass on target, rectangle and corridor splits too (the child's
+    # paths satisfy the parent's constraints whatever the split was)
     rectangle: bool = True
     corridor: bool = True
     target: bool = True  # target reasoning: a conflict on a goal after its agent settled
+    target_all: bool = True  # its no-settling-yet branch keeps every agent whose path covers
+    # the goal later off it, not only the one in conflict
     wdg: bool = True  # the WDG admissible heuristic (pairwise 2-agent sub-searches)
     wdg_node_limit: int = 4  # high-level nodes a pair's sub-search may expand
     dependency: bool = True  # WDG: also pairs whose joint MDD breaks, not only cardinal ones
@@ -67,9 +82,16 @@ class Options:
     seed: bool = False  # focal mode: accept prioritized paths when they are within w * bound
     repair: bool = True  # focal mode: replan conflicting root agents against all the others
     w: float = 1.0
+    ll_w: float | None = None  # focal mode: the low level's own bound (None: w). Below w the
+    # high level alone uses the slack, and each low-level search floods a narrower band
     node_limit: int | None = None
     deadline: float | None = None  # a time.perf_counter() instant
     ll_node_limit: int = 1_000_000
+    ll_tie_cap: int = 3000  # low level: expansions on one f level before it stops preferring
+    # fewer conflicts (a flooded level goes nearest-first)
+    reuse: bool = True  # one low-level search per (agent, constraint set): WDG pair searches
+    # and the main search replan the same agents under the same constraints again and again
+    reuse_main: bool = True  # the main search, too, takes a path a pair search planned
 
 
 PLAIN = Options(disjoint=False, prioritize=False, bypass=False, rectangle=False,
@@ -85,7 +107,8 @@ def focal(w: float) -> Options:
 
 
 SWITCHES = ("disjoint", "prioritize", "bypass", "rectangle", "corridor", "target", "wdg",
-            "dependency", "cg", "seed", "repair")
+            "dependency", "cg", "seed", "repair", "reuse", "reuse_main",
+            "target_all", "target_forever", "bypass_all")
 
 
 @dataclass
@@ -153,14 +176,26 @@ def violates(path: Path, c) -> bool:
     raise TypeError(c)
 
 
+@dataclass
+class Memo:
+    """What one search and its WDG pair searches share, keyed by `CBS.key` (with `reuse`, an
+    agent's id and constraint set): a pair search replans, classifies and checks the same
+    agents under the same constraints as the main search, again and again."""
+
+    planned: dict = field(default_factory=dict)  # key -> (optimal path or None, by a pair?)
+    mdds: dict = field(default_factory=dict)  # (key, end) -> MDD
+    wdg: dict = field(default_factory=dict)  # (key i, key j) -> the pair's extra cost
+    dep: dict = field(default_factory=dict)  # (key i, end, key j, end) -> joint MDD breaks
+    travel: dict = field(default_factory=dict)  # corridor reasoning's travel times
+
+
 class CBS:
     """One search. `initial`: constraints each agent starts with, and `root_paths` optimal
     paths under them (a WDG pair sub-search starts from its parent node's state)."""
 
     def __init__(self, world: World, specs: list[AgentSpec], reserved: Reservations | None = None,
                  options: Options = DSFC, initial: list[tuple] | None = None,
-                 root_paths: list[Path] | None = None,
-                 mdds: dict[tuple[int, int, int], MDD] | None = None) -> None:
+                 root_paths: list[Path] | None = None, memo: Memo | None = None) -> None:
         self.world = world
         self.specs = specs
         self.reserved = reserved
@@ -168,9 +203,8 @@ class CBS:
         self.initial = initial
         self.root_paths = root_paths
         self._tables: dict[tuple[int, int], ConstraintTable] = {}
-        self._mdds: dict[tuple[int, int, int], MDD] = mdds if mdds is not None else {}
-        self._wdg: dict[tuple[int, int, int, int], int] = {}
-        self._dep: dict[tuple, bool] = {}
+        self._keys: dict[tuple[int, int], tuple] = {}
+        self.memo = memo if memo is not None else Memo()
         self._seed: tuple[list[Path], int] | None = None
         self._next_cid = 0
         self._next_id = 0
@@ -178,6 +212,17 @@ class CBS:
         self.generated = 0
 
     # --- helpers ------------------------------------------------------------------------------
+    def key(self, k: int, cons: tuple, cid: int) -> tuple:
+        """What agent k's searches depend on: with `reuse` its id and constraint set (the same
+        in every node and pair search that holds it), else this search's (k, cid)."""
+        key = self._keys.get((k, cid))
+        if key is None:
+            key = (self.specs[k].id, frozenset(cons)) if self.opt.reuse else (k, cid)
+            if len(self._keys) > 50_000:
+                self._keys.clear()
+            self._keys[(k, cid)] = key
+        return key
+
     def table(self, k: int, cons: tuple, cid: int) -> ConstraintTable:
         key = (k, cid)
         t = self._tables.get(key)
@@ -190,13 +235,14 @@ class CBS:
 
     def mdd(self, node: Node, k: int) -> MDD:
         p = node.paths[k]
-        key = (k, node.cid[k], p.end)
-        m = self._mdds.get(key)
+        key = (self.key(k, node.cons[k], node.cid[k]), p.end)
+        mdds = self.memo.mdds
+        m = mdds.get(key)
         if m is None:
             m = MDD(self.world, self.specs[k], self.table(k, node.cons[k], node.cid[k]), p.end)
-            if len(self._mdds) > 20000:
-                self._mdds.clear()
-            self._mdds[key] = m
+            if len(mdds) > 20000:
+                mdds.clear()
+            mdds[key] = m
         return m
 
     def new_cid(self) -> int:
@@ -205,11 +251,27 @@ class CBS:
 
     def plan(self, k: int, paths: list, cons: tuple, cid: int, lb_floor: int = 0,
              cat: CAT | None = None) -> Path | None:
+        opt = self.opt
+        key = None
+        planned = self.memo.planned
+        ll_w = opt.w if opt.ll_w is None else min(opt.ll_w, opt.w)
+        if opt.reuse and ll_w <= 1.0:
+            # every optimal path under the same constraints costs the same; only the conflict
+            # tie-break (the CAT) differs
+            key = self.key(k, cons, cid)
+            hit = planned.get(key)
+            if hit is not None and (self.initial is not None or opt.reuse_main or not hit[1]):
+                return hit[0]
         if cat is None:
             cat = CAT.of(p for j, p in enumerate(paths) if j != k)
-        return search(self.world, self.specs[k], self.table(k, cons, cid), cat, w=self.opt.w,
-                      node_limit=self.opt.ll_node_limit, lb_floor=lb_floor, stats=self.ll,
-                      deadline=self.opt.deadline)
+        p = search(self.world, self.specs[k], self.table(k, cons, cid), cat, w=ll_w,
+                   node_limit=opt.ll_node_limit, lb_floor=lb_floor, stats=self.ll,
+                   deadline=opt.deadline, tie_cap=opt.ll_tie_cap)
+        if key is not None:
+            if len(planned) > 100_000:
+                planned.clear()
+            planned[key] = (p, self.initial is not None)
+        return p
 
     def node(self, paths, cons, cid, conflicts, depth) -> Node:
         self._next_id += 1
@@ -239,7 +301,14 @@ class CBS:
             Px = node.paths[x]
             if Px.cost > c.t or g not in node.paths[y].cells_at(c.t):
                 continue
-            pr = CARDINAL if classify and self.mdd(node, y).all_occupy(c.t, g) else SEMI
+            pr = SEMI
+            if classify:
+                my = self.mdd(node, y)
+                if self.opt.target_forever and self.specs[y].unit and not my.mids:
+                    hit = my.covers_from(c.t, g, self.world.neighbours(1))
+                else:
+                    hit = my.all_occupy(c.t, g)
+                pr = CARDINAL if hit else SEMI
             cx, cy = (MinEnd(x, c.t),), (Area(y, (g,), c.t, FOREVER),)
             c1, c2 = (cx, cy) if x == c.a1 else (cy, cx)
             return Conflict(c.a1, c.a2, c.t, "target", cell=g, priority=pr, c1=c1, c2=c2)
@@ -305,8 +374,11 @@ class CBS:
         if self.opt.corridor and chosen.kind in ("vertex", "edge") \
                 and self.specs[chosen.a1].unit and self.specs[chosen.a2].unit:
             chosen.priority = pr
+            i, j = chosen.a1, chosen.a2
             cor = find_corridor(self.world, chosen, self.specs, node.paths, node.cons,
-                                deadline=self.opt.deadline)
+                                deadline=self.opt.deadline, memo=self.memo.travel,
+                                keys=(self.key(i, node.cons[i], node.cid[i]),
+                                      self.key(j, node.cons[j], node.cid[j])))
             if cor is not None:
                 return cor
         return chosen
@@ -316,8 +388,9 @@ class CBS:
         """How much more the pair's optimal joint cost is than the sum of their optimal costs
         under this node's constraints (a 2-agent CBS; its lower bound if it runs out of nodes).
         Memoised by the two agents' constraint sets."""
-        key = (i, j, node.cid[i], node.cid[j])
-        v = self._wdg.get(key)
+        key = (self.key(i, node.cons[i], node.cid[i]), self.key(j, node.cons[j], node.cid[j]))
+        memo = self.memo.wdg
+        v = memo.get(key)
         if v is not None:
             return v
         opt = self.opt
@@ -325,7 +398,8 @@ class CBS:
                   replace(opt, wdg=False, cg=True, w=1.0, node_limit=opt.wdg_node_limit),
                   initial=[node.cons[i], node.cons[j]],
                   root_paths=[p if p.cost == p.lb else None
-                              for p in (node.paths[i], node.paths[j])])
+                              for p in (node.paths[i], node.paths[j])],
+                  memo=self.memo if opt.reuse else None)
         r = sub.search()
         self.ll.expanded += sub.ll.expanded
         self.ll.calls += sub.ll.calls
@@ -333,21 +407,23 @@ class CBS:
             v = INF
         else:
             v = max(0, (r.cost if r.status == "optimal" else r.lower_bound) - r.root_cost)
-        if len(self._wdg) > 200_000:
-            self._wdg.clear()
-        self._wdg[key] = v
+        if len(memo) > 200_000:
+            memo.clear()
+        memo[key] = v
         return v
 
     def dependent(self, node: Node, i: int, j: int) -> bool:
         """Do the pair's MDDs admit no pair of conflict-free paths (their joint MDD breaks)?
         Then their joint cost exceeds the sum, as for a cardinal conflict."""
-        key = (i, j, node.cid[i], node.cid[j], node.paths[i].end, node.paths[j].end)
-        v = self._dep.get(key)
+        key = (self.key(i, node.cons[i], node.cid[i]), node.paths[i].end,
+               self.key(j, node.cons[j], node.cid[j]), node.paths[j].end)
+        dep = self.memo.dep
+        v = dep.get(key)
         if v is None:
-            v = self._dep[key] = joint_mdd_breaks(self.mdd(node, i), self.mdd(node, j),
-                                                  self.world.neighbours(1))
-            if len(self._dep) > 200_000:
-                self._dep.clear()
+            if len(dep) > 200_000:
+                dep.clear()
+            v = dep[key] = joint_mdd_breaks(self.mdd(node, i), self.mdd(node, j),
+                                            self.world.neighbours(1))
         return v
 
     def heuristic(self, node: Node) -> int:
@@ -385,6 +461,19 @@ class CBS:
             return (-s.size, s.period, max(0, node.paths[k].end - c.t), k)
         return min((c.a1, c.a2), key=rank)
 
+    def target_branches(self, node: Node, c: Conflict) -> list[dict[int, tuple]]:
+        """Either the settled agent settles after tick t, or nobody covers its goal from t on
+        (it stays there): the second branch keeps off the goal every agent whose path covers
+        it from t on, not only the one in conflict (any subset keeps the split complete)."""
+        (y, (keep,)), (x, settle) = ((c.a2, c.c2), (c.a1, c.c1)) \
+            if isinstance(c.c1[0], MinEnd) else ((c.a1, c.c1), (c.a2, c.c2))
+        g, t = keep.cells[0], keep.t0
+        off = {y: (keep,)}
+        for z, P in enumerate(node.paths):
+            if z != x and z != y and (P.last_at.get(g, -1) >= t or g in P.final_cells):
+                off[z] = (Area(z, (g,), t, FOREVER),)
+        return [{x: settle}, off] if x == c.a1 else [off, {x: settle}]
+
     def disjoint_split(self, node: Node, c: Conflict):
         """(agent, positive constraints, implied negatives for each other agent as factories,
         the negative constraint for the agent)."""
@@ -410,6 +499,8 @@ class CBS:
         return i, pos, others, (Edge(i, u, v, t0),)
 
     def branches(self, node: Node, c: Conflict) -> list[dict[int, tuple]]:
+        if c.kind == "target" and self.opt.target_all:
+            return self.target_branches(node, c)
         if c.kind in ("rect", "corridor", "target"):
             return [{c.a1: c.c1}, {c.a2: c.c2}]
         if self.opt.disjoint:
@@ -660,7 +751,7 @@ class CBS:
                     continue
                 if (opt.bypass and ch.nconf < node.nconf
                         and (ch.cost == node.cost if w <= 1.0 else ch.cost <= w * box["lb"])
-                        and con.kind not in ("rect", "corridor", "target")):
+                        and (opt.bypass_all or con.kind not in ("rect", "corridor", "target"))):
                     # bypass: keep the parent's constraints (and bound), take the child's
                     # better paths
                     node.paths = ch.paths
