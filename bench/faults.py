@@ -89,6 +89,13 @@ def main() -> int:
               f"{statistics.mean(share):>8.0%} {statistics.mean(rel):>9.0%} "
               f"{sum(r['on_time'] for r in by_seed.values()) / max(1, sum(r['on_time'] for r in clean.values())):>9.0%}",
               flush=True)
+    for name, by_seed in runs.items():  # which runs to look at again
+        bad = {s: r for s, r in sorted(by_seed.items()) if not r["agree"] or r["duplicates"]
+               or r["unaccounted"] or r["conflicts"] or r["deaths"]}
+        for s, r in bad.items():
+            print(f"  {name} seed {s}: agree {r['agree']}, duplicates {r['duplicates']}, "
+                  f"unaccounted {r['unaccounted']}, conflicts {r['conflicts']}, "
+                  f"deaths {r['deaths']}")
     print(f"{time.perf_counter() - t0:.0f} s, load average "
           f"{' '.join(f'{x:.2f}' for x in os.getloadavg())}")
     return 0
