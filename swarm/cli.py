@@ -254,6 +254,11 @@ def cmd_swarm(args: argparse.Namespace) -> int:
         err.print(f"the run went wrong: {len(report['deaths'])} of the swarm's actors died "
                   "(see above and the report's deaths)", style="bold red", markup=False)
         return 3
+    if report["stats"]["conflicts"]:
+        err.print(f"the run went wrong: {report['stats']['conflicts']} pairs of robots "
+                  "collided in the moves they executed (the report's plan)", style="bold red",
+                  markup=False)
+        return 3
     return 0
 
 

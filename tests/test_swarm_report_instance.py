@@ -59,3 +59,12 @@ def test_a_piece_nobody_committed_to_is_called_infeasible_only_when_it_is():
         inst, facts, "gcbha", "idle")["execution"]["missed"]}
     assert reasons[first.id] == INFEASIBLE
     assert {reasons[t.id] for t in inst.tasks[1:]} == {NOT_WON}
+
+
+def test_a_run_whose_robots_collided_says_so_and_exits_3(capsys, monkeypatch):
+    import gcbha.swarm.report as report_mod
+
+    monkeypatch.setattr(report_mod, "count_conflicts", lambda *a, **k: 2)
+    code = main(["swarm", "--agents", "3", "--tasks", "3", "--seed", "3", "--quiet"])
+    assert code == 3
+    assert "2 pairs of robots collided" in capsys.readouterr().err
