@@ -45,6 +45,8 @@ from gcbha.scenarios.generate import generate_instance
 from gcbha.scenarios.grid import GridMap
 from gcbha.scenarios.movingai import read_scen
 
+from oldcode import argv_without_old  # (bench/ is the script's own directory)
+
 
 def _data() -> Path:
     env = os.environ.get("GCBHA_MOVINGAI")
@@ -389,14 +391,7 @@ def main() -> None:
 
 def start_baseline(checkout: str, argv: list[str]):
     """The same command on an older checkout importable as `gcbha` (a child process)."""
-    rest, skip = [], False
-    for a in argv:
-        if skip:
-            skip = False
-        elif a == "--old":
-            skip = True
-        elif not a.startswith("--old="):
-            rest.append(a)
+    rest = argv_without_old(argv)
     tmp = tempfile.TemporaryDirectory()
     os.symlink(os.path.abspath(checkout), os.path.join(tmp.name, "gcbha"))
     proc = subprocess.Popen([sys.executable, os.path.abspath(__file__), *rest],

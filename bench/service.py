@@ -46,6 +46,8 @@ from gcbha.swarm.report import build_report
 from gcbha.swarm.scenario import Scenario, load_scenario
 from gcbha.transport.clock import run_virtual
 
+from oldcode import argv_without_old  # (bench/ is the script's own directory)
+
 CAUSES = ("robot died", "never won", "consensus late", "won late", "trip abandoned",
           "executed slower", "other")
 COUNTERS = ("plan_failures", "plan_timeouts", "replans", "late_departures", "early_stops",
@@ -205,14 +207,7 @@ def main(argv: list[str] | None = None) -> int:
 
 def baseline(checkout: str, argv: list[str]) -> dict | None:
     """The same bench with the old checkout importable as `gcbha` first (a child process)."""
-    rest, skip = [], False
-    for a in argv:
-        if skip:
-            skip = False
-        elif a == "--old":
-            skip = True
-        elif not a.startswith("--old="):
-            rest.append(a)
+    rest = argv_without_old(argv)
     with tempfile.TemporaryDirectory() as tmp:
         os.symlink(os.path.abspath(checkout), os.path.join(tmp, "gcbha"))
         done = subprocess.run([sys.executable, os.path.abspath(__file__), *rest],

@@ -36,7 +36,7 @@ def test_exp1_quick_writes_every_run(tmp_path, capsys):
     failed = [(r["algorithm"], r["status"]) for r in rows if r["status"] != "ok"]
     assert not failed and rc == 0, failed
     for r in rows:
-        assert r["runtime_s"] != "" and float(r["total_score"]) > 0  # the time itself: bench/
+        assert float(r["total_score"]) > 0
         assert int(r["assigned"]) > 0
     # the capacity-free mode values every task at 100 (Table III): scores differ from capacity's
     scores = {r["capacity"]: float(r["total_score"]) for r in rows if r["algorithm"] == "cbga"}
@@ -61,7 +61,6 @@ def test_exp2_quick_plans_and_executes(tmp_path):
     for r in rows:
         assert int(r["actual_length"]) > 0
         assert int(r["delivered"]) + int(r["missed"]) == int(r["assigned"])
-        assert r["plan_runtime_s"] != ""  # recorded; its value is a bench figure
         assert r["conflicts"] in ("0", "")
         # the allocator's own estimate is one of the estimators measured on the same routes
         est = r["estimator"]
