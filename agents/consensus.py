@@ -8,7 +8,7 @@ a zero bid.
 """
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterable, Mapping
 from enum import Enum
 
 NEG_INF = float("-inf")
@@ -69,6 +69,16 @@ def action(i: int, k: int, zk: int | None, yk: float, zi: int | None, yi: float,
     if gap(n) > 0 and gap(m) < 0:  # s_kn > s_in and s_im > s_km
         return reset
     return leave
+
+
+def actors(i: int, k: int, newer: Iterable[int]) -> set[int]:
+    """The members whose naming lets a row act: receiver `i`, sender `k`, and those the
+    sender heard of later than the receiver (`newer`, gap > 0). A row whose two winners are
+    neither (nor "no winner" on both sides) is LEAVE in every branch of the table, so a
+    receiver passes such rows over unread."""
+    named = {i, k}
+    named.update(newer)
+    return named
 
 
 def gap_of(sk: Mapping[int, float], si: Mapping[int, float]) -> Gap:

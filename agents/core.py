@@ -15,11 +15,12 @@ import numpy as np
 
 from gcbha.scenarios.model import Agent, Task
 
-from .consensus import Action, action, beats
+from .consensus import Action, action, actors, beats
 from .score import Scorer, Stop
 
 
 TRIPS = ("multi", "one")
+NO_BID = (None, 0.0)  # a task absent from a view: no winner
 MIN_BID = 1e-6  # a bid below this is not made: near-zero gains are noise, not preferences
 
 
@@ -45,9 +46,12 @@ class ConsensusState:
     final: dict[int, int] = field(default_factory=dict)  # task -> agent
 
     @cached_property
-    def pairs(self) -> frozenset:
-        """`winners` as a set of (task, (winner, bid)), hashed once for every receiver."""
-        return frozenset(self.winners.items())
+    def by_winner(self) -> dict[int, frozenset[tuple[int, float]]]:
+        """`winners` as winner -> {(task, bid)}, built once for every receiver."""
+        won: dict[int, set[tuple[int, float]]] = {}
+        for j, (w, y) in self.winners.items():
+            won.setdefault(w, set()).add((j, y))
+        return {w: frozenset(v) for w, v in won.items()}
 
 
 @dataclass
@@ -91,9 +95,9 @@ class AuctionCore:
     # between, and a growing path seldom offers a task more): they bound the gains to come
     _lazy: dict[int, float] = field(default_factory=dict, repr=False)
     _z: dict[int, int] | None = field(default=None, repr=False)
-    # `bids.items()` as a set, kept with it: set against set reuses the stored hashes (4×
-    # cheaper than against the dict's view, on every message)
-    _pairs: set = field(default_factory=set, repr=False)
+    # `bids` as winner -> {(task, bid)}, kept with it: the rows a message may act on are
+    # found by winner (`receive`), never by a pass over every task
+    _won: dict[int, set[tuple[int, float]]] = field(default_factory=dict, repr=False)
 
     def __post_init__(self) -> None:
         self.fleet = tuple(self.fleet) or (self.agent.id,)
@@ -283,25 +287,35 @@ class AuctionCore:
         """Apply the action table to every task, then merge timestamps, then release what
         was lost. Returns how `y` or `z` changed (`Change`; falsy: not at all).
 
-        Only tasks on which the two views differ can change (for identical views every row
-        leaves or updates to the same value), so the table runs on the symmetric difference
-        of the two views, found by set operations instead of a loop over every task."""
+        A row can act only if its two views differ (for identical views every row leaves
+        or updates to the same value) and name the sender or the receiver as a winner, or a
+        winner the sender heard of later than the receiver (`consensus.actors`). So the rows
+        are found winner by winner, for those few winners alone: during an auction most
+        differences are the sender's older news, and they are never read."""
         i, k = self.id, msg.sender
         changed = Change.ADOPTED if self._adopt_final(msg.final) else Change.NONE
-        differ = {j for j, _ in msg.pairs ^ self._pairs}
-        s = self.s
-        if differ:
+        s, fleet = self.s, self.fleet
+        named = actors(i, k, (fleet[n] for n in np.flatnonzero(msg.stamps > s).tolist()))
+        theirs, mine, empty = msg.by_winner, self._won, frozenset()
+        rows = set()
+        for m in named:
+            a, b = theirs.get(m, empty), mine.get(m, empty)
+            if a or b:
+                rows.update(j for j, _ in a ^ b)
+        rows.difference_update(self.final)
+        if rows:
             pos, sk, si = self.pos, msg.stamps.tolist(), s.tolist()
 
             def gap(m: int) -> float:  # s_km - s_im before this message (NaN: neither)
                 n = pos.get(m)
                 return math.nan if n is None else sk[n] - si[n]
 
-            for j in sorted(differ):
-                if j in self.final or j not in self.items:
+            winners, items = msg.winners, self.items
+            for j in sorted(rows):
+                if j not in items:
                     continue
-                zk, yk = msg.winners.get(j, (None, 0.0))
-                zi, yi = self.bids.get(j, (None, 0.0))
+                zk, yk = winners.get(j, NO_BID)
+                zi, yi = self.bids.get(j, NO_BID)
                 act = action(i, k, zk, yk, zi, yi, gap)
                 if act is Action.UPDATE:
                     self._set(j, zk, yk)
@@ -310,9 +324,9 @@ class AuctionCore:
                     self._set(j, None, 0.0)
                     changed |= Change.OWN
         me = self.pos[i]
-        mine = s[me]
+        own = s[me]
         np.maximum(s, msg.stamps, out=s)
-        s[me] = mine
+        s[me] = own
         if k in self.pos:
             s[self.pos[k]] = now
         return changed | Change.OWN if self._release_lost() else changed
@@ -320,11 +334,14 @@ class AuctionCore:
     def _set(self, j: int, winner: int | None, bid: float) -> None:
         old = self.bids.pop(j, None)
         if old is not None:
-            self._pairs.discard((j, old))
+            held = self._won[old[0]]
+            held.discard((j, old[1]))
+            if not held:
+                del self._won[old[0]]
             self._z = None
         if winner is not None:
-            self.bids[j] = new = (winner, bid)
-            self._pairs.add((j, new))
+            self.bids[j] = (winner, bid)
+            self._won.setdefault(winner, set()).add((j, bid))
             self._z = None
 
     def _release_lost(self) -> bool:

@@ -6,7 +6,10 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from gcbha.agents.consensus import Action, action, beats, gap_of
+import itertools
+import math
+
+from gcbha.agents.consensus import Action, action, actors, beats, gap_of
 from gcbha.agents.core import AuctionCore, Change
 from gcbha.agents.runner import agreed, make_topology, run_rounds
 from gcbha.agents.score import Scorer, Stop
@@ -64,6 +67,21 @@ def test_table_row(row):
     assert act(zk, yk, zi, yi, sk, si) is expected
 
 
+def test_rows_naming_no_actor_always_leave():
+    """Every combination of winners (none, i, k, two others), bids and gaps: a row whose
+    winners are none of `actors` is LEAVE, so skipping it unread changes nothing."""
+    others, gaps = (M, N), (-1.0, 0.0, 1.0, math.nan)
+    for zk, zi in itertools.product((None, I, K, M, N), repeat=2):
+        for yk, yi in itertools.product((1.0, 2.0), repeat=2):
+            for gm, gn in itertools.product(gaps, repeat=2):
+                gap = {M: gm, N: gn}.get
+                newer = [m for m in others if gap(m) > 0]
+                named = actors(I, K, newer)
+                got = action(I, K, zk, yk, zi, yi, lambda m: gap(m, math.nan))
+                if zk not in named and zi not in named:
+                    assert got is Action.LEAVE, (zk, yk, zi, yi, gm, gn, got)
+
+
 def test_no_winner_is_not_a_zero_bid():
     assert beats(0.0, 5, 0.0, None)
     assert not beats(0.0, None, 0.0, 5)
@@ -87,7 +105,10 @@ def _check_consistent(cores):
     winners = cores[0].z
     held: dict[int, int] = {}
     for c in cores:
-        assert c._pairs == set(c.bids.items())  # the set kept beside the bids
+        by_winner: dict = {}  # the index kept beside the bids
+        for j, (w, y) in c.bids.items():
+            by_winner.setdefault(w, set()).add((j, y))
+        assert c._won == by_winner
         for j in c.path:
             assert j not in held, f"task {j} held by {held[j]} and {c.id}"
             held[j] = c.id
