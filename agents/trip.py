@@ -142,6 +142,18 @@ class Trip:
             reached.append(point)
         return reached, 0.0
 
+    def switch_point(self, moves: list[Move], tick: float, after: float
+                     ) -> tuple[Cell, float] | None:
+        """Where a robot walking `moves` can take up a new path no earlier than `after`:
+        the start of the first move that departs then or later (its plan has it standing
+        there until that departure, so a new path from there at that time is one the planner
+        can reserve before the robot leaves the old one). None when no move departs that
+        late: the path ends sooner, and its end is held anyway."""
+        for t_dep, x0, y0, _, _, _ in moves:
+            if t_dep * tick >= after - EPS:
+                return (int(x0), int(y0)), t_dep * tick
+        return None
+
     def give_up(self, goal: list[RoutePoint]) -> list[RoutePoint]:
         """The points of a segment its path ended short of: dropped from the trip."""
         missed = list(goal)

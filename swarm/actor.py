@@ -34,6 +34,10 @@ PLAN_WAIT_FACTOR = 4.0  # times the slowest reply seen
 # robot's next states: nobody acknowledges it, and on a link losing 30 % of messages one
 # report in three never reached the observer (a piece delivered on time, reported missed)
 DELIVERY_REPEATS = 5
+# a robot whose route grew on its way home takes up the new path this many times the slowest
+# planner reply ahead of now: the planner must know before the robot turns
+SWITCH_LEAD = 2.0
+EPS = 1e-9
 
 
 @dataclass
@@ -50,6 +54,7 @@ class Executed:
     early_stops: int = 0  # pickups reached before their start anyway (the robot stopped there)
     replans: int = 0  # walks cut short by the planner's `replan` (a robot stopped in the way)
     extensions: int = 0  # commitments added to the route while the robot drove it
+    switches: int = 0  # of those, new paths taken up at a point ahead on the walk home
     waits_away: int = 0  # waits for a departure spent at home rather than on a station
     commits: list[tuple[float, list[int]]] = field(default_factory=list)  # (t, pieces)
 
@@ -83,6 +88,9 @@ class RobotActor:
         self._homing = False  # on the way home: nothing left on the trip
         self._extended = False  # a walk home cut short because the route grew
         self._reports: list[list] = []  # [delivery body, repeats left]
+        self._goal: list[RoutePoint] = []  # the points the walk under way has still to reach
+        self._switch: float | None = None  # the walk stops before a move departing then
+        self._ahead: tuple | None = None  # (cell, time, hold, request) of a path asked ahead
 
     # --- clock ------------------------------------------------------------------------------
     def now(self) -> float:
@@ -206,7 +214,8 @@ class RobotActor:
         self.executed.extensions += 1
         if self._homing:
             self._extended = True
-            self._replan.set()
+            if not self._plan_ahead():
+                self._replan.set()
 
     async def _execute(self, commit: Commit | None) -> None:
         """Walk the committed route and then home (with no commit, only home), one segment
@@ -225,36 +234,43 @@ class RobotActor:
         m = self.member
         self.executed.committed.extend(trip.targets)
         hold, cut = 0.0, False
+        ahead: tuple[tuple[list[Move], float], float] | None = None  # (path, hold) from a switch
         while (seg := trip.segment(self.pos)) is not None:
             self._homing = seg.last
-            if not hold and trip.wait_away(self.pos, self.now(), seg):
-                # (a wait on a station blocks every robot that needs it: wait at home)
-                planned = await self._request_plan([m.home], 0.0, self.now() + 30.0)
-                if planned is not None:
-                    self.executed.waits_away += 1
-                    self.leg = planned[0]
-                    walked = await self._walk(trip, planned[0], planned[1], [])
-                    self.leg = []
-                    if walked is None:
-                        cut = True
-                        self._extended = False
-                    continue
-            if not hold:
-                leave = trip.departure(self.pos, seg)
-                if cut and leave > self.now():
-                    # (its last path was given up: a wait unplanned would stand where the
-                    # planner still has it driving on, so the wait is planned too)
-                    hold = leave
-                else:
-                    await self.sleep_until(leave)
-            cut = False
-            deadline = seg.deadline if seg.deadline is not None else self.now() + 30.0
-            planned = await self._request_plan(seg.cells, hold, deadline)
-            early = 0.0 if planned is None or hold else trip.earliness(*planned, seg)
-            if early > 0:  # (the bound failed) leave later rather than stop on the way
-                self.executed.late_departures += 1
-                hold = self.now() + early
+            if ahead is not None:
+                planned, hold = ahead
+                ahead = None
+            else:
+                if not hold and trip.wait_away(self.pos, self.now(), seg):
+                    # (a wait on a station blocks every robot that needs it: wait at home)
+                    planned = await self._request_plan([m.home], 0.0, self.now() + 30.0)
+                    if planned is not None:
+                        self.executed.waits_away += 1
+                        self.leg = planned[0]
+                        walked = await self._walk(trip, planned[0], planned[1], [])
+                        self.leg = []
+                        if walked is None:
+                            cut = True
+                            if self._extended:
+                                self._extended = False
+                                ahead = await self._take_ahead()
+                        continue
+                if not hold:
+                    leave = trip.departure(self.pos, seg)
+                    if cut and leave > self.now():
+                        # (its last path was given up: a wait unplanned would stand where the
+                        # planner still has it driving on, so the wait is planned too)
+                        hold = leave
+                    else:
+                        await self.sleep_until(leave)
+                cut = False
+                deadline = seg.deadline if seg.deadline is not None else self.now() + 30.0
                 planned = await self._request_plan(seg.cells, hold, deadline)
+                early = 0.0 if planned is None or hold else trip.earliness(*planned, seg)
+                if early > 0:  # (the bound failed) leave later rather than stop on the way
+                    self.executed.late_departures += 1
+                    hold = self.now() + early
+                    planned = await self._request_plan(seg.cells, hold, deadline)
             if planned is None:  # no way: the rest of the trip is abandoned, and said so
                 for point in trip.abandon():
                     self.executed.events.append({"task": point.task.id, "kind": "abandoned",
@@ -273,6 +289,7 @@ class RobotActor:
             if walked is None:  # a robot stopped across the path, or the route grew
                 if self._extended:
                     self._extended = False
+                    ahead = await self._take_ahead()
                 else:
                     self.executed.replans += 1
                 if not (held and self.now() < hold):
@@ -283,6 +300,49 @@ class RobotActor:
             self.executed.early_stops += hold > 0
             if seg.last and not hold and not trip.targets:
                 break
+
+    def _plan_ahead(self) -> bool:
+        """The route grew while the robot walks home past its last point: its next path is
+        asked for from a point ahead on the one it walks (`Trip.switch_point`), so that the
+        planner hears of the change before the robot leaves the path reserved for it. False
+        when the walk has points still to reach, or ends before that point."""
+        trip = self._trip
+        if trip is None or self._goal or not self.leg:
+            return False
+        lead = SWITCH_LEAD * self._slowest_reply / self.time_unit
+        switch = trip.switch_point(self.leg, self.executed.tick, self.now() + lead)
+        seg = trip.segment(switch[0]) if switch is not None else None
+        if seg is None:
+            return False
+        cell, at = switch
+        leave = trip.departure(cell, seg)
+        hold = leave if leave > at else 0.0
+        deadline = seg.deadline if seg.deadline is not None else at + 30.0
+        task = asyncio.create_task(self._request_plan(seg.cells, hold, deadline, (cell, at)))
+        self._tasks.append(task)
+        self._switch, self._ahead = at, (cell, at, hold, task)
+        return True
+
+    async def _take_ahead(self) -> tuple[tuple[list[Move], float], float] | None:
+        """At the switch point: the path asked for ahead, with its hold, if its reply came
+        before the switch time (the robot takes it up then); else None, and the robot asks
+        again from where it stands (the planner holds that cell until it hears from it)."""
+        if self._ahead is None:
+            return None
+        cell, at, hold, task = self._ahead
+        self._ahead = self._switch = None
+        if not task.done():
+            try:
+                async with asyncio.timeout(max(0.0, (at - self.now()) * self.time_unit)):
+                    await asyncio.shield(task)
+            except TimeoutError:
+                task.cancel()
+                return None
+        planned = task.result()
+        if planned is None or self.pos != cell or self.now() > at + EPS:
+            return None
+        self.executed.switches += 1
+        return planned, hold
 
     async def _walk(self, trip: Trip, moves: list[Move], tick: float,
                     goal: list[RoutePoint], held: bool = False) -> float | None:
@@ -299,10 +359,13 @@ class RobotActor:
                 await self._reached(point, now)
             return hold
 
+        self._goal = goal
         hold = 0.0 if held else await arrived()
         for t_dep, x0, y0, t_arr, x1, y1 in moves:
             if hold:
                 return hold
+            if self._switch is not None and t_dep * tick >= self._switch - EPS:
+                return None  # the route grew: a new path starts here (`_plan_ahead`)
             if not await self._until(t_arr * tick):
                 return None
             self.pos = (int(x1), int(y1))
@@ -346,24 +409,29 @@ class RobotActor:
                    PLAN_WAIT_FACTOR * self._slowest_reply)
 
     async def _request_plan(self, cells: list[tuple[int, int]], hold: float,
-                            deadline: float) -> tuple[list[Move], float] | None:
+                            deadline: float, ahead: tuple[tuple[int, int], float] | None = None
+                            ) -> tuple[list[Move], float] | None:
         """Ask the planner service, backing off while it finds no path (the robot waits where
         it is, e.g. while another robot holds the cell); None once the leg's deadline has
         passed. A request that got no reply is sent again at once: the service may have
         reserved a path this robot never received, and the new request (from where the robot
         still stands) makes it reserve the robot there instead. With `hold` the path first
-        stays where the robot stands until then."""
+        stays where the robot stands until then. With `ahead` (cell, time) the path starts
+        there and then, on the path being walked (`_plan_ahead`): one try, and no retry
+        once that time has come."""
         m = self.member
         backoff = m.config.rebroadcast
         loop = asyncio.get_running_loop()
         while True:
             now = self.now()
+            start, t0 = ahead if ahead is not None else (self.pos, now)
             body = {"agent": m.id, "size": m.agent.size, "speed": m.agent.speed,
-                    "start": list(self.pos), "t0": now, "targets": [list(c) for c in cells],
+                    "start": list(start), "t0": t0, "targets": [list(c) for c in cells],
                     "hold_until": hold}
             payload = self.sender.encode("plan_request", body, now)
-            self._asked_at = now  # planned from now on: older `replan`s are moot
-            self._replan.clear()
+            if ahead is None:  # (a path asked ahead leaves the walk under way to replans)
+                self._asked_at = now  # planned from now on: older `replan`s are moot
+                self._replan.clear()
             sent = loop.time()
             try:
                 raw = await self.transport.request("plan", payload, timeout=self.plan_wait())
@@ -373,7 +441,7 @@ class RobotActor:
                 log.info("robot %s: planner did not answer (%s)", m.id, exc)
                 if isinstance(exc, RequestTimeout) and not isinstance(exc, NoResponder):
                     self.executed.plan_timeouts += 1
-                    if self.now() > deadline:
+                    if self.now() > (deadline if ahead is None else ahead[1]):
                         return None
                     continue  # it waited for the reply: ask again at once
                 reply = None
@@ -381,15 +449,17 @@ class RobotActor:
                                           and reply.body["agent"] == m.id
                                           and self.fresh.accept(reply)):
                 reply = None  # not the planner's answer to this robot
+            if ahead is not None and self.now() > ahead[1] + EPS:
+                return None  # too late to take up: the planner holds the cell asked from
             if reply is not None and reply.body["ok"]:
                 try:  # (until it hears this, the planner holds where the robot asked from)
                     await self.transport.publish("plan_ack", self.sender.encode(
-                        "plan_ack", {"agent": m.id, "t0": now}, self.now()))
+                        "plan_ack", {"agent": m.id, "t0": t0}, self.now()))
                 except TransportError as exc:
                     log.debug("robot %s: plan_ack not sent: %s", m.id, exc)
                 return [tuple(mv) for mv in reply.body["moves"]], float(reply.body["tick"])
             self.executed.plan_failures += 1
-            if self.now() + backoff > deadline:
+            if ahead is not None or self.now() + backoff > deadline:
                 return None
             await asyncio.sleep(backoff * self.time_unit)
             backoff = min(2 * backoff, MAX_BACKOFF)

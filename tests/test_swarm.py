@@ -289,3 +289,15 @@ def test_robots_win_orders_after_their_first_delivery_and_serve_them():
     pieces = len(ex["delivered"]) + len(ex["missed"]) + len(ex["open"])
     on_time = sum(not d["late"] for d in ex["delivered"])
     assert on_time >= 0.9 * pieces, f"{on_time} of {pieces} on time"
+
+
+def test_a_route_grown_on_the_way_home_is_taken_up_ahead_of_the_robot():
+    """A robot that wins more while walking home asks for its next path from a point ahead
+    on the one it walks, and turns there: it never stops where the planner still has it
+    driving on (in this run, on a link losing 30 %, a robot stopping at once stood in the
+    way of a 2x2 robot routed through its cell)."""
+    _, facts, report = _run("lossy-30", 123, n_agents=20, n_tasks=40)
+    _check(report, facts)
+    ex = [s.actor.executed for s in facts["slots"].values()]
+    assert sum(e.switches for e in ex) > 0
+    assert sum(e.switches for e in ex) == sum(e.extensions for e in ex)

@@ -123,3 +123,15 @@ def test_a_long_wait_on_a_served_station_is_spent_at_home():
     assert tr.wait_away((4, 0), 10.0, seg)  # 4 cells from home, ~190 to wait
     assert not tr.wait_away((4, 0), 190.0, seg)  # leaving soon: it waits where it is
     assert not tr.wait_away((3, 3), 10.0, seg)  # not on a cell of its route: no need
+
+
+def test_a_new_path_is_taken_up_where_the_walk_stands_when_a_move_departs():
+    """The switch point is the start of the first move departing at or after the time asked
+    (waits are moves too); a path that departs no move so late has none."""
+    moves = [(0, 0, 0, 2, 1, 0), (2, 1, 0, 6, 1, 0), (6, 1, 0, 8, 2, 0)]  # a wait at (1, 0)
+    t = trip([])
+    assert t.switch_point(moves, 0.5, 0.0) == ((0, 0), 0.0)
+    assert t.switch_point(moves, 0.5, 0.2) == ((1, 0), 1.0)  # after the move under way
+    assert t.switch_point(moves, 0.5, 1.0) == ((1, 0), 1.0)
+    assert t.switch_point(moves, 0.5, 1.5) == ((1, 0), 3.0)  # at the end of the wait
+    assert t.switch_point(moves, 0.5, 3.5) is None
