@@ -17,99 +17,15 @@ from gcbha.scenarios.model import Agent, Task
 
 from .allocators.auction import SERVE_BONUS
 from .core import AuctionCore, Change, ConsensusState
+from .liveness import Liveness, Peer
+from .pieces import group_id, pieces
 from .score import Scorer, Stop
-from .tasks import RoutePoint, decompose, group, unpack_and_sort
+from .swarm_config import RELAY_MODES, SETTLE_MODES, SwarmConfig
+from .tasks import RoutePoint, group, timed, unpack_and_sort
 
 Reach = Callable[[Agent, Task], bool]  # can the agent's footprint reach every point of an item
 
 BIDDING, EXECUTING = "bidding", "executing"
-PIECE_ID_BASE = 1_000_000  # piece k of task t: (k + 1) · base + t
-GROUP_ID_BASE = 100_000_000  # a group: base + the smallest id among its members
-
-
-def pieces(tasks: list[Task], roster: list[Agent], capacity: bool = True) -> list[Task]:
-    """The pieces robots auction: piece k of task t is (k + 1) · PIECE_ID_BASE + t, whatever
-    else was announced with it or before it, so robots and the observer that heard orders in
-    other batches derive the same ids."""
-    if not capacity:
-        return list(tasks)
-    return decompose(tasks, roster, piece_id=lambda task, k: PIECE_ID_BASE * (k + 1) + task.id)
-
-
-def timed(points: list[tuple[Task, str]], agent: Agent, start: Stop, d: Estimator
-          ) -> list[RoutePoint]:
-    """Estimated arrival times along a fixed order of points from `start`, waiting for each
-    pickup's `t_start` (late deliveries keep their late times: the robot still serves them)."""
-    t, pos, route = start.time, start.pos, []
-    for task, kind in points:
-        target = task.pickup if kind == "pickup" else task.delivery
-        t += d(pos, target, agent.size) / agent.speed
-        if kind == "pickup":
-            t = max(t, task.t_start)
-        route.append(RoutePoint(task, kind, target, t))
-        pos = target
-    return route
-
-
-@dataclass(frozen=True)
-class SwarmConfig:
-    algorithm: str = "gcbha"  # gcbha groups the tasks; cbga and cbba auction them as they are
-    request_group: float = 50.0
-    group_bid: str | None = None  # None: "carry" with multi-trip routes, else "virtual"
-    lam: float = 0.1
-    capacity: bool = True
-    quiet: float = 1.5  # own y, z unchanged this long before committing
-    rebroadcast: float = 1.0  # state re-sent this often (the heartbeat)
-    dead_after: float = 5.0  # silent this long: declared dead
-    send_gap: float = 0.1  # at most one step and one state sent per this long
-    # send a view that changed only by adopting a sender's at once ("on"), or only with the
-    # next heartbeat ("off": the broadcast reached everyone the sender reaches), or "auto":
-    # relay once this robot has seen states go missing (README: relays repair heavy loss
-    # sooner; on a clean bus they are only more messages)
-    relay: str = "auto"
-    # "multi": a robot's route runs over several trips, and it keeps bidding while it drives
-    # (from where and when its committed route is expected to end), so it wins orders it
-    # picks up after its first delivery; "one": the paper's one-trip bundle, bid on again
-    # only once the trip is over
-    trips: str = "multi"
-    # when a robot may commit its bundle: "view", once every live member shows the same
-    # winners as its own view, unchanged for `quiet`; "bundle", once every live member names
-    # it the winner of each item of its bundle, unchanged for `quiet`. Orders that keep
-    # arriving (online) keep views moving: on a lossy link whole views were never equal
-    # for `quiet`, and nobody committed anything (lossy-30, 10 robots: 1 of 48 pieces)
-    settle: str = "view"
-    # multi-trip: every gain is raised by SERVE_BONUS × the largest order value, so that an
-    # order a robot can serve on time is won even where it costs the route some score (the
-    # allocator's last auction does the same for its leftovers; a swarm has no "last")
-    serve_all: bool = True
-
-    @property
-    def bid_rule(self) -> str:
-        """How a group is scored: carried together as the robot serves it on multi-trip
-        routes (the bid is what the route earns), the paper's virtual task otherwise."""
-        return self.group_bid or ("carry" if self.trips == "multi" else "virtual")
-
-
-RELAY_MODES = ("auto", "on", "off")
-SETTLE_MODES = ("view", "bundle")
-LOSS_TO_RELAY = 0.02  # the share of peers' states seen missing that turns relaying on
-
-
-@dataclass
-class Peer:
-    inc: int
-    heard: float
-    bids: dict = field(default_factory=dict)  # its last state as merged, to skip repeats
-    final: dict = field(default_factory=dict)
-    processed: float = -math.inf
-    _winners: dict[int, int] | None = None
-
-    @property
-    def winners(self) -> dict[int, int]:
-        """What it last said of the winners (computed when settling asks, not per message)."""
-        if self._winners is None:
-            self._winners = {j: w for j, (w, _) in self.bids.items()}
-        return self._winners
 
 
 @dataclass
@@ -121,7 +37,7 @@ class Commit:
 
 
 @dataclass
-class SwarmMember:
+class SwarmMember(Liveness):
     agent: Agent
     roster: list[Agent]  # the fleet, known to every robot (decomposition needs capacities)
     distance: Estimator
@@ -199,7 +115,7 @@ class SwarmMember:
         if self.groupings is not None and key in self.groupings:
             return self.groupings[key]
         items = group(real, self.config.request_group, self.distance, None,
-                      group_id=lambda ms: GROUP_ID_BASE + min(m.id for m in ms)).groups
+                      group_id=group_id).groups
         if self.config.trips == "multi":
             items = [i for g in items for i in self._carriable(g)]
         if self.groupings is not None:
@@ -249,29 +165,6 @@ class SwarmMember:
         if change:
             self._changed(now, announce=bool(change & Change.OWN) or self.relaying())
 
-    def count_state(self, src: int, inc: int, seq: int) -> None:
-        """A state numbered `seq` came from `src`: count the ones skipped as missing (one
-        that arrives late, out of order, is taken off again; a duplicate counts nothing)."""
-        last = self.state_seq.get((src, inc))
-        if last is None or seq > last:
-            if last is not None:
-                self.states_missed += seq - last - 1
-            self.state_seq[(src, inc)] = seq
-            self.states_heard += 1
-        elif seq < last and self.states_missed:
-            self.states_missed -= 1
-            self.states_heard += 1
-
-    def loss(self) -> float:
-        """The share of peers' states that went missing so far."""
-        total = self.states_heard + self.states_missed
-        return self.states_missed / total if total else 0.0
-
-    def relaying(self) -> bool:
-        """Whether a view changed by adoption alone is sent at once (see `SwarmConfig.relay`)."""
-        relay = self.config.relay
-        return relay == "on" or (relay == "auto" and self.loss() > LOSS_TO_RELAY)
-
     def _without_dead(self, state: ConsensusState) -> ConsensusState:
         """What a peer still credits to a member this robot declared dead is not taken back
         (the peer has not noticed yet); delivered tasks stay with their deliverer."""
@@ -305,18 +198,6 @@ class SwarmMember:
         self.core.stamp(src, now)
         self._gossip(stamps, now)
         return True
-
-    def _gossip(self, stamps: np.ndarray, now: float) -> None:
-        """Second-hand evidence of life: a peer's stamp for `m` is when it, or someone it
-        heard from, last heard `m`. Declaring a member dead needs silence on every path,
-        not on one lossy link (30 % loss made direct-only detection declare live robots
-        dead every few time units). Dead members come back only by being heard directly:
-        `_detect_dead` reads this for live members alone."""
-        np.maximum(self.seen, np.minimum(stamps, now), out=self.seen)
-
-    def heard_of(self, member: int) -> float:
-        """When some peer last said it had heard `member` (-inf: never)."""
-        return float(self.seen[self.core.pos[member]])
 
     def on_delivered(self, task_id: int, agent_id: int, now: float) -> None:
         self.delivered.setdefault(task_id, agent_id)
@@ -456,37 +337,6 @@ class SwarmMember:
         self.status = EXECUTING
         self._changed(now)
         return Commit(items, route)
-
-    def _detect_dead(self, now: float) -> None:
-        limit = self.config.dead_after
-        # only members nobody has said they heard lately can be dead: numpy finds those
-        # few, then the direct link decides (this runs at every step of every robot)
-        for n in np.flatnonzero(now - self.seen > limit).tolist():
-            m = self.roster[n].id
-            if m == self.id or m in self.dead:
-                continue
-            peer = self.peers.get(m)
-            heard = max(peer.heard if peer is not None else self.started,
-                        self.heard_of(m))
-            if now - heard > limit:
-                self.declare_dead(m, peer.inc if peer is not None else 0, now)
-
-    def token_verdict(self, rid: int, inc: int, lost_at: float) -> str:
-        """What this robot can tell of robot `rid` (incarnation `inc`), whose liveliness token
-        went at `lost_at`: "moot" (another incarnation by now, or already declared dead),
-        "alive" (heard since, directly or second-hand), "dead" (at least half of the other
-        live members heard since, and not it), or "unknown" (too few heard: this robot may be
-        the one cut off, and only dead-after of silence counts: consistency first)."""
-        peer = self.peers.get(rid)
-        if peer is None or peer.inc != inc or rid in self.dead:
-            return "moot"
-        if peer.heard > lost_at or self.heard_of(rid) > lost_at:
-            return "alive"
-        others = [m for m in self.alive(lost_at) if m != rid]
-        heard = sum(1 for m in others if m in self.peers and self.peers[m].heard > lost_at)
-        if not others or 2 * heard < len(others):
-            return "unknown"
-        return "dead"
 
     def declare_dead(self, member: int, inc: int, now: float) -> None:
         """`member` (incarnation `inc`) is dead: what it held is released and re-auctioned.

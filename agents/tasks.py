@@ -1,4 +1,5 @@
-"""Task processing: decomposition (Alg. 2), grouping (Alg. 3), unpacking and sorting (Alg. 5)."""
+"""Task processing: decomposition (Alg. 2), grouping (Alg. 3), unpacking and sorting (Alg. 5),
+and the times along a route served in a fixed order."""
 from __future__ import annotations
 
 import math
@@ -10,6 +11,8 @@ import numpy as np
 from gcbha.planner.distance import Estimator, distance_matrix
 from gcbha.scenarios.grid import Cell, GridMap
 from gcbha.scenarios.model import Agent, Task
+
+from .score import Stop
 
 
 # --- Alg. 2 ---------------------------------------------------------------------------------
@@ -259,3 +262,18 @@ def unpack_and_sort(tasks: list[Task], agent: Agent, start: Cell, t0: float, d: 
     points = [RoutePoint(task, kind, task.pickup if kind == "pickup" else task.delivery, t)
               for (task, kind), t in zip(route, times)]
     return points, dropped
+
+
+def timed(points: list[tuple[Task, str]], agent: Agent, start: Stop, d: Estimator
+          ) -> list[RoutePoint]:
+    """Estimated arrival times along a fixed order of points from `start`, waiting for each
+    pickup's `t_start` (late deliveries keep their late times: the robot still serves them)."""
+    t, pos, route = start.time, start.pos, []
+    for task, kind in points:
+        target = task.pickup if kind == "pickup" else task.delivery
+        t += d(pos, target, agent.size) / agent.speed
+        if kind == "pickup":
+            t = max(t, task.t_start)
+        route.append(RoutePoint(task, kind, target, t))
+        pos = target
+    return route

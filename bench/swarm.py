@@ -46,7 +46,10 @@ except ImportError:  # the code before gcbha.swarm existed (the baseline of issu
     from gcbha.agents.launcher import SwarmOptions
     from gcbha.agents.scenario import Scenario, load_scenario
     from gcbha.agents.swarm import run_inprocess
-from gcbha.agents.member import RELAY_MODES
+try:
+    from gcbha.agents.swarm_config import RELAY_MODES
+except ImportError:  # older code
+    from gcbha.agents.member import RELAY_MODES
 from gcbha.scenarios.generate import generate_instance
 from gcbha.transport.clock import run_virtual
 

@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from gcbha.planner.distance import Estimator
-from gcbha.transport.base import NoResponder, RequestTimeout, Transport, TransportError
+from gcbha.transport.base import Transport, TransportError
 from gcbha.transport.freshness import Freshness
 from gcbha.transport.messages import Decoder, Message, Sender
 
@@ -23,13 +23,13 @@ from gcbha.agents.member import EXECUTING, Commit, SwarmMember
 from gcbha.agents.protocol import (LAUNCHER, PLANNER, STAMP, message_state, state_body,
                                    task_from_body)
 from gcbha.agents.tasks import RoutePoint
-from gcbha.agents.trip import Move, Trip
+from gcbha.agents.trip import Cell, Move, Trip
+
+from .executed import Executed
+from .plans import EPS, PlanClient
 
 log = logging.getLogger(__name__)
 
-MAX_BACKOFF = 4.0  # time units between plan requests that found no path
-PLAN_WAIT_FLOOR_S = 2.0  # loop seconds: below this a busy planner's reply is often late
-PLAN_WAIT_FACTOR = 4.0  # times the slowest reply seen
 # a delivery report is sent when the piece is delivered and again with this many of the
 # robot's next states: nobody acknowledges it, and on a link losing 30 % of messages one
 # report in three never reached the observer (a piece delivered on time, reported missed)
@@ -37,26 +37,6 @@ DELIVERY_REPEATS = 5
 # a robot whose route grew on its way home takes up the new path this many times the slowest
 # planner reply ahead of now: the planner must know before the robot turns
 SWITCH_LEAD = 2.0
-EPS = 1e-9
-
-
-@dataclass
-class Executed:
-    """What the robot did: its moves (absolute ticks) and its pickups and deliveries."""
-
-    moves: list[Move] = field(default_factory=list)
-    tick: float = 1.0
-    events: list[dict] = field(default_factory=list)  # {task, kind, t}
-    committed: list[RoutePoint] = field(default_factory=list)
-    plan_failures: int = 0
-    plan_timeouts: int = 0  # requests that got no reply in time (each sent again at once)
-    late_departures: int = 0  # paths that reached a pickup early despite the departure bound
-    early_stops: int = 0  # pickups reached before their start anyway (the robot stopped there)
-    replans: int = 0  # walks cut short by the planner's `replan` (a robot stopped in the way)
-    extensions: int = 0  # commitments added to the route while the robot drove it
-    switches: int = 0  # of those, new paths taken up at a point ahead on the walk home
-    waits_away: int = 0  # waits for a departure spent at home rather than on a station
-    commits: list[tuple[float, list[int]]] = field(default_factory=list)  # (t, pieces)
 
 
 class RobotActor:
@@ -69,18 +49,18 @@ class RobotActor:
         self.travel = travel or member.distance
         self.transport = transport
         self.sender = sender
-        self.decoder = decoder
         self.fresh = Freshness(self.now, max_skew)  # replays and stale stamps are refused
         self.time_unit = time_unit
-        self.plan_timeout = plan_timeout
         self.pos = member.agent.pos
         self.executed = Executed()
+        self.plans = PlanClient(member.agent, transport, sender, decoder, self.fresh, self.now,
+                                self.executed, time_unit, plan_timeout,
+                                member.config.rebroadcast)
         self._wake = asyncio.Event()
         self._last: dict[int, tuple] = {}  # last state body per sender, to spot repeats
         self._t0 = 0.0
         self._tasks: list[asyncio.Task] = []
         self._subs: list = []
-        self._slowest_reply = 0.0  # loop seconds of the slowest planner reply so far
         self.leg: list[Move] = []  # the moves of the path being walked
         self._replan = asyncio.Event()  # the planner says: a robot stopped across the path
         self._asked_at = -float("inf")  # when the last plan request was sent
@@ -309,7 +289,7 @@ class RobotActor:
         trip = self._trip
         if trip is None or self._goal or not self.leg:
             return False
-        lead = SWITCH_LEAD * self._slowest_reply / self.time_unit
+        lead = SWITCH_LEAD * self.plans.slowest_reply / self.time_unit
         switch = trip.switch_point(self.leg, self.executed.tick, self.now() + lead)
         seg = trip.segment(switch[0]) if switch is not None else None
         if seg is None:
@@ -318,7 +298,7 @@ class RobotActor:
         leave = trip.departure(cell, seg)
         hold = leave if leave > at else 0.0
         deadline = seg.deadline if seg.deadline is not None else at + 30.0
-        task = asyncio.create_task(self._request_plan(seg.cells, hold, deadline, (cell, at)))
+        task = asyncio.create_task(self.plans.request(cell, seg.cells, hold, deadline, at))
         self._tasks.append(task)
         self._switch, self._ahead = at, (cell, at, hold, task)
         return True
@@ -401,65 +381,13 @@ class RobotActor:
         await self._report(body, now)
         self._reports.append([body, DELIVERY_REPEATS])
 
-    def plan_wait(self) -> float:
-        """Loop seconds to wait for the planner's reply: the configured timeout, but never
-        less than a floor nor than a few times the slowest reply seen so far (a loaded
-        planner answers slowly; giving up on a reply that is merely late costs a re-plan)."""
-        return max(self.plan_timeout * self.time_unit, PLAN_WAIT_FLOOR_S,
-                   PLAN_WAIT_FACTOR * self._slowest_reply)
-
-    async def _request_plan(self, cells: list[tuple[int, int]], hold: float,
-                            deadline: float, ahead: tuple[tuple[int, int], float] | None = None
+    async def _request_plan(self, cells: list[Cell], hold: float, deadline: float
                             ) -> tuple[list[Move], float] | None:
-        """Ask the planner service, backing off while it finds no path (the robot waits where
-        it is, e.g. while another robot holds the cell); None once the leg's deadline has
-        passed. A request that got no reply is sent again at once: the service may have
-        reserved a path this robot never received, and the new request (from where the robot
-        still stands) makes it reserve the robot there instead. With `hold` the path first
-        stays where the robot stands until then. With `ahead` (cell, time) the path starts
-        there and then, on the path being walked (`_plan_ahead`): one try, and no retry
-        once that time has come."""
-        m = self.member
-        backoff = m.config.rebroadcast
-        loop = asyncio.get_running_loop()
-        while True:
-            now = self.now()
-            start, t0 = ahead if ahead is not None else (self.pos, now)
-            body = {"agent": m.id, "size": m.agent.size, "speed": m.agent.speed,
-                    "start": list(start), "t0": t0, "targets": [list(c) for c in cells],
-                    "hold_until": hold}
-            payload = self.sender.encode("plan_request", body, now)
-            if ahead is None:  # (a path asked ahead leaves the walk under way to replans)
-                self._asked_at = now  # planned from now on: older `replan`s are moot
-                self._replan.clear()
-            sent = loop.time()
-            try:
-                raw = await self.transport.request("plan", payload, timeout=self.plan_wait())
-                self._slowest_reply = max(self._slowest_reply, loop.time() - sent)
-                reply = self.decoder.decode(raw)
-            except TransportError as exc:
-                log.info("robot %s: planner did not answer (%s)", m.id, exc)
-                if isinstance(exc, RequestTimeout) and not isinstance(exc, NoResponder):
-                    self.executed.plan_timeouts += 1
-                    if self.now() > (deadline if ahead is None else ahead[1]):
-                        return None
-                    continue  # it waited for the reply: ask again at once
-                reply = None
-            if reply is not None and not (reply.type == "plan_reply" and reply.src == PLANNER
-                                          and reply.body["agent"] == m.id
-                                          and self.fresh.accept(reply)):
-                reply = None  # not the planner's answer to this robot
-            if ahead is not None and self.now() > ahead[1] + EPS:
-                return None  # too late to take up: the planner holds the cell asked from
-            if reply is not None and reply.body["ok"]:
-                try:  # (until it hears this, the planner holds where the robot asked from)
-                    await self.transport.publish("plan_ack", self.sender.encode(
-                        "plan_ack", {"agent": m.id, "t0": t0}, self.now()))
-                except TransportError as exc:
-                    log.debug("robot %s: plan_ack not sent: %s", m.id, exc)
-                return [tuple(mv) for mv in reply.body["moves"]], float(reply.body["tick"])
-            self.executed.plan_failures += 1
-            if ahead is not None or self.now() + backoff > deadline:
-                return None
-            await asyncio.sleep(backoff * self.time_unit)
-            backoff = min(2 * backoff, MAX_BACKOFF)
+        """A path from where the robot stands (`PlanClient.request`); `replan`s sent before
+        the request are moot: the path it gets avoids what they were about."""
+        return await self.plans.request(self.pos, cells, hold, deadline,
+                                        on_send=self._asking)
+
+    def _asking(self, now: float) -> None:
+        self._asked_at = now
+        self._replan.clear()

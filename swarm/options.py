@@ -11,7 +11,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from gcbha.agents.allocators import AllocConfig
-from gcbha.agents.member import SwarmConfig
+from gcbha.agents.swarm_config import SwarmConfig
 from gcbha.planner.distance import Estimator, make_estimator
 from gcbha.scenarios.model import Instance
 from gcbha.transport.freshness import Freshness

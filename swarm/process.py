@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from gcbha.agents.member import RELAY_MODES
+from gcbha.agents.swarm_config import RELAY_MODES
 from gcbha.agents.protocol import LAUNCHER, PLANNER
 from gcbha.scenarios.formats import load_instance
 from gcbha.transport.freshness import Freshness

@@ -14,7 +14,8 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
-from gcbha.agents.member import EXECUTING, PIECE_ID_BASE, pieces
+from gcbha.agents.member import EXECUTING
+from gcbha.agents.pieces import PIECE_ID_BASE, pieces
 from gcbha.agents.protocol import bid_winners, task_body
 from gcbha.scenarios.model import Agent, Instance, Task
 from gcbha.transport.freshness import Freshness

@@ -17,7 +17,8 @@ from gcbha.agents.tasks import RoutePoint
 from gcbha.transport.base import member_token
 from gcbha.transport.messages import Body, Decoder, Finite, Message, Sender
 
-from .actor import Executed, RobotActor
+from .actor import RobotActor
+from .executed import Executed
 
 
 def summary_body(rid: int, pos: tuple[int, int], final: bool = False,

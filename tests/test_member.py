@@ -6,8 +6,10 @@ from dataclasses import replace
 
 import numpy as np
 
-from gcbha.agents.member import (EXECUTING, PIECE_ID_BASE, Peer, SwarmConfig, SwarmMember,
-                                 pieces)
+from gcbha.agents.liveness import Peer
+from gcbha.agents.member import EXECUTING, SwarmMember
+from gcbha.agents.pieces import PIECE_ID_BASE, pieces
+from gcbha.agents.swarm_config import SwarmConfig
 from gcbha.planner.distance import make_estimator
 from gcbha.scenarios.generate import generate_instance
 
@@ -210,7 +212,7 @@ def test_groups_no_robot_could_carry_whole_are_auctioned_as_their_members():
 
 def test_a_group_the_settled_swarm_left_unwon_is_auctioned_member_by_member():
     from gcbha.agents.core import ConsensusState
-    from gcbha.agents.member import GROUP_ID_BASE
+    from gcbha.agents.pieces import GROUP_ID_BASE
     from gcbha.agents.protocol import state_body
     from gcbha.agents.tasks import make_group
 

@@ -217,7 +217,8 @@ async def test_online_orders_over_zenoh_processes(tmp_path: Path):
 def test_bundle_settling_needs_every_live_member_to_name_the_robot_for_its_bundle():
     from dataclasses import replace
 
-    from gcbha.agents.member import Peer, SwarmMember
+    from gcbha.agents.liveness import Peer
+    from gcbha.agents.member import SwarmMember
 
     inst = generate_instance(np.random.default_rng(5), 3, 6)
     opts = SwarmOptions(online=True)

@@ -22,7 +22,7 @@ import pytest
 
 from gcbha.swarm.options import SwarmOptions, ZenohOptions
 from gcbha.swarm.run import real_tasks
-from gcbha.agents.member import GROUP_ID_BASE
+from gcbha.agents.pieces import GROUP_ID_BASE
 from gcbha.swarm.report import build_report
 from gcbha.swarm.scenario import Scenario, scenario_from_dict
 from gcbha.swarm.memory_fleet import run_inprocess
@@ -139,7 +139,8 @@ def test_robots_are_grouped_into_processes_only_when_they_outnumber_the_cores():
 
 
 def test_a_withdrawn_token_is_a_death_only_when_the_rest_is_heard_but_not_it():
-    from gcbha.agents.member import Peer, SwarmMember
+    from gcbha.agents.liveness import Peer
+    from gcbha.agents.member import SwarmMember
     
     inst, opts = instance(agents=6, tasks=4), options()
     member = SwarmMember(inst.agents[0], inst.agents, opts.distance(inst),

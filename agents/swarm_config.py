@@ -1,0 +1,48 @@
+"""What every robot of a swarm is told alike: the auction's parameters and the protocol's
+periods and modes."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+@dataclass(frozen=True)
+class SwarmConfig:
+    algorithm: str = "gcbha"  # gcbha groups the tasks; cbga and cbba auction them as they are
+    request_group: float = 50.0
+    group_bid: str | None = None  # None: "carry" with multi-trip routes, else "virtual"
+    lam: float = 0.1
+    capacity: bool = True
+    quiet: float = 1.5  # own y, z unchanged this long before committing
+    rebroadcast: float = 1.0  # state re-sent this often (the heartbeat)
+    dead_after: float = 5.0  # silent this long: declared dead
+    send_gap: float = 0.1  # at most one step and one state sent per this long
+    # send a view that changed only by adopting a sender's at once ("on"), or only with the
+    # next heartbeat ("off": the broadcast reached everyone the sender reaches), or "auto":
+    # relay once this robot has seen states go missing (README: relays repair heavy loss
+    # sooner; on a clean bus they are only more messages)
+    relay: str = "auto"
+    # "multi": a robot's route runs over several trips, and it keeps bidding while it drives
+    # (from where and when its committed route is expected to end), so it wins orders it
+    # picks up after its first delivery; "one": the paper's one-trip bundle, bid on again
+    # only once the trip is over
+    trips: str = "multi"
+    # when a robot may commit its bundle: "view", once every live member shows the same
+    # winners as its own view, unchanged for `quiet`; "bundle", once every live member names
+    # it the winner of each item of its bundle, unchanged for `quiet`. Orders that keep
+    # arriving (online) keep views moving: on a lossy link whole views were never equal
+    # for `quiet`, and nobody committed anything (lossy-30, 10 robots: 1 of 48 pieces)
+    settle: str = "view"
+    # multi-trip: every gain is raised by SERVE_BONUS × the largest order value, so that an
+    # order a robot can serve on time is won even where it costs the route some score (the
+    # allocator's last auction does the same for its leftovers; a swarm has no "last")
+    serve_all: bool = True
+
+    @property
+    def bid_rule(self) -> str:
+        """How a group is scored: carried together as the robot serves it on multi-trip
+        routes (the bid is what the route earns), the paper's virtual task otherwise."""
+        return self.group_bid or ("carry" if self.trips == "multi" else "virtual")
+
+
+RELAY_MODES = ("auto", "on", "off")
+SETTLE_MODES = ("view", "bundle")
+LOSS_TO_RELAY = 0.02  # the share of peers' states seen missing that turns relaying on

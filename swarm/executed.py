@@ -1,0 +1,27 @@
+"""What a robot did, as its actor records it: the report's input (swarm/report.py), and what
+a robot process sends back in its summary (swarm/summary.py)."""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from gcbha.agents.tasks import RoutePoint
+from gcbha.agents.trip import Move
+
+
+@dataclass
+class Executed:
+    """What the robot did: its moves (absolute ticks) and its pickups and deliveries."""
+
+    moves: list[Move] = field(default_factory=list)
+    tick: float = 1.0
+    events: list[dict] = field(default_factory=list)  # {task, kind, t}
+    committed: list[RoutePoint] = field(default_factory=list)
+    plan_failures: int = 0
+    plan_timeouts: int = 0  # requests that got no reply in time (each sent again at once)
+    late_departures: int = 0  # paths that reached a pickup early despite the departure bound
+    early_stops: int = 0  # pickups reached before their start anyway (the robot stopped there)
+    replans: int = 0  # walks cut short by the planner's `replan` (a robot stopped in the way)
+    extensions: int = 0  # commitments added to the route while the robot drove it
+    switches: int = 0  # of those, new paths taken up at a point ahead on the walk home
+    waits_away: int = 0  # waits for a departure spent at home rather than on a station
+    commits: list[tuple[float, list[int]]] = field(default_factory=list)  # (t, pieces)
