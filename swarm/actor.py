@@ -193,8 +193,8 @@ class RobotActor:
         self.executed.committed.extend(commit.route)
         self.executed.extensions += 1
         if self._homing:
-            self._extended = True
-            if not self._plan_ahead():
+            if not self._plan_ahead():  # (points still to reach on this walk: cut it now)
+                self._extended = True
                 self._replan.set()
 
     async def _execute(self, commit: Commit | None) -> None:
@@ -231,8 +231,7 @@ class RobotActor:
                         self.leg = []
                         if walked is None:
                             cut = True
-                            if self._extended:
-                                self._extended = False
+                            if self._grown():
                                 ahead = await self._take_ahead()
                         continue
                 if not hold:
@@ -267,8 +266,7 @@ class RobotActor:
             walked = await self._walk(trip, moves, tick, list(seg.points), held)
             self.leg = []
             if walked is None:  # a robot stopped across the path, or the route grew
-                if self._extended:
-                    self._extended = False
+                if self._grown():
                     ahead = await self._take_ahead()
                 else:
                     self.executed.replans += 1
@@ -281,11 +279,17 @@ class RobotActor:
             if seg.last and not hold and not trip.targets:
                 break
 
+    def _grown(self) -> bool:
+        """Whether the walk just cut short was cut because the route grew (and no longer)."""
+        grown, self._extended = self._extended, False
+        return grown
+
     def _plan_ahead(self) -> bool:
         """The route grew while the robot walks home past its last point: its next path is
         asked for from a point ahead on the one it walks (`Trip.switch_point`), so that the
-        planner hears of the change before the robot leaves the path reserved for it. False
-        when the walk has points still to reach, or ends before that point."""
+        planner hears of the change before the robot leaves the path reserved for it; a walk
+        that ends before that point is left to end. False when neither can be: the walk has
+        points still to reach, or there is none under way."""
         trip = self._trip
         if trip is None or self._goal or not self.leg:
             return False
@@ -293,14 +297,14 @@ class RobotActor:
         switch = trip.switch_point(self.leg, self.executed.tick, self.now() + lead)
         seg = trip.segment(switch[0]) if switch is not None else None
         if seg is None:
-            return False
+            return True  # (it will stand at the walk's end, which is held, and go on from there)
         cell, at = switch
         leave = trip.departure(cell, seg)
         hold = leave if leave > at else 0.0
         deadline = seg.deadline if seg.deadline is not None else at + 30.0
         task = asyncio.create_task(self.plans.request(cell, seg.cells, hold, deadline, at))
         self._tasks.append(task)
-        self._switch, self._ahead = at, (cell, at, hold, task)
+        self._switch, self._ahead, self._extended = at, (cell, at, hold, task), True
         return True
 
     async def _take_ahead(self) -> tuple[tuple[list[Move], float], float] | None:
@@ -311,6 +315,9 @@ class RobotActor:
             return None
         cell, at, hold, task = self._ahead
         self._ahead = self._switch = None
+        if self.pos != cell:  # (cut short before it got there: a replan)
+            task.cancel()
+            return None
         if not task.done():
             try:
                 async with asyncio.timeout(max(0.0, (at - self.now()) * self.time_unit)):
@@ -319,7 +326,7 @@ class RobotActor:
                 task.cancel()
                 return None
         planned = task.result()
-        if planned is None or self.pos != cell or self.now() > at + EPS:
+        if planned is None or self.now() > at + EPS:
             return None
         self.executed.switches += 1
         return planned, hold
