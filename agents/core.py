@@ -356,12 +356,15 @@ class AuctionCore:
         self._release_from(n)
         return True
 
-    def release(self) -> None:
-        """Give up every bid of the bundle: the agent can no longer serve it as it bid."""
-        for j in self.bundle:
+    def release(self, n: int = 0) -> None:
+        """Give up the bids of the bundle from position `n` on (all of it by default): the
+        agent can no longer serve them as it bid, or commits only what comes before."""
+        if n >= len(self.bundle):
+            return
+        for j in self.bundle[n:]:
             if self.bids.get(j, (None,))[0] == self.id:
                 self._set(j, None, 0.0)
-        self._release_from(0)
+        self._release_from(n)
 
     def _release_from(self, n: int) -> None:
         """Bundle entries from position `n` on leave the bundle and the path; the later ones

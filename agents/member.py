@@ -58,6 +58,7 @@ class SwarmMember(Liveness):
     status: str = BIDDING
     last_change: float = 0.0
     dirty: bool = True  # the state has changed since it was last sent
+    relay: bool = False  # adopted news to relay (`relaying`), sent at most every relay gap
     rebuild: bool = True  # the view has changed since the bundle was last built
     # peers number their states (the envelope's `seq`): the newest seen per (peer,
     # incarnation), and how many states arrived and how many never did
@@ -67,8 +68,8 @@ class SwarmMember(Liveness):
     # items that expired while this robot held the winning bid (never settled in time):
     # item -> its real tasks' ids
     expired_held: dict[int, tuple[int, ...]] = field(default_factory=dict)
-    _bundle_key: tuple = ()  # the bundle and its bids as last seen by `_bundle_settled`
-    _bundle_since: float = 0.0
+    # the bundle as last seen by `_bundle_settled`: ((item, bid), since when) per position
+    _bundle_since: list[tuple[tuple, float]] = field(default_factory=list)
 
     def __post_init__(self) -> None:
         c = self.config
@@ -163,7 +164,8 @@ class SwarmMember(Liveness):
             state = self._without_dead(state)
         change = self.core.receive(state, now)
         if change:
-            self._changed(now, announce=bool(change & Change.OWN) or self.relaying())
+            self._changed(now, announce=bool(change & Change.OWN))
+            self.relay |= not change & Change.OWN and self.relaying()
 
     def _without_dead(self, state: ConsensusState) -> ConsensusState:
         """What a peer still credits to a member this robot declared dead is not taken back
@@ -248,8 +250,9 @@ class SwarmMember(Liveness):
             if unwon and self.view_settled(now):  # (what the swarm as a whole left unwon)
                 self._split(unwon, now)
                 return None
-            if self.core.bundle and self.settled(now):
-                return self._commit(now)
+            settled = self.settled(now) if self.core.bundle else 0
+            if settled:
+                return self._commit(now, settled)
         return None
 
     def _unwon_groups(self) -> list[int]:
@@ -270,11 +273,13 @@ class SwarmMember(Liveness):
             self.core.add_items(members)
         self._changed(now)
 
-    def settled(self, now: float) -> bool:
-        """Whether this robot may commit its bundle (`SwarmConfig.settle`)."""
+    def settled(self, now: float) -> int:
+        """How many items at the head of its bundle this robot may commit now
+        (`SwarmConfig.settle`): the whole bundle once the view has settled, or the head that
+        has settled on its own."""
         if self.config.settle == "bundle":
             return self._bundle_settled(now)
-        return self.view_settled(now)
+        return len(self.core.bundle) if self.view_settled(now) else 0
 
     def view_settled(self, now: float) -> bool:
         """Own view unchanged for the quiet period, and every member believed alive has
@@ -291,23 +296,37 @@ class SwarmMember(Liveness):
                 return False  # (a peer that has not dropped an expired item yet agrees)
         return True
 
-    def _bundle_settled(self, now: float) -> bool:
-        """The bundle and its bids unchanged for the quiet period, and every member believed
-        alive has most recently named this robot the winner of each of its items."""
-        core = self.core
-        key = tuple((j, core.bids.get(j)) for j in core.bundle)
-        if key != self._bundle_key:
-            self._bundle_key, self._bundle_since = key, now
-        if now - self._bundle_since < self.config.quiet:
-            return False
+    def _bundle_settled(self, now: float) -> int:
+        """The longest head of the bundle whose items and bids have been unchanged for the
+        quiet period, and which every member believed alive has most recently named this
+        robot the winner of. A head, not the whole bundle: while orders keep arriving the
+        tail keeps moving (on a lossy link it never stood still for the quiet period, and
+        nothing was committed), and an item's bid depends only on the items won before it."""
+        core, since = self.core, self._bundle_since
+        same = 0
+        for n, j in enumerate(core.bundle):
+            if n >= len(since) or since[n][0] != (j, core.bids.get(j)):
+                break
+            same = n + 1
+        since[same:] = [((j, core.bids.get(j)), now) for j in core.bundle[same:]]
+        head = 0
+        while head < len(since) and now - since[head][1] >= self.config.quiet:
+            head += 1
         me = self.id
         for m in self.alive(now):
+            if not head:
+                break
             peer = self.peers.get(m)
-            if peer is None or any(peer.winners.get(j) != me for j in core.bundle):
-                return False
-        return True
+            if peer is None:
+                return 0
+            named = peer.winners
+            head = next((n for n in range(head) if named.get(core.bundle[n]) != me), head)
+        return head
 
-    def _commit(self, now: float) -> Commit:
+    def _commit(self, now: float, head: int) -> Commit:
+        """Commit the bundle's first `head` items; the rest go back to the auction (their
+        bids assumed a path that is not committed)."""
+        self.core.release(head)
         if self.config.trips == "multi":
             return self._commit_route(now)
         items = list(self.core.path)

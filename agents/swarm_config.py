@@ -15,6 +15,9 @@ class SwarmConfig:
     rebroadcast: float = 1.0  # state re-sent this often (the heartbeat)
     dead_after: float = 5.0  # silent this long: declared dead
     send_gap: float = 0.1  # at most one step and one state sent per this long
+    # adopted news (relaying) is sent at most this often: relayed at every step, a lossy
+    # fleet's states echoed each other's at the send gap and the CPU went to merging them
+    relay_gap: float = 0.5
     # send a view that changed only by adopting a sender's at once ("on"), or only with the
     # next heartbeat ("off": the broadcast reached everyone the sender reaches), or "auto":
     # relay once this robot has seen states go missing (README: relays repair heavy loss

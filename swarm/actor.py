@@ -134,8 +134,9 @@ class RobotActor:
                 cfg = self.member.config
                 calm = now - self.member.last_change > 2 * cfg.quiet
                 beat = max(period, cfg.dead_after / 3) if calm else period
-                if self.member.dirty or now - last_sent >= beat:
-                    self.member.dirty = False
+                relay = self.member.relay and now - last_sent >= cfg.relay_gap
+                if self.member.dirty or relay or now - last_sent >= beat:
+                    self.member.dirty = self.member.relay = False
                     last_sent = now
                     await self._publish_state(now)
                     await self._repeat_reports(now)
@@ -147,8 +148,11 @@ class RobotActor:
                     # (asyncio.timeout, not wait_for: Python 3.11's wait_for returns instead
                     # of raising when the task is cancelled just as the event is set, and a
                     # robot that missed its cancellation ran on and hung the swarm's end)
+                    wait = period - cfg.send_gap
+                    if self.member.relay:  # (wake when the relay is due)
+                        wait = min(wait, last_sent + cfg.relay_gap - now - cfg.send_gap)
                     try:
-                        async with asyncio.timeout((period - cfg.send_gap) * self.time_unit):
+                        async with asyncio.timeout(max(0.0, wait) * self.time_unit):
                             await self._wake.wait()
                     except TimeoutError:
                         pass

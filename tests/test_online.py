@@ -238,3 +238,32 @@ def test_bundle_settling_needs_every_live_member_to_name_the_robot_for_its_bundl
     assert m.settled(config.quiet + 0.01)
     m.peers[others[0]] = Peer(0, 0.0, bids={j: (others[0], 9.0) for j in bundle})
     assert not m.settled(config.quiet + 0.02)  # one of them names another winner
+
+
+def test_the_settled_head_of_a_bundle_is_committed_and_its_tail_goes_back():
+    """While orders keep arriving the tail of a bundle keeps moving: a robot commits the
+    head that every live member names it the winner of, and gives up the rest."""
+    from dataclasses import replace
+
+    from gcbha.agents.liveness import Peer
+    from gcbha.agents.member import SwarmMember
+
+    inst = generate_instance(np.random.default_rng(5), 3, 12)
+    opts = SwarmOptions(online=True)
+    config = replace(opts.swarm_config(inst), trips="multi")
+    agent = inst.agents[0]
+    m = SwarmMember(agent, inst.agents, opts.distance(inst), config)
+    m.on_tasks(list(inst.tasks), 0.0)
+    m.step(0.0)
+    bundle = list(m.core.bundle)
+    assert len(bundle) >= 2
+    others = [a.id for a in inst.agents if a.id != agent.id]
+    for o in others:  # they name it the winner of the first item only
+        m.peers[o] = Peer(0, 0.0, bids={bundle[0]: (agent.id, 1.0)}
+                          | {j: (o, 9.0) for j in bundle[1:]})
+    assert m.settled(0.0) == 0  # (the quiet period starts now)
+    assert m.settled(config.quiet + 0.01) == 1
+    commit = m.step(config.quiet + 0.02)
+    assert commit is not None and commit.items == [bundle[0]]
+    assert all(m.core.bids.get(j, (None,))[0] != agent.id for j in bundle[1:])
+    assert m.dirty  # the tail given up is announced at once
