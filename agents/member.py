@@ -58,7 +58,7 @@ class SwarmMember(Liveness):
     status: str = BIDDING
     last_change: float = 0.0
     dirty: bool = True  # the state has changed since it was last sent
-    relay: bool = False  # adopted news to relay (`relaying`), sent at most every relay gap
+    to_relay: bool = False  # adopted news to relay (`relaying`), sent at most every relay gap
     rebuild: bool = True  # the view has changed since the bundle was last built
     # peers number their states (the envelope's `seq`): the newest seen per (peer,
     # incarnation), and how many states arrived and how many never did
@@ -165,7 +165,7 @@ class SwarmMember(Liveness):
         change = self.core.receive(state, now)
         if change:
             self._changed(now, announce=bool(change & Change.OWN))
-            self.relay |= not change & Change.OWN and self.relaying()
+            self.to_relay |= not change & Change.OWN and self.relaying()
 
     def _without_dead(self, state: ConsensusState) -> ConsensusState:
         """What a peer still credits to a member this robot declared dead is not taken back

@@ -134,9 +134,9 @@ class RobotActor:
                 cfg = self.member.config
                 calm = now - self.member.last_change > 2 * cfg.quiet
                 beat = max(period, cfg.dead_after / 3) if calm else period
-                relay = self.member.relay and now - last_sent >= cfg.relay_gap
+                relay = self.member.to_relay and now - last_sent >= cfg.relay_gap
                 if self.member.dirty or relay or now - last_sent >= beat:
-                    self.member.dirty = self.member.relay = False
+                    self.member.dirty = self.member.to_relay = False
                     last_sent = now
                     await self._publish_state(now)
                     await self._repeat_reports(now)
@@ -149,7 +149,7 @@ class RobotActor:
                     # of raising when the task is cancelled just as the event is set, and a
                     # robot that missed its cancellation ran on and hung the swarm's end)
                     wait = period - cfg.send_gap
-                    if self.member.relay:  # (wake when the relay is due)
+                    if self.member.to_relay:  # (wake when the relay is due)
                         wait = min(wait, last_sent + cfg.relay_gap - now - cfg.send_gap)
                     try:
                         async with asyncio.timeout(max(0.0, wait) * self.time_unit):
