@@ -66,9 +66,10 @@ class RobotActor:
         self._asked_at = -float("inf")  # when the last plan request was sent
         self._trip: Trip | None = None  # the route being driven
         self._homing = False  # on the way home: nothing left on the trip
-        self._extended = False  # a walk home cut short because the route grew
+        self._extended = False  # the walk stopped at a switch point because the route grew
         self._reports: list[list] = []  # [delivery body, repeats left]
         self._goal: list[RoutePoint] = []  # the points the walk under way has still to reach
+        self._grow_after_goal = False  # the route grew: turn once the walk's points are reached
         self._switch: float | None = None  # the walk stops before a move departing then
         self._ahead: tuple | None = None  # (cell, time, hold, request) of a path asked ahead
 
@@ -187,7 +188,8 @@ class RobotActor:
     # --- execution (the rules: gcbha.agents.trip) ------------------------------------------
     def _commit(self, commit: Commit, now: float) -> None:
         """Drive a new commitment: a new trip, or (multi-trip routes, bid on while driving)
-        the rest of the route the robot is on; a walk home is cut short for it."""
+        the rest of the route the robot is on; a walk home turns for it ahead of the robot,
+        after the walk's last point (`_plan_ahead`)."""
         self.executed.commits.append((now, [p.task.id for p in commit.route
                                             if p.kind == "pickup"]))
         if self._trip is None:
@@ -196,10 +198,11 @@ class RobotActor:
         self._trip.targets.extend(commit.route)
         self.executed.committed.extend(commit.route)
         self.executed.extensions += 1
-        if self._homing:
-            if not self._plan_ahead():  # (points still to reach on this walk: cut it now)
-                self._extended = True
-                self._replan.set()
+        if self._homing and self.leg:  # (otherwise the next path asked for takes it in)
+            if self._goal:
+                self._grow_after_goal = True  # (`_walk` turns once they are reached)
+            else:
+                self._plan_ahead()
 
     async def _execute(self, commit: Commit | None) -> None:
         """Walk the committed route and then home (with no commit, only home), one segment
@@ -288,20 +291,19 @@ class RobotActor:
         grown, self._extended = self._extended, False
         return grown
 
-    def _plan_ahead(self) -> bool:
+    def _plan_ahead(self) -> None:
         """The route grew while the robot walks home past its last point: its next path is
         asked for from a point ahead on the one it walks (`Trip.switch_point`), so that the
         planner hears of the change before the robot leaves the path reserved for it; a walk
-        that ends before that point is left to end. False when neither can be: the walk has
-        points still to reach, or there is none under way."""
+        that ends before that point is left to end (the next path takes the route in)."""
         trip = self._trip
         if trip is None or self._goal or not self.leg:
-            return False
+            return
         lead = SWITCH_LEAD * self.plans.slowest_reply / self.time_unit
         switch = trip.switch_point(self.leg, self.executed.tick, self.now() + lead)
         seg = trip.segment(switch[0]) if switch is not None else None
         if seg is None:
-            return True  # (it will stand at the walk's end, which is held, and go on from there)
+            return
         cell, at = switch
         leave = trip.departure(cell, seg)
         hold = leave if leave > at else 0.0
@@ -309,7 +311,6 @@ class RobotActor:
         task = asyncio.create_task(self.plans.request(cell, seg.cells, hold, deadline, at))
         self._tasks.append(task)
         self._switch, self._ahead, self._extended = at, (cell, at, hold, task), True
-        return True
 
     async def _take_ahead(self) -> tuple[tuple[list[Move], float], float] | None:
         """At the switch point: the path asked for ahead, with its hold, if its reply came
@@ -350,7 +351,7 @@ class RobotActor:
                 await self._reached(point, now)
             return hold
 
-        self._goal = goal
+        self._goal, self._grow_after_goal = goal, False
         hold = 0.0 if held else await arrived()
         for t_dep, x0, y0, t_arr, x1, y1 in moves:
             if hold:
@@ -362,6 +363,9 @@ class RobotActor:
             self.pos = (int(x1), int(y1))
             self.executed.moves.append((t_dep, int(x0), int(y0), t_arr, int(x1), int(y1)))
             hold = await arrived()
+            if self._grow_after_goal and not goal:
+                self._grow_after_goal = False
+                self._plan_ahead()
         if hold:
             return hold
         for point in trip.give_up(goal):  # the plan ended short of them (should not happen)

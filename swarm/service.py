@@ -71,6 +71,7 @@ class PlannerService:
         self._halted: dict[int, int] = {}  # robot -> the incarnation whose body is held
         self._told: dict[int, tuple[float, int]] = {}  # robot to re-plan -> (since, sends)
         self._notifier: asyncio.Task | None = None
+        self._poke = asyncio.Event()  # a robot newly told to re-plan: tell it now
         self._asked: dict[int, float] = {}  # robot -> t0 of its request last served
         self._subs = [transport.serve("plan", self._handle),
                       transport.subscribe_messages("plan_ack", self._on_ack)]
@@ -118,11 +119,14 @@ class PlannerService:
 
     def _tell(self, robots, now: float) -> None:
         """Have `robots` re-plan: their paths, planned before `now`, cross a robot that
-        stands somewhere its plan did not have it."""
-        if not robots:
+        stands somewhere its plan did not have it. A robot newly told is told at once (it
+        may be a tick away from the crossing), then again every notice period."""
+        new = [k for k in robots if k not in self._told]
+        if not new:
             return
-        for k in robots:
-            self._told.setdefault(k, (now, 0))
+        for k in new:
+            self._told[k] = (now, 0)
+        self._poke.set()
         if self._notifier is None or self._notifier.done():
             self._notifier = asyncio.ensure_future(self._notify())
 
@@ -153,6 +157,7 @@ class PlannerService:
     async def _notify(self) -> None:
         """Send `replan` to every robot told to and not heard from since, a few times."""
         while self._told:
+            self._poke.clear()
             body = {"robots": [[k, t] for k, (t, _) in sorted(self._told.items())]}
             try:
                 await self.transport.publish("replan", self.sender.encode("replan", body,
@@ -161,7 +166,11 @@ class PlannerService:
             except TransportError:
                 pass  # closed: the swarm is ending
             self._told = {k: (t, n + 1) for k, (t, n) in self._told.items() if n + 1 < NOTICES}
-            await asyncio.sleep(self.notice_every_s)
+            try:  # (until the next period, or a robot newly told)
+                async with asyncio.timeout(self.notice_every_s):
+                    await self._poke.wait()
+            except TimeoutError:
+                pass
 
     async def close(self) -> None:
         for s in self._subs:

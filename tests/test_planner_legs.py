@@ -358,3 +358,42 @@ def test_no_siding_to_be_had_ends_the_leg_on_its_station_as_before():
     lp = LegPlanner(world, [agent(0, (0, 1))], keep_clear=zone)
     leg = lp.request(0, 1, 1, (0, 1), 0.0, [(3, 1)])
     assert leg.ok and tuple(leg.moves[-1][4:6]) == (3, 1)
+
+
+def test_a_robot_newly_told_to_replan_is_told_at_once():
+    """The notice period repeats a `replan`; a robot newly found crossing a stopped robot
+    is told at once, not at the next period (it may be a tick from the crossing)."""
+    from gcbha.transport.clock import run_virtual
+
+    class Bus:
+        def __init__(self):
+            self.sent = []
+
+        def serve(self, topic, handler):
+            return self
+
+        def subscribe_messages(self, topic, handler):
+            return self
+
+        def cancel(self):
+            pass
+
+        async def publish(self, topic, payload):
+            self.sent.append((asyncio.get_running_loop().time(), payload))
+
+    async def scenario():
+        bus = Bus()
+        service = PlannerService(LegPlanner(corridor(), [agent(0, (0, 1)), agent(1, (8, 1))]),
+                                 bus, Sender("s", "planner", protocol=PROTOCOL),
+                                 Decoder("s", protocol=PROTOCOL), notice_every_s=1.0)
+        t0 = asyncio.get_running_loop().time()
+        service._tell([0], 0.0)
+        await asyncio.sleep(0.3)
+        service._tell([1], 0.3)
+        await asyncio.sleep(0.1)
+        await service.close()
+        dec = Decoder("s", protocol=PROTOCOL)
+        return [(round(t - t0, 6), [r for r, _ in dec.decode(p).body["robots"]])
+                for t, p in bus.sent]
+
+    assert run_virtual(scenario()) == [(0.0, [0]), (0.3, [0, 1])]
