@@ -192,7 +192,7 @@ def focal_configs(w: float, ablate: bool) -> dict[str, cbs.Options]:
     base = cbs.focal(w)
     out = {"focal": base}
     if ablate:
-        for sw in ("repair", "target", "wdg", "bypass", "seed"):
+        for sw in ("repair", "target", "wdg", "bypass", "seed", "focal_lifo"):
             flipped = not getattr(base, sw)
             out[f"{'+' if flipped else '-'}{sw}"] = replace(base, **{sw: flipped})
         if hasattr(base, "ll_w"):

@@ -266,7 +266,8 @@ def make_successors(world: World, spec: AgentSpec, table: ConstraintTable, cat: 
 def search(world: World, spec: AgentSpec, table: ConstraintTable, cat: CAT | None = None,
            w: float = 1.0, node_limit: int = 2_000_000, lb_floor: int = 0,
            stats: SearchStats | None = None, tie_cap: int = 3000, hold: bool = True,
-           f_limit: int | None = None, deadline: float | None = None) -> Path | None:
+           f_limit: int | None = None, deadline: float | None = None,
+           focal_cap: int | float = INF) -> Path | None:
     """The best path (w = 1) or a bounded-suboptimal one (w > 1); None if none exists within
     `node_limit` expansions. The path's `lb` is a lower bound on the optimal cost.
     Raises `Timeout` once `deadline` (a time.perf_counter() instant) has passed."""
@@ -463,9 +464,15 @@ def search(world: World, spec: AgentSpec, table: ConstraintTable, cat: CAT | Non
     openf: list = []
     pending: list = []
     focal: list = []
-    entry = (t0 + hs, 0, t0, a0, lab0, -1)
+    # FOCAL ties: nearer the target, then later (as in the optimal search above): a settling
+    # tick far ahead (MinEnd) makes f equal over a whole region, which went unordered before
+    # A region without conflicts that cannot reach the goal is flooded up to w * f_min before
+    # any state with a conflict is taken: past `focal_cap` expansions FOCAL becomes OPEN
+    # ordered by f, then conflicts (the optimal search's order)
+    blind = False
+    entry = (t0 + hs, 0, t0, a0, lab0, -1, hraw(a0, lab0))
     heapq.heappush(openf, (entry[0], seq, entry))
-    heapq.heappush(focal, (0, entry[0], -t0, seq, entry))
+    heapq.heappush(focal, (0, entry[0], entry[6], -t0, seq, entry))
     thr = w * entry[0]
     while True:
         while openf:
@@ -479,17 +486,17 @@ def search(world: World, spec: AgentSpec, table: ConstraintTable, cat: CAT | Non
             break
         f_min = openf[0][0]
         nthr = w * f_min
-        if nthr > thr:
+        if nthr > thr and not blind:
             thr = nthr
         while pending and pending[0][0] <= thr:
             _, s2, e = heapq.heappop(pending)
-            heapq.heappush(focal, (e[1], e[0], -e[2], s2, e))
+            heapq.heappush(focal, (e[1], e[0], e[6], -e[2], s2, e))
         if not focal:
             # everything open lies above the bound: take the best f
             _, s2, e = heapq.heappop(openf)
-            heapq.heappush(focal, (e[1], e[0], -e[2], s2, e))
-        _, _, _, _, e = heapq.heappop(focal)
-        f, conf, t, a, lab, pk = e
+            heapq.heappush(focal, (e[1], e[0], e[6], -e[2], s2, e))
+        e = heapq.heappop(focal)[-1]
+        f, conf, t, a, lab, pk, _ = e
         kt = t if t <= horizon else horizon + 1
         key = kt * NC * L1 + a * L1 + lab
         if key in closed:
@@ -503,6 +510,12 @@ def search(world: World, spec: AgentSpec, table: ConstraintTable, cat: CAT | Non
             break
         if deadline is not None and not expanded & 255 and clock() > deadline:
             raise Timeout
+        if not blind and expanded > focal_cap:
+            blind = True
+            thr = -1.0  # nothing goes to `pending` any more
+            focal = [(e[0], e[1], e[6], -e[2], s2, e) for _, s2, e in openf]
+            heapq.heapify(focal)
+            pending = []
         for b, tb, nl, c in successors(a, t, lab):
             if me and nl >= goals_n:
                 nl = goals_n + 1 if b == a and (lab > goals_n or t < me) else goals_n
@@ -513,10 +526,12 @@ def search(world: World, spec: AgentSpec, table: ConstraintTable, cat: CAT | Non
             if hb >= INF:
                 continue
             seq += 1
-            ne = (tb + hb, conf + c, tb, b, nl, key)
+            ne = (tb + hb, conf + c, tb, b, nl, key, hraw(b, nl))
             heapq.heappush(openf, (ne[0], seq, ne))
-            if ne[0] <= thr:
-                heapq.heappush(focal, (ne[1], ne[0], -tb, seq, ne))
+            if blind:
+                heapq.heappush(focal, (ne[0], ne[1], ne[6], -tb, seq, ne))
+            elif ne[0] <= thr:
+                heapq.heappush(focal, (ne[1], ne[0], ne[6], -tb, seq, ne))
             else:
                 heapq.heappush(pending, (ne[0], seq, ne))
     if stats is not None:

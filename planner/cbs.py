@@ -22,6 +22,8 @@ each a named switch of `Options` (bench/planner.py ablates them):
   under the same constraints over and over); `reuse_main`: the main search also takes paths a
   pair search planned (their conflict tie-break saw only the pair);
 - `rectangle` (rectangle.py) and `corridor` (corridor.py) reasoning for unit agents;
+  `corridor_full`: when an agent starts inside the corridor, the split's range counts the whole
+  corridor, not only the part ahead of it (it must back out of the end behind it first);
 - `disjoint`: disjoint splitting with conflict forecasting: the positive constraint goes to the
   larger, then faster, then closer-to-goal agent; every other agent gets the implied negative
   constraints, which cover the positive agent's whole footprint area over the whole interval it
@@ -36,7 +38,10 @@ the admissible WDG computed for OPEN's head, so the bound (OPEN's least lb + h) 
 search goes, and FOCAL = {cost <= w * bound} is expanded fewest-conflicts first; the low level is
 a focal search with the same w (`ll_w`: a smaller one of its own). `repair` first replans conflicting root agents against all the
 others; `seed` (off by default) tries prioritized paths against the bound. The result carries
-the bound beside the cost, and cost <= w * bound always holds.
+the bound beside the cost, and cost <= w * bound always holds. `focal_lifo`: FOCAL nodes with
+equally few conflicts go newest first (depth-first along one line of repairs) rather than
+cheapest first, which is shallowest first and spreads the search over a plateau of nodes with
+as many conflicts as each other.
 """
 from __future__ import annotations
 
@@ -71,6 +76,8 @@ class Options:
     # paths satisfy the parent's constraints whatever the split was)
     rectangle: bool = True
     corridor: bool = True
+    corridor_full: bool = True  # an agent starting inside a corridor: the split counts the
+    # whole corridor (it must retreat out of the end behind it), not only the part ahead of it
     target: bool = True  # target reasoning: a conflict on a goal after its agent settled
     target_all: bool = True  # its no-settling-yet branch keeps every agent whose path covers
     # the goal later off it, not only the one in conflict
@@ -89,9 +96,15 @@ class Options:
     ll_node_limit: int = 1_000_000
     ll_tie_cap: int = 3000  # low level: expansions on one f level before it stops preferring
     # fewer conflicts (a flooded level goes nearest-first)
+    ll_focal_cap: int | None = 100_000  # focal low level: expansions before it orders by f,
+    # then conflicts (a conflict-free region that cannot reach the goal, e.g. one that must keep
+    # off its goal until a late tick, was flooded up to w * f_min first)
     reuse: bool = True  # one low-level search per (agent, constraint set): WDG pair searches
     # and the main search replan the same agents under the same constraints again and again
     reuse_main: bool = True  # the main search, too, takes a path a pair search planned
+    focal_lifo: bool = True  # focal mode: among FOCAL nodes with equally few conflicts the newest
+    # goes first (depth-first down one line of repairs), not the cheapest (which is the
+    # shallowest, so the search went broad over thousands of nodes with as many conflicts)
 
 
 PLAIN = Options(disjoint=False, prioritize=False, bypass=False, rectangle=False,
@@ -102,13 +115,15 @@ DSFC = Options()
 
 def focal(w: float) -> Options:
     """Focal mode's defaults: the earliest conflict (no MDDs per node: focal search expands
-    many cheap nodes), target reasoning, and the WDG on OPEN's head for a rising bound."""
-    return replace(DSFC, w=w, prioritize=False, rectangle=False, corridor=False)
+    many cheap nodes), target reasoning, and the WDG on OPEN's head for a rising bound. No root
+    repair: with FOCAL depth-first, the search's own bypasses clear the root's conflicts sooner
+    (300 agents: 246 root conflicts, repair took 15 s to bring them to 16)."""
+    return replace(DSFC, w=w, prioritize=False, rectangle=False, corridor=False, repair=False)
 
 
 SWITCHES = ("disjoint", "prioritize", "bypass", "rectangle", "corridor", "target", "wdg",
             "dependency", "cg", "seed", "repair", "reuse", "reuse_main",
-            "target_all", "target_forever", "bypass_all")
+            "target_all", "target_forever", "bypass_all", "corridor_full", "focal_lifo")
 
 
 @dataclass
@@ -266,7 +281,8 @@ class CBS:
             cat = CAT.of(p for j, p in enumerate(paths) if j != k)
         p = search(self.world, self.specs[k], self.table(k, cons, cid), cat, w=ll_w,
                    node_limit=opt.ll_node_limit, lb_floor=lb_floor, stats=self.ll,
-                   deadline=opt.deadline, tie_cap=opt.ll_tie_cap)
+                   deadline=opt.deadline, tie_cap=opt.ll_tie_cap,
+                   focal_cap=INF if opt.ll_focal_cap is None else opt.ll_focal_cap)
         if key is not None:
             if len(planned) > 100_000:
                 planned.clear()
@@ -377,6 +393,7 @@ class CBS:
             i, j = chosen.a1, chosen.a2
             cor = find_corridor(self.world, chosen, self.specs, node.paths, node.cons,
                                 deadline=self.opt.deadline, memo=self.memo.travel,
+                                full_length=self.opt.corridor_full,
                                 keys=(self.key(i, node.cons[i], node.cid[i]),
                                       self.key(j, node.cons[j], node.cid[j])))
             if cor is not None:
@@ -652,7 +669,7 @@ class CBS:
         seq = 0
         open_lb: list = []  # (f, nconf, seq, node)
         pending: list = []  # (cost, seq, node), not yet in focal
-        focal: list = []  # (nconf, cost, seq, node)
+        focal: list = []  # (nconf, -seq or cost, seq, node)
         closed: set[int] = set()
 
         def push(nd: Node) -> None:
@@ -661,7 +678,8 @@ class CBS:
             heapq.heappush(open_lb, (nd.f, nd.nconf, seq, nd))
             if w > 1.0:
                 if nd.cost <= w * box["lb"]:
-                    heapq.heappush(focal, (nd.nconf, nd.cost, seq, nd))
+                    heapq.heappush(focal, (nd.nconf, -seq if opt.focal_lifo else nd.cost, seq,
+                                           nd))
                 else:
                     heapq.heappush(pending, (nd.cost, seq, nd))
 
@@ -730,7 +748,8 @@ class CBS:
                 while pending and pending[0][0] <= thr:
                     e = heapq.heappop(pending)
                     if e[-1].id not in closed:
-                        heapq.heappush(focal, (e[-1].nconf, e[-1].cost, e[1], e[-1]))
+                        heapq.heappush(focal, (e[-1].nconf, -e[1] if opt.focal_lifo else e[-1].cost,
+                                               e[1], e[-1]))
                 while focal and focal[0][-1].id in closed:
                     heapq.heappop(focal)
                 node = heapq.heappop(focal)[-1] if focal else open_lb[0][-1]

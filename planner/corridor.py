@@ -37,18 +37,18 @@ def _entering(world: World, path: Path, other: Path, t: int) -> int:
     return t
 
 
-def _end_behind(world: World, path: Path, start: int) -> int | None:
+def _end_behind(world: World, path: Path, start: int) -> tuple[int, int] | None:
     """Walking from `start` away from where the path first moves, the first cell that is not a
-    corridor cell (two free neighbours): the corridor's end behind the agent."""
+    corridor cell (two free neighbours): the corridor's end behind the agent, and its distance."""
     deg = world.neighbours(1)
     ahead = next((a for _, a in path.states if a != start), None)
     if ahead is None:
         return None
     prev, curr = ahead, start
-    for _ in range(world.NC):
+    for steps in range(world.NC):
         nxt = [c for c in deg[curr] if c != prev]
         if len(deg[curr]) != 2 or len(nxt) != 1:
-            return curr
+            return curr, steps
         prev, curr = curr, nxt[0]
     return None
 
@@ -92,7 +92,8 @@ def _travel(world: World, spec: AgentSpec, cons: tuple, to: int, block=None,
 
 def find_corridor(world: World, con: Conflict, specs: list[AgentSpec], paths: list[Path],
                   cons: list[tuple], deadline: float | None = None,
-                  memo: dict | None = None, keys: tuple | None = None) -> Conflict | None:
+                  memo: dict | None = None, keys: tuple | None = None,
+                  full_length: bool = True) -> Conflict | None:
     """A corridor conflict replacing vertex/edge conflict `con` of two unit agents, or None.
     `memo` keeps travel times by `keys` (what each agent's constraints are known by): the
     same two agents meet in the same corridor in node after node."""
@@ -119,13 +120,14 @@ def find_corridor(world: World, con: Conflict, specs: list[AgentSpec], paths: li
         P.reverse()
         t.reverse()
     entry = [_pos(P[0], t[0]), _pos(P[1], t[1])]
+    behind = [0, 0]
     for i in (0, 1):
         if t[i] == P[i].start_t and len(deg[entry[i]]) == 2:
             # it starts inside the corridor: for the argument it enters at the end behind it
             e = _end_behind(world, P[i], entry[i])
             if e is None:
                 return None
-            entry[i] = e
+            entry[i], behind[i] = e
     if entry[0] == entry[1]:
         return None
     for i in (0, 1):  # each must come through to the other's entry
@@ -134,6 +136,10 @@ def find_corridor(world: World, con: Conflict, specs: list[AgentSpec], paths: li
     k, edge = _length(P[0], t[0], entry[1])
     if edge is None or k < 1:
         return None
+    if full_length:
+        # the split's argument counts the whole corridor between the two ends: an agent that
+        # starts inside must retreat out of the end behind it to let the other through
+        k += behind[0]
     s0, s1 = specs[a[0]], specs[a[1]]
     if memo is None or keys is None:
         def travel(x, spec, to, block=None, limit=None):

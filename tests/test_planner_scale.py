@@ -163,3 +163,83 @@ def test_target_split_keeps_every_later_visitor_off_the_goal():
     assert set(settle) == {0} and set(off) == {1, 2}
     assert all(a.cells == (f((4, 1)),) and a.t1 == cbs.FOREVER for cs in off.values()
                for a in cs)
+
+
+def face_to_face() -> tuple[World, list[AgentSpec]]:
+    """Two agents start facing each other inside a 1-wide corridor (row 2, x 1..9, between
+    junctions at x 0 and 10; rows 0 and 4 go around): one must back out of its end."""
+    grid = GridMap.from_rows(["...........",
+                              ".@@@@@@@@@.",
+                              "...........",
+                              ".@@@@@@@@@.",
+                              "..........."])
+    world = World(grid)
+    f = world.flat
+    return world, [AgentSpec(0, f((6, 2)), 1, 1, (f((0, 2)),)),
+                   AgentSpec(1, f((5, 2)), 1, 1, (f((10, 2)),))]
+
+
+def test_corridor_split_counts_the_whole_corridor_when_an_agent_starts_inside():
+    from gcbha.planner.conflicts import all_conflicts
+    from gcbha.planner.corridor import find_corridor
+    world, specs = face_to_face()
+    paths = [search(world, sp, ConstraintTable(world, 1)) for sp in specs]
+    cs = all_conflicts(paths)[(0, 1)]
+    ranges = {}
+    for full in (False, True):
+        cor = find_corridor(world, cs[0], specs, paths, [(), ()], full_length=full)
+        assert cor is not None and cor.kind == "corridor"
+        ranges[full] = sorted(c.t1 for c in cor.c1 + cor.c2)
+    # agent 0 reaches x 0 at 6, agent 1 reaches x 10 at 5; each range is the other's time + k:
+    # k is the whole corridor between the junctions (10), not the 6 cells ahead of agent 0
+    assert ranges == {False: [5 + 6, 6 + 6], True: [5 + 10, 6 + 10]}
+
+
+@pytest.mark.parametrize("name", ["rand8x8_s1", "rand8x8_s5", "mapf_simple1", "mapf_swap2"])
+def test_whole_corridor_split_keeps_the_optimum(name):
+    world, specs = load(name)
+    opt = int(MICRO[name]["optimal_soc"])
+    for full in (True, False):
+        r = cbs.solve(world, specs, None, replace(cbs.DSFC, corridor_full=full,
+                                                  deadline=time.perf_counter() + 60))
+        assert (r.status, r.cost) == ("optimal", opt)
+
+
+def test_whole_corridor_split_on_agents_starting_face_to_face():
+    world, specs = face_to_face()
+    costs, nodes = {}, {}
+    for full in (True, False):
+        r = cbs.solve(world, specs, None, replace(cbs.DSFC, corridor_full=full))
+        costs[full], nodes[full] = r.cost, r.expanded
+    assert costs[True] == costs[False]
+    assert nodes[True] <= nodes[False]
+
+
+@pytest.mark.parametrize("lifo", [True, False])
+def test_focal_depth_first_ties_hold_the_bound(lifo):
+    for name in ("rand8x8_s1", "rand8x8_s5", "rand10x10_s15"):
+        world, specs = load(name)
+        opt = int(MICRO[name]["optimal_soc"])
+        r = cbs.solve(world, specs, None, replace(cbs.focal(1.2), focal_lifo=lifo,
+                                                  deadline=time.perf_counter() + 60))
+        assert r.status == "bounded"
+        assert r.lower_bound <= opt <= r.cost <= 1.2 * r.lower_bound
+
+
+def test_focal_low_level_past_its_cap_still_holds_the_bound():
+    """Past the cap the focal low level orders by f: the path it returns still costs at most
+    w times its lower bound, and that bound stays below the optimum."""
+    world, specs = load("rand8x8_s5")
+    others = [search(world, s, ConstraintTable(world, 1)) for s in specs[1:]]
+    cat = CAT.of(others)
+    table = ConstraintTable(world, 1, (Area(0, (specs[0].goals[0],), 0, 6),))
+    best = search(world, specs[0], table).cost
+    for cap in (0, 5, 10 ** 9):
+        p = search(world, specs[0], table, cat, w=1.5, focal_cap=cap)
+        assert p.lb <= best <= p.cost <= 1.5 * p.lb
+    # and on whole instances
+    for cap in (0, 20):
+        r = cbs.solve(world, specs, None, replace(cbs.focal(1.2), ll_focal_cap=cap,
+                                                  deadline=time.perf_counter() + 60))
+        opt = int(MICRO["rand8x8_s5"]["optimal_soc"])
+        assert r.status == "bounded" and r.lower_bound <= opt <= r.cost <= 1.2 * r.lower_bound
