@@ -142,13 +142,20 @@ def make_successors(world: World, spec: AgentSpec, table: ConstraintTable, cat: 
         single_goal = goals_n == 1
         goal0 = goals[0] if goals_n else -1
 
+        fget = table.forbid.get
+        rest_ticks = set(table.forbid_rest) | set(landmarks)
+
         def unit_successors(a: int, t: int, lab: int):
             out = []
             t1 = t + 1
             base = t1 * NC
             check = t1 in cticks
+            if check:
+                # rest_ok inlined: the vertex constraints of the tick, once per expansion
+                fb = fget(t1)
+                full = t1 in rest_ticks
             for b in moves[a]:
-                if check and not rest_ok(b, t1):
+                if check and ((fb is not None and b in fb) or (full and not rest_ok(b, t1))):
                     continue
                 if closed and closed.get(b, INF) <= t1:
                     continue

@@ -17,6 +17,8 @@ each a named switch of `Options` (bench/planner.py ablates them):
 - `prioritize`: cardinal before semi-cardinal before non-cardinal, from MDDs;
 - `bypass`: a child with the parent's cost and fewer conflicts hands its paths to the parent;
   `bypass_all`: for target, rectangle and corridor splits too;
+- `lifo`: ties on lb + h and conflicts go to the newest node (depth-first along one line of
+  splits once the bound has reached the optimum);
 - `reuse`: one low-level search, MDD, WDG delta and joint-MDD check per (agent id, constraint
   set), shared by the main search and its WDG pair searches (which replan the same agents
   under the same constraints over and over); `reuse_main`: the main search also takes paths a
@@ -102,6 +104,9 @@ class Options:
     reuse: bool = True  # one low-level search per (agent, constraint set): WDG pair searches
     # and the main search replan the same agents under the same constraints again and again
     reuse_main: bool = True  # the main search, too, takes a path a pair search planned
+    lifo: bool = True  # OPEN nodes with equal lb + h and conflicts go newest first: once the
+    # bound has reached the optimum, the search follows one line of splits down to a solution
+    # instead of widening over the plateau
     focal_lifo: bool = True  # focal mode: among FOCAL nodes with equally few conflicts the newest
     # goes first (depth-first down one line of repairs), not the cheapest (which is the
     # shallowest, so the search went broad over thousands of nodes with as many conflicts)
@@ -123,7 +128,7 @@ def focal(w: float) -> Options:
 
 SWITCHES = ("disjoint", "prioritize", "bypass", "rectangle", "corridor", "target", "wdg",
             "dependency", "cg", "seed", "repair", "reuse", "reuse_main",
-            "target_all", "target_forever", "bypass_all", "corridor_full", "focal_lifo")
+            "target_all", "target_forever", "bypass_all", "corridor_full", "lifo", "focal_lifo")
 
 
 @dataclass
@@ -667,7 +672,7 @@ class CBS:
         opt = self.opt
         w = opt.w
         seq = 0
-        open_lb: list = []  # (f, nconf, seq, node)
+        open_lb: list = []  # (f, nconf, -seq or seq, node)
         pending: list = []  # (cost, seq, node), not yet in focal
         focal: list = []  # (nconf, -seq or cost, seq, node)
         closed: set[int] = set()
@@ -675,7 +680,7 @@ class CBS:
         def push(nd: Node) -> None:
             nonlocal seq
             seq += 1
-            heapq.heappush(open_lb, (nd.f, nd.nconf, seq, nd))
+            heapq.heappush(open_lb, (nd.f, nd.nconf, -seq if opt.lifo else seq, nd))
             if w > 1.0:
                 if nd.cost <= w * box["lb"]:
                     heapq.heappush(focal, (nd.nconf, -seq if opt.focal_lifo else nd.cost, seq,

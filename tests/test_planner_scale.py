@@ -196,11 +196,11 @@ def test_corridor_split_counts_the_whole_corridor_when_an_agent_starts_inside():
 
 
 @pytest.mark.parametrize("name", ["rand8x8_s1", "rand8x8_s5", "mapf_simple1", "mapf_swap2"])
-def test_whole_corridor_split_keeps_the_optimum(name):
+def test_whole_corridor_split_and_newest_first_ties_keep_the_optimum(name):
     world, specs = load(name)
     opt = int(MICRO[name]["optimal_soc"])
-    for full in (True, False):
-        r = cbs.solve(world, specs, None, replace(cbs.DSFC, corridor_full=full,
+    for full, lifo in ((True, True), (False, True), (True, False)):
+        r = cbs.solve(world, specs, None, replace(cbs.DSFC, corridor_full=full, lifo=lifo,
                                                   deadline=time.perf_counter() + 60))
         assert (r.status, r.cost) == ("optimal", opt)
 
