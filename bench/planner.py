@@ -193,10 +193,14 @@ def focal_configs(w: float, ablate: bool) -> dict[str, cbs.Options]:
     out = {"focal": base}
     if ablate:
         for sw in ("repair", "target", "wdg", "bypass", "seed", "focal_lifo"):
+            if not hasattr(base, sw):
+                continue  # an older checkout (--old) without the switch
             flipped = not getattr(base, sw)
             out[f"{'+' if flipped else '-'}{sw}"] = replace(base, **{sw: flipped})
         if hasattr(base, "ll_w"):
             out["ll_w=1"] = replace(base, ll_w=1.0)
+        if hasattr(base, "ll_focal_cap"):
+            out["no ll_focal_cap"] = replace(base, ll_focal_cap=None)
         out["plain ECBS"] = replace(cbs.PLAIN, w=w)
     return out
 
