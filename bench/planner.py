@@ -206,15 +206,18 @@ def focal_configs(w: float, ablate: bool) -> dict[str, cbs.Options]:
 
 
 def focal(console: Console, world: World, scens: list[int], agents: list[int], w: float,
-          limit: float, ablate: bool = False) -> None:
+          limit: float, ablate: bool = False, only: list[str] | None = None) -> None:
     ref = references()
+    configs = focal_configs(w, ablate)
+    if only:
+        configs = {k: v for k, v in configs.items() if k in only or k == "focal"}
     console.print(f"focal w={w}, {MAP} random, start: {load_avg()}", highlight=False)
     summary = Table(title=f"focal (ecbs) w={w}: {MAP} random scens {scens[0]}..{scens[-1]}, "
                           f"{limit:.0f} s each; lb - dist: bound above the sum of distances")
     for col in ("config", "agents", "bounded", "valid", "max cost / lb", "mean cost / lb",
                 "mean cost / ref", "mean lb - dist", "mean s", "max s"):
         summary.add_column(col, justify="right")
-    for n, (name, opts) in ((n, c) for n in agents for c in focal_configs(w, ablate).items()):
+    for n, (name, opts) in ((n, c) for n in agents for c in configs.items()):
         ratios, vs_ref, rises, times = [], [], [], []
         ok = valid = 0
         for s in scens:
@@ -347,7 +350,8 @@ def main() -> None:
     ap.add_argument("--agents", default="100", help="agent counts (oneshot, ablation: first)")
     ap.add_argument("--solvers", default="dsfc-hcbs", help="oneshot: dsfc-hcbs,cbs")
     ap.add_argument("--time-limit", type=float, default=60.0)
-    ap.add_argument("--configs", default="", help="ablation: only these configs (and full)")
+    ap.add_argument("--configs", default="",
+                    help="ablation, --focal-ablation: only these configs (and full / focal)")
     ap.add_argument("--focal-agents", default="200,300")
     ap.add_argument("--w", type=float, default=1.2)
     ap.add_argument("--focal-ablation", action="store_true", help="focal: each switch flipped")
@@ -374,7 +378,7 @@ def main() -> None:
                  [c for c in args.configs.split(",") if c])
     if "focal" in args.what:
         focal(console, world, scens, [int(x) for x in args.focal_agents.split(",")], args.w,
-              args.time_limit, args.focal_ablation)
+              args.time_limit, args.focal_ablation, [c for c in args.configs.split(",") if c])
     if "heldout" in args.what:
         heldout(console, args.max_agents, args.time_limit,
                 [m for m in args.maps.split(",") if m])
