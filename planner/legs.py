@@ -86,6 +86,7 @@ class Leg:
     tick: float = 1.0
     reason: str = ""
     crossers: tuple[int, ...] = ()  # robots whose reserved paths cross where it stands
+    due: dict[int, int] = field(default_factory=dict)  # crosser -> first tick it is due there
     etas: list[float] = field(default_factory=list)  # time units each target is reached
 
 
@@ -311,11 +312,18 @@ class LegPlanner:
     def crossing(self, key: int, cells, t0: int, t1: float = INF) -> list[int]:
         """The other robots whose reserved paths use one of `cells` at a tick in [t0, t1):
         where `key` stands somewhere its plan did not have it, they must re-plan."""
+        return sorted(self.first_crossings(key, cells, t0, t1))
+
+    def first_crossings(self, key: int, cells, t0: int, t1: float = INF) -> dict[int, int]:
+        """`crossing`, with the first tick at which each of those robots is due there."""
         res, NC, own = self.reserved, self.world.NC, self.robots[key].keys
         hits = {t * NC + c for t in range(t0, int(min(t1, res.horizon))) for c in cells}
         hits = {q for q in hits & res.cells if q not in own}
-        return sorted(k for k, o in self.robots.items()
-                      if k != key and not hits.isdisjoint(o.keys))
+        found: dict[int, int] = {}
+        for k, o in self.robots.items():
+            if k != key and not hits.isdisjoint(o.keys):
+                found[k] = min(hits & o.keys) // NC
+        return found
 
     def resume(self, key: int) -> None:
         """The robot is heard of again where its plan has it: drop its body hold (but for
@@ -549,15 +557,16 @@ class LegPlanner:
         out, aside = self._leg(key, goals, tick0, hold)
         # until it leaves, it stands where it said: robots planned through there must re-plan
         leaves = next((t for t, a in out.states if a != a0), INF) if out else INF
-        crossers = tuple(self.crossing(key, w.footprints(size)[a0], since, leaves))
+        due = self.first_crossings(key, w.footprints(size)[a0], since, leaves)
+        crossers = tuple(sorted(due))
         if not out:
-            return Leg(False, tick=tick, reason=out.reason, crossers=crossers)
+            return Leg(False, tick=tick, reason=out.reason, crossers=crossers, due=due)
         r = self.robots[key]
         r.asked = (tick0, a0)  # until it confirms, it may still stand there
         self.reserved.park(BODY + key, w.footprints(size)[a0], tick0)
         moves = [(t_dep, *w.xy(u), t_arr, *w.xy(v)) for leg in (out, aside) if leg
                  for t_dep, u, t_arr, v in leg.moves()]
-        return Leg(True, moves, tick, crossers=crossers,  # type: ignore[arg-type]
+        return Leg(True, moves, tick, crossers=crossers, due=due,  # type: ignore[arg-type]
                    etas=[a * tick for a in out.arrivals])
 
     def _leg(self, key: int, goals: list[int], t: int, hold: int

@@ -86,7 +86,7 @@ class MemoryFleet:
             fleet_planner(self.instance), self.bus.endpoint(PLANNER),
             make_sender(o.swarm, PLANNER, 0, o.swarm_key, o.run), self.decoder,
             clock=self.now,
-            notice_every_s=o.time_unit)
+            notice_every_s=o.time_unit, time_unit=o.time_unit)
         for a in self.instance.agents:
             self._start_robot(a, 0, 0.0)
 

@@ -56,8 +56,9 @@ class PlannerService:
 
     def __init__(self, planner: LegPlanner, transport, sender, decoder, *,
                  clock: Callable[[], float | None] | None = None,
-                 notice_every_s: float = 1.0) -> None:
+                 notice_every_s: float = 1.0, time_unit: float = 1.0) -> None:
         self.planner = planner
+        self.time_unit = time_unit  # loop seconds per time unit
         self.transport = transport
         self.sender = sender
         self.decoder = decoder
@@ -104,7 +105,9 @@ class PlannerService:
                                    (int(b["start"][0]), int(b["start"][1])), t0,
                                    [(int(x), int(y)) for x, y in b["targets"]],
                                    float(b.get("hold_until", 0.0)))
-        self._tell(leg.crossers, self._now(t0))
+        now = self._now(t0)
+        soon = math.ceil((now + self.notice_every_s / self.time_unit) * self.planner.tpu)
+        self._tell(leg.crossers, now, at_once=any(t <= soon for t in leg.due.values()))
         return self._reply(agent, leg, t0)
 
     def _on_ack(self, _topic: str, msg) -> None:
@@ -117,16 +120,17 @@ class PlannerService:
         t = self.clock() if self.clock is not None else None
         return default if t is None else t
 
-    def _tell(self, robots, now: float) -> None:
+    def _tell(self, robots, now: float, at_once: bool = True) -> None:
         """Have `robots` re-plan: their paths, planned before `now`, cross a robot that
-        stands somewhere its plan did not have it. A robot newly told is told at once (it
-        may be a tick away from the crossing), then again every notice period."""
+        stands somewhere its plan did not have it. With `at_once` (one is due there within
+        the notice period) they are told now, not with the next period's notice."""
         new = [k for k in robots if k not in self._told]
         if not new:
             return
         for k in new:
             self._told[k] = (now, 0)
-        self._poke.set()
+        if at_once:
+            self._poke.set()
         if self._notifier is None or self._notifier.done():
             self._notifier = asyncio.ensure_future(self._notify())
 
@@ -204,7 +208,7 @@ async def run_planner(cfg: ProcessConfig, ready: Callable[[], None] | None = Non
             return None if epoch is None else (time.time() - epoch) / opts.time_unit
 
         service = PlannerService(planner, transport, sender, decoder, clock=clock,
-                                 notice_every_s=opts.time_unit)
+                                 notice_every_s=opts.time_unit, time_unit=opts.time_unit)
         transport.subscribe_messages("start", heard.on_message)
         transport.subscribe_messages("stop", heard.on_message)
         transport.declare_member(PLANNER)

@@ -360,9 +360,10 @@ def test_no_siding_to_be_had_ends_the_leg_on_its_station_as_before():
     assert leg.ok and tuple(leg.moves[-1][4:6]) == (3, 1)
 
 
-def test_a_robot_newly_told_to_replan_is_told_at_once():
+def test_a_robot_due_soon_where_one_stopped_is_told_at_once():
     """The notice period repeats a `replan`; a robot newly found crossing a stopped robot
-    is told at once, not at the next period (it may be a tick from the crossing)."""
+    within that period is told at once, not at the next period (it may be a tick from the
+    crossing), and one due later with the next period's notice."""
     from gcbha.transport.clock import run_virtual
 
     class Bus:
@@ -381,7 +382,7 @@ def test_a_robot_newly_told_to_replan_is_told_at_once():
         async def publish(self, topic, payload):
             self.sent.append((asyncio.get_running_loop().time(), payload))
 
-    async def scenario():
+    async def scenario(at_once):
         bus = Bus()
         service = PlannerService(LegPlanner(corridor(), [agent(0, (0, 1)), agent(1, (8, 1))]),
                                  bus, Sender("s", "planner", protocol=PROTOCOL),
@@ -389,11 +390,12 @@ def test_a_robot_newly_told_to_replan_is_told_at_once():
         t0 = asyncio.get_running_loop().time()
         service._tell([0], 0.0)
         await asyncio.sleep(0.3)
-        service._tell([1], 0.3)
-        await asyncio.sleep(0.1)
+        service._tell([1], 0.3, at_once=at_once)
+        await asyncio.sleep(1.1)
         await service.close()
         dec = Decoder("s", protocol=PROTOCOL)
         return [(round(t - t0, 6), [r for r, _ in dec.decode(p).body["robots"]])
                 for t, p in bus.sent]
 
-    assert run_virtual(scenario()) == [(0.0, [0]), (0.3, [0, 1])]
+    assert run_virtual(scenario(True)) == [(0.0, [0]), (0.3, [0, 1]), (1.3, [0, 1])]
+    assert run_virtual(scenario(False)) == [(0.0, [0]), (1.0, [0, 1])]
