@@ -85,9 +85,13 @@ class Leg:
     moves: list[Move] = field(default_factory=list)
     tick: float = 1.0
     reason: str = ""
-    crossers: tuple[int, ...] = ()  # robots whose reserved paths cross where it stands
-    due: dict[int, int] = field(default_factory=dict)  # crosser -> first tick it is due there
+    # robots whose reserved paths cross where it stands -> the first tick each is due there
+    due: dict[int, int] = field(default_factory=dict)
     etas: list[float] = field(default_factory=list)  # time units each target is reached
+
+    @property
+    def crossers(self) -> tuple[int, ...]:
+        return tuple(sorted(self.due))
 
 
 def late(etas: Sequence[float | None], deadlines: Sequence[float | None],
@@ -558,15 +562,14 @@ class LegPlanner:
         # until it leaves, it stands where it said: robots planned through there must re-plan
         leaves = next((t for t, a in out.states if a != a0), INF) if out else INF
         due = self.first_crossings(key, w.footprints(size)[a0], since, leaves)
-        crossers = tuple(sorted(due))
         if not out:
-            return Leg(False, tick=tick, reason=out.reason, crossers=crossers, due=due)
+            return Leg(False, tick=tick, reason=out.reason, due=due)
         r = self.robots[key]
         r.asked = (tick0, a0)  # until it confirms, it may still stand there
         self.reserved.park(BODY + key, w.footprints(size)[a0], tick0)
         moves = [(t_dep, *w.xy(u), t_arr, *w.xy(v)) for leg in (out, aside) if leg
                  for t_dep, u, t_arr, v in leg.moves()]
-        return Leg(True, moves, tick, crossers=crossers, due=due,  # type: ignore[arg-type]
+        return Leg(True, moves, tick, due=due,  # type: ignore[arg-type]
                    etas=[a * tick for a in out.arrivals])
 
     def _leg(self, key: int, goals: list[int], t: int, hold: int

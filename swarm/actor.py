@@ -23,10 +23,10 @@ from gcbha.agents.member import EXECUTING, Commit, SwarmMember
 from gcbha.agents.protocol import (LAUNCHER, PLANNER, STAMP, message_state, state_body,
                                    task_from_body)
 from gcbha.agents.tasks import RoutePoint
-from gcbha.agents.trip import Cell, Move, Trip
+from gcbha.agents.trip import EPS, Cell, Move, Trip
 
 from .executed import Executed
-from .plans import EPS, PlanClient
+from .plans import PlanClient
 
 log = logging.getLogger(__name__)
 
@@ -37,6 +37,7 @@ DELIVERY_REPEATS = 5
 # a robot whose route grew on its way home takes up the new path this many times the slowest
 # planner reply ahead of now: the planner must know before the robot turns
 SWITCH_LEAD = 2.0
+OPEN_LEG = 30.0  # time units a leg with no deadline (the way home) is asked for at most
 
 
 class RobotActor:
@@ -230,7 +231,7 @@ class RobotActor:
             else:
                 if not hold and trip.wait_away(self.pos, self.now(), seg):
                     # (a wait on a station blocks every robot that needs it: wait at home)
-                    planned = await self._request_plan([m.home], 0.0, self.now() + 30.0)
+                    planned = await self._request_plan([m.home], 0.0, self.now() + OPEN_LEG)
                     if planned is not None:
                         self.executed.waits_away += 1
                         self.leg = planned[0]
@@ -250,7 +251,7 @@ class RobotActor:
                     else:
                         await self.sleep_until(leave)
                 cut = False
-                deadline = seg.deadline if seg.deadline is not None else self.now() + 30.0
+                deadline = seg.deadline if seg.deadline is not None else self.now() + OPEN_LEG
                 planned = await self._request_plan(seg.cells, hold, deadline)
                 early = 0.0 if planned is None or hold else trip.earliness(*planned, seg)
                 if early > 0:  # (the bound failed) leave later rather than stop on the way
@@ -307,7 +308,7 @@ class RobotActor:
         cell, at = switch
         leave = trip.departure(cell, seg)
         hold = leave if leave > at else 0.0
-        deadline = seg.deadline if seg.deadline is not None else at + 30.0
+        deadline = seg.deadline if seg.deadline is not None else at + OPEN_LEG
         task = asyncio.create_task(self.plans.request(cell, seg.cells, hold, deadline, at))
         self._tasks.append(task)
         self._switch, self._ahead, self._extended = at, (cell, at, hold, task), True

@@ -14,7 +14,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 from gcbha.agents.protocol import PLANNER
-from gcbha.agents.trip import Cell, Move
+from gcbha.agents.trip import EPS, Cell, Move
 from gcbha.scenarios.model import Agent
 from gcbha.transport.base import NoResponder, RequestTimeout, Transport, TransportError
 from gcbha.transport.freshness import Freshness
@@ -27,7 +27,6 @@ log = logging.getLogger(__name__)
 MAX_BACKOFF = 4.0  # time units between plan requests that found no path
 PLAN_WAIT_FLOOR_S = 2.0  # loop seconds: below this a busy planner's reply is often late
 PLAN_WAIT_FACTOR = 4.0  # times the slowest reply seen
-EPS = 1e-9
 
 
 @dataclass

@@ -133,15 +133,19 @@ def test_memo_shared_with_pair_searches_keeps_the_optimum_and_searches_each_set_
             assert not s.memo.planned
 
 
-@pytest.mark.parametrize("ll_w", [1.0, 1.1])
-def test_focal_with_its_own_low_level_bound_holds_the_bound(ll_w):
-    for name in ("rand8x8_s1", "rand8x8_s5"):
+def holds_the_focal_bound(options, names) -> None:
+    """Each micro instance: bounded, lower bound <= optimum <= cost <= 1.2 x lower bound."""
+    for name in names:
         world, specs = load(name)
         opt = int(MICRO[name]["optimal_soc"])
-        r = cbs.solve(world, specs, None, replace(cbs.focal(1.2), ll_w=ll_w,
-                                                  deadline=time.perf_counter() + 60))
+        r = cbs.solve(world, specs, None, replace(options, deadline=time.perf_counter() + 60))
         assert r.status == "bounded"
         assert r.lower_bound <= opt <= r.cost <= 1.2 * r.lower_bound
+
+
+@pytest.mark.parametrize("ll_w", [1.0, 1.1])
+def test_focal_with_its_own_low_level_bound_holds_the_bound(ll_w):
+    holds_the_focal_bound(replace(cbs.focal(1.2), ll_w=ll_w), ("rand8x8_s1", "rand8x8_s5"))
 
 
 def test_target_split_keeps_every_later_visitor_off_the_goal():
@@ -217,13 +221,8 @@ def test_whole_corridor_split_on_agents_starting_face_to_face():
 
 @pytest.mark.parametrize("lifo", [True, False])
 def test_focal_depth_first_ties_hold_the_bound(lifo):
-    for name in ("rand8x8_s1", "rand8x8_s5", "rand10x10_s15"):
-        world, specs = load(name)
-        opt = int(MICRO[name]["optimal_soc"])
-        r = cbs.solve(world, specs, None, replace(cbs.focal(1.2), focal_lifo=lifo,
-                                                  deadline=time.perf_counter() + 60))
-        assert r.status == "bounded"
-        assert r.lower_bound <= opt <= r.cost <= 1.2 * r.lower_bound
+    holds_the_focal_bound(replace(cbs.focal(1.2), focal_lifo=lifo),
+                          ("rand8x8_s1", "rand8x8_s5", "rand10x10_s15"))
 
 
 def test_focal_low_level_past_its_cap_still_holds_the_bound():
