@@ -33,7 +33,9 @@ What it adds to a single-agent search:
   will deliver late can release the task while someone else can still make it).
 - `confirm(robot)`: the robot has its new path. Until then it may still stand where it
   asked from (the reply can be lost), so that anchor is held too; robots that never confirm
-  have it lifted by their next request.
+  have it lifted by their next request. A request from a point ahead on the path the robot
+  walks (it asks before it gets there) keeps the rest of that path reserved too until then:
+  a robot whose reply comes too late drives on along it, and is never where nobody expects.
 
 Robots are keys (ints): agent ids for the service, agent indices for `lifelong()`. Reserved
 paths given at construction (other robots nobody re-plans) use negative owners.
@@ -58,12 +60,31 @@ SIDING_RANGE = 16  # cells (footprint steps) within which a siding is looked for
 SIDING_TRIES = 6  # nearest sidings tried in turn
 ROOMY_DETOUR = 3  # cells further a siding on open floor may be than the nearest one
 BODY = 1 << 40  # the owner of robot k's body hold (`halt`) is BODY + k
+OLD = 2 * BODY  # the owner of what robot k's previous path holds until it confirms: OLD + k
 
 
 def robot_of(owner: int) -> int:
-    """The robot a parked owner stands for (its body hold's owner is BODY + the robot)."""
-    return owner - BODY if owner >= BODY else owner
+    """The robot a parked owner stands for (BODY + the robot, OLD + the robot, or itself)."""
+    return owner % BODY if owner >= BODY else owner
+
+
 Move = tuple[int, int, int, int, int, int]
+
+
+def last_at(st: Sequence[tuple[int, int]], anchor: int, tick: int) -> int | None:
+    """The last tick <= `tick` at which boundary states `st` have a robot at rest on
+    `anchor`: `tick` itself if it waits (or ends) there then, else its last arrival there."""
+    i = bisect_right(st, (tick, INF)) - 1
+    if i < 0:
+        return None
+    t_i, a_i = st[i]
+    if a_i == anchor and (i + 1 == len(st) or st[i + 1][1] == anchor):
+        return tick  # waiting there (or finished there) at `tick`
+    while i >= 0:
+        if st[i][1] == anchor:
+            return st[i][0]
+        i -= 1
+    return None
 
 
 @dataclass
@@ -140,6 +161,11 @@ class _Robot:
     edges: set[tuple[int, int, int]] = field(default_factory=set)
     asked: tuple[int, int] | None = None  # (tick, anchor) it asked from, until it confirms
     halted: bool = False
+    # the rest of the path it walked, from the point ahead it asked from, until it confirms
+    # the new one; and what only that rest holds
+    old: Path | None = None
+    old_keys: frozenset[int] = frozenset()
+    old_edges: frozenset[tuple[int, int, int]] = frozenset()
 
 
 def walled_in(world: World, spec: AgentSpec, res: Reservations, t: int) -> bool:
@@ -231,18 +257,7 @@ class LegPlanner:
 
     def _last_at(self, r: _Robot, anchor: int, tick: int) -> int | None:
         """The last tick <= `tick` at which the robot's plan has it at rest on `anchor`."""
-        st = r.states
-        i = bisect_right(st, (tick, INF)) - 1
-        if i < 0:
-            return None
-        t_i, a_i = st[i]
-        if a_i == anchor and (i + 1 == len(st) or st[i + 1][1] == anchor):
-            return tick  # waiting there (or finished there) at `tick`
-        while i >= 0:
-            if st[i][1] == anchor:
-                return st[i][0]
-            i -= 1
-        return None
+        return last_at(r.states, anchor, tick)
 
     def release(self, key: int, tick: int) -> None:
         """Forget what the robot holds from `tick` on (its past stays reserved: a request
@@ -305,6 +320,10 @@ class LegPlanner:
         lo = max(0, bisect_right(st, (since, INF)) - 1)
         hi = bisect_right(st, (tick, INF))
         cells = {c for _, a in st[lo: hi + 1] for c in fp[a]}
+        if r.old is not None:  # (or it drove on along the path it asked ahead on)
+            old = r.old.states
+            lo, hi = max(0, bisect_right(old, (since, INF)) - 1), bisect_right(old, (tick, INF))
+            cells |= {c for _, a in old[lo: hi + 1] for c in fp[a]}
         if r.asked is not None:  # (or it never got its path, and stands where it asked)
             cells |= set(fp[r.asked[1]])
             since = min(since, r.asked[0])
@@ -340,12 +359,61 @@ class LegPlanner:
                                r.asked[0])
 
     def confirm(self, key: int) -> None:
-        """The robot got its path: it no longer stands where it asked from."""
+        """The robot got its path: it no longer stands where it asked from, nor drives on
+        along the path it asked ahead on."""
         r = self.robots.get(key)
         if r is not None and r.asked is not None:
             r.asked = None
+            self._drop_old(key)
             if not r.halted:
                 self.reserved.unpark(BODY + key)
+
+    def _revert(self, key: int, anchor: int, tick: int) -> None:
+        """A request before the robot confirmed the path it asked ahead for: if it still
+        walks the old one (this asks again from the same point, or from a point the old
+        path has it at, and the new does not), the old path is its plan again."""
+        r = self.robots[key]
+        old = r.old
+        if old is None:
+            return
+        self._drop_old(key)
+        start = old.start_t
+        again = r.asked == (tick, anchor)
+        on_old = last_at(old.states, anchor, tick)
+        on_new = self._last_at(r, anchor, tick)
+        if again or (on_old is not None and on_old > start
+                     and (on_new is None or on_new <= start)):
+            self.release(key, start)
+            self.commit(key, old, targets=False)
+
+    def _rest_from(self, r: _Robot, anchor: int, tick: int) -> Path | None:
+        """The robot's plan from `tick` on, if that has it at `anchor` then and moving on
+        after (a request from a point ahead on the path it walks), else None."""
+        st = r.states
+        if self._last_at(r, anchor, tick) != tick or st[-1][0] <= tick \
+                or all(a == anchor for t, a in st if t > tick):
+            return None
+        rest = [(tick, anchor)] + [s for s in st if s[0] > tick]
+        return Path(self.world, rest, r.size, r.period)
+
+    def _keep_old(self, key: int, rest: Path) -> None:
+        """Reserve the rest of the robot's previous path (and its end for good) beside the
+        new one until it confirms: its reply may come too late, and then it drives on."""
+        r, res = self.robots[key], self.reserved
+        r.old, r.old_keys, r.old_edges = rest, rest.keys - r.keys, rest.edges - r.edges
+        res.cells |= r.old_keys
+        res.swaps |= r.old_edges
+        res.horizon = max(res.horizon, rest.end + 1)
+        res.park(OLD + key, rest.final_cells, rest.end)
+
+    def _drop_old(self, key: int) -> None:
+        r, res = self.robots[key], self.reserved
+        if r.old_keys or r.old_edges:
+            res.cells -= r.old_keys - r.keys
+            res.swaps -= r.old_edges - r.edges
+            r.old_keys, r.old_edges = frozenset(), frozenset()
+        r.old = None
+        res.unpark(OLD + key)
 
     # --- legs ------------------------------------------------------------------------------
     def holders(self, key: int, goals: Sequence[int]) -> tuple[int, ...]:
@@ -546,7 +614,9 @@ class LegPlanner:
                                                 "is not free")
         tick0 = math.ceil(t0 * self.tpu - 1e-9)
         r = self.robots.get(key)
+        rest = None
         if r is not None:  # it says where it stands: that replaces the holds of `halt`
+            self._revert(key, a0, tick0)
             r.asked = None  # and of its previous request
             self.resume(key)
         if r is None or r.size != size or r.period != self.tpu // speed:
@@ -555,6 +625,7 @@ class LegPlanner:
             self.add(key, a0, size, self.tpu // speed, tick0)
             since = tick0
         else:
+            rest = self._rest_from(r, a0, tick0)
             since = self.stand(key, a0, tick0)
         hold = math.ceil(hold_until * self.tpu - 1e-9)
         goals = [w.flat(tuple(c)) for c in targets]
@@ -563,10 +634,14 @@ class LegPlanner:
         leaves = next((t for t, a in out.states if a != a0), INF) if out else INF
         due = self.first_crossings(key, w.footprints(size)[a0], since, leaves)
         if not out:
+            if rest is not None:  # (it drives on along it: nothing else was planned)
+                self._keep_old(key, rest)
             return Leg(False, tick=tick, reason=out.reason, due=due)
         r = self.robots[key]
         r.asked = (tick0, a0)  # until it confirms, it may still stand there
         self.reserved.park(BODY + key, w.footprints(size)[a0], tick0)
+        if rest is not None:  # (or drive on along the path it asked ahead on)
+            self._keep_old(key, rest)
         moves = [(t_dep, *w.xy(u), t_arr, *w.xy(v)) for leg in (out, aside) if leg
                  for t_dep, u, t_arr, v in leg.moves()]
         return Leg(True, moves, tick, due=due,  # type: ignore[arg-type]

@@ -35,8 +35,10 @@ log = logging.getLogger(__name__)
 # report in three never reached the observer (a piece delivered on time, reported missed)
 DELIVERY_REPEATS = 5
 # a robot whose route grew on its way home takes up the new path this many times the slowest
-# planner reply ahead of now: the planner must know before the robot turns
+# planner reply ahead of now, and at least SWITCH_FLOOR time units: the planner must know
+# before the robot turns, and a reply that comes too late sends the robot on home first
 SWITCH_LEAD = 2.0
+SWITCH_FLOOR = 0.5
 OPEN_LEG = 30.0  # time units a leg with no deadline (the way home) is asked for at most
 
 
@@ -73,6 +75,7 @@ class RobotActor:
         self._grow_after_goal = False  # the route grew: turn once the walk's points are reached
         self._switch: float | None = None  # the walk stops before a move departing then
         self._ahead: tuple | None = None  # (cell, time, hold, request) of a path asked ahead
+        self._taken: tuple | None = None  # (path, hold) taken up at the switch point
 
     # --- clock ------------------------------------------------------------------------------
     def now(self) -> float:
@@ -240,7 +243,7 @@ class RobotActor:
                         if walked is None:
                             cut = True
                             if self._grown():
-                                ahead = await self._take_ahead()
+                                ahead = self._take_ahead()
                         continue
                 if not hold:
                     leave = trip.departure(self.pos, seg)
@@ -275,7 +278,7 @@ class RobotActor:
             self.leg = []
             if walked is None:  # a robot stopped across the path, or the route grew
                 if self._grown():
-                    ahead = await self._take_ahead()
+                    ahead = self._take_ahead()
                 else:
                     self.executed.replans += 1
                 if not (held and self.now() < hold):
@@ -300,7 +303,7 @@ class RobotActor:
         trip = self._trip
         if trip is None or self._goal or not self.leg:
             return
-        lead = SWITCH_LEAD * self.plans.slowest_reply / self.time_unit
+        lead = max(SWITCH_LEAD * self.plans.slowest_reply / self.time_unit, SWITCH_FLOOR)
         switch = trip.switch_point(self.leg, self.executed.tick, self.now() + lead)
         seg = trip.segment(switch[0]) if switch is not None else None
         if seg is None:
@@ -313,29 +316,40 @@ class RobotActor:
         self._tasks.append(task)
         self._switch, self._ahead, self._extended = at, (cell, at, hold, task), True
 
-    async def _take_ahead(self) -> tuple[tuple[list[Move], float], float] | None:
-        """At the switch point: the path asked for ahead, with its hold, if its reply came
-        before the switch time (the robot takes it up then); else None, and the robot asks
-        again from where it stands (the planner holds that cell until it hears from it)."""
-        if self._ahead is None:
-            return None
+    async def _switch_here(self) -> bool:
+        """At the switch point: whether the path asked for ahead came before the switch time
+        (then it is taken up here, `_take_ahead`). If not, the robot drives on along the path
+        it walks and asks again from further on: the planner keeps that path reserved until
+        the robot confirms another, and a robot stopping here would stand where nobody
+        expects it if the request never came."""
         cell, at, hold, task = self._ahead
         self._ahead = self._switch = None
-        if self.pos != cell:  # (cut short before it got there: a replan)
-            task.cancel()
-            return None
-        if not task.done():
+        planned = None
+        if self.pos == cell:
             try:
                 async with asyncio.timeout(max(0.0, (at - self.now()) * self.time_unit)):
-                    await asyncio.shield(task)
+                    planned = await asyncio.shield(task)
             except TimeoutError:
-                task.cancel()
-                return None
-        planned = task.result()
+                pass
         if planned is None or self.now() > at + EPS:
-            return None
+            task.cancel()
+            self._extended = False
+            self.executed.late_switches += 1
+            self._plan_ahead()
+            return False
+        await self.plans.ack(at)
+        self._taken = (planned, hold)
         self.executed.switches += 1
-        return planned, hold
+        return True
+
+    def _take_ahead(self) -> tuple[tuple[list[Move], float], float] | None:
+        """The path taken up at the switch point, with its hold; None when the walk was cut
+        short before it (a replan: the robot asks again from where it stands)."""
+        if self._ahead is not None:
+            self._ahead[3].cancel()
+            self._ahead = self._switch = None
+        taken, self._taken = self._taken, None
+        return taken
 
     async def _walk(self, trip: Trip, moves: list[Move], tick: float,
                     goal: list[RoutePoint], held: bool = False) -> float | None:
@@ -357,7 +371,8 @@ class RobotActor:
         for t_dep, x0, y0, t_arr, x1, y1 in moves:
             if hold:
                 return hold
-            if self._switch is not None and t_dep * tick >= self._switch - EPS:
+            if self._switch is not None and t_dep * tick >= self._switch - EPS \
+                    and await self._switch_here():
                 return None  # the route grew: a new path starts here (`_plan_ahead`)
             if not await self._until(t_arr * tick):
                 return None

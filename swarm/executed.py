@@ -23,5 +23,6 @@ class Executed:
     replans: int = 0  # walks cut short by the planner's `replan` (a robot stopped in the way)
     extensions: int = 0  # commitments added to the route while the robot drove it
     switches: int = 0  # of those, new paths taken up at a point ahead on the walk home
+    late_switches: int = 0  # paths asked ahead that came too late: it drove on along its path
     waits_away: int = 0  # waits for a departure spent at home rather than on a station
     commits: list[tuple[float, list[int]]] = field(default_factory=list)  # (t, pieces)

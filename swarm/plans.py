@@ -50,6 +50,15 @@ class PlanClient:
         return max(self.timeout * self.time_unit, PLAN_WAIT_FLOOR_S,
                    PLAN_WAIT_FACTOR * self.slowest_reply)
 
+    async def ack(self, t0: float) -> None:
+        """The robot takes up the path it asked for at `t0`: the service may free what held
+        it where it asked from, and the rest of the path it walked."""
+        try:
+            await self.transport.publish("plan_ack", self.sender.encode(
+                "plan_ack", {"agent": self.agent.id, "t0": t0}, self.clock()))
+        except TransportError as exc:
+            log.debug("robot %s: plan_ack not sent: %s", self.agent.id, exc)
+
     async def request(self, start: Cell, cells: list[Cell], hold: float, deadline: float,
                       at: float | None = None, on_send: Callable[[float], None] | None = None
                       ) -> tuple[list[Move], float] | None:
@@ -57,8 +66,9 @@ class PlanClient:
         Without `at` the robot stands at `start` now: it backs off while the service finds
         no path (e.g. another robot holds a cell) and gives up once `deadline` has passed;
         `on_send(t)` is told each time a request goes out. With `at` the path starts at `start`
-        at that time, on the path the robot walks: one try, retried only on a lost reply,
-        and not taken (None, no ack) once that time has come."""
+        at that time, on the path the robot walks: one try, waited for until then (None when
+        it fails or comes later: the robot drives on and asks again further on), and not
+        acknowledged here: the robot does (`ack`) when it takes the path up."""
         me = self.agent
         backoff = self.backoff
         loop = asyncio.get_running_loop()
@@ -71,15 +81,18 @@ class PlanClient:
             if on_send is not None:
                 on_send(now)
             sent = loop.time()
+            wait = self.wait() if at is None else min(self.wait(), (at - now) * self.time_unit)
             try:
-                raw = await self.transport.request("plan", payload, timeout=self.wait())
+                if wait <= 0:
+                    return None
+                raw = await self.transport.request("plan", payload, timeout=wait)
                 self.slowest_reply = max(self.slowest_reply, loop.time() - sent)
                 reply = self.decoder.decode(raw)
             except TransportError as exc:
                 log.info("robot %s: planner did not answer (%s)", me.id, exc)
                 if isinstance(exc, RequestTimeout) and not isinstance(exc, NoResponder):
                     self.executed.plan_timeouts += 1
-                    if self.clock() > (deadline if at is None else at):
+                    if at is not None or self.clock() > deadline:
                         return None
                     continue  # it waited for the reply: ask again at once
                 reply = None
@@ -90,11 +103,8 @@ class PlanClient:
             if at is not None and self.clock() > at + EPS:
                 return None  # too late to take up: the service holds the cell asked from
             if reply is not None and reply.body["ok"]:
-                try:
-                    await self.transport.publish("plan_ack", self.sender.encode(
-                        "plan_ack", {"agent": me.id, "t0": t0}, self.clock()))
-                except TransportError as exc:
-                    log.debug("robot %s: plan_ack not sent: %s", me.id, exc)
+                if at is None:
+                    await self.ack(t0)
                 return [tuple(mv) for mv in reply.body["moves"]], float(reply.body["tick"])
             self.executed.plan_failures += 1
             if at is not None or self.clock() + backoff > deadline:

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from gcbha.planner.api import Budget, PlanningError, plan
-from gcbha.planner.legs import BODY, Failure, LegPlanner
+from gcbha.planner.legs import BODY, OLD, Failure, LegPlanner
 from gcbha.swarm.service import PlannerService
 from gcbha.swarm.summary import PROTOCOL
 from gcbha.planner.validate import validate
@@ -269,7 +269,7 @@ def test_robots_planned_across_a_halted_robot_are_told():
     # the robot's own next request lifts its body hold: it says where it stands (and that
     # stays held until it confirms the new path, as robot 1's start does)
     assert lp.request(0, 1, 1, (0, 1), 6.0, [(0, 1)]).ok
-    assert {o - BODY: c for o, c in lp.reserved.owner_parked.items() if o >= BODY} \
+    assert {o - BODY: c for o, c in lp.reserved.owner_parked.items() if BODY <= o < OLD} \
         == {0: [x((0, 1))], 1: [x((9, 1))]}
 
 
@@ -399,3 +399,37 @@ def test_a_robot_due_soon_where_one_stopped_is_told_at_once():
 
     assert run_virtual(scenario(True)) == [(0.0, [0]), (0.3, [0, 1]), (1.3, [0, 1])]
     assert run_virtual(scenario(False)) == [(0.0, [0]), (1.0, [0, 1])]
+
+
+def test_a_path_asked_for_ahead_keeps_the_old_one_reserved_until_the_robot_confirms():
+    """A robot asks for its next path from a point ahead on the path it walks. Until it
+    confirms, its reply may come too late and it drives on along the old path: that stays
+    reserved, end included, beside the new one; confirming frees it. A request that finds
+    no path keeps it too (the robot drives on), until the robot's next request."""
+    lp = LegPlanner(GridMap.from_rows(["." * 12, "." * 12]), [agent(0, (0, 0)),
+                                                              agent(1, (11, 1))])
+    x, res = lp.world.flat, lp.reserved
+    assert lp.request(0, 1, 1, (0, 0), 0.0, [(10, 0)]).ok  # along row 0, at (4, 0) at tick 4
+    lp.confirm(0)
+    assert not res.free(x((7, 0)), 7) and not res.free(x((10, 0)), 50)
+    leg = lp.request(0, 1, 1, (4, 0), 4.0, [(4, 1)])  # asked ahead: turn down at (4, 0)
+    assert leg.ok and leg.moves[0][1:3] == (4, 0)
+    assert not res.free(x((7, 0)), 7) and not res.free(x((10, 0)), 50)  # the old rest
+    assert not res.free(x((4, 1)), 50)  # and the new end
+    assert set(res.owner_parked[OLD]) == {x((10, 0))}
+    # asked again from the same point (the reply was lost), then from further on along
+    # the old path (the reply came too late: it drove on): the old path is its plan again
+    assert lp.request(0, 1, 1, (4, 0), 4.0, [(4, 1)]).ok
+    assert set(res.owner_parked[OLD]) == {x((10, 0))} and not res.free(x((7, 0)), 7)
+    assert lp.request(0, 1, 1, (6, 0), 6.0, [(6, 1)]).ok
+    assert not res.free(x((5, 0)), 5) and not res.free(x((7, 0)), 7)
+    assert set(res.owner_parked[OLD]) == {x((10, 0))}
+    lp.confirm(0)
+    assert res.free(x((7, 0)), 7) and res.free(x((10, 0)), 50) and OLD not in res.owner_parked
+    assert res.free(x((4, 1)), 50) and not res.free(x((6, 1)), 50)
+    # a request from ahead that finds no path: the robot drives on, and the path stays
+    lp.request(0, 1, 1, (6, 1), 7.0, [(0, 1)])
+    lp.confirm(0)
+    assert not res.free(x((4, 1)), 9)
+    assert not lp.request(0, 1, 1, (4, 1), 9.0, [(11, 1)]).ok  # (robot 1 stands there)
+    assert not res.free(x((3, 1)), 10) and not res.free(x((0, 1)), 50)

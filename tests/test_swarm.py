@@ -9,7 +9,7 @@ from gcbha.swarm.summary import PROTOCOL
 from gcbha.swarm.options import SwarmOptions
 from gcbha.swarm.run import real_tasks
 from gcbha.swarm.report import build_report
-from gcbha.swarm.scenario import Scenario, builtin_names, load_scenario
+from gcbha.swarm.scenario import Scenario, builtin_names, load_scenario, scenario_from_dict
 from gcbha.swarm.memory_fleet import run_inprocess
 from gcbha.scenarios.generate import generate_instance
 from gcbha.transport.clock import run_realtime, run_virtual
@@ -301,3 +301,20 @@ def test_a_route_grown_on_the_way_home_is_taken_up_ahead_of_the_robot():
     ex = [s.actor.executed for s in facts["slots"].values()]
     assert sum(e.switches for e in ex) > 0
     assert sum(e.switches for e in ex) == sum(e.extensions for e in ex)
+
+
+def test_a_path_asked_ahead_that_comes_too_late_is_not_waited_for_at_the_switch_point():
+    """Links delaying every message by up to 2 time units: one reply to a path asked ahead
+    comes after the switch time. The robot drives on along the path it walks (which the
+    planner keeps reserved until the robot confirms another) and nobody collides; stopping at
+    the switch point would stand where the planner has it driving on, if the request never
+    arrived."""
+    seed = 2
+    inst = generate_instance(np.random.default_rng(seed), 10, 20)
+    sc = scenario_from_dict({"name": "slow", "link": {"delay_ms": [100, 2000]}},
+                            [a.id for a in inst.agents], np.random.default_rng(seed))
+    facts, live = run_virtual(run_inprocess(inst, SwarmOptions(seed=seed), sc))
+    report = build_report(inst, facts, "gcbha", sc.name)
+    _check(report, {**live, "instance": inst})
+    ex = [s.actor.executed for s in live["slots"].values()]
+    assert sum(e.late_switches for e in ex) >= 1
