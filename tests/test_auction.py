@@ -90,6 +90,23 @@ def test_several_trips_win_an_order_after_the_first_delivery():
     assert len(one.agents[0].tasks) == 1
 
 
+def test_a_leftover_is_served_by_handing_an_order_to_another_agent():
+    """Agent 0 wins order p (it is nearest); order L then fits no route on time: agent 0
+    cannot serve both windows, agent 1 is too far from L. Relocation has agent 0 hand p to
+    agent 1, which still makes p's window, and take L: both served."""
+    grid = GridMap(np.zeros((5, 20), dtype=bool))
+    agents = [Agent(0, (0, 2), capacity=100.0), Agent(1, (19, 2), capacity=100.0)]
+    p = Task(0, (8, 2), (10, 2), 8.0, 13.5, 10.0, value=100.0)
+    left = Task(1, (2, 2), (4, 2), 6.0, 10.0, 10.0, value=100.0)
+    inst = Instance(grid, agents, [p, left], Params())
+    alloc = allocate(inst, AllocConfig("cbba", estimator="exact"))
+    assert alloc.stats["relocated"] == 1 and not alloc.unassigned
+    assert [t.id for t in alloc.agents[0].tasks] == [1]
+    assert [t.id for t in alloc.agents[1].tasks] == [0]
+    assert check_allocation(inst, alloc.to_dict()) == []
+    assert evaluate(inst, alloc).orders_on_time == 2
+
+
 @pytest.mark.parametrize("seed", [0, 1])
 @pytest.mark.parametrize("algorithm", ["gcbha", "cbga"])
 def test_multi_trip_routes_are_valid_and_keep_the_capacity_per_trip(seed, algorithm):

@@ -11,7 +11,8 @@ Two ways to build routes (`AllocConfig.trips`):
   capacity (Eq. 2 per trip; a group's members are carried together). A bid may place an item
   anywhere in the path, so an agent wins an order it picks up after its first delivery. The
   route is the path as scored. What is left after the grouped auction is auctioned again as
-  single tasks, inserted among the tasks already won.
+  single tasks, inserted among the tasks already won; what still is, an agent may take by
+  handing one of its items to another agent (`relocate.py`).
 - `one` (the paper): a bundle is one trip within the capacity, unpacked and sorted (Alg. 5);
   what is left is auctioned again among the agents from where and when their last trip ended,
   until nothing more can be assigned.
@@ -34,6 +35,7 @@ from ..score import Scorer, Stop
 from ..tasks import RoutePoint, decompose, group, unpack_and_sort
 from . import AllocConfig
 from .reasons import LATER_TRIPS, NOT_WON, unassigned_reasons
+from .relocate import relocate
 
 SERVE_BONUS = 10.0  # × the largest order value: any on-time insertion gains, the cheapest wins
 
@@ -63,7 +65,7 @@ def allocate(instance: Instance, config: AllocConfig) -> Allocation:
                "messages": auction.messages, "trips": auction.trips,
                "auctions": auction.auctions, "converged": auction.converged,
                "max_rounds_hit": auction.max_rounds_hit,
-               "items_auctioned": auction.items_auctioned,
+               "items_auctioned": auction.items_auctioned, "relocated": auction.relocated,
                "request_group": auction.request_group if grouped else None,
                "group_bid": auction.group_bid if grouped else None,
                "trips_mode": config.trips, "topology": config.topology},
@@ -81,8 +83,16 @@ class _Auction:
         self.group_bid = config.group_bid_for()
         self.rounds = self.messages = self.trips = self.auctions = self.items_auctioned = 0
         self.max_rounds_hit = 0
+        self.relocated = 0  # leftovers served by relocation
         self.converged = True
         self.cores: list[AuctionCore] = []
+        self.paths: dict[int, list[Task]] = {}  # the final multi-trip paths
+
+    def _eligible(self, agent, task: Task) -> bool:
+        """May the agent carry `task` on a trip of its own (cargo, footprint, capacity)?"""
+        return all(agent.carries(t.cargo) for t in task.real_tasks()) \
+            and self.reach(agent, task) \
+            and (not self.instance.params.capacity or task.request <= agent.capacity + 1e-9)
 
     def run(self, items: list[Task], stops: dict[int, Stop],
             seeded: dict[int, list[Task]] | None = None, bonus: float = 0.0) -> list[AuctionCore]:
@@ -162,9 +172,17 @@ class _Auction:
                 # what no agent gains by is served where it costs the least score
                 bonus = SERVE_BONUS * max(t.value for t in real)
             first = False
+        scorers = {a.id: Scorer(a, self.d, inst.params.lam, self.group_bid)
+                   for a in inst.agents}
+        if remaining and self.config.serve_all:
+            before = len(remaining)
+            remaining = relocate(remaining, paths, stops, scorers, list(inst.agents),
+                                 self._eligible, self.config.max_trips)
+            self.relocated = before - len(remaining)
+        self.paths = paths
         routes: dict[int, list[RoutePoint]] = {}
         for a in inst.agents:
-            scorer = Scorer(a, self.d, inst.params.lam, self.group_bid)
+            scorer = scorers[a.id]
             points = [p for item in paths[a.id] for p in scorer.points(item)]
             route = retime(a, points, self.d, inst.params.capacity)
             if route is None:
@@ -186,6 +204,6 @@ class _Auction:
             if core is None:
                 return False
             scorer = Scorer(agent, self.d, self.instance.params.lam, single)
-            return scorer.best_insertion(core.path_tasks(), core.start, task) is not None
+            return scorer.best_insertion(self.paths[agent.id], core.start, task) is not None
 
         return fits
