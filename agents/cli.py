@@ -96,7 +96,8 @@ def show_allocation(allocation, evaluation, console: Console) -> None:
     console.print(table)
     s = allocation.stats
     console.print(f"runtime {s['runtime_s']:.3f} s  rounds {s.get('rounds', 0)}"
-                  f"  messages {s.get('messages', 0)}")
+                  f"  messages {s.get('messages', 0)}"
+                  + (f"  relocated {s['relocated']}" if s.get("relocated") else ""))
     show_evaluation(evaluation, console)
 
 
