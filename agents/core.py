@@ -77,6 +77,7 @@ class AuctionCore:
     trips: str = "one"
     reach: Callable[[Agent, Task], bool] | None = None
     fixed: set[int] = field(default_factory=set)  # on the path from an earlier auction
+    declined: set[int] = field(default_factory=set)  # never bid on (this agent handed them back)
     max_items: int | None = None  # multi-trip: at most this many trips on the path
     bonus: float = 0.0  # added to every gain: > 0 serves an order even at some loss of score
     items: dict[int, Task] = field(default_factory=dict)
@@ -232,7 +233,8 @@ class AuctionCore:
             best: tuple[float, int, int] | None = None  # (gain, task, position)
             order = sorted(((min(bound, lazy.get(j, bound)), j, task)
                             for j, task, bound in self._servable()
-                            if j not in final and j not in self.fixed),
+                            if j not in final and j not in self.fixed
+                            and j not in self.declined),
                            key=lambda c: (-c[0], c[1]))
             for bound, j, task in order:
                 bound += self.bonus

@@ -18,7 +18,7 @@ from gcbha.scenarios.model import Agent, Task
 from .allocators.auction import SERVE_BONUS
 from .core import AuctionCore, Change, ConsensusState
 from .liveness import Liveness, Peer
-from .pieces import group_id, pieces
+from .pieces import group_id, handed_id, handed_item, handed_piece, pieces
 from .score import Scorer, Stop
 from .swarm_config import RELAY_MODES, SETTLE_MODES, SwarmConfig
 from .tasks import RoutePoint, group, timed, unpack_and_sort
@@ -55,6 +55,7 @@ class SwarmMember(Liveness):
     tasks: dict[int, Task] = field(default_factory=dict)  # real tasks known
     announced: set[int] = field(default_factory=set)  # ids of the announced orders
     split: set[int] = field(default_factory=set)  # unwon groups auctioned member by member
+    handed: set[int] = field(default_factory=set)  # items of pieces handed back (`hand_back`)
     status: str = BIDDING
     last_change: float = 0.0
     dirty: bool = True  # the state has changed since it was last sent
@@ -138,7 +139,7 @@ class SwarmMember(Liveness):
         return list(item.members)
 
     def on_state(self, src: int, inc: int, state: ConsensusState, delivered: list[int],
-                 now: float, split: list[int] = ()) -> None:
+                 now: float, split: list[int] = (), handed: list[int] = ()) -> None:
         peer = self.peers.get(src)
         if peer is not None and inc < peer.inc:
             return  # an older incarnation: ignored
@@ -155,6 +156,7 @@ class SwarmMember(Liveness):
         news = [j for j in split if j in self.core.items and j not in self.core.final]
         if news:  # (before merging: the state may bid on their members)
             self._split(news, now)
+        self._auction_handed(handed, now)
         if state.winners == peer.bids and state.final == peer.final and self._merged(peer):
             self.core.stamp(src, now)  # a heartbeat repeating what was already merged
             return
@@ -272,6 +274,31 @@ class SwarmMember(Liveness):
             self.core.drop_item(j)
             self.core.add_items(members)
         self._changed(now)
+
+    def hand_back(self, late: list[Task], now: float) -> None:
+        """Pieces of its committed route this robot would deliver after their deadline (by
+        its planner's real paths) go back to the auction while another robot can still make
+        them, each as a new item (`handed_id`); it never bids on them itself. Its states
+        list them, so that every robot auctions them too."""
+        core, me = self.core, self.id
+        ids = []
+        for piece in late:
+            item = next((j for j, w in core.final.items() if w == me and j in core.items
+                         and any(t.id == piece.id for t in core.items[j].real_tasks())),
+                        piece.id)
+            ids.append(handed_id(item, piece.id))
+        core.declined.update(ids)
+        self._auction_handed(ids, now)
+
+    def _auction_handed(self, ids, now: float) -> None:
+        news = [i for i in ids if i not in self.handed]
+        for i in news:
+            self.handed.add(i)
+            piece = self.tasks.get(handed_piece(i))
+            if piece is not None and piece.id not in self.delivered:
+                self.core.add_items([handed_item(piece, i)])
+        if news:
+            self._changed(now)
 
     def settled(self, now: float) -> int:
         """How many items at the head of its bundle this robot may commit now

@@ -31,7 +31,8 @@ def task_from_body(b: dict[str, Any]) -> Task:
 
 
 def state_body(state: ConsensusState, delivered: list[int], dead: list[tuple[int, int]],
-               status: str, split: list[int] | tuple[int, ...] = ()) -> dict[str, Any]:
+               status: str, split: list[int] | tuple[int, ...] = (),
+               handed: list[int] | tuple[int, ...] = ()) -> dict[str, Any]:
     return {
         "bids": np.array([(j, w, y) for j, (w, y) in sorted(state.winners.items())],
                          dtype=BID_ROW).tobytes(),
@@ -41,6 +42,7 @@ def state_body(state: ConsensusState, delivered: list[int], dead: list[tuple[int
         "dead": [[m, inc] for m, inc in dead],
         "status": status,
         "split": sorted(split),
+        "handed": sorted(handed),
     }
 
 
@@ -103,6 +105,7 @@ class State(Body):
     dead: list[tuple[int, int]]
     status: str
     split: list[int] = []  # groups the sender auctions member by member (SwarmMember._split)
+    handed: list[int] = []  # pieces handed back, as the items they are auctioned again as
 
     def problem(self) -> str | None:
         return (packed_problem(self.bids, 3, (2,), "body.bids")  # BID_ROW: the bid floats

@@ -16,7 +16,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from gcbha.planner.distance import Estimator
-from gcbha.scenarios.model import Agent
+from gcbha.scenarios.model import Agent, Task
 
 from .score import Stop
 from .tasks import RoutePoint
@@ -102,24 +102,54 @@ class Trip:
         """Where and when the trip's last point will be reached: along the planned path to
         the segment's points, then by the lower bound on travel over the rest of the trip
         (None when the path does not reach them all, or the segment has no points)."""
-        if not seg.points:
+        times = self._projected(moves, tick, seg, now)
+        if not times:
             return None
-        pending, t = list(seg.points), now
+        return Stop(self.targets[len(times) - 1].pos, times[-1])
+
+    def doomed(self, moves: list[Move], tick: float, seg: Segment, now: float
+               ) -> list[Task]:
+        """The pieces of later segments that would be delivered after their deadline, the
+        segment's planned path and the lower bound on travel after it say: even driven
+        without a wait or a detour, the robot cannot make them. They leave the trip (so
+        what follows them is reached sooner), to be handed back while someone else can."""
+        out: list[Task] = []
+        while True:
+            times = self._projected(moves, tick, seg, now)
+            rest = self.targets[len(seg.points):]
+            picked = {p.task.id for p in self.targets[:len(seg.points)] if p.kind == "pickup"}
+            late = next((p.task for p, t in zip(rest, times[len(seg.points):])
+                         if p.kind == "delivery" and p.task.id not in picked
+                         and t > p.task.t_end + EPS), None) if times else None
+            if late is None:
+                return out
+            out.append(late)
+            self.targets = [p for p in self.targets if p.task.id != late.id]
+
+    def _projected(self, moves: list[Move], tick: float, seg: Segment, now: float
+                   ) -> list[float]:
+        """When each point of the trip (the segment's first) will be reached, as
+        `expected_end` says ([] when the path misses one of the segment's points)."""
+        if not seg.points:
+            return []
+        pending, t, times = list(seg.points), now, []
         for _, _, _, t_arr, x1, y1 in moves:
             while pending and self.agent.covers((int(x1), int(y1)), pending[0].pos):
                 point = pending.pop(0)
                 t = t_arr * tick
                 if point.kind == "pickup":
                     t = max(t, point.task.t_start)
+                times.append(t)
         if pending:
-            return None
+            return []
         here = seg.points[-1].pos
         for p in self.targets[len(seg.points):]:
             t += self.travel(here, p.pos, self.agent.size) / self.agent.speed
             if p.kind == "pickup":
                 t = max(t, p.task.t_start)
+            times.append(t)
             here = p.pos
-        return Stop(here, t)
+        return times
 
     def held_on_pickup(self, pos: Cell, seg: Segment, hold: float) -> bool:
         """Whether a path with `hold` starts by holding the robot on the pickup it covers."""

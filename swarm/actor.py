@@ -103,12 +103,13 @@ class RobotActor:
                 self.transport.stats.dropped_malformed += 1  # not of this fleet
                 return
             m.count_state(msg.src, msg.inc, msg.seq)
-            key = (msg.inc, b["bids"], b["committed"], b["delivered"], b["split"])
+            key = (msg.inc, b["bids"], b["committed"], b["delivered"], b["split"], b["handed"])
             if self._last.get(msg.src) == key and m.on_repeat(
                     msg.src, msg.inc, now, np.frombuffer(b["stamps"], dtype=STAMP)):
                 return  # a heartbeat: nothing to merge (and no need to build its state)
             self._last[msg.src] = key
-            m.on_state(msg.src, msg.inc, message_state(msg), b["delivered"], now, b["split"])
+            m.on_state(msg.src, msg.inc, message_state(msg), b["delivered"], now, b["split"],
+                       b["handed"])
         elif msg.type == "delivery" and msg.src == msg.body["agent"]:  # only its own
             m.on_delivered(msg.body["task"], msg.body["agent"], now)
         elif msg.type == "replan" and msg.src == PLANNER:
@@ -183,7 +184,7 @@ class RobotActor:
     async def _publish_state(self, now: float) -> None:
         m = self.member
         body = state_body(m.state(), [t for t, a in m.delivered.items() if a == m.id],
-                          m.believed_dead(), m.status, sorted(m.split))
+                          m.believed_dead(), m.status, sorted(m.split), sorted(m.handed))
         try:
             await self.transport.publish("state", self.sender.encode("state", body, now))
         except TransportError as exc:
@@ -270,6 +271,12 @@ class RobotActor:
             moves, tick = planned
             self.executed.tick = tick
             self.leg = moves
+            late = trip.doomed(moves, tick, seg, self.now())
+            if late:  # what it cannot make in time goes back while someone else can
+                self.executed.events.extend({"task": t.id, "kind": "handed back",
+                                             "t": self.now()} for t in late)
+                m.hand_back(late, self.now())
+                self._wake.set()
             free = trip.expected_end(moves, tick, seg, self.now())
             if free is not None:  # bids from where the planned path says it will be free
                 m.expect(free, self.now())

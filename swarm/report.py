@@ -58,11 +58,16 @@ def build_report(instance: Instance, facts: RunFacts, algorithm: str, scenario_n
     actors = {rid: r.executed for rid, r in records.items()}
     routes, moves, predicted, actual = [], [], 0.0, 0
     holder: dict[int, int] = {}
+    handed_by: dict[int, int] = {}  # piece -> the robot that handed it back
     for rid, acts in sorted(actors.items()):
         agent = records[rid].agent
         route = [p for a in acts for p in a.committed]
+        gave = {e["task"] for a in acts for e in a.events if e["kind"] == "handed back"}
         for p in route:
-            holder[p.task.id] = rid
+            if p.task.id in gave:
+                handed_by[p.task.id] = rid
+            else:
+                holder[p.task.id] = rid
         pos, length = agent.pos, 0.0
         for p in route:
             length += est(pos, p.pos, agent.size)
@@ -120,7 +125,8 @@ def build_report(instance: Instance, facts: RunFacts, algorithm: str, scenario_n
             reason = ("its robot died before delivering" if who in dead else
                       "the planner found no path to it" if abandoned else
                       "committed but not delivered before the deadline" if who is not None else
-                      why[t.root])
+                      f"handed back by robot {handed_by[j]} (it would have been late); "
+                      "nobody took it in time" if j in handed_by else why[t.root])
             missed.append({"task": t.root, "piece": j, "reason": reason})
         else:
             open_.append({"task": t.root, "piece": j,

@@ -244,3 +244,35 @@ def test_a_group_the_settled_swarm_left_unwon_is_auctioned_member_by_member():
     three.on_state(one.id, 0, ConsensusState(one.id, st.winners, st.stamps, st.final), [], t,
                    [gid])
     assert gid in three.core.items and not three.split
+
+
+def test_a_piece_handed_back_is_auctioned_again_by_every_robot_but_its_last_holder():
+    """A robot that will deliver a committed piece late hands it back: it becomes a new item
+    (its id derived from the piece and the item it was committed as), listed in the robot's
+    states; another robot auctions it on hearing so and wins it, the robot that gave it up
+    never bids on it."""
+    from gcbha.agents.core import ConsensusState
+    from gcbha.agents.pieces import HANDED_ID_BASE
+    from gcbha.agents.protocol import state_body
+
+    inst, d = world(agents=2, tasks=1)
+    one, two = (SwarmMember(a, inst.agents, d, SwarmConfig(algorithm="cbba"))
+                for a in inst.agents)
+    piece = inst.tasks[0]
+    for m in (one, two):
+        m.on_tasks([piece], 0.0)
+    one.core.final[piece.id] = one.id  # one committed to it
+    one.core._set(piece.id, one.id, 1.0)
+    one.hand_back([piece], 1.0)
+    new = HANDED_ID_BASE + piece.id
+    assert one.handed == {new} and new in one.core.items and new in one.core.declined
+    assert state_body(one.state(), [], [], one.status, handed=sorted(one.handed))["handed"] \
+        == [new]
+    one.step(1.5)
+    assert new not in one.core.bundle
+    st = one.state()
+    two.on_state(one.id, 0, ConsensusState(one.id, st.winners, st.stamps, st.final), [], 2.0,
+                 handed=[new])
+    assert list(two.core.items[new].real_tasks()) == [piece]
+    two.step(2.5)
+    assert new in two.core.bundle

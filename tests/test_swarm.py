@@ -318,3 +318,24 @@ def test_a_path_asked_ahead_that_comes_too_late_is_not_waited_for_at_the_switch_
     _check(report, {**live, "instance": inst})
     ex = [s.actor.executed for s in live["slots"].values()]
     assert sum(e.late_switches for e in ex) >= 1
+
+
+def test_a_robot_that_would_deliver_late_hands_the_piece_back_and_another_delivers_it():
+    """20 robots, 40 orders, seed 2: one robot's planned path shows a piece of its route
+    can no longer be delivered in time; it hands the piece back (it never delivers it), and
+    another robot wins it and delivers it on time. On seed 3 nobody can take such a piece
+    in time, and the report says it was handed back."""
+    _, facts, report = _run(None, 2, n_agents=20, n_tasks=40)
+    _check(report, facts)
+    gave = {(s.agent.id, e["task"]) for s in facts["slots"].values()
+            for a in (*s.history, s.actor) for e in a.executed.events
+            if e["kind"] == "handed back"}
+    assert gave
+    delivered = {d["piece"]: d for d in report["execution"]["delivered"]}
+    for robot, piece in gave:
+        assert piece in delivered and delivered[piece]["agent"] != robot
+        assert not delivered[piece]["late"]
+    _, facts, report = _run(None, 3, n_agents=20, n_tasks=40)
+    _check(report, facts)
+    assert any(m["reason"].startswith("handed back by robot")
+               for m in report["execution"]["missed"])

@@ -135,3 +135,19 @@ def test_a_new_path_is_taken_up_where_the_walk_stands_when_a_move_departs():
     assert t.switch_point(moves, 0.5, 1.0) == ((1, 0), 1.0)
     assert t.switch_point(moves, 0.5, 1.5) == ((1, 0), 3.0)  # at the end of the wait
     assert t.switch_point(moves, 0.5, 3.5) is None
+
+
+def test_pieces_a_later_segment_cannot_make_in_time_are_given_up():
+    """The planned path of the first segment ends later than hoped: the lower bound on
+    travel after it says the third piece's delivery comes after its deadline, so it leaves
+    the trip (to be handed back); the second, still on time, stays, and so does the first,
+    whose path is already planned."""
+    a, b = task(1, (2, 0), (4, 0), t_end=5.0), task(2, (6, 0), (8, 0), t_end=40.0)
+    c = task(3, (9, 0), (12, 0), t_end=18.0)
+    tr = trip(route(a, b, c))
+    seg = tr.segment((0, 0))
+    moves = [(0, 0, 0, 1, 1, 0), (1, 1, 0, 2, 2, 0), (9, 2, 0, 10, 3, 0), (10, 3, 0, 11, 4, 0)]
+    assert [t.id for t in tr.doomed(moves, 1.0, seg, 0.0)] == [3]  # at (4, 0) at 11, (12, 0) 8 on
+    assert [p.task.id for p in tr.targets] == [1, 1, 2, 2]
+    assert tr.doomed(moves, 1.0, seg, 0.0) == []
+    assert tr.expected_end(moves, 1.0, seg, 0.0).time == 11.0 + 4
