@@ -24,6 +24,7 @@ from .tasks import RoutePoint
 Cell = tuple[int, int]
 Move = tuple[float, int, int, float, int, int]  # t_dep, x0, y0, t_arr, x1, y1 (ticks)
 EPS = 1e-9
+OPEN_LEG = 30.0  # time units a leg with no deadline (the way home) is asked for at most
 
 
 @dataclass(frozen=True)

@@ -61,13 +61,11 @@ def build_report(instance: Instance, facts: RunFacts, algorithm: str, scenario_n
     handed_by: dict[int, int] = {}  # piece -> the robot that handed it back
     for rid, acts in sorted(actors.items()):
         agent = records[rid].agent
-        route = [p for a in acts for p in a.committed]
         gave = {e["task"] for a in acts for e in a.events if e["kind"] == "handed back"}
+        handed_by.update({j: rid for j in gave})
+        route = [p for a in acts for p in a.committed if p.task.id not in gave]
         for p in route:
-            if p.task.id in gave:
-                handed_by[p.task.id] = rid
-            else:
-                holder[p.task.id] = rid
+            holder[p.task.id] = rid
         pos, length = agent.pos, 0.0
         for p in route:
             length += est(pos, p.pos, agent.size)
