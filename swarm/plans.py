@@ -4,7 +4,8 @@ A path is what the planner service reserved for the robot, so the rules here kee
 in step: a request that got no reply is sent again at once (the service may have reserved a
 path the robot never received; the new request, from where the robot still stands, makes it
 reserve the robot there instead), and a reply is acknowledged only when the robot takes the
-path up (until then the service holds the cell the robot asked from).
+path up (until then the service holds the cell the robot asked from, and for a path asked
+from a point ahead the rest of the path the robot walks).
 """
 from __future__ import annotations
 
