@@ -110,17 +110,17 @@ class Trip:
 
     def doomed(self, moves: list[Move], tick: float, seg: Segment, now: float
                ) -> list[Task]:
-        """The pieces of later segments that would be delivered after their deadline, the
-        segment's planned path and the lower bound on travel after it say: even driven
+        """The pieces picked up in later segments that would be delivered after their deadline,
+        the segment's planned path and the lower bound on travel after it say: even driven
         without a wait or a detour, the robot cannot make them. They leave the trip (so
         what follows them is reached sooner), to be handed back while someone else can."""
         out: list[Task] = []
         while True:
             times = self._projected(moves, tick, seg, now)
             rest = self.targets[len(seg.points):]
-            picked = {p.task.id for p in self.targets[:len(seg.points)] if p.kind == "pickup"}
+            ahead = {p.task.id for p in rest if p.kind == "pickup"}  # (none carried yet)
             late = next((p.task for p, t in zip(rest, times[len(seg.points):])
-                         if p.kind == "delivery" and p.task.id not in picked
+                         if p.kind == "delivery" and p.task.id in ahead
                          and t > p.task.t_end + EPS), None) if times else None
             if late is None:
                 return out

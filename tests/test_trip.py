@@ -151,3 +151,22 @@ def test_pieces_a_later_segment_cannot_make_in_time_are_given_up():
     assert [p.task.id for p in tr.targets] == [1, 1, 2, 2]
     assert tr.doomed(moves, 1.0, seg, 0.0) == []
     assert tr.expected_end(moves, 1.0, seg, 0.0).time == 11.0 + 4
+
+
+def test_a_piece_on_board_is_never_given_up():
+    """Piece b was picked up in an earlier segment and is delivered two segments on: however
+    late, the robot carries it and delivers it; only a piece not yet picked up is given up."""
+    a, b = task(1, (2, 0), (4, 0)), task(2, (3, 0), (30, 0), t_end=5.0)
+    c, d = task(3, (5, 0), (6, 0)), task(4, (7, 0), (8, 0), t_end=5.0)
+    pts = [RoutePoint(a, "pickup", a.pickup, 0.0), RoutePoint(b, "pickup", b.pickup, 0.0),
+           RoutePoint(a, "delivery", a.delivery, 0.0), RoutePoint(c, "pickup", c.pickup, 0.0),
+           RoutePoint(c, "delivery", c.delivery, 0.0), RoutePoint(d, "pickup", d.pickup, 0.0),
+           RoutePoint(b, "delivery", b.delivery, 0.0), RoutePoint(d, "delivery", d.delivery, 0.0)]
+    tr = trip(pts)
+    for x in (2, 3, 4):
+        tr.reach((x, 0), float(x), tr.targets[:1])
+    seg = tr.segment((4, 0))
+    assert [(p.task.id, p.kind) for p in seg.points] == [(3, "pickup"), (3, "delivery")]
+    moves = [(4, 4, 0, 5, 5, 0), (5, 5, 0, 6, 6, 0)]
+    assert [t.id for t in tr.doomed(moves, 1.0, seg, 4.0)] == [4]
+    assert [p.task.id for p in tr.targets] == [3, 3, 2]
