@@ -6,6 +6,8 @@
     python bench/experiments.py claims experiments/results/exp1/exp1_runs.csv \
         experiments/results/exp2/exp2_runs.csv
     python bench/experiments.py claims1 experiments/results/exp1/exp1_runs.csv  # Exp. 1 only
+    python bench/experiments.py kept experiments/results/exp2/exp2_runs.csv
+        # Exp. 2: pieces delivered on time when executed / on time by the evaluator
 
 (The full summaries, every metric, are `<exp>_summary.md` beside the CSVs.)
 """
@@ -132,7 +134,31 @@ def claims_exp2(rows2: list[dict]) -> str:
     return "\n".join(out) + "\n"
 
 
+def kept(rows: list[dict]) -> str:
+    """Per point and algorithm: pieces the simulator delivered on time / pieces on time by
+    exact distances (the allocation's promise), summed over the runs, with the range over
+    single runs."""
+    by: dict[tuple, list[tuple[int, int]]] = defaultdict(list)
+    for r in rows:
+        by[(int(r["tasks"]), int(r["agents"]), r["algorithm"])].append(
+            (int(r["delivered"]), int(r["pieces_on_time"])))
+    algs = sorted({k[2] for k in by})
+    out = ["| (tasks, agents) | " + " | ".join(algs) + " |", "|---|" + "---|" * len(algs)]
+    for pt in sorted({k[:2] for k in by}):
+        cells = []
+        for a in algs:
+            runs = [(d, p) for d, p in by.get((*pt, a), []) if p]
+            d, p = sum(x for x, _ in runs), sum(y for _, y in runs)
+            cells.append(f"{d}/{p} = {d / p:.2f} (runs {min(x / y for x, y in runs):.2f}-"
+                         f"{max(x / y for x, y in runs):.2f})" if runs else "-")
+        out.append(f"| {pt} | " + " | ".join(cells) + " |")
+    return "\n".join(out)
+
+
 def main(argv: list[str]) -> int:
+    if len(argv) == 2 and argv[0] == "kept":
+        print(kept(read_csv(argv[1])))
+        return 0
     if len(argv) == 2 and argv[0] == "ratios":
         print(ratios(read_csv(argv[1])))
         return 0
