@@ -371,18 +371,17 @@ class LegPlanner:
     def _revert(self, key: int, anchor: int, tick: int) -> None:
         """A request before the robot confirmed the path it asked ahead for: if it still
         walks the old one (this asks again from the same point, or from a point the old
-        path has it at, and the new does not), the old path is its plan again."""
+        path has it at), the old path is its plan again. (Only a lost confirmation has it
+        on the new path unknown to the planner; a late reply, the common case, on the old
+        one, even where the new path passes the same point.)"""
         r = self.robots[key]
         old = r.old
         if old is None:
             return
         self._drop_old(key)
         start = old.start_t
-        again = r.asked == (tick, anchor)
         on_old = last_at(old.states, anchor, tick)
-        on_new = self._last_at(r, anchor, tick)
-        if again or (on_old is not None and on_old > start
-                     and (on_new is None or on_new <= start)):
+        if r.asked == (tick, anchor) or (on_old is not None and on_old > start):
             self.release(key, start)
             self.commit(key, old, targets=False)
 
