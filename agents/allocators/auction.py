@@ -19,7 +19,6 @@ Two ways to build routes (`AllocConfig.trips`):
 """
 from __future__ import annotations
 
-import math
 import time
 
 import numpy as np
@@ -87,12 +86,6 @@ class _Auction:
         self.converged = True
         self.cores: list[AuctionCore] = []
         self.paths: dict[int, list[Task]] = {}  # the final multi-trip paths
-
-    def _eligible(self, agent, task: Task) -> bool:
-        """May the agent carry `task` on a trip of its own (cargo, footprint, capacity)?"""
-        return all(agent.carries(t.cargo) for t in task.real_tasks()) \
-            and self.reach(agent, task) \
-            and (not self.instance.params.capacity or task.request <= agent.capacity + 1e-9)
 
     def run(self, items: list[Task], stops: dict[int, Stop],
             seeded: dict[int, list[Task]] | None = None, bonus: float = 0.0) -> list[AuctionCore]:
@@ -176,8 +169,9 @@ class _Auction:
                    for a in inst.agents}
         if remaining and self.config.serve_all:
             before = len(remaining)
+            cores = {c.id: c for c in self.cores}  # (their rule: cargo, footprint, capacity)
             remaining = relocate(remaining, paths, stops, scorers, list(inst.agents),
-                                 self._eligible, self.config.max_trips)
+                                 lambda a, t: cores[a.id].eligible(t), self.config.max_trips)
             self.relocated = before - len(remaining)
         self.paths = paths
         routes: dict[int, list[RoutePoint]] = {}

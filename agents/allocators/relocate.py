@@ -40,12 +40,13 @@ def _relocate_one(task: Task, paths: dict[int, list[Task]], stops: dict[int, Sto
         if not eligible(a, task):
             continue
         path, sa = paths[a.id], scorers[a.id]
+        whole = _score(sa, path, stops[a.id])
         for i, given in enumerate(path):
             rest = path[:i] + path[i + 1:]
             taken = sa.best_insertion(rest, stops[a.id], task)
             if taken is None:
                 continue
-            loss = _score(sa, path, stops[a.id]) - _score(sa, rest, stops[a.id])
+            loss = whole - _score(sa, rest, stops[a.id])
             for b in agents:
                 if b.id == a.id or not eligible(b, given) or (
                         max_items is not None and len(paths[b.id]) >= max_items):
