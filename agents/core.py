@@ -400,6 +400,14 @@ class AuctionCore:
             if j in self.bids:
                 self.final[j] = self.bids[j][0]
 
+    def credit(self, j: int, agent: int) -> None:
+        """`j` was delivered by `agent`: final with it, over any bid or commitment (a bundle
+        that held it is released from there)."""
+        self.final[j] = agent
+        self._set(j, agent, 0.0)
+        if j in self.bundle:
+            self._release_from(self.bundle.index(j))
+
     def forget(self, member: int, keep: set[int] = frozenset()) -> bool:
         """A member is dead: release everything it had won, except the tasks in `keep`
         (delivered ones)."""

@@ -65,6 +65,7 @@ class SwarmMember(Liveness, Items):
     # items that expired while this robot held the winning bid (never settled in time):
     # item -> its real tasks' ids
     expired_held: dict[int, tuple[int, ...]] = field(default_factory=dict)
+    dropped: dict[int, Task] = field(default_factory=dict)  # items that expired unsettled
     # the bundle as last seen by `_bundle_settled`: ((item, bid), since when) per position
     _bundle_since: list[tuple[tuple, float]] = field(default_factory=list)
 
@@ -91,7 +92,8 @@ class SwarmMember(Liveness, Items):
 
     # --- inputs -----------------------------------------------------------------------------
     def on_state(self, src: int, inc: int, state: ConsensusState, delivered: list[int],
-                 now: float, split: list[int] = (), handed: list[int] = ()) -> None:
+                 now: float, split: list[int] = (), handed: list[int] = (),
+                 relayed: list[tuple[int, int]] = ()) -> None:
         peer = self.peers.get(src)
         if peer is not None and inc < peer.inc:
             return  # an older incarnation: ignored
@@ -104,7 +106,9 @@ class SwarmMember(Liveness, Items):
         peer.heard = now
         self._gossip(state.stamps, now)
         for t in delivered:
-            self.delivered.setdefault(t, src)
+            self._credit(t, src, now)
+        for t, a in relayed:
+            self._credit(t, a, now)
         news = [j for j in split if j in self.core.items and j not in self.core.final]
         if news:  # (before merging: the state may bid on their members)
             self._split(news, now)
@@ -135,8 +139,24 @@ class SwarmMember(Liveness, Items):
             {j: w for j, w in state.final.items() if w not in dead or j in kept})
 
     def _delivered_items(self) -> set[int]:
-        return {j for j, item in self.core.items.items()
+        return {j for items in (self.core.items, self.dropped) for j, item in items.items()
                 if all(t.id in self.delivered for t in item.real_tasks())}
+
+    def _credit(self, task_id: int, agent: int, now: float) -> None:
+        """`agent` delivered `task_id`: an item all of whose tasks are delivered is final with
+        its deliverer, whatever this robot believed of it (released when the deliverer was
+        declared dead before the report arrived, or expired since): robots that heard of
+        the delivery and of the death in different orders would otherwise never agree."""
+        if task_id in self.delivered:
+            return
+        self.delivered[task_id] = agent
+        for items in (self.core.items, self.dropped):
+            for j, item in list(items.items()):
+                real = item.real_tasks()
+                if self.core.final.get(j) != agent and any(t.id == task_id for t in real) \
+                        and all(self.delivered.get(t.id) == agent for t in real):
+                    self.core.credit(j, agent)
+                    self._changed(now)
 
     def _merged(self, peer: Peer) -> bool:
         """What `peer` last said was merged into the view as it still is (the view has not
@@ -156,7 +176,7 @@ class SwarmMember(Liveness, Items):
         return True
 
     def on_delivered(self, task_id: int, agent_id: int, now: float) -> None:
-        self.delivered.setdefault(task_id, agent_id)
+        self._credit(task_id, agent_id, now)
 
     def trip_done(self, pos: tuple[int, int], now: float) -> None:
         """Back to bidding from where and when the last delivery happened."""
@@ -313,6 +333,7 @@ class SwarmMember(Liveness, Items):
         for j in expired:
             if self.core.bids.get(j, (None,))[0] == self.id:
                 self.expired_held[j] = tuple(t.id for t in self.core.items[j].real_tasks())
+            self.dropped[j] = self.core.items[j]
             self.core.drop_item(j)
         return bool(expired)
 
@@ -336,6 +357,14 @@ class SwarmMember(Liveness, Items):
             return dict(self.core.z)
         return {j: w for j, w in self.core.z.items()
                 if j in final or j not in items or items[j].t_end >= now}
+
+    def deliveries(self) -> list[int]:
+        """Tasks this robot delivered (its states repeat them)."""
+        return [t for t, a in self.delivered.items() if a == self.id]
+
+    def relayed(self) -> list[tuple[int, int]]:
+        """Deliveries of members this robot believes dead, which nobody else repeats."""
+        return [(t, a) for t, a in self.delivered.items() if a in self.dead]
 
     def believed_dead(self) -> list[tuple[int, int]]:
         return sorted(self.dead.items())

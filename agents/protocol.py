@@ -32,7 +32,8 @@ def task_from_body(b: dict[str, Any]) -> Task:
 
 def state_body(state: ConsensusState, delivered: list[int], dead: list[tuple[int, int]],
                status: str, split: list[int] | tuple[int, ...] = (),
-               handed: list[int] | tuple[int, ...] = ()) -> dict[str, Any]:
+               handed: list[int] | tuple[int, ...] = (),
+               relayed: list[tuple[int, int]] | tuple = ()) -> dict[str, Any]:
     return {
         "bids": np.array([(j, w, y) for j, (w, y) in sorted(state.winners.items())],
                          dtype=BID_ROW).tobytes(),
@@ -43,6 +44,7 @@ def state_body(state: ConsensusState, delivered: list[int], dead: list[tuple[int
         "status": status,
         "split": sorted(split),
         "handed": sorted(handed),
+        "relayed": [[t, a] for t, a in sorted(relayed)],
     }
 
 
@@ -106,6 +108,7 @@ class State(Body):
     status: str
     split: list[int] = []  # groups the sender auctions member by member (SwarmMember._split)
     handed: list[int] = []  # pieces handed back, as the items they are auctioned again as
+    relayed: list[tuple[int, int]] = []  # (task, deliverer) of members the sender believes dead
 
     def problem(self) -> str | None:
         return (packed_problem(self.bids, 3, (2,), "body.bids")  # BID_ROW: the bid floats

@@ -97,13 +97,14 @@ class RobotActor(SwitchAhead):
                 self.transport.stats.dropped_malformed += 1  # not of this fleet
                 return
             m.count_state(msg.src, msg.inc, msg.seq)
-            key = (msg.inc, b["bids"], b["committed"], b["delivered"], b["split"], b["handed"])
+            key = (msg.inc, b["bids"], b["committed"], b["delivered"], b["split"], b["handed"],
+                   b["relayed"])
             if self._last.get(msg.src) == key and m.on_repeat(
                     msg.src, msg.inc, now, np.frombuffer(b["stamps"], dtype=STAMP)):
                 return  # a heartbeat: nothing to merge (and no need to build its state)
             self._last[msg.src] = key
             m.on_state(msg.src, msg.inc, message_state(msg), b["delivered"], now, b["split"],
-                       b["handed"])
+                       b["handed"], b["relayed"])
         elif msg.type == "delivery" and msg.src == msg.body["agent"]:  # only its own
             m.on_delivered(msg.body["task"], msg.body["agent"], now)
         elif msg.type == "replan" and msg.src == PLANNER:
@@ -177,8 +178,8 @@ class RobotActor(SwitchAhead):
 
     async def _publish_state(self, now: float) -> None:
         m = self.member
-        body = state_body(m.state(), [t for t, a in m.delivered.items() if a == m.id],
-                          m.believed_dead(), m.status, sorted(m.split), sorted(m.handed))
+        body = state_body(m.state(), m.deliveries(), m.believed_dead(), m.status,
+                          sorted(m.split), sorted(m.handed), m.relayed())
         try:
             await self.transport.publish("state", self.sender.encode("state", body, now))
         except TransportError as exc:

@@ -128,6 +128,35 @@ def test_a_withdrawn_token_is_a_death_only_when_the_rest_is_heard_but_not_it():
     assert member.token_verdict(3, 0, lost) == "alive"
 
 
+def test_a_delivery_heard_after_its_robot_was_declared_dead_is_credited_back():
+    """Robots that hear of a delivery and of its robot's death in different orders, or
+    only second-hand, end with the same winner for it: the deliverer."""
+    from gcbha.agents.core import ConsensusState
+
+    inst, d = world(agents=4, tasks=6)
+    members = [SwarmMember(a, inst.agents, d) for a in inst.agents]
+    for m in members:
+        m.on_tasks(list(inst.tasks), 0.0)
+    commits = settle(members, until=30.0)
+    x = next(r for r, cs in commits.items() if cs)
+    j = commits[x][0].items[0]
+    task = next(iter(members[0].core.items[j].real_tasks())).id
+    first, late, far = [m for m in members if m.id != x]
+    t = 31.0
+    first.on_delivered(task, x, t)  # the report, then the death
+    first.declare_dead(x, 0, t)
+    late.declare_dead(x, 0, t)  # the death, then the report
+    assert late.views().get(j) != x
+    late.on_delivered(task, x, t)
+    far.declare_dead(x, 0, t)  # the death, and the report never came
+    assert (first.relayed(), late.relayed(), far.relayed()) == ([(task, x)], [(task, x)], [])
+    st = first.state()
+    far.on_state(first.id, 0, ConsensusState(first.id, st.winners, st.stamps, st.final), [],
+                 t, relayed=first.relayed())
+    assert first.views()[j] == late.views()[j] == far.views()[j] == x
+    assert j in first.core.final and j in late.core.final and j in far.core.final
+
+
 def settle(members, until=40.0):
     """Step and exchange states until `until`; every commit per robot, in order."""
     commits: dict[int, list] = {m.id: [] for m in members}
