@@ -28,8 +28,11 @@ class Change(IntFlag):
     """What a message did to the receiver's view (truthy when anything changed)."""
 
     NONE = 0
-    OWN = 1  # a change its neighbours cannot know of (a reset, a release): it must speak
-    ADOPTED = 2  # it took the sender's view of some tasks: news only where the sender is not heard
+    OWN = 1  # a change its neighbours cannot know of (a release of its own bids): it must speak
+    # it took the sender's view of some tasks, or reset a task on the sender's word: news only
+    # where the sender is not heard (a reset announced at once by every receiver that made it
+    # was a fifth of a 100-robot auction's states, on a bus where all of them heard the sender)
+    ADOPTED = 2
 
 
 @dataclass(frozen=True)
@@ -324,7 +327,7 @@ class AuctionCore:
                     changed |= Change.ADOPTED
                 elif act is Action.RESET and zi is not None:
                     self._set(j, None, 0.0)
-                    changed |= Change.OWN
+                    changed |= Change.ADOPTED
         me = self.pos[i]
         own = s[me]
         np.maximum(s, msg.stamps, out=s)

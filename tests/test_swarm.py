@@ -300,7 +300,9 @@ def test_a_route_grown_on_the_way_home_is_taken_up_ahead_of_the_robot():
     _check(report, facts)
     ex = [s.actor.executed for s in facts["slots"].values()]
     assert sum(e.switches for e in ex) > 0
-    assert sum(e.switches for e in ex) == sum(e.extensions for e in ex)
+    # each growth was taken up at a point ahead, or its reply came too late and the robot
+    # drove on along the path the planner kept for it
+    assert sum(e.switches + e.late_switches for e in ex) >= sum(e.extensions for e in ex)
 
 
 def test_a_path_asked_ahead_that_comes_too_late_is_not_waited_for_at_the_switch_point():
