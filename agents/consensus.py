@@ -21,6 +21,9 @@ class Action(Enum):
     RESET = "reset"
 
 
+UPDATE, RESET, LEAVE = Action.UPDATE, Action.RESET, Action.LEAVE  # (read per row of every merge)
+
+
 def beats(y1: float, z1: int | None, y2: float, z2: int | None) -> bool:
     """Bid (y1 by z1) is better than (y2 by z2); ties go to the lower agent id."""
     if z1 is None:
@@ -33,7 +36,7 @@ def beats(y1: float, z1: int | None, y2: float, z2: int | None) -> bool:
 def action(i: int, k: int, zk: int | None, yk: float, zi: int | None, yi: float,
            gap: Gap) -> Action:
     # "newer(m)", s_km > s_im, is written gap(m) > 0 below
-    up, reset, leave = Action.UPDATE, Action.RESET, Action.LEAVE
+    up, reset, leave = UPDATE, RESET, LEAVE
     if zk == k:
         if zi == i:
             return up if beats(yk, zk, yi, zi) else leave

@@ -56,6 +56,11 @@ class ConsensusState:
             won.setdefault(w, set()).add((j, y))
         return {w: frozenset(v) for w, v in won.items()}
 
+    @cached_property
+    def stamp_list(self) -> list[float]:
+        """`stamps` as a list (a row's gaps read a few of them), made once for every receiver."""
+        return self.stamps.tolist()
+
 
 @dataclass
 class AuctionCore:
@@ -88,6 +93,7 @@ class AuctionCore:
     path: list[int] = field(default_factory=list)  # in the order they will be served
     bids: dict[int, tuple[int, float]] = field(default_factory=dict)  # task -> (z, y)
     s: np.ndarray = field(init=False)  # newest time heard of each fleet member
+    _ids: np.ndarray = field(init=False, repr=False)  # stamp position -> member id
     pos: dict[int, int] = field(init=False, repr=False)  # member id -> stamp position
     final: dict[int, int] = field(default_factory=dict)  # committed or delivered: never moves
     # per-item facts that never change: may this agent carry it, the best it could ever bid
@@ -109,6 +115,7 @@ class AuctionCore:
         if self.agent.id not in self.pos:
             raise ValueError(f"fleet: agent {self.agent.id} is not in it")
         self.s = np.full(len(self.fleet), -math.inf)
+        self._ids = np.array(self.fleet)
         if self.trips not in TRIPS:
             raise ValueError(f"trips: unknown {self.trips!r}; choose one of {', '.join(TRIPS)}")
 
@@ -299,8 +306,8 @@ class AuctionCore:
         differences are the sender's older news, and they are never read."""
         i, k = self.id, msg.sender
         changed = Change.ADOPTED if self._adopt_final(msg.final) else Change.NONE
-        s, fleet = self.s, self.fleet
-        named = actors(i, k, (fleet[n] for n in np.flatnonzero(msg.stamps > s).tolist()))
+        s = self.s
+        named = actors(i, k, self._ids[msg.stamps > s].tolist())
         theirs, mine, empty = msg.by_winner, self._won, frozenset()
         rows = set()
         for m in named:
@@ -309,7 +316,7 @@ class AuctionCore:
                 rows.update(j for j, _ in a ^ b)
         rows.difference_update(self.final)
         if rows:
-            pos, sk, si = self.pos, msg.stamps.tolist(), s.tolist()
+            pos, sk, si = self.pos, msg.stamp_list, s.tolist()
 
             def gap(m: int) -> float:  # s_km - s_im before this message (NaN: neither)
                 n = pos.get(m)
@@ -387,6 +394,8 @@ class AuctionCore:
     def _adopt_final(self, final: dict[int, int]) -> bool:
         """Final tasks override any bid; one this agent held for someone else is released
         (with every task won after it) by `_release_lost`."""
+        if final.keys() <= self.final.keys():
+            return False  # (the common case: nothing new is final)
         changed = False
         for j, w in final.items() - self.final.items():
             if j in self.final:
