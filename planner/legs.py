@@ -415,14 +415,22 @@ class LegPlanner:
         res.unpark(OLD + key)
 
     # --- legs ------------------------------------------------------------------------------
-    def holders(self, key: int, goals: Sequence[int]) -> tuple[int, ...]:
+    def holders(self, key: int, goals: Sequence[int], t0: int | None = None
+                ) -> tuple[int, ...]:
         """Robots (other than `key`) parked for good on every footprint that reaches some
-        target: while they stay, no leg through that target exists."""
+        target: while they stay, no leg through that target exists. With `t0` (a robot
+        leaving then that need not stay on its last target), only those parked there by
+        the time it could arrive at the earliest: one coming to stay later leaves it time."""
         w, res = self.world, self.reserved
-        size = self.robots[key].size
+        r = self.robots[key]
+        size = r.size
         fp = w.footprints(size)
-        owner = {c: robot_of(o) for c, o in res.parked_by.items() if robot_of(o) != key}
+        parked = {c: robot_of(o) for c, o in res.parked_by.items() if robot_of(o) != key}
         for g in goals:
+            owner = parked
+            if t0 is not None:
+                soonest = t0 + w.hfield(g, size)[r.states[-1][1]] * r.period
+                owner = {c: o for c, o in parked.items() if res.parked[c] <= soonest}
             anchors = w.anchors_over((g,), size) if size > 1 else {g}
             found: set[int] = set()
             for a in anchors:
@@ -464,7 +472,7 @@ class LegPlanner:
         t_end, here = r.states[-1]
         t0 = max(t, t_end)
         goals = tuple(goals)
-        held = self.holders(key, goals)
+        held = self.holders(key, goals, None if keep else t0)
         if held:
             self.failures += 1
             return Failure(f"target held by robot {held[0]}", held)

@@ -271,7 +271,7 @@ def lifelong(world: World, specs: list[AgentSpec], first_legs: Callable | None,
         before = lp.where(h)
         size, period = specs[h].size, specs[h].period
         dist = world.hfield(specs[h].goals[nxt[h]], size)[before[1]] * period
-        th, leg_h = leg_from(h, th)
+        th, leg_h = leg_from(h, th, hurry=True)
         if not leg_h:
             return False
         if leg_h.end - th > dist + max(AHEAD_SLACK * period, dist // 4):
@@ -282,34 +282,39 @@ def lifelong(world: World, specs: list[AgentSpec], first_legs: Callable | None,
         advance(h, leg_h, th)
         return True
 
-    def leg_from(k: int, t: int) -> tuple[int, Path | Failure]:
+    def leg_from(k: int, t: int, hurry: bool = False) -> tuple[int, Path | Failure]:
         """Agent k's leg to its next target from tick t (later for a pickup it would reach
-        long before `t_start`), and the tick it was planned from."""
+        long before `t_start`, unless it `hurry`: others wait for the cell it stands on, and
+        a robot leaving just in time kept a shared station from them for as long as its
+        next order was off), and the tick it was planned from."""
         goal, spec = specs[k].goals[nxt[k]], specs[k]
-        if just_in_time and release_of(k, nxt[k]) > t:
+        if just_in_time and not hurry and release_of(k, nxt[k]) > t:
             way = world.hfield(goal, spec.size)[lp.where(k)[1]] * spec.period
             t = max(t, release_of(k, nxt[k]) - way - JIT_MARGIN * spec.period)
         return t, lp.plan(k, (goal,), t, wait_for_goal=True)
 
-    def pass_through(k: int, leg: Path, t: int, before: tuple[int, int],
+    def pass_through(k: int, leg: Path | None, t: int, before: tuple[int, int],
                      depth: int = 0) -> bool:
         """A leg that arrives late because its target is used after it (others pass over it
-        later, and a leg must end where it may stay for good): try instead to arrive as soon
-        as the target is free, and leave it by the next leg planned at once, before anyone
-        comes by. True when that was done (both legs planned), else `leg` stands."""
+        later, and a leg must end where it may stay for good), or none at all because a
+        robot comes to stay there later (`leg` None): try instead to arrive as soon as the
+        target is free, and leave it by the next leg planned at once, before anyone comes
+        by. True when that was done (both legs planned), else `leg` stands."""
         i, spec = nxt[k], specs[k]
         if i + 1 >= len(spec.goals):
             return False
         since, here = before
         dist = world.hfield(spec.goals[i], spec.size)[here] * spec.period
-        if leg.end - max(t, since) - dist <= RELAX_AFTER * spec.period:
+        if leg is not None and leg.end - max(t, since) - dist <= RELAX_AFTER * spec.period:
             return False
-        lp.undo(k, since)
+        if leg is not None:
+            lp.undo(k, since)
         first = lp.plan(k, (spec.goals[i],), t, keep=False)
         t_next = max(first.end, release_of(k, i)) if first else 0
         # until t_next it stands on the target (unchecked by the next search: check it here;
         # reserving a wait over another's path and taking it back would free their cells)
-        if first and first.end < leg.end and lp.free_between(k, first.final, first.end, t_next):
+        if first and (leg is None or first.end < leg.end) \
+                and lp.free_between(k, first.final, first.end, t_next):
             second = lp.plan(k, (spec.goals[i + 1],), t_next)
             if not second and second.holders and ahead and plan_ahead(second.holders, t):
                 second = lp.plan(k, (spec.goals[i + 1],), t_next)
@@ -325,7 +330,8 @@ def lifelong(world: World, specs: list[AgentSpec], first_legs: Callable | None,
                     advance(k, second, t_next)  # (unless it passes through its target too)
                 return True
         lp.undo(k, since)
-        lp.commit(k, leg)
+        if leg is not None:
+            lp.commit(k, leg)
         return False
 
     while events:
@@ -353,6 +359,10 @@ def lifelong(world: World, specs: list[AgentSpec], first_legs: Callable | None,
         blocked.add(k)
         where = f"target {nxt[k]} {world.xy(goal)}"
         entry = log_of(k)
+        if leg.holders and relax and pass_through(k, None, t_go, before):
+            blocked.clear()  # (they come to stay later: it is there and gone before)
+            retries[k] = deferred[k] = 0
+            continue
         if leg.holders:  # its target is held: retry when a holder moves on
             entry.held += 1
             entry.parked_holder |= any(nxt[h] >= route_len[h] for h in leg.holders if 0 <= h < n)
