@@ -15,7 +15,7 @@ pieces. Each piece not on time gets one cause, the first that applies:
 - never won: no robot ever committed it, and none held it when it expired;
 - consensus late: a robot held it when it expired, but the swarm had not settled;
 - won late: committed with an estimated delivery already after `t_end`;
-- trip abandoned: the planner found no path for its robot;
+- trip abandoned: the planner found its robot no path before the segment's deadline;
 - executed slower: committed on time by the estimate, delivered late or not at all (the
   fleet's waits, re-plans and back-offs are printed beside);
 - other: none of these (said so, never folded into another).

@@ -257,11 +257,12 @@ class RobotActor(SwitchAhead):
                     self.executed.late_departures += 1
                     hold = self.now() + early
                     planned = await self._request_plan(seg.cells, hold, deadline)
-            if planned is None:  # no way: the rest of the trip is abandoned, and said so
+            if planned is None:  # no way in time: the rest of the trip is abandoned, said so
                 for point in trip.abandon():
                     self.executed.events.append({"task": point.task.id, "kind": "abandoned",
                                                  "t": self.now()})
-                log.warning("robot %s: no path to %s; trip abandoned", m.id, seg.cells)
+                log.warning("robot %s: no path to %s before its deadline (t=%.1f); trip "
+                            "abandoned", m.id, seg.cells, deadline)
                 break
             moves, tick = planned
             self.executed.tick = tick

@@ -121,7 +121,8 @@ def build_report(instance: Instance, facts: RunFacts, algorithm: str, scenario_n
             abandoned = any(e["task"] == j and e["kind"] == "abandoned"
                             for a in actors.get(who, []) for e in a.events)
             reason = ("its robot died before delivering" if who in dead else
-                      "the planner found no path to it" if abandoned else
+                      "the planner found its robot no path to it before the deadline"
+                      if abandoned else
                       "committed but not delivered before the deadline" if who is not None else
                       f"handed back by robot {handed_by[j]} (it would have been late); "
                       "nobody took it in time" if j in handed_by else why[t.root])
