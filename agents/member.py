@@ -138,8 +138,13 @@ class SwarmMember(Liveness, Items):
             stamps,
             {j: w for j, w in state.final.items() if w not in dead or j in kept})
 
+    def _known_items(self):
+        """(id, item) of every item this robot heard of, those that expired unsettled too."""
+        for items in (self.core.items, self.dropped):
+            yield from items.items()
+
     def _delivered_items(self) -> set[int]:
-        return {j for items in (self.core.items, self.dropped) for j, item in items.items()
+        return {j for j, item in self._known_items()
                 if all(t.id in self.delivered for t in item.real_tasks())}
 
     def _credit(self, task_id: int, agent: int, now: float) -> None:
@@ -150,13 +155,12 @@ class SwarmMember(Liveness, Items):
         if task_id in self.delivered:
             return
         self.delivered[task_id] = agent
-        for items in (self.core.items, self.dropped):
-            for j, item in list(items.items()):
-                real = item.real_tasks()
-                if self.core.final.get(j) != agent and any(t.id == task_id for t in real) \
-                        and all(self.delivered.get(t.id) == agent for t in real):
-                    self.core.credit(j, agent)
-                    self._changed(now)
+        for j, item in self._known_items():
+            real = item.real_tasks()
+            if self.core.final.get(j) != agent and any(t.id == task_id for t in real) \
+                    and all(self.delivered.get(t.id) == agent for t in real):
+                self.core.credit(j, agent)
+                self._changed(now)
 
     def _merged(self, peer: Peer) -> bool:
         """What `peer` last said was merged into the view as it still is (the view has not
