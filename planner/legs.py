@@ -456,7 +456,8 @@ class LegPlanner:
 
     def plan(self, key: int, goals: Sequence[int], t: int, hold: int = 0,
              node_limit: int | None = None, wait_for_goal: bool = False,
-             targets: bool = True, keep: bool = True) -> Path | Failure:
+             targets: bool = True, keep: bool = True, ahead_of_stay: bool = False
+             ) -> Path | Failure:
         """The robot's leg from where it stands, leaving no earlier than tick `t`, through
         `goals` (flat cells) in order, staying put until tick `hold` first. On success it is
         reserved (and held at its end) and returned, else the robot stays held where it is.
@@ -465,14 +466,15 @@ class LegPlanner:
         the goals are no targets of the robot's (a siding): `track()` lists no arrival.
         With `keep` False the last goal need only be free on arrival, not for good: the
         caller must plan the robot on from there at once (`free_between` tells until when
-        it may stay)."""
+        it may stay). With `ahead_of_stay` (and `keep` False) robots that come to stay on a
+        goal only after the earliest arrival do not hold it (`holders`)."""
         self.calls += 1
         r = self.robots[key]
         w, res = self.world, self.reserved
         t_end, here = r.states[-1]
         t0 = max(t, t_end)
         goals = tuple(goals)
-        held = self.holders(key, goals, None if keep else t0)
+        held = self.holders(key, goals, t0 if ahead_of_stay else None)
         if held:
             self.failures += 1
             return Failure(f"target held by robot {held[0]}", held)

@@ -309,7 +309,7 @@ def lifelong(world: World, specs: list[AgentSpec], first_legs: Callable | None,
             return False
         if leg is not None:
             lp.undo(k, since)
-        first = lp.plan(k, (spec.goals[i],), t, keep=False)
+        first = lp.plan(k, (spec.goals[i],), t, keep=False, ahead_of_stay=leg is None)
         t_next = max(first.end, release_of(k, i)) if first else 0
         # until t_next it stands on the target (unchecked by the next search: check it here;
         # reserving a wait over another's path and taking it back would free their cells)
