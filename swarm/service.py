@@ -12,7 +12,8 @@ still stand where it asked from (a lost reply), and that cell stays held.
 
 With a clock, it also watches the robots' membership (`<id>.<inc>`, transport/base.py): a
 robot that leaves (its process died, or its link is cut) stops wherever it is, which its plan
-tells within a time unit. `LegPlanner.halt` holds that body for good, and the robots whose
+tells within the time its departure may have taken to be seen (a time unit, or the transport's
+`departure_lag` if longer: the whole stretch is held). `LegPlanner.halt` holds that body for good, and the robots whose
 reserved paths cross it are sent `replan` until each has asked for a new path. Nothing is
 released on a bare departure: a robot that is only cut off still drives its plan. The same
 robot back (a healed link) lifts the hold; its next request, or its restart's, replaces it.
@@ -151,8 +152,10 @@ class PlannerService:
         if rid in self._halted:
             return  # held already, and it has not asked since: it has not moved (a restart
             # that has not asked yet stands where its predecessor died)
-        tpu = self.planner.tpu
-        crossers = self.planner.halt(rid, math.ceil(now * tpu - 1e-9), slack=tpu)
+        tpu = self.planner.tpu  # (it stopped somewhere along its plan between when its
+        # departure may have happened and now: a time unit, or the transport's lag if longer)
+        slack = max(tpu, math.ceil(self.transport.departure_lag / self.time_unit * tpu))
+        crossers = self.planner.halt(rid, math.ceil(now * tpu - 1e-9), slack=slack)
         self.halts += 1
         self._halted[rid] = inc
         self._told.pop(rid, None)

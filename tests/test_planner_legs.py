@@ -109,6 +109,40 @@ def test_service_drops_a_stale_request_and_keeps_the_newer_path():
     assert lp.where(0)[1] == lp.world.flat((5, 1))
 
 
+
+def test_service_holds_a_departed_robot_along_its_plan_for_as_long_as_its_departure_lags():
+    """A departure is seen up to the transport's `departure_lag` after the robot stopped:
+    the service holds every cell its plan had it on since then, not only the last time
+    unit's."""
+    class Bus:
+        departure_lag = 0.0
+
+        def serve(self, topic, handler):
+            return self
+
+        def subscribe_messages(self, topic, handler):
+            return self
+
+        def watch_members(self, handler):
+            self.member = handler
+            return self
+
+        def cancel(self):
+            pass
+
+    def held(lag: float) -> set:
+        lp = LegPlanner(corridor(11), [agent(0, (0, 1)), agent(1, (10, 1))])
+        assert lp.plan(0, [lp.world.flat((8, 1))], 0)  # at (t, 1) for t <= 8
+        bus = Bus()
+        bus.departure_lag = lag
+        PlannerService(lp, bus, Sender("s", "planner", protocol=PROTOCOL),
+                       Decoder("s", protocol=PROTOCOL), clock=lambda: 6.0, time_unit=0.05)
+        bus.member("0.0", False)  # seen at t = 6
+        return {lp.world.xy(c) for c in lp.reserved.owner_parked[BODY]}
+
+    assert held(0.0) == {(5, 1), (6, 1), (7, 1)}  # a time unit of slack
+    assert held(0.2) == {(x, 1) for x in range(2, 8)}  # 0.2 s = 4 time units
+
 def test_release_times_hold_agents_on_their_pickups():
     inst = generate_instance(np.random.default_rng(4), 6, 6)
     targets = {a.id: [t.pickup, t.delivery] for a, t in zip(inst.agents, inst.tasks)}

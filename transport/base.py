@@ -140,6 +140,9 @@ class Transport(abc.ABC):
     name: str
     swarm: str
     stats: TransportStats
+    departure_lag: float = 0.0
+    """Wall seconds, at most, between a member's death and ``watch_members`` telling of it
+    (what a watcher must allow for when it guesses where a silent robot stopped)."""
 
     @abc.abstractmethod
     async def publish(self, topic: str, payload: bytes) -> None:

@@ -334,6 +334,10 @@ class ZenohTransport(Transport):
     share Zenoh subscribers with the other endpoints of the session.
     """
 
+    # (a killed process's token goes when its router connection drops: 15-60 ms seen on
+    # loopback with a dozen busy processes on two cores, so four times that)
+    departure_lag = 0.25
+
     def __init__(
         self,
         session: zenoh.Session,
