@@ -119,27 +119,10 @@ class Exact:
 
     def __init__(self, grid: GridMap) -> None:
         self.grid = grid
-        self._graphs: dict[int, csr_matrix] = {}
         self._fields: dict[tuple[Cell, int], np.ndarray] = {}
 
     def graph(self, size: int) -> csr_matrix:
-        g = self._graphs.get(size)
-        if g is None:
-            fits = self.grid.fits(size)
-            h, w = fits.shape
-            idx = np.arange(h * w).reshape(h, w)
-            rows, cols = [], []
-            right = fits[:, :-1] & fits[:, 1:]
-            down = fits[:-1, :] & fits[1:, :]
-            rows += [idx[:, :-1][right], idx[:-1, :][down]]
-            cols += [idx[:, 1:][right], idx[1:, :][down]]
-            r = np.concatenate(rows)
-            c = np.concatenate(cols)
-            data = np.ones(2 * len(r), dtype=np.float64)
-            g = csr_matrix((data, (np.concatenate([r, c]), np.concatenate([c, r]))),
-                           shape=(h * w, h * w))
-            self._graphs[size] = g
-        return g
+        return self.grid.move_graph(size)
 
     def anchors_covering(self, target: Cell, size: int) -> list[Cell]:
         """Anchors where a size×size footprint fits and covers `target`, nearest first."""

@@ -96,16 +96,13 @@ class GridMap:
                 out.append((nx, ny))
         return out
 
-    def distances_from(self, sources: list[Cell], size: int = 1) -> np.ndarray:
-        """Breadth-first moves of a k×k anchor from the nearest source anchor to every anchor
-        (`inf` where unreachable or where the footprint does not fit); sources that do not fit
-        are ignored. Used to place work where every footprint size can reach it."""
+    def move_graph(self, size: int = 1) -> csr_matrix:
+        """The unit-weight graph of a k×k anchor's moves (index `y * width + x`), cached."""
         from scipy.sparse import csr_matrix
-        from scipy.sparse.csgraph import dijkstra
 
-        h, w = self.height, self.width
         graph = self._graphs.get(size)
         if graph is None:
+            h, w = self.height, self.width
             fits = self.fits(size)
             idx = np.arange(h * w).reshape(h, w)
             right = fits[:, :-1] & fits[:, 1:]
@@ -115,10 +112,19 @@ class GridMap:
             graph = csr_matrix((np.ones(2 * len(r)), (np.concatenate([r, c]),
                                                       np.concatenate([c, r]))), shape=(h * w, h * w))
             self._graphs[size] = graph
+        return graph
+
+    def distances_from(self, sources: list[Cell], size: int = 1) -> np.ndarray:
+        """Breadth-first moves of a k×k anchor from the nearest source anchor to every anchor
+        (`inf` where unreachable or where the footprint does not fit); sources that do not fit
+        are ignored. Used to place work where every footprint size can reach it."""
+        from scipy.sparse.csgraph import dijkstra
+
+        h, w = self.height, self.width
         starts = sorted({y * w + x for x, y in sources if self.footprint_free((x, y), size)})
         if not starts:
             return np.full((h, w), np.inf)
-        dist = dijkstra(graph, indices=starts, unweighted=True, min_only=True)
+        dist = dijkstra(self.move_graph(size), indices=starts, unweighted=True, min_only=True)
         return dist.reshape(h, w)
 
     def free_cells(self, size: int = 1) -> list[Cell]:
