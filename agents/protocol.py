@@ -132,9 +132,11 @@ class PlanRequest(Body):
     hold_until: Finite  # stay at `start` until then first (0: no hold)
 
 
-class PlanAck(Body):  # got the path asked for at `t0`
+class PlanAck(Body):  # took up the path asked for at `t0`: these moves (absolute ticks)
     agent: int
     t0: Finite
+    moves: list[MOVE] = []  # (the observer's record of a robot killed before its summary)
+    tick: Finite = 1.0
 
 
 class PlanReply(Body):

@@ -83,7 +83,7 @@ class SwitchAhead:
             self.executed.late_switches += 1
             self._plan_ahead()
             return False
-        await self.plans.ack(at)
+        await self.plans.ack(at, *planned)
         self._taken = (planned, hold)
         self.executed.switches += 1
         return True

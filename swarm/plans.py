@@ -51,12 +51,15 @@ class PlanClient:
         return max(self.timeout * self.time_unit, PLAN_WAIT_FLOOR_S,
                    PLAN_WAIT_FACTOR * self.slowest_reply)
 
-    async def ack(self, t0: float) -> None:
+    async def ack(self, t0: float, moves: list[Move], tick: float) -> None:
         """The robot takes up the path it asked for at `t0`: the service may free what held
-        it where it asked from, and the rest of the path it walked."""
+        it where it asked from, and the rest of the path it walked; the observer learns the
+        path before the robot's next summary (should it die first, it died on this one)."""
+        body = {"agent": self.agent.id, "t0": t0, "moves": [list(m) for m in moves],
+                "tick": tick}
         try:
-            await self.transport.publish("plan_ack", self.sender.encode(
-                "plan_ack", {"agent": self.agent.id, "t0": t0}, self.clock()))
+            await self.transport.publish("plan_ack", self.sender.encode("plan_ack", body,
+                                                                        self.clock()))
         except TransportError as exc:
             log.debug("robot %s: plan_ack not sent: %s", self.agent.id, exc)
 
@@ -104,9 +107,10 @@ class PlanClient:
             if at is not None and self.clock() > at + EPS:
                 return None  # too late to take up: the service holds the cell asked from
             if reply is not None and reply.body["ok"]:
+                moves, tick = [tuple(mv) for mv in reply.body["moves"]], float(reply.body["tick"])
                 if at is None:
-                    await self.ack(t0)
-                return [tuple(mv) for mv in reply.body["moves"]], float(reply.body["tick"])
+                    await self.ack(t0, moves, tick)
+                return moves, tick
             self.executed.plan_failures += 1
             if at is not None or self.clock() + backoff > deadline:
                 return None

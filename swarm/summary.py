@@ -6,10 +6,11 @@ liveliness tokens)."""
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections import deque
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from types import MappingProxyType
-from typing import Any
+from typing import Any, NamedTuple
 
 from gcbha.agents.protocol import BODIES as ROBOT_BODIES
 from gcbha.agents.protocol import MOVE, XY
@@ -19,6 +20,8 @@ from gcbha.transport.messages import Body, Decoder, Finite, Message, Sender
 
 from .actor import RobotActor
 from .executed import Executed
+
+TAKEN_KEPT = 16  # paths taken up kept per robot incarnation (a summary comes every few)
 
 
 def summary_body(rid: int, pos: tuple[int, int], final: bool = False,
@@ -40,31 +43,48 @@ def summary_body(rid: int, pos: tuple[int, int], final: bool = False,
     return body
 
 
-def walked(body: dict, killed_at: float | None = None) -> list[tuple]:
+class Taken(NamedTuple):
+    """A path a robot took up (its `plan_ack`): from `t0` (time units), these moves."""
+
+    t0: float
+    moves: list
+    tick: float
+
+
+def walked(body: dict, killed_at: float | None = None, taken: Sequence[Taken] = ()
+           ) -> list[tuple]:
     """The moves a robot made, from its summary; for one killed at `killed_at` (time units),
-    also those of the path it was walking that it finished by then (a summary is up to
-    `summary_every` old, and the robot drove its plan until it died)."""
+    also those it made by then on the path it was walking, or on a path it took up after
+    (`taken`: a summary is up to `summary_every` old, and the robot drove its plan until it
+    died). A path taken up replaces, from its `t0`, what the robot walked before."""
     def move(m: list) -> tuple:
         return m[0], int(m[1]), int(m[2]), m[3], int(m[4]), int(m[5])
 
     moves = [move(m) for m in body["moves"]]
     if killed_at is not None:
-        done = moves[-1][3] if moves else -math.inf
-        moves += [move(m) for m in body["leg"]
-                  if done < m[3] and m[3] * body["tick"] <= killed_at + 1e-9]
+        leg, tick = body["leg"], body["tick"]
+        paths = [Taken(leg[0][0] * tick, leg, tick)] if leg else []
+        ahead: list[tuple] = []  # (end, move) with the end in time units
+        for p in sorted([*paths, *taken], key=lambda p: p.t0):
+            ahead = [e for e in ahead if e[0] <= p.t0 + 1e-9] + [(m[3] * p.tick, move(m))
+                                                                  for m in p.moves]
+        done = moves[-1][3] * tick if moves else -math.inf
+        moves += [m for end, m in ahead if done < end <= killed_at + 1e-9]
     return moves
 
 
-def stood(body: dict, killed_at: float | None = None) -> tuple[int, int]:
+def stood(body: dict, killed_at: float | None = None, taken: Sequence[Taken] = ()
+          ) -> tuple[int, int]:
     """Where the robot of this summary stands (for one killed at `killed_at`: where it died)."""
-    moves = walked(body, killed_at)
+    moves = walked(body, killed_at, taken)
     return (moves[-1][4], moves[-1][5]) if moves else (int(body["pos"][0]), int(body["pos"][1]))
 
 
-def executed_from_summary(body: dict, pieces: dict, killed_at: float | None = None) -> Executed:
+def executed_from_summary(body: dict, pieces: dict, killed_at: float | None = None,
+                          taken: Sequence[Taken] = ()) -> Executed:
     """Rebuild an actor's `Executed` record from its summary (committed points by piece)."""
     ex = Executed()
-    ex.moves = walked(body, killed_at)
+    ex.moves = walked(body, killed_at, taken)
     ex.tick = body["tick"]
     ex.events = [{"task": j, "kind": k, "t": t} for j, k, t in body["events"]]
     ex.committed = [RoutePoint(pieces[j], k, (int(x), int(y)), eta)
@@ -125,6 +145,7 @@ class Collector:
     final: set[tuple[int, int]] = field(default_factory=set)
     tokens: set[str] = field(default_factory=set)
     token_losses: list[str] = field(default_factory=list)  # tokens withdrawn, in order
+    taken: dict[tuple[int, int], deque[Taken]] = field(default_factory=dict)  # (id, inc)
 
     def on_summary(self, _topic: str, msg: Message) -> None:
         if msg.type != "summary" or msg.src != msg.body["agent"]:
@@ -135,6 +156,13 @@ class Collector:
         self.summaries[key] = msg.body
         if msg.body["final"]:
             self.final.add(key)
+
+    def on_ack(self, _topic: str, msg: Message) -> None:
+        """A robot took up a path: kept (the last few per incarnation) until the run's end."""
+        b = msg.body
+        if msg.type == "plan_ack" and msg.src == b["agent"] and b["moves"]:
+            kept = self.taken.setdefault((b["agent"], msg.inc), deque(maxlen=TAKEN_KEPT))
+            kept.append(Taken(float(b["t0"]), b["moves"], float(b["tick"])))
 
     def on_member(self, name: str, alive: bool) -> None:
         (self.tokens.add if alive else self.tokens.discard)(name)

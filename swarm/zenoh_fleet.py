@@ -139,6 +139,7 @@ class ZenohFleet:
         for topic in ("state", "delivery"):
             t.subscribe_messages(topic, self.observer.on_message)
         t.subscribe_messages("summary", self.collector.on_summary)
+        t.subscribe_messages("plan_ack", self.collector.on_ack)
         t.watch_members(self.collector.on_member)
         if not zopts.external_planner:
             self.procs.spawn("planner")
@@ -233,7 +234,8 @@ class ZenohFleet:
         for rid in victims:
             latest = self.collector.latest(rid)
             if latest is not None:
-                positions[rid] = stood(latest[1], killed_at(self.faults).get((rid, latest[0])))
+                positions[rid] = stood(latest[1], killed_at(self.faults).get((rid, latest[0])),
+                                       self.collector.taken.get((rid, latest[0]), ()))
         procs.spawn("agent", tuple(victims), inc, positions)
         for rid in victims:
             self.faults.append({"t": now, "event": "restart", "robot": rid, "inc": inc})
@@ -318,7 +320,8 @@ class ZenohFleet:
         for agent in sorted(self.instance.agents, key=lambda a: a.id):
             incs = sorted(inc for rid, inc in collector.summaries if rid == agent.id)
             executed = [executed_from_summary(collector.summaries[(agent.id, i)],
-                                              self.observer.pieces, killed.get((agent.id, i)))
+                                              self.observer.pieces, killed.get((agent.id, i)),
+                                              collector.taken.get((agent.id, i), ()))
                         for i in incs]
             alive = agent.id in live
             views = None
