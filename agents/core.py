@@ -241,13 +241,13 @@ class AuctionCore:
         while self.max_items is None or len(self.path) < self.max_items:
             path, key = self.path_tasks(), tuple(self.path)
             best: tuple[float, int, int] | None = None  # (gain, task, position)
-            order = sorted(((min(bound, lazy.get(j, bound)), j, task)
-                            for j, task, bound in self._servable()
-                            if j not in final and j not in self.fixed
-                            and j not in self.declined),
-                           key=lambda c: (-c[0], c[1]))
-            for bound, j, task in order:
-                bound += self.bonus
+            # (the best bound first, ties by id: as tuples, never compared past the id)
+            order = sorted((-min(bound, lazy.get(j, bound)), j, task)
+                           for j, task, bound in self._servable()
+                           if j not in final and j not in self.fixed
+                           and j not in self.declined)
+            for neg, j, task in order:
+                bound = self.bonus - neg
                 if best is not None and bound <= best[0]:
                     break  # no later candidate can gain more than the best found
                 bid = bids.get(j)
