@@ -259,6 +259,13 @@ def cmd_swarm(args: argparse.Namespace) -> int:
                   "collided in the moves they executed (the report's plan)", style="bold red",
                   markup=False)
         return 3
+    views = report["final_views"]
+    if any(v["winners"] != views[0]["winners"] for v in views):
+        err.print("the run went wrong: the live robots still disagree on the winners at its "
+                  f"end, t={report['stats']['end_time']:.1f} (the auction had not converged: "
+                  "a time limit cut it short, or a partition never healed)",
+                  style="bold red", markup=False)
+        return 3
     return 0
 
 

@@ -267,3 +267,12 @@ def test_the_settled_head_of_a_bundle_is_committed_and_its_tail_goes_back():
     assert commit is not None and commit.items == [bundle[0]]
     assert all(m.core.bids.get(j, (None,))[0] != agent.id for j in bundle[1:])
     assert m.dirty  # the tail given up is announced at once
+
+
+def test_a_run_cut_short_before_the_robots_agree_says_it_went_wrong(capsys):
+    """A time limit that ends the run mid-auction leaves the live robots' views apart: that
+    is an error on the terminal and in the exit status, not a quiet report."""
+    code = cli_main(["swarm", "--agents", "12", "--tasks", "30", "--quiet", "--time-limit",
+                     "1", "--scenario", "lossy-30"])
+    assert code == 3
+    assert "the live robots still disagree" in capsys.readouterr().err
