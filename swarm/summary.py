@@ -73,6 +73,12 @@ def walked(body: dict, killed_at: float | None = None, taken: Sequence[Taken] = 
     return moves
 
 
+def robot_tick(body: dict, taken: Sequence[Taken] = ()) -> float:
+    """Time units per tick of a robot's moves: its summary's, or (a summary sent before the
+    robot had a path says 1) that of a path it took up."""
+    return taken[-1].tick if taken and not (body["moves"] or body["leg"]) else body["tick"]
+
+
 def stood(body: dict, killed_at: float | None = None, taken: Sequence[Taken] = ()
           ) -> tuple[int, int]:
     """Where the robot of this summary stands (for one killed at `killed_at`: where it died)."""
@@ -85,7 +91,7 @@ def executed_from_summary(body: dict, pieces: dict, killed_at: float | None = No
     """Rebuild an actor's `Executed` record from its summary (committed points by piece)."""
     ex = Executed()
     ex.moves = walked(body, killed_at, taken)
-    ex.tick = body["tick"]
+    ex.tick = robot_tick(body, taken)
     ex.events = [{"task": j, "kind": k, "t": t} for j, k, t in body["events"]]
     ex.committed = [RoutePoint(pieces[j], k, (int(x), int(y)), eta)
                     for j, k, x, y, eta in body["committed"] if j in pieces]

@@ -2,7 +2,7 @@
 two summaries is placed where the paths it took up had it when it died."""
 from __future__ import annotations
 
-from gcbha.swarm.summary import Collector, PROTOCOL, Taken, stood, walked
+from gcbha.swarm.summary import Collector, PROTOCOL, Taken, executed_from_summary, stood, walked
 from gcbha.transport.messages import Decoder, Sender
 
 
@@ -30,8 +30,11 @@ def test_a_path_taken_up_after_the_last_summary_replaces_the_leg_from_its_start(
     assert stood(b, 3.0, taken) == (3, 2)
     # the path of the summary itself acknowledged again changes nothing
     assert stood(b, 3.0, [Taken(0.0, RIGHT, 0.5)]) == (6, 0)
-    # a robot killed before its first summary with moves: only what it took up
-    assert stood(body([], [], tick=1.0), 3.0, taken) == (3, 2)
+    # a robot killed before its first summary with moves: only what it took up, at its tick
+    early = {**body([], [], tick=1.0), "events": [], "committed": [], "plan_failures": 0}
+    assert stood(early, 3.0, taken) == (3, 2)
+    ex = executed_from_summary(early, {}, 3.0, taken)
+    assert ex.tick == 0.5 and ex.moves[-1][3] * ex.tick == 3.0
 
 
 def test_the_collector_keeps_a_robots_own_acknowledgements_only():
