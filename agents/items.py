@@ -4,6 +4,7 @@ the robot that would deliver them late (mixed into `SwarmMember`, whose fields t
 from __future__ import annotations
 
 from collections.abc import Callable
+from itertools import groupby
 
 from gcbha.planner.distance import Estimator
 from gcbha.scenarios.model import Agent, Task
@@ -16,6 +17,11 @@ from .swarm_config import SwarmConfig
 from .tasks import group
 
 Reach = Callable[[Agent, Task], bool]  # can the agent's footprint reach every point of an item
+
+
+def release(task: Task) -> float:
+    """When an order (a piece: its order's) is released online."""
+    return task.t_start
 
 
 class Items:
@@ -43,7 +49,13 @@ class Items:
             self.tasks[t.id] = t
         if self.config.serve_all and self.config.trips == "multi":
             self.core.bonus = SERVE_BONUS * max(t.value for t in self.tasks.values())
-        items = self._group(real) if self.config.algorithm == "gcbha" else real
+        if self.config.algorithm != "gcbha":
+            items = real
+        elif self.config.online:  # (one group per release: what every robot hears alike)
+            items = [i for _, batch in groupby(sorted(real, key=release), key=release)
+                     for i in self._group(list(batch))]
+        else:
+            items = self._group(real)
         self.core.add_items(items)
         self._changed(now)
 

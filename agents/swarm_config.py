@@ -34,6 +34,12 @@ class SwarmConfig:
     # arriving (online) keep views moving: on a lossy link whole views were never equal
     # for `quiet`, and nobody committed anything (lossy-30, 10 robots: 1 of 48 pieces)
     settle: str = "view"
+    # orders arrive at their release times (`t_start`): Alg. 3 groups only the orders released
+    # together, the batches every robot hears alike however many announcements it missed
+    # (grouping whatever one announcement brought a robot made robots that had missed a
+    # release auction different items, which nobody could settle: lossy-30, 30 robots,
+    # online, most heads held back by peers that did not know the item)
+    online: bool = False
     # multi-trip: every gain is raised by SERVE_BONUS × the largest order value, so that an
     # order a robot can serve on time is won even where it costs the route some score (the
     # allocator's last auction does the same for its leftovers; a swarm has no "last")

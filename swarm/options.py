@@ -47,7 +47,7 @@ class SwarmOptions:
         return SwarmConfig(self.algorithm, self.request_group or instance.params.request_group,
                            self.group_bid, instance.params.lam, instance.params.capacity,
                            self.quiet, self.rebroadcast, self.dead_after, relay=self.relay,
-                           settle="bundle" if self.online else "view")
+                           settle="bundle" if self.online else "view", online=self.online)
 
     def freshness(self, clock: Callable[[], float | None]) -> Freshness:
         """A receiver's replay and skew check: a message stamped more than twice dead-after

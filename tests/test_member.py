@@ -305,3 +305,27 @@ def test_a_piece_handed_back_is_auctioned_again_by_every_robot_but_its_last_hold
     assert list(two.core.items[new].real_tasks()) == [piece]
     two.step(2.5)
     assert new in two.core.bundle
+
+
+def test_online_robots_that_missed_a_release_still_group_the_orders_alike():
+    """Online, a robot that missed the announcement of one release hears its orders with the
+    next release's: grouping by release, it auctions the same groups and pieces as a robot
+    that heard each release on its own (grouping whatever one announcement brought, the
+    two held different items, and neither could settle them)."""
+    inst, d = world(agents=4, tasks=12)
+    tasks = [replace(t, t_start=0.0 if n % 2 else 5.0, t_end=t.t_end + 5.0)
+             for n, t in enumerate(inst.tasks)]
+    first = [t for t in tasks if t.t_start == 0.0]
+
+    def items(online: bool) -> tuple[set, set]:
+        cfg = SwarmConfig(request_group=400.0, online=online)
+        both, apart = (SwarmMember(a, inst.agents, d, cfg) for a in inst.agents[:2])
+        both.on_tasks(tasks, 5.0)  # (missed the release at 0)
+        apart.on_tasks(first, 0.0)
+        apart.on_tasks(tasks, 5.0)
+        return set(both.core.items), set(apart.core.items)
+
+    both, apart = items(online=True)
+    assert both == apart
+    both, apart = items(online=False)
+    assert both != apart  # (what grouping per announcement made of it)
