@@ -205,6 +205,7 @@ def cmd_swarm(args: argparse.Namespace) -> int:
     from gcbha.transport.faults import FaultConfigError
 
     from .options import ZenohOptions
+    from .outcome import live_robots_agree
     from .scenario import ScenarioError
     from .zenoh_fleet import SwarmStartError
 
@@ -259,8 +260,7 @@ def cmd_swarm(args: argparse.Namespace) -> int:
                   "collided in the moves they executed (the report's plan)", style="bold red",
                   markup=False)
         return 3
-    views = report["final_views"]
-    if any(v["winners"] != views[0]["winners"] for v in views):
+    if not live_robots_agree(report):
         err.print("the run went wrong: the live robots still disagree on the winners at its "
                   f"end, t={report['stats']['end_time']:.1f} (the auction had not converged: "
                   "a time limit cut it short, or a partition never healed)",

@@ -7,10 +7,15 @@ from collections import Counter
 from typing import Any
 
 
+def live_robots_agree(report: dict) -> bool:
+    """Every live robot's final view names the same winners (the auction had converged)."""
+    views = report["final_views"]
+    return all(v["winners"] == views[0]["winners"] for v in views)
+
+
 def summarize(report: dict) -> dict[str, Any]:
     """The figures a reader checks first, from a gcbha.report/1."""
     ex, st = report["execution"], report["stats"]
-    views = report["final_views"]
     pieces_of: Counter = Counter()
     for e in ex["delivered"] + ex["missed"] + ex["open"]:
         pieces_of[e["task"]] += 1
@@ -30,7 +35,7 @@ def summarize(report: dict) -> dict[str, Any]:
         "pieces_open": len(ex["open"]),
         "delivered_twice": len(report["duplicates"]),
         "conflicts": st["conflicts"],
-        "live_robots_agree": all(v["winners"] == views[0]["winners"] for v in views),
+        "live_robots_agree": live_robots_agree(report),
         "first_consensus_at": None if consensus is None else round(consensus, 1),
         "total_score": round(st["total_score"], 1),
         "path_length_predicted": round(ex["predicted_length"]),
