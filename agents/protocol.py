@@ -149,10 +149,12 @@ class PlanReply(Body):
 
 
 class Replan(Body):
-    """The planner to robots whose reserved paths cross a robot that went silent (a body it
-    holds now), each with the time it did: stop before it and ask again."""
+    """The planner to robots whose reserved paths cross a robot standing where its plan did
+    not have it (or a body it holds now), each with the time it was seen, and in `due` the
+    first time each path meets it: stop before it and ask again."""
 
     robots: list[tuple[int, Finite]]
+    due: list[tuple[int, Finite]] = []  # (none from an older planner: stop at once)
 
 
 BODIES: Mapping[str, type[Body]] = MappingProxyType({

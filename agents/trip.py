@@ -185,6 +185,24 @@ class Trip:
                 return (int(x0), int(y0)), t_dep * tick
         return None
 
+    def stop_point(self, moves: list[Move], tick: float, goal: list[RoutePoint], now: float,
+                   after: float, due: float) -> tuple[Cell, float] | None:
+        """Where a robot walking `moves`, told at `now` that its path meets a robot in the
+        way at `due`, takes up a new path instead of stopping at once: the switch point no
+        earlier than `after` (the planner hears of it first), left before `due` (should no
+        new path come, it waits there, clear of the robot in the way) and before it reaches
+        the walk's next point `goal[0]` (the new path is asked for the points still ahead).
+        None: no such point, it stops where it stands."""
+        point = self.switch_point(moves, tick, after)
+        if point is None or point[1] > due - tick + EPS:
+            return None
+        if goal:
+            for _, _, _, t_arr, x1, y1 in moves:
+                if t_arr * tick > now + EPS and self.agent.covers((int(x1), int(y1)),
+                                                                   goal[0].pos):
+                    return point if point[1] < t_arr * tick - EPS else None
+        return point
+
     def give_up(self, goal: list[RoutePoint]) -> list[RoutePoint]:
         """The points of a segment its path ended short of: dropped from the trip."""
         missed = list(goal)

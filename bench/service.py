@@ -50,8 +50,8 @@ from oldcode import argv_without_old  # (bench/ is the script's own directory)
 
 CAUSES = ("robot died", "never won", "consensus late", "won late", "trip abandoned",
           "executed slower", "other")
-COUNTERS = ("plan_failures", "plan_timeouts", "replans", "late_departures", "early_stops",
-            "extensions", "switches", "waits_away")
+COUNTERS = ("plan_failures", "plan_timeouts", "replans", "replans_ahead", "late_departures",
+            "early_stops", "extensions", "switches", "waits_away")
 
 
 def seeds(text: str) -> list[int]:

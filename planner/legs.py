@@ -110,10 +110,6 @@ class Leg:
     due: dict[int, int] = field(default_factory=dict)
     etas: list[float] = field(default_factory=list)  # time units each target is reached
 
-    @property
-    def crossers(self) -> tuple[int, ...]:
-        return tuple(sorted(self.due))
-
 
 def late(etas: Sequence[float | None], deadlines: Sequence[float | None],
          margin: float = 0.0) -> list[int]:
@@ -309,11 +305,12 @@ class LegPlanner:
         self.reserved.park(key, self.world.footprints(r.size)[anchor], t_from)
         return t_from
 
-    def halt(self, key: int, tick: int, slack: int = 0) -> list[int]:
+    def halt(self, key: int, tick: int, slack: int = 0) -> dict[int, int]:
         """The robot went silent at `tick` and stands where its plan had it from `slack` ticks
         before until then, or on the anchor it was moving to: all of that is held for good
         from `tick - slack` on, and its plan stays reserved as it was. Returns the other
-        robots whose reserved paths cross the hold from then on (sorted)."""
+        robots whose reserved paths cross the hold from then on, with the first tick each
+        is due there (`first_crossings`)."""
         r = self.robots[key]
         st, fp = r.states, self.world.footprints(r.size)
         since = max(0, tick - slack)
@@ -330,15 +327,12 @@ class LegPlanner:
         r.halted = True
         self.reserved.unpark(BODY + key)
         self.reserved.park(BODY + key, sorted(cells), since)
-        return self.crossing(key, cells, since)
-
-    def crossing(self, key: int, cells, t0: int, t1: float = INF) -> list[int]:
-        """The other robots whose reserved paths use one of `cells` at a tick in [t0, t1):
-        where `key` stands somewhere its plan did not have it, they must re-plan."""
-        return sorted(self.first_crossings(key, cells, t0, t1))
+        return self.first_crossings(key, cells, since)
 
     def first_crossings(self, key: int, cells, t0: int, t1: float = INF) -> dict[int, int]:
-        """`crossing`, with the first tick at which each of those robots is due there."""
+        """The other robots whose reserved paths use one of `cells` at a tick in [t0, t1),
+        with the first such tick of each: where `key` stands somewhere its plan did not have
+        it, they must re-plan (and stop short of it)."""
         res, NC, own = self.reserved, self.world.NC, self.robots[key].keys
         hits = {t * NC + c for t in range(t0, int(min(t1, res.horizon))) for c in cells}
         hits = {q for q in hits & res.cells if q not in own}

@@ -59,16 +59,16 @@ class RobotActor(SwitchAhead):
         self._tasks: list[asyncio.Task] = []
         self._subs: list = []
         self.leg: list[Move] = []  # the moves of the path being walked
-        self._replan = asyncio.Event()  # the planner says: a robot stopped across the path
+        self._replan = asyncio.Event()  # stop at once: the path meets a robot in the way
         self._asked_at = -float("inf")  # when the last plan request was sent
         self._trip: Trip | None = None  # the route being driven
         self._homing = False  # on the way home: nothing left on the trip
-        self._extended = False  # the walk stopped at a switch point because the route grew
+        self._extended = False  # the walk stopped at a switch point to take up a path asked ahead
         self._reports: list[list] = []  # [delivery body, repeats left]
         self._goal: list[RoutePoint] = []  # the points the walk under way has still to reach
         self._grow_after_goal = False  # the route grew: turn once the walk's points are reached
         self._switch: float | None = None  # the walk stops before a move departing then
-        self._ahead: tuple | None = None  # (cell, time, hold, request) of a path asked ahead
+        self._ahead: tuple | None = None  # (cell, time, hold, cells, request, stop), asked ahead
         self._taken: tuple | None = None  # (path, hold) taken up at the switch point
 
     # --- clock ------------------------------------------------------------------------------
@@ -110,7 +110,7 @@ class RobotActor(SwitchAhead):
         elif msg.type == "replan" and msg.src == PLANNER:
             # (a path asked for after the planner saw the robot stop already avoids it)
             if any(r == m.id and t >= self._asked_at for r, t in msg.body["robots"]):
-                self._replan.set()
+                self._replan_ahead(dict(msg.body["due"]).get(m.id))
         if m.rebuild or m.dirty:  # wake the loop only for what it must act on at once
             self._wake.set()
 
@@ -315,7 +315,7 @@ class RobotActor(SwitchAhead):
                 return hold
             if self._switch is not None and t_dep * tick >= self._switch - EPS \
                     and await self._switch_here():
-                return None  # the route grew: a new path starts here (`_plan_ahead`)
+                return None  # a new path starts here (or none: it stops here), see ahead.py
             if not await self._until(t_arr * tick):
                 return None
             self.pos = (int(x1), int(y1))

@@ -21,6 +21,7 @@ class Executed:
     late_departures: int = 0  # paths that reached a pickup early despite the departure bound
     early_stops: int = 0  # pickups reached before their start anyway (the robot stopped there)
     replans: int = 0  # walks cut short by the planner's `replan` (a robot stopped in the way)
+    replans_ahead: int = 0  # of those, at a point ahead, short of it (the rest: at once)
     extensions: int = 0  # commitments added to the route while the robot drove it
     switches: int = 0  # of those, new paths taken up at a point ahead on the walk home
     late_switches: int = 0  # paths asked ahead that came too late: it drove on along its path

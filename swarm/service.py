@@ -71,7 +71,8 @@ class PlannerService:
         self.notices = 0  # `replan` messages sent
         self._latest: dict[int, tuple[int, int]] = {}  # robot -> (incarnation, seq) served
         self._halted: dict[int, int] = {}  # robot -> the incarnation whose body is held
-        self._told: dict[int, tuple[float, int]] = {}  # robot to re-plan -> (since, sends)
+        # robot to re-plan -> (since, sends, first tick its path meets the robot in the way)
+        self._told: dict[int, tuple[float, int, int]] = {}
         self._notifier: asyncio.Task | None = None
         self._poke = asyncio.Event()  # a robot newly told to re-plan: tell it now
         self._asked: dict[int, float] = {}  # robot -> t0 of its request last served
@@ -108,7 +109,7 @@ class PlannerService:
                                    float(b.get("hold_until", 0.0)))
         now = self._now(t0)
         soon = math.ceil((now + self.notice_every_s / self.time_unit) * self.planner.tpu)
-        self._tell(leg.crossers, now, at_once=any(t <= soon for t in leg.due.values()))
+        self._tell(leg.due, now, at_once=any(t <= soon for t in leg.due.values()))
         return self._reply(agent, leg, t0)
 
     def _on_ack(self, _topic: str, msg) -> None:
@@ -121,15 +122,19 @@ class PlannerService:
         t = self.clock() if self.clock is not None else None
         return default if t is None else t
 
-    def _tell(self, robots, now: float, at_once: bool = True) -> None:
-        """Have `robots` re-plan: their paths, planned before `now`, cross a robot that
-        stands somewhere its plan did not have it. With `at_once` (one is due there within
-        the notice period) they are told now, not with the next period's notice."""
-        new = [k for k in robots if k not in self._told]
-        if not new:
+    def _tell(self, due: dict[int, int], now: float, at_once: bool = True) -> None:
+        """Have the robots of `due` re-plan: their paths, planned before `now`, cross a robot
+        that stands somewhere its plan did not have it, first at tick `due[robot]` (so each
+        can stop short of it). With `at_once` (one is due there within the notice period)
+        they are told now, not with the next period's notice."""
+        news = False
+        for k, tick in due.items():
+            told = self._told.get(k)
+            if told is None or tick < told[2]:
+                self._told[k] = (now if told is None else told[0], 0, tick)
+                news = True
+        if not news:
             return
-        for k in new:
-            self._told[k] = (now, 0)
         if at_once:
             self._poke.set()
         if self._notifier is None or self._notifier.done():
@@ -155,24 +160,28 @@ class PlannerService:
         tpu = self.planner.tpu  # (it stopped somewhere along its plan between when its
         # departure may have happened and now: a time unit, or the transport's lag if longer)
         slack = max(tpu, math.ceil(self.transport.departure_lag / self.time_unit * tpu))
-        crossers = self.planner.halt(rid, math.ceil(now * tpu - 1e-9), slack=slack)
+        due = self.planner.halt(rid, math.ceil(now * tpu - 1e-9), slack=slack)
         self.halts += 1
         self._halted[rid] = inc
         self._told.pop(rid, None)
-        self._tell(crossers, now)
+        self._tell(due, now)
 
     async def _notify(self) -> None:
         """Send `replan` to every robot told to and not heard from since, a few times."""
         while self._told:
             self._poke.clear()
-            body = {"robots": [[k, t] for k, (t, _) in sorted(self._told.items())]}
+            told = sorted(self._told.items())
+            tpu = self.planner.tpu
+            body = {"robots": [[k, t] for k, (t, _, _) in told],
+                    "due": [[k, tick / tpu] for k, (_, _, tick) in told]}
             try:
                 await self.transport.publish("replan", self.sender.encode("replan", body,
                                                                            self._now()))
                 self.notices += 1
             except TransportError:
                 pass  # closed: the swarm is ending
-            self._told = {k: (t, n + 1) for k, (t, n) in self._told.items() if n + 1 < NOTICES}
+            self._told = {k: (t, n + 1, d) for k, (t, n, d) in self._told.items()
+                          if n + 1 < NOTICES}
             try:  # (until the next period, or a robot newly told)
                 async with asyncio.timeout(self.notice_every_s):
                     await self._poke.wait()
@@ -190,7 +199,7 @@ class PlannerService:
 async def run_planner(cfg: ProcessConfig, ready: Callable[[], None] | None = None
                       ) -> dict[str, Any]:
     """The planner process of a Zenoh swarm: `PlannerService` over Zenoh until stopped."""
-    from gcbha.transport.zenoh import SharedSubscriptions, ZenohTransport
+    from gcbha.transport.zenoh import ZenohTransport
 
     opts = cfg.options
     instance = load_instance(cfg.instance)

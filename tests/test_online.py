@@ -128,6 +128,20 @@ def test_online_robots_commit_on_a_lossy_link():
     assert len(report["execution"]["delivered"]) >= 0.6 * len(real_tasks(inst))
 
 
+def test_robots_told_to_replan_stop_ahead_and_the_robot_close_behind_does_not_run_into_them():
+    """30 robots, 80 orders, seed 3, on a link losing 30 %: two robots walk one corridor
+    three ticks apart when the planner tells the first its path meets a robot in the way.
+    Stopping at once, it stood where the planner still had it driving on, and the second,
+    planned through that cell three ticks later, ran into it before any notice reached it
+    (1 conflict). Each robot told to re-plan now asks from a point ahead, short of the robot
+    in the way, so the planner holds it there before it stops."""
+    inst = generate_instance(np.random.default_rng(3), 30, 80)
+    _, extra, report = _run(inst, "lossy-30", seed=3)
+    _check(report, inst)
+    robots = [a for s in extra["slots"].values() for a in (*s.history, s.actor)]
+    assert sum(a.executed.replans_ahead for a in robots) > 0
+
+
 def test_summary_gives_throughput_on_time_share_and_pickup_latency():
     inst = _late_instance()
     _, _, report = _run(inst)

@@ -280,7 +280,7 @@ def test_a_halted_robot_is_held_where_it_stopped_beside_its_plan():
     lp = LegPlanner(corridor(11), [agent(0, (0, 1)), agent(1, (10, 1))])
     x = lp.world.flat
     assert lp.plan(0, [x((5, 1))], 0)  # at (t, t) for t <= 5, then parked on (5, 1)
-    assert lp.halt(0, 4, slack=1) == []
+    assert lp.halt(0, 4, slack=1) == {}
     body = {x((3, 1)), x((4, 1)), x((5, 1))}
     assert set(lp.reserved.owner_parked[BODY]) == body
     assert all(lp.reserved.parked[c] == 3 and lp.reserved.parked_by[c] == BODY for c in body)
@@ -297,8 +297,8 @@ def test_robots_planned_across_a_halted_robot_are_told():
     assert lp.plan(0, [x((2, 1))], 0)  # at (2, 1) from tick 2; then home again at 3..5
     assert lp.plan(0, [x((0, 1))], 3)
     assert lp.plan(1, [x((1, 1))], 0)  # planned behind robot 0: through (2, 1) at about 9
-    assert lp.halt(0, 2) == [1]  # robot 0 died on (2, 1) at tick 2
-    assert lp.halt(0, 5) == []  # (or at home, at 5: nobody's way)
+    assert list(lp.halt(0, 2)) == [1]  # robot 0 died on (2, 1) at tick 2
+    assert lp.halt(0, 5) == {}  # (or at home, at 5: nobody's way)
     assert lp.request(1, 1, 1, (9, 1), 1.0, [(1, 1)]).ok is True
     # the robot's own next request lifts its body hold: it says where it stands (and that
     # stays held until it confirms the new path, as robot 1's start does)
@@ -314,7 +314,7 @@ def test_where_a_robot_asked_from_is_held_until_it_confirms_its_path():
     x, res = lp.world.flat, lp.reserved
     assert lp.request(0, 1, 1, (0, 1), 0.0, [(4, 1)]).ok
     assert not res.free(x((0, 1)), 30)
-    assert lp.halt(0, 2) == [] and set(res.owner_parked[BODY]) == {x((0, 1)), x((2, 1)),
+    assert lp.halt(0, 2) == {} and set(res.owner_parked[BODY]) == {x((0, 1)), x((2, 1)),
                                                                    x((3, 1))}
     lp.resume(0)
     assert set(res.owner_parked[BODY]) == {x((0, 1))}
@@ -422,17 +422,21 @@ def test_a_robot_due_soon_where_one_stopped_is_told_at_once():
                                  bus, Sender("s", "planner", protocol=PROTOCOL),
                                  Decoder("s", protocol=PROTOCOL), notice_every_s=1.0)
         t0 = asyncio.get_running_loop().time()
-        service._tell([0], 0.0)
+        tpu = service.planner.tpu
+        service._tell({0: 10 * tpu}, 0.0)
         await asyncio.sleep(0.3)
-        service._tell([1], 0.3, at_once=at_once)
+        service._tell({1: 4 * tpu}, 0.3, at_once=at_once)
+        service._tell({0: 12 * tpu}, 0.3)  # (no news: robot 0 is due sooner already)
         await asyncio.sleep(1.1)
         await service.close()
         dec = Decoder("s", protocol=PROTOCOL)
-        return [(round(t - t0, 6), [r for r, _ in dec.decode(p).body["robots"]])
-                for t, p in bus.sent]
+        return [(round(t - t0, 6), [r for r, _ in body["robots"]], dict(body["due"]))
+                for t, p in bus.sent for body in (dec.decode(p).body,)]
 
-    assert run_virtual(scenario(True)) == [(0.0, [0]), (0.3, [0, 1]), (1.3, [0, 1])]
-    assert run_virtual(scenario(False)) == [(0.0, [0]), (1.0, [0, 1])]
+    both = {0: 10.0, 1: 4.0}  # (each robot with the time its path meets the robot in the way)
+    assert run_virtual(scenario(True)) == [(0.0, [0], {0: 10.0}), (0.3, [0, 1], both),
+                                           (1.3, [0, 1], both)]
+    assert run_virtual(scenario(False)) == [(0.0, [0], {0: 10.0}), (1.0, [0, 1], both)]
 
 
 def test_a_path_asked_for_ahead_keeps_the_old_one_reserved_until_the_robot_confirms():

@@ -147,15 +147,18 @@ def test_robots_plan_around_a_robot_that_died_on_its_way(seed):
     """Robots die mid-walk (crash-walking, 20 robots): each body stays where it stopped,
     and the conflict count holds it there to the end. The planner holds it too, and robots
     whose paths it had reserved across a body were told to re-plan, so nobody drives over
-    it. (On these seeds some robot's path crossed a body.)"""
+    it. (On these seeds some robot's path crossed a body, far enough ahead that the robot
+    asked for its new path from a point ahead, short of the body, rather than stopping at
+    once where the planner still had it driving on.)"""
     inst, facts, report = _run("crash-walking", seed, n_agents=20, n_tasks=40)
     _check(report, facts)
     crashes = [f for f in report["faults"] if f["event"] == "crash"]
     service = facts["planner"]
     assert len(crashes) == 3 and service.halts >= 3  # (shutdown may add more)
     assert service.notices > 0
-    assert sum(a.executed.replans for s in facts["slots"].values()  # someone was on
-               for a in (*s.history, s.actor)) > 0  # its way across a body, and re-planned
+    robots = [a for s in facts["slots"].values() for a in (*s.history, s.actor)]
+    assert sum(a.executed.replans for a in robots) > 0  # someone was on its way across a
+    assert sum(a.executed.replans_ahead for a in robots) > 0  # body, and re-planned ahead
 
 
 @pytest.mark.parametrize("name", ["lossy-30", "crash-3"])

@@ -137,6 +137,31 @@ def test_a_new_path_is_taken_up_where_the_walk_stands_when_a_move_departs():
     assert t.switch_point(moves, 0.5, 3.5) is None
 
 
+def test_a_robot_told_to_replan_stops_ahead_short_of_the_robot_in_the_way():
+    """Told at `now` that its path meets a robot in the way at `due`, a robot walks on to a
+    switch point no earlier than the lead the planner needs, left before `due` and before
+    the walk's next point (the new path is asked for the points still ahead); with no such
+    point it stops at once (None)."""
+    a = task(1, (6, 0), (6, 3))
+    moves = [(2 * k, k, 0, 2 * k + 2, k + 1, 0) for k in range(6)]  # (0, 0) -> (6, 0)
+    t = trip(route(a))
+    goal = list(t.targets)
+    assert t.stop_point(moves, 0.5, goal, 0.0, 1.0, due=5.0) == ((1, 0), 1.0)
+    assert t.stop_point(moves, 0.5, goal, 0.0, 2.0, due=5.0) == ((2, 0), 2.0)
+    # left before `due`: the switch at (4, 0) leaves at 4.0, and the robot in the way is
+    # met at 4.0 (a switch there would stand on the cell as it comes)
+    assert t.stop_point(moves, 0.5, goal, 0.0, 3.5, due=4.0) is None
+    assert t.stop_point(moves, 0.5, goal, 0.0, 3.5, due=4.5) == ((4, 0), 4.0)
+    # the pickup at (6, 0) is reached at 6.0: the last switch before it leaves (5, 0) at 5.0
+    assert t.stop_point(moves, 0.5, goal, 0.0, 4.5, due=9.0) == ((5, 0), 5.0)
+    assert t.stop_point(moves, 0.5, goal, 0.0, 5.5, due=9.0) is None
+    # a cell of the next point passed before now is not where it is reached: the way back
+    back = moves + [(12 + 2 * k, 6 - k, 0, 14 + 2 * k, 5 - k, 0) for k in range(4)]
+    on_back = [RoutePoint(a, "delivery", (2, 0), 0.0)]
+    assert t.stop_point(back, 0.5, on_back, 3.0, 3.5, due=20.0) == ((4, 0), 4.0)
+    assert t.stop_point(back, 0.5, on_back, 3.0, 8.5, due=20.0) == ((3, 0), 9.0)  # (at 10.0)
+
+
 def test_pieces_a_later_segment_cannot_make_in_time_are_given_up():
     """The planned path of the first segment ends later than hoped: the lower bound on
     travel after it says the third piece's delivery comes after its deadline, so it leaves
