@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 
 from gcbha.agents.swarm_config import RELAY_MODES
-from gcbha.agents.protocol import LAUNCHER, PLANNER
+from gcbha.agents.protocol import LAUNCHER
 from gcbha.scenarios.formats import load_instance
 from gcbha.transport.freshness import Freshness
 from gcbha.transport.messages import Decoder, Message, Sender

@@ -26,13 +26,14 @@ import time
 from collections.abc import Callable
 from typing import Any
 
+from gcbha.agents.protocol import PLANNER
 from gcbha.planner.legs import Leg, LegPlanner, footprint_zone
 from gcbha.planner.world import World
 from gcbha.scenarios.formats import load_instance
 from gcbha.scenarios.model import Instance
 from gcbha.transport.base import TransportError, parse_token
 
-from .process import (PLANNER, Control, ProcessConfig, StopSignals, close_session,
+from .process import (Control, ProcessConfig, StopSignals, close_session,
                       open_session)
 from .summary import make_decoder, make_sender
 

@@ -41,14 +41,14 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from gcbha.agents.protocol import LAUNCHER
+from gcbha.agents.protocol import LAUNCHER, PLANNER
 from gcbha.scenarios.formats import save_instance
 from gcbha.scenarios.model import Instance
 from gcbha.transport.base import member_token, parse_token
 
 from .options import SwarmOptions, ZenohOptions, wall_dead_after, with_credentials
 from .procs import Processes, auto_agents_per_process, zenoh_mode
-from .process import PLANNER, ProcessConfig
+from .process import ProcessConfig
 from .report import RobotRecord, RunFacts
 from .run import Observer, ProgressFn, real_tasks, run
 from .scenario import Crash, Scenario
