@@ -47,6 +47,7 @@ class ConsensusState:
     winners: dict[int, tuple[int, float]]  # task -> (winner, bid); absent = no winner
     stamps: np.ndarray
     final: dict[int, int] = field(default_factory=dict)  # task -> agent
+    _reads: list[int] = field(default_factory=lambda: [0], compare=False, repr=False)
 
     @cached_property
     def by_winner(self) -> dict[int, frozenset[tuple[int, float]]]:
@@ -55,6 +56,17 @@ class ConsensusState:
         for j, (w, y) in self.winners.items():
             won.setdefault(w, set()).add((j, y))
         return {w: frozenset(v) for w, v in won.items()}
+
+    def shared_by_winner(self) -> dict[int, frozenset[tuple[int, float]]] | None:
+        """`by_winner` from the second receiver of this state on, else None: it costs a few
+        passes over the rows, which pays only when receivers share it (one transport hands a
+        broadcast to every robot it reaches as one object; a robot process alone on its
+        session is the only reader of what it decodes)."""
+        if "by_winner" not in self.__dict__:
+            self._reads[0] += 1
+            if self._reads[0] < 2:
+                return None
+        return self.by_winner
 
     @cached_property
     def stamp_list(self) -> list[float]:
@@ -308,12 +320,18 @@ class AuctionCore:
         changed = Change.ADOPTED if self._adopt_final(msg.final) else Change.NONE
         s = self.s
         named = actors(i, k, self._ids[msg.stamps > s].tolist())
-        theirs, mine, empty = msg.by_winner, self._won, frozenset()
-        rows = set()
-        for m in named:
-            a, b = theirs.get(m, empty), mine.get(m, empty)
-            if a or b:
-                rows.update(j for j, _ in a ^ b)
+        theirs, mine, empty = msg.shared_by_winner(), self._won, frozenset()
+        rows: set[int] = set()
+        if theirs is not None:
+            for m in named:
+                a, b = theirs.get(m, empty), mine.get(m, empty)
+                if a or b:
+                    rows.update(j for j, _ in a ^ b)
+        elif named:  # (the same rows, by one pass over the sender's)
+            winners, bids, names = msg.winners, self.bids, set(named)
+            rows = {j for j, zy in winners.items() if zy[0] in names and bids.get(j) != zy}
+            for m in named:
+                rows.update(j for j, y in mine.get(m, empty) if winners.get(j) != (m, y))
         rows.difference_update(self.final)
         if rows:
             pos, sk, si = self.pos, msg.stamp_list, s.tolist()
