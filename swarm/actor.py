@@ -24,7 +24,7 @@ from gcbha.agents.protocol import (LAUNCHER, PLANNER, STAMP, message_state, stat
 from gcbha.agents.tasks import RoutePoint
 from gcbha.agents.trip import EPS, OPEN_LEG, Cell, Move, Trip
 
-from .ahead import SwitchAhead
+from .ahead import Ahead, SwitchAhead
 from .executed import Executed
 from .plans import PlanClient
 
@@ -68,7 +68,7 @@ class RobotActor(SwitchAhead):
         self._goal: list[RoutePoint] = []  # the points the walk under way has still to reach
         self._grow_after_goal = False  # the route grew: turn once the walk's points are reached
         self._switch: float | None = None  # the walk stops before a move departing then
-        self._ahead: tuple | None = None  # (cell, time, hold, cells, request, stop), asked ahead
+        self._ahead: Ahead | None = None  # the path asked for ahead
         self._taken: tuple | None = None  # (path, hold) taken up at the switch point
 
     # --- clock ------------------------------------------------------------------------------

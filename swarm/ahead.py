@@ -16,8 +16,9 @@ from __future__ import annotations
 
 import asyncio
 from collections.abc import Callable
+from dataclasses import dataclass
 
-from gcbha.agents.trip import EPS, OPEN_LEG, Move, Trip
+from gcbha.agents.trip import EPS, OPEN_LEG, Cell, Move, Trip
 
 from .executed import Executed
 from .plans import PlanClient
@@ -26,6 +27,18 @@ from .plans import PlanClient
 # least SWITCH_FLOOR time units: the planner must know before the robot turns there
 SWITCH_LEAD = 2.0
 SWITCH_FLOOR = 0.5
+
+
+@dataclass
+class Ahead:
+    """A path asked for from `cell` at time `at` on the path the robot walks."""
+
+    cell: Cell
+    at: float
+    hold: float  # it stays on `cell` until then first
+    cells: list[Cell]  # what it was asked through (the segment from `cell`, as it was then)
+    request: asyncio.Task
+    stop: bool  # a replan: at `cell` the robot stops, new path or not
 
 
 class SwitchAhead:
@@ -38,7 +51,7 @@ class SwitchAhead:
     _goal: list
     _tasks: list[asyncio.Task]
     _switch: float | None  # the walk stops before a move departing then
-    _ahead: tuple | None  # (cell, time, hold, cells, request, stop) of a path asked ahead
+    _ahead: Ahead | None  # the path asked for ahead
     _replan: asyncio.Event  # stop at once: the path meets a robot in the way
     _taken: tuple | None  # (path, hold) taken up at the switch point
     _extended: bool  # the walk stopped at a switch point to take up a path asked ahead
@@ -65,15 +78,15 @@ class SwitchAhead:
         """The planner says the path meets a robot in the way at `due` (None: not said):
         stop at a point ahead, short of it (`Trip.stop_point`), or at once if there is none."""
         pending, trip, now = self._ahead, self._trip, self.now()
-        if pending is not None and pending[5] and due is not None \
-                and pending[1] <= due - self.executed.tick + EPS:
+        if pending is not None and pending.stop and due is not None \
+                and pending.at <= due - self.executed.tick + EPS:
             return  # stopping ahead of it already
         point = None
         if due is not None and trip is not None and self.leg:
             point = trip.stop_point(self.leg, self.executed.tick, self._goal, now,
                                     now + self._lead(), due)
         if pending is not None:
-            pending[4].cancel()
+            pending.request.cancel()
             self._ahead = self._switch = None
             self._extended = False
         if point is None or not self._ask_ahead(point, stop=True):
@@ -92,11 +105,11 @@ class SwitchAhead:
         task = asyncio.create_task(self.plans.request(cell, seg.cells, hold, deadline, at))
         self._tasks.append(task)
         self._switch, self._extended = at, True
-        self._ahead = (cell, at, hold, seg.cells, task, stop)
+        self._ahead = Ahead(cell, at, hold, seg.cells, task, stop)
         return True
 
     def _stopping(self) -> bool:
-        return self._ahead is not None and self._ahead[5]
+        return self._ahead is not None and self._ahead.stop
 
     async def _switch_here(self) -> bool:
         """At the switch point: whether the path asked for ahead came before the switch time
@@ -105,8 +118,8 @@ class SwitchAhead:
         planner keeps that path reserved until the robot confirms another, and a robot
         stopping here would stand where nobody expects it if the request never came. A robot
         told to re-plan stops here all the same (True, with no path taken up)."""
-        cell, at, hold, cells, task, stop = self._ahead
-        self._ahead = self._switch = None
+        ahead, self._ahead, self._switch = self._ahead, None, None
+        cell, at, task, stop = ahead.cell, ahead.at, ahead.request, ahead.stop
         planned = None
         if self.pos == cell:
             try:
@@ -118,7 +131,7 @@ class SwitchAhead:
             self.executed.replans += 1
             self.executed.replans_ahead += 1
         seg = self._trip.segment(cell) if self._trip is not None else None
-        if planned is None or self.now() > at + EPS or seg is None or seg.cells != cells:
+        if planned is None or self.now() > at + EPS or seg is None or seg.cells != ahead.cells:
             task.cancel()
             if stop:
                 return True
@@ -127,7 +140,7 @@ class SwitchAhead:
             self._plan_ahead()
             return False
         await self.plans.ack(at, *planned)
-        self._taken = (planned, hold)
+        self._taken = (planned, ahead.hold)
         self.executed.switches += not stop
         return True
 
@@ -135,7 +148,7 @@ class SwitchAhead:
         """The path taken up at the switch point, with its hold; None when the walk was cut
         short before it (a replan: the robot asks again from where it stands)."""
         if self._ahead is not None:
-            self._ahead[4].cancel()
+            self._ahead.request.cancel()
             self._ahead = self._switch = None
         taken, self._taken = self._taken, None
         return taken
