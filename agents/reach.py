@@ -29,7 +29,7 @@ class Reach:
         """Component label of every anchor (y, x); -1 where the footprint does not fit."""
         lab = self._labels.get(size)
         if lab is None:
-            _, comp = connected_components(self._exact.graph(size), directed=False)
+            _, comp = connected_components(self.grid.move_graph(size), directed=False)
             fits = self.grid.fits(size)
             lab = np.where(fits.ravel(), comp, -1).reshape(fits.shape)
             self._labels[size] = lab

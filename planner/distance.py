@@ -9,8 +9,6 @@ import math
 from typing import Protocol
 
 import numpy as np
-from scipy.sparse import csr_matrix
-from scipy.sparse.csgraph import dijkstra
 
 from gcbha.scenarios.grid import Cell, GridMap
 from gcbha.scenarios.warehouse import Layout
@@ -110,19 +108,14 @@ class ShelfAware:
 
 
 class Exact:
-    """Breadth-first distance fields on the grid, one per (target, footprint size), cached.
-
-    A field is computed by scipy's Dijkstra on the unit-weight move graph of that footprint,
-    from every anchor whose footprint covers the target (a multi-source search)."""
+    """Breadth-first distance fields on the grid, one per (target, footprint size), cached:
+    `GridMap.distances_from` every anchor whose footprint covers the target."""
 
     name = "exact"
 
     def __init__(self, grid: GridMap) -> None:
         self.grid = grid
         self._fields: dict[tuple[Cell, int], np.ndarray] = {}
-
-    def graph(self, size: int) -> csr_matrix:
-        return self.grid.move_graph(size)
 
     def anchors_covering(self, target: Cell, size: int) -> list[Cell]:
         """Anchors where a size×size footprint fits and covers `target`, nearest first."""
@@ -140,12 +133,7 @@ class Exact:
         key = (target, size)
         f = self._fields.get(key)
         if f is None:
-            sources = [y * self.grid.width + x for x, y in self.anchors_covering(target, size)]
-            if not sources:
-                f = np.full((self.grid.height, self.grid.width), np.inf)
-            else:
-                f = dijkstra(self.graph(size), indices=sources, unweighted=True, min_only=True)
-                f = f.reshape(self.grid.height, self.grid.width)
+            f = self.grid.distances_from(self.anchors_covering(target, size), size)
             f.setflags(write=False)
             self._fields[key] = f
         return f

@@ -10,7 +10,6 @@ from dataclasses import dataclass
 from math import gcd
 
 import numpy as np
-from scipy.sparse.csgraph import dijkstra
 
 from gcbha.scenarios.grid import Cell, GridMap
 
@@ -162,8 +161,7 @@ class World:
             if size == 1:
                 f = self.hfield(anchor, 1)
             else:
-                d = dijkstra(self.exact.graph(size), indices=[anchor], unweighted=True,
-                             min_only=True)
+                d = self.grid.distances_from([self.xy(anchor)], size)
                 f = np.where(np.isinf(d), INF, d).astype(np.int64).ravel().tolist()
             self._afield[key] = f
         return f
