@@ -27,6 +27,13 @@ from .plans import PlanClient
 # least SWITCH_FLOOR time units: the planner must know before the robot turns there
 SWITCH_LEAD = 2.0
 SWITCH_FLOOR = 0.5
+# a reply is in time if it is there when the robot stands on the switch point, at most half
+# a tick after the switch time (a robot that leaves a cell that late is within the tick its
+# plan has it there), or on the wall clock as late as its loop may wake after the time it
+# slept until: a strict test took up no path asked ahead over Zenoh (583 came "late" and none
+# in time, so robots walked home and back), and a loop that wakes late walks every move late
+SWITCH_SLACK = 0.5  # ticks
+LOOP_LAG_S = 0.05  # loop seconds
 
 
 @dataclass
@@ -102,11 +109,15 @@ class SwitchAhead:
         leave = trip.departure(cell, seg)
         hold = leave if leave > at else 0.0
         deadline = seg.deadline if seg.deadline is not None else at + OPEN_LEG
-        task = asyncio.create_task(self.plans.request(cell, seg.cells, hold, deadline, at))
+        task = asyncio.create_task(self.plans.request(cell, seg.cells, hold, deadline, at,
+                                                      slack=self._slack()))
         self._tasks.append(task)
         self._switch, self._extended = at, True
         self._ahead = Ahead(cell, at, hold, seg.cells, task, stop)
         return True
+
+    def _slack(self) -> float:
+        return max(SWITCH_SLACK * self.executed.tick, LOOP_LAG_S / self.time_unit)
 
     def _stopping(self) -> bool:
         return self._ahead is not None and self._ahead.stop
@@ -121,9 +132,10 @@ class SwitchAhead:
         ahead, self._ahead, self._switch = self._ahead, None, None
         cell, at, task, stop = ahead.cell, ahead.at, ahead.request, ahead.stop
         planned = None
+        late = at + self._slack()
         if self.pos == cell:
             try:
-                async with asyncio.timeout(max(0.0, (at - self.now()) * self.time_unit)):
+                async with asyncio.timeout(max(0.0, (late - self.now()) * self.time_unit)):
                     planned = await asyncio.shield(task)
             except TimeoutError:
                 pass
@@ -131,7 +143,8 @@ class SwitchAhead:
             self.executed.replans += 1
             self.executed.replans_ahead += 1
         seg = self._trip.segment(cell) if self._trip is not None else None
-        if planned is None or self.now() > at + EPS or seg is None or seg.cells != ahead.cells:
+        if planned is None or self.now() > late + EPS or seg is None \
+                or seg.cells != ahead.cells:
             task.cancel()
             if stop:
                 return True

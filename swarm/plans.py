@@ -64,15 +64,16 @@ class PlanClient:
             log.debug("robot %s: plan_ack not sent: %s", self.agent.id, exc)
 
     async def request(self, start: Cell, cells: list[Cell], hold: float, deadline: float,
-                      at: float | None = None, on_send: Callable[[float], None] | None = None
-                      ) -> tuple[list[Move], float] | None:
+                      at: float | None = None, on_send: Callable[[float], None] | None = None,
+                      slack: float = 0.0) -> tuple[list[Move], float] | None:
         """A path from `start` through `cells`, first staying at `start` until `hold`.
         Without `at` the robot stands at `start` now: it backs off while the service finds
         no path (e.g. another robot holds a cell) and gives up once `deadline` has passed;
         `on_send(t)` is told each time a request goes out. With `at` the path starts at `start`
         at that time, on the path the robot walks: one try, waited for until then (None when
         it fails or comes later: the robot drives on and asks again further on), and not
-        acknowledged here: the robot does (`ack`) when it takes the path up."""
+        acknowledged here: the robot does (`ack`) when it takes the path up. A reply up to
+        `slack` time units after `at` still counts (the robot's loop runs a little late)."""
         me = self.agent
         backoff = self.backoff
         loop = asyncio.get_running_loop()
@@ -85,7 +86,8 @@ class PlanClient:
             if on_send is not None:
                 on_send(now)
             sent = loop.time()
-            wait = self.wait() if at is None else min(self.wait(), (at - now) * self.time_unit)
+            wait = self.wait() if at is None else min(self.wait(),
+                                                      (at + slack - now) * self.time_unit)
             try:
                 if wait <= 0:
                     return None
@@ -104,7 +106,7 @@ class PlanClient:
                                           and reply.body["agent"] == me.id
                                           and self.fresh.accept(reply)):
                 reply = None  # not the planner's answer to this robot
-            if at is not None and self.clock() > at + EPS:
+            if at is not None and self.clock() > at + slack + EPS:
                 return None  # too late to take up: the service holds the cell asked from
             if reply is not None and reply.body["ok"]:
                 moves, tick = [tuple(mv) for mv in reply.body["moves"]], float(reply.body["tick"])

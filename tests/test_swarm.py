@@ -308,6 +308,20 @@ def test_a_route_grown_on_the_way_home_is_taken_up_ahead_of_the_robot():
     assert sum(e.switches + e.late_switches for e in ex) >= sum(e.extensions for e in ex)
 
 
+def test_a_route_grown_on_the_way_home_is_taken_up_ahead_on_the_wall_clock_too():
+    """On the wall clock a robot reaches its switch point a little after the time it slept
+    until; a reply there by then is in time. (A strict test took up none: 8 robots, 16
+    orders, seed 1 at 0.02 s per time unit, 0 switches and 26 paths asked ahead "too late",
+    robots walking home and back, where the virtual clock took up all 5.)"""
+    inst = generate_instance(np.random.default_rng(1), 8, 16)
+    facts, live = run_realtime(run_inprocess(inst, SwarmOptions(seed=1, time_unit=0.02),
+                                             Scenario()))
+    report = build_report(inst, facts, "gcbha", "clean")
+    _check(report, {**live, "instance": inst})
+    ex = [a.executed for s in live["slots"].values() for a in (*s.history, s.actor)]
+    assert sum(e.switches for e in ex) > sum(e.late_switches for e in ex)
+
+
 def test_a_path_asked_ahead_that_comes_too_late_is_not_waited_for_at_the_switch_point():
     """Links delaying every message by up to 2 time units: one reply to a path asked ahead
     comes after the switch time. The robot drives on along the path it walks (which the
