@@ -300,16 +300,18 @@ class RobotActor(SwitchAhead):
         re-planned from there), else 0; None when the planner's `replan` cut it short: the
         robot stays where it is, and a move under way is given up (it was between the two
         cells and backs off to the first). With `held` the path starts by holding the robot
-        on the pickup where it stands."""
-        async def arrived() -> float:
-            now = self.now()
-            reached, hold = trip.reach(self.pos, now, goal)
+        on the pickup where it stands. A point is reached when the move onto it arrives, by
+        the plan's clock, as the executed record has it: on the wall clock the loop wakes a
+        little later, and a delivery claimed at that later time could lie past the robot's
+        next move (a loop lagging by a move's time: the report rejected the claim)."""
+        async def arrived(t: float) -> float:
+            reached, hold = trip.reach(self.pos, t, goal)
             for point in reached:
-                await self._reached(point, now)
+                await self._reached(point, t)
             return hold
 
         self._goal, self._grow_after_goal = goal, False
-        hold = 0.0 if held else await arrived()
+        hold = 0.0 if held else await arrived(self.now())
         for t_dep, x0, y0, t_arr, x1, y1 in moves:
             if hold:
                 return hold
@@ -320,7 +322,7 @@ class RobotActor(SwitchAhead):
                 return None
             self.pos = (int(x1), int(y1))
             self.executed.moves.append((t_dep, int(x0), int(y0), t_arr, int(x1), int(y1)))
-            hold = await arrived()
+            hold = await arrived(t_arr * tick)
             if self._grow_after_goal and not goal:
                 self._grow_after_goal = False
                 self._plan_ahead()
@@ -342,16 +344,16 @@ class RobotActor(SwitchAhead):
                 pass
         return not self._replan.is_set()
 
-    async def _reached(self, point: RoutePoint, now: float) -> None:
+    async def _reached(self, point: RoutePoint, t: float) -> None:
         m = self.member
-        self.executed.events.append({"task": point.task.id, "kind": point.kind, "t": now})
+        self.executed.events.append({"task": point.task.id, "kind": point.kind, "t": t})
         if point.kind != "delivery":
             return
-        m.on_delivered(point.task.id, m.id, now)
+        m.on_delivered(point.task.id, m.id, t)
         pick = next((e["t"] for e in self.executed.events
-                     if e["task"] == point.task.id and e["kind"] == "pickup"), now)
-        body = {"task": point.task.id, "agent": m.id, "t": now, "pickup_t": pick}
-        await self._report(body, now)
+                     if e["task"] == point.task.id and e["kind"] == "pickup"), t)
+        body = {"task": point.task.id, "agent": m.id, "t": t, "pickup_t": pick}
+        await self._report(body, self.now())
         self._reports.append([body, DELIVERY_REPEATS])
 
     async def _request_plan(self, cells: list[Cell], hold: float, deadline: float
