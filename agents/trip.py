@@ -27,6 +27,12 @@ EPS = 1e-9
 OPEN_LEG = 30.0  # time units a leg with no deadline (the way home) is asked for at most
 
 
+def leaves_before(at: float, due: float, tick: float) -> bool:
+    """Whether a robot leaving a cell at `at` is gone a tick before `due` (when its path
+    meets a robot in the way): a switch point there is short of it."""
+    return at <= due - tick + EPS
+
+
 @dataclass(frozen=True)
 class Segment:
     """The next stretch of a trip: its route points, the cells a path must visit in order
@@ -194,7 +200,7 @@ class Trip:
         the walk's next point `goal[0]` (the new path is asked for the points still ahead).
         None: no such point, it stops where it stands."""
         point = self.switch_point(moves, tick, after)
-        if point is None or point[1] > due - tick + EPS:
+        if point is None or not leaves_before(point[1], due, tick):
             return None
         if goal:
             for _, _, _, t_arr, x1, y1 in moves:

@@ -18,7 +18,7 @@ import asyncio
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from gcbha.agents.trip import EPS, OPEN_LEG, Cell, Move, Trip
+from gcbha.agents.trip import EPS, OPEN_LEG, Cell, Move, Trip, leaves_before
 
 from .executed import Executed
 from .plans import PlanClient
@@ -86,7 +86,7 @@ class SwitchAhead:
         stop at a point ahead, short of it (`Trip.stop_point`), or at once if there is none."""
         pending, trip, now = self._ahead, self._trip, self.now()
         if pending is not None and pending.stop and due is not None \
-                and pending.at <= due - self.executed.tick + EPS:
+                and leaves_before(pending.at, due, self.executed.tick):
             return  # stopping ahead of it already
         point = None
         if due is not None and trip is not None and self.leg:
