@@ -308,18 +308,49 @@ def test_a_route_grown_on_the_way_home_is_taken_up_ahead_of_the_robot():
     assert sum(e.switches + e.late_switches for e in ex) >= sum(e.extensions for e in ex)
 
 
-def test_a_route_grown_on_the_way_home_is_taken_up_ahead_on_the_wall_clock_too():
+def test_a_reply_there_when_the_robot_reaches_the_switch_point_a_little_late_is_taken_up():
     """On the wall clock a robot reaches its switch point a little after the time it slept
-    until; a reply there by then is in time. (A strict test took up none: 8 robots, 16
-    orders, seed 1 at 0.02 s per time unit, 0 switches and 26 paths asked ahead "too late",
-    robots walking home and back, where the virtual clock took up all 5.)"""
-    inst = generate_instance(np.random.default_rng(1), 8, 16)
-    facts, live = run_realtime(run_inprocess(inst, SwarmOptions(seed=1, time_unit=0.02),
-                                             Scenario()))
-    report = build_report(inst, facts, "gcbha", "clean")
-    _check(report, {**live, "instance": inst})
-    ex = [a.executed for s in live["slots"].values() for a in (*s.history, s.actor)]
-    assert sum(e.switches for e in ex) > sum(e.late_switches for e in ex)
+    until. A reply there by then is in time, up to half a tick late (a strict test took up
+    none over Zenoh: 583 paths asked ahead "too late", robots walking home and back); one
+    later than that is not, and the robot drives on."""
+    import asyncio
+
+    from gcbha.agents.trip import Trip
+    from gcbha.scenarios.model import Agent
+    from gcbha.swarm.ahead import Ahead, SwitchAhead
+    from gcbha.swarm.executed import Executed
+
+    class Plans:
+        slowest_reply = 0.0
+
+        def __init__(self):
+            self.acks = []
+
+        async def ack(self, t0, moves, tick):
+            self.acks.append(t0)
+
+    class Walker(SwitchAhead):
+        def __init__(self):
+            self.time_unit, self.plans, self.executed = 1.0, Plans(), Executed(tick=0.5)
+            self.pos, self.leg, self._goal, self._tasks = (1, 0), [], [], []
+            self._trip = Trip(Agent(1, (0, 0)), (0, 0), lambda a, b, size=1: 1.0, [])
+            self._switch = self._taken = None
+            self._extended = True
+
+        def now(self):
+            return asyncio.get_running_loop().time()
+
+    async def arrive(late_by: float):
+        w = Walker()
+        reply = asyncio.get_running_loop().create_future()
+        reply.set_result(([(4, 1, 0, 6, 0, 0)], 0.5))
+        w._ahead = Ahead((1, 0), 2.0, 0.0, [(0, 0)], reply, False)
+        await asyncio.sleep(2.0 + late_by)
+        return await w._switch_here(), w.executed, w.plans.acks
+
+    assert run_virtual(arrive(0.1)) == (True, Executed(tick=0.5, switches=1), [2.0])
+    taken, ex, acks = run_virtual(arrive(0.3))  # (more than half a tick late)
+    assert not taken and ex.late_switches == 1 and ex.switches == 0 and not acks
 
 
 def test_a_path_asked_ahead_that_comes_too_late_is_not_waited_for_at_the_switch_point():
