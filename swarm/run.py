@@ -92,6 +92,8 @@ class Observer:
     rejected: Counter = field(default_factory=Counter)  # what it did not believe, by reason
     status: dict[int, str] = field(default_factory=dict)
     winners: dict[int, dict[int, int]] = field(default_factory=dict)
+    finals: dict[int, dict[int, int]] = field(default_factory=dict)  # robot -> its final items
+    heard: dict[int, float] = field(default_factory=dict)  # robot -> its latest state's time
     committed: dict[int, bool] = field(default_factory=dict)  # robot -> has committed a task
     committed_items: set[int] = field(default_factory=set)
     states: int = 0  # robot states seen
@@ -118,12 +120,18 @@ class Observer:
             self.states += 1
             self.status[msg.src] = b["status"]
             self.winners[msg.src] = bid_winners(b)
+            self.finals[msg.src] = dict(b["committed"])
+            self.heard[msg.src] = max(self.heard.get(msg.src, -math.inf), msg.sent_at)
             for m, inc in b["dead"]:
                 self.declared_dead.add((msg.src, m, inc))
             mine = [j for j, w in b["committed"] if w == msg.src]
             self.committed_items.update(mine)
             if mine:
                 self.committed[msg.src] = True
+
+    def silent_for(self, robot: int, now: float) -> float:
+        """How long no state of `robot` has been seen (time units; inf: never)."""
+        return now - self.heard.get(robot, -math.inf)
 
     def first_consensus(self, live: set[int]) -> bool:
         """Some live robot committed, and every live robot has committed or wins nothing
@@ -134,12 +142,14 @@ class Observer:
 
     def finished(self, now: float, live: set[int]) -> bool:
         """Every task delivered or past its deadline, nobody executing, and the latest states
-        of the live robots show the same winners."""
+        of the live robots show the same winners, and the same of them final: a robot that
+        has not heard of a commitment yet drops the item when its deadline passes, and its
+        view at the end would leave out what the others show."""
         if any(self.status.get(a) == EXECUTING for a in live):
             return False
         if not all(j in self.deliveries or t.t_end < now for j, t in self.pieces.items()):
             return False
-        views = [self.winners.get(a) for a in live]
+        views = [(self.winners.get(a), self.finals.get(a)) for a in live]
         return all(v == views[0] for v in views)
 
 

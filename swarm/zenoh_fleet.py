@@ -183,13 +183,17 @@ class ZenohFleet:
         await self._transport.publish(type, self._announcer.encode(type, body, stamp))
 
     def live(self, now: float) -> set[int]:
-        """Spawned robots whose process runs, and hand-started ones whose token is declared.
+        """Spawned robots whose process runs, and hand-started ones whose token is declared
+        or whose states were heard within dead-after: a lossy link stalls a token's lease
+        well short of that, and a run that ended while one was stalled ended without the
+        robot's agreement, which its final summary then reported.
         A spawned process that exited on its own is reported once as a fault."""
         live = set()
         for rid in self.ids:
             if rid in self.external:
                 if any(parse_token(t) and parse_token(t)[0] == rid
-                       for t in self.collector.tokens):
+                       for t in self.collector.tokens) or \
+                        self.observer.silent_for(rid, now) <= self.options.dead_after:
                     live.add(rid)
             elif self.procs.host(rid) is not None:
                 live.add(rid)
