@@ -108,6 +108,11 @@ class AuctionCore:
     _ids: np.ndarray = field(init=False, repr=False)  # stamp position -> member id
     pos: dict[int, int] = field(init=False, repr=False)  # member id -> stamp position
     final: dict[int, int] = field(default_factory=dict)  # committed or delivered: never moves
+    # ... except for an item two members committed (each had declared the other dead): the
+    # lower id's final, unless delivered (`credit`). The other claims stay known as rivals.
+    credited: set[int] = field(default_factory=set)
+    rivals: dict[int, set[int]] = field(default_factory=dict)  # item -> losing final winners
+    final_changes: int = 0  # counts the changes of `final` and `rivals`
     # per-item facts that never change: may this agent carry it, the best it could ever bid
     _static: dict[int, tuple[bool, float]] = field(default_factory=dict, repr=False)
     # the items this agent could ever serve, by id: (id, task, upper bound); None = rebuild
@@ -411,13 +416,20 @@ class AuctionCore:
     # --- the swarm's extensions: final tasks and dead members -------------------------------
     def _adopt_final(self, final: dict[int, int]) -> bool:
         """Final tasks override any bid; one this agent held for someone else is released
-        (with every task won after it) by `_release_lost`."""
-        if final.keys() <= self.final.keys():
+        (with every task won after it) by `_release_lost`. Two finals of one item (committed
+        on both sides of a partition) become the lower winner's everywhere, a delivered one
+        excepted; the other is kept as a rival (agents/doubles.py settles the pieces)."""
+        if final.items() <= self.final.items():
             return False  # (the common case: nothing new is final)
         changed = False
         for j, w in final.items() - self.final.items():
-            if j in self.final:
-                continue
+            mine = self.final.get(j)
+            self.final_changes += 1
+            if mine is not None:
+                if j in self.credited or w > mine:
+                    self.rivals.setdefault(j, set()).add(w)
+                    continue
+                self.rivals.setdefault(j, set()).add(mine)
             self.final[j] = w
             if self.bids.get(j, (None,))[0] != w:
                 self._set(j, w, 0.0)
@@ -429,11 +441,14 @@ class AuctionCore:
         for j in tasks:
             if j in self.bids:
                 self.final[j] = self.bids[j][0]
+                self.final_changes += 1
 
     def credit(self, j: int, agent: int) -> None:
         """`j` was delivered by `agent`: final with it, over any bid or commitment (a bundle
         that held it is released from there)."""
         self.final[j] = agent
+        self.credited.add(j)
+        self.final_changes += 1
         self._set(j, agent, 0.0)
         if j in self.bundle:
             self._release_from(self.bundle.index(j))
@@ -447,6 +462,9 @@ class AuctionCore:
                 self.final.pop(j, None)
                 self._set(j, None, 0.0)
                 changed = True
+        for rivals in self.rivals.values():
+            rivals.discard(member)
+        self.final_changes += 1
         if member in self.pos:
             self.s[self.pos[member]] = -math.inf
         return changed

@@ -11,7 +11,8 @@ from gcbha.scenarios.model import Agent, Task
 
 from .allocators.auction import SERVE_BONUS
 from .core import AuctionCore
-from .pieces import group_id, handed_id, handed_item, handed_piece, pieces
+from .pieces import (HANDED_ID_BASE, group_id, handed_id, handed_item, handed_piece,
+                     pieces)
 from .score import Scorer, Stop
 from .swarm_config import SwarmConfig
 from .tasks import group
@@ -35,7 +36,10 @@ class Items:
     tasks: dict[int, Task]
     announced: set[int]
     split: set[int]
+    split_groups: dict[int, Task]
+    dropped: dict[int, Task]
     handed: set[int]
+    mine: set[int]
 
     def on_tasks(self, tasks: list[Task], now: float) -> None:
         """An announcement batch: decompose and group it as every robot does, with ids
@@ -87,6 +91,16 @@ class Items:
                 return [item]
         return list(item.members)
 
+    def item(self, j: int) -> Task | None:
+        """Any item this robot heard of, by id: auctioned, expired, split, or (named only by
+        another robot's final) a piece or a piece handed back."""
+        item = self.core.items.get(j) or self.dropped.get(j) or self.split_groups.get(j)
+        if item is None:
+            piece = self.tasks.get(handed_piece(j) if j >= HANDED_ID_BASE else j)
+            if piece is not None:
+                item = piece if j == piece.id else handed_item(piece, j)
+        return item
+
     def _unwon_groups(self) -> list[int]:
         core = self.core
         return [j for j, item in core.items.items()
@@ -100,6 +114,7 @@ class Items:
         or late) splits them too on hearing it."""
         for j in groups:
             self.split.add(j)
+            self.split_groups[j] = self.core.items[j]
             members = list(self.core.items[j].members)
             self.core.drop_item(j)
             self.core.add_items(members)
@@ -113,6 +128,7 @@ class Items:
         core, me = self.core, self.id
         ids = []
         for piece in late:
+            self.mine.discard(piece.id)
             item = next((j for j, w in core.final.items() if w == me and j in core.items
                          and any(t.id == piece.id for t in core.items[j].real_tasks())),
                         piece.id)

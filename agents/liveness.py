@@ -20,6 +20,7 @@ class Peer:
     heard: float
     bids: dict = field(default_factory=dict)  # its last state as merged, to skip repeats
     final: dict = field(default_factory=dict)
+    carrying: frozenset[int] = frozenset()  # the pieces it last said it carries
     processed: float = -math.inf
     _winners: dict[int, int] | None = None
 

@@ -15,6 +15,7 @@ from gcbha.planner.distance import Estimator
 from gcbha.scenarios.model import Agent, Task
 
 from .core import AuctionCore, Change, ConsensusState
+from .doubles import Doubles
 from .items import Items, Reach
 from .liveness import Liveness, Peer
 from .score import Scorer, Stop
@@ -33,7 +34,7 @@ class Commit:
 
 
 @dataclass
-class SwarmMember(Liveness, Items):
+class SwarmMember(Liveness, Items, Doubles):
     agent: Agent
     roster: list[Agent]  # the fleet, known to every robot (decomposition needs capacities)
     distance: Estimator
@@ -52,6 +53,14 @@ class SwarmMember(Liveness, Items):
     announced: set[int] = field(default_factory=set)  # ids of the announced orders
     split: set[int] = field(default_factory=set)  # unwon groups auctioned member by member
     handed: set[int] = field(default_factory=set)  # items of pieces handed back (`hand_back`)
+    split_groups: dict[int, Task] = field(default_factory=dict)  # the groups in `split`
+    mine: set[int] = field(default_factory=set)  # committed pieces still to deliver
+    carrying: set[int] = field(default_factory=set)  # picked up, not delivered (the actor's)
+    yielded: set[int] = field(default_factory=set)  # given up to another holder (doubles.py)
+    _to_yield: list[int] = field(default_factory=list)
+    _holders: dict[int, set[tuple[int, int]]] = field(default_factory=dict)
+    _indexed: set[tuple[int, int]] = field(default_factory=set)
+    _indexed_at: int = -1
     status: str = BIDDING
     last_change: float = 0.0
     dirty: bool = True  # the state has changed since it was last sent
@@ -93,7 +102,7 @@ class SwarmMember(Liveness, Items):
     # --- inputs -----------------------------------------------------------------------------
     def on_state(self, src: int, inc: int, state: ConsensusState, delivered: list[int],
                  now: float, split: list[int] = (), handed: list[int] = (),
-                 relayed: list[tuple[int, int]] = ()) -> None:
+                 relayed: list[tuple[int, int]] = (), carrying: list[int] = ()) -> None:
         peer = self.peers.get(src)
         if peer is not None and inc < peer.inc:
             return  # an older incarnation: ignored
@@ -104,6 +113,7 @@ class SwarmMember(Liveness, Items):
                 self._forget(src)
             peer = self.peers[src] = Peer(inc, now)
         peer.heard = now
+        peer.carrying = frozenset(carrying)
         self._gossip(state.stamps, now)
         for t in delivered:
             self._credit(t, src, now)
@@ -139,9 +149,17 @@ class SwarmMember(Liveness, Items):
             {j: w for j, w in state.final.items() if w not in dead or j in kept})
 
     def _known_items(self):
-        """(id, item) of every item this robot heard of, those that expired unsettled too."""
-        for items in (self.core.items, self.dropped):
+        """(id, item) of every item this robot heard of, those that expired unsettled too,
+        and the final ones it knows only from another robot's final (a partition's other
+        side committed a piece of a group this side committed whole)."""
+        core = self.core
+        for items in (core.items, self.dropped):
             yield from items.items()
+        for j in core.final:
+            if j not in core.items and j not in self.dropped:
+                item = self.item(j)
+                if item is not None:
+                    yield j, item
 
     def _delivered_items(self) -> set[int]:
         return {j for j, item in self._known_items()
@@ -155,6 +173,8 @@ class SwarmMember(Liveness, Items):
         if task_id in self.delivered:
             return
         self.delivered[task_id] = agent
+        if agent == self.id:
+            self.mine.discard(task_id)
         for j, item in self._known_items():
             real = item.real_tasks()
             if self.core.final.get(j) != agent and any(t.id == task_id for t in real) \
@@ -213,8 +233,10 @@ class SwarmMember(Liveness, Items):
         return [a.id for a in self.roster if a.id != self.id and a.id not in self.dead]
 
     def step(self, now: float) -> Commit | None:
-        """Detect dead members, bid, and commit when the swarm has settled."""
+        """Detect dead members, give up pieces another robot keeps, bid, and commit when
+        the swarm has settled."""
         self._detect_dead(now)
+        self._check_doubles()
         rebuild, self.rebuild = self.rebuild, False
         if self.status == BIDDING or self.config.trips == "multi":
             if self._drop_expired(now):
@@ -298,6 +320,7 @@ class SwarmMember(Liveness, Items):
                                          self.config.capacity)
         self.status = EXECUTING
         self._changed(now)
+        self.mine.update(p.task.id for p in route)
         return Commit(items, route)
 
     def _commit_route(self, now: float) -> Commit:
@@ -315,6 +338,7 @@ class SwarmMember(Liveness, Items):
             core.start = Stop(route[-1].pos, route[-1].eta)
         self.status = EXECUTING
         self._changed(now)
+        self.mine.update(p.task.id for p in route)
         return Commit(items, route)
 
     def declare_dead(self, member: int, inc: int, now: float) -> None:

@@ -33,7 +33,8 @@ def task_from_body(b: dict[str, Any]) -> Task:
 def state_body(state: ConsensusState, delivered: list[int], dead: list[tuple[int, int]],
                status: str, split: list[int] | tuple[int, ...] = (),
                handed: list[int] | tuple[int, ...] = (),
-               relayed: list[tuple[int, int]] | tuple = ()) -> dict[str, Any]:
+               relayed: list[tuple[int, int]] | tuple = (),
+               carrying: list[int] | tuple[int, ...] = ()) -> dict[str, Any]:
     return {
         "bids": np.array([(j, w, y) for j, (w, y) in sorted(state.winners.items())],
                          dtype=BID_ROW).tobytes(),
@@ -45,6 +46,7 @@ def state_body(state: ConsensusState, delivered: list[int], dead: list[tuple[int
         "split": sorted(split),
         "handed": sorted(handed),
         "relayed": [[t, a] for t, a in sorted(relayed)],
+        "carrying": sorted(carrying),
     }
 
 
@@ -109,6 +111,7 @@ class State(Body):
     split: list[int] = []  # groups the sender auctions member by member (SwarmMember._split)
     handed: list[int] = []  # pieces handed back, as the items they are auctioned again as
     relayed: list[tuple[int, int]] = []  # (task, deliverer) of members the sender believes dead
+    carrying: list[int] = []  # pieces the sender picked up and has not delivered (doubles.py)
 
     def problem(self) -> str | None:
         return (packed_problem(self.bids, 3, (2,), "body.bids")  # BID_ROW: the bid floats

@@ -51,9 +51,14 @@ class Trip:
     travel: Estimator  # a lower bound on travel (the exact grid distance)
     targets: list[RoutePoint] = field(default_factory=list)  # what is left to reach
     served: set[Cell] = field(default_factory=set)  # cells of the points it has reached
+    # pieces given up to another robot (agents/doubles.py): a walk under way passes their
+    # points by, and the next segment leaves them out
+    skip: set[int] = field(default_factory=set)
 
     def segment(self, pos: Cell) -> Segment | None:
         """The next segment from `pos`; None once the robot is home with nothing left."""
+        if self.skip:
+            self.targets = [p for p in self.targets if p.task.id not in self.skip]
         targets = self.targets
         end = next((n for n, p in enumerate(targets) if p.kind == "delivery"), None)
         after = None if end is None else next(
@@ -169,8 +174,13 @@ class Trip:
         they leave `goal` and the trip. The second value is the `t_start` to hold until when
         the next one is a pickup reached early (the robot stops there), else 0."""
         reached = []
-        while goal and self.agent.covers(pos, goal[0].pos):
+        while goal:
             point = goal[0]
+            if point.task.id in self.skip:  # (passed by)
+                self.targets.remove(goal.pop(0))
+                continue
+            if not self.agent.covers(pos, point.pos):
+                break
             if point.kind == "pickup" and now < point.task.t_start - EPS:
                 return reached, point.task.t_start
             goal.pop(0)
@@ -215,7 +225,7 @@ class Trip:
         for point in missed:
             self.targets.remove(point)
         goal.clear()
-        return missed
+        return [p for p in missed if p.task.id not in self.skip]
 
     def abandon(self) -> list[RoutePoint]:
         """No path: the rest of the trip is given up (each point said so)."""

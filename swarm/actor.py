@@ -98,13 +98,13 @@ class RobotActor(SwitchAhead):
                 return
             m.count_state(msg.src, msg.inc, msg.seq)
             key = (msg.inc, b["bids"], b["committed"], b["delivered"], b["split"], b["handed"],
-                   b["relayed"])
+                   b["relayed"], b["carrying"])
             if self._last.get(msg.src) == key and m.on_repeat(
                     msg.src, msg.inc, now, np.frombuffer(b["stamps"], dtype=STAMP)):
                 return  # a heartbeat: nothing to merge (and no need to build its state)
             self._last[msg.src] = key
             m.on_state(msg.src, msg.inc, message_state(msg), b["delivered"], now, b["split"],
-                       b["handed"], b["relayed"])
+                       b["handed"], b["relayed"], b["carrying"])
         elif msg.type == "delivery" and msg.src == msg.body["agent"]:  # only its own
             m.on_delivered(msg.body["task"], msg.body["agent"], now)
         elif msg.type == "replan" and msg.src == PLANNER:
@@ -123,13 +123,15 @@ class RobotActor(SwitchAhead):
         period = self.member.config.rebroadcast
         last_sent = -float("inf")
         if self.member.status == EXECUTING:  # it starts off its home: go there first
-            self._tasks.append(asyncio.create_task(self._execute(None)))
+            self._drive_task(None)
         try:
             while True:
+                self._raise_if_driving_failed()
                 now = self.now()
                 commit = self.member.step(now)
                 if commit is not None:
                     self._commit(commit, now)
+                self._give_up(self.member.take_yields(), now)
                 # a settled robot only needs to show it is alive: heartbeats slow down to a
                 # third of dead-after once nothing has changed for a while
                 cfg = self.member.config
@@ -163,6 +165,16 @@ class RobotActor(SwitchAhead):
             for s in self._subs:
                 s.cancel()
 
+    def _give_up(self, pieces: list[int], now: float) -> None:
+        """Pieces another robot committed too and keeps (agents/doubles.py) leave the trip."""
+        if not pieces:
+            return
+        if self._trip is not None:
+            self._trip.skip.update(pieces)
+        self.executed.events.extend({"task": p, "kind": "yielded", "t": now} for p in pieces)
+        log.info("robot %s: gave up %s, committed by another robot too", self.member.id,
+                 pieces)
+
     async def _repeat_reports(self, now: float) -> None:
         """Each delivery report again, with the next few states."""
         for entry in self._reports:
@@ -179,7 +191,7 @@ class RobotActor(SwitchAhead):
     async def _publish_state(self, now: float) -> None:
         m = self.member
         body = state_body(m.state(), m.deliveries(), m.believed_dead(), m.status,
-                          sorted(m.split), sorted(m.handed), m.relayed())
+                          sorted(m.split), sorted(m.handed), m.relayed(), m.carrying)
         try:
             await self.transport.publish("state", self.sender.encode("state", body, now))
         except TransportError as exc:
@@ -193,7 +205,7 @@ class RobotActor(SwitchAhead):
         self.executed.commits.append((now, [p.task.id for p in commit.route
                                             if p.kind == "pickup"]))
         if self._trip is None:
-            self._tasks.append(asyncio.create_task(self._execute(commit)))
+            self._drive_task(commit)
             return
         self._trip.targets.extend(commit.route)
         self.executed.committed.extend(commit.route)
@@ -203,6 +215,22 @@ class RobotActor(SwitchAhead):
                 self._grow_after_goal = True  # (`_walk` turns once they are reached)
             else:
                 self._plan_ahead()
+
+    def _drive_task(self, commit: Commit | None) -> None:
+        """Drive in a task of its own, watched: an exception there ends the actor (`run`
+        raises it), or the robot would stand still while its states say it drives."""
+        task = asyncio.create_task(self._execute(commit))
+        task.add_done_callback(self._driven)
+        self._tasks.append(task)
+
+    def _driven(self, task: asyncio.Task) -> None:
+        if not task.cancelled() and task.exception() is not None:
+            self._wake.set()
+
+    def _raise_if_driving_failed(self) -> None:
+        for t in self._tasks:
+            if t.done() and not t.cancelled() and t.exception() is not None:
+                raise t.exception()
 
     async def _execute(self, commit: Commit | None) -> None:
         """Walk the committed route and then home (with no commit, only home), one segment
@@ -347,8 +375,11 @@ class RobotActor(SwitchAhead):
     async def _reached(self, point: RoutePoint, t: float) -> None:
         m = self.member
         self.executed.events.append({"task": point.task.id, "kind": point.kind, "t": t})
+        if point.kind == "pickup":
+            m.carrying.add(point.task.id)
         if point.kind != "delivery":
             return
+        m.carrying.discard(point.task.id)
         m.on_delivered(point.task.id, m.id, t)
         pick = next((e["t"] for e in self.executed.events
                      if e["task"] == point.task.id and e["kind"] == "pickup"), t)

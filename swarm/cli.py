@@ -116,7 +116,8 @@ def register_swarm(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--delay", type=float, default=None, metavar="MS",
                    help="message delay in thousandths of a time unit")
     p.add_argument("--scenario", help="fault scenario: a TOML file or a built-in name "
-                   "(lossy-30, partition-heal, crash-3, crash-walking, duplicate-reorder, chaos)")
+                   "(lossy-30, partition-heal, partition-long, crash-3, crash-walking, "
+                   "duplicate-reorder, chaos)")
     p.add_argument("--dead-after", type=float, default=5.0, metavar="T",
                    help="time units of silence before a robot is declared dead")
     p.add_argument("--relay", default="auto", choices=("auto", "on", "off"),

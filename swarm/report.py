@@ -61,8 +61,9 @@ def build_report(instance: Instance, facts: RunFacts, algorithm: str, scenario_n
     handed_by: dict[int, int] = {}  # piece -> the robot that handed it back
     for rid, acts in sorted(actors.items()):
         agent = records[rid].agent
-        gave = {e["task"] for a in acts for e in a.events if e["kind"] == "handed back"}
-        handed_by.update({j: rid for j in gave})
+        handed = {e["task"] for a in acts for e in a.events if e["kind"] == "handed back"}
+        handed_by.update({j: rid for j in handed})
+        gave = handed | {e["task"] for a in acts for e in a.events if e["kind"] == "yielded"}
         route = [p for a in acts for p in a.committed if p.task.id not in gave]
         for p in route:
             holder[p.task.id] = rid

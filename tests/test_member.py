@@ -329,3 +329,53 @@ def test_online_robots_that_missed_a_release_still_group_the_orders_alike():
     assert both == apart
     both, apart = items(online=False)
     assert both != apart  # (what grouping per announcement made of it)
+
+
+def _cut_off_and_committed(tasks=4):
+    """Two robots each declared the other dead (a partition longer than dead-after) and each
+    committed every order on its own side."""
+    inst, d = world(agents=2, tasks=tasks)
+    a, b = (SwarmMember(r, inst.agents, d, SwarmConfig(algorithm="cbba")) for r in inst.agents)
+    for m, other in ((a, b), (b, a)):
+        m.on_tasks(list(inst.tasks), 0.0)
+        m.declare_dead(other.id, 0, 0.0)
+    now = 0.0
+    while not (a.mine and b.mine) and now < 20:
+        now += 0.5
+        for m in (a, b):
+            m.step(now)
+    assert a.mine & b.mine, "the test needs a piece committed on both sides"
+    return a, b, now
+
+
+def _heal(members, now):
+    from gcbha.agents.core import ConsensusState
+
+    for _ in range(2):  # (the second round: what each adopted, said back)
+        states = {m.id: (m.state(), sorted(m.carrying)) for m in members}
+        for m in members:
+            for src, (st, carrying) in states.items():
+                if src != m.id:
+                    m.on_state(src, 0, ConsensusState(src, st.winners, st.stamps, st.final), [],
+                               now, carrying=carrying)
+            m.step(now)
+
+
+def test_a_piece_committed_on_both_sides_of_a_healed_partition_is_kept_by_one_robot():
+    """After the heal each robot hears the other's commitments: every piece both committed
+    is given up by the higher id alone, and the two end with the same finals."""
+    a, b, now = _cut_off_and_committed()
+    both = a.mine & b.mine
+    _heal([a, b], now + 1)
+    assert set(b.take_yields()) == both and not a.take_yields()
+    assert both <= a.mine and not both & b.mine
+    assert a.core.final == b.core.final
+
+
+def test_the_robot_carrying_a_doubly_committed_piece_keeps_it():
+    a, b, now = _cut_off_and_committed()
+    carried = min(a.mine & b.mine)
+    b.carrying.add(carried)
+    _heal([a, b], now + 1)
+    assert carried in a.take_yields()
+    assert carried not in b.take_yields() and carried in b.mine

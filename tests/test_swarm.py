@@ -57,8 +57,13 @@ def _check(report, facts):
 def test_fault_scenarios_hold(name, seed):
     _, facts, report = _run(name, seed)
     _check(report, facts)
-    if name in ("lossy-30", "duplicate-reorder", "partition-heal"):
+    if name in ("lossy-30", "duplicate-reorder", "partition-heal", "partition-long"):
         assert not report["duplicates"]
+        held: dict[int, list[int]] = {}  # (a partition longer than dead-after: both sides
+        for agent in report["allocation"]["agents"]:  # committed some pieces, one kept each)
+            for t in agent["tasks"]:
+                held.setdefault(t["id"], []).append(agent["id"])
+        assert all(len(h) == 1 for h in held.values()), held
 
 
 @pytest.mark.parametrize("name", ["lossy-30", "chaos"])

@@ -197,3 +197,25 @@ def test_the_cli_refuses_nonsense_ids_and_sizes_in_one_line(tmp_path, capsys, fi
     err = capsys.readouterr().err.strip()
     assert code == 2 and len(err.splitlines()) == 1, err
     assert "Traceback" not in err and str(path) in err
+
+
+def test_a_robot_whose_driving_fails_is_reported_dead_not_left_standing(monkeypatch):
+    """Driving runs in a task of its own: an exception there ends the actor, said at once,
+    rather than leaving a robot that stands still while its states say it executes."""
+    from gcbha.agents.trip import Trip
+
+    segment = Trip.segment
+
+    def failing(self, pos):
+        if self.agent.id == 1:
+            raise ValueError("no such point")
+        return segment(self, pos)
+
+    monkeypatch.setattr(Trip, "segment", failing)
+    inst = generate_instance(np.random.default_rng(3), 5, 6)
+    fleet = MemoryFleet(inst, SwarmOptions(seed=3), Scenario())
+    heard = []
+    facts, _ = run_virtual(run(inst, fleet.options, Scenario(), fleet, notify=heard.append))
+    report = build_report(inst, facts, "gcbha", "died")
+    assert heard == ["robot 1 died: ValueError: no such point"]
+    assert report["deaths"] == heard

@@ -224,12 +224,13 @@ ids = st.integers(0, 2**31)
     split=st.lists(ids, max_size=5),
     handed=st.lists(ids, max_size=5),
     relayed=st.lists(st.tuples(ids, ids), max_size=5),
+    carrying=st.lists(ids, max_size=5),
 )
 def test_round_trip_property(bids, stamps, delivered, status, src, inc, seq, sent_at, key,
-                             split, handed, relayed):
+                             split, handed, relayed, carrying):
     body = {"bids": bids, "stamps": stamps, "committed": [], "delivered": delivered,
             "dead": [], "status": status, "split": split, "handed": handed,
-            "relayed": relayed}
+            "relayed": relayed, "carrying": carrying}
     m = Message("state", "sw", src, inc, seq, sent_at, body)
     out = Decoder("sw", key=key, cache_size=0, protocol=PROTOCOL).decode(encode(m, key=key))
     assert out is not None
