@@ -248,6 +248,14 @@ def cmd_swarm(args: argparse.Namespace) -> int:
             OSError) as exc:
         return _fail(str(exc))
     report = finish_swarm(args, instance, facts, scenario.name)
+    lag = report["stats"].get("loop_lag")
+    if lag and not lag["kept_up"]:
+        err.print(f"the machine did not keep up: the robot processes' event loops woke more "
+                  f"than half a tick ({lag['late_s']:.3f} s) late in {lag['late_share']:.1%} "
+                  f"of {lag['samples']} samples, up to {lag['worst_s']:.2f} s; robots moved "
+                  "later than their plans, and the figures that depend on timing (on time, "
+                  "conflicts, first consensus) are not the protocol's own (try a larger "
+                  "--time-unit)", style="bold yellow", markup=False)
     if args.transport == "zenoh" and extra.get("kept_logs"):
         err.print(f"process logs: {extra['run_dir']}")
     if extra.get("interrupted"):

@@ -182,6 +182,9 @@ class MemoryFleet:
         dropped.update(self.observer.fresh.dropped)
         return self.bus.stats.as_dict(), dict(dropped)
 
+    def loop_lag(self) -> dict | None:
+        return None  # (not sampled: on the virtual clock, time waits for the loop)
+
     def extra(self) -> dict:
         return {"slots": self.slots, "bus": self.bus, "planner": self.planner}
 

@@ -45,6 +45,7 @@ def summarize(report: dict) -> dict[str, Any]:
         "dropped": sum(st["dropped"].values()),
         "rejected": sum(report.get("rejected", {}).values()),
         "deaths": list(report.get("deaths", [])),
+        "loop_lag": st.get("loop_lag"),
         **flow,
         "swarm_time": round(st["end_time"], 1),
         "wall_s": round(st["wall_s"], 1),
@@ -92,6 +93,8 @@ def one_line(s: dict[str, Any]) -> str:
                  f"{_or_dash(s['pickup_latency_p95'], '.1f')} p95")
     if s["deaths"]:
         line += f", {len(s['deaths'])} died"
+    if s["loop_lag"] and not s["loop_lag"]["kept_up"]:
+        line += f", machine overloaded ({s['loop_lag']['late_share']:.1%} of loop wake-ups late)"
     return line
 
 
@@ -124,6 +127,10 @@ def rows(s: dict[str, Any]) -> list[tuple[str, str]]:
         ("dropped / rejected by the observer", f"{s['dropped']} / {s['rejected']}"),
         ("swarm time / wall time", f"{s['swarm_time']:.1f} / {s['wall_s']:.1f} s"),
     ]
+    lag = s["loop_lag"]
+    if lag:
+        out.append(("robot loops late by over half a tick / worst",
+                    f"{lag['late_share']:.1%} / {lag['worst_s']:.2f} s"))
     if s["deaths"]:
         out.append(("died", "; ".join(s["deaths"])))
     return out

@@ -46,6 +46,7 @@ class RunFacts:
     rejected: dict = field(default_factory=dict)  # what the observer did not believe, by reason
     released: dict = field(default_factory=dict)  # order -> when it was first announced
     online: bool = False  # orders announced at their release times (swarm/arrivals.py)
+    loop_lag: dict | None = None  # how late the robots' loops woke (swarm/lag.py)
 
 
 def build_report(instance: Instance, facts: RunFacts, algorithm: str, scenario_name: str) -> dict:
@@ -165,7 +166,8 @@ def build_report(instance: Instance, facts: RunFacts, algorithm: str, scenario_n
         "stats": {"wall_s": facts.wall_s, "end_time": end,
                   "consensus_at": facts.consensus_at, **facts.transport,
                   "dropped": dict(facts.dropped), "conflicts": conflicts,
-                  "total_score": score},
+                  "total_score": score,
+                  **({"loop_lag": facts.loop_lag} if facts.loop_lag else {})},
     }
 
 

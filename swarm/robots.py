@@ -59,6 +59,7 @@ from .process import (Control, ProcessConfig, RobotSpec, StopSignals, close_sess
                       open_session)
 from .run import parking
 from .scenario import link_faults
+from .lag import LoopLag, sample
 from .summary import make_decoder, make_sender, summary_body
 
 log = logging.getLogger(__name__)
@@ -100,6 +101,8 @@ async def run_robots(cfg: ProcessConfig, specs: list[RobotSpec],
     robots: list[_Robot] = []
     died: list[str] = []  # robots whose actor died of an exception
     summaries: asyncio.Task | None = None
+    lag = LoopLag(late_s=0.5 * opts.time_unit / instance.max_speed)  # half a tick
+    sampler: asyncio.Task | None = None
     watch: TokenWatch | None = None
     hello: asyncio.Future | None = None
     session = await open_session(cfg)
@@ -147,20 +150,22 @@ async def run_robots(cfg: ProcessConfig, specs: list[RobotSpec],
                                      travel=exact, max_skew=2 * opts.dead_after)
                 r.task = asyncio.create_task(r.actor.run(t0), name=f"robot-{agent.id}")
                 r.task.add_done_callback(lambda t, rid=agent.id: _ended(rid, t, died, stop))
-            summaries = asyncio.create_task(_summaries(robots, decoder, cfg, stop))
+            summaries = asyncio.create_task(_summaries(robots, decoder, cfg, stop, lag))
+            sampler = asyncio.create_task(sample(lag))
             await stop.wait()
     finally:
         signals.remove()
         if watch is not None:
             watch.close()
-        tasks = [t for t in [hello, summaries, *(r.task for r in robots)] if t is not None]
+        tasks = [t for t in [hello, summaries, sampler, *(r.task for r in robots)]
+                 if t is not None]
         for t in tasks:
             t.cancel()
         await asyncio.gather(*tasks, return_exceptions=True)
         for n, r in enumerate(robots):
             if r.actor is not None and not r.transport.closed:
                 try:
-                    await _publish_summary(r, True, decoder.dropped if n == 0 else {})
+                    await _publish_summary(r, True, *_process_wide(n, decoder, lag))
                 except Exception as exc:  # the session may be gone already
                     log.warning("robot %s: final summary not sent: %r", r.spec.id, exc)
         if robots:
@@ -286,16 +291,23 @@ def _ended(rid: int, task: asyncio.Task, died: list[str], stop: asyncio.Event) -
     stop.set()
 
 
-async def _publish_summary(r: _Robot, final: bool, drops: Mapping[str, int]) -> None:
+def _process_wide(n: int, decoder: Decoder, lag: LoopLag) -> tuple[Mapping[str, int], list]:
+    """What the process's first robot reports for the whole process: messages dropped, and
+    how late the loop woke."""
+    return (decoder.dropped, lag.as_list()) if n == 0 else ({}, [])
+
+
+async def _publish_summary(r: _Robot, final: bool, drops: Mapping[str, int],
+                           lag: list) -> None:
     counters = sorted(r.transport.stats.as_dict().items())
     counters += sorted((f"dropped:{k}", int(v))
                        for k, v in (Counter(drops) + r.actor.fresh.dropped).items())
-    body = summary_body(r.spec.id, r.actor.pos, final, r.actor, counters)
+    body = summary_body(r.spec.id, r.actor.pos, final, r.actor, counters, lag)
     await r.transport.publish("summary", r.sender.encode("summary", body, r.actor.now()))
 
 
 async def _summaries(robots: list[_Robot], decoder: Decoder, cfg: ProcessConfig,
-                     stop: asyncio.Event) -> None:
+                     stop: asyncio.Event, lag: LoopLag) -> None:
     """Every `summary_every` time units, the summary of each robot whose record changed."""
     period = cfg.summary_every * cfg.options.time_unit
     while not stop.is_set():
@@ -306,11 +318,11 @@ async def _summaries(robots: list[_Robot], decoder: Decoder, cfg: ProcessConfig,
             # the robot last believed, not what it believed before it heard the orders)
             sig = (len(ex.moves), len(ex.events), len(ex.committed), ex.plan_failures,
                    len(r.actor.leg), r.actor.leg[:1],
-                   sum(decoder.dropped.values()) if n == 0 else 0,
+                   (sum(decoder.dropped.values()), lag.late) if n == 0 else 0,
                    hash(tuple(sorted(r.actor.member.views(r.actor.now()).items()))))
             if sig != r.sent:
                 r.sent = sig
                 try:
-                    await _publish_summary(r, False, decoder.dropped if n == 0 else {})
+                    await _publish_summary(r, False, *_process_wide(n, decoder, lag))
                 except Exception as exc:
                     log.debug("robot %s: summary not sent: %r", r.spec.id, exc)

@@ -197,6 +197,10 @@ class Fleet(Protocol):
     def counters(self) -> tuple[dict[str, int], dict[str, int]]:
         """Message counters, and messages dropped by reason."""
 
+    def loop_lag(self) -> dict | None:
+        """How late the robots' event loops woke (`lag.combined`); None on the virtual
+        clock, where time waits for the loop."""
+
     def extra(self) -> dict[str, Any]:
         """What tests and benches look inside."""
 
@@ -248,7 +252,7 @@ async def run(instance: Instance, options: SwarmOptions, scenario: Scenario, fle
     transport, dropped = fleet.counters()
     facts = RunFacts(fleet.records(end, live), dict(observer.deliveries), observer.pieces, est,
                      end, wall_s, consensus_at, fleet.faults, transport, dropped,
-                     dict(observer.rejected), releases, options.online)
+                     dict(observer.rejected), releases, options.online, fleet.loop_lag())
     return facts, fleet.extra()
 
 

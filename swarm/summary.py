@@ -25,13 +25,15 @@ TAKEN_KEPT = 16  # paths taken up kept per robot incarnation (a summary comes ev
 
 
 def summary_body(rid: int, pos: tuple[int, int], final: bool = False,
-                 actor: RobotActor | None = None, counters: list | None = None) -> dict[str, Any]:
+                 actor: RobotActor | None = None, counters: list | None = None,
+                 lag: list | None = None) -> dict[str, Any]:
     """A robot's `summary`: what its actor executed so far (see `Executed`); without an
-    actor, the empty one a robot sends before time zero (it has joined)."""
+    actor, the empty one a robot sends before time zero (it has joined). `lag`: how late
+    its process's loop woke (`LoopLag.as_list`, the process's first robot only)."""
     body: dict[str, Any] = {
         "agent": rid, "final": final, "pos": list(pos), "moves": [], "leg": [], "tick": 1.0,
         "events": [], "committed": [], "plan_failures": 0, "views": [],
-        "counters": counters or []}
+        "counters": counters or [], "lag": lag or []}
     if actor is not None:
         ex = actor.executed
         body.update(
@@ -124,6 +126,7 @@ class Summary(Body):
     plan_failures: int
     views: list[tuple[int, int]]
     counters: list[tuple[str, int]]
+    lag: list[Finite] = []  # [late_s, samples, late, worst_s] (swarm/lag.py)
 
 
 BODIES: Mapping[str, type[Body]] = MappingProxyType(

@@ -46,6 +46,7 @@ from gcbha.scenarios.formats import save_instance
 from gcbha.scenarios.model import Instance
 from gcbha.transport.base import member_token, parse_token
 
+from .lag import combined
 from .options import SwarmOptions, ZenohOptions, wall_dead_after, with_credentials
 from .procs import Processes, auto_agents_per_process, zenoh_mode
 from .process import ProcessConfig
@@ -347,6 +348,9 @@ class ZenohFleet:
         t = self._transport
         counters["observer_dropped"] = t.stats.dropped_malformed if t else 0
         return counters, dropped
+
+    def loop_lag(self) -> dict | None:
+        return combined([b["lag"] for b in self.collector.summaries.values()])
 
     def extra(self) -> dict[str, Any]:
         return {"processes": self.procs.procs if self.procs else [],

@@ -173,6 +173,7 @@ async def test_ten_processes_agree_and_deliver_like_the_inprocess_swarm(tmp_path
     assert not report["duplicates"]
     assert report["execution"]["delivered"]
     assert report["stats"]["consensus_at"] is not None
+    assert report["stats"]["loop_lag"]["samples"] > 0  # (each process sampled its loop)
     assert len(extra["processes"]) == 11  # 10 robots and the planner
     exited_cleanly(extra)
     # the in-process swarm on the same instance and seed: the same pieces accounted for and
