@@ -195,3 +195,23 @@ def test_a_piece_on_board_is_never_given_up():
     moves = [(4, 4, 0, 5, 5, 0), (5, 5, 0, 6, 6, 0)]
     assert [t.id for t in tr.doomed(moves, 1.0, seg, 4.0)] == [4]
     assert [p.task.id for p in tr.targets] == [3, 3, 2]
+
+
+def test_a_piece_given_up_is_passed_by_on_the_walk_and_left_out_of_the_next_segment():
+    """Given up to another robot while the walk to it is under way: the robot reaches its
+    other points without stopping at the given-up one, and the next segment leaves it out."""
+    a, b = task(1, (2, 0), (4, 0)), task(2, (3, 0), (6, 0))
+    tr = trip([RoutePoint(a, "pickup", a.pickup, 0.0), RoutePoint(b, "pickup", b.pickup, 0.0),
+               RoutePoint(a, "delivery", a.delivery, 0.0),
+               RoutePoint(b, "delivery", b.delivery, 0.0)])
+    goal = list(tr.segment((0, 0)).points)
+    tr.skip.add(1)
+    reached, _ = tr.reach((2, 0), 1.0, goal)  # (on a's pickup: passed by)
+    assert reached == [] and [p.task.id for p in goal] == [2, 1, 2]
+    reached, _ = tr.reach((3, 0), 2.0, goal)
+    assert [(p.task.id, p.kind) for p in reached] == [(2, "pickup")]
+    left = [p for p in goal if p.task.id == 2]
+    assert tr.give_up(goal) == left  # (the path ended short: what is left, less a's)
+    tr.targets = [RoutePoint(b, "delivery", b.delivery, 0.0),
+                  RoutePoint(a, "delivery", a.delivery, 0.0)]
+    assert [p.task.id for p in tr.segment((3, 0)).points] == [2]
