@@ -153,6 +153,15 @@ def test_orders_come_from_the_launcher_alone():
     assert launcher.src == "launcher"
 
 
+def _heard_of_deaths() -> tuple[list[str], dict]:
+    """A small in-process run: the deaths it told of as they happened, and its report."""
+    inst = generate_instance(np.random.default_rng(3), 5, 6)
+    fleet = MemoryFleet(inst, SwarmOptions(seed=3), Scenario())
+    heard: list[str] = []
+    facts, _ = run_virtual(run(inst, fleet.options, Scenario(), fleet, notify=heard.append))
+    return heard, build_report(inst, facts, "gcbha", "died")
+
+
 def test_a_robot_that_dies_of_an_exception_is_reported_at_once(monkeypatch):
     from gcbha.agents.member import SwarmMember
 
@@ -164,11 +173,7 @@ def test_a_robot_that_dies_of_an_exception_is_reported_at_once(monkeypatch):
         return step(self, now)
 
     monkeypatch.setattr(SwarmMember, "step", failing)
-    inst = generate_instance(np.random.default_rng(3), 5, 6)
-    fleet = MemoryFleet(inst, SwarmOptions(seed=3), Scenario())
-    heard = []
-    facts, _ = run_virtual(run(inst, fleet.options, Scenario(), fleet, notify=heard.append))
-    report = build_report(inst, facts, "gcbha", "died")
+    heard, report = _heard_of_deaths()
     assert heard == ["robot 2 died: RuntimeError: boom"]
     assert report["deaths"] == heard
     assert [f["robot"] for f in report["faults"] if f["event"] == "died"] == [2]
@@ -212,10 +217,6 @@ def test_a_robot_whose_driving_fails_is_reported_dead_not_left_standing(monkeypa
         return segment(self, pos)
 
     monkeypatch.setattr(Trip, "segment", failing)
-    inst = generate_instance(np.random.default_rng(3), 5, 6)
-    fleet = MemoryFleet(inst, SwarmOptions(seed=3), Scenario())
-    heard = []
-    facts, _ = run_virtual(run(inst, fleet.options, Scenario(), fleet, notify=heard.append))
-    report = build_report(inst, facts, "gcbha", "died")
+    heard, report = _heard_of_deaths()
     assert heard == ["robot 1 died: ValueError: no such point"]
     assert report["deaths"] == heard
