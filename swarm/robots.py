@@ -55,11 +55,11 @@ from gcbha.transport.base import member_token, parse_token
 from gcbha.transport.messages import Decoder, Sender
 
 from .actor import RobotActor
+from .lag import LoopLag, sample
 from .process import (Control, ProcessConfig, RobotSpec, StopSignals, close_session,
                       open_session)
 from .run import parking
 from .scenario import link_faults
-from .lag import LoopLag, sample
 from .summary import make_decoder, make_sender, summary_body
 
 log = logging.getLogger(__name__)
