@@ -270,9 +270,13 @@ def cmd_swarm(args: argparse.Namespace) -> int:
                   markup=False)
         return 3
     if not live_robots_agree(report):
+        cut = report["cut_off"]
+        why = (f"robot {', '.join(map(str, cut))} still cut off from the rest, which believed "
+               "it dead: a partition or a stalled link outlasted dead-after" if cut else
+               "the auction had not converged: a time limit cut it short, or a partition "
+               "never healed")
         err.print("the run went wrong: the live robots still disagree on the winners at its "
-                  f"end, t={report['stats']['end_time']:.1f} (the auction had not converged: "
-                  "a time limit cut it short, or a partition never healed)",
+                  f"end, t={report['stats']['end_time']:.1f} ({why})",
                   style="bold red", markup=False)
         return 3
     return 0

@@ -45,6 +45,7 @@ def summarize(report: dict) -> dict[str, Any]:
         "dropped": sum(st["dropped"].values()),
         "rejected": sum(report.get("rejected", {}).values()),
         "deaths": list(report.get("deaths", [])),
+        "cut_off": list(report.get("cut_off", [])),
         "loop_lag": st.get("loop_lag"),
         **flow,
         "swarm_time": round(st["end_time"], 1),
@@ -133,6 +134,9 @@ def rows(s: dict[str, Any]) -> list[tuple[str, str]]:
                     f"{lag['late_share']:.1%} / {lag['worst_s']:.2f} s"))
     if s["deaths"]:
         out.append(("died", "; ".join(s["deaths"])))
+    if s["cut_off"]:
+        out.append(("cut off at the end (the others believed them dead)",
+                    ", ".join(map(str, s["cut_off"]))))
     return out
 
 

@@ -47,6 +47,7 @@ class RunFacts:
     released: dict = field(default_factory=dict)  # order -> when it was first announced
     online: bool = False  # orders announced at their release times (swarm/arrivals.py)
     loop_lag: dict | None = None  # how late the robots' loops woke (swarm/lag.py)
+    believes_dead: dict[int, list[int]] = field(default_factory=dict)  # per robot, at the end
 
 
 def build_report(instance: Instance, facts: RunFacts, algorithm: str, scenario_name: str) -> dict:
@@ -161,6 +162,7 @@ def build_report(instance: Instance, facts: RunFacts, algorithm: str, scenario_n
         "final_views": views,
         "faults": facts.faults,
         "deaths": [f["error"] for f in facts.faults if f["event"] in ("died", "exited")],
+        "cut_off": cut_off([v["agent"] for v in views], facts.believes_dead),
         "rejected": dict(rejected),
         "duplicates": duplicates,
         "stats": {"wall_s": facts.wall_s, "end_time": end,
@@ -169,6 +171,15 @@ def build_report(instance: Instance, facts: RunFacts, algorithm: str, scenario_n
                   "total_score": score,
                   **({"loop_lag": facts.loop_lag} if facts.loop_lag else {})},
     }
+
+
+def cut_off(live: list[int], believes_dead: dict[int, list[int]]) -> list[int]:
+    """Live robots that every other live robot still believed dead at the end, by its latest
+    state seen on the bus: the run ended with them cut off from the rest (a partition, or a
+    lossy link stalled, for longer than dead-after), and their views cannot agree."""
+    return [r for r in live
+            if (others := [a for a in live if a != r and a in believes_dead])
+            and all(r in believes_dead[a] for a in others)]
 
 
 def count_conflicts(instance: Instance | None, moves: list[dict], tick: float,

@@ -94,6 +94,8 @@ class Observer:
     winners: dict[int, dict[int, int]] = field(default_factory=dict)
     finals: dict[int, dict[int, int]] = field(default_factory=dict)  # robot -> its final items
     heard: dict[int, float] = field(default_factory=dict)  # robot -> its latest state's time
+    # robot -> the members its latest state says it believes dead
+    believes_dead: dict[int, set[int]] = field(default_factory=dict)
     committed: dict[int, bool] = field(default_factory=dict)  # robot -> has committed a task
     committed_items: set[int] = field(default_factory=set)
     states: int = 0  # robot states seen
@@ -124,6 +126,7 @@ class Observer:
             self.heard[msg.src] = max(self.heard.get(msg.src, -math.inf), msg.sent_at)
             for m, inc in b["dead"]:
                 self.declared_dead.add((msg.src, m, inc))
+            self.believes_dead[msg.src] = {m for m, _ in b["dead"]}
             mine = [j for j, w in b["committed"] if w == msg.src]
             self.committed_items.update(mine)
             if mine:
@@ -252,7 +255,8 @@ async def run(instance: Instance, options: SwarmOptions, scenario: Scenario, fle
     transport, dropped = fleet.counters()
     facts = RunFacts(fleet.records(end, live), dict(observer.deliveries), observer.pieces, est,
                      end, wall_s, consensus_at, fleet.faults, transport, dropped,
-                     dict(observer.rejected), releases, options.online, fleet.loop_lag())
+                     dict(observer.rejected), releases, options.online, fleet.loop_lag(),
+                     {r: sorted(d) for r, d in observer.believes_dead.items()})
     return facts, fleet.extra()
 
 

@@ -290,3 +290,15 @@ def test_a_run_cut_short_before_the_robots_agree_says_it_went_wrong(capsys):
                      "1", "--scenario", "lossy-30"])
     assert code == 3
     assert "the live robots still disagree" in capsys.readouterr().err
+
+
+def test_a_run_that_ends_with_a_robot_cut_off_names_it(capsys, tmp_path):
+    scenario = tmp_path / "cut-off.toml"
+    scenario.write_text('name = "cut-off"\n[[link.partitions]]\nstart = 6.0\nend = 10000.0\n'
+                        'groups = [[5], [0, 1, 2, 3, 4]]\n')
+    code = cli_main(["swarm", "--agents", "6", "--tasks", "10", "--quiet", "--scenario",
+                     str(scenario)])
+    assert code == 3
+    err = capsys.readouterr().err
+    assert "the live robots still disagree" in err and "robot 5 still cut off" in " ".join(
+        err.split())

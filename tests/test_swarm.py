@@ -394,3 +394,20 @@ def test_a_robot_that_would_deliver_late_hands_the_piece_back_and_another_delive
     _check(report, facts)
     assert any(m["reason"].startswith("handed back by robot")
                for m in report["execution"]["missed"])
+
+
+def test_a_robot_cut_off_until_the_end_is_reported_so_and_the_run_does_not_claim_agreement():
+    """Robot 5 alone behind a partition from t=6 to past the run's end: the others declare
+    it dead and take over what it held, it goes on with what it committed, and the report
+    names it cut off (every other robot's last state believes it dead) instead of calling
+    the disagreement an auction that never converged."""
+    inst = generate_instance(np.random.default_rng(1), 6, 10)
+    ids = [a.id for a in inst.agents]
+    sc = scenario_from_dict({"name": "cut-off", "link": {"partitions": [
+        {"start": 6.0, "end": 10_000.0, "groups": [[5], [0, 1, 2, 3, 4]]}]}},
+        ids, np.random.default_rng(1))
+    facts, _ = run_virtual(run_inprocess(inst, SwarmOptions(seed=1), sc))
+    report = build_report(inst, facts, "gcbha", sc.name)
+    assert report["cut_off"] == [5]
+    views = report["final_views"]
+    assert not all(v["winners"] == views[0]["winners"] for v in views)

@@ -44,3 +44,11 @@ def test_a_robot_is_silent_from_its_latest_state_on():
     obs.on_message("state", _state(0, {}, {}, 2.0))
     obs.on_message("state", _state(0, {}, {}, 1.0))  # (an older one, delivered late)
     assert obs.silent_for(0, 3.0) == 1.0
+
+
+def test_a_robot_every_other_believes_dead_at_the_end_is_reported_cut_off():
+    from gcbha.swarm.report import cut_off
+
+    assert cut_off([0, 1, 2], {0: [2], 1: [2], 2: [0, 1]}) == [2]
+    assert cut_off([0, 1, 2], {0: [2], 1: [], 2: [0, 1]}) == []  # (robot 1 hears it)
+    assert cut_off([0, 1], {0: [], 1: []}) == []

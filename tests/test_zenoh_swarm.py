@@ -27,6 +27,7 @@ from gcbha.swarm.report import build_report
 from gcbha.swarm.scenario import Scenario, scenario_from_dict
 from gcbha.swarm.memory_fleet import run_inprocess
 from gcbha.swarm.options import DEAD_AFTER_S, wall_dead_after
+from gcbha.swarm.outcome import live_robots_agree
 from gcbha.swarm.process import ProcessConfig, process_argv
 from gcbha.swarm.zenoh_fleet import run_zenoh_swarm
 from gcbha.scenarios.formats import save_instance
@@ -506,13 +507,26 @@ def stranded_items(report: dict, inst, opts: SwarmOptions) -> list[tuple[str, in
     return out
 
 
-def check_namespaced_run(report: dict, extra: dict, seen: dict) -> None:
+def check_namespaced_run(report: dict, extra: dict, seen: dict, lossy: bool = False) -> None:
+    """The swarm agrees at the end, holds no piece twice and loses none; or, on a `lossy`
+    link that stalled for longer than dead-after up to the end (at 20 % loss TCP's
+    retransmission backoff can: six losses of one segment in a row stall it 12.6 s), the
+    report says that the namespaced robot was cut off, the run does not claim agreement, and
+    no piece is lost or delivered twice."""
     inst = instance(agents=6, tasks=10)
     assert seen["robot_exit"] == 0, seen["log"]
     exited_cleanly(extra)
     live = {v["agent"] for v in report["final_views"]}
     assert live == set(range(6)), f"live robots at the end: {sorted(live)}"
     assert not report["duplicates"]
+    if lossy and report["cut_off"]:
+        assert report["cut_off"] == [NS_ROBOT], report["cut_off"]
+        assert not live_robots_agree(report)
+        ex = report["execution"]
+        accounted = sorted(e["piece"] for e in ex["delivered"] + ex["missed"] + ex["open"])
+        assert accounted == sorted(t.id for t in real_tasks(inst)), "a task was lost"
+        assert report["stats"]["conflicts"] == 0
+        return
     held: dict[int, list[int]] = {}  # no piece committed by two robots
     for agent in report["allocation"]["agents"]:
         for t in agent["tasks"]:
@@ -531,10 +545,11 @@ def check_namespaced_run(report: dict, extra: dict, seen: dict) -> None:
 @pytest.mark.skipif(bool(NO_LOSS), reason=NO_LOSS or "ok")
 async def test_robot_behind_a_lossy_link_in_its_own_namespace_still_agrees(tmp_path):
     """20% of the packets to and from the robot's namespace dropped for the whole run: TCP
-    turns loss into stalls, and the swarm still agrees, delivers, holds nothing twice."""
+    turns loss into stalls, and the swarm still agrees, delivers, holds nothing twice (or,
+    stalled past dead-after to the end, says that the robot was cut off)."""
     report, extra, seen = await run_with_a_namespaced_robot(tmp_path, loss=0.2)
     assert seen["dropped"] > 0, "the loss rules dropped nothing"
-    check_namespaced_run(report, extra, seen)
+    check_namespaced_run(report, extra, seen, lossy=True)
 
 
 @pytest.mark.skipif(bool(NO_NETNS), reason=NO_NETNS or "ok")
