@@ -250,7 +250,7 @@ def cmd_swarm(args: argparse.Namespace) -> int:
     report = finish_swarm(args, instance, facts, scenario.name)
     lag = report["stats"].get("loop_lag")
     if lag and not lag["kept_up"]:
-        err.print(f"the machine did not keep up: the robot processes' event loops woke more "
+        err.print(f"the machine did not keep up: the event loops the robots run on woke more "
                   f"than half a tick ({lag['late_s']:.3f} s) late in {lag['late_share']:.1%} "
                   f"of {lag['samples']} samples, up to {lag['worst_s']:.2f} s; robots moved "
                   "later than their plans, and the figures that depend on timing (on time, "

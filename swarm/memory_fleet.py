@@ -16,9 +16,11 @@ from gcbha.agents.reach import Reach
 from gcbha.planner.distance import Exact
 from gcbha.scenarios.model import Agent, Instance
 from gcbha.transport.base import member_token
+from gcbha.transport.clock import VirtualTimeLoop
 from gcbha.transport.memory import MemoryBus, MemoryEndpoint
 
 from .actor import RobotActor
+from .lag import LoopLag, combined, sample
 from .options import SwarmOptions, with_credentials
 from .report import RobotRecord, RunFacts
 from .run import Observer, ProgressFn, parking, real_tasks, restarted, run
@@ -67,6 +69,8 @@ class MemoryFleet:
                                       options.run)
         self._t0 = 0.0
         self._stopped = False
+        self._lag: LoopLag | None = None
+        self._sampler: asyncio.Task | None = None
 
     def _position(self, name: str):
         if name.isdigit() and int(name) in self.slots:
@@ -89,6 +93,9 @@ class MemoryFleet:
             notice_every_s=o.time_unit, time_unit=o.time_unit)
         for a in self.instance.agents:
             self._start_robot(a, 0, 0.0)
+        if not isinstance(asyncio.get_running_loop(), VirtualTimeLoop):  # (`--realtime`)
+            self._lag = LoopLag(late_s=0.5 * o.time_unit / self.instance.max_speed)
+            self._sampler = asyncio.create_task(sample(self._lag))
 
     def _start_robot(self, agent: Agent, inc: int, now: float) -> None:
         o = self.options
@@ -163,6 +170,8 @@ class MemoryFleet:
         if self._stopped:
             return
         self._stopped = True
+        if self._sampler is not None:
+            self._sampler.cancel()
         for s in self.slots.values():
             s.task.cancel()
         await asyncio.gather(*(s.task for s in self.slots.values()), return_exceptions=True)
@@ -183,7 +192,9 @@ class MemoryFleet:
         return self.bus.stats.as_dict(), dict(dropped)
 
     def loop_lag(self) -> dict | None:
-        return None  # (not sampled: on the virtual clock, time waits for the loop)
+        """On the wall clock only: on the virtual clock time waits for the loop (and a
+        sampler's timers would reorder the robots' events)."""
+        return combined([self._lag.as_list()]) if self._lag is not None else None
 
     def extra(self) -> dict:
         return {"slots": self.slots, "bus": self.bus, "planner": self.planner}

@@ -129,6 +129,7 @@ def test_clean_run_delivers_and_agrees():
     _check(report, facts)
     assert report["execution"]["delivered"]
     assert not report["duplicates"]
+    assert "loop_lag" not in report["stats"]  # (the virtual clock waits for the loop)
 
 
 def test_same_seed_same_trace():
@@ -176,6 +177,7 @@ def test_real_time_runs_hold_too(name):
     facts, live = run_realtime(run_inprocess(inst, SwarmOptions(seed=7, time_unit=0.05), sc))
     report = build_report(inst, facts, "gcbha", sc.name)
     _check(report, {**live, "instance": inst})
+    assert report["stats"]["loop_lag"]["samples"] > 0  # (the wall clock's loop is sampled)
 
 
 def test_lossy_links_declare_no_live_robot_dead():
