@@ -21,6 +21,11 @@ class LoopLag:
     late: int = 0
     worst_s: float = 0.0
 
+    @classmethod
+    def of_swarm(cls, time_unit: float, max_speed: int) -> LoopLag:
+        """Late: by more than half a tick (a tick is the fastest robot's move)."""
+        return cls(late_s=0.5 * time_unit / max_speed)
+
     def record(self, lag_s: float) -> None:
         self.samples += 1
         self.late += lag_s > self.late_s

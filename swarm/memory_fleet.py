@@ -94,7 +94,7 @@ class MemoryFleet:
         for a in self.instance.agents:
             self._start_robot(a, 0, 0.0)
         if not isinstance(asyncio.get_running_loop(), VirtualTimeLoop):  # (`--realtime`)
-            self._lag = LoopLag(late_s=0.5 * o.time_unit / self.instance.max_speed)
+            self._lag = LoopLag.of_swarm(o.time_unit, self.instance.max_speed)
             self._sampler = asyncio.create_task(sample(self._lag))
 
     def _start_robot(self, agent: Agent, inc: int, now: float) -> None:

@@ -101,7 +101,7 @@ async def run_robots(cfg: ProcessConfig, specs: list[RobotSpec],
     robots: list[_Robot] = []
     died: list[str] = []  # robots whose actor died of an exception
     summaries: asyncio.Task | None = None
-    lag = LoopLag(late_s=0.5 * opts.time_unit / instance.max_speed)  # half a tick
+    lag = LoopLag.of_swarm(opts.time_unit, instance.max_speed)
     sampler: asyncio.Task | None = None
     watch: TokenWatch | None = None
     hello: asyncio.Future | None = None
