@@ -56,7 +56,8 @@ class RobotActor(SwitchAhead):
         self._wake = asyncio.Event()
         self._last: dict[int, tuple] = {}  # last state body per sender, to spot repeats
         self._t0 = 0.0
-        self._tasks: list[asyncio.Task] = []
+        self._tasks: list[asyncio.Task] = []  # drives and paths asked ahead (cancelled at the end)
+        self._driving: asyncio.Task | None = None  # the drive under way, or the last one
         self._subs: list = []
         self.leg: list[Move] = []  # the moves of the path being walked
         self._replan = asyncio.Event()  # stop at once: the path meets a robot in the way
@@ -126,7 +127,9 @@ class RobotActor(SwitchAhead):
             self._drive_task(None)
         try:
             while True:
-                self._raise_if_driving_failed()
+                d = self._driving
+                if d is not None and d.done() and not d.cancelled() and d.exception():
+                    raise d.exception()  # (the drive failed: `_drive_task`)
                 now = self.now()
                 commit = self.member.step(now)
                 if commit is not None:
@@ -219,18 +222,13 @@ class RobotActor(SwitchAhead):
     def _drive_task(self, commit: Commit | None) -> None:
         """Drive in a task of its own, watched: an exception there ends the actor (`run`
         raises it), or the robot would stand still while its states say it drives."""
-        task = asyncio.create_task(self._execute(commit))
+        task = self._driving = asyncio.create_task(self._execute(commit))
         task.add_done_callback(self._driven)
         self._tasks.append(task)
 
     def _driven(self, task: asyncio.Task) -> None:
         if not task.cancelled() and task.exception() is not None:
             self._wake.set()
-
-    def _raise_if_driving_failed(self) -> None:
-        for t in self._tasks:
-            if t.done() and not t.cancelled() and t.exception() is not None:
-                raise t.exception()
 
     async def _execute(self, commit: Commit | None) -> None:
         """Walk the committed route and then home (with no commit, only home), one segment
