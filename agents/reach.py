@@ -8,9 +8,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-import numpy as np
-from scipy.sparse.csgraph import connected_components
-
 from gcbha.planner.distance import Exact
 from gcbha.scenarios.grid import Cell, GridMap
 from gcbha.scenarios.model import Agent, Task
@@ -20,24 +17,13 @@ from gcbha.scenarios.model import Agent, Task
 class Reach:
     grid: GridMap
     _exact: Exact = field(init=False, repr=False)
-    _labels: dict[int, np.ndarray] = field(default_factory=dict, repr=False)
 
     def __post_init__(self) -> None:
         self._exact = Exact(self.grid)
 
-    def labels(self, size: int) -> np.ndarray:
-        """Component label of every anchor (y, x); -1 where the footprint does not fit."""
-        lab = self._labels.get(size)
-        if lab is None:
-            _, comp = connected_components(self.grid.move_graph(size), directed=False)
-            fits = self.grid.fits(size)
-            lab = np.where(fits.ravel(), comp, -1).reshape(fits.shape)
-            self._labels[size] = lab
-        return lab
-
     def cell(self, start: Cell, target: Cell, size: int) -> bool:
         """A footprint anchored at `start` can move until it covers `target`."""
-        lab = self.labels(size)
+        lab = self.grid.components(size)
         x, y = start
         if not (0 <= x < self.grid.width and 0 <= y < self.grid.height) or lab[y, x] < 0:
             return False

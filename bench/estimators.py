@@ -30,7 +30,7 @@ def main() -> None:
     pairs = [(cells[i], cells[j]) for i, j in idx if i != j]
 
     exact = Exact(grid)
-    grid.move_graph(1)  # (built once, outside the timing)
+    grid.moves(1)  # (built once, outside the timing)
     t = time.perf_counter()
     targets = {b for _, b in pairs}
     for b in targets:

@@ -7,12 +7,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 import numpy as np
-
-if TYPE_CHECKING:  # scipy is imported where it is used: it costs 0.4 s, `--help` needs none
-    from scipy.sparse import csr_matrix
 
 from .files import write_text_atomic
 from .jsonio import InputFileError, read_text
@@ -35,7 +31,8 @@ class GridMap:
 
     blocked: np.ndarray  # bool, shape (height, width)
     _fits: dict[int, np.ndarray] = field(default_factory=dict, repr=False)
-    _graphs: dict[int, csr_matrix] = field(default_factory=dict, repr=False)
+    _moves: dict[int, np.ndarray] = field(default_factory=dict, repr=False)
+    _components: dict[int, np.ndarray] = field(default_factory=dict, repr=False)
 
     def __post_init__(self) -> None:
         self.blocked = np.asarray(self.blocked, dtype=bool)
@@ -96,36 +93,77 @@ class GridMap:
                 out.append((nx, ny))
         return out
 
-    def move_graph(self, size: int = 1) -> csr_matrix:
-        """The unit-weight graph of a k×k anchor's moves (index `y * width + x`), cached."""
-        from scipy.sparse import csr_matrix
-
-        graph = self._graphs.get(size)
-        if graph is None:
+    def moves(self, size: int = 1) -> np.ndarray:
+        """`moves(k)[n]`: the anchors (index `y * width + x`) one move of a k×k footprint away
+        from anchor `n`, padded with `width * height` (no anchor), cached. A breadth-first
+        search is then a few array operations per distance, in numpy alone: a robot process
+        needs no scipy (34 MB of its memory, 0.4 s of its start)."""
+        table = self._moves.get(size)
+        if table is None:
             h, w = self.height, self.width
             fits = self.fits(size)
             idx = np.arange(h * w).reshape(h, w)
-            right = fits[:, :-1] & fits[:, 1:]
-            down = fits[:-1, :] & fits[1:, :]
-            r = np.concatenate([idx[:, :-1][right], idx[:-1, :][down]])
-            c = np.concatenate([idx[:, 1:][right], idx[1:, :][down]])
-            graph = csr_matrix((np.ones(2 * len(r)), (np.concatenate([r, c]),
-                                                      np.concatenate([c, r]))), shape=(h * w, h * w))
-            self._graphs[size] = graph
-        return graph
+            table = np.full((h * w, len(DIRECTIONS)), h * w, dtype=np.intp)
+            for k, (dx, dy) in enumerate(DIRECTIONS):
+                src = idx[max(0, -dy):h - max(0, dy), max(0, -dx):w - max(0, dx)]
+                dst = idx[max(0, dy):h - max(0, -dy), max(0, dx):w - max(0, -dx)]
+                ok = fits.ravel()[src] & fits.ravel()[dst]
+                table[src[ok], k] = dst[ok]
+            table.setflags(write=False)
+            self._moves[size] = table
+        return table
 
     def distances_from(self, sources: list[Cell], size: int = 1) -> np.ndarray:
         """Breadth-first moves of a k×k anchor from the nearest source anchor to every anchor
         (`inf` where unreachable or where the footprint does not fit); sources that do not fit
         are ignored. Used to place work where every footprint size can reach it."""
-        from scipy.sparse.csgraph import dijkstra
-
         h, w = self.height, self.width
         starts = sorted({y * w + x for x, y in sources if self.footprint_free((x, y), size)})
-        if not starts:
-            return np.full((h, w), np.inf)
-        dist = dijkstra(self.move_graph(size), indices=starts, unweighted=True, min_only=True)
-        return dist.reshape(h, w)
+        dist = np.full(h * w + 1, np.inf)
+        if starts:
+            self._search(np.array(starts, dtype=np.intp), self.moves(size), dist)
+        return dist[:-1].reshape(h, w)
+
+    @staticmethod
+    def _search(front: np.ndarray, moves: np.ndarray, dist: np.ndarray,
+                mark: float | None = None, last: np.ndarray | None = None) -> None:
+        """Breadth-first from `front` over `moves`, writing into `dist` (one slot past the
+        anchors for the padding) the distance, or `mark` when given, of every anchor reached
+        that `dist` still holds as `inf`; `last` is scratch of the same length."""
+        dist[-1] = -1.0  # the padding is never reached
+        if last is None:
+            last = np.empty(len(dist), dtype=np.intp)
+        dist[front] = 0.0 if mark is None else mark
+        d = 0.0
+        while front.size:
+            d += 1.0
+            step = moves[front].ravel()
+            step = step[dist[step] == np.inf]
+            dist[step] = d if mark is None else mark
+            # each anchor once in the next front (the last of its copies), without a sort
+            order = np.arange(step.size)
+            last[step] = order
+            front = step[last[step] == order]
+        dist[-1] = np.inf
+
+    def components(self, size: int = 1) -> np.ndarray:
+        """The connected component of every anchor of a k×k footprint, `[y, x]` (-1 where it
+        does not fit): two anchors share a label when the footprint can move between them."""
+        labels = self._components.get(size)
+        if labels is None:
+            h, w = self.height, self.width
+            fits, moves = self.fits(size).ravel(), self.moves(size)
+            found = np.full(h * w + 1, np.inf)
+            found[:-1][~fits] = -1.0
+            label, last = 0.0, np.empty(len(found), dtype=np.intp)
+            for n in np.flatnonzero(fits):
+                if found[n] == np.inf:
+                    self._search(np.array([n], dtype=np.intp), moves, found, label, last)
+                    label += 1.0
+            labels = found[:-1].astype(np.intp).reshape(h, w)
+            labels.setflags(write=False)
+            self._components[size] = labels
+        return labels
 
     def free_cells(self, size: int = 1) -> list[Cell]:
         ys, xs = np.nonzero(self.fits(size))

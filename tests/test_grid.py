@@ -1,8 +1,12 @@
 """The grid map: footprints, neighbours, distances, ASCII and MovingAI io."""
 from __future__ import annotations
 
+from collections import deque
+
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from gcbha.scenarios.grid import GridMap, MapFormatError
 
@@ -50,6 +54,39 @@ def test_distances_from(grid):
     d2 = grid.distances_from([(2, 0)], size=2)
     assert d2[1, 2] == 1 and np.isinf(d2[2, 0])  # (0, 2) is cut off for a 2×2 agent
     assert np.isinf(grid.distances_from([(1, 1)])).all()  # a blocked source is ignored
+
+
+def bfs(grid: GridMap, sources: list, size: int) -> dict:
+    """Moves from the nearest source to every anchor reached, cell by cell (`neighbours`)."""
+    dist = {c: 0 for c in sources if grid.footprint_free(c, size)}
+    queue = deque(dist)
+    while queue:
+        c = queue.popleft()
+        for n in grid.neighbours(c, size):
+            if n not in dist:
+                dist[n] = dist[c] + 1
+                queue.append(n)
+    return dist
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(1, 12), st.integers(1, 12), st.floats(0.0, 0.6), st.integers(1, 3),
+       st.integers(0, 2**32 - 1))
+def test_distances_and_components_agree_with_a_plain_search(w, h, density, size, seed):
+    rng = np.random.default_rng(seed)
+    grid = GridMap(rng.random((h, w)) < density)
+    cells = [(x, y) for y in range(h) for x in range(w)]
+    sources = [cells[i] for i in rng.choice(len(cells), int(rng.integers(1, 4)))]
+    expected = bfs(grid, sources, size)
+    d = grid.distances_from(sources, size)
+    assert {(x, y): int(d[y, x]) for x, y in cells if np.isfinite(d[y, x])} == expected
+    labels = grid.components(size)
+    for x, y in cells:  # one label per connected set of anchors, -1 where it does not fit
+        if not grid.footprint_free((x, y), size):
+            assert labels[y, x] == -1
+            continue
+        mates = bfs(grid, [(x, y)], size)
+        assert {c for c in cells if labels[c[1], c[0]] == labels[y, x]} == set(mates)
 
 
 def test_rows_and_ascii(grid):

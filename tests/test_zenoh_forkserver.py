@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import os
 import signal
+import subprocess
 import sys
 from pathlib import Path
 
@@ -14,7 +15,7 @@ import pytest
 from gcbha.scenarios.formats import save_instance
 from gcbha.scenarios.generate import generate_instance
 from gcbha.scenarios.warehouse import Layout
-from gcbha.swarm.forkserver import ForkServer, main as server_main
+from gcbha.swarm.forkserver import PRELOAD, ForkServer, main as server_main
 
 pytestmark = pytest.mark.zenoh
 
@@ -78,3 +79,15 @@ def test_a_killed_child_reports_the_signal_and_its_sibling_runs_on(server, tmp_p
 def test_the_server_refuses_a_bad_command_line(capsys):
     assert server_main(["x"]) == 2
     assert "usage" in capsys.readouterr().err
+
+
+def test_a_robot_process_imports_no_scipy():
+    """What the server preloads is all a robot needs, and scipy is not part of it: scipy
+    was a third of a robot process's resident memory (breadth-first search and component
+    labelling are numpy's, scenarios/grid.py)."""
+    code = (f"import importlib, sys\nfor m in {PRELOAD!r}: importlib.import_module(m)\n"
+            "print(sorted(m for m in sys.modules if m.split('.')[0] == 'scipy'))")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          timeout=60)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip() == "[]"
