@@ -47,6 +47,11 @@ except ImportError:  # the code before gcbha.swarm existed (the baseline of issu
     from gcbha.agents.scenario import Scenario, load_scenario
     from gcbha.agents.swarm import run_inprocess
 try:
+    from gcbha.swarm.process import collect_less  # what `gcbha-swarm` runs with
+except ImportError:  # older code: the collector's defaults
+    def collect_less() -> None:
+        pass
+try:
     from gcbha.agents.swarm_config import RELAY_MODES
 except ImportError:  # older code
     from gcbha.agents.member import RELAY_MODES
@@ -174,6 +179,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--old", metavar="DIR", help="with --scale: also measure this checkout")
     ap.add_argument("--measure", metavar="ROBOTS,ORDERS", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
+    collect_less()
     if args.measure:  # a child of --scale
         n, m = ints(args.measure)
         print("RESULT " + json.dumps(measure(n, m, args.seed, args.horizon or None)))

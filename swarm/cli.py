@@ -207,6 +207,7 @@ def cmd_swarm(args: argparse.Namespace) -> int:
 
     from .options import ZenohOptions
     from .outcome import live_robots_agree
+    from .process import collect_less
     from .scenario import ScenarioError
     from .zenoh_fleet import SwarmStartError
 
@@ -239,6 +240,7 @@ def cmd_swarm(args: argparse.Namespace) -> int:
 
             def start(progress):
                 return run_inprocess(instance, options, scenario, progress, say)
+        collect_less()
         if args.quiet or args.json:
             facts, extra = loop_run(start(None))
         else:

@@ -22,6 +22,7 @@ stdout and stderr); the answer `{"pid": P}` or `{"error": "..."}`; an exit notic
 """
 from __future__ import annotations
 
+import gc
 import json
 import os
 import select
@@ -160,6 +161,9 @@ def serve(sock: socket.socket) -> int:
 
     for name in PRELOAD:
         importlib.import_module(name)
+    # what the imports made is never collected: no child's collector touches (and copies)
+    # the pages they share with the server
+    gc.freeze()
     wake_r, wake_w = os.pipe()
     os.set_blocking(wake_w, False)
     signal.set_wakeup_fd(wake_w)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import asyncio
+import gc
 import json
 import os
 import signal
@@ -244,10 +245,28 @@ def diagnostics() -> None:
     faulthandler.register(signal.SIGUSR1, all_threads=True)
 
 
+# the cyclic garbage collector runs once this many container objects were allocated (and
+# not freed) since its last run; CPython's default is 700
+GC_ALLOCATIONS = 100_000
+
+
+def collect_less() -> None:
+    """Run the cyclic garbage collector less often (this process, from now on). A robot
+    allocates thousands of short-lived containers per state it merges (the state's maps,
+    rows, tuples), and nearly all of them die young by reference counting; with the default
+    threshold the collector still scanned them, and promoted the ones alive at that moment
+    to be scanned again. 50 robots deciding each state for themselves (as robot processes
+    do) spent a third of their CPU in 1,900 collections to first consensus; with this
+    threshold they spend a tenth of that. The swarm makes few cycles, so memory does not
+    grow for it."""
+    gc.set_threshold(GC_ALLOCATIONS, *gc.get_threshold()[1:])
+
+
 def run_main(coro_fn: Callable[[], Any], name: str) -> Any:
-    """`asyncio.run` the process and return what it returned; with `GCBHA_PROFILE=DIR` in
-    the environment, under cProfile (the loop's thread only), the stats written to
-    `DIR/<name>-<pid>.prof`."""
+    """`asyncio.run` the process (`collect_less`) and return what it returned; with
+    `GCBHA_PROFILE=DIR` in the environment, under cProfile (the loop's thread only), the
+    stats written to `DIR/<name>-<pid>.prof`."""
+    collect_less()
     out = os.environ.get("GCBHA_PROFILE")
     if not out:
         return asyncio.run(coro_fn())
