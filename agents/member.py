@@ -55,7 +55,7 @@ class SwarmMember(Liveness, Items, Doubles):
     handed: set[int] = field(default_factory=set)  # items of pieces handed back (`hand_back`)
     split_groups: dict[int, Task] = field(default_factory=dict)  # the groups in `split`
     mine: set[int] = field(default_factory=set)  # committed pieces still to deliver
-    carrying: set[int] = field(default_factory=set)  # picked up, not delivered (the actor's)
+    carrying: set[int] = field(default_factory=set)  # picked up, not delivered (`reached`)
     yielded: set[int] = field(default_factory=set)  # given up to another holder (doubles.py)
     _to_yield: list[int] = field(default_factory=list)
     _holders: dict[int, set[tuple[int, int]]] = field(default_factory=dict)
@@ -201,6 +201,15 @@ class SwarmMember(Liveness, Items, Doubles):
 
     def on_delivered(self, task_id: int, agent_id: int, now: float) -> None:
         self._credit(task_id, agent_id, now)
+
+    def reached(self, task_id: int, kind: str, now: float) -> None:
+        """This robot reached a point of its route: a pickup puts the piece in its hands
+        (its states say so, `doubles.py`), a delivery takes it out and credits it."""
+        if kind == "pickup":
+            self.carrying.add(task_id)
+        elif kind == "delivery":
+            self.carrying.discard(task_id)
+            self._credit(task_id, self.id, now)
 
     def trip_done(self, pos: tuple[int, int], now: float) -> None:
         """Back to bidding from where and when the last delivery happened."""

@@ -373,12 +373,9 @@ class RobotActor(SwitchAhead):
     async def _reached(self, point: RoutePoint, t: float) -> None:
         m = self.member
         self.executed.events.append({"task": point.task.id, "kind": point.kind, "t": t})
-        if point.kind == "pickup":
-            m.carrying.add(point.task.id)
+        m.reached(point.task.id, point.kind, t)
         if point.kind != "delivery":
             return
-        m.carrying.discard(point.task.id)
-        m.on_delivered(point.task.id, m.id, t)
         pick = next((e["t"] for e in self.executed.events
                      if e["task"] == point.task.id and e["kind"] == "pickup"), t)
         body = {"task": point.task.id, "agent": m.id, "t": t, "pickup_t": pick}

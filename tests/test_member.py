@@ -375,7 +375,16 @@ def test_a_piece_committed_on_both_sides_of_a_healed_partition_is_kept_by_one_ro
 def test_the_robot_carrying_a_doubly_committed_piece_keeps_it():
     a, b, now = _cut_off_and_committed()
     carried = min(a.mine & b.mine)
-    b.carrying.add(carried)
+    b.reached(carried, "pickup", now)
     _heal([a, b], now + 1)
     assert carried in a.take_yields()
     assert carried not in b.take_yields() and carried in b.mine
+
+
+def test_a_piece_is_carried_from_its_pickup_to_its_delivery_and_then_credited():
+    a, _, now = _cut_off_and_committed()
+    piece = min(a.mine)
+    a.reached(piece, "pickup", now)
+    assert a.carrying == {piece} and piece not in a.delivered
+    a.reached(piece, "delivery", now + 1)
+    assert not a.carrying and a.delivered[piece] == a.id and piece not in a.mine

@@ -162,17 +162,23 @@ def _heard_of_deaths() -> tuple[list[str], dict]:
     return heard, build_report(inst, facts, "gcbha", "died")
 
 
+def _fail(monkeypatch, cls, name: str, when, exc: Exception) -> None:
+    """`cls.name(self, arg)` raises `exc` whenever `when(self, arg)`, else runs as it did."""
+    original = getattr(cls, name)
+
+    def failing(self, arg):
+        if when(self, arg):
+            raise exc
+        return original(self, arg)
+
+    monkeypatch.setattr(cls, name, failing)
+
+
 def test_a_robot_that_dies_of_an_exception_is_reported_at_once(monkeypatch):
     from gcbha.agents.member import SwarmMember
 
-    step = SwarmMember.step
-
-    def failing(self, now):
-        if self.id == 2 and now > 3.0:
-            raise RuntimeError("boom")
-        return step(self, now)
-
-    monkeypatch.setattr(SwarmMember, "step", failing)
+    _fail(monkeypatch, SwarmMember, "step", lambda m, now: m.id == 2 and now > 3.0,
+          RuntimeError("boom"))
     heard, report = _heard_of_deaths()
     assert heard == ["robot 2 died: RuntimeError: boom"]
     assert report["deaths"] == heard
@@ -209,14 +215,8 @@ def test_a_robot_whose_driving_fails_is_reported_dead_not_left_standing(monkeypa
     rather than leaving a robot that stands still while its states say it executes."""
     from gcbha.agents.trip import Trip
 
-    segment = Trip.segment
-
-    def failing(self, pos):
-        if self.agent.id == 1:
-            raise ValueError("no such point")
-        return segment(self, pos)
-
-    monkeypatch.setattr(Trip, "segment", failing)
+    _fail(monkeypatch, Trip, "segment", lambda trip, pos: trip.agent.id == 1,
+          ValueError("no such point"))
     heard, report = _heard_of_deaths()
     assert heard == ["robot 1 died: ValueError: no such point"]
     assert report["deaths"] == heard
