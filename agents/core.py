@@ -15,12 +15,14 @@ import numpy as np
 
 from gcbha.scenarios.model import Agent, Task
 
-from .consensus import Action, action, actors, beats
+from . import insertion
+from .consensus import RESET_CODE, UPDATE_CODE, Action, action, actions, actors
 from .score import Scorer, Stop
+from .table import NONE, BidTable
 
 
 TRIPS = ("multi", "one")
-NO_BID = (None, 0.0)  # a task absent from a view: no winner
+FEW_ROWS = 24  # a merge acting on more rows than this applies Table I as array operations
 MIN_BID = 1e-6  # a bid below this is not made: near-zero gains are noise, not preferences
 
 
@@ -37,41 +39,44 @@ class Change(IntFlag):
 
 @dataclass(frozen=True)
 class ConsensusState:
-    """What an agent tells its neighbours: winners `z`, winning bids `y`, timestamps `s`,
-    and the tasks that are final (committed by their winner, or delivered).
-
-    `stamps` is one float per fleet member in fleet order (-inf: never heard of): merging
-    is one `numpy.maximum`, where a map cost a lookup per member on every message."""
+    """What an agent tells its neighbours: per item it knows (`ids`, sorted) the winner (-1:
+    none) and its bid, the timestamps `s` (one float per fleet member in fleet order; -inf: never
+    heard of), and the items that are final (committed by their winner, or delivered)."""
 
     sender: int
-    winners: dict[int, tuple[int, float]]  # task -> (winner, bid); absent = no winner
+    ids: np.ndarray
+    winner: np.ndarray
+    bid: np.ndarray
     stamps: np.ndarray
-    final: dict[int, int] = field(default_factory=dict)  # task -> agent
-    _reads: list[int] = field(default_factory=lambda: [0], compare=False, repr=False)
+    final: dict[int, int] = field(default_factory=dict)  # item -> agent
+
+    @classmethod
+    def of(cls, sender: int, winners: dict[int, tuple[int, float]], stamps: np.ndarray,
+           final: dict[int, int] | None = None) -> ConsensusState:
+        """From a map item -> (winner, bid) (the items it names, all with a winner)."""
+        rows = sorted(winners.items())
+        return cls(sender, np.array([j for j, _ in rows], dtype=np.int64),
+                   np.array([w for _, (w, _) in rows], dtype=np.int64),
+                   np.array([y for _, (_, y) in rows], dtype=float), stamps, dict(final or {}))
 
     @cached_property
-    def by_winner(self) -> dict[int, frozenset[tuple[int, float]]]:
-        """`winners` as winner -> {(task, bid)}, built once for every receiver."""
-        won: dict[int, set[tuple[int, float]]] = {}
-        for j, (w, y) in self.winners.items():
-            won.setdefault(w, set()).add((j, y))
-        return {w: frozenset(v) for w, v in won.items()}
-
-    def shared_by_winner(self) -> dict[int, frozenset[tuple[int, float]]] | None:
-        """`by_winner` from the second receiver of this state on, else None: it costs a few
-        passes over the rows, which pays only when receivers share it (one transport hands a
-        broadcast to every robot it reaches as one object; a robot process alone on its
-        session is the only reader of what it decodes)."""
-        if "by_winner" not in self.__dict__:
-            self._reads[0] += 1
-            if self._reads[0] < 2:
-                return None
-        return self.by_winner
+    def winners(self) -> dict[int, tuple[int, float]]:
+        """item -> (winner, bid) of the items with a winner, for the readers that want a map."""
+        held = self.winner != NONE
+        return dict(zip(self.ids[held].tolist(), zip(self.winner[held].tolist(),
+                                                     self.bid[held].tolist())))
 
     @cached_property
-    def stamp_list(self) -> list[float]:
-        """`stamps` as a list (a row's gaps read a few of them), made once for every receiver."""
-        return self.stamps.tolist()
+    def named(self) -> dict[int, int]:
+        """item -> winner, of the items with a winner."""
+        held = self.winner != NONE
+        return dict(zip(self.ids[held].tolist(), self.winner[held].tolist()))
+
+    def same_bids(self, other: ConsensusState | None) -> bool:
+        """The same winners and bids as `other` (a heartbeat repeating a state)."""
+        return other is not None and (self is other or (
+            np.array_equal(self.ids, other.ids) and np.array_equal(self.winner, other.winner)
+            and np.array_equal(self.bid, other.bid)))
 
 
 @dataclass
@@ -103,7 +108,7 @@ class AuctionCore:
     items: dict[int, Task] = field(default_factory=dict)
     bundle: list[int] = field(default_factory=list)  # in the order the tasks were won
     path: list[int] = field(default_factory=list)  # in the order they will be served
-    bids: dict[int, tuple[int, float]] = field(default_factory=dict)  # task -> (z, y)
+    table: BidTable = field(default_factory=BidTable)  # Table I's z and y, as arrays
     s: np.ndarray = field(init=False)  # newest time heard of each fleet member
     _ids: np.ndarray = field(init=False, repr=False)  # stamp position -> member id
     pos: dict[int, int] = field(init=False, repr=False)  # member id -> stamp position
@@ -118,13 +123,11 @@ class AuctionCore:
     # the items this agent could ever serve, by id: (id, task, upper bound); None = rebuild
     _candidates: list[tuple[int, Task, float]] | None = field(default=None, repr=False)
     _candidates_at: Stop | None = field(default=None, repr=False)
-    # lazy greedy: the gains found since the path last lost a task (a path only grows in
-    # between, and a growing path seldom offers a task more): they bound the gains to come
-    _lazy: dict[int, float] = field(default_factory=dict, repr=False)
-    _z: dict[int, int] | None = field(default=None, repr=False)
-    # `bids` as winner -> {(task, bid)}, kept with it: the rows a message may act on are
-    # found by winner (`receive`), never by a pass over every task
-    _won: dict[int, set[tuple[int, float]]] = field(default_factory=dict, repr=False)
+    _shapes: dict[int, tuple[Task, insertion.Shape]] = field(default_factory=dict, repr=False)
+    _cands: tuple[list, insertion.Candidates] | None = field(default=None, repr=False)
+    _cand_request: np.ndarray = field(default=None, repr=False)
+    _final_mask: tuple[tuple[int, int, int], np.ndarray] | None = field(default=None, repr=False)
+    _open: tuple[np.ndarray, np.ndarray] | None = field(default=None, repr=False)
 
     def __post_init__(self) -> None:
         self.fleet = tuple(self.fleet) or (self.agent.id,)
@@ -132,7 +135,8 @@ class AuctionCore:
         if self.agent.id not in self.pos:
             raise ValueError(f"fleet: agent {self.agent.id} is not in it")
         self.s = np.full(len(self.fleet), -math.inf)
-        self._ids = np.array(self.fleet)
+        self._ids = np.array(self.fleet, dtype=np.int64)
+        self._by_id = np.argsort(self._ids, kind="stable")  # fleet positions, by member id
         if self.trips not in TRIPS:
             raise ValueError(f"trips: unknown {self.trips!r}; choose one of {', '.join(TRIPS)}")
 
@@ -143,6 +147,7 @@ class AuctionCore:
             self.items[t.id] = t
             self.path.append(t.id)
             self.fixed.add(t.id)
+        self._live(tasks)
         self._candidates = None
 
     @property
@@ -154,27 +159,37 @@ class AuctionCore:
         self.s[self.pos[member]] = t
 
     @property
+    def bids(self) -> dict[int, tuple[int, float]]:
+        """task -> (winner, bid) of the tasks with a winner: a read-only map of `table`."""
+        return self.table.as_dict()
+
+    @property
     def z(self) -> dict[int, int]:
-        """Winners: task -> agent (absent: no winner). A cached view of `bids`."""
-        if self._z is None:
-            self._z = {j: w for j, (w, _) in self.bids.items()}
-        return self._z
+        """Winners: task -> agent (absent: no winner)."""
+        return self.table.winners()
 
     @property
     def y(self) -> dict[int, float]:
         return {j: b for j, (_, b) in self.bids.items()}
 
+    def _live(self, tasks: list[Task]) -> None:
+        self.table.add(t.id for t in tasks)
+        self.table.live[self.table.cols(np.array([t.id for t in tasks], dtype=np.int64))] = True
+        self._open = None
+
     # --- what the agent may bid on ----------------------------------------------------------
     def add_items(self, tasks: list[Task]) -> None:
         for t in tasks:
             self.items.setdefault(t.id, t)
+        self._live([self.items[t.id] for t in tasks])
         self._candidates = None
-        self._lazy.clear()
 
     def drop_item(self, j: int) -> None:
         """`j` leaves the auction (it expired): its bid goes, and if this agent held it, so
         does every task won after it (their bids assumed it would be served)."""
         del self.items[j]
+        self.table.live[self.table.col(j)] = False
+        self._open = None
         self._candidates = None
         if j in self.bundle:
             self._release_from(self.bundle.index(j))
@@ -240,7 +255,6 @@ class AuctionCore:
             found.sort(key=lambda c: (-c[2], c[0]))
             self._candidates = [c for c in found if c[2] > -math.inf]
             self._candidates_at = self.start
-            self._lazy.clear()
         return self._candidates
 
     # --- Alg. 4: bundle construction --------------------------------------------------------
@@ -248,59 +262,70 @@ class AuctionCore:
         return [self.items[j] for j in self.path]
 
     def build_bundle(self, now: float) -> bool:
-        """Add the task with the best marginal gain while one outbids the current winner.
-        The bid made is the gain warped under the bids already in the bundle."""
+        """Add the item with the best marginal gain while one outbids the current winner.
+        The bid made is the gain warped under the bids already in the bundle. Every
+        candidate is scored at every insertion point at once (agents/insertion.py); of equal
+        gains the first candidate in `_servable`'s order wins, and its first point."""
         changed = False
         room = self.room() + 1e-9
-        me, items, bids, final = self.id, self.items, self.bids, self.final
-        ceiling = min((bids[j][1] for j in self.bundle if j in bids), default=math.inf)
-        lazy = self._lazy
+        me, tab = self.id, self.table
+        cands = self._candidate_arrays()
+        if not len(cands):
+            return False
+        ceiling = min((tab.bid[tab.col(j)] for j in self.bundle
+                       if tab.winner_of(j) is not None), default=math.inf)
+        cells = self.scorer.distance.table(self.agent.size)
+        ids = cands.ids.tolist()
+        cols = tab.cols(cands.ids)
+        out = self._final_cols()[cols]
+        if self.fixed or self.declined:
+            out |= np.isin(cands.ids, np.fromiter(self.fixed | self.declined, dtype=np.int64))
         while self.max_items is None or len(self.path) < self.max_items:
-            path, key = self.path_tasks(), tuple(self.path)
-            best: tuple[float, int, int] | None = None  # (gain, task, position)
-            # (the best bound first, ties by id: as tuples, never compared past the id)
-            order = sorted((-min(bound, lazy.get(j, bound)), j, task)
-                           for j, task, bound in self._servable()
-                           if j not in final and j not in self.fixed
-                           and j not in self.declined)
-            for neg, j, task in order:
-                bound = self.bonus - neg
-                if best is not None and bound <= best[0]:
-                    break  # no later candidate can gain more than the best found
-                bid = bids.get(j)
-                if bid is not None and bid[0] == me:
-                    continue
-                if task.request > room:
-                    continue
-                cap = min(bound, ceiling)
-                if cap < MIN_BID or (bid is not None and not beats(cap, me, bid[1], bid[0])):
-                    continue
-                found = self.scorer.insertion(key, path, self.start, task)
-                if found is None:
-                    lazy[j] = -math.inf
-                    continue
-                gain, pos = found
-                lazy[j] = gain
-                gain += self.bonus
-                warped = min(gain, ceiling)
-                if warped < MIN_BID:
-                    continue
-                if bid is not None and not beats(warped, me, bid[1], bid[0]):
-                    continue
-                if best is None or gain > best[0]:
-                    best = (gain, j, pos)
-            if best is None:
+            path = insertion.route(self.scorer, [self._shape(self.items[j]) for j in self.path],
+                                   self.start, cells)
+            if path is None:
                 return changed
-            gain, j, pos = best
+            z, y = tab.winner[cols], tab.bid[cols]
+            out |= (z == me) | (self._cand_request > room)
+            gain, pos = insertion.best_insertions(self.scorer, path, cands, cells)
+            gain = gain + self.bonus
+            warped = np.minimum(gain, ceiling)
+            valid = ~out & (warped >= MIN_BID) & ((z < 0) | (warped > y)
+                                                  | ((warped == y) & (me < z)))
+            if not valid.any():
+                return changed
+            best = int(np.argmax(np.where(valid, gain, -math.inf)))
+            j, at, g = ids[best], int(pos[best]), float(gain[best])
+            tried = self.path[:at] + [j] + self.path[at:]
+            if self.scorer.path_score([self.items[t] for t in tried], self.start) is None:
+                out[best] = True  # on time only by a few ulps of the array arithmetic
+                continue
             self.bundle.append(j)
-            self.path.insert(pos, j)
+            self.path.insert(at, j)
             if self.trips == "one":
-                room -= items[j].request
-            ceiling = min(gain, ceiling)
+                room -= self.items[j].request
+            ceiling = min(g, ceiling)
             self._set(j, me, ceiling)
             self.stamp(me, now)
             changed = True
         return changed
+
+    def _shape(self, item: Task) -> insertion.Shape:
+        got = self._shapes.get(item.id)
+        if got is None or got[0] is not item:
+            got = self._shapes[item.id] = (item, insertion.item_shape(self.scorer, item))
+        return got[1]
+
+    def _candidate_arrays(self) -> insertion.Candidates:
+        """`_servable` as arrays (rebuilt with it)."""
+        servable = self._servable()
+        if self._cands is None or self._cands[0] is not servable:
+            items = [t for _, t, _ in servable]
+            self._cands = (servable, insertion.Candidates.of(
+                [j for j, _, _ in servable], [self._shape(t) for t in items],
+                self.scorer.distance.table(self.agent.size)))
+            self._cand_request = np.array([t.request for t in items])
+        return self._cands[1]
 
     def route_points(self) -> list[list[tuple[Task, str]]]:
         """The path as trips of real tasks' points, in the order scored (multi-trip routes:
@@ -309,55 +334,39 @@ class AuctionCore:
 
     # --- Table I: consensus -----------------------------------------------------------------
     def outbox(self) -> ConsensusState:
-        return ConsensusState(sender=self.id, winners=dict(self.bids), stamps=self.s.copy(),
-                              final=dict(self.final))
+        tab = self.table
+        return ConsensusState(self.id, tab.ids, tab.winner.copy(), tab.bid.copy(), self.s.copy(),
+                              dict(self.final))
 
     def receive(self, msg: ConsensusState, now: float) -> Change:
-        """Apply the action table to every task, then merge timestamps, then release what
-        was lost. Returns how `y` or `z` changed (`Change`; falsy: not at all).
+        """Apply the action table to every item at once, then merge timestamps, then release
+        what was lost. Returns how `y` or `z` changed (`Change`; falsy: not at all).
 
-        A row can act only if its two views differ (for identical views every row leaves
-        or updates to the same value) and name the sender or the receiver as a winner, or a
-        winner the sender heard of later than the receiver (`consensus.actors`). So the rows
-        are found winner by winner, for those few winners alone: during an auction most
-        differences are the sender's older news, and they are never read."""
+        The sender's rows are laid over this table's columns (an item it names that this
+        agent does not auction is passed over); only rows whose two views differ, of items
+        in the auction and not final, can act (identical views leave or update to the same
+        value), and `consensus.actions` decides them together."""
         i, k = self.id, msg.sender
         changed = Change.ADOPTED if self._adopt_final(msg.final) else Change.NONE
-        s = self.s
-        named = actors(i, k, self._ids[msg.stamps > s].tolist())
-        theirs, mine, empty = msg.shared_by_winner(), self._won, frozenset()
-        rows: set[int] = set()
-        if theirs is not None:
-            for m in named:
-                a, b = theirs.get(m, empty), mine.get(m, empty)
-                if a or b:
-                    rows.update(j for j, _ in a ^ b)
-        elif named:  # (the same rows, by one pass over the sender's)
-            winners, bids, names = msg.winners, self.bids, set(named)
-            rows = {j for j, zy in winners.items() if zy[0] in names and bids.get(j) != zy}
-            for m in named:
-                rows.update(j for j, y in mine.get(m, empty) if winners.get(j) != (m, y))
-        rows.difference_update(self.final)
-        if rows:
-            pos, sk, si = self.pos, msg.stamp_list, s.tolist()
-
-            def gap(m: int) -> float:  # s_km - s_im before this message (NaN: neither)
-                n = pos.get(m)
-                return math.nan if n is None else sk[n] - si[n]
-
-            winners, items = msg.winners, self.items
-            for j in sorted(rows):
-                if j not in items:
-                    continue
-                zk, yk = winners.get(j, NO_BID)
-                zi, yi = self.bids.get(j, NO_BID)
-                act = action(i, k, zk, yk, zi, yi, gap)
-                if act is Action.UPDATE:
-                    self._set(j, zk, yk)
-                    changed |= Change.ADOPTED
-                elif act is Action.RESET and zi is not None:
-                    self._set(j, None, 0.0)
-                    changed |= Change.ADOPTED
+        tab, s = self.table, self.s
+        if msg.ids.shape == tab.ids.shape and np.array_equal(msg.ids, tab.ids):
+            zk, yk = msg.winner, msg.bid  # (it names every item this agent auctions)
+        else:
+            zk = np.full(len(tab), NONE, dtype=np.int64)
+            yk = np.zeros(len(tab))
+            if len(msg.ids):
+                at = tab.cols(msg.ids)
+                known = at >= 0
+                zk[at[known]] = msg.winner[known]
+                yk[at[known]] = msg.bid[known]
+        differ = zk != tab.winner
+        differ |= yk != tab.bid
+        differ &= self._open_cols()
+        rows = np.flatnonzero(differ)
+        if len(rows) > FEW_ROWS:
+            changed |= self._apply_rows(k, rows, zk[rows], yk[rows], msg.stamps)
+        elif len(rows):
+            changed |= self._apply_few(k, rows, zk, yk, msg.stamps)
         me = self.pos[i]
         own = s[me]
         np.maximum(s, msg.stamps, out=s)
@@ -366,25 +375,89 @@ class AuctionCore:
             s[self.pos[k]] = now
         return changed | Change.OWN if self._release_lost() else changed
 
+    def _apply_rows(self, k: int, rows: np.ndarray, zk: np.ndarray, yk: np.ndarray,
+                    stamps: np.ndarray) -> Change:
+        """Table I on many rows at once (`consensus.actions`)."""
+        tab = self.table
+        zi, yi = tab.winner[rows], tab.bid[rows]
+        code = actions(self.id, k, zk, yk, zi, yi, self._gaps(zk, stamps),
+                       self._gaps(zi, stamps))
+        up, reset = code == UPDATE_CODE, (code == RESET_CODE) & (zi != NONE)
+        if not (up.any() or reset.any()):
+            return Change.NONE
+        tab.set_cols(rows[up], zk[up], yk[up])
+        tab.set_cols(rows[reset], np.full(int(reset.sum()), NONE, dtype=np.int64),
+                     np.zeros(int(reset.sum())))
+        return Change.ADOPTED
+
+    def _apply_few(self, k: int, rows: np.ndarray, zk: np.ndarray, yk: np.ndarray,
+                   stamps: np.ndarray) -> Change:
+        """Table I row by row (`consensus.action`): the same decisions as `_apply_rows`,
+        cheaper for the few rows a message usually brings."""
+        tab, s, pos, i = self.table, self.s, self.pos, self.id
+        changed = Change.NONE
+
+        def gap(m: int) -> float:  # s_km - s_im before this message (NaN: neither)
+            n = pos.get(m)
+            return math.nan if n is None else float(stamps[n]) - float(s[n])
+
+        # a row acts only if one of its winners is the receiver, the sender, or a member the
+        # sender heard of later than the receiver: every other row is LEAVE in Table I
+        named = actors(i, k, self._ids[stamps > s].tolist())
+        for c, zkc, zic, ykc, yic in zip(rows.tolist(), zk[rows].tolist(),
+                                         tab.winner[rows].tolist(), yk[rows].tolist(),
+                                         tab.bid[rows].tolist()):
+            if zkc not in named and zic not in named:
+                continue
+            act = action(i, k, None if zkc == NONE else zkc, ykc,
+                         None if zic == NONE else zic, yic, gap)
+            if act is Action.UPDATE:
+                tab.winner[c], tab.bid[c] = zkc, ykc if zkc != NONE else 0.0
+                changed = Change.ADOPTED
+            elif act is Action.RESET and zic != NONE:
+                tab.winner[c], tab.bid[c] = NONE, 0.0
+                changed = Change.ADOPTED
+        if changed:
+            tab.touch()
+        return changed
+
+    def _gaps(self, members: np.ndarray, stamps: np.ndarray) -> np.ndarray:
+        """`s_km - s_im` of each member before this message (NaN: not a fleet member, or
+        neither heard of it)."""
+        ids = self._ids
+        at = np.searchsorted(ids[self._by_id], members)
+        at[at >= len(ids)] = 0
+        pos = self._by_id[at]
+        with np.errstate(invalid="ignore"):
+            return np.where(ids[pos] == members, stamps[pos] - self.s[pos], math.nan)
+
+    def _open_cols(self) -> np.ndarray:
+        """Columns of items in the auction and not final: the rows a message may act on."""
+        final = self._final_cols()
+        if self._open is None or self._open[0] is not final:
+            self._open = (final, self.table.live & ~final)
+        return self._open[1]
+
+    def _final_cols(self) -> np.ndarray:
+        """The table's columns that are final, as a mask (cached until `final` changes)."""
+        key = (self.final_changes, len(self.final), len(self.table))
+        if self._final_mask is None or self._final_mask[0] != key:
+            mask = np.zeros(len(self.table), dtype=bool)
+            if self.final:
+                at = self.table.cols(np.fromiter(self.final, dtype=np.int64))
+                mask[at[at >= 0]] = True
+            self._final_mask = (key, mask)
+        return self._final_mask[1]
+
     def _set(self, j: int, winner: int | None, bid: float) -> None:
-        old = self.bids.pop(j, None)
-        if old is not None:
-            held = self._won[old[0]]
-            held.discard((j, old[1]))
-            if not held:
-                del self._won[old[0]]
-            self._z = None
-        if winner is not None:
-            self.bids[j] = (winner, bid)
-            self._won.setdefault(winner, set()).add((j, bid))
-            self._z = None
+        self.table.set(j, winner, bid)
 
     def _release_lost(self) -> bool:
         """An outbid task and every task won after it leave the bundle (their bids were
         computed on a path that no longer exists)."""
         me = self.id
         for n, j in enumerate(self.bundle):
-            if self.bids.get(j, (None,))[0] != me:
+            if self.table.winner_of(j) != me:
                 break
         else:
             return False
@@ -397,7 +470,7 @@ class AuctionCore:
         if n >= len(self.bundle):
             return
         for j in self.bundle[n:]:
-            if self.bids.get(j, (None,))[0] == self.id:
+            if self.table.winner_of(j) == self.id:
                 self._set(j, None, 0.0)
         self._release_from(n)
 
@@ -406,9 +479,8 @@ class AuctionCore:
         this agent still held lose their bids."""
         me = self.id
         for later in self.bundle[n + 1:]:
-            if self.bids.get(later, (None,))[0] == me:
+            if self.table.winner_of(later) == me:
                 self._set(later, None, 0.0)
-        self._lazy.clear()
         released = set(self.bundle[n:])
         self.bundle = self.bundle[:n]
         self.path = [j for j in self.path if j not in released]
@@ -431,7 +503,7 @@ class AuctionCore:
                     continue
                 self.rivals.setdefault(j, set()).add(mine)
             self.final[j] = w
-            if self.bids.get(j, (None,))[0] != w:
+            if self.table.winner_of(j) != w:
                 self._set(j, w, 0.0)
                 changed = True
         return changed
@@ -439,8 +511,9 @@ class AuctionCore:
     def finalize(self, tasks: list[int]) -> None:
         """Mark tasks as final (committed by their winner or delivered)."""
         for j in tasks:
-            if j in self.bids:
-                self.final[j] = self.bids[j][0]
+            w = self.table.winner_of(j)
+            if w is not None:
+                self.final[j] = w
                 self.final_changes += 1
 
     def credit(self, j: int, agent: int) -> None:
@@ -457,8 +530,9 @@ class AuctionCore:
         """A member is dead: release everything it had won, except the tasks in `keep`
         (delivered ones)."""
         changed = False
-        for j, (w, _) in list(self.bids.items()):
-            if w == member and j not in keep:
+        tab = self.table
+        for j in tab.ids[tab.winner == member].tolist():
+            if j not in keep:
                 self.final.pop(j, None)
                 self._set(j, None, 0.0)
                 changed = True

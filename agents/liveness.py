@@ -10,7 +10,7 @@ import numpy as np
 
 from gcbha.scenarios.model import Agent
 
-from .core import AuctionCore
+from .core import AuctionCore, ConsensusState
 from .swarm_config import LOSS_TO_RELAY, SwarmConfig
 
 
@@ -18,18 +18,15 @@ from .swarm_config import LOSS_TO_RELAY, SwarmConfig
 class Peer:
     inc: int
     heard: float
-    bids: dict = field(default_factory=dict)  # its last state as merged, to skip repeats
+    state: ConsensusState | None = None  # its last state as merged, to skip repeats
     final: dict = field(default_factory=dict)
     carrying: frozenset[int] = frozenset()  # the pieces it last said it carries
     processed: float = -math.inf
-    _winners: dict[int, int] | None = None
 
     @property
     def winners(self) -> dict[int, int]:
-        """What it last said of the winners (computed when settling asks, not per message)."""
-        if self._winners is None:
-            self._winners = {j: w for j, (w, _) in self.bids.items()}
-        return self._winners
+        """What it last said of the winners (made when settling asks, not per message)."""
+        return {} if self.state is None else self.state.named
 
 
 class Liveness:

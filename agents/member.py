@@ -20,6 +20,7 @@ from .items import Items, Reach
 from .liveness import Liveness, Peer
 from .score import Scorer, Stop
 from .swarm_config import RELAY_MODES, SETTLE_MODES, SwarmConfig
+from .table import NONE
 from .tasks import RoutePoint, timed, unpack_and_sort
 
 BIDDING, EXECUTING = "bidding", "executing"
@@ -123,11 +124,10 @@ class SwarmMember(Liveness, Items, Doubles):
         if news:  # (before merging: the state may bid on their members)
             self._split(news, now)
         self._auction_handed(handed, now)
-        if state.winners == peer.bids and state.final == peer.final and self._merged(peer):
+        if state.same_bids(peer.state) and state.final == peer.final and self._merged(peer):
             self.core.stamp(src, now)  # a heartbeat repeating what was already merged
             return
-        peer.bids, peer.final, peer.processed = state.winners, state.final, now
-        peer._winners = None
+        peer.state, peer.final, peer.processed = state, state.final, now
         if self.dead:
             state = self._without_dead(state)
         change = self.core.receive(state, now)
@@ -142,10 +142,13 @@ class SwarmMember(Liveness, Items, Doubles):
         kept = self._delivered_items()
         stamps = state.stamps.copy()
         stamps[[self.core.pos[m] for m in dead if m in self.core.pos]] = -math.inf
+        winner = state.winner
+        gone = np.isin(winner, np.fromiter(dead, dtype=np.int64))
+        if kept:
+            gone &= ~np.isin(state.ids, np.fromiter(kept, dtype=np.int64))
         return ConsensusState(
-            state.sender,
-            {j: v for j, v in state.winners.items() if v[0] not in dead or j in kept},
-            stamps,
+            state.sender, state.ids, np.where(gone, NONE, winner),
+            np.where(gone, 0.0, state.bid), stamps,
             {j: w for j, w in state.final.items() if w not in dead or j in kept})
 
     def _known_items(self):

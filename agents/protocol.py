@@ -12,6 +12,7 @@ from gcbha.scenarios.model import Task
 from gcbha.transport.messages import Body, Count, Finite, Message, packed_problem
 
 from .core import ConsensusState
+from .table import NONE
 
 LAUNCHER = "launcher"  # the only sender of orders (`tasks`), and of `start` and `stop`
 PLANNER = "planner"
@@ -36,8 +37,7 @@ def state_body(state: ConsensusState, delivered: list[int], dead: list[tuple[int
                relayed: list[tuple[int, int]] | tuple = (),
                carrying: list[int] | tuple[int, ...] = ()) -> dict[str, Any]:
     return {
-        "bids": np.array([(j, w, y) for j, (w, y) in sorted(state.winners.items())],
-                         dtype=BID_ROW).tobytes(),
+        "bids": bid_rows(state),
         "stamps": state.stamps.astype("<f8").tobytes(),
         "committed": [[j, w] for j, w in sorted(state.final.items())],
         "delivered": sorted(delivered),
@@ -50,9 +50,16 @@ def state_body(state: ConsensusState, delivered: list[int], dead: list[tuple[int
     }
 
 
+def bid_rows(state: ConsensusState) -> bytes:
+    rows = np.empty(len(state.ids), dtype=BID_ROW)
+    rows["task"], rows["winner"], rows["bid"] = state.ids, state.winner, state.bid
+    return rows.tobytes()
+
+
 def bid_winners(body: dict[str, Any]) -> dict[int, int]:
-    """Task -> winner from a validated state body."""
+    """Task -> winner from a validated state body (rows of no winner, -1, left out)."""
     rows = np.frombuffer(body["bids"], dtype=BID_ROW)
+    rows = rows[rows["winner"] != NONE]
     return dict(zip(rows["task"].tolist(), rows["winner"].tolist()))
 
 
@@ -66,16 +73,12 @@ def message_state(msg: Message) -> ConsensusState:
 
 def state_from_body(src: int, b: dict[str, Any]) -> ConsensusState:
     """The body was validated on receipt (the packed rows hold finite numbers), so the rows
-    become the core's maps without per-item checks. Whether the stamps fit this robot's fleet
-    is the receiver's to check."""
+    become the core's arrays as views of the received bytes, with no object per item (a
+    receiver lays them over its own columns by id, in whatever order they come). Whether the
+    stamps fit this robot's fleet is the receiver's to check."""
     rows = np.frombuffer(b["bids"], dtype=BID_ROW)
-    return ConsensusState(
-        sender=src,
-        winners=dict(zip(rows["task"].tolist(), zip(rows["winner"].tolist(),
-                                                    rows["bid"].tolist()))),
-        stamps=np.frombuffer(b["stamps"], dtype=STAMP),
-        final=dict(b["committed"]),
-    )
+    return ConsensusState(src, rows["task"], rows["winner"], rows["bid"],
+                          np.frombuffer(b["stamps"], dtype=STAMP), dict(b["committed"]))
 
 
 # --- the bodies of the robots' messages (typed: gcbha.transport.messages.Body) -----------

@@ -13,6 +13,8 @@ import numpy as np
 from gcbha.scenarios.grid import Cell, GridMap
 from gcbha.scenarios.warehouse import Layout
 
+from .cells import CellTable
+
 ESTIMATORS = ("euclid", "manhattan", "eq8", "exact")
 
 
@@ -149,6 +151,15 @@ class Exact:
         ax, ay = self.anchor_for(a, size)
         return float(self.field(b, size)[ay, ax])
 
+    def matrix(self, a: np.ndarray, b: np.ndarray, size: int = 1) -> np.ndarray:
+        """`__call__` between every row of `a` and every row of `b`: one field per target."""
+        anchors = np.array([self.anchor_for((int(x), int(y)), size) for x, y in a.tolist()],
+                           dtype=np.intp).reshape(-1, 2)
+        out = np.empty((len(a), len(b)))
+        for n, (x, y) in enumerate(b.tolist()):
+            out[:, n] = self.field((int(x), int(y)), size)[anchors[:, 1], anchors[:, 0]]
+        return out
+
 
 class Memo:
     """A memoising wrapper: auctions and baselines ask for the same pairs many times, and
@@ -158,6 +169,15 @@ class Memo:
         self.d = d.d if isinstance(d, Memo) else d
         self.name = getattr(self.d, "name", "?")
         self.cache: dict[tuple[Cell, Cell, int], float] = {}
+        self._tables: dict[int, CellTable] = {}
+
+    def table(self, size: int) -> CellTable:
+        """The dense table of this estimator's distances for footprint `size` (shared by
+        everyone sharing this memo)."""
+        t = self._tables.get(size)
+        if t is None:
+            t = self._tables[size] = CellTable(self.d, size)
+        return t
 
     def __call__(self, a: Cell, b: Cell, size: int = 1) -> float:
         key = (a, b, size)

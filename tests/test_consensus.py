@@ -10,7 +10,7 @@ import itertools
 import math
 
 from gcbha.agents.consensus import Action, action, actors, beats, gap_of
-from gcbha.agents.core import AuctionCore, Change
+from gcbha.agents.core import AuctionCore, Change, ConsensusState
 from gcbha.agents.runner import agreed, make_topology, run_rounds
 from gcbha.agents.score import Scorer, Stop
 from gcbha.agents.tasks import decompose
@@ -105,10 +105,6 @@ def _check_consistent(cores):
     winners = cores[0].z
     held: dict[int, int] = {}
     for c in cores:
-        by_winner: dict = {}  # the index kept beside the bids
-        for j, (w, y) in c.bids.items():
-            by_winner.setdefault(w, set()).add((j, y))
-        assert c._won == by_winner
         for j in c.path:
             assert j not in held, f"task {j} held by {held[j]} and {c.id}"
             held[j] = c.id
@@ -127,8 +123,8 @@ def test_release_outbid_task_and_everything_after():
     assert len(c.bundle) >= 2
     first, later = c.bundle[0], c.bundle[1:]
     other = max(a.id for a in inst.agents)
-    msg = type(c.outbox())(sender=other, winners={first: (other, c.y[first] + 1.0)},
-                           stamps=np.where(np.array(c.fleet) == other, 2.0, -np.inf))
+    msg = ConsensusState.of(other, {first: (other, c.y[first] + 1.0)},
+                            np.where(np.array(c.fleet) == other, 2.0, -np.inf))
     assert c.receive(msg, 2.0) == Change.ADOPTED | Change.OWN  # the release is news
     assert c.bundle == [] and c.path == []
     assert all(j not in c.z for j in later)  # later tasks reset, not kept as own

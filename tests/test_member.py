@@ -49,7 +49,7 @@ def exchange(members, now):
     for m in members:
         for src, st in states.items():
             if src != m.id:
-                m.on_state(src, 0, ConsensusState(src, st.winners, st.stamps, st.final), [], now)
+                m.on_state(src, 0, ConsensusState.of(src, st.winners, st.stamps, st.final), [], now)
 
 
 def test_two_robots_settle_on_the_same_winners_and_commit():
@@ -81,10 +81,10 @@ def test_an_older_incarnation_is_ignored_and_a_newer_one_replaces_it():
     inst, d = world()
     me = SwarmMember(inst.agents[0], inst.agents, d)
     stamps = np.zeros(3)
-    me.on_state(1, 2, ConsensusState(1, {}, stamps), [], 1.0)
-    me.on_state(1, 1, ConsensusState(1, {}, stamps), [], 2.0)
+    me.on_state(1, 2, ConsensusState.of(1, {}, stamps), [], 1.0)
+    me.on_state(1, 1, ConsensusState.of(1, {}, stamps), [], 2.0)
     assert me.peers[1].inc == 2 and me.peers[1].heard == 1.0
-    me.on_state(1, 3, ConsensusState(1, {}, stamps), [], 3.0)
+    me.on_state(1, 3, ConsensusState.of(1, {}, stamps), [], 3.0)
     assert me.peers[1].inc == 3
 
 
@@ -151,7 +151,7 @@ def test_a_delivery_heard_after_its_robot_was_declared_dead_is_credited_back():
     far.declare_dead(x, 0, t)  # the death, and the report never came
     assert (first.relayed(), late.relayed(), far.relayed()) == ([(task, x)], [(task, x)], [])
     st = first.state()
-    far.on_state(first.id, 0, ConsensusState(first.id, st.winners, st.stamps, st.final), [],
+    far.on_state(first.id, 0, ConsensusState.of(first.id, st.winners, st.stamps, st.final), [],
                  t, relayed=first.relayed())
     assert first.views()[j] == late.views()[j] == far.views()[j] == x
     assert j in first.core.final and j in late.core.final and j in far.core.final
@@ -262,7 +262,7 @@ def test_a_group_the_settled_swarm_left_unwon_is_auctioned_member_by_member():
     assert state_body(one.state(), [], [], one.status, sorted(one.split))["split"] == [gid]
     # a robot that settled on another view splits it on hearing so
     st = one.state()
-    two.on_state(one.id, 0, ConsensusState(one.id, st.winners, st.stamps, st.final), [], t,
+    two.on_state(one.id, 0, ConsensusState.of(one.id, st.winners, st.stamps, st.final), [], t,
                  sorted(one.split))
     assert gid not in two.core.items and two.split == {gid}
     # a group already committed is never split
@@ -270,7 +270,7 @@ def test_a_group_the_settled_swarm_left_unwon_is_auctioned_member_by_member():
     three.tasks.update({t.id: t for t in members})
     three.core.add_items([make_group(gid, members, inst.grid)])
     three.core.final[gid] = three.id
-    three.on_state(one.id, 0, ConsensusState(one.id, st.winners, st.stamps, st.final), [], t,
+    three.on_state(one.id, 0, ConsensusState.of(one.id, st.winners, st.stamps, st.final), [], t,
                    [gid])
     assert gid in three.core.items and not three.split
 
@@ -300,7 +300,7 @@ def test_a_piece_handed_back_is_auctioned_again_by_every_robot_but_its_last_hold
     one.step(1.5)
     assert new not in one.core.bundle
     st = one.state()
-    two.on_state(one.id, 0, ConsensusState(one.id, st.winners, st.stamps, st.final), [], 2.0,
+    two.on_state(one.id, 0, ConsensusState.of(one.id, st.winners, st.stamps, st.final), [], 2.0,
                  handed=[new])
     assert list(two.core.items[new].real_tasks()) == [piece]
     two.step(2.5)
@@ -356,7 +356,7 @@ def _heal(members, now):
         for m in members:
             for src, (st, carrying) in states.items():
                 if src != m.id:
-                    m.on_state(src, 0, ConsensusState(src, st.winners, st.stamps, st.final), [],
+                    m.on_state(src, 0, ConsensusState.of(src, st.winners, st.stamps, st.final), [],
                                now, carrying=carrying)
             m.step(now)
 

@@ -203,12 +203,12 @@ def test_second_hand_stamps_keep_a_member_alive():
     t = 0.0
     while t < 3 * dead_after:
         t += 1.0
-        me.on_state(1, 0, ConsensusState(1, {}, np.array([-np.inf, t - 1.0, t - 0.5])), [], t)
+        me.on_state(1, 0, ConsensusState.of(1, {}, np.array([-np.inf, t - 1.0, t - 0.5])), [], t)
         me.step(t)
     assert me.dead == {}
     while t < 5 * dead_after:  # robot 1 stops hearing 2: after dead-after, 2 is dead
         t += 1.0
-        me.on_state(1, 0, ConsensusState(1, {}, np.array([-np.inf, t - 1.0, 3 * dead_after - 0.5])),
+        me.on_state(1, 0, ConsensusState.of(1, {}, np.array([-np.inf, t - 1.0, 3 * dead_after - 0.5])),
                     [], t)
         me.step(t)
     assert set(me.dead) == {2}
@@ -269,7 +269,7 @@ def test_a_state_from_outside_the_fleet_is_dropped_and_counted():
         cases = [(1, np.zeros(2)),  # a fleet of two
                  (999, np.zeros(3))]  # a sender outside the fleet
         for src, stamps in cases:
-            body = state_body(ConsensusState(src, forged, stamps), [], [], "bidding")
+            body = state_body(ConsensusState.of(src, forged, stamps), [], [], "bidding")
             msg = decoder.decode(Sender("sw", src, 0, protocol=PROTOCOL).encode("state", body, 0.0))
             assert msg is not None
             actor._on_message("state", msg)

@@ -19,7 +19,7 @@ SENDERS = {src: Sender("sw", src, 0, protocol=PROTOCOL) for src in (0, 1)}
 
 def _state(src: int, winners: dict, final: dict, sent_at: float):
     """A state of robot `src` as it arrives (each robot numbers its states)."""
-    body = state_body(ConsensusState(src, winners, np.zeros(2), final), [], [], "bidding")
+    body = state_body(ConsensusState.of(src, winners, np.zeros(2), final), [], [], "bidding")
     msg = Decoder("sw", protocol=PROTOCOL).decode(SENDERS[src].encode("state", body, sent_at))
     assert msg is not None
     return msg

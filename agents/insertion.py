@@ -1,0 +1,238 @@
+"""Best insertion of every candidate item at every point of a path at once (Alg. 4's inner
+loop as array operations).
+
+An item is served by arriving at its first point at some time A. Point i of it is then
+reached at T_i = c_i + max(A, M_i): c_i is the travel from the first point, M_i the latest
+`t_start_p - c_p` of its pickups p so far (a pickup waits for its task's start). So an item
+is a few numbers per real task (a "unit": its pickup and its delivery) and serving it from
+any arrival, at every insertion point, is a handful of array operations.
+
+Inserting an item before path item n makes the robot arrive there at A'_n instead. With P_i
+the travel from the start to point i along the path, waiting nowhere, every later point is
+then reached at max(T_i, K + P_i), where K = A'_n - P_first(n) (in exact arithmetic, for a
+delay that is not negative). So, in O(1) per point from suffix minima of the path:
+
+- the insertion keeps the path on time iff K <= min over later deliveries of (t_end - P);
+- it changes nothing later iff K <= min over later points of (T - P);
+- otherwise its gain is the item's own score plus the change of the later units' Eq. 9
+  scores, summed over the points it reaches. An insertion never gains more than its own
+  score (a delay only lowers Eq. 9), so only insertions whose own score beats the best gain
+  already known for their item are summed.
+
+Numbers are those of `Scorer.visit` up to the order of the additions (a few ulps).
+"""
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from gcbha.planner.cells import CellTable
+from gcbha.scenarios.grid import Cell
+from gcbha.scenarios.model import Task
+
+from .score import Scorer, Stop, point_pos
+
+_UNIT_FIELDS = ("cp", "mp", "cd", "md", "ts", "te", "value")
+
+
+@dataclass(frozen=True)
+class Shape:
+    """One item served from its first point, for one agent: per real task (in the order of
+    their deliveries) the travel to its pickup and delivery (`cp`, `cd`) and the latest
+    pickup start met on the way (`mp`, `md`); where it ends (`c_end`, `m_end`); and `late`,
+    the latest arrival at its first point that keeps every delivery on time (-inf: none)."""
+
+    first: Cell
+    last: Cell
+    units: np.ndarray  # (units, 7): cp, mp, cd, md, ts, te, value
+    c_end: float
+    m_end: float
+    late: float
+
+
+def item_shape(scorer: Scorer, item: Task) -> Shape:
+    v = scorer.agent.speed
+    points = scorer.points(item)
+    first = point_pos(points[0])
+    c, m, pos = 0.0, -math.inf, first
+    picked: dict[int, tuple[float, float]] = {}
+    rows = []
+    for task, kind in points:
+        target = task.pickup if kind == "pickup" else task.delivery
+        if target != pos:
+            c += scorer.d(pos, target) / v
+        pos = target
+        if kind == "pickup":
+            m = max(m, task.t_start - c)
+            picked[task.id] = (c, m)
+        else:
+            cp, mp = picked[task.id]
+            rows.append((cp, mp, c, m, task.t_start, task.t_end, task.value))
+    units = np.array(rows, dtype=float).reshape(-1, len(_UNIT_FIELDS))
+    cd, md, te = units[:, 2], units[:, 3], units[:, 5]
+    with np.errstate(invalid="ignore"):
+        late = float(np.min(te - cd)) if np.all(md <= te - cd) else -math.inf
+    return Shape(first, pos, units, c, m, late)
+
+
+def eq9(value, ts, te, tp, td, lam: float):
+    """Eq. 9 elementwise (`score.eq9`); NaN or garbage where late, for the caller to mask."""
+    return value * np.exp(-lam * (tp - ts)) * np.log(lam * (te - td) + 1.0)
+
+
+@dataclass(frozen=True)
+class Candidates:
+    """The shapes of a list of candidate items, concatenated unit by unit."""
+
+    ids: np.ndarray  # item ids, in the candidates' order
+    first: np.ndarray  # table column of each first point
+    last: np.ndarray  # table row of each last point
+    c_end: np.ndarray
+    m_end: np.ndarray
+    late: np.ndarray
+    owner: np.ndarray  # per unit: its candidate
+    starts: np.ndarray  # per candidate: its first unit
+    units: np.ndarray  # (units, 7), columns as `Shape.units`
+
+    @classmethod
+    def of(cls, ids: Sequence[int], shapes: Sequence[Shape], table: CellTable) -> Candidates:
+        counts = np.array([len(s.units) for s in shapes], dtype=np.intp)
+        return cls(
+            ids=np.asarray(ids, dtype=np.int64),
+            first=table.cols([s.first for s in shapes]),
+            last=table.rows([s.last for s in shapes]),
+            c_end=np.array([s.c_end for s in shapes]),
+            m_end=np.array([s.m_end for s in shapes]),
+            late=np.array([s.late for s in shapes]),
+            owner=np.repeat(np.arange(len(shapes)), counts),
+            starts=np.concatenate(([0], np.cumsum(counts)[:-1])).astype(np.intp),
+            units=(np.concatenate([s.units for s in shapes]) if shapes
+                   else np.zeros((0, len(_UNIT_FIELDS)))),
+        )
+
+    def __len__(self) -> int:
+        return len(self.ids)
+
+
+@dataclass(frozen=True)
+class Route:
+    """A path served from a start: its stops (where and when each insertion point leaves
+    from), its items' first points, and per unit its times, travel offsets and score; with
+    the suffix minima that decide an insertion's effect on the rest (module docstring)."""
+
+    stop_rows: np.ndarray  # (L+1,) table rows of the stops: the start, then each item's end
+    stop_times: np.ndarray  # (L+1,)
+    first: np.ndarray  # (L,) table columns of the items' first points
+    pf: np.ndarray  # (L,) travel to each item's first point, waiting nowhere
+    feasible_k: np.ndarray  # (L,) S_n: the largest K that keeps items n.. on time
+    free_k: np.ndarray  # (L,) Q_n: the largest K that changes nothing from item n on
+    item: np.ndarray  # per unit: its path position
+    tp: np.ndarray
+    td: np.ndarray
+    pp: np.ndarray
+    pd: np.ndarray
+    units: np.ndarray  # (units, 7)
+    score: np.ndarray  # per unit: its Eq. 9 score on this path
+
+    @property
+    def length(self) -> int:
+        return len(self.first)
+
+
+def route(scorer: Scorer, shapes: Sequence[Shape], start: Stop, table: CellTable
+          ) -> Route | None:
+    """The path of these item shapes from `start`; None if a delivery is late."""
+    v, lam = scorer.agent.speed, scorer.lam
+    m = table.matrix
+    n = len(shapes)
+    stop_cells = [start.pos] + [s.last for s in shapes]
+    rows = table.rows(stop_cells)
+    cols = table.cols([s.first for s in shapes])
+    m = table.matrix
+    legs = m[rows[:n], cols] / v if n else np.zeros(0)
+    stop_times = np.empty(n + 1)
+    stop_times[0] = start.time
+    pf = np.empty(n)
+    arrive = np.empty(n)
+    t, p = start.time, 0.0
+    for k, s in enumerate(shapes):
+        a = t + legs[k]
+        arrive[k] = a
+        pf[k] = p + legs[k]
+        p = pf[k] + s.c_end
+        t = s.c_end + max(a, s.m_end)
+        stop_times[k + 1] = t
+    counts = np.array([len(s.units) for s in shapes], dtype=np.intp)
+    units = (np.concatenate([s.units for s in shapes]) if n
+             else np.zeros((0, len(_UNIT_FIELDS))))
+    item = np.repeat(np.arange(n), counts)
+    cp, mp, cd, md, ts, te, value = units.T
+    a_u = arrive[item]
+    tp = cp + np.maximum(a_u, mp)
+    td = cd + np.maximum(a_u, md)
+    if not np.all(td <= te):
+        return None
+    pp, pd = pf[item] + cp, pf[item] + cd
+    with np.errstate(all="ignore"):
+        score = eq9(value, ts, te, tp, td, lam)
+    # suffix minima per item of (te - pd) and of min(tp - pp, td - pd)
+    feasible_k = np.full(n, math.inf)
+    free_k = np.full(n, math.inf)
+    if n:
+        np.minimum.at(feasible_k, item, te - pd)
+        np.minimum.at(free_k, item, np.minimum(tp - pp, td - pd))
+        feasible_k = np.minimum.accumulate(feasible_k[::-1])[::-1]
+        free_k = np.minimum.accumulate(free_k[::-1])[::-1]
+    return Route(rows, stop_times, cols, pf, feasible_k, free_k, item, tp, td, pp, pd,
+                 units, score)
+
+
+def best_insertions(scorer: Scorer, path: Route, cands: Candidates, table: CellTable
+                    ) -> tuple[np.ndarray, np.ndarray]:
+    """Per candidate: its best marginal gain over every insertion point (-inf: none keeps
+    the path and itself on time) and that point (the first of equal gains)."""
+    v, lam = scorer.agent.speed, scorer.lam
+    L, C = path.length, len(cands)
+    if C == 0:
+        return np.zeros(0), np.zeros(0, dtype=np.intp)
+    m = table.matrix
+    arrive = path.stop_times[:, None] + m[np.ix_(path.stop_rows, cands.first)] / v
+    feasible = arrive <= cands.late[None, :]
+    cp, mp, cd, md, ts, te, value = cands.units.T
+    a_u = arrive[:, cands.owner]
+    with np.errstate(all="ignore"):
+        s = eq9(value, ts, te, cp + np.maximum(a_u, mp), cd + np.maximum(a_u, md), lam)
+        own = np.add.reduceat(s, cands.starts, axis=1) if s.shape[1] else np.zeros((L + 1, C))
+        gain = np.where(feasible, own, -math.inf)
+        if L:
+            end = cands.c_end[None, :] + np.maximum(arrive[:L], cands.m_end[None, :])
+            k = end + m[np.ix_(cands.last, path.first)].T / v - path.pf[:, None]
+            ok = feasible[:L] & (k <= path.feasible_k[:, None])
+            free = k <= path.free_k[:, None]
+            gain[:L] = np.where(ok & free, own[:L], -math.inf)
+            # insertions that delay the rest: worth summing only if their own score beats
+            # the best gain their item already has
+            known = gain.max(axis=0)
+            walk_n, walk_j = np.nonzero(ok & ~free & (own[:L] > known[None, :]))
+            if len(walk_n):
+                gain[walk_n, walk_j] = own[walk_n, walk_j] + _delay_change(
+                    path, walk_n, k[walk_n, walk_j], lam)
+    pos = gain.argmax(axis=0)
+    return gain[pos, np.arange(C)], pos
+
+
+def _delay_change(path: Route, n: np.ndarray, k: np.ndarray, lam: float) -> np.ndarray:
+    """The change of the path's later units' scores when insertions before items `n` move
+    their points to max(T, K + P) (module docstring). Units it does not move add exactly 0."""
+    first = int(n.min())
+    sel = path.item >= first
+    item, tp, td, pp, pd = (a[sel] for a in (path.item, path.tp, path.td, path.pp, path.pd))
+    _, _, _, _, ts, te, value = path.units[sel].T
+    new_tp = np.maximum(tp[None, :], k[:, None] + pp[None, :])
+    new_td = np.maximum(td[None, :], k[:, None] + pd[None, :])
+    moved = (item[None, :] >= n[:, None]) & ((new_tp > tp[None, :]) | (new_td > td[None, :]))
+    change = eq9(value, ts, te, new_tp, new_td, lam) - path.score[sel][None, :]
+    return np.where(moved, change, 0.0).sum(axis=1)
