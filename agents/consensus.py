@@ -1,7 +1,8 @@
 """The CBBA consensus action table (Choi, Brunet, How 2009, Table 1; the paper's Table I).
 
-Receiver `i` handles sender `k`'s view of one task: `zk, yk` (k's believed winner and bid),
-against its own `zi, yi`. `gap(m)` is `s_km - s_im`, the two timestamps of member `m` as
+The per-item rule, the reference `kernels.merge` (every row of a received state at once) is
+held to. Receiver `i` handles sender `k`'s view of one task: `zk, yk` (k's believed winner
+and bid), against its own `zi, yi`. `gap(m)` is `s_km - s_im`, the two timestamps of member `m` as
 they were before this message: positive when k heard of m later than i, negative when
 earlier, NaN when neither has (so neither is newer). `None` is "no winner", distinct from
 a zero bid.
@@ -10,8 +11,6 @@ from __future__ import annotations
 
 from collections.abc import Callable, Iterable, Mapping
 from enum import Enum
-
-import numpy as np
 
 NEG_INF = float("-inf")
 Gap = Callable[[int], float]
@@ -90,31 +89,3 @@ def gap_of(sk: Mapping[int, float], si: Mapping[int, float]) -> Gap:
     """`gap` from two timestamp maps (absent: never heard of)."""
     return lambda m: sk.get(m, NEG_INF) - si.get(m, NEG_INF)
 
-
-LEAVE_CODE, UPDATE_CODE, RESET_CODE = 0, 1, 2
-CODES = {LEAVE: LEAVE_CODE, UPDATE: UPDATE_CODE, RESET: RESET_CODE}
-
-
-def actions(i: int, k: int, zk: np.ndarray, yk: np.ndarray, zi: np.ndarray, yi: np.ndarray,
-            gap_zk: np.ndarray, gap_zi: np.ndarray) -> np.ndarray:
-    """`action` for many rows at once: winners as ints (-1: no winner), `gap_zk` and
-    `gap_zi` the gaps of each row's two winners (NaN where neither is newer, or no winner).
-    Returns one code per row (LEAVE_CODE, UPDATE_CODE, RESET_CODE), the same decisions as
-    `action` row by row."""
-    none_k, none_i = zk < 0, zi < 0
-    beat = ~none_k & (none_i | (yk > yi) | ((yk == yi) & (zk < zi)))
-    newer_k, newer_i, older_k = gap_zk > 0, gap_zi > 0, gap_zk < 0
-    zi_i, zi_k, zk_i, zk_k = zi == i, zi == k, zk == i, zk == k
-    third_i = ~none_i & ~zi_i & ~zi_k  # the receiver believes an agent m wins, neither i nor k
-    third_k = ~none_k & ~zk_k & ~zk_i  # the sender believes so
-    fourth = third_i & (zi != zk)
-    update = ((zk_k & ((zi_i & beat) | zi_k | none_i | (third_i & (newer_i | beat))))
-              | (none_k & (zi_k | (third_i & newer_i)))
-              | (third_k & newer_k & ((zi_i & beat) | zi_k | (zi == zk) | none_i
-                                      | (fourth & (newer_i | beat)))))
-    reset = ((zk_i & (zi_k | (third_i & newer_i)))
-             | (third_k & ((zi_k & ~newer_k) | (fourth & ~newer_k & newer_i & older_k))))
-    out = np.zeros(len(zk), dtype=np.int8)
-    out[update] = UPDATE_CODE
-    out[reset] = RESET_CODE
-    return out

@@ -15,14 +15,12 @@ import numpy as np
 
 from gcbha.scenarios.model import Agent, Task
 
-from . import insertion
-from .consensus import RESET_CODE, UPDATE_CODE, Action, action, actions, actors
+from . import insertion, kernels
 from .score import Scorer, Stop
 from .table import NONE, BidTable
 
 
 TRIPS = ("multi", "one")
-FEW_ROWS = 24  # a merge acting on more rows than this applies Table I as array operations
 MIN_BID = 1e-6  # a bid below this is not made: near-zero gains are noise, not preferences
 
 
@@ -35,6 +33,12 @@ class Change(IntFlag):
     # where the sender is not heard (a reset announced at once by every receiver that made it
     # was a fifth of a 100-robot auction's states, on a bus where all of them heard the sender)
     ADOPTED = 2
+
+
+def outbids(y: np.ndarray | float, me: int, z: np.ndarray, yz: np.ndarray) -> np.ndarray:
+    """`consensus.beats(y, me, yz, z)` for each item: a bid y by `me` beats the winner z's
+    bid yz (no winner, -1, is beaten by any bid; ties go to the lower id)."""
+    return (z < 0) | (y > yz) | ((y == yz) & (me < z))
 
 
 @dataclass(frozen=True)
@@ -72,11 +76,14 @@ class ConsensusState:
         held = self.winner != NONE
         return dict(zip(self.ids[held].tolist(), self.winner[held].tolist()))
 
+    @cached_property
+    def key(self) -> bytes:
+        """The rows as bytes (made once, for every receiver that compares it)."""
+        return self.ids.tobytes() + self.winner.tobytes() + self.bid.tobytes()
+
     def same_bids(self, other: ConsensusState | None) -> bool:
         """The same winners and bids as `other` (a heartbeat repeating a state)."""
-        return other is not None and (self is other or (
-            np.array_equal(self.ids, other.ids) and np.array_equal(self.winner, other.winner)
-            and np.array_equal(self.bid, other.bid)))
+        return other is not None and (self is other or self.key == other.key)
 
 
 @dataclass
@@ -123,9 +130,10 @@ class AuctionCore:
     # the items this agent could ever serve, by id: (id, task, upper bound); None = rebuild
     _candidates: list[tuple[int, Task, float]] | None = field(default=None, repr=False)
     _candidates_at: Stop | None = field(default=None, repr=False)
-    _shapes: dict[int, tuple[Task, insertion.Shape]] = field(default_factory=dict, repr=False)
     _cands: tuple[list, insertion.Candidates] | None = field(default=None, repr=False)
     _cand_request: np.ndarray = field(default=None, repr=False)
+    _cand_bound: np.ndarray = field(default=None, repr=False)
+    _route_memo: tuple | None = field(default=None, repr=False)
     _final_mask: tuple[tuple[int, int, int], np.ndarray] | None = field(default=None, repr=False)
     _open: tuple[np.ndarray, np.ndarray] | None = field(default=None, repr=False)
 
@@ -137,6 +145,7 @@ class AuctionCore:
         self.s = np.full(len(self.fleet), -math.inf)
         self._ids = np.array(self.fleet, dtype=np.int64)
         self._by_id = np.argsort(self._ids, kind="stable")  # fleet positions, by member id
+        self._fleet_sorted = self._ids[self._by_id]
         if self.trips not in TRIPS:
             raise ValueError(f"trips: unknown {self.trips!r}; choose one of {', '.join(TRIPS)}")
 
@@ -280,25 +289,30 @@ class AuctionCore:
         out = self._final_cols()[cols]
         if self.fixed or self.declined:
             out |= np.isin(cands.ids, np.fromiter(self.fixed | self.declined, dtype=np.int64))
+        bound = self._cand_bound + self.bonus
         while self.max_items is None or len(self.path) < self.max_items:
-            path = insertion.route(self.scorer, [self._shape(self.items[j]) for j in self.path],
-                                   self.start, cells)
-            if path is None:
-                return changed
             z, y = tab.winner[cols], tab.bid[cols]
             out |= (z == me) | (self._cand_request > room)
-            gain, pos = insertion.best_insertions(self.scorer, path, cands, cells)
+            # what could outbid its winner at its bound: nothing else is scored
+            cap = np.minimum(bound, ceiling)
+            hope = np.flatnonzero(~out & (cap >= MIN_BID) & outbids(cap, me, z, y))
+            if not len(hope):
+                return changed
+            path = self._route(cells)
+            if path is None:
+                return changed
+            gain, pos = insertion.best_insertions(self.scorer, path, cands, cells, hope)
             gain = gain + self.bonus
             warped = np.minimum(gain, ceiling)
-            valid = ~out & (warped >= MIN_BID) & ((z < 0) | (warped > y)
-                                                  | ((warped == y) & (me < z)))
+            valid = (warped >= MIN_BID) & outbids(warped, me, z[hope], y[hope])
             if not valid.any():
                 return changed
             best = int(np.argmax(np.where(valid, gain, -math.inf)))
-            j, at, g = ids[best], int(pos[best]), float(gain[best])
+            n = int(hope[best])
+            j, at, g = ids[n], int(pos[best]), float(gain[best])
             tried = self.path[:at] + [j] + self.path[at:]
             if self.scorer.path_score([self.items[t] for t in tried], self.start) is None:
-                out[best] = True  # on time only by a few ulps of the array arithmetic
+                out[n] = True  # on time only by a few ulps of the array arithmetic
                 continue
             self.bundle.append(j)
             self.path.insert(at, j)
@@ -310,10 +324,20 @@ class AuctionCore:
             changed = True
         return changed
 
+    def _route(self, cells) -> insertion.Route | None:
+        """The path's arrays (kept while the path and the start stay the same)."""
+        key = (tuple(self.path), self.start)
+        if self._route_memo is None or self._route_memo[0] != key:
+            self._route_memo = (key, insertion.route(
+                self.scorer, [self._shape(self.items[j]) for j in self.path], self.start,
+                cells))
+        return self._route_memo[1]
+
     def _shape(self, item: Task) -> insertion.Shape:
-        got = self._shapes.get(item.id)
+        shapes = self.scorer.shapes
+        got = shapes.get(item.id)
         if got is None or got[0] is not item:
-            got = self._shapes[item.id] = (item, insertion.item_shape(self.scorer, item))
+            got = shapes[item.id] = (item, insertion.item_shape(self.scorer, item))
         return got[1]
 
     def _candidate_arrays(self) -> insertion.Candidates:
@@ -325,6 +349,7 @@ class AuctionCore:
                 [j for j, _, _ in servable], [self._shape(t) for t in items],
                 self.scorer.distance.table(self.agent.size)))
             self._cand_request = np.array([t.request for t in items])
+            self._cand_bound = np.array([b for _, _, b in servable])
         return self._cands[1]
 
     def route_points(self) -> list[list[tuple[Task, str]]]:
@@ -339,18 +364,21 @@ class AuctionCore:
                               dict(self.final))
 
     def receive(self, msg: ConsensusState, now: float) -> Change:
-        """Apply the action table to every item at once, then merge timestamps, then release
-        what was lost. Returns how `y` or `z` changed (`Change`; falsy: not at all).
+        """Apply the action table to every item, then merge timestamps, then release what
+        was lost. Returns how `y` or `z` changed (`Change`; falsy: not at all).
 
         The sender's rows are laid over this table's columns (an item it names that this
-        agent does not auction is passed over); only rows whose two views differ, of items
-        in the auction and not final, can act (identical views leave or update to the same
-        value), and `consensus.actions` decides them together."""
+        agent does not auction is passed over); rows whose two views differ, of items in
+        the auction and not final, are decided by Table I (`kernels.merge`: identical views
+        leave or update to the same value)."""
         i, k = self.id, msg.sender
         changed = Change.ADOPTED if self._adopt_final(msg.final) else Change.NONE
         tab, s = self.table, self.s
-        if msg.ids.shape == tab.ids.shape and np.array_equal(msg.ids, tab.ids):
+        if msg.ids is tab.ids or (msg.ids.shape == tab.ids.shape
+                                  and np.array_equal(msg.ids, tab.ids)):
             zk, yk = msg.winner, msg.bid  # (it names every item this agent auctions)
+            if msg.ids.flags.c_contiguous:
+                tab.ids = msg.ids  # (the same columns: next time, one identity test)
         else:
             zk = np.full(len(tab), NONE, dtype=np.int64)
             yk = np.zeros(len(tab))
@@ -359,77 +387,17 @@ class AuctionCore:
                 known = at >= 0
                 zk[at[known]] = msg.winner[known]
                 yk[at[known]] = msg.bid[known]
-        differ = zk != tab.winner
-        differ |= yk != tab.bid
-        differ &= self._open_cols()
-        rows = np.flatnonzero(differ)
-        if len(rows) > FEW_ROWS:
-            changed |= self._apply_rows(k, rows, zk[rows], yk[rows], msg.stamps)
-        elif len(rows):
-            changed |= self._apply_few(k, rows, zk, yk, msg.stamps)
+        if kernels.merge(i, k, zk, yk, tab.winner, tab.bid, self._open_cols(), msg.stamps, s,
+                         self._fleet_sorted, self._by_id):
+            tab.touch()
+            changed |= Change.ADOPTED
         me = self.pos[i]
         own = s[me]
         np.maximum(s, msg.stamps, out=s)
         s[me] = own
         if k in self.pos:
             s[self.pos[k]] = now
-        return changed | Change.OWN if self._release_lost() else changed
-
-    def _apply_rows(self, k: int, rows: np.ndarray, zk: np.ndarray, yk: np.ndarray,
-                    stamps: np.ndarray) -> Change:
-        """Table I on many rows at once (`consensus.actions`)."""
-        tab = self.table
-        zi, yi = tab.winner[rows], tab.bid[rows]
-        code = actions(self.id, k, zk, yk, zi, yi, self._gaps(zk, stamps),
-                       self._gaps(zi, stamps))
-        up, reset = code == UPDATE_CODE, (code == RESET_CODE) & (zi != NONE)
-        if not (up.any() or reset.any()):
-            return Change.NONE
-        tab.set_cols(rows[up], zk[up], yk[up])
-        tab.set_cols(rows[reset], np.full(int(reset.sum()), NONE, dtype=np.int64),
-                     np.zeros(int(reset.sum())))
-        return Change.ADOPTED
-
-    def _apply_few(self, k: int, rows: np.ndarray, zk: np.ndarray, yk: np.ndarray,
-                   stamps: np.ndarray) -> Change:
-        """Table I row by row (`consensus.action`): the same decisions as `_apply_rows`,
-        cheaper for the few rows a message usually brings."""
-        tab, s, pos, i = self.table, self.s, self.pos, self.id
-        changed = Change.NONE
-
-        def gap(m: int) -> float:  # s_km - s_im before this message (NaN: neither)
-            n = pos.get(m)
-            return math.nan if n is None else float(stamps[n]) - float(s[n])
-
-        # a row acts only if one of its winners is the receiver, the sender, or a member the
-        # sender heard of later than the receiver: every other row is LEAVE in Table I
-        named = actors(i, k, self._ids[stamps > s].tolist())
-        for c, zkc, zic, ykc, yic in zip(rows.tolist(), zk[rows].tolist(),
-                                         tab.winner[rows].tolist(), yk[rows].tolist(),
-                                         tab.bid[rows].tolist()):
-            if zkc not in named and zic not in named:
-                continue
-            act = action(i, k, None if zkc == NONE else zkc, ykc,
-                         None if zic == NONE else zic, yic, gap)
-            if act is Action.UPDATE:
-                tab.winner[c], tab.bid[c] = zkc, ykc if zkc != NONE else 0.0
-                changed = Change.ADOPTED
-            elif act is Action.RESET and zic != NONE:
-                tab.winner[c], tab.bid[c] = NONE, 0.0
-                changed = Change.ADOPTED
-        if changed:
-            tab.touch()
-        return changed
-
-    def _gaps(self, members: np.ndarray, stamps: np.ndarray) -> np.ndarray:
-        """`s_km - s_im` of each member before this message (NaN: not a fleet member, or
-        neither heard of it)."""
-        ids = self._ids
-        at = np.searchsorted(ids[self._by_id], members)
-        at[at >= len(ids)] = 0
-        pos = self._by_id[at]
-        with np.errstate(invalid="ignore"):
-            return np.where(ids[pos] == members, stamps[pos] - self.s[pos], math.nan)
+        return changed | Change.OWN if changed and self._release_lost() else changed
 
     def _open_cols(self) -> np.ndarray:
         """Columns of items in the auction and not final: the rows a message may act on."""
@@ -437,6 +405,11 @@ class AuctionCore:
         if self._open is None or self._open[0] is not final:
             self._open = (final, self.table.live & ~final)
         return self._open[1]
+
+    def unheld(self) -> list[int]:
+        """Items in the auction with no winner, not final."""
+        tab = self.table
+        return tab.ids[(self._open_cols() & (tab.winner == NONE)).nonzero()[0]].tolist()
 
     def _final_cols(self) -> np.ndarray:
         """The table's columns that are final, as a mask (cached until `final` changes)."""

@@ -17,9 +17,11 @@ delay that is not negative). So, in O(1) per point from suffix minima of the pat
 - otherwise its gain is the item's own score plus the change of the later units' Eq. 9
   scores, summed over the points it reaches. An insertion never gains more than its own
   score (a delay only lowers Eq. 9), so only insertions whose own score beats the best gain
-  already known for their item are summed.
+  already found for their item are summed.
 
-Numbers are those of `Scorer.visit` up to the order of the additions (a few ulps).
+This module lays the path and the candidates out as arrays; the loop over candidates and
+points is `kernels.best_insertions`. Numbers are those of `Scorer.visit` up to the order of
+the additions (a few ulps).
 """
 from __future__ import annotations
 
@@ -33,6 +35,7 @@ from gcbha.planner.cells import CellTable
 from gcbha.scenarios.grid import Cell
 from gcbha.scenarios.model import Task
 
+from . import kernels
 from .score import Scorer, Stop, point_pos
 
 _UNIT_FIELDS = ("cp", "mp", "cd", "md", "ts", "te", "value")
@@ -95,6 +98,7 @@ class Candidates:
     late: np.ndarray
     owner: np.ndarray  # per unit: its candidate
     starts: np.ndarray  # per candidate: its first unit
+    counts: np.ndarray  # per candidate: its units
     units: np.ndarray  # (units, 7), columns as `Shape.units`
 
     @classmethod
@@ -109,6 +113,7 @@ class Candidates:
             late=np.array([s.late for s in shapes]),
             owner=np.repeat(np.arange(len(shapes)), counts),
             starts=np.concatenate(([0], np.cumsum(counts)[:-1])).astype(np.intp),
+            counts=counts,
             units=(np.concatenate([s.units for s in shapes]) if shapes
                    else np.zeros((0, len(_UNIT_FIELDS)))),
         )
@@ -136,6 +141,7 @@ class Route:
     pd: np.ndarray
     units: np.ndarray  # (units, 7)
     score: np.ndarray  # per unit: its Eq. 9 score on this path
+    ustart: np.ndarray  # (L,) each item's first unit
 
     @property
     def length(self) -> int:
@@ -187,52 +193,19 @@ def route(scorer: Scorer, shapes: Sequence[Shape], start: Stop, table: CellTable
         feasible_k = np.minimum.accumulate(feasible_k[::-1])[::-1]
         free_k = np.minimum.accumulate(free_k[::-1])[::-1]
     return Route(rows, stop_times, cols, pf, feasible_k, free_k, item, tp, td, pp, pd,
-                 units, score)
+                 units, score, np.searchsorted(item, np.arange(n)).astype(np.intp))
 
 
-def best_insertions(scorer: Scorer, path: Route, cands: Candidates, table: CellTable
-                    ) -> tuple[np.ndarray, np.ndarray]:
-    """Per candidate: its best marginal gain over every insertion point (-inf: none keeps
-    the path and itself on time) and that point (the first of equal gains)."""
-    v, lam = scorer.agent.speed, scorer.lam
-    L, C = path.length, len(cands)
-    if C == 0:
-        return np.zeros(0), np.zeros(0, dtype=np.intp)
-    m = table.matrix
-    arrive = path.stop_times[:, None] + m[np.ix_(path.stop_rows, cands.first)] / v
-    feasible = arrive <= cands.late[None, :]
-    cp, mp, cd, md, ts, te, value = cands.units.T
-    a_u = arrive[:, cands.owner]
-    with np.errstate(all="ignore"):
-        s = eq9(value, ts, te, cp + np.maximum(a_u, mp), cd + np.maximum(a_u, md), lam)
-        own = np.add.reduceat(s, cands.starts, axis=1) if s.shape[1] else np.zeros((L + 1, C))
-        gain = np.where(feasible, own, -math.inf)
-        if L:
-            end = cands.c_end[None, :] + np.maximum(arrive[:L], cands.m_end[None, :])
-            k = end + m[np.ix_(cands.last, path.first)].T / v - path.pf[:, None]
-            ok = feasible[:L] & (k <= path.feasible_k[:, None])
-            free = k <= path.free_k[:, None]
-            gain[:L] = np.where(ok & free, own[:L], -math.inf)
-            # insertions that delay the rest: worth summing only if their own score beats
-            # the best gain their item already has
-            known = gain.max(axis=0)
-            walk_n, walk_j = np.nonzero(ok & ~free & (own[:L] > known[None, :]))
-            if len(walk_n):
-                gain[walk_n, walk_j] = own[walk_n, walk_j] + _delay_change(
-                    path, walk_n, k[walk_n, walk_j], lam)
-    pos = gain.argmax(axis=0)
-    return gain[pos, np.arange(C)], pos
-
-
-def _delay_change(path: Route, n: np.ndarray, k: np.ndarray, lam: float) -> np.ndarray:
-    """The change of the path's later units' scores when insertions before items `n` move
-    their points to max(T, K + P) (module docstring). Units it does not move add exactly 0."""
-    first = int(n.min())
-    sel = path.item >= first
-    item, tp, td, pp, pd = (a[sel] for a in (path.item, path.tp, path.td, path.pp, path.pd))
-    _, _, _, _, ts, te, value = path.units[sel].T
-    new_tp = np.maximum(tp[None, :], k[:, None] + pp[None, :])
-    new_td = np.maximum(td[None, :], k[:, None] + pd[None, :])
-    moved = (item[None, :] >= n[:, None]) & ((new_tp > tp[None, :]) | (new_td > td[None, :]))
-    change = eq9(value, ts, te, new_tp, new_td, lam) - path.score[sel][None, :]
-    return np.where(moved, change, 0.0).sum(axis=1)
+def best_insertions(scorer: Scorer, path: Route, cands: Candidates, table: CellTable,
+                    hope: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Per candidate (of `hope`, positions in `cands`; default all): its best marginal gain
+    over every insertion point (-inf: none keeps the path and itself on time) and that point
+    (the first of equal gains)."""
+    if hope is None:
+        hope = np.arange(len(cands))
+    return kernels.best_insertions(
+        np.asarray(hope, dtype=np.intp), table.matrix, float(scorer.agent.speed),
+        float(scorer.lam), path.stop_rows, path.stop_times, path.first, path.pf,
+        path.feasible_k, path.free_k, path.ustart, path.tp, path.td, path.pp, path.pd,
+        path.units, path.score, cands.first, cands.last, cands.c_end, cands.m_end,
+        cands.late, cands.starts, cands.counts, cands.units)

@@ -102,9 +102,8 @@ class Items:
         return item
 
     def _unwon_groups(self) -> list[int]:
-        core = self.core
-        return [j for j, item in core.items.items()
-                if item.members and j not in core.bids and j not in core.final]
+        items = self.core.items
+        return [j for j in self.core.unheld() if items[j].members]
 
     def _split(self, groups: list[int], now: float) -> None:
         """Groups (Alg. 3) that the settled swarm left unwon are auctioned again member by

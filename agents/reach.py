@@ -17,6 +17,8 @@ from gcbha.scenarios.model import Agent, Task
 class Reach:
     grid: GridMap
     _exact: Exact = field(init=False, repr=False)
+    _known: dict[tuple[Cell, int, int], tuple[Task, bool]] = field(default_factory=dict,
+                                                                   repr=False)
 
     def __post_init__(self) -> None:
         self._exact = Exact(self.grid)
@@ -31,6 +33,14 @@ class Reach:
         return any(lab[ay, ax] == here for ax, ay in self._exact.anchors_covering(target, size))
 
     def __call__(self, agent: Agent, item: Task) -> bool:
-        """The agent can reach every pickup and delivery of the item's real tasks."""
+        """The agent can reach every pickup and delivery of the item's real tasks (kept by
+        start, footprint and item: every auction of an allocation asks again)."""
+        key = (agent.pos, agent.size, item.id)
+        got = self._known.get(key)
+        if got is None or got[0] is not item:
+            got = self._known[key] = (item, self._reaches(agent, item))
+        return got[1]
+
+    def _reaches(self, agent: Agent, item: Task) -> bool:
         return all(self.cell(agent.pos, c, agent.size)
                    for t in item.real_tasks() for c in (t.pickup, t.delivery))

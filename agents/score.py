@@ -82,6 +82,8 @@ class Scorer:
     # takes an agent back to a path it had (it lost what it won after), so several are kept
     _memo: OrderedDict = field(default_factory=OrderedDict, repr=False)
     _points: dict = field(default_factory=dict, repr=False)
+    shapes: dict = field(default_factory=dict, repr=False)  # item id -> (item, its
+    # insertion.Shape for this agent), kept by agents.core
 
     def __post_init__(self) -> None:
         if self.group_bid not in GROUP_BIDS:

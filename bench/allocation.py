@@ -3,6 +3,10 @@
     python bench/allocation.py [--points 20x10,50x10,...] [--reps 1] [--no-capacity]
                                [--algorithms gcbha,gcbha-100,cbga,cbba,ncar,central]
     python bench/allocation.py --optimal     # tiny instances against the exact optimum
+    python bench/allocation.py --versus DIR [--seeds 0-9] [--target-points 200x50]
+        # gcbha with this code against the code of checkout DIR (e.g. `git worktree add
+        # /tmp/old HEAD~1`), each seed run by both in child processes one after the other:
+        # runtime and its ratio, orders and pieces on time, evaluated score and its ratio
     python bench/allocation.py --targets [--seeds 0-9] [--old /tmp/old-alloc]
         # the allocation targets: on Table III instances at (100, 50) and (200, 50), gcbha's
         # orders on time against the best baseline's, its evaluated score against cbga's and
@@ -30,6 +34,7 @@ from rich.table import Table
 from gcbha.agents.allocators import AllocConfig, allocate
 from gcbha.agents.evaluate import evaluate
 from gcbha.scenarios.generate import generate_instance
+from oldcode import package_of  # (bench/ is the script's own directory)
 
 POINTS = "20x10,50x10,50x20,100x20,100x50,200x50,200x100"
 ALGS = "gcbha,gcbha-100,cbga,cbba,ncar,central"
@@ -51,12 +56,15 @@ def main() -> None:
     ap.add_argument("--targets", action="store_true")
     ap.add_argument("--seeds", default="0-9", help="--targets: seeds, e.g. 0-9 or 0,3")
     ap.add_argument("--target-points", default="100x50,200x50")
+    ap.add_argument("--versus", metavar="DIR", help="gcbha against the code of checkout DIR")
     ap.add_argument("--old", help="--targets: a checkout whose gcbha/cbga runtime ratio to "
                                   "measure in the same run")
     args = ap.parse_args()
     console = Console(width=220)
     if args.optimal:
         return optimal_table(console, args.reps)
+    if args.versus:
+        return versus(console, parse_seeds(args.seeds), args.target_points, args.versus)
     if args.targets:
         return targets(console, parse_seeds(args.seeds), args.target_points, args.old)
     table = Table(title=f"allocation, capacity {'off' if args.no_capacity else 'on'}, "
@@ -126,6 +134,60 @@ print(json.dumps(out))
 """
 
 
+# Runs under any checkout: gcbha's runtime, orders and pieces on time, evaluated score.
+VERSUS_SCRIPT = """
+import json, sys, time
+import numpy as np
+from gcbha.agents.allocators import AllocConfig, allocate
+from gcbha.agents.evaluate import evaluate
+from gcbha.scenarios.generate import generate_instance
+m, n, seed = (int(v) for v in sys.argv[1:4])
+inst = generate_instance(np.random.default_rng(seed), n, m)
+t = time.perf_counter()
+a = allocate(inst, AllocConfig("gcbha", seed=seed))
+wall = time.perf_counter() - t
+ev = evaluate(inst, a)
+print(json.dumps({"s": wall, "orders": ev.orders_on_time, "pieces": ev.pieces_on_time,
+                  "score": ev.score}))
+"""
+
+
+def versus(console: Console, seeds: list[int], points: str, old: str) -> None:
+    """gcbha under this code and under checkout `old`, seed by seed, in child processes."""
+    load = os.getloadavg()
+    console.print(f"load average {load[0]:.2f} {load[1]:.2f} {load[2]:.2f} (start)")
+    tmp = tempfile.TemporaryDirectory()
+    pkgs = {"old": package_of(old, Path(tmp.name) / "old"),
+            "new": package_of(str(Path(__file__).resolve().parent.parent),
+                              Path(tmp.name) / "new")}
+    table = Table(title=f"gcbha, this code against {old}")
+    for col in ("point", "seed", "old s", "new s", "new/old", "old on time", "new on time",
+                "old pieces", "new pieces", "old score", "new score", "new/old score"):
+        table.add_column(col, justify="right")
+    for point in points.split(","):
+        m, n = (int(v) for v in point.split("x"))
+        total = {"old": 0.0, "new": 0.0}
+        for seed in seeds:
+            got = {}
+            for name, pkg in pkgs.items():
+                env = {**os.environ, "PYTHONPATH": str(pkg)}
+                out = subprocess.run([sys.executable, "-c", VERSUS_SCRIPT, str(m), str(n),
+                                      str(seed)], capture_output=True, text=True, env=env,
+                                     cwd=pkg, check=True)
+                got[name] = json.loads(out.stdout)
+                total[name] += got[name]["s"]
+            o, w = got["old"], got["new"]
+            table.add_row(point, str(seed), f"{o['s']:.2f}", f"{w['s']:.2f}",
+                          f"{w['s'] / o['s']:.2f}", str(o["orders"]), str(w["orders"]),
+                          str(o["pieces"]), str(w["pieces"]), f"{o['score']:.0f}",
+                          f"{w['score']:.0f}", f"{w['score'] / o['score']:.4f}")
+        table.add_row(point, "all", f"{total['old']:.2f}", f"{total['new']:.2f}",
+                      f"{total['new'] / total['old']:.2f}", *[""] * 7)
+    console.print(table)
+    load = os.getloadavg()
+    console.print(f"load average {load[0]:.2f} {load[1]:.2f} {load[2]:.2f} (end)")
+
+
 def parse_seeds(text: str) -> list[int]:
     if "-" in text:
         a, b = text.split("-")
@@ -139,17 +201,6 @@ def old_runtimes(checkout: str, m: int, n: int, seed: int, pkg: Path) -> dict:
     out = subprocess.run([sys.executable, "-c", RATIO_SCRIPT, str(m), str(n), str(seed)],
                          capture_output=True, text=True, env=env, cwd=pkg, check=True)
     return json.loads(out.stdout)
-
-
-def package_of(checkout: str, into: Path) -> Path:
-    """The checkout's folders under the package names of pyproject.toml's package-dir."""
-    root = into / "gcbha"
-    root.mkdir()
-    for sub in ("scenarios", "planner", "agents", "transport", "experiments"):
-        (root / sub).symlink_to(Path(checkout).resolve() / sub)
-    for f in ("__init__.py", "main.py"):
-        (root / f).symlink_to(Path(checkout).resolve() / "bin" / f)
-    return into
 
 
 def targets(console: Console, seeds: list[int], points: str, old: str | None) -> None:

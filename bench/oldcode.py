@@ -1,6 +1,8 @@
 """What the benches that measure an older checkout alongside (`--old DIR`) share."""
 from __future__ import annotations
 
+from pathlib import Path
+
 
 def argv_without_old(argv: list[str]) -> list[str]:
     """The command line with `--old DIR` / `--old=DIR` taken out: the child that measures
@@ -14,3 +16,14 @@ def argv_without_old(argv: list[str]) -> list[str]:
         elif not a.startswith("--old="):
             rest.append(a)
     return rest
+
+
+def package_of(checkout: str, into: Path) -> Path:
+    """The checkout's folders under the package names of pyproject.toml's package-dir."""
+    root = into / "gcbha"
+    root.mkdir(parents=True)
+    for sub in ("scenarios", "planner", "agents", "transport", "experiments"):
+        (root / sub).symlink_to(Path(checkout).resolve() / sub)
+    for f in ("__init__.py", "main.py"):
+        (root / f).symlink_to(Path(checkout).resolve() / "bin" / f)
+    return into

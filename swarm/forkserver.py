@@ -161,6 +161,9 @@ def serve(sock: socket.socket) -> int:
 
     for name in PRELOAD:
         importlib.import_module(name)
+    from gcbha.agents.kernels import warm_up
+
+    warm_up()  # the auction's compiled kernels, inherited by every robot
     # what the imports made is never collected: no child's collector touches (and copies)
     # the pages they share with the server
     gc.freeze()

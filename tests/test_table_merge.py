@@ -8,10 +8,8 @@ import random
 import numpy as np
 import pytest
 
-from gcbha.agents import core as core_module
-from gcbha.agents import insertion
-from gcbha.agents.consensus import (LEAVE_CODE, RESET_CODE, UPDATE_CODE, Action, action,
-                                    actions)
+from gcbha.agents import insertion, kernels
+from gcbha.agents.consensus import Action, action
 from gcbha.agents.core import AuctionCore, ConsensusState
 from gcbha.agents.score import Scorer, Stop
 from gcbha.agents.table import NONE
@@ -20,10 +18,10 @@ from gcbha.planner.distance import Euclid, Memo, make_estimator
 from gcbha.scenarios.generate import generate_instance
 from gcbha.scenarios.model import Agent, Task
 
-CODE = {Action.LEAVE: LEAVE_CODE, Action.UPDATE: UPDATE_CODE, Action.RESET: RESET_CODE}
+CODE = {Action.LEAVE: kernels.LEAVE, Action.UPDATE: kernels.UPDATE, Action.RESET: kernels.RESET}
 
 
-def test_actions_decide_every_row_as_the_per_item_rule():
+def test_the_compiled_rule_decides_every_row_as_the_per_item_rule():
     """20,000 random rows: winners none, the receiver, the sender or others; bids drawn
     from a few values (ties); gaps newer, older, equal or NaN."""
     rng = np.random.default_rng(0)
@@ -36,13 +34,14 @@ def test_actions_decide_every_row_as_the_per_item_rule():
     gaps = np.array([-1.0, 0.0, 1.0, math.nan])
     gap_zk, gap_zi = rng.choice(gaps, n), rng.choice(gaps, n)
     gap_zi[zi == zk] = gap_zk[zi == zk]  # one member, one gap
-    got = actions(i, k, zk, yk, zi, yi, gap_zk, gap_zi)
     for r in range(n):
         table = {int(zk[r]): gap_zk[r], int(zi[r]): gap_zi[r]}
         want = action(i, k, None if zk[r] == NONE else int(zk[r]), float(yk[r]),
                       None if zi[r] == NONE else int(zi[r]), float(yi[r]),
                       lambda m: float(table.get(m, math.nan)))
-        assert got[r] == CODE[want], (zk[r], yk[r], zi[r], yi[r], gap_zk[r], gap_zi[r])
+        got = kernels.action(i, k, int(zk[r]), float(yk[r]), int(zi[r]), float(yi[r]),
+                             float(gap_zk[r]), float(gap_zi[r]))
+        assert got == CODE[want], (zk[r], yk[r], zi[r], yi[r], gap_zk[r], gap_zi[r])
 
 
 def _reference_merge(c: AuctionCore, msg: ConsensusState, now: float):
@@ -116,13 +115,10 @@ def _random_pair(rng: random.Random, fleet: list[int], items: list[Task], d: Mem
     return c, ConsensusState.of(sender, theirs, stamps())
 
 
-@pytest.mark.parametrize("few", [0, 10_000], ids=["arrays", "row-by-row"])
-def test_merge_decides_as_the_per_item_rule(monkeypatch, few):
-    """10,000 random pairs of tables per path of `receive` (whole-array Table I, and the
-    row-by-row loop it uses for few rows): ties, own bids, winners gone from the fleet,
-    finals, stale and never-heard stamps, items one side does not know."""
-    monkeypatch.setattr(core_module, "FEW_ROWS", few)
-    rng = random.Random(few)
+def test_merge_decides_as_the_per_item_rule():
+    """10,000 random pairs of tables: ties, own bids, winners gone from the fleet, finals,
+    stale and never-heard stamps, items one side does not know."""
+    rng = random.Random(0)
     fleet = [0, 1, 2, 3, 5]
     items = [Task(j, (0, 0), (1, 1), 0.0, 100.0, 1.0, value=1.0) for j in range(12)]
     d = Memo(Euclid())

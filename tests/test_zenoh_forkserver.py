@@ -81,13 +81,16 @@ def test_the_server_refuses_a_bad_command_line(capsys):
     assert "usage" in capsys.readouterr().err
 
 
-def test_a_robot_process_imports_no_scipy():
-    """What the server preloads is all a robot needs, and scipy is not part of it: scipy
-    was a third of a robot process's resident memory (breadth-first search and component
-    labelling are numpy's, scenarios/grid.py)."""
+def test_a_robot_process_imports_none_of_scipys_packages():
+    """What the server preloads is all a robot needs, and none of scipy's packages is part
+    of it (they were a third of a robot process's resident memory; breadth-first search and
+    component labelling are numpy's, scenarios/grid.py). numba reads scipy's version on
+    import, which loads its top level and a few private helpers, no package."""
     code = (f"import importlib, sys\nfor m in {PRELOAD!r}: importlib.import_module(m)\n"
             "print(sorted(m for m in sys.modules if m.split('.')[0] == 'scipy'))")
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                           timeout=60)
     assert done.returncode == 0, done.stderr
-    assert done.stdout.strip() == "[]"
+    loaded = eval(done.stdout)
+    assert not [m for m in loaded if m.split(".")[1:2] and not m.split(".")[1].startswith("_")
+                and m != "scipy.version"], loaded

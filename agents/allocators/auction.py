@@ -85,6 +85,7 @@ class _Auction:
         self.relocated = 0  # leftovers served by relocation
         self.converged = True
         self.cores: list[AuctionCore] = []
+        self.scorers: dict[int, Scorer] = {}
         self.paths: dict[int, list[Task]] = {}  # the final multi-trip paths
 
     def run(self, items: list[Task], stops: dict[int, Stop],
@@ -93,7 +94,10 @@ class _Auction:
         fleet = [a.id for a in inst.agents]
         cores = []
         for a in inst.agents:
-            core = AuctionCore(a, Scorer(a, self.d, inst.params.lam, self.group_bid), stops[a.id],
+            scorer = self.scorers.get(a.id)
+            if scorer is None:  # (one per agent for every auction: it keeps what it computed)
+                scorer = self.scorers[a.id] = Scorer(a, self.d, inst.params.lam, self.group_bid)
+            core = AuctionCore(a, scorer, stops[a.id],
                                capacity=inst.params.capacity, fleet=fleet, trips=config.trips,
                                reach=self.reach,
                                max_items=config.max_trips if config.trips == "multi" else None,
