@@ -131,9 +131,11 @@ class AuctionCore:
     _candidates: list[tuple[int, Task, float]] | None = field(default=None, repr=False)
     _candidates_at: Stop | None = field(default=None, repr=False)
     _cands: tuple[list, insertion.Candidates] | None = field(default=None, repr=False)
+    _cand_index: dict[int, int] = field(default_factory=dict, repr=False)  # id -> candidate
     _cand_request: np.ndarray = field(default=None, repr=False)
     _cand_bound: np.ndarray = field(default=None, repr=False)
     _route_memo: tuple | None = field(default=None, repr=False)
+    _cols_memo: tuple | None = field(default=None, repr=False)
     _final_mask: tuple[tuple[int, int, int], np.ndarray] | None = field(default=None, repr=False)
     _open: tuple[np.ndarray, np.ndarray] | None = field(default=None, repr=False)
 
@@ -230,6 +232,13 @@ class AuctionCore:
         return facts
 
     def _upper_bound(self, task: Task) -> float:
+        bounds = self.scorer.typed.bounds
+        got = bounds.get(task.id)
+        if got is None or got[0] is not task:
+            got = bounds[task.id] = (task, self._most(task))
+        return got[1]
+
+    def _most(self, task: Task) -> float:
         """No insertion can gain more than the task scores when picked at `t_start`."""
         best = 0.0
         for t in (task.real_tasks() if self.scorer.group_bid != "virtual" else (task,)):
@@ -284,8 +293,7 @@ class AuctionCore:
         ceiling = min((tab.bid[tab.col(j)] for j in self.bundle
                        if tab.winner_of(j) is not None), default=math.inf)
         cells = self.scorer.distance.table(self.agent.size)
-        ids = cands.ids.tolist()
-        cols = tab.cols(cands.ids)
+        ids, cols = self._cand_cols(cands)
         out = self._final_cols()[cols]
         if self.fixed or self.declined:
             out |= np.isin(cands.ids, np.fromiter(self.fixed | self.declined, dtype=np.int64))
@@ -324,30 +332,38 @@ class AuctionCore:
             changed = True
         return changed
 
+    def _cand_cols(self, cands: insertion.Candidates) -> tuple[list[int], np.ndarray]:
+        """The candidates' ids and table columns (kept while both stay the same)."""
+        memo, layout = self._cols_memo, self.table.layout
+        if memo is None or memo[0] is not cands or memo[1] != layout:
+            memo = self._cols_memo = (cands, layout, cands.ids.tolist(),
+                                      self.table.cols(cands.ids))
+        return memo[2], memo[3]
+
     def _route(self, cells) -> insertion.Route | None:
         """The path's arrays (kept while the path and the start stay the same)."""
         key = (tuple(self.path), self.start)
         if self._route_memo is None or self._route_memo[0] != key:
-            self._route_memo = (key, insertion.route(
-                self.scorer, [self._shape(self.items[j]) for j in self.path], self.start,
-                cells))
+            cands, index = self._candidate_arrays(), self._cand_index
+            at = [index.get(j, -1) for j in self.path]
+            if -1 in at:  # (an item on the path that is no candidate: lay the path out alone)
+                shapes = [insertion.shape_of(self.scorer, self.items[j]) for j in self.path]
+                route = insertion.route(self.scorer, shapes, self.start, cells)
+            else:
+                route = insertion.route_of(self.scorer, cands, np.array(at, dtype=np.intp),
+                                           self.start, cells)
+            self._route_memo = (key, route)
         return self._route_memo[1]
-
-    def _shape(self, item: Task) -> insertion.Shape:
-        shapes = self.scorer.shapes
-        got = shapes.get(item.id)
-        if got is None or got[0] is not item:
-            got = shapes[item.id] = (item, insertion.item_shape(self.scorer, item))
-        return got[1]
 
     def _candidate_arrays(self) -> insertion.Candidates:
         """`_servable` as arrays (rebuilt with it)."""
         servable = self._servable()
         if self._cands is None or self._cands[0] is not servable:
             items = [t for _, t, _ in servable]
+            shapes = [insertion.shape_of(self.scorer, t) for t in items]
             self._cands = (servable, insertion.Candidates.of(
-                [j for j, _, _ in servable], [self._shape(t) for t in items],
-                self.scorer.distance.table(self.agent.size)))
+                [j for j, _, _ in servable], shapes, self.scorer.distance.table(self.agent.size)))
+            self._cand_index = {j: n for n, (j, _, _) in enumerate(servable)}
             self._cand_request = np.array([t.request for t in items])
             self._cand_bound = np.array([b for _, _, b in servable])
         return self._cands[1]
@@ -374,8 +390,7 @@ class AuctionCore:
         i, k = self.id, msg.sender
         changed = Change.ADOPTED if self._adopt_final(msg.final) else Change.NONE
         tab, s = self.table, self.s
-        if msg.ids is tab.ids or (msg.ids.shape == tab.ids.shape
-                                  and np.array_equal(msg.ids, tab.ids)):
+        if msg.ids is tab.ids or kernels.same(msg.ids, tab.ids):
             zk, yk = msg.winner, msg.bid  # (it names every item this agent auctions)
             if msg.ids.flags.c_contiguous:
                 tab.ids = msg.ids  # (the same columns: next time, one identity test)
@@ -398,6 +413,47 @@ class AuctionCore:
         if k in self.pos:
             s[self.pos[k]] = now
         return changed | Change.OWN if changed and self._release_lost() else changed
+
+    def receive_all(self, msgs: Sequence[ConsensusState], now: float) -> list[Change]:
+        """`receive` of each state in turn (the same decisions); the states that bring no
+        news of finals and name this table's columns are merged by one kernel call."""
+        out: list[Change] = []
+        run: list[ConsensusState] = []
+        for msg in msgs:
+            if self._plain(msg):
+                run.append(msg)
+                continue
+            out += self._receive_run(run, now)
+            run = []
+            out.append(self.receive(msg, now))
+        return out + self._receive_run(run, now)
+
+    def _plain(self, msg: ConsensusState) -> bool:
+        tab = self.table
+        return ((msg.ids is tab.ids or kernels.same(msg.ids, tab.ids))
+                and msg.stamps.shape == self.s.shape
+                and (not msg.final or msg.final.items() <= self.final.items()))
+
+    def _receive_run(self, run: list[ConsensusState], now: float) -> list[Change]:
+        if len(run) <= 1:
+            return [self.receive(msg, now) for msg in run]
+        tab = self.table
+        flags, kept = kernels.merge_all(
+            self.id, self.pos[self.id], np.array([m.sender for m in run], dtype=np.int64),
+            np.array([self.pos.get(m.sender, -1) for m in run], dtype=np.int64),
+            np.stack([m.winner for m in run]), np.stack([m.bid for m in run]),
+            np.stack([m.stamps for m in run]), tab.winner, tab.bid, self._open_cols(), self.s,
+            self._fleet_sorted, self._by_id, now,
+            tab.cols(np.array(self.bundle, dtype=np.int64)), len(self.bundle))
+        if flags.any():
+            tab.touch()
+        if kept < len(self.bundle):
+            released = set(self.bundle[kept:])
+            self.bundle = self.bundle[:kept]
+            self.path = [j for j in self.path if j not in released]
+        if run[-1].ids.flags.c_contiguous:
+            tab.ids = run[-1].ids
+        return [Change(f) for f in flags.tolist()]
 
     def _open_cols(self) -> np.ndarray:
         """Columns of items in the auction and not final: the rows a message may act on."""

@@ -19,9 +19,9 @@ delay that is not negative). So, in O(1) per point from suffix minima of the pat
   score (a delay only lowers Eq. 9), so only insertions whose own score beats the best gain
   already found for their item are summed.
 
-This module lays the path and the candidates out as arrays; the loop over candidates and
-points is `kernels.best_insertions`. Numbers are those of `Scorer.visit` up to the order of
-the additions (a few ulps).
+This module lays the candidates out as arrays; the path's arrays are `kernels.route`'s and
+the loop over candidates and points is `kernels.best_insertions`. Numbers are those of
+`Scorer.visit` up to the order of the additions (a few ulps).
 """
 from __future__ import annotations
 
@@ -81,9 +81,13 @@ def item_shape(scorer: Scorer, item: Task) -> Shape:
     return Shape(first, pos, units, c, m, late)
 
 
-def eq9(value, ts, te, tp, td, lam: float):
-    """Eq. 9 elementwise (`score.eq9`); NaN or garbage where late, for the caller to mask."""
-    return value * np.exp(-lam * (tp - ts)) * np.log(lam * (te - td) + 1.0)
+def shape_of(scorer: Scorer, item: Task) -> Shape:
+    """`item_shape`, kept in the scorer's `TypeMemo`."""
+    shapes = scorer.typed.shapes
+    got = shapes.get(item.id)
+    if got is None or got[0] is not item:
+        got = shapes[item.id] = (item, item_shape(scorer, item))
+    return got[1]
 
 
 @dataclass(frozen=True)
@@ -126,7 +130,8 @@ class Candidates:
 class Route:
     """A path served from a start: its stops (where and when each insertion point leaves
     from), its items' first points, and per unit its times, travel offsets and score; with
-    the suffix minima that decide an insertion's effect on the rest (module docstring)."""
+    the suffix minima that decide an insertion's effect on the rest (module docstring).
+    Laid out by `kernels.route`, in the order of its fields."""
 
     stop_rows: np.ndarray  # (L+1,) table rows of the stops: the start, then each item's end
     stop_times: np.ndarray  # (L+1,)
@@ -151,49 +156,19 @@ class Route:
 def route(scorer: Scorer, shapes: Sequence[Shape], start: Stop, table: CellTable
           ) -> Route | None:
     """The path of these item shapes from `start`; None if a delivery is late."""
-    v, lam = scorer.agent.speed, scorer.lam
-    m = table.matrix
-    n = len(shapes)
-    stop_cells = [start.pos] + [s.last for s in shapes]
-    rows = table.rows(stop_cells)
-    cols = table.cols([s.first for s in shapes])
-    m = table.matrix
-    legs = m[rows[:n], cols] / v if n else np.zeros(0)
-    stop_times = np.empty(n + 1)
-    stop_times[0] = start.time
-    pf = np.empty(n)
-    arrive = np.empty(n)
-    t, p = start.time, 0.0
-    for k, s in enumerate(shapes):
-        a = t + legs[k]
-        arrive[k] = a
-        pf[k] = p + legs[k]
-        p = pf[k] + s.c_end
-        t = s.c_end + max(a, s.m_end)
-        stop_times[k + 1] = t
-    counts = np.array([len(s.units) for s in shapes], dtype=np.intp)
-    units = (np.concatenate([s.units for s in shapes]) if n
-             else np.zeros((0, len(_UNIT_FIELDS))))
-    item = np.repeat(np.arange(n), counts)
-    cp, mp, cd, md, ts, te, value = units.T
-    a_u = arrive[item]
-    tp = cp + np.maximum(a_u, mp)
-    td = cd + np.maximum(a_u, md)
-    if not np.all(td <= te):
-        return None
-    pp, pd = pf[item] + cp, pf[item] + cd
-    with np.errstate(all="ignore"):
-        score = eq9(value, ts, te, tp, td, lam)
-    # suffix minima per item of (te - pd) and of min(tp - pp, td - pd)
-    feasible_k = np.full(n, math.inf)
-    free_k = np.full(n, math.inf)
-    if n:
-        np.minimum.at(feasible_k, item, te - pd)
-        np.minimum.at(free_k, item, np.minimum(tp - pp, td - pd))
-        feasible_k = np.minimum.accumulate(feasible_k[::-1])[::-1]
-        free_k = np.minimum.accumulate(free_k[::-1])[::-1]
-    return Route(rows, stop_times, cols, pf, feasible_k, free_k, item, tp, td, pp, pd,
-                 units, score, np.searchsorted(item, np.arange(n)).astype(np.intp))
+    return route_of(scorer, Candidates.of(range(len(shapes)), shapes, table),
+                    np.arange(len(shapes), dtype=np.intp), start, table)
+
+
+def route_of(scorer: Scorer, cands: Candidates, path: np.ndarray, start: Stop,
+             table: CellTable) -> Route | None:
+    """The path of the candidates at positions `path` (in this order) from `start`; None if
+    a delivery is late."""
+    ok, *arrays = kernels.route(
+        path, int(table.rows([start.pos])[0]), float(start.time), table.matrix,
+        float(scorer.agent.speed), float(scorer.lam), cands.first, cands.last, cands.c_end,
+        cands.m_end, cands.starts, cands.counts, cands.units)
+    return Route(*arrays) if ok else None
 
 
 def best_insertions(scorer: Scorer, path: Route, cands: Candidates, table: CellTable,

@@ -1,5 +1,5 @@
-"""The auction's two inner loops, compiled (numba): Table I over every row of a received
-state, and the best insertion of every candidate item at every point of a path.
+"""The auction's inner loops, compiled (numba): Table I over every row of received states,
+and the best insertion of every candidate item at every point of a path.
 
 Both loop over arrays a robot already holds (its consensus table, the path and candidate
 arrays of agents/insertion.py) and build nothing per item. As numpy array expressions they
@@ -83,6 +83,17 @@ def action(i: int, k: int, zk: int, yk: float, zi: int, yi: float, gk: float,
 
 
 @njit(cache=True)
+def same(a, b) -> bool:
+    """Two 1-d arrays hold the same values (`np.array_equal`, without its fixed cost)."""
+    if a.shape[0] != b.shape[0]:
+        return False
+    for n in range(a.shape[0]):
+        if a[n] != b[n]:
+            return False
+    return True
+
+
+@njit(cache=True)
 def merge(i: int, k: int, zk, yk, zi, yi, open_, sk, si, fleet_sorted, fleet_pos) -> bool:
     """Table I on every row where the views differ and `open_` (in the auction, not final):
     the receiver's `zi`, `yi` are updated in place. `sk`, `si`: the two stamp rows before
@@ -104,6 +115,44 @@ def merge(i: int, k: int, zk, yk, zi, yi, open_, sk, si, fleet_sorted, fleet_pos
             yi[c] = 0.0
             changed = True
     return changed
+
+
+@njit(cache=True)
+def merge_all(i: int, me: int, senders, sender_pos, zs, ys, ss, zi, yi, open_, si,
+              fleet_sorted, fleet_pos, now: float, bundle, n_bundle: int):
+    """`AuctionCore.receive` of several states in turn, none of them with news of finals:
+    state m (sender `senders[m]` at stamp row `sender_pos[m]`, -1 if none; rows `zs[m]`,
+    `ys[m]`, stamps `ss[m]`) is merged by Table I, then its stamps (this agent's own row
+    kept, the sender's set to `now`), then, if the table changed, the bundle (its first
+    `n_bundle` columns in `bundle`) loses its first item not won by `i` and everything after
+    it. Per state the change (`Change`: 2 the table changed, 1 the bundle lost items); and
+    the bundle's new length."""
+    flags = np.zeros(zs.shape[0], dtype=np.int64)
+    for m in range(zs.shape[0]):
+        changed = merge(i, senders[m], zs[m], ys[m], zi, yi, open_, ss[m], si, fleet_sorted,
+                        fleet_pos)
+        own = si[me]
+        for a in range(si.shape[0]):
+            if ss[m, a] > si[a]:
+                si[a] = ss[m, a]
+        si[me] = own
+        if sender_pos[m] >= 0:
+            si[sender_pos[m]] = now
+        if not changed:
+            continue
+        flags[m] = 2
+        n = 0
+        while n < n_bundle and zi[bundle[n]] == i:
+            n += 1
+        if n < n_bundle:
+            for later in range(n + 1, n_bundle):
+                c = bundle[later]
+                if zi[c] == i:
+                    zi[c] = NONE
+                    yi[c] = 0.0
+            n_bundle = n
+            flags[m] = 3
+    return flags, n_bundle
 
 
 @njit(cache=True)
@@ -156,14 +205,74 @@ def best_insertions(hope, dist, v: float, lam: float,
     return gains, where
 
 
+@njit(cache=True)
+def route(path, start_row: int, start_time: float, dist, v: float, lam: float,
+          c_first, c_last, c_end, m_end, starts, counts, c_units):
+    """The arrays of `insertion.Route` for the candidates `path` served in this order from
+    the start (a table row and a time); `ok` False when a delivery is late."""
+    L = path.shape[0]
+    U = 0
+    for k in range(L):
+        U += counts[path[k]]
+    stop_rows = np.empty(L + 1, dtype=np.intp)
+    stop_times = np.empty(L + 1)
+    first = np.empty(L, dtype=np.intp)
+    pf = np.empty(L)
+    ustart = np.empty(L, dtype=np.intp)
+    item = np.empty(U, dtype=np.intp)
+    units = np.empty((U, c_units.shape[1]))
+    tp, td, pp, pd, score = (np.empty(U), np.empty(U), np.empty(U), np.empty(U),
+                             np.empty(U))
+    feasible_k = np.full(L, math.inf)
+    free_k = np.full(L, math.inf)
+    stop_rows[0], stop_times[0] = start_row, start_time
+    t, p, u, ok = start_time, 0.0, 0, True
+    for k in range(L):
+        j = path[k]
+        first[k] = c_first[j]
+        leg = dist[stop_rows[k], c_first[j]] / v
+        a = t + leg
+        pf[k] = p + leg
+        ustart[k] = u
+        for q in range(starts[j], starts[j] + counts[j]):
+            units[u] = c_units[q]
+            item[u] = k
+            tp[u] = c_units[q, 0] + max(a, c_units[q, 1])
+            td[u] = c_units[q, 2] + max(a, c_units[q, 3])
+            if not td[u] <= c_units[q, 5]:
+                ok = False
+            pp[u] = pf[k] + c_units[q, 0]
+            pd[u] = pf[k] + c_units[q, 2]
+            score[u] = _eq9(c_units[q, 6], c_units[q, 4], c_units[q, 5], tp[u], td[u], lam)
+            feasible_k[k] = min(feasible_k[k], c_units[q, 5] - pd[u])
+            free_k[k] = min(free_k[k], min(tp[u] - pp[u], td[u] - pd[u]))
+            u += 1
+        p = pf[k] + c_end[j]
+        t = c_end[j] + max(a, m_end[j])
+        stop_times[k + 1] = t
+        stop_rows[k + 1] = c_last[j]
+    for k in range(L - 2, -1, -1):
+        feasible_k[k] = min(feasible_k[k], feasible_k[k + 1])
+        free_k[k] = min(free_k[k], free_k[k + 1])
+    return (ok, stop_rows, stop_times, first, pf, feasible_k, free_k, item, tp, td, pp, pd,
+            units, score, ustart)
+
+
 def warm_up() -> None:
     """Compile (or load) every kernel now, e.g. in a fork server before it forks robots."""
     z = np.array([NONE], dtype=np.int64)
     y = np.zeros(1)
-    merge(0, 1, z, y, z.copy(), y.copy(), np.ones(1, dtype=np.bool_), y, y,
-          np.array([0, 1], dtype=np.int64), np.array([0, 1], dtype=np.intp))
+    same(z, z)
+    for sk in (y, np.frombuffer(y.tobytes())):  # (stamps as received: read-only bytes)
+        merge(0, 1, z, y, z.copy(), y.copy(), np.ones(1, dtype=np.bool_), sk, y,
+              np.array([0, 1], dtype=np.int64), np.array([0, 1], dtype=np.intp))
+    one = np.zeros(1, dtype=np.int64)
+    merge_all(0, 0, one, one, z.reshape(1, 1), y.reshape(1, 1), y.reshape(1, 1), z.copy(),
+              y.copy(), np.ones(1, dtype=np.bool_), y.copy(), np.array([0, 1], dtype=np.int64),
+              np.array([0, 1], dtype=np.intp), 0.0, np.zeros(0, dtype=np.intp), 0)
     e = np.zeros(0, dtype=np.intp)
     f = np.zeros(0)
     units = np.zeros((0, 7))
+    route(e, 0, 0.0, np.zeros((1, 1)), 1.0, 0.1, e, e, f, f, e, e, units)
     best_insertions(e, np.zeros((1, 1)), 1.0, 0.1, np.zeros(1, dtype=np.intp), np.zeros(1),
                     e, f, f, f, e, f, f, f, f, units, f, e, e, f, f, f, e, e, units)

@@ -73,11 +73,12 @@ def message_state(msg: Message) -> ConsensusState:
 
 def state_from_body(src: int, b: dict[str, Any]) -> ConsensusState:
     """The body was validated on receipt (the packed rows hold finite numbers), so the rows
-    become the core's arrays as views of the received bytes, with no object per item (a
-    receiver lays them over its own columns by id, in whatever order they come). Whether the
-    stamps fit this robot's fleet is the receiver's to check."""
+    become the core's arrays straight from the received bytes, one contiguous column each,
+    with no object per item (a receiver lays them over its own columns by id, in whatever
+    order they come). Whether the stamps fit this robot's fleet is the receiver's to check."""
     rows = np.frombuffer(b["bids"], dtype=BID_ROW)
-    return ConsensusState(src, rows["task"], rows["winner"], rows["bid"],
+    return ConsensusState(src, np.ascontiguousarray(rows["task"]),
+                          np.ascontiguousarray(rows["winner"]), np.ascontiguousarray(rows["bid"]),
                           np.frombuffer(b["stamps"], dtype=STAMP), dict(b["committed"]))
 
 

@@ -19,18 +19,29 @@ class Reach:
     _exact: Exact = field(init=False, repr=False)
     _known: dict[tuple[Cell, int, int], tuple[Task, bool]] = field(default_factory=dict,
                                                                    repr=False)
+    # (item id, footprint) -> (item, the components from which every point of it is reached)
+    _labels: dict[tuple[int, int], tuple[Task, frozenset[int]]] = field(default_factory=dict,
+                                                                        repr=False)
 
     def __post_init__(self) -> None:
         self._exact = Exact(self.grid)
 
     def cell(self, start: Cell, target: Cell, size: int) -> bool:
         """A footprint anchored at `start` can move until it covers `target`."""
-        lab = self.grid.components(size)
+        here = self._label(start, size)
+        return here >= 0 and here in self._covering(target, size)
+
+    def _label(self, start: Cell, size: int) -> int:
+        """The component of an anchor (-1: the footprint does not fit there)."""
         x, y = start
-        if not (0 <= x < self.grid.width and 0 <= y < self.grid.height) or lab[y, x] < 0:
-            return False
-        here = lab[y, x]
-        return any(lab[ay, ax] == here for ax, ay in self._exact.anchors_covering(target, size))
+        if not (0 <= x < self.grid.width and 0 <= y < self.grid.height):
+            return -1
+        return int(self.grid.components(size)[y, x])
+
+    def _covering(self, target: Cell, size: int) -> set[int]:
+        """The components from which a footprint can come to cover `target`."""
+        lab = self.grid.components(size)
+        return {int(lab[ay, ax]) for ax, ay in self._exact.anchors_covering(target, size)}
 
     def __call__(self, agent: Agent, item: Task) -> bool:
         """The agent can reach every pickup and delivery of the item's real tasks (kept by
@@ -42,5 +53,14 @@ class Reach:
         return got[1]
 
     def _reaches(self, agent: Agent, item: Task) -> bool:
-        return all(self.cell(agent.pos, c, agent.size)
-                   for t in item.real_tasks() for c in (t.pickup, t.delivery))
+        key = (item.id, agent.size)
+        got = self._labels.get(key)
+        if got is None or got[0] is not item:
+            labels = None
+            for t in item.real_tasks():
+                for c in (t.pickup, t.delivery):
+                    here = self._covering(c, agent.size)
+                    labels = here if labels is None else labels & here
+            got = self._labels[key] = (item, frozenset(labels or ()))
+        here = self._label(agent.pos, agent.size)
+        return here >= 0 and here in got[1]

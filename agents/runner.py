@@ -93,15 +93,20 @@ def run_rounds(cores: list[AuctionCore], topology: Topology, max_rounds: int) ->
         graph = topology(r)
         outgoing = [(c.id, c.outbox()) for c in cores if c.id in dirty]
         dirty.clear()
-        for sender, msg in outgoing:
-            reach = graph.get(sender, set())
-            heard = reach | {sender}  # who has the sender's news after this round
-            for receiver in sorted(reach):
-                stats.messages += 1
-                change = by_id[receiver].receive(msg, float(r))
+        inbox: dict[int, list[int]] = {}  # receiver -> the senders it hears, in order
+        for sender, _ in outgoing:
+            for receiver in sorted(graph.get(sender, set())):
+                inbox.setdefault(receiver, []).append(sender)
+        states = dict(outgoing)
+        for receiver, senders in sorted(inbox.items()):
+            stats.messages += len(senders)
+            changes = by_id[receiver].receive_all([states[k] for k in senders], float(r))
+            near = graph.get(receiver, set())
+            for sender, change in zip(senders, changes):
                 if change:
                     changed = True
-                    if change & Change.OWN or not graph.get(receiver, set()) <= heard:
+                    # news for a neighbour of the receiver that the sender did not reach
+                    if change & Change.OWN or not near <= graph.get(sender, set()) | {sender}:
                         dirty.add(receiver)
         quiet = 0 if changed else quiet + 1
         if quiet >= 2 and agreed(cores):

@@ -70,9 +70,20 @@ def point_pos(point: Point) -> Cell:
 
 
 @dataclass
+class TypeMemo:
+    """What a scorer keeps that depends only on the agent's type (speed, footprint) and the
+    scoring rule, never on where the agent is: scorers of one `Scorer.type_key` may share
+    it, so that a fleet computes each item's shape and bound once per type."""
+
+    shapes: dict = field(default_factory=dict)  # item id -> (item, its insertion.Shape)
+    bounds: dict = field(default_factory=dict)  # item id -> (item, the most it can score)
+
+
+@dataclass
 class Scorer:
     """Scores tasks for one agent with one distance estimator. Distances are memoised; pass
-    one `Memo` to every agent's scorer and the fleet shares it."""
+    one `Memo` to every agent's scorer and the fleet shares it, and one `TypeMemo` to the
+    scorers of one type."""
 
     agent: Agent
     distance: Estimator
@@ -82,8 +93,7 @@ class Scorer:
     # takes an agent back to a path it had (it lost what it won after), so several are kept
     _memo: OrderedDict = field(default_factory=OrderedDict, repr=False)
     _points: dict = field(default_factory=dict, repr=False)
-    shapes: dict = field(default_factory=dict, repr=False)  # item id -> (item, its
-    # insertion.Shape for this agent), kept by agents.core
+    typed: TypeMemo = field(default_factory=TypeMemo, repr=False)  # kept by agents.core
 
     def __post_init__(self) -> None:
         if self.group_bid not in GROUP_BIDS:
@@ -91,6 +101,11 @@ class Scorer:
                              f"{', '.join(GROUP_BIDS)}")
         if not isinstance(self.distance, Memo):
             self.distance = Memo(self.distance)
+
+    @property
+    def type_key(self) -> tuple:
+        """Scorers with equal keys and one distance estimator may share one `TypeMemo`."""
+        return (self.agent.speed, self.agent.size, self.lam, self.group_bid)
 
     def d(self, a: Cell, b: Cell) -> float:
         v = self.distance.cache.get((a, b, self.agent.size))

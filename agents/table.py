@@ -24,6 +24,7 @@ class BidTable:
         self.live = np.zeros(0, dtype=bool)
         self.final = np.zeros(0, dtype=bool)
         self._col: dict[int, int] = {}
+        self.layout = 0  # counts the changes of the columns
         self._dict: dict[int, tuple[int, float]] | None = None
         self._z: dict[int, int] | None = None
 
@@ -45,6 +46,7 @@ class BidTable:
         self.live = np.concatenate((self.live, np.zeros(n, dtype=bool)))[order]
         self.final = np.concatenate((self.final, np.zeros(n, dtype=bool)))[order]
         self._col = {j: c for c, j in enumerate(self.ids.tolist())}
+        self.layout += 1
 
     def col(self, j: int) -> int | None:
         return self._col.get(j)

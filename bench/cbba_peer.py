@@ -1,13 +1,13 @@
 """Our `cbba` allocator side by side with the public CBBA of zehuilu/CBBA-Python, on its problem.
 
-    python bench/cbba_peer.py [--peer /work/peers/CBBA-Python]
+    python bench/cbba_peer.py --peer DIR
                               [--points 10x50,20x100,50x200,100x200] [--bundle 5,unbounded]
                               [--seeds 0] [--side 80] [--release 250] [--window open]
                               [--lam 0.1] [--value 100]
 
 The peer is NOT part of this repository and no code of it is copied here: it is imported at
 run time from `--peer DIR` (its `lib/` directory: `CBBA`, `Agent`, `Task`, `WorldInfo`).
-Get it with e.g. `git clone https://github.com/zehuilu/CBBA-Python /work/peers/CBBA-Python`.
+Get it with e.g. `git clone https://github.com/zehuilu/CBBA-Python DIR`.
 It needs numpy and matplotlib (both already dependencies of gcbha; matplotlib runs headless).
 
 The problem (the peer's own kind: its `solve(..., time_window_flag=True)` with one agent type,
@@ -93,7 +93,6 @@ from gcbha.agents.allocators import AllocConfig, allocate
 from gcbha.scenarios.grid import GridMap
 from gcbha.scenarios.model import Agent, Instance, Params, Task
 
-DEFAULT_PEER = "/work/peers/CBBA-Python"
 OPEN_WINDOW = 1e6  # `--window open`: the deadline this long after the release
 
 
@@ -422,7 +421,7 @@ def ours_source() -> str:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--peer", default=DEFAULT_PEER,
+    ap.add_argument("--peer", required=True, metavar="DIR",
                     help="a checkout of zehuilu/CBBA-Python, imported from DIR/lib at run time")
     ap.add_argument("--points", default="10x50,20x100,50x200,100x200", help="AGENTSxTASKS,...")
     ap.add_argument("--bundle", default="5,unbounded", help="bundle length bounds L, or unbounded")

@@ -5,10 +5,10 @@
 Each code (this checkout, then every DIR, e.g. `git worktree add /tmp/numpy HEAD~1` for the
 numpy formulation of the same arrays, or an older checkout for the per-item Python loops)
 runs gcbha's allocation of the Table III instance of each seed in a child process, with
-`AuctionCore.receive` and `AuctionCore.build_bundle` timed call by call: the merges of a
-received state and the bundle builds of a real auction, not a synthetic loop. Printed: the
-calls, microseconds per merge and per build, the allocation's CPU seconds, each as a ratio
-to this code, with the load average.
+`AuctionCore.receive` (and `receive_all`, per state it merges) and `AuctionCore.build_bundle`
+timed call by call: the merges of received states and the bundle builds of a real auction,
+not a synthetic loop. Printed: the calls, microseconds per merge and per build, the
+allocation's CPU seconds, each as a ratio to this code, with the load average.
 """
 from __future__ import annotations
 
@@ -25,7 +25,8 @@ from rich.table import Table
 
 from oldcode import package_of  # (bench/ is the script's own directory)
 
-# Runs under any checkout: the allocation, with the core's two methods timed.
+# Runs under any checkout: the allocation, with the core's merges and builds timed (a
+# merge is one received state, merged alone by `receive` or with others by `receive_all`).
 SCRIPT = """
 import json, sys, time
 import numpy as np
@@ -34,15 +35,26 @@ from gcbha.agents.allocators import AllocConfig, allocate
 from gcbha.scenarios.generate import generate_instance
 m, n = (int(v) for v in sys.argv[1].split("x"))
 spent = {"receive": [0.0, 0], "build_bundle": [0.0, 0]}
-for name in spent:
+inside = [False]
+def timed(name, count):
     inner = getattr(C.AuctionCore, name)
-    def timed(self, *a, _inner=inner, _cell=spent[name]):
+    cell = spent["build_bundle" if name == "build_bundle" else "receive"]
+    def run(self, *a):
+        if inside[0]:
+            return inner(self, *a)
+        inside[0] = True
         t = time.perf_counter()
-        out = _inner(self, *a)
-        _cell[0] += time.perf_counter() - t
-        _cell[1] += 1
-        return out
-    setattr(C.AuctionCore, name, timed)
+        try:
+            return inner(self, *a)
+        finally:
+            inside[0] = False
+            cell[0] += time.perf_counter() - t
+            cell[1] += count(a)
+    setattr(C.AuctionCore, name, run)
+timed("build_bundle", lambda a: 1)
+timed("receive", lambda a: 1)
+if hasattr(C.AuctionCore, "receive_all"):
+    timed("receive_all", lambda a: len(a[0]))
 warm = generate_instance(np.random.default_rng(99), 5, 10)
 allocate(warm, AllocConfig("gcbha", seed=0))  # (imports, and compiled code loaded)
 for cell in spent.values():

@@ -162,6 +162,9 @@ class _Flood:
         self.z = self.z | msg
         return True if self.own_change else Change.ADOPTED
 
+    def receive_all(self, msgs: list[frozenset], now: float) -> list[Change | bool]:
+        return [self.receive(m, now) for m in msgs]
+
 
 @pytest.mark.parametrize("spec, messages", [
     ("full", 12),  # round 1: everyone's first state; the news reached everyone directly

@@ -131,6 +131,50 @@ def test_merge_decides_as_the_per_item_rule():
         assert c.bundle == want_bundle, case
 
 
+def _over(msg: ConsensusState, ids: np.ndarray) -> ConsensusState:
+    """The same state naming every one of `ids` (the rows it does not name: no winner)."""
+    import dataclasses
+
+    at = {j: n for n, j in enumerate(msg.ids.tolist())}
+    pick = [at.get(j) for j in ids.tolist()]
+    winner = np.array([NONE if n is None else msg.winner[n] for n in pick], dtype=np.int64)
+    bid = np.array([0.0 if n is None else msg.bid[n] for n in pick])
+    return dataclasses.replace(msg, ids=ids, winner=winner, bid=bid)
+
+
+def test_states_merged_together_decide_as_merged_one_by_one():
+    """2,000 random batches of 1-6 states (most naming the receiver's items, some with news
+    of finals or other items): `receive_all` leaves the table, stamps and bundle as
+    `receive` of each in turn, and reports the same change for each."""
+    import copy
+    import dataclasses
+
+    rng = random.Random(3)
+    fleet = [0, 1, 2, 3, 5]
+    items = [Task(j, (0, 0), (1, 1), 0.0, 100.0, 1.0, value=1.0) for j in range(12)]
+    d = Memo(Euclid())
+    batched = 0
+    for case in range(2_000):
+        c, first = _random_pair(rng, fleet, items, d)
+        msgs = [first]
+        for _ in range(rng.randint(0, 5)):
+            msgs.append(_random_pair(rng, fleet, items, d)[1])
+        ids = c.table.ids
+        msgs = [dataclasses.replace(
+            m, sender=m.sender if m.sender != c.id else next(f for f in fleet if f != c.id),
+            final=m.final if rng.random() < 0.2 else {}) for m in msgs]
+        msgs = [m if rng.random() < 0.2 else _over(m, ids) for m in msgs]
+        one = copy.deepcopy(c)
+        want = [one.receive(m, 4.0) for m in msgs]
+        batched += sum(c._plain(m) for m in msgs) > 1
+        got = c.receive_all(msgs, 4.0)
+        assert got == want, case
+        assert c.bids == one.bids and c.final == one.final, case
+        assert np.array_equal(c.s, one.s), case
+        assert c.bundle == one.bundle and c.path == one.path, case
+    assert batched > 500  # (the kernel's path, not only the one-by-one fallback)
+
+
 def test_a_state_decoded_from_its_bytes_merges_as_the_one_sent():
     from gcbha.agents.protocol import state_body, state_from_body
 

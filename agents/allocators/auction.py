@@ -24,13 +24,13 @@ import time
 import numpy as np
 
 from gcbha.planner.distance import make_estimator
-from gcbha.scenarios.model import Instance, Task
+from gcbha.scenarios.model import Agent, Instance, Task
 
 from ..allocation import Allocation, finish_route, retime
 from ..core import AuctionCore
 from ..reach import Reach
 from ..runner import make_topology, run_rounds
-from ..score import Scorer, Stop
+from ..score import Scorer, Stop, TypeMemo
 from ..tasks import RoutePoint, decompose, group, unpack_and_sort
 from . import AllocConfig
 from .reasons import LATER_TRIPS, NOT_WON, unassigned_reasons
@@ -86,6 +86,7 @@ class _Auction:
         self.converged = True
         self.cores: list[AuctionCore] = []
         self.scorers: dict[int, Scorer] = {}
+        self.typed: dict[tuple, TypeMemo] = {}  # Scorer.type_key -> what its scorers share
         self.paths: dict[int, list[Task]] = {}  # the final multi-trip paths
 
     def run(self, items: list[Task], stops: dict[int, Stop],
@@ -96,7 +97,7 @@ class _Auction:
         for a in inst.agents:
             scorer = self.scorers.get(a.id)
             if scorer is None:  # (one per agent for every auction: it keeps what it computed)
-                scorer = self.scorers[a.id] = Scorer(a, self.d, inst.params.lam, self.group_bid)
+                scorer = self.scorers[a.id] = self.scorer(a)
             core = AuctionCore(a, scorer, stops[a.id],
                                capacity=inst.params.capacity, fleet=fleet, trips=config.trips,
                                reach=self.reach,
@@ -106,6 +107,10 @@ class _Auction:
                 core.seed(seeded[a.id])
             core.add_items(items)
             cores.append(core)
+        if seeded:  # (every table gets the same columns: states merge without realignment)
+            held = [t.id for path in seeded.values() for t in path]
+            for core in cores:
+                core.table.add(held)
         topo = make_topology(config.topology, {a.id: stops[a.id].pos for a in inst.agents},
                              self.rng)
         stats = run_rounds(cores, topo, config.max_rounds)
@@ -117,6 +122,12 @@ class _Auction:
         self.items_auctioned += len(items)
         self.cores = cores
         return cores
+
+    def scorer(self, agent: Agent) -> Scorer:
+        """A scorer for `agent` that shares what it computes with the agents of its type."""
+        scorer = Scorer(agent, self.d, self.instance.params.lam, self.group_bid)
+        scorer.typed = self.typed.setdefault(scorer.type_key, scorer.typed)
+        return scorer
 
     def items(self, tasks: list[Task], first: bool) -> list[Task]:
         if self.grouped and first:
@@ -169,8 +180,7 @@ class _Auction:
                 # what no agent gains by is served where it costs the least score
                 bonus = SERVE_BONUS * max(t.value for t in real)
             first = False
-        scorers = {a.id: Scorer(a, self.d, inst.params.lam, self.group_bid)
-                   for a in inst.agents}
+        scorers = {a.id: self.scorer(a) for a in inst.agents}
         if remaining and self.config.serve_all:
             before = len(remaining)
             cores = {c.id: c for c in self.cores}  # (their rule: cargo, footprint, capacity)

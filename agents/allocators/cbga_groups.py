@@ -162,6 +162,10 @@ class HuntCore:
     def outbox(self) -> HuntState:
         return HuntState(self.id, self.versions.copy(), dict(self.rows))
 
+    def receive_all(self, msgs: list[HuntState], now: float) -> list[bool]:
+        """`receive` of each state in turn (the round runner's call)."""
+        return [self.receive(msg, now) for msg in msgs]
+
     def receive(self, msg: HuntState, now: float) -> bool:
         """Newer rows replace older ones (the owner's version decides), then release."""
         changed = False
