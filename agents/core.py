@@ -30,9 +30,11 @@ class Change(IntFlag):
     NONE = 0
     OWN = 1  # a change its neighbours cannot know of (a release of its own bids): it must speak
     # it took the sender's view of some tasks, or reset a task on the sender's word: news only
-    # where the sender is not heard (a reset announced at once by every receiver that made it
-    # was a fifth of a 100-robot auction's states, on a bus where all of them heard the sender)
+    # where the sender is not heard (every neighbour of the sender heard it too)
     ADOPTED = 2
+
+
+CHANGES = tuple(Change(f) for f in range(4))  # by value: a kernel's flags as Change
 
 
 def outbids(y: np.ndarray | float, me: int, z: np.ndarray, yz: np.ndarray) -> np.ndarray:
@@ -84,6 +86,42 @@ class ConsensusState:
     def same_bids(self, other: ConsensusState | None) -> bool:
         """The same winners and bids as `other` (a heartbeat repeating a state)."""
         return other is not None and (self is other or self.key == other.key)
+
+
+class Stack:
+    """States sent together (one round of the synchronous runner, of any core), their rows
+    stacked once for every receiver. `plain`: they name the same columns (one ids array) and bring no
+    finals, so that a receiver with those columns merges them by one kernel call."""
+
+    def __init__(self, states: Sequence) -> None:
+        self.states = list(states)
+        first = self.states[0] if self.states else None
+        self.plain = isinstance(first, ConsensusState) and all(
+            isinstance(m, ConsensusState) and m.ids is first.ids and not m.final
+            and m.stamps.shape == first.stamps.shape for m in self.states)
+        if self.plain:
+            self.ids = first.ids
+            self.senders = np.array([m.sender for m in self.states], dtype=np.int64)
+            self.winner = np.stack([m.winner for m in self.states])
+            self.bid = np.stack([m.bid for m in self.states])
+            self.stamps = np.stack([m.stamps for m in self.states])
+
+    def heard(self, rows: Sequence[int]) -> Heard:
+        return Heard(self, np.asarray(rows, dtype=np.intp))
+
+
+@dataclass(frozen=True)
+class Heard(Sequence):
+    """The states of a `Stack` one receiver hears, in this order."""
+
+    stack: Stack
+    rows: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.rows)
+
+    def __getitem__(self, n):
+        return self.stack.states[self.rows[n]]
 
 
 @dataclass
@@ -416,7 +454,15 @@ class AuctionCore:
 
     def receive_all(self, msgs: Sequence[ConsensusState], now: float) -> list[Change]:
         """`receive` of each state in turn (the same decisions); the states that bring no
-        news of finals and name this table's columns are merged by one kernel call."""
+        news of finals and name this table's columns are merged by one kernel call (a
+        `Heard` of such states: with the rows its `Stack` stacked once for every receiver)."""
+        tab = self.table
+        if isinstance(msgs, Heard) and msgs.stack.plain and len(msgs) > 1 and \
+                msgs.stack.stamps.shape[1] == len(self.s) and (
+                msgs.stack.ids is tab.ids or kernels.same(msgs.stack.ids, tab.ids)):
+            st = msgs.stack
+            return self._merge_rows(msgs.rows, st.senders, st.winner, st.bid, st.stamps,
+                                    st.ids, now)
         out: list[Change] = []
         run: list[ConsensusState] = []
         for msg in msgs:
@@ -437,13 +483,20 @@ class AuctionCore:
     def _receive_run(self, run: list[ConsensusState], now: float) -> list[Change]:
         if len(run) <= 1:
             return [self.receive(msg, now) for msg in run]
-        tab = self.table
-        flags, kept = kernels.merge_all(
-            self.id, self.pos[self.id], np.array([m.sender for m in run], dtype=np.int64),
-            np.array([self.pos.get(m.sender, -1) for m in run], dtype=np.int64),
+        return self._merge_rows(
+            np.arange(len(run)), np.array([m.sender for m in run], dtype=np.int64),
             np.stack([m.winner for m in run]), np.stack([m.bid for m in run]),
-            np.stack([m.stamps for m in run]), tab.winner, tab.bid, self._open_cols(), self.s,
-            self._fleet_sorted, self._by_id, now,
+            np.stack([m.stamps for m in run]), run[-1].ids, now)
+
+    def _merge_rows(self, rows: np.ndarray, senders: np.ndarray, winner: np.ndarray,
+                    bid: np.ndarray, stamps: np.ndarray, ids: np.ndarray, now: float
+                    ) -> list[Change]:
+        """`kernels.merge_all` of the stacked states `rows`, in that order."""
+        tab = self.table
+        pos = np.array([self.pos.get(k, -1) for k in senders[rows].tolist()], dtype=np.int64)
+        flags, kept = kernels.merge_all(
+            self.id, self.pos[self.id], rows, senders, pos, winner, bid, stamps, tab.winner,
+            tab.bid, self._open_cols(), self.s, self._fleet_sorted, self._by_id, now,
             tab.cols(np.array(self.bundle, dtype=np.int64)), len(self.bundle))
         if flags.any():
             tab.touch()
@@ -451,9 +504,9 @@ class AuctionCore:
             released = set(self.bundle[kept:])
             self.bundle = self.bundle[:kept]
             self.path = [j for j in self.path if j not in released]
-        if run[-1].ids.flags.c_contiguous:
-            tab.ids = run[-1].ids
-        return [Change(f) for f in flags.tolist()]
+        if ids.flags.c_contiguous:
+            tab.ids = ids  # (the same columns: next time, one identity test)
+        return [CHANGES[f] for f in flags.tolist()]
 
     def _open_cols(self) -> np.ndarray:
         """Columns of items in the auction and not final: the rows a message may act on."""

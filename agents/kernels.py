@@ -118,23 +118,24 @@ def merge(i: int, k: int, zk, yk, zi, yi, open_, sk, si, fleet_sorted, fleet_pos
 
 
 @njit(cache=True)
-def merge_all(i: int, me: int, senders, sender_pos, zs, ys, ss, zi, yi, open_, si,
+def merge_all(i: int, me: int, rows, senders, sender_pos, zs, ys, ss, zi, yi, open_, si,
               fleet_sorted, fleet_pos, now: float, bundle, n_bundle: int):
     """`AuctionCore.receive` of several states in turn, none of them with news of finals:
-    state m (sender `senders[m]` at stamp row `sender_pos[m]`, -1 if none; rows `zs[m]`,
-    `ys[m]`, stamps `ss[m]`) is merged by Table I, then its stamps (this agent's own row
-    kept, the sender's set to `now`), then, if the table changed, the bundle (its first
-    `n_bundle` columns in `bundle`) loses its first item not won by `i` and everything after
-    it. Per state the change (`Change`: 2 the table changed, 1 the bundle lost items); and
-    the bundle's new length."""
-    flags = np.zeros(zs.shape[0], dtype=np.int64)
-    for m in range(zs.shape[0]):
-        changed = merge(i, senders[m], zs[m], ys[m], zi, yi, open_, ss[m], si, fleet_sorted,
+    the m-th is stacked row r = `rows[m]` (sender `senders[r]`, at stamp row
+    `sender_pos[m]`, -1 if none; rows `zs[r]`, `ys[r]`, stamps `ss[r]`). It is merged by
+    Table I, then its stamps (this agent's own row kept, the sender's set to `now`), then,
+    if the table changed, the bundle (its first `n_bundle` columns in `bundle`) loses its
+    first item not won by `i` and everything after it. Per state the change (`Change`: 2
+    the table changed, 1 the bundle lost items); and the bundle's new length."""
+    flags = np.zeros(rows.shape[0], dtype=np.int64)
+    for m in range(rows.shape[0]):
+        r = rows[m]
+        changed = merge(i, senders[r], zs[r], ys[r], zi, yi, open_, ss[r], si, fleet_sorted,
                         fleet_pos)
         own = si[me]
         for a in range(si.shape[0]):
-            if ss[m, a] > si[a]:
-                si[a] = ss[m, a]
+            if ss[r, a] > si[a]:
+                si[a] = ss[r, a]
         si[me] = own
         if sender_pos[m] >= 0:
             si[sender_pos[m]] = now
@@ -267,7 +268,7 @@ def warm_up() -> None:
         merge(0, 1, z, y, z.copy(), y.copy(), np.ones(1, dtype=np.bool_), sk, y,
               np.array([0, 1], dtype=np.int64), np.array([0, 1], dtype=np.intp))
     one = np.zeros(1, dtype=np.int64)
-    merge_all(0, 0, one, one, z.reshape(1, 1), y.reshape(1, 1), y.reshape(1, 1), z.copy(),
+    merge_all(0, 0, np.zeros(1, dtype=np.intp), one, one, z.reshape(1, 1), y.reshape(1, 1), y.reshape(1, 1), z.copy(),
               y.copy(), np.ones(1, dtype=np.bool_), y.copy(), np.array([0, 1], dtype=np.int64),
               np.array([0, 1], dtype=np.intp), 0.0, np.zeros(0, dtype=np.intp), 0)
     e = np.zeros(0, dtype=np.intp)

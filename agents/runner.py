@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .core import AuctionCore, Change
+from .core import AuctionCore, Change, Stack
 
 Graph = dict[int, set[int]]  # agent id -> neighbours it can send to this round
 Topology = Callable[[int], Graph]
@@ -97,10 +97,12 @@ def run_rounds(cores: list[AuctionCore], topology: Topology, max_rounds: int) ->
         for sender, _ in outgoing:
             for receiver in sorted(graph.get(sender, set())):
                 inbox.setdefault(receiver, []).append(sender)
-        states = dict(outgoing)
+        stack = Stack([msg for _, msg in outgoing])
+        row = {sender: n for n, (sender, _) in enumerate(outgoing)}
         for receiver, senders in sorted(inbox.items()):
             stats.messages += len(senders)
-            changes = by_id[receiver].receive_all([states[k] for k in senders], float(r))
+            changes = by_id[receiver].receive_all(stack.heard([row[k] for k in senders]),
+                                                  float(r))
             near = graph.get(receiver, set())
             for sender, change in zip(senders, changes):
                 if change:
