@@ -8,7 +8,7 @@ from typing import Any
 
 from gcbha.planner.distance import Estimator
 from gcbha.scenarios.fields import Fields
-from gcbha.scenarios.files import write_json_atomic
+from gcbha.scenarios.output import write_json
 from gcbha.scenarios.formats import check_made_for, made_for
 from gcbha.scenarios.jsonio import read_json
 from gcbha.scenarios.limits import LIMITS
@@ -65,7 +65,7 @@ class Allocation:
         }
 
     def save(self, path: str | Path) -> None:
-        write_json_atomic(path, self.to_dict())
+        write_json(path, self.to_dict())
 
 
 def route_length(start: Cell, route: list[RoutePoint], agent: Agent, d: Estimator) -> float:
@@ -132,7 +132,7 @@ def allocation_from_dict(instance: Instance, doc: dict) -> Allocation:
 def save_allocation(allocation: Allocation, path: str | Path, instance: Instance) -> None:
     """Write the file with `made_for` naming `instance`, so it is never read against another."""
     doc = allocation.to_dict()
-    write_json_atomic(path, {"format": doc.pop("format"), "made_for": made_for(instance), **doc})
+    write_json(path, {"format": doc.pop("format"), "made_for": made_for(instance), **doc})
 
 
 def load_allocation_dict(path: str | Path, instance: Instance | None = None,

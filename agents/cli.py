@@ -7,6 +7,8 @@ import sys
 from rich.console import Console
 from rich.table import Table
 
+from gcbha import flags
+
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     from .allocators import ALGORITHMS
@@ -15,7 +17,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("instance", metavar="INSTANCE", help="a gcbha.instance/1 file")
     p.add_argument("--algorithm", default="gcbha", choices=sorted(ALGORITHMS),
                    help="the allocator (README: Commands, allocate)")
-    p.add_argument("--group", type=float, default=None, metavar="R",
+    p.add_argument("--group", type=flags.REQUEST, default=None, metavar="R",
                    help="request_group of Alg. 3 (default: the instance's, 50)")
     p.add_argument("--group-bid", default=None, choices=("virtual", "route", "carry"),
                    help="score a group as its virtual task (paper), its members' route, or its "
@@ -28,13 +30,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="distance estimator (default: the algorithm's own)")
     p.add_argument("--topology", default="full",
                    help="communication graph: full, ring, line, geometric:R, dynamic:P")
-    p.add_argument("--seed", type=int, default=0,
+    p.add_argument("--seed", type=flags.SEED, default=0,
                    help="seed of random communication graphs (geometric, dynamic topologies)")
-    p.add_argument("--max-trips", type=int, default=None, metavar="K",
+    p.add_argument("--max-trips", type=flags.AT_LEAST_ONE, default=None, metavar="K",
                    help="at most K trips per agent (default: until nothing more can be assigned)")
-    p.add_argument("--max-rounds", type=int, default=2000, metavar="N",
+    p.add_argument("--max-rounds", type=flags.AT_LEAST_ONE, default=2000, metavar="N",
                    help="consensus rounds per auction before it is declared not converged")
-    p.add_argument("-o", "--output", metavar="FILE",
+    p.add_argument("-o", "--output", metavar="FILE", type=flags.output_file,
                    help="write the allocation (gcbha.allocation/1) here")
     p.add_argument("--quiet", action="store_true", help="print no table")
     p.set_defaults(func=cmd_allocate)
@@ -65,9 +67,14 @@ def cmd_allocate(args: argparse.Namespace) -> int:
     except (FormatError, ValueError) as exc:
         return _fail(str(exc))
     if args.output:
+        from gcbha.scenarios.output import OutputError
+
         from .allocation import save_allocation
 
-        save_allocation(allocation, args.output, instance)
+        try:
+            save_allocation(allocation, args.output, instance)
+        except OutputError as exc:
+            return _fail(str(exc))
     if not args.quiet:
         from .evaluate import evaluate
 

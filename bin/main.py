@@ -5,7 +5,10 @@ from __future__ import annotations
 import argparse
 import importlib
 import logging
+import signal
 import sys
+
+from .flags import Parser
 
 DESCRIPTION = """\
 Allocate tasks to a heterogeneous warehouse robot fleet with the group consensus-driven
@@ -36,7 +39,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "render": ("gcbha.experiments.cli", "draw a run: routes, schedule or animation"),
     "agent": ("gcbha.swarm.cli", "run robots of a Zenoh swarm in this process"),
     "planner": ("gcbha.swarm.cli", "serve path requests of a Zenoh swarm"),
-    "router": ("gcbha.transport.router", "run a standalone Zenoh router for a swarm"),
+    "router": ("gcbha.swarm.router", "run a standalone Zenoh router for a swarm"),
 }
 
 LOG_LEVELS = ("debug", "info", "warning", "error")
@@ -84,7 +87,7 @@ def _add_logging_flags(parser: argparse.ArgumentParser, default) -> None:
 
 def _command_of(argv: list[str]) -> str | None:
     """The command named on a command line, found without building any command's parser."""
-    pre = argparse.ArgumentParser(add_help=False, allow_abbrev=False)
+    pre = Parser(add_help=False, allow_abbrev=False)
     pre.add_argument("-v", "--verbose", action="count")
     pre.add_argument("--log-level")
     _, rest = pre.parse_known_args(argv)
@@ -94,8 +97,7 @@ def _command_of(argv: list[str]) -> str | None:
 def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     """The parser with the module of `command` registered; every other command is only
     listed, by name and summary, so no other package is imported."""
-    parser = argparse.ArgumentParser(prog="gcbha", description=DESCRIPTION,
-                                     formatter_class=HelpFormatter)
+    parser = Parser(prog="gcbha", description=DESCRIPTION, formatter_class=HelpFormatter)
     parser.add_argument("--version", action=_Version)
     _add_logging_flags(parser, None)
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
@@ -133,16 +135,34 @@ def configure_logging(args: argparse.Namespace) -> None:
                         format="%(asctime)s %(levelname)s %(name)s: %(message)s")
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised where the program is, as Ctrl-C raises KeyboardInterrupt: the same
+    orderly way out (a swarm run handles both itself while it runs)."""
+
+
+def _terminated(signum, frame) -> None:
+    raise Terminated
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
-    parser = build_parser(_command_of(argv))
-    args = parser.parse_args(argv)
+    try:
+        parser = build_parser(_command_of(argv))
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # --help, --version (0), or a flag refused (2, said in one line)
+        return exc.code if isinstance(exc.code, int) else 2
     configure_logging(args)
+    previous = signal.signal(signal.SIGTERM, _terminated)
     try:
         return int(args.func(args) or 0)
+    except Terminated:
+        print("terminated (SIGTERM)", file=sys.stderr)
+        return 128 + signal.SIGTERM
     except KeyboardInterrupt:
-        print("interrupted", file=sys.stderr)
-        return 130
+        print("interrupted (SIGINT)", file=sys.stderr)
+        return 128 + signal.SIGINT
+    finally:
+        signal.signal(signal.SIGTERM, previous)
 
 
 def swarm_main(argv: list[str] | None = None) -> int:

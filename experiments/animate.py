@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from gcbha.scenarios.files import write_text_atomic
+from gcbha.scenarios.output import write_text, writing
 
 from .render import DELIVERY, PICKUP, Progress, colours, map_figure
 from .runview import Move, RunView
@@ -81,14 +81,9 @@ def animation_gif(view: RunView, path: Path, max_frames: int = MAX_FRAMES, fps: 
         frames.append(img.quantize(palette=palette, dither=Image.Dither.NONE))
         if progress:
             progress(k + 1, len(times))
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    try:
-        frames[0].save(tmp, format="GIF", save_all=True, append_images=frames[1:],
+    with writing(path) as f:
+        frames[0].save(f, format="GIF", save_all=True, append_images=frames[1:],
                        duration=int(1000 / fps), loop=0)
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
     return path
 
 
@@ -189,7 +184,7 @@ def animation_html(view: RunView, path: Path, max_frames: int = MAX_FRAMES) -> P
                         ph=int(640 * inst.grid.height / inst.grid.width), blocked="".join(blocked),
                         targets=targets, legend=legend,
                         data=json.dumps(data, separators=(",", ":")))
-    write_text_atomic(path, page)
+    write_text(path, page)
     return path
 
 

@@ -7,9 +7,13 @@ from pathlib import Path
 
 from rich.console import Console
 
+from gcbha import flags
+from gcbha.flags import Pointless
+
 from .spec import Spec, exp1_spec, exp2_spec, parse_points, parse_variants
 
 SOLVERS = ("dsfc-hcbs", "cbs", "ecbs", "prioritized")  # gcbha.planner.api.SOLVERS, import-free
+RUN_TIME_LIMIT_S = 60.0  # `experiment run`'s planner budget, unless told
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -25,11 +29,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                            ("exp2", "allocation + planning + execution: central, cbga, "
                                     "gcbha-50, ta-priority")):
         e = sub.add_parser(name, help=helptext, description=helptext)
-        e.add_argument("--reps", type=int, default=None,
+        e.add_argument("--reps", type=flags.REPETITIONS, default=None,
                        help="repetitions per point (default 10, --quick 1)")
-        e.add_argument("--seed", type=int, default=0,
+        e.add_argument("--seed", type=flags.SEED, default=0,
                        help="base seed; repetition r uses seed + r")
         e.add_argument("--out", default=f"experiments/results/{name}", metavar="DIR",
+                       type=flags.output_dir,
                        help="where the CSV, summaries and plots go")
         e.add_argument("--quick", action="store_true",
                        help="few small points, one repetition: a CI-sized run")
@@ -37,13 +42,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                        help="override the (tasks x agents) points, e.g. 50x20,100x20")
         e.add_argument("--algorithms", default=None, metavar="LABEL[,LABEL...]",
                        help="override the variants, e.g. gcbha-50,cbga")
-        e.add_argument("--jobs", type=int, default=1, metavar="N",
+        e.add_argument("--jobs", type=flags.JOBS, default=1, metavar="N",
                        help="run the instances in N processes (default 1)")
         if name == "exp1":
             e.add_argument("--capacity", default="both", choices=("both", "on", "off"),
                            help="capacity modes to run (default both; one to shard a sweep)")
         if name == "exp2":
-            e.add_argument("--time-limit", type=float, default=None, metavar="S",
+            e.add_argument("--time-limit", type=flags.SECONDS, default=None, metavar="S",
                            help="planner budget per run in seconds (default 60, --quick 10)")
             e.add_argument("--solver", choices=SOLVERS, default="dsfc-hcbs",
                            help="the lifelong planner's solver for the first legs (later "
@@ -63,16 +68,20 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     one.add_argument("instance", metavar="INSTANCE", help="a gcbha.instance/1 file")
     one.add_argument("--algorithm", default="gcbha-50", metavar="LABEL",
                      help="e.g. gcbha-50, cbga, central, ta-priority")
-    one.add_argument("--seed", type=int, default=0,
+    one.add_argument("--seed", type=flags.SEED, default=0,
                      help="seed of the allocator's random communication graphs")
-    one.add_argument("--time-limit", type=float, default=60.0, metavar="S",
-                     help="planner budget in wall seconds")
-    one.add_argument("--solver", choices=SOLVERS, default="dsfc-hcbs",
-                     help="the lifelong planner's solver for the first legs")
+    one.add_argument("--time-limit", type=flags.SECONDS, default=None, metavar="S",
+                     help=f"planner budget in wall seconds (default {RUN_TIME_LIMIT_S:g})")
+    one.add_argument("--solver", choices=SOLVERS, default=None,
+                     help=f"the lifelong planner's solver for the first legs (default "
+                          f"{SOLVERS[0]})")
     one.add_argument("--allocate-only", action="store_true",
                      help="write the gcbha.allocation/1 file only (no planning)")
-    one.add_argument("-o", "--output", required=True, metavar="FILE",
+    one.add_argument("-o", "--output", required=True, metavar="FILE", type=flags.output_file,
                      help="write the report (or the allocation) here")
+    flags.pointless(one, Pointless(("--time-limit", "--solver"),
+                                   "not with --allocate-only (nothing is planned)",
+                                   lambda a: a.allocate_only))
     one.set_defaults(func=cmd_run)
 
     r = subparsers.add_parser("render", help="draw a run: routes, schedule or animation",
@@ -85,7 +94,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="the instance the file refers to (unless the file holds it)")
     r.add_argument("--kind", choices=KINDS, default=None,
                    help="default: animation for .gif/.html outputs, routes otherwise")
-    r.add_argument("-o", "--output", required=True, metavar="FILE",
+    r.add_argument("-o", "--output", required=True, metavar="FILE", type=flags.output_file,
                    help="the picture: FILE.png, .pdf or .svg; FILE.gif or .html for an "
                         "animation")
     r.set_defaults(func=cmd_render)
@@ -97,14 +106,10 @@ def _fail(message: str) -> int:
 
 
 def _spec(args: argparse.Namespace) -> Spec:
-    if args.reps is not None and args.reps < 1:
-        raise ValueError(f"--reps: must be at least 1, got {args.reps}")
     points = parse_points(args.points) if args.points else None
     variants = parse_variants(args.algorithms) if args.algorithms else None
     if args.experiment == "exp1":
         return exp1_spec(args.reps, args.seed, args.quick, points, variants, args.capacity)
-    if args.time_limit is not None and not args.time_limit > 0:
-        raise ValueError(f"--time-limit: must be positive, got {args.time_limit:g}")
     return exp2_spec(args.reps, args.seed, args.quick, points, variants, args.time_limit,
                      args.solver)
 
@@ -112,6 +117,8 @@ def _spec(args: argparse.Namespace) -> Spec:
 def cmd_experiment(args: argparse.Namespace) -> int:
     from rich.progress import (BarColumn, MofNCompleteColumn, Progress, TextColumn,
                                TimeElapsedColumn, TimeRemainingColumn)
+
+    from gcbha.scenarios.jsonio import InputFileError
 
     from .runner import rebuild, run  # the heavy imports only when an experiment runs
 
@@ -124,13 +131,13 @@ def cmd_experiment(args: argparse.Namespace) -> int:
         try:
             outcome = rebuild(spec, [Path(p) for p in args.from_csv.split(",")], Path(args.out),
                               args.format)
+        except InputFileError as exc:  # (it names the file)
+            return _fail(str(exc))
         except (OSError, KeyError, ValueError) as exc:
             return _fail(f"{args.from_csv}: {getattr(exc, 'strerror', None) or exc}")
         for f in outcome.files:
             console.print(f"  {f}")
         return 0
-    if args.jobs < 1:
-        return _fail(f"--jobs: must be at least 1, got {args.jobs}")
     columns = (TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
                TimeElapsedColumn(), TextColumn("ETA"), TimeRemainingColumn(),
                TextColumn("{task.fields[last]}"))
@@ -199,7 +206,7 @@ def cmd_render(args: argparse.Namespace) -> int:
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    from gcbha.scenarios.files import write_json_atomic
+    from gcbha.scenarios.output import write_json
     from gcbha.scenarios.formats import FormatError, load_instance
 
     from .pipeline import run_once
@@ -215,8 +222,9 @@ def cmd_run(args: argparse.Namespace) -> int:
             from gcbha.agents.allocators import allocate
             save_allocation(allocate(instance, variant.config(args.seed)), args.output, instance)
         else:
-            result = run_once(instance, variant.config(args.seed), args.time_limit, args.solver)
-            write_json_atomic(args.output, result.report())
+            result = run_once(instance, variant.config(args.seed),
+                              args.time_limit or RUN_TIME_LIMIT_S, args.solver or SOLVERS[0])
+            write_json(args.output, result.report())
     except ValueError as exc:
         return _fail(str(exc))
     except RuntimeError as exc:  # the planner found no plan

@@ -9,12 +9,13 @@ shows them), only axis labels and panel letters. PNG, PDF or SVG; written atomic
 """
 from __future__ import annotations
 
-import os
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+
+from gcbha.scenarios.output import writing
 
 from .tables import Row
 
@@ -231,23 +232,19 @@ def _letter(ax, letter: str) -> None:
 
 
 def save_figure(fig, path: Path) -> Path:
-    """Write `path` (its suffix is the format) beside the target under a temporary name,
-    then rename (atomic)."""
+    """Write `path` (its suffix is the format) through the one output writer."""
     import matplotlib.pyplot as plt
 
     import matplotlib
 
     fmt = path.suffix.lstrip(".").lower() or "png"
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
     try:
         # text stays text in SVG and PDF (TrueType), so a figure can be edited and searched
-        with matplotlib.rc_context({"svg.fonttype": "none", "pdf.fonttype": 42}):
-            fig.savefig(tmp, format=fmt, dpi=150, metadata=_metadata(fmt))
-        os.replace(tmp, path)
+        with matplotlib.rc_context({"svg.fonttype": "none", "pdf.fonttype": 42}), \
+                writing(path) as f:
+            fig.savefig(f, format=fmt, dpi=150, metadata=_metadata(fmt))
     finally:
         plt.close(fig)
-        if tmp.exists():
-            tmp.unlink()
     return path
 
 

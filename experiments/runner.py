@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from gcbha.agents.evaluate import exact_distance
-from gcbha.scenarios.files import write_json_atomic, write_text_atomic
+from gcbha.scenarios.output import write_json, write_text
 from gcbha.scenarios.generate import generate_instance
 from gcbha.scenarios.model import Instance
 
@@ -127,8 +127,8 @@ def write_outputs(spec: Spec, rows: list[Row], out: Path, note: dict | None = No
     write_csv(files[0], rows, module.COLUMNS)
     summary = summarise(rows, module.KEYS, module.METRICS)
     write_csv(files[1], summary, summary_columns(module.KEYS, module.METRICS))
-    write_text_atomic(files[2], summary_markdown(spec, summary, rows))
-    write_json_atomic(files[3], {**spec.to_dict(), **(note or {})})
+    write_text(files[2], summary_markdown(spec, summary, rows))
+    write_json(files[3], {**spec.to_dict(), **(note or {})})
     files += plots.plot_experiment(spec.name, summary, rows, out, fmt)
     return Outcome(rows, summary, files)
 

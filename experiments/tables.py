@@ -12,7 +12,8 @@ from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-from gcbha.scenarios.files import write_text_atomic
+from gcbha.scenarios.jsonio import read_text
+from gcbha.scenarios.output import write_text
 
 Row = dict[str, object]
 
@@ -25,13 +26,14 @@ def write_csv(path: str | Path, rows: Sequence[Row], columns: Sequence[str]) -> 
     writer.writeheader()
     for row in rows:
         writer.writerow({c: _cell(row.get(c)) for c in columns})
-    write_text_atomic(path, buf.getvalue())
+    write_text(path, buf.getvalue())
 
 
 def read_csv(path: str | Path) -> list[Row]:
-    """Rows with numbers parsed back (ints stay ints, empty cells become None)."""
-    with open(path, newline="") as f:
-        return [{k: _parse(v) for k, v in r.items()} for r in csv.DictReader(f)]
+    """Rows with numbers parsed back (ints stay ints, empty cells become None); the file is
+    read as every input file is (a regular file of bounded size: `jsonio.read_text`)."""
+    text = read_text(path)
+    return [{k: _parse(v) for k, v in r.items()} for r in csv.DictReader(io.StringIO(text))]
 
 
 @dataclass(frozen=True)

@@ -32,6 +32,8 @@ from typing import Any
 from rich.console import Console
 from rich.markup import escape
 
+from gcbha import flags
+
 TARGETS_FORMAT = "gcbha.targets/1"
 ALLOCATION_FORMAT = "gcbha.allocation/1"
 
@@ -52,14 +54,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--solver", choices=SOLVERS, default="dsfc-hcbs",
                    help="the search for the first legs (later legs are planned one by one "
                         "against the others' paths)")
-    p.add_argument("--w", type=float, default=1.2, help="ecbs suboptimality bound (>= 1)")
-    p.add_argument("--time-limit", type=float, default=60.0, metavar="S",
+    p.add_argument("--w", type=flags.BOUND, default=1.2, help="ecbs suboptimality bound (>= 1)")
+    p.add_argument("--time-limit", type=flags.SECONDS, default=60.0, metavar="S",
                    help="planning budget in wall seconds")
-    p.add_argument("--node-limit", type=int, default=None, metavar="N",
+    p.add_argument("--node-limit", type=flags.AT_LEAST_ONE, default=None, metavar="N",
                    help="stop the search after N high-level nodes (default: no limit)")
     p.add_argument("--no-fallback", action="store_true",
                    help="fail instead of falling back to prioritized planning")
-    p.add_argument("-o", "--output", required=True, metavar="FILE",
+    p.add_argument("-o", "--output", required=True, metavar="FILE", type=flags.output_file,
                    help="write the plan (gcbha.plan/1) here")
     p.set_defaults(func=cmd_plan)
 
@@ -77,22 +79,24 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="straight line, grid, the shelf-aware Eq. 8, or the exact grid search")
     d.add_argument("--pairs", required=True, metavar="PAIRS.json",
                    help="a JSON list [[[x0, y0], [x1, y1]], ...]")
-    d.add_argument("--size", type=int, default=1, help="footprint size (exact)")
+    d.add_argument("--size", type=flags.SIZE, default=1, help="footprint size (exact)")
     d.set_defaults(func=cmd_distance)
 
     m = subparsers.add_parser("mapf", help="one-shot MovingAI MAPF: MAP.map SCEN.scen, K agents",
                               description="Solve the first K agents of a MovingAI scenario.")
     m.add_argument("map", metavar="MAP.map", help="a MovingAI map")
     m.add_argument("scen", metavar="SCEN.scen", help="a MovingAI scenario for that map")
-    m.add_argument("--agents", type=int, required=True, metavar="K",
+    m.add_argument("--agents", type=flags.AT_LEAST_ONE, required=True, metavar="K",
                    help="plan the scenario's first K agents")
     m.add_argument("--solver", choices=[s for s in SOLVERS if s != "prioritized"],
                    default="dsfc-hcbs", help="optimal (dsfc-hcbs, cbs) or focal (ecbs)")
-    m.add_argument("--w", type=float, default=1.2, help="ecbs suboptimality bound (>= 1)")
-    m.add_argument("--time-limit", type=float, default=60.0, metavar="S",
+    m.add_argument("--w", type=flags.BOUND, default=1.2, help="ecbs suboptimality bound (>= 1)")
+    m.add_argument("--time-limit", type=flags.SECONDS, default=60.0, metavar="S",
                    help="search budget in wall seconds")
-    m.add_argument("-o", "--output", metavar="PLAN.json", help="write the plan (gcbha.plan/1)")
-    m.add_argument("--paths", metavar="PATHS.txt", help="write the plan for mapf-visualizer")
+    m.add_argument("-o", "--output", metavar="PLAN.json", type=flags.output_file,
+                   help="write the plan (gcbha.plan/1)")
+    m.add_argument("--paths", metavar="PATHS.txt", type=flags.output_file,
+                   help="write the plan for mapf-visualizer")
     m.add_argument("--csv", action="store_true", help="print one CSV row (with a header)")
     m.set_defaults(func=cmd_mapf)
 
@@ -191,10 +195,6 @@ def cmd_plan(args: argparse.Namespace) -> int:
     try:
         if (args.allocation is None) == (args.targets is None):
             raise InputError("plan: give exactly one of ALLOCATION or --targets")
-        if args.w < 1.0 or not math.isfinite(args.w):
-            raise InputError(f"--w: must be >= 1, got {args.w}")
-        if args.time_limit is not None and args.time_limit <= 0:
-            raise InputError(f"--time-limit: must be positive, got {args.time_limit}")
         instance = _load_instance(args.instance)
         if args.targets is not None:
             targets = read_targets(args.targets)
@@ -215,7 +215,10 @@ def cmd_plan(args: argparse.Namespace) -> int:
     except PlanningError as exc:
         err.print(f"[red]no plan:[/red] {escape(str(exc))}", highlight=False, soft_wrap=True)
         return 1
-    write_plan(args.output, result, instance)
+    try:
+        write_plan(args.output, result, instance)
+    except OSError as exc:  # (an OutputError says the path and why)
+        return _fail(err, str(exc))
     out.print(f"{escape(args.output)}: {result.solver} ({result.status}), sum of costs "
               f"{result.soc} ticks, {_search_note(result)}, {result.replans} replans, "
               f"{result.runtime_s:.2f} s", highlight=False)
@@ -294,12 +297,6 @@ def cmd_mapf(args: argparse.Namespace) -> int:
     err = Console(stderr=True)
     out = Console()
     try:
-        if args.agents < 1:
-            raise InputError(f"--agents: must be at least 1, got {args.agents}")
-        if args.w < 1.0 or not math.isfinite(args.w):
-            raise InputError(f"--w: must be >= 1, got {args.w}")
-        if not args.time_limit > 0 or not math.isfinite(args.time_limit):
-            raise InputError(f"--time-limit: must be positive, got {args.time_limit}")
         try:
             grid = GridMap.read_movingai(args.map)
         except (MapFormatError, ValueError) as exc:
@@ -331,11 +328,14 @@ def cmd_mapf(args: argparse.Namespace) -> int:
         status, soc, lb, nodes = exc.status, None, exc.lower_bound, exc.nodes
         runtime = time.perf_counter() - began
     if result is not None:
-        if args.output:
-            write_plan(args.output, result)
-        if args.paths:
-            write_visualizer(args.paths, [tuple(a.pos) for a in agents],
-                             [result.agent(a.id).moves for a in agents])
+        try:
+            if args.output:
+                write_plan(args.output, result)
+            if args.paths:
+                write_visualizer(args.paths, [tuple(a.pos) for a in agents],
+                                 [result.agent(a.id).moves for a in agents])
+        except OSError as exc:  # (an OutputError says the path and why)
+            return _fail(err, str(exc))
     w = args.w if args.solver == "ecbs" else 1.0
     if args.csv:
         vals = (Path(args.map).stem, Path(args.scen).stem, args.agents, args.solver, w, status,

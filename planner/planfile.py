@@ -18,7 +18,7 @@ from __future__ import annotations
 from pathlib import Path as FsPath
 from typing import Any
 
-from gcbha.scenarios.files import write_json_atomic
+from gcbha.scenarios.output import write_json
 from gcbha.scenarios.formats import check_made_for, made_for
 from gcbha.scenarios.jsonio import InputFileError, read_json
 from gcbha.scenarios.limits import LIMITS
@@ -60,7 +60,7 @@ def plan_to_dict(plan: Plan, instance: Instance | None = None) -> dict[str, Any]
 
 
 def write_plan(path: str | FsPath, plan: Plan, instance: Instance | None = None) -> None:
-    write_json_atomic(path, plan_to_dict(plan, instance))
+    write_json(path, plan_to_dict(plan, instance))
 
 
 def plan_from_dict(data: Any, src: str = "<plan>", instance: Instance | None = None,

@@ -11,12 +11,13 @@ from rich.console import Console
 from rich.markup import escape
 from rich.table import Table
 
+from gcbha import flags
+
 from .formats import (FormatError, describe_generator, fingerprint, instance_from_dict,
                       instance_to_dict, load_instance, save_instance)
 from .generate import (GENERAL_REQUEST, LARGE, LARGE_REQUEST, SMALL, VALUE_PER_REQUEST,
                        AgentType, generate_instance)
 from .grid import GridMap, MapFormatError
-from .limits import LIMITS
 from .model import Instance
 
 
@@ -24,46 +25,47 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser("instance", help="generate a Table III instance (gcbha.instance/1)",
                               description="Generate a random instance with the paper's Table III "
                                           "parameters and write it as gcbha.instance/1.")
-    p.add_argument("--seed", type=int, required=True, help="random seed (same seed, same file)")
-    p.add_argument("--agents", type=int, required=True, metavar="N", help="fleet size")
-    p.add_argument("--tasks", type=int, required=True, metavar="M",
+    p.add_argument("--seed", type=flags.SEED, required=True,
+                   help="random seed (same seed, same file)")
+    p.add_argument("--agents", type=flags.AGENTS, required=True, metavar="N", help="fleet size")
+    p.add_argument("--tasks", type=flags.TASKS, required=True, metavar="M",
                    help="orders (a large one is later split into pieces)")
     p.add_argument("--map", default="warehouse", metavar="warehouse|FILE.map",
                    help="the default 80x80 warehouse, or a MovingAI .map file")
     p.add_argument("--no-capacity", action="store_true",
                    help="ignore capacities: every task is worth 100")
-    p.add_argument("--large-agents", type=float, default=0.1, metavar="SHARE",
+    p.add_argument("--large-agents", type=flags.SHARE, default=0.1, metavar="SHARE",
                    help="share of large agents (2x2, faster, bigger capacity)")
-    p.add_argument("--large-tasks", type=float, default=0.1, metavar="SHARE",
+    p.add_argument("--large-tasks", type=flags.SHARE, default=0.1, metavar="SHARE",
                    help="share of orders larger than any capacity")
-    p.add_argument("--special", type=float, default=0.1, metavar="SHARE",
+    p.add_argument("--special", type=flags.SHARE, default=0.1, metavar="SHARE",
                    help="share of special-cargo orders (large agents only)")
-    p.add_argument("--lambda", dest="lam", type=float, default=0.1, metavar="L",
+    p.add_argument("--lambda", dest="lam", type=flags.LAMBDA, default=0.1, metavar="L",
                    help="time discount of Eq. 9's value, in (0, 1]")
-    p.add_argument("--request-group", type=float, default=50.0, metavar="R",
+    p.add_argument("--request-group", type=flags.REQUEST, default=50.0, metavar="R",
                    help="request of a group of small orders (Alg. 3)")
     t = p.add_argument_group("Table III figures (defaults are the paper's)")
-    t.add_argument("--small-speed", type=int, default=SMALL.speed, metavar="CELLS",
+    t.add_argument("--small-speed", type=flags.SPEED, default=SMALL.speed, metavar="CELLS",
                    help="cells per time unit of a small agent")
-    t.add_argument("--small-capacity", type=float, default=SMALL.capacity, metavar="C",
+    t.add_argument("--small-capacity", type=flags.CAPACITY, default=SMALL.capacity, metavar="C",
                    help="request a small agent carries at once")
-    t.add_argument("--large-speed", type=int, default=LARGE.speed, metavar="CELLS",
+    t.add_argument("--large-speed", type=flags.SPEED, default=LARGE.speed, metavar="CELLS",
                    help="cells per time unit of a large agent")
-    t.add_argument("--large-capacity", type=float, default=LARGE.capacity, metavar="C",
+    t.add_argument("--large-capacity", type=flags.CAPACITY, default=LARGE.capacity, metavar="C",
                    help="request a large agent carries at once")
-    t.add_argument("--large-size", type=int, default=LARGE.size, metavar="K",
+    t.add_argument("--large-size", type=flags.SIZE, default=LARGE.size, metavar="K",
                    help="footprint side of a large agent (KxK cells)")
-    t.add_argument("--general-request", type=int, nargs=2, default=GENERAL_REQUEST,
+    t.add_argument("--general-request", type=flags.REQUEST_UNITS, nargs=2, default=GENERAL_REQUEST,
                    metavar=("LO", "HI"), help="requests of ordinary orders: an inclusive range")
-    t.add_argument("--large-request", type=int, nargs=2, default=LARGE_REQUEST,
+    t.add_argument("--large-request", type=flags.REQUEST_UNITS, nargs=2, default=LARGE_REQUEST,
                    metavar=("LO", "HI"), help="requests of large orders: an inclusive range")
-    t.add_argument("--value-per-request", type=float, default=VALUE_PER_REQUEST, metavar="V",
+    t.add_argument("--value-per-request", type=flags.VALUE, default=VALUE_PER_REQUEST, metavar="V",
                    help="an order's value per unit of request")
-    t.add_argument("--release", type=float, default=0.5,
+    t.add_argument("--release", type=flags.SHARE, default=0.5,
                    help="t_start is drawn from the first RELEASE share of the horizon")
-    t.add_argument("--slack", type=float, default=0.5,
+    t.add_argument("--slack", type=flags.SHARE, default=0.5,
                    help="extra window time, up to SLACK × horizon")
-    p.add_argument("-o", "--output", required=True, metavar="FILE",
+    p.add_argument("-o", "--output", required=True, metavar="FILE", type=flags.output_file,
                    help="write the instance (gcbha.instance/1 JSON) here")
     p.set_defaults(func=cmd_instance)
 
@@ -81,23 +83,6 @@ def _fail(message: str) -> int:
 
 
 def cmd_instance(args: argparse.Namespace) -> int:
-    if not 1 <= args.agents <= LIMITS.max_agents:
-        return _fail(f"--agents: must be in 1..{LIMITS.max_agents}, got {args.agents}")
-    if not 0 <= args.tasks <= LIMITS.max_tasks:
-        return _fail(f"--tasks: must be in 0..{LIMITS.max_tasks}, got {args.tasks}")
-    for flag, share in (("--large-agents", args.large_agents), ("--large-tasks", args.large_tasks),
-                        ("--special", args.special), ("--release", args.release),
-                        ("--slack", args.slack)):
-        if not 0.0 <= share <= 1.0:
-            return _fail(f"{flag}: must be in [0, 1], got {share:g}")
-    if not 0.0 < args.lam <= 1.0:
-        return _fail(f"--lambda: must be in (0, 1], got {args.lam:g}")
-    if not 0 < args.request_group <= LIMITS.max_request:
-        return _fail(f"--request-group: must be in (0, {LIMITS.max_request:g}], "
-                     f"got {args.request_group:g}")
-    if not 0 <= args.value_per_request <= LIMITS.max_value:
-        return _fail(f"--value-per-request: must be in [0, {LIMITS.max_value:g}], "
-                     f"got {args.value_per_request:g}")
     grid = None
     if args.map != "warehouse":
         try:
@@ -123,8 +108,8 @@ def cmd_instance(args: argparse.Namespace) -> int:
         return _fail(str(exc))
     try:
         save_instance(instance, args.output)
-    except OSError as exc:
-        return _fail(f"{args.output}: cannot write: {exc.strerror or exc}")
+    except OSError as exc:  # (an OutputError says the path and why)
+        return _fail(str(exc))
     console = Console()
     console.print(f"wrote [bold]{escape(args.output)}[/] (gcbha.instance/1, seed {args.seed}, "
                   f"fingerprint {fingerprint(instance)[:12]})")

@@ -26,7 +26,7 @@ from typing import Any
 
 import numpy as np
 
-from .files import write_json_atomic
+from .output import write_json
 from .fields import Fields, kind, show
 from .grid import Cell, GridMap
 from .jsonio import InputFileError, canonical_json, read_json
@@ -148,7 +148,7 @@ def _is_fingerprint(text: str) -> bool:
 
 def save_instance(instance: Instance, path: str | Path) -> None:
     """Write atomically (temp file + rename): a reader never sees half a file."""
-    write_json_atomic(path, instance_to_dict(instance))
+    write_json(path, instance_to_dict(instance))
 
 
 # --- reading --------------------------------------------------------------------------------

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .files import write_text_atomic
+from .output import write_text
 from .jsonio import InputFileError, read_text
 from .limits import LIMITS
 
@@ -235,4 +235,4 @@ class GridMap:
     def write_movingai(self, path: str | Path) -> None:
         text = (f"type octile\nheight {self.height}\nwidth {self.width}\nmap\n"
                 + "\n".join(self.to_rows()) + "\n")
-        write_text_atomic(Path(path), text)
+        write_text(Path(path), text)

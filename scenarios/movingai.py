@@ -11,10 +11,11 @@ in agent order, each followed by a comma: `0:(5,16),(21,29),`.
 """
 from __future__ import annotations
 
-import os
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
+
+from .jsonio import InputFileError, read_text
+from .output import write_text
 
 Cell = tuple[int, int]
 Move = tuple[int, int, int, int, int, int]
@@ -39,11 +40,9 @@ def read_scen(path: str | Path, agents: int | None = None) -> list[ScenAgent]:
     """The first `agents` agents of a scenario (all when None)."""
     path = Path(path)
     try:
-        lines = path.read_text().splitlines()
-    except OSError as exc:
-        raise ScenFormatError(f"{path}: cannot read: {exc.strerror}") from None
-    except UnicodeDecodeError:
-        raise ScenFormatError(f"{path}: not a text file") from None
+        lines = read_text(path).splitlines()
+    except InputFileError as exc:
+        raise ScenFormatError(f"{path}: {exc.reason}") from None
     if not lines or not lines[0].strip().lower().startswith("version"):
         raise ScenFormatError(f"{path}: line 1: expected 'version 1'")
     out: list[ScenAgent] = []
@@ -69,17 +68,6 @@ def read_scen(path: str | Path, agents: int | None = None) -> list[ScenAgent]:
     return out
 
 
-def _write_atomic(path: Path, text: str) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent or Path("."), prefix=f".{path.name}.")
-    try:
-        with os.fdopen(fd, "w") as fh:
-            fh.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
 def scen_text(rows: list[ScenAgent]) -> str:
     lines = ["version 1"]
     for r in rows:
@@ -90,7 +78,7 @@ def scen_text(rows: list[ScenAgent]) -> str:
 
 
 def write_scen(path: str | Path, rows: list[ScenAgent]) -> None:
-    _write_atomic(Path(path), scen_text(rows))
+    write_text(path, scen_text(rows))
 
 
 def positions(moves: list[Move], start: Cell, horizon: int) -> list[Cell]:
@@ -118,4 +106,4 @@ def visualizer_text(starts: list[Cell], moves: list[list[Move]]) -> str:
 
 
 def write_visualizer(path: str | Path, starts: list[Cell], moves: list[list[Move]]) -> None:
-    _write_atomic(Path(path), visualizer_text(starts, moves))
+    write_text(path, visualizer_text(starts, moves))

@@ -14,7 +14,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from .files import write_text_atomic
+from .output import write_text
 from .limits import LIMITS
 from .model import GENERAL, Agent, Params
 from .warehouse import Layout
@@ -247,7 +247,7 @@ def main(argv: list[str] | None = None) -> int:
     out = Path(args[0] if args else Path(__file__).with_name("schema"))
     out.mkdir(parents=True, exist_ok=True)
     for name, schema in schemas().items():
-        write_text_atomic(out / f"{name}.schema.json", schema_text(schema))
+        write_text(out / f"{name}.schema.json", schema_text(schema))
     return 0
 
 

@@ -3,7 +3,7 @@ an arrival process that spreads a generated instance's orders over a longer hori
 
 In online mode the launcher announces an order only from its release time (`t_start`) on,
 so robots learn of it while they work; what they hold, drive and commit is unchanged. The
-release is the order's own `t_start`; `--arrivals poisson:RATE` first moves each order's
+release is the order's own `t_start`; `--arrivals poisson:RATE` (its range: `gcbha.flags.RATE`) first moves each order's
 window (its length kept, so every order stays as feasible as generated) to the arrival
 times of a Poisson process.
 """
@@ -17,20 +17,6 @@ import numpy as np
 from gcbha.scenarios.model import Instance, Task
 
 EPS = 1e-9  # a release this close to the clock is due (the loop wakes at float precision)
-
-
-def parse_arrivals(text: str) -> float:
-    """`poisson:RATE` (orders per time unit, > 0) -> RATE; anything else: ValueError naming
-    the flag."""
-    kind, _, rate = text.partition(":")
-    try:
-        value = float(rate)
-    except ValueError:
-        value = math.nan
-    if kind != "poisson" or not (math.isfinite(value) and value > 0):
-        raise ValueError(f"--arrivals: {text!r}: expected poisson:RATE with RATE > 0 "
-                         "(orders per time unit)")
-    return value
 
 
 def poisson_arrivals(instance: Instance, rate: float, rng: np.random.Generator,

@@ -35,6 +35,12 @@ from __future__ import annotations
 import argparse
 import sys
 
+from gcbha import flags
+from gcbha.flags import Pointless
+
+AGENTS, TASKS = 50, 100  # a generated instance's fleet and orders, unless told
+ZENOH_ONLY = ("--router", "--agents-per-process", "--zenoh-mode", "--external-agents",
+              "--external-planner", "--run-dir", "--startup-timeout")
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -43,10 +49,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
     register_swarm(subparsers)
     a = subparsers.add_parser("agent", help="run robots of a Zenoh swarm in this process")
-    a.add_argument("--id", type=int, action="append", help="a robot id (repeatable)")
-    a.add_argument("--ids", action="append", metavar="I,J,...", help="robot ids")
-    a.add_argument("--inc", type=int, default=0, help="incarnation (a restart: one more)")
-    a.add_argument("--pos", action="append", metavar="ID:X,Y",
+    a.add_argument("--id", type=flags.ROBOT_ID, action="append",
+                   help="a robot id (repeatable)")
+    a.add_argument("--ids", type=flags.ids, action="append", metavar="I,J,...",
+                   help="robot ids")
+    a.add_argument("--inc", type=flags.COUNT, default=0,
+                   help="incarnation (a restart: one more)")
+    a.add_argument("--pos", type=flags.position, action="append", metavar="ID:X,Y",
                    help="where a restarted robot stands (default: its start)")
     add_process_arguments(a)
     a.set_defaults(func=agent_main)
@@ -55,101 +64,96 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.set_defaults(func=planner_main)
 
 
-def _ids(text: str) -> tuple[int, ...]:
-    try:
-        return tuple(int(i) for i in text.split(",") if i.strip())
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r}: expected ids like 3,4,5") from None
-
-
-def _per_process(text: str) -> int | None:
-    if text == "auto":
-        return None
-    try:
-        k = int(text)
-    except ValueError:
-        k = 0
-    if k < 1:
-        raise argparse.ArgumentTypeError(f"{text!r}: expected a number >= 1 or auto")
-    return k
-
-
 def add_zenoh_arguments(p: argparse.ArgumentParser) -> None:
     """The `gcbha swarm` flags of the multi-process swarm."""
     p.add_argument("--transport", default="memory", choices=("memory", "zenoh"),
                    help="memory: one process, virtual clock; zenoh: OS processes through a "
                         "router, on the wall clock")
-    p.add_argument("--router", default=None, metavar="tcp/HOST:PORT",
+    p.add_argument("--router", default=None, metavar="tcp/HOST:PORT", type=flags.endpoint,
                    help="an existing Zenoh router (default: start one in the launcher)")
-    p.add_argument("--agents-per-process", type=_per_process, default=None, metavar="K|auto",
+    p.add_argument("--agents-per-process", type=flags.per_process, default=None,
+                   metavar="K|auto",
                    help="robots per process (default auto: one each up to 4 processes per "
                         "core, else grouped to about that many processes)")
-    p.add_argument("--zenoh-mode", default="auto", choices=("auto", "peer", "client"),
+    p.add_argument("--zenoh-mode", default=None, choices=("auto", "peer", "client"),
                    help="robots mesh as peers (survives a router restart) or go through the "
-                        "router as clients (cheaper with many processes); auto: peers up to "
-                        "16 processes per core, clients beyond")
-    p.add_argument("--external-agents", type=_ids, default=(), metavar="I,J",
+                        "router as clients (cheaper with many processes); auto (default): "
+                        "peers up to 16 processes per core, clients beyond")
+    p.add_argument("--external-agents", type=flags.ids, default=None, metavar="I,J",
                    help="robots started by hand (gcbha agent), not by the launcher")
     p.add_argument("--external-planner", action="store_true",
                    help="the planner is started by hand (gcbha planner)")
-    p.add_argument("--run-dir", default=None,
-                   help="instance, faults and process logs (default: a temporary folder)")
-    p.add_argument("--startup-timeout", type=float, default=120.0, metavar="S",
-                   help="wall seconds for every process to join")
+    p.add_argument("--run-dir", default=None, type=flags.output_dir,
+                   help="instance, faults and process logs, kept (default: a temporary "
+                        "folder, removed after the run)")
+    p.add_argument("--startup-timeout", type=flags.SECONDS, default=None, metavar="S",
+                   help="wall seconds for every process to join (default 120)")
 
 
 def register_swarm(subparsers: argparse._SubParsersAction) -> None:
     """`gcbha swarm`."""
     p = subparsers.add_parser("swarm", help="run the robot swarm (in-process or over Zenoh)")
-    p.add_argument("--agents", type=int, default=50, help="robots of a generated instance")
-    p.add_argument("--tasks", type=int, default=100, help="orders of a generated instance")
-    p.add_argument("--seed", type=int, default=1,
+    p.add_argument("--agents", type=flags.AGENTS, default=None,
+                   help=f"robots of a generated instance (default {AGENTS})")
+    p.add_argument("--tasks", type=flags.TASKS, default=None,
+                   help=f"orders of a generated instance (default {TASKS})")
+    p.add_argument("--seed", type=flags.SEED, default=1,
                    help="seed of the instance, the fault draws and the robots")
     p.add_argument("--instance", help="load this gcbha.instance/1 file instead of generating")
     p.add_argument("--algorithm", default="gcbha", choices=("gcbha", "cbga", "cbba"),
                    help="auction the robots run")
-    p.add_argument("--group", type=float, default=None, metavar="R",
+    p.add_argument("--group", type=flags.REQUEST, default=None, metavar="R",
                    help="request_group of Alg. 3 (default: the instance's)")
     p.add_argument("--estimator", default=None, choices=("euclid", "manhattan", "eq8", "exact"),
                    help="distance estimator (default: the algorithm's own)")
-    p.add_argument("--loss", type=float, default=None, help="message loss probability")
-    p.add_argument("--delay", type=float, default=None, metavar="MS",
+    p.add_argument("--loss", type=flags.SHARE, default=None, help="message loss probability")
+    p.add_argument("--delay", type=flags.DELAY_MS, default=None, metavar="MS",
                    help="message delay in thousandths of a time unit")
     p.add_argument("--scenario", help="fault scenario: a TOML file or a built-in name "
                    "(lossy-30, partition-heal, partition-long, crash-3, crash-walking, "
                    "duplicate-reorder, chaos)")
-    p.add_argument("--dead-after", type=float, default=5.0, metavar="T",
+    p.add_argument("--dead-after", type=flags.TIME, default=5.0, metavar="T",
                    help="time units of silence before a robot is declared dead")
     p.add_argument("--relay", default="auto", choices=("auto", "on", "off"),
                    help="re-send news adopted from another robot at once: on, off, or auto "
                         "(once states are seen missing)")
     p.add_argument("--realtime", action="store_true",
                    help="in one process, run on the wall clock instead of the virtual one")
-    p.add_argument("--time-unit", type=float, default=0.05, metavar="S",
+    p.add_argument("--time-unit", type=flags.TIME_UNIT, default=0.05, metavar="S",
                    help="wall seconds per time unit (with --realtime, and over Zenoh)")
-    p.add_argument("--time-limit", type=float, default=None, metavar="T",
+    p.add_argument("--time-limit", type=flags.TIME, default=None, metavar="T",
                    help="stop after this many time units (default: the last deadline + 10)")
     p.add_argument("--online", action="store_true",
                    help="announce each order only at its release time (t_start): robots "
                         "bid on it while they work; the summary gives throughput, on-time "
                         "share and the latency from release to pickup")
-    p.add_argument("--arrivals", default=None, metavar="poisson:RATE",
+    p.add_argument("--arrivals", type=flags.arrivals, default=None, metavar="poisson:RATE",
                    help="orders arrive at Poisson times, RATE per time unit (seeded by "
                         "--seed; implies --online): each generated window moves to its "
                         "arrival")
-    p.add_argument("--horizon", type=float, default=None, metavar="T",
+    p.add_argument("--horizon", type=flags.TIME, default=None, metavar="T",
                    help="with --arrivals: orders arriving after T time units are left out "
                         "(--tasks orders are drawn)")
     p.add_argument("--swarm-key", default=None,
                    help="sign messages with this key (or GCBHA_SWARM_KEY)")
-    p.add_argument("--report", help="write gcbha.report/1 here (it holds its instance)")
-    p.add_argument("--save-instance", metavar="FILE", default=None,
+    p.add_argument("--report", type=flags.output_file,
+                   help="write gcbha.report/1 here (it holds its instance)")
+    p.add_argument("--save-instance", metavar="FILE", default=None, type=flags.output_file,
                    help="write the instance the run uses (gcbha.instance/1) here")
     p.add_argument("--quiet", action="store_true",
                    help="no live view; the outcome in one line instead of the table")
     p.add_argument("--json", action="store_true",
                    help="no live view; the outcome as JSON on stdout instead of the table")
     add_zenoh_arguments(p)
+    flags.pointless(p, Pointless(ZENOH_ONLY, "only with --transport zenoh",
+                          lambda a: a.transport != "zenoh"),
+                Pointless(("--realtime",), "not with --transport zenoh (always on the wall "
+                                           "clock)", lambda a: a.transport == "zenoh"),
+                Pointless(("--agents", "--tasks"), "not with --instance (the instance has its "
+                                                   "own fleet and orders)",
+                          lambda a: a.instance is not None),
+                Pointless(("--horizon",), "only with --arrivals (the orders' own times apply)",
+                          lambda a: a.arrivals is None))
     p.set_defaults(func=cmd_swarm)
 
 
@@ -163,7 +167,7 @@ def swarm_inputs(args: argparse.Namespace):
     from gcbha.scenarios.formats import load_instance
     from gcbha.scenarios.generate import seeded_instance
 
-    from .arrivals import parse_arrivals, poisson_arrivals
+    from .arrivals import poisson_arrivals
     from .options import SwarmOptions
     from .run import check_instance
     from .scenario import Scenario, load_scenario
@@ -171,11 +175,10 @@ def swarm_inputs(args: argparse.Namespace):
     if args.instance:
         instance = load_instance(args.instance)
     else:
-        instance = seeded_instance(args.seed, args.agents, args.tasks)
-    if args.horizon is not None and not args.arrivals:
-        raise ValueError("--horizon: only with --arrivals (the orders' own times apply)")
+        instance = seeded_instance(args.seed, AGENTS if args.agents is None else args.agents,
+                                   TASKS if args.tasks is None else args.tasks)
     if args.arrivals:
-        instance = poisson_arrivals(instance, parse_arrivals(args.arrivals),
+        instance = poisson_arrivals(instance, args.arrivals,
                                     np.random.default_rng([args.seed, 29]), args.horizon)
     ids = [a.id for a in instance.agents]
     scenario = (load_scenario(args.scenario, ids, np.random.default_rng(args.seed))
@@ -225,10 +228,12 @@ def cmd_swarm(args: argparse.Namespace) -> int:
         if args.transport == "zenoh":
             from .zenoh_fleet import run_zenoh_swarm
 
+            given = {k: v for k, v in (("mode", args.zenoh_mode),
+                                       ("startup_timeout", args.startup_timeout)) if v}
             zopts = ZenohOptions(router=args.router, agents_per_process=args.agents_per_process,
-                                 mode=args.zenoh_mode, external=tuple(args.external_agents),
+                                 external=tuple(args.external_agents or ()),
                                  external_planner=args.external_planner, run_dir=args.run_dir,
-                                 startup_timeout=args.startup_timeout)
+                                 **given)
             loop_run = run_realtime
 
             def start(progress):
@@ -299,14 +304,14 @@ def finish_swarm(args: argparse.Namespace, instance, facts, scenario_name: str) 
     stdout (`--json`)."""
     import json
 
-    from gcbha.scenarios.files import write_json_atomic
+    from gcbha.scenarios.output import write_json
 
     from .outcome import one_line, rows, summarize
     from .report import build_report
 
     report = build_report(instance, facts, args.algorithm, scenario_name)
     if args.report:
-        write_json_atomic(args.report, report)
+        write_json(args.report, report)
     summary = summarize(report)
     if args.json:
         print(json.dumps(summary, indent=2))
@@ -332,38 +337,34 @@ def agent_main(args: argparse.Namespace) -> int:
 
     from gcbha.scenarios.formats import load_instance
 
-    from .process import RobotSpec, config_from_args, diagnostics, ready_line, run_main
+    from .process import (RobotSpec, SessionError, config_from_args, diagnostics, ready_line,
+                          run_main)
     from .robots import run_robots
 
-    ids = [int(i) for part in (args.ids or []) for i in part.split(",") if i.strip()]
-    ids += list(args.id or [])
+    ids = [i for part in (args.ids or []) for i in part] + list(args.id or [])
     if not ids:
-        print("gcbha agent: give --id I or --ids I,J,...", file=sys.stderr)
-        return 2
-    positions: dict[int, tuple[int, int]] = {}
-    for spec in args.pos or []:
-        try:
-            rid, xy = spec.split(":")
-            x, y = xy.split(",")
-            positions[int(rid)] = (int(x), int(y))
-        except ValueError:
-            print(f"gcbha agent: --pos {spec!r}: expected ID:X,Y", file=sys.stderr)
-            return 2
-    cfg = config_from_args(args)
-    if not cfg.options.swarm_key:
-        print("gcbha agent: no swarm key: give the launcher's, --swarm-key or GCBHA_SWARM_KEY",
-              file=sys.stderr)
-        return 2
-    known = {a.id for a in load_instance(cfg.instance).agents}
+        return _fail("gcbha agent: give --id I or --ids I,J,...")
+    positions = dict(args.pos or [])
+    try:
+        cfg = config_from_args(args)
+        if not cfg.options.swarm_key:
+            return _fail("gcbha agent: no swarm key: give the launcher's, --swarm-key or "
+                         "GCBHA_SWARM_KEY")
+        known = {a.id for a in load_instance(cfg.instance).agents}
+    except ValueError as exc:  # the instance, the scenario or the faults file
+        return _fail(f"gcbha agent: {exc}")
     bad = [i for i in ids if i not in known]
     if bad:
-        print(f"gcbha agent: {cfg.instance}: no robot {bad[0]}", file=sys.stderr)
-        return 2
+        return _fail(f"gcbha agent: {cfg.instance}: no robot {bad[0]}")
     specs = [RobotSpec(i, args.inc, positions.get(i)) for i in dict.fromkeys(ids)]
     logging.basicConfig(level=logging.WARNING, format=f"robots {ids}: %(message)s")
     diagnostics()
     say = ready_line("robots " + ",".join(map(str, ids)))
-    out = run_main(lambda: run_robots(cfg, specs, say), "robots-" + "-".join(map(str, ids)))
+    try:
+        out = run_main(lambda: run_robots(cfg, specs, say), "robots-" + "-".join(map(str, ids)))
+    except SessionError as exc:
+        print(f"gcbha agent: {exc}", file=sys.stderr)
+        return 1
     return 1 if out and out.get("died") else 0
 
 
@@ -371,17 +372,26 @@ def planner_main(args: argparse.Namespace) -> int:
     """`gcbha planner`: serve the swarm's `plan` requests until stopped."""
     import logging
 
-    from .process import config_from_args, diagnostics, ready_line, run_main
+    from gcbha.scenarios.formats import load_instance
+
+    from .process import SessionError, config_from_args, diagnostics, ready_line, run_main
     from .service import run_planner
 
-    cfg = config_from_args(args)
-    if not cfg.options.swarm_key:
-        print("gcbha planner: no swarm key: give the launcher's, --swarm-key or "
-              "GCBHA_SWARM_KEY", file=sys.stderr)
-        return 2
+    try:
+        cfg = config_from_args(args)
+        if not cfg.options.swarm_key:
+            return _fail("gcbha planner: no swarm key: give the launcher's, --swarm-key or "
+                         "GCBHA_SWARM_KEY")
+        load_instance(cfg.instance)  # refused here, before the session opens
+    except ValueError as exc:  # the instance, the scenario or the faults file
+        return _fail(f"gcbha planner: {exc}")
     logging.basicConfig(level=logging.WARNING, format="planner: %(message)s")
     diagnostics()
-    run_main(lambda: run_planner(cfg, ready_line("planner")), "planner")
+    try:
+        run_main(lambda: run_planner(cfg, ready_line("planner")), "planner")
+    except SessionError as exc:
+        print(f"gcbha planner: {exc}", file=sys.stderr)
+        return 1
     return 0
 
 
@@ -392,7 +402,7 @@ def _fail(msg: str) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     """`python -m gcbha.swarm.cli {swarm,agent,planner} ...` (what the launcher spawns)."""
-    parser = argparse.ArgumentParser(prog="gcbha")
+    parser = flags.Parser(prog="gcbha")
     register(parser.add_subparsers(dest="command", required=True))
     args = parser.parse_args(argv)
     return int(args.func(args) or 0)

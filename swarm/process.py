@@ -18,14 +18,23 @@ from typing import Any
 
 import numpy as np
 
+from gcbha import flags
 from gcbha.agents.swarm_config import RELAY_MODES
 from gcbha.agents.protocol import LAUNCHER
 from gcbha.scenarios.formats import load_instance
+from gcbha.scenarios.jsonio import InputFileError, read_json
 from gcbha.transport.freshness import Freshness
 from gcbha.transport.messages import Decoder, Message, Sender
 
 from .options import (CLOSE_TIMEOUT_S, DEAD_AFTER_S, START_SKEW_S, SwarmOptions,
                       wall_dead_after)
+
+
+CONNECT_TIMEOUT_S = 5.0  # a process started by hand: how long it tries to reach a router
+
+
+class SessionError(RuntimeError):
+    """This process's Zenoh session could not be opened (one line: which router, why)."""
 
 
 @dataclass
@@ -43,6 +52,9 @@ class ProcessConfig:
     summary_every: float = 2.0  # time units between periodic summaries
     stop_on_eof: bool = False
     plan_timeout_s: float = 3.0  # wall seconds a robot waits for the planner
+    # wall seconds to reach a router before giving up (0: keep trying for ever, as a process
+    # the launcher spawned does: its router is up)
+    connect_timeout_s: float = CONNECT_TIMEOUT_S
 
 
 @dataclass(frozen=True)
@@ -110,13 +122,26 @@ class StopSignals:
 
 
 async def open_session(cfg: ProcessConfig):
+    """The process's session; `SessionError` when no router answers within
+    `connect_timeout_s` or Zenoh refuses the endpoints."""
     import zenoh
 
     from gcbha.transport.zenoh import zenoh_config
 
-    zcfg = zenoh_config(cfg.mode, connect=list(cfg.router), lease_s=cfg.lease_s,
-                        listen=list(cfg.listen) if cfg.listen else None)
-    return await asyncio.to_thread(zenoh.open, zcfg)
+    extra = {}
+    if cfg.connect_timeout_s:
+        extra = {"connect/timeout_ms": int(cfg.connect_timeout_s * 1000),
+                 "connect/exit_on_failure": True}
+    try:
+        zcfg = zenoh_config(cfg.mode, connect=list(cfg.router), lease_s=cfg.lease_s,
+                            listen=list(cfg.listen) if cfg.listen else None, extra=extra)
+        return await asyncio.to_thread(zenoh.open, zcfg)
+    except Exception as exc:  # noqa: BLE001 - Zenoh's errors have no finer type
+        text = str(exc).split(" at /")[0].strip()  # Zenoh's message, without its source
+        if "Unable to connect" in text:
+            raise SessionError(f"no router answered at {', '.join(cfg.router)} within "
+                               f"{cfg.connect_timeout_s:g} s") from None
+        raise SessionError(f"cannot open a Zenoh session: {text}") from None
 
 
 async def close_session(session, timeout: float = CLOSE_TIMEOUT_S) -> None:
@@ -130,41 +155,46 @@ def add_process_arguments(p: argparse.ArgumentParser) -> None:
     """The flags every swarm process takes; the launcher passes the same (`process_argv`)."""
     d = SwarmOptions()
     p.add_argument("--router", action="append", required=True, metavar="tcp/HOST:PORT",
-                   help="a Zenoh router (repeatable)")
+                   type=flags.endpoint, help="a Zenoh router (repeatable)")
+    p.add_argument("--connect-timeout", type=flags.WAIT_S, default=CONNECT_TIMEOUT_S,
+                   metavar="S", help="give up when no router answers within S wall seconds "
+                                     "(0: keep trying, what the launcher passes)")
     p.add_argument("--instance", required=True, help="the gcbha.instance/1 file of the swarm")
-    p.add_argument("--swarm", default=d.swarm, help="swarm name (key prefix gcbha/<swarm>)")
+    p.add_argument("--swarm", default=d.swarm, type=flags.name,
+                   help="swarm name (key prefix gcbha/<swarm>)")
     p.add_argument("--mode", default="peer", choices=("peer", "client"),
                    help="peer: mesh with the other processes; client: everything through "
                         "the router (behind NAT)")
     p.add_argument("--listen", action="append", default=None, metavar="ENDPOINT",
+                   type=flags.endpoint,
                    help="where this process listens for peers (default tcp/127.0.0.1:0); "
                         "across machines e.g. tcp/0.0.0.0:0")
-    p.add_argument("--lease", type=float, default=1.0, help="Zenoh link lease, s")
-    p.add_argument("--time-unit", type=float, default=0.05, metavar="S",
+    p.add_argument("--lease", type=flags.LEASE_S, default=1.0, help="Zenoh link lease, s")
+    p.add_argument("--time-unit", type=flags.TIME_UNIT, default=0.05, metavar="S",
                    help="wall seconds per time unit (the same in every process)")
     p.add_argument("--swarm-key", default=None, help="sign messages (or GCBHA_SWARM_KEY)")
     p.add_argument("--scenario", default=None,
                    help="fault scenario (TOML file or built-in name): its [link] faults")
     p.add_argument("--faults", default=None, metavar="JSON",
                    help="a link-fault table as a JSON file (what the launcher passes)")
-    p.add_argument("--seed", type=int, default=d.seed,
+    p.add_argument("--seed", type=flags.SEED, default=d.seed,
                    help="the swarm's seed (the same in every process)")
     p.add_argument("--algorithm", default=d.algorithm, choices=("gcbha", "cbga", "cbba"),
                    help="the robots' auction (the same in every process)")
-    p.add_argument("--group", type=float, default=None, metavar="R",
+    p.add_argument("--group", type=flags.REQUEST, default=None, metavar="R",
                    help="request_group of Alg. 3 (default: the instance's)")
     p.add_argument("--group-bid", default=d.group_bid, choices=("virtual", "route", "carry"),
                    help="score a group as its virtual task (paper), its members' route, or its "
                         "members carried together (default: carry on multi-trip routes)")
     p.add_argument("--estimator", default=None, choices=("euclid", "manhattan", "eq8", "exact"),
                    help="distance estimator (default: the algorithm's own)")
-    p.add_argument("--quiet-period", type=float, default=d.quiet, metavar="T",
+    p.add_argument("--quiet-period", type=flags.TIME, default=d.quiet, metavar="T",
                    help="time units a robot's view must stay unchanged before it commits")
-    p.add_argument("--rebroadcast", type=float, default=d.rebroadcast, metavar="T",
+    p.add_argument("--rebroadcast", type=flags.TIME, default=d.rebroadcast, metavar="T",
                    help="time units between heartbeats (a robot's state re-sent)")
-    p.add_argument("--dead-after", type=float, default=d.dead_after, metavar="T",
+    p.add_argument("--dead-after", type=flags.TIME, default=d.dead_after, metavar="T",
                    help="time units of silence before a robot is declared dead")
-    p.add_argument("--dead-after-s", type=float, default=DEAD_AFTER_S, metavar="S",
+    p.add_argument("--dead-after-s", type=flags.WAIT_S, default=DEAD_AFTER_S, metavar="S",
                    help="with liveliness, silence declares a member dead only after at least "
                         "this many wall seconds")
     p.add_argument("--relay", default=d.relay, choices=RELAY_MODES,
@@ -176,7 +206,7 @@ def add_process_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--run", default=None, metavar="ID",
                    help="the run's id (what the launcher passes; by hand, leave it out: the "
                         "process takes the run of the launcher's start)")
-    p.add_argument("--summary-every", type=float, default=2.0, metavar="T",
+    p.add_argument("--summary-every", type=flags.TIME, default=2.0, metavar="T",
                    help="time units between the summaries a process publishes for the report")
     p.add_argument("--no-liveliness", action="store_true",
                    help="notice dead peers by silence only (dead-after), not by Zenoh tokens")
@@ -197,13 +227,17 @@ def config_from_args(args: argparse.Namespace) -> ProcessConfig:
     options = wall_dead_after(options, not args.no_liveliness, args.dead_after_s)
     link = None
     if args.faults:
-        link = json.loads(Path(args.faults).read_text())
+        link = read_json(args.faults)
+        if not isinstance(link, dict):
+            raise InputFileError(args.faults, "", "expected a table of link faults (a JSON "
+                                                  "object)")
     elif args.scenario:
         ids = sorted(a.id for a in load_instance(args.instance).agents)
         link = load_scenario(args.scenario, ids, np.random.default_rng(args.seed)).link
     return ProcessConfig(tuple(args.router), args.instance, options, args.mode, args.lease,
                          tuple(args.listen) if args.listen else None, link,
-                         not args.no_liveliness, args.summary_every, args.stop_on_eof)
+                         not args.no_liveliness, args.summary_every, args.stop_on_eof,
+                         connect_timeout_s=args.connect_timeout)
 
 
 def process_argv(cfg: ProcessConfig, faults_path: str | None = None) -> list[str]:
@@ -216,7 +250,8 @@ def process_argv(cfg: ProcessConfig, faults_path: str | None = None) -> list[str
              "--seed", str(o.seed), "--algorithm", o.algorithm,
              "--quiet-period", repr(o.quiet), "--rebroadcast", repr(o.rebroadcast),
              "--dead-after", repr(o.dead_after), "--dead-after-s", "0", "--relay", o.relay,
-             "--summary-every", repr(cfg.summary_every)]
+             "--summary-every", repr(cfg.summary_every),
+             "--connect-timeout", repr(cfg.connect_timeout_s)]
     if o.run:
         argv += ["--run", o.run]
     if o.online:

@@ -29,7 +29,11 @@ from typing import Any
 
 import numpy as np
 
+from gcbha.scenarios.jsonio import InputFileError, read_text
 from gcbha.transport.faults import Delay, FaultConfigError, FaultModel
+
+
+MAX_TOML_BYTES = 1 << 20  # a fault scenario is a few tables
 
 
 class ScenarioError(ValueError):
@@ -79,13 +83,13 @@ def load_scenario(spec: str | Path, agent_ids: list[int], rng: np.random.Generat
     path = Path(spec)
     if not path.exists() and builtin_path(str(spec)).exists():
         path = builtin_path(str(spec))
+    if not path.exists():
+        raise ScenarioError(f"{spec}: no such file or built-in scenario; built-in scenarios: "
+                            f"{', '.join(builtin_names())}")
     try:
-        data = tomllib.loads(path.read_text())
-    except OSError as exc:
-        raise ScenarioError(f"{spec}: cannot read: {exc.strerror}; built-in scenarios: "
-                            f"{', '.join(builtin_names())}") from None
-    except UnicodeDecodeError:
-        raise ScenarioError(f"{path}: not TOML: not UTF-8 text") from None
+        data = tomllib.loads(read_text(path, max_bytes=MAX_TOML_BYTES))
+    except InputFileError as exc:
+        raise ScenarioError(str(exc)) from None
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(f"{path}: not TOML: {exc}") from None
     return scenario_from_dict(data, agent_ids, rng, str(path))

@@ -224,9 +224,10 @@ def test_the_json_reader_reads_what_is_fine(tmp_path):
 def test_generated_files_stay_within_the_bounds(tmp_path, capsys):
     refused(capsys, ["instance", "--seed", "1", "--agents", "3", "--tasks", "3",
                      "--small-capacity", "0", "-o", str(tmp_path / "o.json")],
-            "small agents: capacity must be positive")
+            "argument --small-capacity: expected a number in (0, 1e9]")
     refused(capsys, ["instance", "--seed", "1", "--agents", "3", "--tasks",
-                     str(LIMITS.max_tasks + 1), "-o", str(tmp_path / "o.json")], "--tasks: must be in")
+                     str(LIMITS.max_tasks + 1), "-o", str(tmp_path / "o.json")],
+            "argument --tasks: expected an integer in 0..")
     refused(capsys, ["instance", "--seed", "1", "--agents", "3", "--tasks", "40",
                      "--large-tasks", "0.9", "--large-request", "100000", "100000",
                      "-o", str(tmp_path / "o.json")], "tasks: decompose into")

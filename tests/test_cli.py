@@ -74,9 +74,7 @@ def test_every_flag_of_every_command_has_help(command):
 
 
 def test_help_shows_defaults(capsys):
-    with pytest.raises(SystemExit) as exit_:
-        main(["instance", "--help"])
-    assert exit_.value.code == 0
+    assert main(["instance", "--help"]) == 0
     text = " ".join(capsys.readouterr().out.split())
     assert "(default: 0.1)" in text          # --large-agents
     assert "(default: None)" not in text     # unset options say nothing
@@ -116,11 +114,10 @@ def test_log_level(argv, level, tmp_path):
 
 def test_bad_command_and_bad_log_level_are_one_error_each(capsys):
     for argv in (["frobnicate"], ["--log-level", "loud", "show", "x.json"]):
-        with pytest.raises(SystemExit) as exit_:
-            main(argv)
-        assert exit_.value.code == 2
+        assert main(argv) == 2
         err = capsys.readouterr().err
-        assert "Traceback" not in err and "error:" in err
+        assert "Traceback" not in err and "error:" in err and len(err.splitlines()) == 1
+        assert err.rstrip().endswith("--help)")
 
 
 @pytest.mark.zenoh
@@ -151,8 +148,7 @@ def test_router_on_a_taken_port_or_a_bad_one_is_one_line():
                                  timeout=60)
             assert out.returncode == 2
             assert "Traceback" not in out.stderr and out.stderr.strip()
-            if argv[1] == port:  # argparse's own errors come with the usage line
-                assert len(out.stderr.strip().splitlines()) == 1 and port in out.stderr
+            assert len(out.stderr.strip().splitlines()) == 1 and argv[1] in out.stderr
     finally:
         first.send_signal(signal.SIGTERM)
         first.wait(timeout=30)

@@ -78,9 +78,9 @@ def test_mapf_timeout_reports_bound_and_exits_1(gcbha):
 
 
 @pytest.mark.parametrize("args,msg", [
-    (["--agents", "0"], "--agents: must be at least 1"),
+    (["--agents", "0"], "argument --agents: expected an integer in 1.."),
     (["--agents", "99"], "99 agents asked for, the file has 8"),
-    (["--agents", "2", "--time-limit", "0"], "--time-limit: must be positive"),
+    (["--agents", "2", "--time-limit", "0"], "argument --time-limit: expected a number in (0,"),
 ])
 def test_mapf_bad_input_exits_2(gcbha, args, msg):
     code, out, err = gcbha("mapf", str(MICRO / "rand8x8_s1.map"), str(MICRO / "rand8x8_s1.scen"),

@@ -4,13 +4,16 @@ accounts for every order and gives throughput, on-time share and pickup latency.
 instances on the virtual clock; the Zenoh test runs a few real processes."""
 from __future__ import annotations
 
+import argparse
+
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from gcbha.scenarios.generate import generate_instance
-from gcbha.swarm.arrivals import parse_arrivals, poisson_arrivals, released
+from gcbha.flags import arrivals
+from gcbha.swarm.arrivals import poisson_arrivals, released
 from gcbha.swarm.cli import main as cli_main
 from gcbha.swarm.memory_fleet import run_inprocess
 from gcbha.swarm.options import SwarmOptions, ZenohOptions
@@ -176,10 +179,10 @@ def test_poisson_arrivals_are_seeded_keep_windows_and_stop_at_the_horizon():
 
 
 @pytest.mark.parametrize("text", ["poisson", "poisson:", "poisson:-1", "poisson:nan",
-                                  "uniform:2", "poisson:x"])
-def test_bad_arrivals_are_refused_naming_the_flag(text):
-    with pytest.raises(ValueError, match="--arrivals"):
-        parse_arrivals(text)
+                                  "uniform:2", "poisson:x", "poisson:1e308", "poisson:1e-300"])
+def test_bad_arrivals_are_refused(text):
+    with pytest.raises(argparse.ArgumentTypeError, match="poisson:RATE"):
+        arrivals(text)
 
 
 @pytest.mark.parametrize("argv, field", [
@@ -188,7 +191,10 @@ def test_bad_arrivals_are_refused_naming_the_flag(text):
     (["--arrivals", "poisson:1", "--horizon", "0.0001"], "--horizon"),
 ])
 def test_cli_refuses_bad_online_flags_in_one_line(argv, field, capsys):
-    code = cli_main(["swarm", "--agents", "3", "--tasks", "4", "--quiet", *argv])
+    try:
+        code = cli_main(["swarm", "--agents", "3", "--tasks", "4", "--quiet", *argv])
+    except SystemExit as exc:  # refused by the parser
+        code = exc.code
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 2 and len(err) == 1 and field in err[0]
 

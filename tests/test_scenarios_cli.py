@@ -62,15 +62,15 @@ def test_show_prints_map_and_tables(tmp_path, capsys):
     (["instance", "--seed", "1", "--agents", "3", "--tasks", "3", "--map", "{tmp}/bad.map",
       "-o", "{tmp}/o.json"], r"bad\.map: line 4"),
     (["instance", "--seed", "1", "--agents", "3", "--tasks", "3", "--large-agents", "1.5",
-      "-o", "{tmp}/o.json"], "--large-agents: must be in"),
+      "-o", "{tmp}/o.json"], "argument --large-agents: expected a number in"),
     (["instance", "--seed", "1", "--agents", "0", "--tasks", "3", "-o", "{tmp}/o.json"],
-     "--agents: must be in 1..1000"),
+     "argument --agents: expected an integer in 1..1000"),
     (["instance", "--seed", "1", "--agents", "3", "--tasks", "3", "--request-group", "nan",
-      "-o", "{tmp}/o.json"], "--request-group: must be in"),
+      "-o", "{tmp}/o.json"], "argument --request-group: expected a number in"),
     (["instance", "--seed", "1", "--agents", "3", "--tasks", "3", "--value-per-request", "inf",
-      "-o", "{tmp}/o.json"], "--value-per-request: must be in"),
+      "-o", "{tmp}/o.json"], "argument --value-per-request: expected a number in"),
     (["instance", "--seed", "1", "--agents", "3", "--tasks", "3",
-      "-o", "{tmp}/no/such/dir/o.json"], "cannot write"),
+      "-o", "{tmp}/no/such/dir/o.json"], "o.json: cannot write: no such folder"),
 ])
 def test_bad_input_exits_2_with_one_line(tmp_path, capsys, args, match):
     (tmp_path / "bad.json").write_text(json.dumps({"format": "gcbha.instance/9"}))

@@ -131,7 +131,7 @@ def test_robots_are_grouped_into_processes_only_when_they_outnumber_the_cores():
     assert zenoh_mode("peer", 100, cores=2) == "peer" and zenoh_mode("client", 1) == "client"
     p = argparse.ArgumentParser()
     add_zenoh_arguments(p)
-    assert p.parse_args([]).zenoh_mode == "auto"
+    assert p.parse_args([]).zenoh_mode is None  # auto
     assert p.parse_args([]).agents_per_process is None  # auto
     assert p.parse_args(["--agents-per-process", "auto"]).agents_per_process is None
     assert p.parse_args(["--agents-per-process", "3"]).agents_per_process == 3
