@@ -33,6 +33,7 @@ endpoints.
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
 
 from gcbha import flags
@@ -255,6 +256,8 @@ def cmd_swarm(args: argparse.Namespace) -> int:
             OSError) as exc:
         return _fail(str(exc))
     report = finish_swarm(args, instance, facts, scenario.name)
+    if report["interrupted"]:  # (said when the signal came)
+        return 128 + int(getattr(signal, report["interrupted"]))
     lag = report["stats"].get("loop_lag")
     if lag and not lag["kept_up"]:
         err.print(f"the machine did not keep up: the event loops the robots run on woke more "
@@ -265,8 +268,6 @@ def cmd_swarm(args: argparse.Namespace) -> int:
                   "--time-unit)", style="bold yellow", markup=False)
     if args.transport == "zenoh" and extra.get("kept_logs"):
         err.print(f"process logs: {extra['run_dir']}")
-    if extra.get("interrupted"):
-        return 130
     if report["deaths"]:
         err.print(f"the run went wrong: {len(report['deaths'])} of the swarm's actors died "
                   "(see above and the report's deaths)", style="bold red", markup=False)

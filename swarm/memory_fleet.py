@@ -162,11 +162,7 @@ class MemoryFleet:
     def consensus(self, wall_s: float) -> None:
         pass
 
-    @property
-    def interrupted(self) -> bool:
-        return False
-
-    async def stop(self) -> None:
+    async def stop(self, hurry: asyncio.Event | None = None) -> None:
         if self._stopped:
             return
         self._stopped = True

@@ -21,6 +21,9 @@ log = logging.getLogger(__name__)
 
 PROCESSES_PER_CORE = 4
 PEERS_PER_CORE = 16  # beyond this many processes per core, robots are Zenoh clients
+# the most each step of `Processes.stop` waits once hurried: none for an orderly exit, a
+# second after SIGTERM, then SIGKILL
+HURRIED = {None: 0.0, signal.SIGTERM: 1.0, signal.SIGKILL: 5.0}
 
 
 def usable_cores() -> int:
@@ -190,8 +193,9 @@ class Processes:
         text = path.read_text(errors="replace").strip().splitlines() if path.exists() else []
         return " | ".join(text[-lines:])
 
-    async def stop(self, timeout: float) -> None:
-        """Wait for the processes to exit after `stop`; then SIGTERM, then SIGKILL."""
+    async def stop(self, timeout: float, hurry: asyncio.Event | None = None) -> None:
+        """Wait for the processes to exit after `stop`; then SIGTERM, then SIGKILL. Once
+        `hurry` is set, the waits shrink to `HURRIED` (a second signal to the launcher)."""
         for p in self.procs:
             if p.running and p.popen.stdin:
                 try:
@@ -205,8 +209,11 @@ class Processes:
             if sig is not None:
                 for p in alive:
                     p.popen.send_signal(sig)
-            deadline = time.monotonic() + wait
+            began = time.monotonic()
+            deadline = began + wait
             while any(p.running for p in alive) and time.monotonic() < deadline:
+                if hurry is not None and hurry.is_set():
+                    deadline = min(deadline, began + HURRIED[sig])
                 await asyncio.sleep(0.05)
 
     def close(self) -> None:

@@ -48,6 +48,7 @@ class RunFacts:
     online: bool = False  # orders announced at their release times (swarm/arrivals.py)
     loop_lag: dict | None = None  # how late the robots' loops woke (swarm/lag.py)
     believes_dead: dict[int, list[int]] = field(default_factory=dict)  # per robot, at the end
+    interrupted: str | None = None  # the signal that stopped the run early (SIGINT, SIGTERM)
 
 
 def build_report(instance: Instance, facts: RunFacts, algorithm: str, scenario_name: str) -> dict:
@@ -132,7 +133,9 @@ def build_report(instance: Instance, facts: RunFacts, algorithm: str, scenario_n
             missed.append({"task": t.root, "piece": j, "reason": reason})
         else:
             open_.append({"task": t.root, "piece": j,
-                          "reason": "the run ended before it was delivered"})
+                          "reason": f"the run was stopped by {facts.interrupted} before it was "
+                                    "delivered" if facts.interrupted else
+                                    "the run ended before it was delivered"})
     views = [{"agent": rid, "winners": {str(j): w for j, w in r.views.items()}}
              for rid, r in sorted(records.items()) if r.alive and r.views is not None]
     conflicts = count_conflicts(instance, moves, tick, end)
@@ -160,6 +163,8 @@ def build_report(instance: Instance, facts: RunFacts, algorithm: str, scenario_n
         "orders": {"mode": "online" if facts.online else "batch",
                    "released": {str(k): v for k, v in sorted(facts.released.items())}},
         "final_views": views,
+        # a run a signal stopped: what it delivered until then, the rest open
+        "interrupted": facts.interrupted,
         "faults": facts.faults,
         "deaths": [f["error"] for f in facts.faults if f["event"] in ("died", "exited")],
         "cut_off": cut_off([v["agent"] for v in views], facts.believes_dead),

@@ -22,6 +22,7 @@ from gcbha.transport.freshness import Freshness
 from gcbha.transport.messages import Message
 
 from .arrivals import next_release, released
+from .interrupt import Interrupt
 from .options import SwarmOptions
 from .report import RobotRecord, RunFacts
 from .scenario import Crash, Scenario
@@ -164,6 +165,7 @@ class Fleet(Protocol):
     faults: list[dict]  # crashes, restarts, deaths (`died`, `exited`), as they happen
     notify: Callable[[str], None] | None  # told at once of a death
     epoch: float  # the Unix time of time zero (processes that join late set their clocks by it)
+    interrupt: Interrupt  # the run's signals (set by `run` before `start`)
 
     async def start(self) -> None:
         """Planner and robots up and subscribed, the observer watching; fixes time zero."""
@@ -189,11 +191,9 @@ class Fleet(Protocol):
     def consensus(self, wall_s: float) -> None:
         """The swarm reached its first consensus now."""
 
-    @property
-    def interrupted(self) -> bool: ...
-
-    async def stop(self) -> None:
-        """Stop every robot and the planner, in order (idempotent, also after a failed start)."""
+    async def stop(self, hurry: asyncio.Event | None = None) -> None:
+        """Stop every robot and the planner, in order, sooner once `hurry` is set
+        (idempotent, also after a failed start)."""
 
     def records(self, end: float, live: set[int]) -> list[RobotRecord]: ...
 
@@ -212,24 +212,27 @@ async def run(instance: Instance, options: SwarmOptions, scenario: Scenario, fle
               progress: ProgressFn | None = None,
               notify: Callable[[str], None] | None = None) -> tuple[RunFacts, dict]:
     """Run one swarm on the running loop. Returns the facts the report needs, and the
-    fleet's `extra()`. `notify(line)` hears at once of a robot or the planner that died."""
+    fleet's `extra()`. `notify(line)` hears at once of a robot or the planner that died, and
+    of a signal that stops the run (`interrupt.Interrupt`: the facts then say which)."""
     check_instance(instance)
     est = options.distance(instance)
     fleet.notify = notify
+    fleet.interrupt = interrupt = Interrupt(notify)
     observer = fleet.observer
     ids = [a.id for a in instance.agents]
     live: set[int] = set(ids)
     consensus_at = None
     releases: dict[int, float] = {}  # order -> when it was first announced
     background: list[asyncio.Task] = []
+    interrupt.install()
     try:
         await fleet.start()
         wall0 = time.perf_counter()
         background = [asyncio.create_task(_announce(instance, options, fleet, releases)),
                       asyncio.create_task(_inject(scenario, fleet, options.time_unit))]
         limit = options.limit(instance)
-        while fleet.now() < limit and not fleet.interrupted:
-            await asyncio.sleep(options.rebroadcast * options.time_unit)
+        while fleet.now() < limit and not interrupt.asked.is_set():
+            await interrupt.pause(options.rebroadcast * options.time_unit)
             now = fleet.now()
             live = fleet.live(now)
             if consensus_at is None and observer.first_consensus(live):
@@ -244,19 +247,24 @@ async def run(instance: Instance, options: SwarmOptions, scenario: Scenario, fle
                 progress(line)
             if observer.finished(now, live) and now > options.quiet * 2:
                 break
-        if fleet.interrupted:
-            fleet.faults.append({"t": fleet.now(), "event": "interrupted"})
+        if interrupt.signal is not None:
+            fleet.faults.append({"t": fleet.now(), "event": "interrupted",
+                                 "signal": interrupt.name})
         end, wall_s = fleet.now(), time.perf_counter() - wall0
     finally:
-        for b in background:
-            b.cancel()
-        await asyncio.gather(*background, return_exceptions=True)
-        await fleet.stop()
+        try:
+            for b in background:
+                b.cancel()
+            await asyncio.gather(*background, return_exceptions=True)
+            await fleet.stop(interrupt.hurry)
+        finally:
+            interrupt.remove()
     transport, dropped = fleet.counters()
     facts = RunFacts(fleet.records(end, live), dict(observer.deliveries), observer.pieces, est,
                      end, wall_s, consensus_at, fleet.faults, transport, dropped,
                      dict(observer.rejected), releases, options.online, fleet.loop_lag(),
-                     {r: sorted(d) for r, d in observer.believes_dead.items()})
+                     {r: sorted(d) for r, d in observer.believes_dead.items()},
+                     interrupt.name)
     return facts, fleet.extra()
 
 

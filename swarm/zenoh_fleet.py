@@ -22,11 +22,13 @@ Run folder (`run_dir`, a temporary folder by default, removed after a run that w
 `instance.json`, `faults.json`, and one log file per process (`planner.log`,
 `robots-<ids>-inc<N>.log`: their stderr).
 
-Shutdown, also on Ctrl-C (SIGINT ends the watch early; the report then shows the open
-tasks): `stop` is published, the processes send their final summaries and close in order,
-stragglers get SIGTERM and then SIGKILL; spawned processes also stop at the end of their
-stdin, so they never outlive a launcher that was killed. Children run in their own session
-so that a terminal's Ctrl-C reaches only the launcher, which stops them in order.
+Shutdown, also on SIGINT or SIGTERM (`interrupt.py`: the watch ends early and the report
+shows the open tasks): `stop` is published, the processes send their final summaries and
+close in order, stragglers get SIGTERM and then SIGKILL (at once after a second signal);
+spawned processes also stop at the end of their stdin, so they never outlive a launcher
+that was killed. Children run in their own session so that a terminal's Ctrl-C reaches only
+the launcher, which stops them in order. The run folder is removed unless it was asked for
+(`run_dir`) or something died.
 """
 from __future__ import annotations
 
@@ -34,7 +36,6 @@ import asyncio
 import json
 import logging
 import shutil
-import signal
 import tempfile
 import time
 from collections.abc import Callable
@@ -46,6 +47,7 @@ from gcbha.scenarios.formats import save_instance
 from gcbha.scenarios.model import Instance
 from gcbha.transport.base import member_token, parse_token
 
+from .interrupt import Interrupt
 from .lag import combined
 from .options import SwarmOptions, ZenohOptions, wall_dead_after, with_credentials
 from .procs import Processes, auto_agents_per_process, zenoh_mode
@@ -98,7 +100,7 @@ class ZenohFleet:
         self._router = self._transport = None
         self._announcer = make_sender(options.swarm, LAUNCHER, 0, options.swarm_key,
                                       options.run)
-        self._interrupted = asyncio.Event()
+        self.interrupt = Interrupt()  # (`run` gives its own)
         self._t0 = 0.0
         self._last_rss = 0.0
         self._stopped = False
@@ -110,16 +112,11 @@ class ZenohFleet:
         """The swarm's time once it has started (stamps before then are not compared)."""
         return self.now() if self._started else None
 
-    @property
-    def interrupted(self) -> bool:
-        return self._interrupted.is_set()
-
     async def start(self) -> None:
         from gcbha.transport.zenoh import ZenohTransport, start_router
 
         zopts, options = self.zopts, self.options
         loop = asyncio.get_running_loop()
-        loop.add_signal_handler(signal.SIGINT, self._interrupted.set)
         self._t0 = loop.time()
         self.run_dir.mkdir(parents=True, exist_ok=True)
         inst_path, faults_path = self.run_dir / "instance.json", self.run_dir / "faults.json"
@@ -149,6 +146,8 @@ class ZenohFleet:
             self.procs.spawn("agent", tuple(spawned[n:n + k]))
         expected = {member_token(i, 0) for i in self.ids} | {PLANNER}
         await self._wait_ready(expected)
+        if self.interrupt.asked.is_set():
+            return  # (the run ends before it starts)
         self.cpu["start"] = self._cpu_sample()
         self.epoch = time.time() + 0.05
         self._t0 = loop.time() + (self.epoch - time.time())
@@ -166,8 +165,8 @@ class ZenohFleet:
                 who = f"robots {list(p.ids)}" if p.ids else "the planner"
                 raise SwarmStartError(f"{who} exited with {p.popen.returncode} before "
                                       f"joining: {procs.log_tail(p)}")
-            if self.interrupted:
-                raise SwarmStartError("interrupted while the processes were joining")
+            if self.interrupt.asked.is_set():
+                return
             if time.monotonic() > deadline:
                 missing = sorted(expected - collector.joined())
                 raise SwarmStartError(f"not joined after {timeout:.0f} s: "
@@ -268,22 +267,22 @@ class ZenohFleet:
                 "planner": sum(p.cpu_s for p in procs.procs if not p.ids),
                 "launcher": time.process_time()}
 
-    async def stop(self) -> None:
+    async def stop(self, hurry: asyncio.Event | None = None) -> None:
         if self._stopped:
             return
         self._stopped = True
         zopts, collector, procs = self.zopts, self.collector, self.procs
-        asyncio.get_running_loop().remove_signal_handler(signal.SIGINT)
+        hurry = hurry or asyncio.Event()
         stopper = None
         if self._transport is not None:
             stopper = asyncio.create_task(self._keep_stopping())
         if procs is not None:
             procs.sample_rss()
-            await procs.stop(zopts.stop_timeout)
+            await procs.stop(zopts.stop_timeout, hurry)
             external = {member_token(i, collector.inc(i)) for i in zopts.external}
             external |= {PLANNER} if zopts.external_planner else set()
             # hand-started processes: until they have sent their final summaries and left
-            await _until(lambda: not external & collector.tokens and all(
+            await _until(lambda: hurry.is_set() or not external & collector.tokens and all(
                 (i, collector.inc(i)) in collector.final for i in zopts.external),
                 zopts.stop_timeout if external else 0.0)
         if stopper is not None:
@@ -302,7 +301,7 @@ class ZenohFleet:
     @property
     def kept_logs(self) -> bool:
         """The run folder stays when it was asked for, or when something went wrong."""
-        return self.zopts.run_dir is not None or self.interrupted or any(
+        return self.zopts.run_dir is not None or any(
             f["event"] in ("died", "exited") for f in self.faults)
 
     async def _keep_stopping(self) -> None:
@@ -360,7 +359,7 @@ class ZenohFleet:
                 "consensus_wall_s": self.consensus_wall,
                 "consensus_messages": self.consensus_messages, "cpu": self.cpu,
                 "kept_logs": self.kept_logs,
-                "interrupted": self.interrupted}
+                "interrupted": self.interrupt.name}
 
 
 async def run_zenoh_swarm(instance: Instance, options: SwarmOptions, scenario: Scenario,

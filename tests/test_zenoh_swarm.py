@@ -399,6 +399,74 @@ async def test_ctrl_c_stops_every_process_and_still_reports(tmp_path):
             os.kill(pid, signal.SIGKILL)
 
 
+async def _launch_and_signal(tmp_path: Path, sig: int, second_after: float | None
+                             ) -> tuple[subprocess.Popen, float, str, Path, Path]:
+    """A 10-robot `gcbha swarm --transport zenoh` (run folder: a temporary one, under its
+    own TMPDIR) signalled `sig` mid-run, and again `second_after` seconds later; returns
+    the launcher, how long it took to end after the first signal, its stderr, the TMPDIR
+    and the report path."""
+    inst_path, report_path = tmp_path / "inst.json", tmp_path / "r.json"
+    save_instance(instance(), inst_path)
+    tmpdir = tmp_path / "tmp"
+    tmpdir.mkdir()
+    launcher = subprocess.Popen(
+        [sys.executable, "-m", "gcbha.swarm.cli", "swarm", "--transport", "zenoh",
+         "--instance", str(inst_path), "--time-unit", str(TIME_UNIT), "--report",
+         str(report_path), "--quiet"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+        text=True, env={**os.environ, "RUST_LOG": "error", "TMPDIR": str(tmpdir)})
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline and launcher.poll() is None:
+        logs = [p for p in tmpdir.glob("*/*.log") if p.name != "forkserver.log"]
+        if len(logs) >= 4 and all("READY" in p.read_text() for p in logs):
+            break
+        await asyncio.sleep(0.1)
+    assert _descendants(tmpdir, launcher.pid), "the run's processes did not start"
+    await asyncio.sleep(0.5)  # mid-run
+    began = time.monotonic()
+    launcher.send_signal(sig)
+    if second_after is not None:
+        await asyncio.sleep(second_after)
+        launcher.send_signal(sig)
+    _, err = await asyncio.to_thread(launcher.communicate, timeout=30)
+    return launcher, time.monotonic() - began, err, tmpdir, report_path
+
+
+@pytest.mark.parametrize("sig, second_after, repeat", [
+    (signal.SIGINT, 0.3, 3), (signal.SIGTERM, None, 1)])
+async def test_signals_stop_a_zenoh_run_at_once_and_leave_nothing(tmp_path, sig, second_after,
+                                                                   repeat):
+    """Two SIGINTs 0.3 s apart (the second lands in the shutdown and hurries it), or one
+    SIGTERM: the run ends within 5 s with 128 + the signal, says so in one line, leaves no
+    process and no run folder, and its report is marked interrupted with every piece
+    delivered, missed or open."""
+    for n in range(repeat):
+        rep = tmp_path / str(n)
+        rep.mkdir()
+        launcher, took, err, tmpdir, report_path = None, 0.0, "", rep / "tmp", rep / "r.json"
+        try:
+            launcher, took, err, tmpdir, report_path = await _launch_and_signal(
+                rep, sig, second_after)
+            assert launcher.returncode == 128 + sig, err
+            assert took < 5.0, took
+            assert _descendants(tmpdir, launcher.pid) == []
+            assert list(tmpdir.iterdir()) == []  # the run folder is gone
+            said = [ln for ln in err.splitlines() if signal.Signals(sig).name in ln]
+            assert said and said[0].startswith(f"{signal.Signals(sig).name}: stopping the run")
+            report = json.loads(report_path.read_text())
+            assert report["interrupted"] == signal.Signals(sig).name
+            assert report["faults"][-1]["event"] == "interrupted"
+            ex = report["execution"]
+            accounted = sorted(e["piece"] for e in ex["delivered"] + ex["missed"] + ex["open"])
+            assert accounted == sorted(t.id for t in real_tasks(instance()))
+            assert all("stopped by" in e["reason"] for e in ex["open"])
+        finally:
+            if launcher is not None and launcher.poll() is None:
+                launcher.kill()
+                launcher.communicate(timeout=10)
+            for pid in _descendants(tmpdir, launcher.pid if launcher else 0):
+                os.kill(pid, signal.SIGKILL)
+
+
 # --- a robot behind a real faulty link: its own network namespace (transport/netns.py) ----
 NS_ROBOT = 5  # an ordinary small robot (robot 2 is the only one that carries special cargo)
 NS_TIME_UNIT = 0.1  # a 2.5 s partition is 25 time units: tasks are left to do after it heals
