@@ -30,6 +30,21 @@ class Parser(argparse.ArgumentParser):
         line = " ".join(str(message).split())
         self.exit(EXIT_USAGE, f"{self.prog}: error: {line} (see {self.prog} --help)\n")
 
+    def parse_args(self, args=None, namespace=None):  # type: ignore[override]
+        namespace, extras = self.parse_known_args(args, namespace)
+        if extras:  # said by the command's own parser, whose help names its flags
+            self._command(namespace).error(f"unrecognized arguments: {' '.join(extras)}")
+        return namespace
+
+    def _command(self, namespace: argparse.Namespace) -> argparse.ArgumentParser:
+        """The innermost (sub)parser of the command `namespace` was parsed for."""
+        for action in self._actions:  # noqa: SLF001 - argparse has no public walk
+            if isinstance(action, argparse._SubParsersAction):  # noqa: SLF001
+                sub = action.choices.get(getattr(namespace, action.dest, None))
+                if sub is not None:
+                    return sub._command(namespace) if isinstance(sub, Parser) else sub
+        return self
+
     def parse_known_args(self, args=None, namespace=None):  # type: ignore[override]
         namespace, extras = super().parse_known_args(args, namespace)
         for rule in getattr(self, "rules", ()):
