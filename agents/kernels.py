@@ -260,20 +260,32 @@ def route(path, start_row: int, start_time: float, dist, v: float, lam: float,
 
 
 def warm_up() -> None:
-    """Compile (or load) every kernel now, e.g. in a fork server before it forks robots."""
+    """Compile (or load) every kernel now, for the argument types robots pass (writable or
+    read-only arrays: states viewed from received bytes; distance tables as views of a
+    larger block), e.g. in a fork server before it forks robots, so that no robot process
+    loads one on its own."""
     z = np.array([NONE], dtype=np.int64)
     y = np.zeros(1)
-    same(z, z)
-    for sk in (y, np.frombuffer(y.tobytes())):  # (stamps as received: read-only bytes)
-        merge(0, 1, z, y, z.copy(), y.copy(), np.ones(1, dtype=np.bool_), sk, y,
-              np.array([0, 1], dtype=np.int64), np.array([0, 1], dtype=np.intp))
+    fleet, at = np.array([0, 1], dtype=np.int64), np.array([0, 1], dtype=np.intp)
+    for a, b in ((z, z), (_frozen(z), z), (_frozen(z), _frozen(z))):
+        same(a, b)
+    for zk, yk, sk in ((z, y, y), (z, y, _frozen(y)), (_frozen(z), _frozen(y), _frozen(y))):
+        merge(0, 1, zk, yk, z.copy(), y.copy(), np.ones(1, dtype=np.bool_), sk, y.copy(),
+              fleet, at)
     one = np.zeros(1, dtype=np.int64)
-    merge_all(0, 0, np.zeros(1, dtype=np.intp), one, one, z.reshape(1, 1), y.reshape(1, 1), y.reshape(1, 1), z.copy(),
-              y.copy(), np.ones(1, dtype=np.bool_), y.copy(), np.array([0, 1], dtype=np.int64),
-              np.array([0, 1], dtype=np.intp), 0.0, np.zeros(0, dtype=np.intp), 0)
+    merge_all(0, 0, np.zeros(1, dtype=np.intp), one, one, z.reshape(1, 1), y.reshape(1, 1),
+              y.reshape(1, 1), z.copy(), y.copy(), np.ones(1, dtype=np.bool_), y.copy(), fleet,
+              at, 0.0, np.zeros(0, dtype=np.intp), 0)
     e = np.zeros(0, dtype=np.intp)
     f = np.zeros(0)
     units = np.zeros((0, 7))
-    route(e, 0, 0.0, np.zeros((1, 1)), 1.0, 0.1, e, e, f, f, e, e, units)
-    best_insertions(e, np.zeros((1, 1)), 1.0, 0.1, np.zeros(1, dtype=np.intp), np.zeros(1),
-                    e, f, f, f, e, f, f, f, f, units, f, e, e, f, f, f, e, e, units)
+    for dist in (np.zeros((1, 1)), np.zeros((3, 3))[:2, :2]):
+        route(e, 0, 0.0, dist, 1.0, 0.1, e, e, f, f, e, e, units)
+        best_insertions(e, dist, 1.0, 0.1, np.zeros(1, dtype=np.intp), np.zeros(1),
+                        e, f, f, f, e, f, f, f, f, units, f, e, e, f, f, f, e, e, units)
+
+
+def _frozen(a: np.ndarray) -> np.ndarray:
+    b = a.copy()
+    b.setflags(write=False)
+    return b

@@ -22,8 +22,8 @@ def package_of(checkout: str, into: Path) -> Path:
     """The checkout's folders under the package names of pyproject.toml's package-dir."""
     root = into / "gcbha"
     root.mkdir(parents=True)
-    for sub in ("scenarios", "planner", "agents", "transport", "experiments"):
+    for sub in ("scenarios", "planner", "agents", "transport", "swarm", "experiments"):
         (root / sub).symlink_to(Path(checkout).resolve() / sub)
-    for f in ("__init__.py", "main.py"):
-        (root / f).symlink_to(Path(checkout).resolve() / "bin" / f)
+    for f in (Path(checkout).resolve() / "bin").glob("*.py"):
+        (root / f.name).symlink_to(f)
     return into
