@@ -90,8 +90,9 @@ class ConsensusState:
 
 class Stack:
     """States sent together (one round of the synchronous runner, of any core), their rows
-    stacked once for every receiver. `plain`: they name the same columns (one ids array) and bring no
-    finals, so that a receiver with those columns merges them by one kernel call."""
+    stacked once for every receiver. `plain`: they name the same columns (one ids array)
+    and bring no finals, so that a receiver with those columns merges them by one kernel
+    call."""
 
     def __init__(self, states: Sequence) -> None:
         self.states = list(states)

@@ -64,14 +64,20 @@ def _folder_writable(folder: Path, shown: str | Path) -> None:
         raise OutputError(shown, f"the folder {folder} is not writable")
 
 
-def check_output(path: str | Path) -> None:
-    """Refuse at once what `write_*` could not write (see the module docstring)."""
-    if str(path) == STDOUT:
-        return
+def _target(path: str | Path) -> tuple[Path, os.stat_result | None]:
+    """The file `path` names (links followed) and what is there now; a folder is refused."""
     target = Path(os.path.realpath(path))
     info = _stat(target, path)
     if info is not None and stat.S_ISDIR(info.st_mode):
         raise OutputError(path, "is a folder, not a file")
+    return target, info
+
+
+def check_output(path: str | Path) -> None:
+    """Refuse at once what `write_*` could not write (see the module docstring)."""
+    if str(path) == STDOUT:
+        return
+    target, info = _target(path)
     if info is not None and not stat.S_ISREG(info.st_mode):
         if not os.access(target, os.W_OK):
             raise OutputError(path, "not writable")
@@ -105,10 +111,7 @@ def writing(path: str | Path) -> Iterator[IO[bytes]]:
         except OSError as exc:
             raise OutputError("standard output", _reason(exc)) from None
         return
-    target = Path(os.path.realpath(path))
-    info = _stat(target, path)
-    if info is not None and stat.S_ISDIR(info.st_mode):
-        raise OutputError(path, "is a folder, not a file")
+    target, info = _target(path)
     if info is not None and not stat.S_ISREG(info.st_mode):
         with _in_place(target, path) as f:
             yield f

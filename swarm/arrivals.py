@@ -3,9 +3,9 @@ an arrival process that spreads a generated instance's orders over a longer hori
 
 In online mode the launcher announces an order only from its release time (`t_start`) on,
 so robots learn of it while they work; what they hold, drive and commit is unchanged. The
-release is the order's own `t_start`; `--arrivals poisson:RATE` (its range: `gcbha.flags.RATE`) first moves each order's
-window (its length kept, so every order stays as feasible as generated) to the arrival
-times of a Poisson process.
+release is the order's own `t_start`; `--arrivals poisson:RATE` (its range:
+`gcbha.flags.RATE`) first moves each order's window (its length kept, so every order stays
+as feasible as generated) to the arrival times of a Poisson process.
 """
 from __future__ import annotations
 
