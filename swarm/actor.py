@@ -25,7 +25,7 @@ from gcbha.agents.tasks import RoutePoint
 from gcbha.agents.trip import EPS, OPEN_LEG, Cell, Move, Trip
 
 from .ahead import Ahead, SwitchAhead
-from .executed import Executed
+from gcbha.agents.executed import Executed
 from .plans import PlanClient
 
 log = logging.getLogger(__name__)

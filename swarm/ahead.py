@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 from gcbha.agents.trip import EPS, OPEN_LEG, Cell, Move, Trip, leaves_before
 
-from .executed import Executed
+from gcbha.agents.executed import Executed
 from .plans import PlanClient
 
 # the switch point lies this many times the slowest planner reply ahead of now, and at

@@ -21,7 +21,7 @@ from gcbha.transport.base import NoResponder, RequestTimeout, Transport, Transpo
 from gcbha.transport.freshness import Freshness
 from gcbha.transport.messages import Decoder, Sender
 
-from .executed import Executed
+from gcbha.agents.executed import Executed
 
 log = logging.getLogger(__name__)
 

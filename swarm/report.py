@@ -23,7 +23,7 @@ NOT_WON = "not won: an eligible robot could serve it, but no auction gave it a p
 @dataclass
 class RobotRecord:
     """One robot over the run: what each of its incarnations executed (moves, pickups and
-    deliveries, committed routes: `swarm.executed.Executed`), and its final view if alive."""
+    deliveries, committed routes: `agents.executed.Executed`), and its final view if alive."""
 
     agent: Agent
     alive: bool

@@ -19,7 +19,7 @@ from gcbha.transport.base import member_token
 from gcbha.transport.messages import Body, Decoder, Finite, Message, Sender
 
 from .actor import RobotActor
-from .executed import Executed
+from gcbha.agents.executed import Executed
 
 TAKEN_KEPT = 16  # paths taken up kept per robot incarnation (a summary comes every few)
 

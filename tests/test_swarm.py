@@ -325,7 +325,7 @@ def test_a_reply_there_when_the_robot_reaches_the_switch_point_a_little_late_is_
     from gcbha.agents.trip import Trip
     from gcbha.scenarios.model import Agent
     from gcbha.swarm.ahead import Ahead, SwitchAhead
-    from gcbha.swarm.executed import Executed
+    from gcbha.agents.executed import Executed
 
     class Plans:
         slowest_reply = 0.0

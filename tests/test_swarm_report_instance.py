@@ -45,7 +45,7 @@ def test_a_piece_nobody_committed_to_is_called_infeasible_only_when_it_is():
     from gcbha.agents.allocators.reasons import INFEASIBLE
     from gcbha.planner.distance import make_estimator
     from gcbha.scenarios.generate import generate_instance
-    from gcbha.swarm.executed import Executed
+    from gcbha.agents.executed import Executed
     from gcbha.swarm.report import NOT_WON, RobotRecord, RunFacts, build_report
     from gcbha.swarm.run import real_tasks
 

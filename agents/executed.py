@@ -1,11 +1,12 @@
-"""What a robot did, as its actor records it: the report's input (swarm/report.py), and what
-a robot process sends back in its summary (swarm/summary.py)."""
+"""What a robot did, as its drive (agents/drive.py) and its shell record it: the report's
+input (swarm/report.py), and what a robot process sends back in its summary
+(swarm/summary.py)."""
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from gcbha.agents.tasks import RoutePoint
-from gcbha.agents.trip import Move
+from .tasks import RoutePoint
+from .trip import Move
 
 
 @dataclass
