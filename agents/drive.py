@@ -32,7 +32,7 @@ from .drive_effects import (Acknowledge, Arrive, AskAhead, AwaitAhead, CancelAhe
                             RequestPath, Sleep, StartTrip, StopNow, TripDone)
 from .executed import Executed
 from .tasks import RoutePoint
-from .trip import EPS, OPEN_LEG, Cell, Move, Trip, leaves_before
+from .trip import EPS, OPEN_LEG, Cell, Move, Segment, Trip, leaves_before
 
 log = logging.getLogger(__name__)
 
@@ -170,8 +170,7 @@ class Drive:
     def _drive(self, trip: Trip) -> Steps:
         """Segment after segment: wait away or until the departure, ask for the path, hand
         back what it cannot make, walk it; a walk cut short goes on from where it stopped
-        (on the path taken up ahead, if one was). Each branch is one rule of `Trip`'s, in
-        the order the robot meets them, hence one loop."""
+        (on the path taken up ahead, if one was)."""
         rec = self.record
         rec.committed.extend(trip.targets)
         hold, cut = 0.0, False
@@ -196,28 +195,14 @@ class Drive:
                             if self._grown():
                                 ahead = yield from self._take_ahead()
                         continue
-                if not hold:
-                    leave = trip.departure(self.pos, seg)
-                    if cut and leave > self.now:
-                        # (its last path was given up: a wait unplanned would stand where the
-                        # planner still has it driving on, so the wait is planned too)
-                        hold = leave
-                    else:
-                        yield Sleep(leave)
+                planned, hold = yield from self._leave(trip, seg, hold, cut)
                 cut = False
-                deadline = seg.deadline if seg.deadline is not None else self.now + OPEN_LEG
-                planned = _path((yield RequestPath(seg.cells, hold, deadline)))
-                early = 0.0 if planned is None or hold else trip.earliness(*planned, seg)
-                if early > 0:  # (the bound failed) leave later rather than stop on the way
-                    rec.late_departures += 1
-                    hold = self.now + early
-                    planned = _path((yield RequestPath(seg.cells, hold, deadline)))
             if planned is None:  # no way in time: the rest of the trip is abandoned, said so
                 for point in trip.abandon():
                     rec.events.append({"task": point.task.id, "kind": "abandoned",
                                        "t": self.now})
-                log.warning("robot %s: no path to %s before its deadline (t=%.1f); trip "
-                            "abandoned", self.agent.id, seg.cells, deadline)
+                log.warning("robot %s: no path to %s before its deadline; trip abandoned",
+                            self.agent.id, seg.cells)
                 break
             moves, tick = planned
             rec.tick = tick
@@ -247,6 +232,27 @@ class Drive:
             if seg.last and not hold and not trip.targets:
                 break
         return None
+
+    def _leave(self, trip: Trip, seg: Segment, hold: float, cut: bool) -> Steps:
+        """The path for `seg` from where the robot stands, and the hold it starts with: it
+        waits for the departure first (unless it holds already), and asks again to leave
+        later should the path reach a pickup early. None for the path: no way in time."""
+        if not hold:
+            leave = trip.departure(self.pos, seg)
+            if cut and leave > self.now:
+                # (its last path was given up: a wait unplanned would stand where the
+                # planner still has it driving on, so the wait is planned too)
+                hold = leave
+            else:
+                yield Sleep(leave)
+        deadline = seg.deadline if seg.deadline is not None else self.now + OPEN_LEG
+        planned = _path((yield RequestPath(seg.cells, hold, deadline)))
+        early = 0.0 if planned is None or hold else trip.earliness(*planned, seg)
+        if early > 0:  # (the bound failed) leave later rather than stop on the way
+            self.record.late_departures += 1
+            hold = self.now + early
+            planned = _path((yield RequestPath(seg.cells, hold, deadline)))
+        return planned, hold
 
     def _walk(self, trip: Trip, moves: list[Move], tick: float, goal: list[RoutePoint],
               held: bool = False) -> Steps:

@@ -1,9 +1,11 @@
-"""The asyncio robot actor: a thin shell that drives `SwarmMember` over a transport.
+"""The asyncio robot actor: a thin shell around `SwarmMember` and its `Drive` over a transport.
 
 It turns messages into member inputs, sends the member's state on change and every
-rebroadcast period (the heartbeat that heals losses), asks the planner service for a path when
-the member commits, and moves along that path on the swarm's clock, reporting deliveries.
-Time inside the member is in time units; the loop clock runs `time_unit` seconds per unit.
+rebroadcast period (the heartbeat that heals losses), and carries out the drive's effects
+(agents/drive.py): it asks the planner service for paths (`PlanClient`), sleeps on the
+swarm's clock, reports deliveries, and feeds each outcome back, awaiting nothing the drive
+did not ask for. Time inside the member and the drive is in time units; the loop clock runs
+`time_unit` seconds per unit.
 """
 from __future__ import annotations
 
@@ -18,14 +20,18 @@ from gcbha.transport.base import Transport, TransportError
 from gcbha.transport.freshness import Freshness
 from gcbha.transport.messages import Decoder, Message, Sender
 
+from gcbha.agents.drive import Drive
+from gcbha.agents.drive_effects import (Acknowledge, Arrive, AskAhead, AwaitAhead,
+                                        CancelAhead, Done, Effect, Event, ExpectFree,
+                                        HandBack, NoPath, PathArrived, Planned, Reached,
+                                        RequestPath, Sleep, StartTrip, StopNow, TripDone)
+from gcbha.agents.executed import Executed
 from gcbha.agents.member import EXECUTING, Commit, SwarmMember
 from gcbha.agents.protocol import (LAUNCHER, PLANNER, STAMP, message_state, state_body,
                                    task_from_body)
 from gcbha.agents.tasks import RoutePoint
-from gcbha.agents.trip import EPS, OPEN_LEG, Cell, Move, Trip
+from gcbha.agents.trip import Cell, Move
 
-from .ahead import Ahead, SwitchAhead
-from gcbha.agents.executed import Executed
 from .plans import PlanClient
 
 log = logging.getLogger(__name__)
@@ -34,9 +40,14 @@ log = logging.getLogger(__name__)
 # robot's next states: nobody acknowledges it, and on a link losing 30 % of messages one
 # report in three never reached the observer (a piece delivered on time, reported missed)
 DELIVERY_REPEATS = 5
+# on the wall clock a loop wakes up to this late after the time it slept until: a reply to
+# a path asked ahead that late still counts (`Drive.loop_lag`)
+LOOP_LAG_S = 0.05  # loop seconds
 
 
-class RobotActor(SwitchAhead):
+class RobotActor:
+    """One robot of the swarm: its member and drive, their messages and effects."""
+
     def __init__(self, member: SwarmMember, transport: Transport, sender: Sender,
                  decoder: Decoder, time_unit: float = 1.0, plan_timeout: float = 5.0,
                  travel: Estimator | None = None, max_skew: float = math.inf) -> None:
@@ -48,29 +59,30 @@ class RobotActor(SwitchAhead):
         self.sender = sender
         self.fresh = Freshness(self.now, max_skew)  # replays and stale stamps are refused
         self.time_unit = time_unit
-        self.pos = member.agent.pos
         self.executed = Executed()
+        self.drive = Drive(member.agent, member.home, self.travel, self.executed,
+                           LOOP_LAG_S / time_unit)
         self.plans = PlanClient(member.agent, transport, sender, decoder, self.fresh, self.now,
                                 self.executed, time_unit, plan_timeout,
-                                member.config.rebroadcast)
+                                member.config.rebroadcast, on_reply=self._replied)
         self._wake = asyncio.Event()
         self._last: dict[int, tuple] = {}  # last state body per sender, to spot repeats
         self._t0 = 0.0
         self._tasks: list[asyncio.Task] = []  # drives and paths asked ahead (cancelled at the end)
         self._driving: asyncio.Task | None = None  # the drive under way, or the last one
+        self._asks: dict[int, asyncio.Task] = {}  # paths asked ahead, by `AskAhead.ask`
+        self._stop = asyncio.Event()  # cuts the move under way short (`StopNow`)
         self._subs: list = []
-        self.leg: list[Move] = []  # the moves of the path being walked
-        self._replan = asyncio.Event()  # stop at once: the path meets a robot in the way
-        self._asked_at = -float("inf")  # when the last plan request was sent
-        self._trip: Trip | None = None  # the route being driven
-        self._homing = False  # on the way home: nothing left on the trip
-        self._extended = False  # the walk stopped at a switch point to take up a path asked ahead
         self._reports: list[list] = []  # [delivery body, repeats left]
-        self._goal: list[RoutePoint] = []  # the points the walk under way has still to reach
-        self._grow_after_goal = False  # the route grew: turn once the walk's points are reached
-        self._switch: float | None = None  # the walk stops before a move departing then
-        self._ahead: Ahead | None = None  # the path asked for ahead
-        self._taken: tuple | None = None  # (path, hold) taken up at the switch point
+
+    @property
+    def pos(self) -> Cell:
+        return self.drive.pos
+
+    @property
+    def leg(self) -> list[Move]:
+        """The moves of the path being walked."""
+        return self.drive.leg
 
     # --- clock ------------------------------------------------------------------------------
     def now(self) -> float:
@@ -110,8 +122,11 @@ class RobotActor(SwitchAhead):
             m.on_delivered(msg.body["task"], msg.body["agent"], now)
         elif msg.type == "replan" and msg.src == PLANNER:
             # (a path asked for after the planner saw the robot stop already avoids it)
-            if any(r == m.id and t >= self._asked_at for r, t in msg.body["robots"]):
-                self._replan_ahead(dict(msg.body["due"]).get(m.id))
+            noticed = [t for r, t in msg.body["robots"] if r == m.id]
+            if noticed:
+                for effect in self.drive.replan(max(noticed), dict(msg.body["due"]).get(m.id),
+                                                now):
+                    self._apply(effect)
         if m.rebuild or m.dirty:  # wake the loop only for what it must act on at once
             self._wake.set()
 
@@ -124,7 +139,7 @@ class RobotActor(SwitchAhead):
         period = self.member.config.rebroadcast
         last_sent = -float("inf")
         if self.member.status == EXECUTING:  # it starts off its home: go there first
-            self._drive_task(None)
+            self._drive_task([])
         try:
             while True:
                 d = self._driving
@@ -172,11 +187,12 @@ class RobotActor(SwitchAhead):
         """Pieces another robot committed too and keeps (agents/doubles.py) leave the trip."""
         if not pieces:
             return
-        if self._trip is not None:
-            self._trip.skip.update(pieces)
-        self.executed.events.extend({"task": p, "kind": "yielded", "t": now} for p in pieces)
+        self.drive.give_up(pieces, now)
         log.info("robot %s: gave up %s, committed by another robot too", self.member.id,
                  pieces)
+
+    def _replied(self, took: float) -> None:
+        self.drive.replied(took / self.time_unit)
 
     async def _repeat_reports(self, now: float) -> None:
         """Each delivery report again, with the next few states."""
@@ -200,29 +216,37 @@ class RobotActor(SwitchAhead):
         except TransportError as exc:
             log.debug("robot %s: state not sent: %s", m.id, exc)
 
-    # --- execution (the rules: gcbha.agents.trip) ------------------------------------------
+    # --- execution (the rules: gcbha.agents.drive) -----------------------------------------
     def _commit(self, commit: Commit, now: float) -> None:
-        """Drive a new commitment: a new trip, or (multi-trip routes, bid on while driving)
-        the rest of the route the robot is on; a walk home turns for it ahead of the robot,
-        after the walk's last point (`_plan_ahead`)."""
-        self.executed.commits.append((now, [p.task.id for p in commit.route
-                                            if p.kind == "pickup"]))
-        if self._trip is None:
-            self._drive_task(commit)
-            return
-        self._trip.targets.extend(commit.route)
-        self.executed.committed.extend(commit.route)
-        self.executed.extensions += 1
-        if self._homing and self.leg:  # (otherwise the next path asked for takes it in)
-            if self._goal:
-                self._grow_after_goal = True  # (`_walk` turns once they are reached)
-            else:
-                self._plan_ahead()
+        for effect in self.drive.commit(commit.route, now):
+            self._apply(effect)
 
-    def _drive_task(self, commit: Commit | None) -> None:
+    def _apply(self, effect: Effect) -> None:
+        """Carry out an effect that needs no waiting."""
+        if isinstance(effect, StartTrip):
+            self._drive_task(effect.route)
+        elif isinstance(effect, AskAhead):
+            task = asyncio.create_task(self.plans.request(
+                effect.start, effect.cells, effect.hold, effect.deadline, effect.at,
+                slack=effect.slack))
+            self._tasks.append(task)
+            self._asks[effect.ask] = task
+        elif isinstance(effect, CancelAhead):
+            self._asks.pop(effect.ask).cancel()
+        elif isinstance(effect, StopNow):
+            self._stop.set()
+        elif isinstance(effect, HandBack):
+            self.member.hand_back(effect.tasks, self.now())
+            self._wake.set()
+        elif isinstance(effect, ExpectFree):
+            self.member.expect(effect.free, self.now())
+        else:
+            raise TypeError(f"not an effect to carry out at once: {effect!r}")
+
+    def _drive_task(self, route: list[RoutePoint]) -> None:
         """Drive in a task of its own, watched: an exception there ends the actor (`run`
         raises it), or the robot would stand still while its states say it drives."""
-        task = self._driving = asyncio.create_task(self._execute(commit))
+        task = self._driving = asyncio.create_task(self._execute(route))
         task.add_done_callback(self._driven)
         self._tasks.append(task)
 
@@ -230,165 +254,71 @@ class RobotActor(SwitchAhead):
         if not task.cancelled() and task.exception() is not None:
             self._wake.set()
 
-    async def _execute(self, commit: Commit | None) -> None:
-        """Walk the committed route and then home (with no commit, only home), one segment
-        per delivery, on paths from the planner service, as `Trip` decides."""
-        m = self.member
-        trip = self._trip = Trip(m.agent, m.home, self.travel,
-                                 list(commit.route) if commit else [])
+    async def _execute(self, route: list[RoutePoint]) -> None:
+        """Carry out a trip's steps (`Drive.start`), each effect's outcome fed back."""
+        steps = self.drive.start(route, self.now())
         try:
-            await self._drive(trip)
+            effect = steps.send(Done(), self.now())
+            while not isinstance(effect, TripDone):
+                event = await self._carry_out(effect)
+                effect = steps.send(event, self.now())
         finally:
-            self._trip, self._homing = None, False
-        m.trip_done(self.pos, self.now())
+            self.drive.trip_ended()
+        self.member.trip_done(effect.pos, self.now())
         self._wake.set()
 
-    async def _drive(self, trip: Trip) -> None:
-        m = self.member
-        self.executed.committed.extend(trip.targets)
-        hold, cut = 0.0, False
-        ahead: tuple[tuple[list[Move], float], float] | None = None  # (path, hold) from a switch
-        while (seg := trip.segment(self.pos)) is not None:
-            self._homing = seg.last
-            if ahead is not None:
-                planned, hold = ahead
-                ahead = None
-            else:
-                if not hold and trip.wait_away(self.pos, self.now(), seg):
-                    # (a wait on a station blocks every robot that needs it: wait at home)
-                    planned = await self._request_plan([m.home], 0.0, self.now() + OPEN_LEG)
-                    if planned is not None:
-                        self.executed.waits_away += 1
-                        self.leg = planned[0]
-                        walked = await self._walk(trip, planned[0], planned[1], [])
-                        self.leg = []
-                        if walked is None:
-                            cut = True
-                            if self._grown():
-                                ahead = self._take_ahead()
-                        continue
-                if not hold:
-                    leave = trip.departure(self.pos, seg)
-                    if cut and leave > self.now():
-                        # (its last path was given up: a wait unplanned would stand where the
-                        # planner still has it driving on, so the wait is planned too)
-                        hold = leave
-                    else:
-                        await self.sleep_until(leave)
-                cut = False
-                deadline = seg.deadline if seg.deadline is not None else self.now() + OPEN_LEG
-                planned = await self._request_plan(seg.cells, hold, deadline)
-                early = 0.0 if planned is None or hold else trip.earliness(*planned, seg)
-                if early > 0:  # (the bound failed) leave later rather than stop on the way
-                    self.executed.late_departures += 1
-                    hold = self.now() + early
-                    planned = await self._request_plan(seg.cells, hold, deadline)
-            if planned is None:  # no way in time: the rest of the trip is abandoned, said so
-                for point in trip.abandon():
-                    self.executed.events.append({"task": point.task.id, "kind": "abandoned",
-                                                 "t": self.now()})
-                log.warning("robot %s: no path to %s before its deadline (t=%.1f); trip "
-                            "abandoned", m.id, seg.cells, deadline)
-                break
-            moves, tick = planned
-            self.executed.tick = tick
-            self.leg = moves
-            late = trip.doomed(moves, tick, seg, self.now())
-            if late:  # what it cannot make in time goes back while someone else can
-                self.executed.events.extend({"task": t.id, "kind": "handed back",
-                                             "t": self.now()} for t in late)
-                m.hand_back(late, self.now())
-                self._wake.set()
-            free = trip.expected_end(moves, tick, seg, self.now())
-            if free is not None:  # bids from where the planned path says it will be free
-                m.expect(free, self.now())
-            held = trip.held_on_pickup(self.pos, seg, hold)
-            walked = await self._walk(trip, moves, tick, list(seg.points), held)
-            self.leg = []
-            if walked is None:  # a robot stopped across the path, or the route grew
-                if self._grown():
-                    ahead = self._take_ahead()
-                else:
-                    self.executed.replans += 1
-                if not (held and self.now() < hold):
-                    hold = 0.0
-                cut = True
-                continue
-            hold = walked
-            self.executed.early_stops += hold > 0
-            if seg.last and not hold and not trip.targets:
-                break
+    async def _carry_out(self, effect: Effect) -> Event:
+        if isinstance(effect, RequestPath):
+            return _event(await self.plans.request(self.pos, effect.cells, effect.hold,
+                                                   effect.deadline, on_send=self._asking))
+        if isinstance(effect, Sleep):
+            await self.sleep_until(effect.until)
+        elif isinstance(effect, Arrive):
+            await self._until(effect.until)
+        elif isinstance(effect, Reached):
+            await self._reached(effect)
+        elif isinstance(effect, AwaitAhead):
+            return _event(await self._await_ahead(effect))
+        elif isinstance(effect, Acknowledge):
+            await self.plans.ack(effect.at, effect.moves, effect.tick)
+        else:
+            self._apply(effect)
+        return Done()
 
-    async def _walk(self, trip: Trip, moves: list[Move], tick: float,
-                    goal: list[RoutePoint], held: bool = False) -> float | None:
-        """Follow the moves, reporting the `goal` points as they are reached. Returns the
-        time to hold until when a pickup was reached before its `t_start` (the rest must be
-        re-planned from there), else 0; None when the planner's `replan` cut it short: the
-        robot stays where it is, and a move under way is given up (it was between the two
-        cells and backs off to the first). With `held` the path starts by holding the robot
-        on the pickup where it stands. A point is reached when the move onto it arrives, by
-        the plan's clock, as the executed record has it: on the wall clock the loop wakes a
-        little later, and a delivery claimed at that later time could lie past the robot's
-        next move (a loop lagging by a move's time: the report rejected the claim)."""
-        async def arrived(t: float) -> float:
-            reached, hold = trip.reach(self.pos, t, goal)
-            for point in reached:
-                await self._reached(point, t)
-            return hold
-
-        self._goal, self._grow_after_goal = goal, False
-        hold = 0.0 if held else await arrived(self.now())
-        for t_dep, x0, y0, t_arr, x1, y1 in moves:
-            if hold:
-                return hold
-            if self._switch is not None and t_dep * tick >= self._switch - EPS \
-                    and await self._switch_here():
-                return None  # a new path starts here (or none: it stops here), see ahead.py
-            if not await self._until(t_arr * tick):
-                return None
-            self.pos = (int(x1), int(y1))
-            self.executed.moves.append((t_dep, int(x0), int(y0), t_arr, int(x1), int(y1)))
-            hold = await arrived(t_arr * tick)
-            if self._grow_after_goal and not goal:
-                self._grow_after_goal = False
-                self._plan_ahead()
-        if hold:
-            return hold
-        for point in trip.give_up(goal):  # the plan ended short of them (should not happen)
-            log.warning("robot %s: plan ended before %s of task %s", self.member.id,
-                        point.kind, point.task.id)
-        return 0.0
-
-    async def _until(self, t: float) -> bool:
-        """Sleep until time `t`, unless the planner asks for a new path first (False)."""
+    async def _until(self, t: float) -> None:
+        """Sleep until time `t`, unless the drive is told to stop at once first."""
         delay = (t - self.now()) * self.time_unit
-        if delay > 0 and not self._replan.is_set():
+        if delay > 0 and not self._stop.is_set():
             try:
                 async with asyncio.timeout(delay):
-                    await self._replan.wait()
+                    await self._stop.wait()
             except TimeoutError:
                 pass
-        return not self._replan.is_set()
 
-    async def _reached(self, point: RoutePoint, t: float) -> None:
+    async def _await_ahead(self, effect: AwaitAhead) -> Planned | None:
+        """The reply to a path asked ahead, if it comes by `effect.until` (the request goes
+        on: the drive cancels it if it takes no path up)."""
+        try:
+            async with asyncio.timeout(max(0.0, (effect.until - self.now()) * self.time_unit)):
+                return await asyncio.shield(self._asks[effect.ask])
+        except TimeoutError:
+            return None
+
+    async def _reached(self, point: Reached) -> None:
         m = self.member
-        self.executed.events.append({"task": point.task.id, "kind": point.kind, "t": t})
-        m.reached(point.task.id, point.kind, t)
+        m.reached(point.task, point.kind, point.t)
         if point.kind != "delivery":
             return
-        pick = next((e["t"] for e in self.executed.events
-                     if e["task"] == point.task.id and e["kind"] == "pickup"), t)
-        body = {"task": point.task.id, "agent": m.id, "t": t, "pickup_t": pick}
+        body = {"task": point.task, "agent": m.id, "t": point.t, "pickup_t": point.pickup_t}
         await self._report(body, self.now())
         self._reports.append([body, DELIVERY_REPEATS])
 
-    async def _request_plan(self, cells: list[Cell], hold: float, deadline: float
-                            ) -> tuple[list[Move], float] | None:
-        """A path from where the robot stands (`PlanClient.request`); `replan`s sent before
-        the request are moot: the path it gets avoids what they were about."""
-        return await self.plans.request(self.pos, cells, hold, deadline,
-                                        on_send=self._asking)
-
     def _asking(self, now: float) -> None:
-        self._asked_at = now
-        self._replan.clear()
+        """A plan request from where the robot stands went out (`PlanClient.request`):
+        `replan`s sent before it are moot, the path it gets avoids what they were about."""
+        self.drive.asked(now)
+        self._stop.clear()
+
+
+def _event(planned: Planned | None) -> Event:
+    return NoPath() if planned is None else PathArrived(*planned)

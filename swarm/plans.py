@@ -43,6 +43,7 @@ class PlanClient:
     timeout: float = 5.0  # time units to wait for a reply, at least
     backoff: float = 1.0  # time units before asking again after "no path" (then doubled)
     slowest_reply: float = 0.0  # loop seconds of the slowest reply so far
+    on_reply: Callable[[float], None] | None = None  # told the loop seconds of each reply
 
     def wait(self) -> float:
         """Loop seconds to wait for a reply: the configured timeout, but never less than a
@@ -92,7 +93,10 @@ class PlanClient:
                 if wait <= 0:
                     return None
                 raw = await self.transport.request("plan", payload, timeout=wait)
-                self.slowest_reply = max(self.slowest_reply, loop.time() - sent)
+                took = loop.time() - sent
+                self.slowest_reply = max(self.slowest_reply, took)
+                if self.on_reply is not None:
+                    self.on_reply(took)
                 reply = self.decoder.decode(raw)
             except TransportError as exc:
                 log.info("robot %s: planner did not answer (%s)", me.id, exc)

@@ -133,6 +133,18 @@ def test_a_long_wait_on_a_station_is_spent_at_home():
     assert Sleep(45.0) in run.seen and d.record.waits_away == 1 and d.pos == HOME
 
 
+def test_a_wait_after_a_walk_cut_short_is_planned_not_slept_where_it_stopped():
+    a = task(1, (5, 0), (7, 0), t_start=50.0)
+    d = drive(pos=(5, 0))
+    run = Run(d, route(a))
+    run.path(path(line(5, 0)))  # (on its way to wait at home)
+    run.send(now=1.0)
+    assert run.effect == Arrive(2.0) and d.pos == (4, 0)
+    assert d.replan(1.0, None, 1.5) == [StopNow()]
+    # it stands where the planner had it driving on: the planner holds it there until 49
+    assert run.send(now=1.5) == RequestPath([(5, 0), (7, 0), HOME], 49.0, 100.0)
+
+
 def test_a_replan_with_no_point_ahead_cuts_the_walk_where_the_robot_is():
     a = task(1, (4, 0), (6, 0))
     d = drive()

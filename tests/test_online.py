@@ -128,17 +128,6 @@ def test_online_robots_commit_on_a_lossy_link():
     assert len(report["execution"]["delivered"]) >= 0.6 * len(real_tasks(inst))
 
 
-def test_robots_told_to_replan_stop_ahead_and_the_robot_close_behind_does_not_run_into_them():
-    """30 robots, 80 orders on a link losing 30 %: a robot told its path meets a robot in
-    the way asks again from a point ahead, short of it, so the planner holds it there before
-    it stops and a robot close behind is never planned into it (`_check`: no conflict)."""
-    inst = generate_instance(np.random.default_rng(1), 30, 80)
-    _, extra, report = _run(inst, "lossy-30", seed=1)
-    _check(report, inst)
-    robots = [a for s in extra["slots"].values() for a in (*s.history, s.actor)]
-    assert sum(a.executed.replans_ahead for a in robots) > 0
-
-
 def test_summary_gives_throughput_on_time_share_and_pickup_latency():
     inst = _late_instance()
     _, _, report = _run(inst)

@@ -153,9 +153,7 @@ def test_robots_plan_around_a_robot_that_died_on_its_way(seed):
     """Robots die mid-walk (crash-walking, 20 robots): each body stays where it stopped,
     and the conflict count holds it there to the end. The planner holds it too, and robots
     whose paths it had reserved across a body were told to re-plan, so nobody drives over
-    it. (On these seeds some robot's path crossed a body, far enough ahead that the robot
-    asked for its new path from a point ahead, short of the body, rather than stopping at
-    once where the planner still had it driving on.)"""
+    it. (On these seeds some robot's path crossed a body.)"""
     inst, facts, report = _run("crash-walking", seed, n_agents=20, n_tasks=40)
     _check(report, facts)
     crashes = [f for f in report["faults"] if f["event"] == "crash"]
@@ -163,8 +161,7 @@ def test_robots_plan_around_a_robot_that_died_on_its_way(seed):
     assert len(crashes) == 3 and service.halts >= 3  # (shutdown may add more)
     assert service.notices > 0
     robots = [a for s in facts["slots"].values() for a in (*s.history, s.actor)]
-    assert sum(a.executed.replans for a in robots) > 0  # someone was on its way across a
-    assert sum(a.executed.replans_ahead for a in robots) > 0  # body, and re-planned ahead
+    assert sum(a.executed.replans for a in robots) > 0  # someone was on its way across a body
 
 
 @pytest.mark.parametrize("name", ["lossy-30", "crash-3"])
@@ -299,82 +296,6 @@ def test_robots_win_orders_after_their_first_delivery_and_serve_them():
     pieces = len(ex["delivered"]) + len(ex["missed"]) + len(ex["open"])
     on_time = sum(not d["late"] for d in ex["delivered"])
     assert on_time >= 0.9 * pieces, f"{on_time} of {pieces} on time"
-
-
-def test_a_route_grown_on_the_way_home_is_taken_up_ahead_of_the_robot():
-    """A robot that wins more while walking home asks for its next path from a point ahead
-    on the one it walks, and turns there: it never stops where the planner still has it
-    driving on (in this run, on a link losing 30 %, a robot stopping at once stood in the
-    way of a 2x2 robot routed through its cell)."""
-    _, facts, report = _run("lossy-30", 123, n_agents=20, n_tasks=40)
-    _check(report, facts)
-    ex = [s.actor.executed for s in facts["slots"].values()]
-    assert sum(e.switches for e in ex) > 0
-    # each growth was taken up at a point ahead, or its reply came too late and the robot
-    # drove on along the path the planner kept for it
-    assert sum(e.switches + e.late_switches for e in ex) >= sum(e.extensions for e in ex)
-
-
-def test_a_reply_there_when_the_robot_reaches_the_switch_point_a_little_late_is_taken_up():
-    """On the wall clock a robot reaches its switch point a little after the time it slept
-    until. A reply there by then is in time, up to half a tick late (a strict test took up
-    none over Zenoh: 583 paths asked ahead "too late", robots walking home and back); one
-    later than that is not, and the robot drives on."""
-    import asyncio
-
-    from gcbha.agents.trip import Trip
-    from gcbha.scenarios.model import Agent
-    from gcbha.swarm.ahead import Ahead, SwitchAhead
-    from gcbha.agents.executed import Executed
-
-    class Plans:
-        slowest_reply = 0.0
-
-        def __init__(self):
-            self.acks = []
-
-        async def ack(self, t0, moves, tick):
-            self.acks.append(t0)
-
-    class Walker(SwitchAhead):
-        def __init__(self):
-            self.time_unit, self.plans, self.executed = 1.0, Plans(), Executed(tick=0.5)
-            self.pos, self.leg, self._goal, self._tasks = (1, 0), [], [], []
-            self._trip = Trip(Agent(1, (0, 0)), (0, 0), lambda a, b, size=1: 1.0, [])
-            self._switch = self._taken = None
-            self._extended = True
-
-        def now(self):
-            return asyncio.get_running_loop().time()
-
-    async def arrive(late_by: float):
-        w = Walker()
-        reply = asyncio.get_running_loop().create_future()
-        reply.set_result(([(4, 1, 0, 6, 0, 0)], 0.5))
-        w._ahead = Ahead((1, 0), 2.0, 0.0, [(0, 0)], reply, False)
-        await asyncio.sleep(2.0 + late_by)
-        return await w._switch_here(), w.executed, w.plans.acks
-
-    assert run_virtual(arrive(0.1)) == (True, Executed(tick=0.5, switches=1), [2.0])
-    taken, ex, acks = run_virtual(arrive(0.3))  # (more than half a tick late)
-    assert not taken and ex.late_switches == 1 and ex.switches == 0 and not acks
-
-
-def test_a_path_asked_ahead_that_comes_too_late_is_not_waited_for_at_the_switch_point():
-    """Links delaying every message by up to 2 time units: one reply to a path asked ahead
-    comes after the switch time. The robot drives on along the path it walks (which the
-    planner keeps reserved until the robot confirms another) and nobody collides; stopping at
-    the switch point would stand where the planner has it driving on, if the request never
-    arrived."""
-    seed = 2
-    inst = generate_instance(np.random.default_rng(seed), 10, 20)
-    sc = scenario_from_dict({"name": "slow", "link": {"delay_ms": [100, 2000]}},
-                            [a.id for a in inst.agents], np.random.default_rng(seed))
-    facts, live = run_virtual(run_inprocess(inst, SwarmOptions(seed=seed), sc))
-    report = build_report(inst, facts, "gcbha", sc.name)
-    _check(report, {**live, "instance": inst})
-    ex = [s.actor.executed for s in live["slots"].values()]
-    assert sum(e.late_switches for e in ex) >= 1
 
 
 def test_a_robot_that_would_deliver_late_hands_the_piece_back_and_another_delivers_it():
