@@ -14,24 +14,9 @@ from gcbha.agents.executed import Executed
 from gcbha.agents.score import Stop
 from gcbha.agents.tasks import RoutePoint
 from gcbha.scenarios.model import Agent, Task
+from routes import manhattan, route, task
 
 HOME = (0, 0)
-
-
-def manhattan(a, b, _size=1):
-    return abs(a[0] - b[0]) + abs(a[1] - b[1])
-
-
-def task(tid, pickup, delivery, t_start=0.0, t_end=100.0):
-    return Task(tid, pickup, delivery, t_start, t_end, 10.0)
-
-
-def route(*tasks_):
-    """Each task picked up then delivered, in order."""
-    out = []
-    for t in tasks_:
-        out += [RoutePoint(t, "pickup", t.pickup, 0.0), RoutePoint(t, "delivery", t.delivery, 0.0)]
-    return out
 
 
 def path(cells, t0=0.0):

@@ -4,26 +4,11 @@ from __future__ import annotations
 from gcbha.agents.tasks import RoutePoint
 from gcbha.agents.trip import Trip
 from gcbha.scenarios.model import Agent, Task
-
-
-def manhattan(a, b, _size=1):
-    return abs(a[0] - b[0]) + abs(a[1] - b[1])
+from routes import manhattan, route, task
 
 
 def trip(points, home=(0, 0), speed=1, size=1):
     return Trip(Agent(1, home, speed=speed, size=size), home, manhattan, list(points))
-
-
-def task(tid, pickup, delivery, t_start=0.0, t_end=100.0):
-    return Task(tid, pickup, delivery, t_start, t_end, 10.0)
-
-
-def route(*tasks_):
-    """Each task picked up then delivered, in order."""
-    out = []
-    for t in tasks_:
-        out += [RoutePoint(t, "pickup", t.pickup, 0.0), RoutePoint(t, "delivery", t.delivery, 0.0)]
-    return out
 
 
 def test_segments_end_at_the_last_delivery_of_a_run_and_the_last_goes_home():
