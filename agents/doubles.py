@@ -12,12 +12,12 @@ everywhere, and keeps the other as a rival); each piece goes to one robot:
   handed back under (`pieces.handed_id`) supersedes the one it was committed as, also
   when the other side of a partition had committed that one again;
 
-and a piece another robot delivered goes to it. The others give it up (`take_yields`: the
-actor drops it from its trip) unless they carry it too. Mixed into `SwarmMember`, whose
-fields these are."""
+and a piece another robot delivered goes to it. The others give it up (the member's step hands the
+pieces to the drive, which drops them from its trip) unless they carry it too."""
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import dataclass, field
 
 from gcbha.scenarios.model import Task
 
@@ -26,46 +26,46 @@ from .liveness import Peer
 from .pieces import HANDED_ID_BASE
 
 
+@dataclass
 class Doubles:
+    """The pieces robot `me` committed, carries and gave up, and the final claims on them."""
+
+    me: int
     core: AuctionCore
-    peers: dict[int, Peer]
-    delivered: dict[int, int]
-    item: Callable[[int], Task | None]  # (Items.item)
-    mine: set[int]  # pieces this robot committed and still has to deliver
-    carrying: set[int]  # pieces it picked up and has not delivered (its actor says)
-    yielded: set[int]  # pieces it gave up to another robot
-    _to_yield: list[int]
-    _holders: dict[int, set[tuple[int, int]]]  # piece -> (item, winner) of final claims
-    _indexed: set[tuple[int, int]]  # the claims `_holders` was built from
-    _indexed_at: int  # and `core.final_changes` then
+    item: Callable[[int], Task | None]  # any item the robot heard of, by id (`Items.item`)
+    peers: dict[int, Peer]  # (`Liveness.peers`: what each peer last said it carries)
+    mine: set[int] = field(default_factory=set)  # committed pieces still to deliver
+    carrying: set[int] = field(default_factory=set)  # picked up, not delivered
+    yielded: set[int] = field(default_factory=set)  # given up to another holder
+    _holders: dict[int, set[tuple[int, int]]] = field(default_factory=dict)  # piece ->
+    # (item, winner) of final claims
+    _indexed: set[tuple[int, int]] = field(default_factory=set)  # the claims indexed
+    _indexed_at: int = -1  # and `core.final_changes` then
 
-    def take_yields(self) -> list[int]:
-        """Pieces given up since the last call (the actor drops them from its trip)."""
-        out, self._to_yield = self._to_yield, []
-        return out
-
-    def _check_doubles(self) -> None:
-        """Give up each piece of this robot's that another robot keeps by the rule."""
+    def give_ups(self, delivered: dict[int, int]) -> list[int]:
+        """The pieces of this robot's that another robot keeps by the rule (or delivered):
+        given up now."""
         if not self.mine:
-            return
+            return []
         self._index_claims()
-        me = self.id
+        me, out = self.me, []
         for p in sorted(self.mine):
             if p in self.carrying:
                 continue
-            by = self.delivered.get(p)
+            by = delivered.get(p)
             keeper = self._keeper(p)
             if by is not None and by != me or keeper is not None and keeper != me:
                 self.mine.discard(p)
                 self.yielded.add(p)
-                self._to_yield.append(p)
+                out.append(p)
+        return out
 
     def _keeper(self, piece: int) -> int | None:
         """Who keeps `piece` among the robots claiming it: the lowest id carrying it, else the
         lowest id of the latest hand-back generation. None when this robot's own claim is not
         known (then it knows of no rival either)."""
         held = self._holders.get(piece)
-        if not held or self.id not in {w for _, w in held}:
+        if not held or self.me not in {w for _, w in held}:
             return None
         carriers = [w for _, w in held if piece in self._carried_by(w)]
         if carriers:
@@ -93,7 +93,7 @@ class Doubles:
         return tuple(t.id for t in item.real_tasks()) if item is not None else ()
 
     def _carried_by(self, robot: int) -> frozenset[int] | set[int]:
-        if robot == self.id:
+        if robot == self.me:
             return self.carrying
         peer = self.peers.get(robot)
         return peer.carrying if peer is not None else frozenset()

@@ -1,9 +1,11 @@
 """What a robot auctions, sans-IO: announced orders as pieces and groups (ids derived from the
-orders alone), groups nobody wins whole split member by member, and pieces handed back by
-the robot that would deliver them late (mixed into `SwarmMember`, whose fields these are)."""
+orders alone), groups nobody wins whole split member by member, pieces handed back by the
+robot that would deliver them late, and items that expired unsettled. The methods that
+change the auction return whether they did; the member restarts its quiet period then."""
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import dataclass, field
 from itertools import groupby
 
 from gcbha.planner.distance import Estimator
@@ -25,28 +27,31 @@ def release(task: Task) -> float:
     return task.t_start
 
 
+@dataclass
 class Items:
+    """The items of one robot's auction (`core`), as the fleet `roster` names them."""
+
+    core: AuctionCore
     config: SwarmConfig
     roster: list[Agent]
     distance: Estimator
-    groupings: dict | None
-    reach: Reach | None
-    core: AuctionCore
-    delivered: dict[int, int]
-    tasks: dict[int, Task]
-    announced: set[int]
-    split: set[int]
-    split_groups: dict[int, Task]
-    dropped: dict[int, Task]
-    handed: set[int]
-    mine: set[int]
+    groupings: dict | None = None  # Alg. 3 results, shared by the robots of one process
+    reach: Reach | None = None  # items whose points this footprint cannot reach are not bid on
+    tasks: dict[int, Task] = field(default_factory=dict)  # real tasks (pieces) known
+    announced: set[int] = field(default_factory=set)  # ids of the announced orders
+    split: set[int] = field(default_factory=set)  # unwon groups auctioned member by member
+    split_groups: dict[int, Task] = field(default_factory=dict)  # the groups in `split`
+    handed: set[int] = field(default_factory=set)  # items of pieces handed back
+    dropped: dict[int, Task] = field(default_factory=dict)  # items that expired unsettled
+    # items that expired while this robot held the winning bid: item -> its pieces' ids
+    expired_held: dict[int, tuple[int, ...]] = field(default_factory=dict)
 
-    def on_tasks(self, tasks: list[Task], now: float) -> None:
+    def on_tasks(self, tasks: list[Task]) -> bool:
         """An announcement batch: decompose and group it as every robot does, with ids
         derived from the tasks alone, so robots that heard batches in another order agree."""
         fresh = [t for t in tasks if t.id not in self.announced]
         if not fresh:
-            return
+            return False
         self.announced.update(t.id for t in fresh)
         real = pieces(fresh, self.roster, self.config.capacity)
         for t in real:
@@ -61,7 +66,7 @@ class Items:
         else:
             items = self._group(real)
         self.core.add_items(items)
-        self._changed(now)
+        return True
 
     def _group(self, real: list[Task]) -> list[Task]:
         """Alg. 3 on one batch: a pure function of the batch, so robots of one process that
@@ -101,11 +106,29 @@ class Items:
                 item = piece if j == piece.id else handed_item(piece, j)
         return item
 
-    def _unwon_groups(self) -> list[int]:
+    def known(self):
+        """(id, item) of every item this robot heard of, those that expired unsettled too,
+        and the final ones it knows only from another robot's final (a partition's other
+        side committed a piece of a group this side committed whole)."""
+        core = self.core
+        for items in (core.items, self.dropped):
+            yield from items.items()
+        for j in core.final:
+            if j not in core.items and j not in self.dropped:
+                item = self.item(j)
+                if item is not None:
+                    yield j, item
+
+    def unwon_groups(self) -> list[int]:
         items = self.core.items
         return [j for j in self.core.unheld() if items[j].members]
 
-    def _split(self, groups: list[int], now: float) -> None:
+    def split_news(self, split: list[int]) -> list[int]:
+        """The groups of a peer's `split` list this robot still auctions whole."""
+        core = self.core
+        return [j for j in split if j in core.items and j not in core.final]
+
+    def split_groups_up(self, groups: list[int]) -> None:
         """Groups (Alg. 3) that the settled swarm left unwon are auctioned again member by
         member, before anyone commits, as the allocator's later auctions do: nobody would
         ever win them whole. Every robot splits them on the same settled view, and its
@@ -117,30 +140,41 @@ class Items:
             members = list(self.core.items[j].members)
             self.core.drop_item(j)
             self.core.add_items(members)
-        self._changed(now)
 
-    def hand_back(self, late: list[Task], now: float) -> None:
-        """Pieces of its committed route this robot would deliver after their deadline (by
-        its planner's real paths) go back to the auction while another robot can still make
-        them, each as a new item (`handed_id`); it never bids on them itself. Its states
-        list them, so that every robot auctions them too."""
-        core, me = self.core, self.id
+    def handed_ids(self, late: list[Task], me: int) -> list[int]:
+        """The items pieces of `me`'s committed route are auctioned again under when it hands
+        them back (`handed_id` of the item it committed them as); it never bids on them."""
+        core = self.core
         ids = []
         for piece in late:
-            self.mine.discard(piece.id)
             item = next((j for j, w in core.final.items() if w == me and j in core.items
                          and any(t.id == piece.id for t in core.items[j].real_tasks())),
                         piece.id)
             ids.append(handed_id(item, piece.id))
         core.declined.update(ids)
-        self._auction_handed(ids, now)
+        return ids
 
-    def _auction_handed(self, ids, now: float) -> None:
+    def auction_handed(self, ids, delivered: dict[int, int]) -> bool:
+        """Pieces handed back (by this robot or, as a peer's state lists them, by another)
+        enter the auction as new items, unless delivered already."""
         news = [i for i in ids if i not in self.handed]
         for i in news:
             self.handed.add(i)
             piece = self.tasks.get(handed_piece(i))
-            if piece is not None and piece.id not in self.delivered:
+            if piece is not None and piece.id not in delivered:
                 self.core.add_items([handed_item(piece, i)])
-        if news:
-            self._changed(now)
+        return bool(news)
+
+    def drop_expired(self, now: float, me: int) -> bool:
+        """Tasks nobody can deliver in time any more leave the auction (reported missed),
+        at every robot, the one holding the bid included: if the winner kept an item the
+        others had dropped, their views would never agree again and nobody would commit."""
+        core = self.core
+        expired = [j for j, item in core.items.items()
+                   if item.t_end < now and j not in core.final]
+        for j in expired:
+            if core.bids.get(j, (None,))[0] == me:
+                self.expired_held[j] = tuple(t.id for t in core.items[j].real_tasks())
+            self.dropped[j] = core.items[j]
+            core.drop_item(j)
+        return bool(expired)

@@ -1,16 +1,16 @@
-"""Who a robot believes alive, sans-IO: its peers' states counted and missed, second-hand
-evidence of life, silence and the transport's token verdicts. `SwarmMember` (member.py)
-holds the state these methods read; declaring a death is the member's (it re-auctions)."""
+"""Who a robot believes alive, sans-IO: its peers and their incarnations, their states counted
+and missed, second-hand evidence of life, silence and the transport's token verdicts.
+Declaring a death is the member's (it re-auctions what the dead held); this object only says
+who is silent and what a token verdict is."""
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from enum import StrEnum
 
 import numpy as np
 
-from gcbha.scenarios.model import Agent
-
-from .core import AuctionCore, ConsensusState
+from .core import ConsensusState
 from .swarm_config import LOSS_TO_RELAY, SwarmConfig
 
 
@@ -29,19 +29,60 @@ class Peer:
         return {} if self.state is None else self.state.named
 
 
-class Liveness:
-    """The member's evidence of life (mixed into `SwarmMember`, whose fields these are)."""
+class Verdict(StrEnum):
+    """What a robot can tell of a member whose liveliness token went (`token_verdict`)."""
 
+    MOOT = "moot"  # another incarnation by now, or already declared dead
+    ALIVE = "alive"  # heard since, directly or second-hand
+    DEAD = "dead"  # at least half of the other live members heard since, and not it
+    UNKNOWN = "unknown"  # too few heard: this robot may be the one cut off
+
+
+class Hearing(StrEnum):
+    """What a state from a member's incarnation means to its receiver (`Liveness.hear`)."""
+
+    OLD = "old"  # an older incarnation than one already heard: ignored
+    SAME = "same"  # the incarnation already known
+    NEW = "new"  # first heard of
+    RESTARTED = "restarted"  # a newer incarnation: what the old one held is released
+
+
+@dataclass
+class Liveness:
+    """The evidence of life of robot `me` about the fleet `members` (ids, in fleet order)."""
+
+    me: int
+    members: list[int]
     config: SwarmConfig
-    roster: list[Agent]
-    core: AuctionCore
-    peers: dict[int, Peer]
-    dead: dict[int, int]  # member -> incarnation declared dead
-    seen: np.ndarray  # per fleet position: heard of, second-hand
-    started: float
-    state_seq: dict[tuple[int, int], int]
-    states_heard: int
-    states_missed: int
+    started: float = 0.0
+    peers: dict[int, Peer] = field(default_factory=dict)
+    dead: dict[int, int] = field(default_factory=dict)  # member -> incarnation declared dead
+    seen: np.ndarray = field(init=False)  # per fleet position: heard of, second-hand
+    # peers number their states (the envelope's `seq`): the newest seen per (peer,
+    # incarnation), and how many states arrived and how many never did
+    state_seq: dict[tuple[int, int], int] = field(default_factory=dict)
+    states_heard: int = 0
+    states_missed: int = 0
+
+    def __post_init__(self) -> None:
+        self.seen = np.full(len(self.members), -math.inf)
+        self.pos = {m: n for n, m in enumerate(self.members)}
+
+    def hear(self, src: int, inc: int, now: float) -> tuple[Hearing, Peer | None]:
+        """A state of `src`'s incarnation `inc` arrived at `now`: its peer record, heard now
+        (None for an older incarnation). A member declared dead and heard again is alive: it
+        restarted, or it was only unreachable (then what it held was re-auctioned, and
+        duplicates may follow: agents/doubles.py)."""
+        peer = self.peers.get(src)
+        if peer is not None and inc < peer.inc:
+            return Hearing.OLD, None
+        self.dead.pop(src, None)
+        hearing = Hearing.SAME
+        if peer is None or inc > peer.inc:
+            hearing = Hearing.NEW if peer is None else Hearing.RESTARTED
+            peer = self.peers[src] = Peer(inc, now)
+        peer.heard = now
+        return hearing, peer
 
     def count_state(self, src: int, inc: int, seq: int) -> None:
         """A state numbered `seq` came from `src`: count the ones skipped as missing (one
@@ -66,45 +107,49 @@ class Liveness:
         relay = self.config.relay
         return relay == "on" or (relay == "auto" and self.loss() > LOSS_TO_RELAY)
 
-    def _gossip(self, stamps: np.ndarray, now: float) -> None:
+    def gossip(self, stamps: np.ndarray, now: float) -> None:
         """Second-hand evidence of life: a peer's stamp for `m` is when it, or someone it
         heard from, last heard `m`. Declaring a member dead needs silence on every path,
-        not on one lossy link (30 % loss made direct-only detection declare live robots
-        dead every few time units). Dead members come back only by being heard directly:
-        `_detect_dead` reads this for live members alone."""
+        not on one lossy link (direct-only detection on a lossy link declares live robots
+        dead). Dead members come back only by being heard directly: `silent` reads this for
+        live members alone."""
         np.maximum(self.seen, np.minimum(stamps, now), out=self.seen)
 
     def heard_of(self, member: int) -> float:
         """When some peer last said it had heard `member` (-inf: never)."""
-        return float(self.seen[self.core.pos[member]])
+        return float(self.seen[self.pos[member]])
 
-    def _detect_dead(self, now: float) -> None:
+    def alive(self) -> list[int]:
+        """The other members not declared dead."""
+        return [m for m in self.members if m != self.me and m not in self.dead]
+
+    def silent(self, now: float) -> list[tuple[int, int]]:
+        """(member, incarnation) of the live members silent for dead-after on every path."""
         limit = self.config.dead_after
-        # only members nobody has said they heard lately can be dead: numpy finds those
+        out = []
+        # only members nobody has said they heard lately can be silent: numpy finds those
         # few, then the direct link decides (this runs at every step of every robot)
         for n in np.flatnonzero(now - self.seen > limit).tolist():
-            m = self.roster[n].id
-            if m == self.id or m in self.dead:
+            m = self.members[n]
+            if m == self.me or m in self.dead:
                 continue
             peer = self.peers.get(m)
-            heard = max(peer.heard if peer is not None else self.started,
-                        self.heard_of(m))
+            heard = max(peer.heard if peer is not None else self.started, self.heard_of(m))
             if now - heard > limit:
-                self.declare_dead(m, peer.inc if peer is not None else 0, now)
+                out.append((m, peer.inc if peer is not None else 0))
+        return out
 
-    def token_verdict(self, rid: int, inc: int, lost_at: float) -> str:
+    def token_verdict(self, rid: int, inc: int, lost_at: float) -> Verdict:
         """What this robot can tell of robot `rid` (incarnation `inc`), whose liveliness token
-        went at `lost_at`: "moot" (another incarnation by now, or already declared dead),
-        "alive" (heard since, directly or second-hand), "dead" (at least half of the other
-        live members heard since, and not it), or "unknown" (too few heard: this robot may be
-        the one cut off, and only dead-after of silence counts: consistency first)."""
+        went at `lost_at` (`Verdict`); on `UNKNOWN`, only dead-after of silence counts
+        (consistency first)."""
         peer = self.peers.get(rid)
         if peer is None or peer.inc != inc or rid in self.dead:
-            return "moot"
+            return Verdict.MOOT
         if peer.heard > lost_at or self.heard_of(rid) > lost_at:
-            return "alive"
-        others = [m for m in self.alive(lost_at) if m != rid]
+            return Verdict.ALIVE
+        others = [m for m in self.alive() if m != rid]
         heard = sum(1 for m in others if m in self.peers and self.peers[m].heard > lost_at)
         if not others or 2 * heard < len(others):
-            return "unknown"
-        return "dead"
+            return Verdict.UNKNOWN
+        return Verdict.DEAD

@@ -1,8 +1,9 @@
 """The swarm protocol of one robot, sans-IO: settling without a coordinator, final tasks,
-dead members and incarnations (ARCHITECTURE.md, "The robot").
+dead members and incarnations (ARCHITECTURE.md, "Sans-IO cores, thin shells").
 
-`SwarmMember` wraps the auction core. The asyncio actor feeds it messages and the time and
-carries out what `step(now)` returns; nothing here knows about asyncio or a transport.
+`SwarmMember` wraps the auction core and composes the robot's liveness, items and doubles.
+The asyncio actor feeds it messages and the time and carries out what `step(now)` and
+`speak(now)` return; nothing here knows about asyncio or a transport.
 """
 from __future__ import annotations
 
@@ -13,29 +14,31 @@ import numpy as np
 
 from gcbha.planner.distance import Estimator
 from gcbha.scenarios.model import Agent, Task
+from gcbha.transport.messages import Message
 
 from .core import AuctionCore, Change, ConsensusState
 from .doubles import Doubles
 from .items import Items, Reach
-from .liveness import Liveness, Peer
+from .liveness import Hearing, Liveness, Peer, Verdict
+from .member_effects import Commit, Received, Speak, Step
+from .protocol import STAMP, message_state, state_body
 from .score import Scorer, Stop
+from .settling import Settling
 from .swarm_config import RELAY_MODES, SETTLE_MODES, SwarmConfig
 from .table import NONE
-from .tasks import RoutePoint, timed, unpack_and_sort
+from .tasks import timed, unpack_and_sort
 
 BIDDING, EXECUTING = "bidding", "executing"
 
 
 @dataclass
-class Commit:
-    """Step output: this robot committed to these items; serve them along `route`."""
+class SwarmMember:
+    """One robot's side of the swarm protocol around its auction core: its evidence of life
+    (`liveness`), what it auctions (`items`), the pieces it committed and the doubles among
+    them (`doubles`), and when to commit, speak and step. Inputs are the `on_*` methods and
+    the drive's reports (`reached`, `trip_done`, `expect`, `hand_back`); outputs are what
+    `step`, `speak` and `message` return."""
 
-    items: list[int]
-    route: list[RoutePoint]
-
-
-@dataclass
-class SwarmMember(Liveness, Items, Doubles):
     agent: Agent
     roster: list[Agent]  # the fleet, known to every robot (decomposition needs capacities)
     distance: Estimator
@@ -46,38 +49,18 @@ class SwarmMember(Liveness, Items, Doubles):
     groupings: dict | None = None  # Alg. 3 results, shared by the robots of one process
     reach: Reach | None = None  # items whose points this footprint cannot reach are not bid on
     core: AuctionCore = field(init=False)
-    peers: dict[int, Peer] = field(default_factory=dict)
-    dead: dict[int, int] = field(default_factory=dict)  # member -> incarnation declared dead
-    seen: np.ndarray = field(init=False)  # per fleet position: heard of, second-hand
+    liveness: Liveness = field(init=False)
+    items: Items = field(init=False)
+    doubles: Doubles = field(init=False)
+    settling: Settling = field(init=False)
     delivered: dict[int, int] = field(default_factory=dict)  # real task -> deliverer
-    tasks: dict[int, Task] = field(default_factory=dict)  # real tasks known
-    announced: set[int] = field(default_factory=set)  # ids of the announced orders
-    split: set[int] = field(default_factory=set)  # unwon groups auctioned member by member
-    handed: set[int] = field(default_factory=set)  # items of pieces handed back (`hand_back`)
-    split_groups: dict[int, Task] = field(default_factory=dict)  # the groups in `split`
-    mine: set[int] = field(default_factory=set)  # committed pieces still to deliver
-    carrying: set[int] = field(default_factory=set)  # picked up, not delivered (`reached`)
-    yielded: set[int] = field(default_factory=set)  # given up to another holder (doubles.py)
-    _to_yield: list[int] = field(default_factory=list)
-    _holders: dict[int, set[tuple[int, int]]] = field(default_factory=dict)
-    _indexed: set[tuple[int, int]] = field(default_factory=set)
-    _indexed_at: int = -1
     status: str = BIDDING
-    last_change: float = 0.0
-    dirty: bool = True  # the state has changed since it was last sent
-    to_relay: bool = False  # adopted news to relay (`relaying`), sent at most every relay gap
-    rebuild: bool = True  # the view has changed since the bundle was last built
-    # peers number their states (the envelope's `seq`): the newest seen per (peer,
-    # incarnation), and how many states arrived and how many never did
-    state_seq: dict[tuple[int, int], int] = field(default_factory=dict)
-    states_heard: int = 0
-    states_missed: int = 0
-    # items that expired while this robot held the winning bid (never settled in time):
-    # item -> its real tasks' ids
-    expired_held: dict[int, tuple[int, ...]] = field(default_factory=dict)
-    dropped: dict[int, Task] = field(default_factory=dict)  # items that expired unsettled
-    # the bundle as last seen by `_bundle_settled`: ((item, bid), since when) per position
-    _bundle_since: list[tuple[tuple, float]] = field(default_factory=list)
+    _last_change: float = 0.0  # when the view last changed (the quiet period's start)
+    _dirty: bool = True  # the state has changed since it was last sent
+    _to_relay: bool = False  # adopted news to relay (`relaying`), sent at most every relay gap
+    _rebuild: bool = True  # the view has changed since the bundle was last built
+    _last_sent: float = -math.inf
+    _last_body: dict[int, tuple] = field(default_factory=dict)  # per sender, to spot repeats
 
     def __post_init__(self) -> None:
         c = self.config
@@ -89,56 +72,93 @@ class SwarmMember(Liveness, Items, Doubles):
             self.home = self.agent.pos
         if self.home != self.agent.pos:
             self.status = EXECUTING  # the actor takes it home before it bids
+        fleet = [a.id for a in self.roster]
         self.core = AuctionCore(self.agent, Scorer(self.agent, self.distance, c.lam, c.bid_rule),
                                 Stop(self.agent.pos, self.started), capacity=c.capacity,
-                                fleet=[a.id for a in self.roster], trips=c.trips,
-                                reach=self.reach)
-        self.seen = np.full(len(self.roster), -math.inf)
-        self.last_change = self.started
+                                fleet=fleet, trips=c.trips, reach=self.reach)
+        self.liveness = Liveness(self.agent.id, fleet, c, self.started)
+        self.items = Items(self.core, c, self.roster, self.distance, self.groupings, self.reach)
+        self.doubles = Doubles(self.agent.id, self.core, self.items.item, self.liveness.peers)
+        self.settling = Settling(self.core, self.liveness, c.quiet)
+        self._last_change = self.started
 
     @property
     def id(self) -> int:
         return self.agent.id
 
     # --- inputs -----------------------------------------------------------------------------
+    def on_tasks(self, tasks: list[Task], now: float) -> None:
+        """An announcement batch (orders re-announced are ignored)."""
+        if self.items.on_tasks(tasks):
+            self._changed(now)
+
+    def on_state_message(self, msg: Message, now: float) -> Received:
+        """A peer's state message (fresh: the shell checked it): counted, then merged unless
+        it repeats what was merged from that peer, as a heartbeat does."""
+        b = msg.body
+        if len(b["stamps"]) != STAMP.itemsize * len(self.roster) \
+                or msg.src not in self.core.pos:
+            return Received.FOREIGN
+        self.liveness.count_state(msg.src, msg.inc, msg.seq)
+        key = (msg.inc, b["bids"], b["committed"], b["delivered"], b["split"], b["handed"],
+               b["relayed"], b["carrying"])
+        if self._last_body.get(msg.src) == key and self._on_repeat(
+                msg.src, msg.inc, now, np.frombuffer(b["stamps"], dtype=STAMP)):
+            return Received.REPEAT
+        self._last_body[msg.src] = key
+        self.on_state(msg.src, msg.inc, message_state(msg), b["delivered"], now, b["split"],
+                      b["handed"], b["relayed"], b["carrying"])
+        return Received.MERGED
+
     def on_state(self, src: int, inc: int, state: ConsensusState, delivered: list[int],
                  now: float, split: list[int] = (), handed: list[int] = (),
                  relayed: list[tuple[int, int]] = (), carrying: list[int] = ()) -> None:
-        peer = self.peers.get(src)
-        if peer is not None and inc < peer.inc:
-            return  # an older incarnation: ignored
-        if src in self.dead:  # heard again: restarted, or it was only unreachable (then
-            del self.dead[src]  # what it held was re-auctioned: duplicates may follow)
-        if peer is None or inc > peer.inc:
-            if peer is not None:  # restarted: what the old incarnation held is released
-                self._forget(src)
-            peer = self.peers[src] = Peer(inc, now)
-        peer.heard = now
+        """A peer's state, merged by Table I after what it says of deliveries, split groups
+        and pieces handed back."""
+        hearing, peer = self.liveness.hear(src, inc, now)
+        if peer is None:
+            return
+        if hearing is Hearing.RESTARTED:  # what the old incarnation held is released
+            self._forget(src)
         peer.carrying = frozenset(carrying)
-        self._gossip(state.stamps, now)
+        self.liveness.gossip(state.stamps, now)
         for t in delivered:
             self._credit(t, src, now)
         for t, a in relayed:
             self._credit(t, a, now)
-        news = [j for j in split if j in self.core.items and j not in self.core.final]
+        news = self.items.split_news(split)
         if news:  # (before merging: the state may bid on their members)
             self._split(news, now)
-        self._auction_handed(handed, now)
+        if self.items.auction_handed(handed, self.delivered):
+            self._changed(now)
         if state.same_bids(peer.state) and state.final == peer.final and self._merged(peer):
             self.core.stamp(src, now)  # a heartbeat repeating what was already merged
             return
         peer.state, peer.final, peer.processed = state, state.final, now
-        if self.dead:
+        if self.liveness.dead:
             state = self._without_dead(state)
         change = self.core.receive(state, now)
         if change:
             self._changed(now, announce=bool(change & Change.OWN))
-            self.to_relay |= not change & Change.OWN and self.relaying()
+            self._to_relay |= not change & Change.OWN and self.liveness.relaying()
+
+    def _on_repeat(self, src: int, inc: int, now: float, stamps: np.ndarray) -> bool:
+        """A state identical to the last one `src` sent: only the heartbeat (and what it says
+        of who is alive) counts, unless this robot's own view changed since it merged that
+        state (then False: merge it)."""
+        peer = self.liveness.peers.get(src)
+        if peer is None or peer.inc != inc or src in self.liveness.dead \
+                or not self._merged(peer):
+            return False
+        peer.heard = now
+        self.core.stamp(src, now)
+        self.liveness.gossip(stamps, now)
+        return True
 
     def _without_dead(self, state: ConsensusState) -> ConsensusState:
         """What a peer still credits to a member this robot declared dead is not taken back
         (the peer has not noticed yet); delivered tasks stay with their deliverer."""
-        dead = self.dead
+        dead = self.liveness.dead
         kept = self._delivered_items()
         stamps = state.stamps.copy()
         stamps[[self.core.pos[m] for m in dead if m in self.core.pos]] = -math.inf
@@ -151,21 +171,8 @@ class SwarmMember(Liveness, Items, Doubles):
             np.where(gone, 0.0, state.bid), stamps,
             {j: w for j, w in state.final.items() if w not in dead or j in kept})
 
-    def _known_items(self):
-        """(id, item) of every item this robot heard of, those that expired unsettled too,
-        and the final ones it knows only from another robot's final (a partition's other
-        side committed a piece of a group this side committed whole)."""
-        core = self.core
-        for items in (core.items, self.dropped):
-            yield from items.items()
-        for j in core.final:
-            if j not in core.items and j not in self.dropped:
-                item = self.item(j)
-                if item is not None:
-                    yield j, item
-
     def _delivered_items(self) -> set[int]:
-        return {j for j, item in self._known_items()
+        return {j for j, item in self.items.known()
                 if all(t.id in self.delivered for t in item.real_tasks())}
 
     def _credit(self, task_id: int, agent: int, now: float) -> None:
@@ -177,8 +184,8 @@ class SwarmMember(Liveness, Items, Doubles):
             return
         self.delivered[task_id] = agent
         if agent == self.id:
-            self.mine.discard(task_id)
-        for j, item in self._known_items():
+            self.doubles.mine.discard(task_id)
+        for j, item in self.items.known():
             real = item.real_tasks()
             if self.core.final.get(j) != agent and any(t.id == task_id for t in real) \
                     and all(self.delivered.get(t.id) == agent for t in real):
@@ -188,30 +195,28 @@ class SwarmMember(Liveness, Items, Doubles):
     def _merged(self, peer: Peer) -> bool:
         """What `peer` last said was merged into the view as it still is (the view has not
         changed since, nor waits for a rebuild): the same state again changes nothing."""
-        return not self.rebuild and self.last_change <= peer.processed
-
-    def on_repeat(self, src: int, inc: int, now: float, stamps: np.ndarray) -> bool:
-        """A state identical to the last one `src` sent: only the heartbeat (and what it says
-        of who is alive) counts, unless this robot's own view changed since it merged that
-        state (then False: merge it)."""
-        peer = self.peers.get(src)
-        if peer is None or peer.inc != inc or src in self.dead or not self._merged(peer):
-            return False
-        peer.heard = now
-        self.core.stamp(src, now)
-        self._gossip(stamps, now)
-        return True
+        return not self._rebuild and self._last_change <= peer.processed
 
     def on_delivered(self, task_id: int, agent_id: int, now: float) -> None:
+        """A delivery report (its deliverer's own)."""
         self._credit(task_id, agent_id, now)
+
+    def wants_step(self) -> bool:
+        """Whether the view changed since the last step or the state waits to be sent: the
+        shell steps at once rather than at the next heartbeat."""
+        return self._rebuild or self._dirty
+
+    def speak_soon(self) -> None:
+        """Send the state at the next step (a peer rejoined: it catches up at once)."""
+        self._dirty = True
 
     def reached(self, task_id: int, kind: str, now: float) -> None:
         """This robot reached a point of its route: a pickup puts the piece in its hands
         (its states say so, `doubles.py`), a delivery takes it out and credits it."""
         if kind == "pickup":
-            self.carrying.add(task_id)
+            self.doubles.carrying.add(task_id)
         elif kind == "delivery":
-            self.carrying.discard(task_id)
+            self.doubles.carrying.discard(task_id)
             self._credit(task_id, self.id, now)
 
     def trip_done(self, pos: tuple[int, int], now: float) -> None:
@@ -238,84 +243,93 @@ class SwarmMember(Liveness, Items, Doubles):
             core.release()
             self._changed(now)
         else:
-            self.rebuild = True
+            self._rebuild = True
+
+    def hand_back(self, late: list[Task], now: float) -> None:
+        """Pieces of its committed route this robot would deliver after their deadline (by
+        its planner's real paths) go back to the auction while another robot can still make
+        them, each as a new item; it never bids on them itself. Its states list them, so
+        that every robot auctions them too."""
+        for piece in late:
+            self.doubles.mine.discard(piece.id)
+        if self.items.auction_handed(self.items.handed_ids(late, self.id), self.delivered):
+            self._changed(now)
+
+    def declare_dead(self, member: int, inc: int, now: float) -> None:
+        """`member` (incarnation `inc`) is dead: what it held is released and re-auctioned.
+        Silence (`step`) or a transport's membership watch (a withdrawn liveliness token)
+        decides it."""
+        self.liveness.dead[member] = inc
+        self._forget(member)
+        self._changed(now)
+
+    def token_verdict(self, rid: int, inc: int, lost_at: float) -> Verdict:
+        return self.liveness.token_verdict(rid, inc, lost_at)
+
+    def _forget(self, member: int) -> None:
+        self.core.forget(member, self._delivered_items())
 
     # --- decisions --------------------------------------------------------------------------
-    def alive(self, now: float) -> list[int]:
-        return [a.id for a in self.roster if a.id != self.id and a.id not in self.dead]
+    def alive(self) -> list[int]:
+        return self.liveness.alive()
 
-    def step(self, now: float) -> Commit | None:
+    def step(self, now: float) -> Step:
         """Detect dead members, give up pieces another robot keeps, bid, and commit when
         the swarm has settled."""
-        self._detect_dead(now)
-        self._check_doubles()
-        rebuild, self.rebuild = self.rebuild, False
+        for member, inc in self.liveness.silent(now):
+            self.declare_dead(member, inc, now)
+        give_up = self.doubles.give_ups(self.delivered)
+        rebuild, self._rebuild = self._rebuild, False
         if self.status == BIDDING or self.config.trips == "multi":
-            if self._drop_expired(now):
+            if self.items.drop_expired(now, self.id):
                 self._changed(now)
-                self.rebuild = rebuild = True
+                self._rebuild = rebuild = True
             if rebuild:  # only a changed view can change the bundle
                 if self.core.build_bundle(now):
                     self._changed(now)
-                    self.rebuild = False
-            unwon = self._unwon_groups()
+                    self._rebuild = False
+            unwon = self.items.unwon_groups()
             if unwon and self.view_settled(now):  # (what the swarm as a whole left unwon)
                 self._split(unwon, now)
-                return None
+                return Step(None, give_up)
             settled = self.settled(now) if self.core.bundle else 0
             if settled:
-                return self._commit(now, settled)
-        return None
+                return Step(self._commit(now, settled), give_up)
+        return Step(None, give_up)
+
+    def speak(self, now: float) -> Speak:
+        """Whether the state goes out now: on change, when adopted news is due to be relayed
+        (at most every relay gap), or as the heartbeat, which slows to a third of dead-after
+        once nothing has changed for twice the quiet period (a settled robot only needs to
+        show it is alive); and when to step again absent news."""
+        cfg = self.config
+        period = cfg.rebroadcast
+        calm = now - self._last_change > 2 * cfg.quiet
+        beat = max(period, cfg.dead_after / 3) if calm else period
+        relay = self._to_relay and now - self._last_sent >= cfg.relay_gap
+        send = self._dirty or relay or now - self._last_sent >= beat
+        if send:
+            self._dirty = self._to_relay = False
+            self._last_sent = now
+        wake_by = now + period
+        if self._to_relay:  # (wake when the relay is due)
+            wake_by = min(wake_by, self._last_sent + cfg.relay_gap)
+        return Speak(send, wake_by)
 
     def settled(self, now: float) -> int:
         """How many items at the head of its bundle this robot may commit now
         (`SwarmConfig.settle`): the whole bundle once the view has settled, or the head that
         has settled on its own."""
         if self.config.settle == "bundle":
-            return self._bundle_settled(now)
+            return self.settling.head(now)
         return len(self.core.bundle) if self.view_settled(now) else 0
 
     def view_settled(self, now: float) -> bool:
-        """Own view unchanged for the quiet period, and every member believed alive has
-        most recently said the same winners."""
-        if now - self.last_change < self.config.quiet:
-            return False
-        mine, items = self.core.z, self.core.items
-        for m in self.alive(now):
-            peer = self.peers.get(m)
-            if peer is None:
-                return False
-            if peer.winners != mine and {j: w for j, w in peer.winners.items()
-                                         if j in items} != mine:
-                return False  # (a peer that has not dropped an expired item yet agrees)
-        return True
+        return self.settling.view(now, self._last_change)
 
-    def _bundle_settled(self, now: float) -> int:
-        """The longest head of the bundle whose items and bids have been unchanged for the
-        quiet period, and which every member believed alive has most recently named this
-        robot the winner of. A head, not the whole bundle: while orders keep arriving the
-        tail keeps moving (on a lossy link it never stood still for the quiet period, and
-        nothing was committed), and an item's bid depends only on the items won before it."""
-        core, since = self.core, self._bundle_since
-        same = 0
-        for n, j in enumerate(core.bundle):
-            if n >= len(since) or since[n][0] != (j, core.bids.get(j)):
-                break
-            same = n + 1
-        since[same:] = [((j, core.bids.get(j)), now) for j in core.bundle[same:]]
-        head = 0
-        while head < len(since) and now - since[head][1] >= self.config.quiet:
-            head += 1
-        me = self.id
-        for m in self.alive(now):
-            if not head:
-                break
-            peer = self.peers.get(m)
-            if peer is None:
-                return 0
-            named = peer.winners
-            head = next((n for n in range(head) if named.get(core.bundle[n]) != me), head)
-        return head
+    def _split(self, groups: list[int], now: float) -> None:
+        self.items.split_groups_up(groups)
+        self._changed(now)
 
     def _commit(self, now: float, head: int) -> Commit:
         """Commit the bundle's first `head` items; the rest go back to the auction (their
@@ -332,7 +346,7 @@ class SwarmMember(Liveness, Items, Doubles):
                                          self.config.capacity)
         self.status = EXECUTING
         self._changed(now)
-        self.mine.update(p.task.id for p in route)
+        self.doubles.mine.update(p.task.id for p in route)
         return Commit(items, route)
 
     def _commit_route(self, now: float) -> Commit:
@@ -350,39 +364,15 @@ class SwarmMember(Liveness, Items, Doubles):
             core.start = Stop(route[-1].pos, route[-1].eta)
         self.status = EXECUTING
         self._changed(now)
-        self.mine.update(p.task.id for p in route)
+        self.doubles.mine.update(p.task.id for p in route)
         return Commit(items, route)
-
-    def declare_dead(self, member: int, inc: int, now: float) -> None:
-        """`member` (incarnation `inc`) is dead: what it held is released and re-auctioned.
-        Silence (`step`) or a transport's membership watch (a withdrawn liveliness token)
-        decides it."""
-        self.dead[member] = inc
-        self._forget(member)
-        self._changed(now)
-
-    def _forget(self, member: int) -> None:
-        self.core.forget(member, self._delivered_items())
-
-    def _drop_expired(self, now: float) -> bool:
-        """Tasks nobody can deliver in time any more leave the auction (reported missed),
-        at every robot, the one holding the bid included: if the winner kept an item the
-        others had dropped, their views would never agree again and nobody would commit."""
-        expired = [j for j, item in self.core.items.items()
-                   if item.t_end < now and j not in self.core.final]
-        for j in expired:
-            if self.core.bids.get(j, (None,))[0] == self.id:
-                self.expired_held[j] = tuple(t.id for t in self.core.items[j].real_tasks())
-            self.dropped[j] = self.core.items[j]
-            self.core.drop_item(j)
-        return bool(expired)
 
     def _changed(self, now: float, announce: bool = True) -> None:
         """The view changed: rebuild the bundle, restart the quiet period, and (`announce`)
         send the state at once rather than with the next heartbeat."""
-        self.last_change = now
-        self.dirty |= announce
-        self.rebuild = True
+        self._last_change = now
+        self._dirty |= announce
+        self._rebuild = True
 
     # --- outputs ----------------------------------------------------------------------------
     def state(self) -> ConsensusState:
@@ -404,7 +394,15 @@ class SwarmMember(Liveness, Items, Doubles):
 
     def relayed(self) -> list[tuple[int, int]]:
         """Deliveries of members this robot believes dead, which nobody else repeats."""
-        return [(t, a) for t, a in self.delivered.items() if a in self.dead]
+        dead = self.liveness.dead
+        return [(t, a) for t, a in self.delivered.items() if a in dead]
 
     def believed_dead(self) -> list[tuple[int, int]]:
-        return sorted(self.dead.items())
+        return sorted(self.liveness.dead.items())
+
+    def message(self) -> dict:
+        """The body of this robot's state message (`protocol.State`)."""
+        items = self.items
+        return state_body(self.state(), self.deliveries(), self.believed_dead(), self.status,
+                          sorted(items.split), sorted(items.handed), self.relayed(),
+                          self.doubles.carrying)

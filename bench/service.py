@@ -101,7 +101,7 @@ def causes(facts, extra, report) -> dict:
     held: set[int] = set()
     for slot in extra["slots"].values():
         for actor in (*slot.history, slot.actor):
-            held.update(t for ids in getattr(actor.member, "expired_held", {}).values()
+            held.update(t for ids in actor.member.items.expired_held.values()
                         for t in ids)
     out: Counter = Counter()
     for j, t in pieces.items():

@@ -13,8 +13,6 @@ import asyncio
 import logging
 import math
 
-import numpy as np
-
 from gcbha.planner.distance import Estimator
 from gcbha.transport.base import Transport, TransportError
 from gcbha.transport.freshness import Freshness
@@ -26,9 +24,9 @@ from gcbha.agents.drive_effects import (Acknowledge, Arrive, AskAhead, AwaitAhea
                                         HandBack, NoPath, PathArrived, Planned, Reached,
                                         RequestPath, Sleep, StartTrip, StopNow, TripDone)
 from gcbha.agents.executed import Executed
-from gcbha.agents.member import EXECUTING, Commit, SwarmMember
-from gcbha.agents.protocol import (LAUNCHER, PLANNER, STAMP, message_state, state_body,
-                                   task_from_body)
+from gcbha.agents.member import EXECUTING, SwarmMember
+from gcbha.agents.member_effects import Commit, Received
+from gcbha.agents.protocol import LAUNCHER, PLANNER, task_from_body
 from gcbha.agents.tasks import RoutePoint
 from gcbha.agents.trip import Cell, Move
 
@@ -66,7 +64,6 @@ class RobotActor:
                                 self.executed, time_unit, plan_timeout,
                                 member.config.rebroadcast, on_reply=self._replied)
         self._wake = asyncio.Event()
-        self._last: dict[int, tuple] = {}  # last state body per sender, to spot repeats
         self._t0 = 0.0
         self._tasks: list[asyncio.Task] = []  # drives and paths asked ahead (cancelled at the end)
         self._driving: asyncio.Task | None = None  # the drive under way, or the last one
@@ -100,24 +97,15 @@ class RobotActor:
         now = self.now()
         m = self.member
         if msg.type == "tasks" and msg.src == LAUNCHER:  # re-announced: convert only news
-            fresh = [t for t in msg.body["tasks"] if t["id"] not in m.announced]
+            fresh = [t for t in msg.body["tasks"] if t["id"] not in m.items.announced]
             if fresh:
                 m.on_tasks([task_from_body(t) for t in fresh], now)
         elif msg.type == "state" and isinstance(msg.src, int) and msg.src != m.id:
-            b = msg.body
-            if len(b["stamps"]) != STAMP.itemsize * len(m.roster) \
-                    or msg.src not in m.core.pos:
+            received = m.on_state_message(msg, now)
+            if received is Received.FOREIGN:
                 self.transport.stats.dropped_malformed += 1  # not of this fleet
-                return
-            m.count_state(msg.src, msg.inc, msg.seq)
-            key = (msg.inc, b["bids"], b["committed"], b["delivered"], b["split"], b["handed"],
-                   b["relayed"], b["carrying"])
-            if self._last.get(msg.src) == key and m.on_repeat(
-                    msg.src, msg.inc, now, np.frombuffer(b["stamps"], dtype=STAMP)):
-                return  # a heartbeat: nothing to merge (and no need to build its state)
-            self._last[msg.src] = key
-            m.on_state(msg.src, msg.inc, message_state(msg), b["delivered"], now, b["split"],
-                       b["handed"], b["relayed"], b["carrying"])
+            if received is not Received.MERGED:
+                return  # (a heartbeat: nothing to act on)
         elif msg.type == "delivery" and msg.src == msg.body["agent"]:  # only its own
             m.on_delivered(msg.body["task"], msg.body["agent"], now)
         elif msg.type == "replan" and msg.src == PLANNER:
@@ -127,7 +115,7 @@ class RobotActor:
                 for effect in self.drive.replan(max(noticed), dict(msg.body["due"]).get(m.id),
                                                 now):
                     self._apply(effect)
-        if m.rebuild or m.dirty:  # wake the loop only for what it must act on at once
+        if m.wants_step():  # wake the loop only for what it must act on at once
             self._wake.set()
 
     # --- main loop --------------------------------------------------------------------------
@@ -136,8 +124,7 @@ class RobotActor:
         self._t0 = t0
         for topic in ("tasks", "state", "delivery", "replan"):
             self._subs.append(self.transport.subscribe_messages(topic, self._on_message))
-        period = self.member.config.rebroadcast
-        last_sent = -float("inf")
+        send_gap = self.member.config.send_gap
         if self.member.status == EXECUTING:  # it starts off its home: go there first
             self._drive_task([])
         try:
@@ -146,32 +133,23 @@ class RobotActor:
                 if d is not None and d.done() and not d.cancelled() and d.exception():
                     raise d.exception()  # (the drive failed: `_drive_task`)
                 now = self.now()
-                commit = self.member.step(now)
-                if commit is not None:
-                    self._commit(commit, now)
-                self._give_up(self.member.take_yields(), now)
-                # a settled robot only needs to show it is alive: heartbeats slow down to a
-                # third of dead-after once nothing has changed for a while
-                cfg = self.member.config
-                calm = now - self.member.last_change > 2 * cfg.quiet
-                beat = max(period, cfg.dead_after / 3) if calm else period
-                relay = self.member.to_relay and now - last_sent >= cfg.relay_gap
-                if self.member.dirty or relay or now - last_sent >= beat:
-                    self.member.dirty = self.member.to_relay = False
-                    last_sent = now
+                step = self.member.step(now)
+                if step.commit is not None:
+                    self._commit(step.commit, now)
+                self._give_up(step.give_up, now)
+                speak = self.member.speak(now)
+                if speak.send:
                     await self._publish_state(now)
                     await self._repeat_reports(now)
                 # what arrives within the next `send_gap` is merged into one step and at most
-                # one send: answering every delayed arrival at once made a message storm
+                # one send: answering every delayed arrival at once makes a message storm
                 self._wake.clear()
-                await asyncio.sleep(cfg.send_gap * self.time_unit)
+                await asyncio.sleep(send_gap * self.time_unit)
                 if not self._wake.is_set():
                     # (asyncio.timeout, not wait_for: Python 3.11's wait_for returns instead
                     # of raising when the task is cancelled just as the event is set, and a
-                    # robot that missed its cancellation ran on and hung the swarm's end)
-                    wait = period - cfg.send_gap
-                    if self.member.to_relay:  # (wake when the relay is due)
-                        wait = min(wait, last_sent + cfg.relay_gap - now - cfg.send_gap)
+                    # robot that missed its cancellation would run on and hang the swarm's end)
+                    wait = speak.wake_by - now - send_gap
                     try:
                         async with asyncio.timeout(max(0.0, wait) * self.time_unit):
                             await self._wake.wait()
@@ -208,13 +186,11 @@ class RobotActor:
             log.debug("robot %s: delivery report not sent: %s", self.member.id, exc)
 
     async def _publish_state(self, now: float) -> None:
-        m = self.member
-        body = state_body(m.state(), m.deliveries(), m.believed_dead(), m.status,
-                          sorted(m.split), sorted(m.handed), m.relayed(), m.carrying)
         try:
-            await self.transport.publish("state", self.sender.encode("state", body, now))
+            await self.transport.publish("state", self.sender.encode(
+                "state", self.member.message(), now))
         except TransportError as exc:
-            log.debug("robot %s: state not sent: %s", m.id, exc)
+            log.debug("robot %s: state not sent: %s", self.member.id, exc)
 
     # --- execution (the rules: gcbha.agents.drive) -----------------------------------------
     def _commit(self, commit: Commit, now: float) -> None:

@@ -217,7 +217,7 @@ class TokenWatch:
             if r.actor is None or r.spec.id == rid:
                 continue
             member, tu = r.actor.member, r.actor.time_unit
-            peer = member.peers.get(rid)
+            peer = member.liveness.peers.get(rid)
             if peer is None or peer.inc != inc:
                 continue
             now = r.actor.now()
@@ -238,7 +238,7 @@ class TokenWatch:
         so that it catches up at once instead of holding everyone's commitments back."""
         for r in self.robots:
             if r.actor is not None and r.spec.id != rid:
-                r.actor.member.dirty = True
+                r.actor.member.speak_soon()
 
     def _later(self, delay: float, fn: Callable[..., None], *args: Any) -> None:
         timer: asyncio.TimerHandle

@@ -38,7 +38,7 @@ def test_robots_that_heard_orders_in_other_batches_hold_the_same_items():
     two.on_tasks(tasks, 0.0)
     for t in reversed(tasks):
         three.on_tasks([t], 0.0)
-    assert set(one.tasks) == set(two.tasks) == set(three.tasks)
+    assert set(one.items.tasks) == set(two.items.tasks) == set(three.items.tasks)
     assert set(two.core.items) == set(three.core.items)
 
 
@@ -62,7 +62,7 @@ def test_two_robots_settle_on_the_same_winners_and_commit():
     while t < 30 and len(commits) < 2:
         t += 0.5
         for m in members:
-            c = m.step(t)
+            c = m.step(t).commit
             if c is not None:
                 commits[m.id] = c
         exchange(members, t)
@@ -83,25 +83,25 @@ def test_an_older_incarnation_is_ignored_and_a_newer_one_replaces_it():
     stamps = np.zeros(3)
     me.on_state(1, 2, ConsensusState.of(1, {}, stamps), [], 1.0)
     me.on_state(1, 1, ConsensusState.of(1, {}, stamps), [], 2.0)
-    assert me.peers[1].inc == 2 and me.peers[1].heard == 1.0
+    assert me.liveness.peers[1].inc == 2 and me.liveness.peers[1].heard == 1.0
     me.on_state(1, 3, ConsensusState.of(1, {}, stamps), [], 3.0)
-    assert me.peers[1].inc == 3
+    assert me.liveness.peers[1].inc == 3
 
 
 def test_missing_states_are_counted_and_turn_relaying_on():
     inst, d = world()
     me = SwarmMember(inst.agents[0], inst.agents, d)
     for seq in (1, 2, 5, 6):
-        me.count_state(1, 0, seq)
-    assert (me.states_heard, me.states_missed) == (4, 2)
-    me.count_state(1, 0, 3)  # late, out of order: no longer missing
-    me.count_state(1, 0, 6)  # a repeat of the newest counts nothing
-    assert (me.states_heard, me.states_missed) == (5, 1)
-    assert me.relaying()  # 1 in 6 is more than 2 %
+        me.liveness.count_state(1, 0, seq)
+    assert (me.liveness.states_heard, me.liveness.states_missed) == (4, 2)
+    me.liveness.count_state(1, 0, 3)  # late, out of order: no longer missing
+    me.liveness.count_state(1, 0, 6)  # a repeat of the newest counts nothing
+    assert (me.liveness.states_heard, me.liveness.states_missed) == (5, 1)
+    assert me.liveness.relaying()  # 1 in 6 is more than 2 %
     quiet = SwarmMember(inst.agents[0], inst.agents, d, SwarmConfig(relay="off"))
-    quiet.count_state(1, 0, 1)
-    quiet.count_state(1, 0, 9)
-    assert not quiet.relaying()
+    quiet.liveness.count_state(1, 0, 1)
+    quiet.liveness.count_state(1, 0, 9)
+    assert not quiet.liveness.relaying()
 
 
 def test_a_dead_member_loses_what_it_held_and_is_not_waited_for():
@@ -112,19 +112,19 @@ def test_a_dead_member_loses_what_it_held_and_is_not_waited_for():
     while t < 3 * me.config.dead_after:  # nobody ever speaks: both peers die
         t += 1.0
         me.step(t)
-    assert set(me.dead) == {1, 2} and me.alive(t) == []
+    assert set(me.liveness.dead) == {1, 2} and me.alive() == []
 
 
 def test_a_withdrawn_token_is_a_death_only_when_the_rest_is_heard_but_not_it():
     inst, d = world(agents=6, tasks=2)
     member = SwarmMember(inst.agents[0], inst.agents, d)
-    member.peers.update({m: Peer(0, 1.0) for m in range(1, 6)})
+    member.liveness.peers.update({m: Peer(0, 1.0) for m in range(1, 6)})
     lost = 2.0
     assert member.token_verdict(3, 0, lost) == "unknown"
-    member.peers[1].heard = member.peers[2].heard = 2.5
+    member.liveness.peers[1].heard = member.liveness.peers[2].heard = 2.5
     assert member.token_verdict(3, 0, lost) == "dead"
     assert member.token_verdict(3, 1, lost) == "moot"
-    member.peers[3].heard = 2.1
+    member.liveness.peers[3].heard = 2.1
     assert member.token_verdict(3, 0, lost) == "alive"
 
 
@@ -164,7 +164,7 @@ def settle(members, until=40.0):
     while t < until:
         t += 0.5
         for m in members:
-            c = m.step(t)
+            c = m.step(t).commit
             if c is not None:
                 commits[m.id].append(c)
         exchange(members, t)
@@ -221,7 +221,7 @@ def test_a_bundle_that_no_longer_fits_from_the_expected_end_is_given_up():
     assert me.core.bundle == held
     me.expect(Stop(me.core.start.pos, 10_000.0), 2.0)  # far too late for any of them
     assert not me.core.bundle and not any(w == me.id for w in me.core.z.values())
-    assert me.dirty and me.last_change == 2.0  # said at once
+    assert me.speak(2.0).send  # said at once
 
 
 def test_groups_no_robot_could_carry_whole_are_auctioned_as_their_members():
@@ -235,14 +235,13 @@ def test_groups_no_robot_could_carry_whole_are_auctioned_as_their_members():
             assert any(Scorer(a, d, me.config.lam, "carry").visit(item, Stop(a.pos, 0.0))
                        for a in inst.agents)
     real = {t.id for item in me.core.items.values() for t in item.real_tasks()}
-    assert real == set(me.tasks)  # every piece is in the auction, once
+    assert real == set(me.items.tasks)  # every piece is in the auction, once
     assert sum(len(item.real_tasks()) for item in me.core.items.values()) == len(real)
 
 
 def test_a_group_the_settled_swarm_left_unwon_is_auctioned_member_by_member():
     from gcbha.agents.core import ConsensusState
     from gcbha.agents.pieces import GROUP_ID_BASE
-    from gcbha.agents.protocol import state_body
     from gcbha.agents.tasks import make_group
 
     inst, d = world(agents=2, tasks=2)
@@ -251,28 +250,28 @@ def test_a_group_the_settled_swarm_left_unwon_is_auctioned_member_by_member():
     gid = GROUP_ID_BASE + min(t.id for t in members)
     one, two = (SwarmMember(a, general, d) for a in general)
     for m in (one, two):
-        m.tasks.update({t.id: t for t in members})
+        m.items.tasks.update({t.id: t for t in members})
         m.core.add_items([make_group(gid, members, inst.grid)])
     t = 0.0
     while t < 10 and gid in one.core.items:
         t += 0.5  # (one hears nobody: it settles on its own view)
-        assert one.step(t) is None  # nothing won, nothing to commit
-    assert gid not in one.core.items and one.split == {gid}
+        assert one.step(t).commit is None  # nothing won, nothing to commit
+    assert gid not in one.core.items and one.items.split == {gid}
     assert {t.id for t in members} <= set(one.core.items)
-    assert state_body(one.state(), [], [], one.status, sorted(one.split))["split"] == [gid]
+    assert one.message()["split"] == [gid]
     # a robot that settled on another view splits it on hearing so
     st = one.state()
     two.on_state(one.id, 0, ConsensusState.of(one.id, st.winners, st.stamps, st.final), [], t,
-                 sorted(one.split))
-    assert gid not in two.core.items and two.split == {gid}
+                 sorted(one.items.split))
+    assert gid not in two.core.items and two.items.split == {gid}
     # a group already committed is never split
     three = SwarmMember(general[1], general, d)
-    three.tasks.update({t.id: t for t in members})
+    three.items.tasks.update({t.id: t for t in members})
     three.core.add_items([make_group(gid, members, inst.grid)])
     three.core.final[gid] = three.id
     three.on_state(one.id, 0, ConsensusState.of(one.id, st.winners, st.stamps, st.final), [], t,
                    [gid])
-    assert gid in three.core.items and not three.split
+    assert gid in three.core.items and not three.items.split
 
 
 def test_a_piece_handed_back_is_auctioned_again_by_every_robot_but_its_last_holder():
@@ -282,7 +281,6 @@ def test_a_piece_handed_back_is_auctioned_again_by_every_robot_but_its_last_hold
     never bids on it."""
     from gcbha.agents.core import ConsensusState
     from gcbha.agents.pieces import HANDED_ID_BASE
-    from gcbha.agents.protocol import state_body
 
     inst, d = world(agents=2, tasks=1)
     one, two = (SwarmMember(a, inst.agents, d, SwarmConfig(algorithm="cbba"))
@@ -294,9 +292,8 @@ def test_a_piece_handed_back_is_auctioned_again_by_every_robot_but_its_last_hold
     one.core._set(piece.id, one.id, 1.0)
     one.hand_back([piece], 1.0)
     new = HANDED_ID_BASE + piece.id
-    assert one.handed == {new} and new in one.core.items and new in one.core.declined
-    assert state_body(one.state(), [], [], one.status, handed=sorted(one.handed))["handed"] \
-        == [new]
+    assert one.items.handed == {new} and new in one.core.items and new in one.core.declined
+    assert one.message()["handed"] == [new]
     one.step(1.5)
     assert new not in one.core.bundle
     st = one.state()
@@ -340,51 +337,54 @@ def _cut_off_and_committed(tasks=4):
         m.on_tasks(list(inst.tasks), 0.0)
         m.declare_dead(other.id, 0, 0.0)
     now = 0.0
-    while not (a.mine and b.mine) and now < 20:
+    while not (a.doubles.mine and b.doubles.mine) and now < 20:
         now += 0.5
         for m in (a, b):
             m.step(now)
-    assert a.mine & b.mine, "the test needs a piece committed on both sides"
+    assert a.doubles.mine & b.doubles.mine, "the test needs a piece committed on both sides"
     return a, b, now
 
 
 def _heal(members, now):
+    """Two rounds of states; the pieces each robot gave up meanwhile."""
     from gcbha.agents.core import ConsensusState
 
+    given_up = {m.id: [] for m in members}
     for _ in range(2):  # (the second round: what each adopted, said back)
-        states = {m.id: (m.state(), sorted(m.carrying)) for m in members}
+        states = {m.id: (m.state(), sorted(m.doubles.carrying)) for m in members}
         for m in members:
             for src, (st, carrying) in states.items():
                 if src != m.id:
                     m.on_state(src, 0, ConsensusState.of(src, st.winners, st.stamps, st.final), [],
                                now, carrying=carrying)
-            m.step(now)
+            given_up[m.id] += m.step(now).give_up
+    return given_up
 
 
 def test_a_piece_committed_on_both_sides_of_a_healed_partition_is_kept_by_one_robot():
     """After the heal each robot hears the other's commitments: every piece both committed
     is given up by the higher id alone, and the two end with the same finals."""
     a, b, now = _cut_off_and_committed()
-    both = a.mine & b.mine
-    _heal([a, b], now + 1)
-    assert set(b.take_yields()) == both and not a.take_yields()
-    assert both <= a.mine and not both & b.mine
+    both = a.doubles.mine & b.doubles.mine
+    given_up = _heal([a, b], now + 1)
+    assert set(given_up[b.id]) == both and not given_up[a.id]
+    assert both <= a.doubles.mine and not both & b.doubles.mine
     assert a.core.final == b.core.final
 
 
 def test_the_robot_carrying_a_doubly_committed_piece_keeps_it():
     a, b, now = _cut_off_and_committed()
-    carried = min(a.mine & b.mine)
+    carried = min(a.doubles.mine & b.doubles.mine)
     b.reached(carried, "pickup", now)
-    _heal([a, b], now + 1)
-    assert carried in a.take_yields()
-    assert carried not in b.take_yields() and carried in b.mine
+    given_up = _heal([a, b], now + 1)
+    assert carried in given_up[a.id]
+    assert carried not in given_up[b.id] and carried in b.doubles.mine
 
 
 def test_a_piece_is_carried_from_its_pickup_to_its_delivery_and_then_credited():
     a, _, now = _cut_off_and_committed()
-    piece = min(a.mine)
+    piece = min(a.doubles.mine)
     a.reached(piece, "pickup", now)
-    assert a.carrying == {piece} and piece not in a.delivered
+    assert a.doubles.carrying == {piece} and piece not in a.delivered
     a.reached(piece, "delivery", now + 1)
-    assert not a.carrying and a.delivered[piece] == a.id and piece not in a.mine
+    assert not a.doubles.carrying and a.delivered[piece] == a.id and piece not in a.doubles.mine

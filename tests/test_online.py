@@ -239,12 +239,12 @@ def test_bundle_settling_needs_every_live_member_to_name_the_robot_for_its_bundl
     assert bundle
     others = [a.id for a in inst.agents if a.id != agent.id]
     for o in others:  # they agree on the bundle, and differ on everything else
-        m.peers[o] = Peer(0, 0.0, state=ConsensusState.of(
+        m.liveness.peers[o] = Peer(0, 0.0, state=ConsensusState.of(
             o, {j: (agent.id, 1.0) for j in bundle} | {-1: (o, 2.0)}, np.zeros(3)))
     assert not m.settled(0.0)  # the bundle was just seen: the quiet period starts now
     assert not m.settled(config.quiet / 2)
     assert m.settled(config.quiet + 0.01)
-    m.peers[others[0]] = Peer(0, 0.0, state=ConsensusState.of(
+    m.liveness.peers[others[0]] = Peer(0, 0.0, state=ConsensusState.of(
         others[0], {j: (others[0], 9.0) for j in bundle}, np.zeros(3)))
     assert not m.settled(config.quiet + 0.02)  # one of them names another winner
 
@@ -269,14 +269,14 @@ def test_the_settled_head_of_a_bundle_is_committed_and_its_tail_goes_back():
     assert len(bundle) >= 2
     others = [a.id for a in inst.agents if a.id != agent.id]
     for o in others:  # they name it the winner of the first item only
-        m.peers[o] = Peer(0, 0.0, state=ConsensusState.of(
+        m.liveness.peers[o] = Peer(0, 0.0, state=ConsensusState.of(
             o, {bundle[0]: (agent.id, 1.0)} | {j: (o, 9.0) for j in bundle[1:]}, np.zeros(3)))
     assert m.settled(0.0) == 0  # (the quiet period starts now)
     assert m.settled(config.quiet + 0.01) == 1
-    commit = m.step(config.quiet + 0.02)
+    commit = m.step(config.quiet + 0.02).commit
     assert commit is not None and commit.items == [bundle[0]]
     assert all(m.core.bids.get(j, (None,))[0] != agent.id for j in bundle[1:])
-    assert m.dirty  # the tail given up is announced at once
+    assert m.speak(config.quiet + 0.02).send  # the tail given up is announced at once
 
 
 def test_a_run_cut_short_before_the_robots_agree_says_it_went_wrong(capsys):

@@ -202,13 +202,13 @@ def test_second_hand_stamps_keep_a_member_alive():
         t += 1.0
         me.on_state(1, 0, ConsensusState.of(1, {}, np.array([-np.inf, t - 1.0, t - 0.5])), [], t)
         me.step(t)
-    assert me.dead == {}
+    assert me.liveness.dead == {}
     while t < 5 * dead_after:  # robot 1 stops hearing 2: after dead-after, 2 is dead
         t += 1.0
         me.on_state(1, 0, ConsensusState.of(1, {}, np.array([-np.inf, t - 1.0, 3 * dead_after - 0.5])),
                     [], t)
         me.step(t)
-    assert set(me.dead) == {2}
+    assert set(me.liveness.dead) == {2}
 
 
 def test_an_expired_item_leaves_every_view_even_its_winners():
