@@ -89,6 +89,7 @@ class Drive:
     asked_at: float = -float("inf")  # when the last path from where it stands was asked for
     slowest_reply: float = 0.0  # time units of the slowest planner reply so far
     now: float = 0.0  # the time of what is being handled
+    begun: set[int] = field(default_factory=set)  # the tasks of the segment under way
     _asks: int = 0
 
     def __post_init__(self) -> None:
@@ -104,17 +105,24 @@ class Drive:
 
     def trip_ended(self) -> None:
         """The trip's steps are over, or were given up (the shell's drive was cancelled)."""
-        self.trip, self.homing = None, False
+        self.trip, self.homing, self.begun = None, False, set()
 
-    def commit(self, route: list[RoutePoint], now: float) -> list[Effect]:
-        """A new commitment: a new trip, or (multi-trip routes, bid on while driving) the
-        rest of the route the robot is on; a walk home turns for it at a point ahead of the
-        robot, once the walk's points are reached."""
+    def commit(self, route: list[RoutePoint], now: float,
+               order: list[RoutePoint] | None = None) -> list[Effect]:
+        """A new commitment: a new trip, or (multi-trip routes, bid on while driving) more
+        of the route the robot is on: `route` at its end, or, with `order` (the route ahead
+        in a new order, `route` put among the trips not yet begun), the trips after the
+        segment under way in that order (`Trip.reorder`): the drive takes them up at the
+        segment's end. A walk home turns for it at a point ahead of the robot, once the
+        walk's points are reached."""
         self.now = now
         self.record.commits.append((now, [p.task.id for p in route if p.kind == "pickup"]))
         if self.trip is None:
             return [StartTrip(list(route))]
-        self.trip.targets.extend(route)
+        if order is None:
+            self.trip.targets.extend(route)
+        else:
+            self.trip.reorder(order, route, self.begun)
         self.record.committed.extend(route)
         self.record.extensions += 1
         if self.homing and self.leg:  # (otherwise the next path asked for takes it in)
@@ -177,6 +185,7 @@ class Drive:
         ahead: tuple[Planned, float] | None = None  # (path, hold) taken up at a switch point
         while (seg := trip.segment(self.pos)) is not None:
             self.homing = seg.last
+            self.begun = {p.task.id for p in seg.points}
             if ahead is not None:
                 planned, hold = ahead
                 ahead = None
@@ -212,9 +221,9 @@ class Drive:
                 rec.events.extend({"task": t.id, "kind": "handed back", "t": self.now}
                                   for t in late)
                 yield HandBack(late)
-            free = trip.expected_end(moves, tick, seg, self.now)
-            if free is not None:  # bids from where the planned path says it will be free
-                yield ExpectFree(free)
+            expected = trip.expected(moves, tick, seg, self.now)
+            if expected:  # bids from where the planned path says it will be free
+                yield ExpectFree(tuple(expected))
             held = trip.held_on_pickup(self.pos, seg, hold)
             walked = yield from self._walk(trip, moves, tick, list(seg.points), held)
             self.leg = []

@@ -87,9 +87,16 @@ class HandBack:
 
 @dataclass(frozen=True)
 class ExpectFree:
-    """The committed route is now expected to end at `free` (`SwarmMember.expect`)."""
+    """When each point of the committed route is now expected to be reached
+    (`SwarmMember.expect_route`): by the planner's path over the segment under way, then by
+    the lower bound on travel."""
 
-    free: Stop
+    points: tuple[RoutePoint, ...]
+
+    @property
+    def free(self) -> Stop:
+        """Where and when the whole route is expected to end."""
+        return Stop(self.points[-1].pos, self.points[-1].eta)
 
 
 @dataclass(frozen=True)

@@ -26,7 +26,7 @@ from .score import Scorer, Stop
 from .settling import Settling
 from .swarm_config import RELAY_MODES, SETTLE_MODES, SwarmConfig
 from .table import NONE
-from .tasks import timed, unpack_and_sort
+from .tasks import RoutePoint, timed, unpack_and_sort
 
 BIDDING, EXECUTING = "bidding", "executing"
 
@@ -61,6 +61,13 @@ class SwarmMember:
     _rebuild: bool = True  # the view has changed since the bundle was last built
     _last_sent: float = -math.inf
     _last_body: dict[int, tuple] = field(default_factory=dict)  # per sender, to spot repeats
+    # multi-trip routes: the committed item the drive is on, the committed items not begun
+    # (in route order), where and when the trip under way ends, and how many of `_queue`
+    # are closed (bidding goes on after them, `_lay_out`)
+    _trip: int | None = None
+    _queue: list[int] = field(default_factory=list)
+    _base: Stop | None = None
+    _closed: int = 0
 
     def __post_init__(self) -> None:
         c = self.config
@@ -81,6 +88,7 @@ class SwarmMember:
         self.doubles = Doubles(self.agent.id, self.core, self.items.item, self.liveness.peers)
         self.settling = Settling(self.core, self.liveness, c.quiet)
         self._last_change = self.started
+        self._base = self.core.start
 
     @property
     def id(self) -> int:
@@ -215,14 +223,26 @@ class SwarmMember:
         (its states say so, `doubles.py`), a delivery takes it out and credits it."""
         if kind == "pickup":
             self.doubles.carrying.add(task_id)
+            began = next((j for j in self._queue if any(
+                t.id == task_id for t in self.core.items[j].real_tasks())), None)
+            if began is not None:  # (the drive began a trip this robot had not seen begin)
+                self._queue.remove(began)
+                self._trip = began
+                self._lay_out(now)
         elif kind == "delivery":
             self.doubles.carrying.discard(task_id)
             self._credit(task_id, self.id, now)
+            trip = self._trip
+            if trip is not None and not self._left([trip]):  # the trip under way is over
+                done = next((t for t in self.core.items[trip].real_tasks()
+                             if t.id == task_id), None)
+                self._next_trip(self._base if done is None else Stop(done.delivery, now), now)
 
     def trip_done(self, pos: tuple[int, int], now: float) -> None:
         """Back to bidding from where and when the last delivery happened."""
         if self.config.trips == "multi":  # it bid on while it drove: keep what still fits
             self.status = BIDDING
+            self._trip, self._queue = None, []
             self.expect(Stop(pos, now), now)
             self._changed(now)
             return
@@ -232,18 +252,95 @@ class SwarmMember:
         self._changed(now)
 
     def expect(self, free: Stop, now: float) -> None:
-        """The committed route is now expected to end at `free` (by the planner's real
-        paths where the robot has them): bidding goes on from there, and a bundle that no
-        longer fits on time from there is given up at once, while others can still take it."""
-        core = self.core
-        if free == core.start:
+        """The trip under way is now expected to end at `free` (by the planner's real paths
+        where the robot has them; with none under way, the robot is free there): bidding
+        goes on from there, among the committed trips not yet begun (`_lay_out`), and a
+        bundle that no longer fits on time is given up at once, while others can still take
+        it."""
+        if free == self._base:
             return
-        core.start = free
-        if core.bundle and core.scorer.path_score(core.path_tasks(), free) is None:
+        self._base = free
+        self._lay_out(now)
+
+    def expect_route(self, points: list[RoutePoint], now: float) -> None:
+        """When the drive now expects to reach each point it has still to reach: the trip
+        under way ends at the last of them that is no committed trip not yet begun."""
+        queued = {t.id for j in self._queue for t in self.core.items[j].real_tasks()}
+        under_way = [p for p in points if p.task.id not in queued]
+        if under_way:
+            self.expect(Stop(under_way[-1].pos, under_way[-1].eta), now)
+
+    def _left(self, items: list[int]) -> list[Task]:
+        """The pieces of these items this robot has still to deliver."""
+        mine = self.doubles.mine
+        return [t for j in items for t in self.core.items[j].real_tasks() if t.id in mine]
+
+    def _points(self, items: list[int]) -> list[tuple[Task, str]]:
+        """The points of these items, as scored, of the pieces still to deliver."""
+        mine, core = self.doubles.mine, self.core
+        return [p for j in items for p in core.scorer.points(core.items[j]) if p[0].id in mine]
+
+    def _pieces_gone(self, now: float) -> None:
+        """Committed pieces left this robot (handed back, or kept by another robot): a trip
+        under way with none left is over, and the trips not begun are laid out again."""
+        if self._trip is not None and not self._left([self._trip]):
+            self._next_trip(self._base, now)
+        elif self._queue:
+            self._lay_out(now)
+
+    def _next_trip(self, free: Stop, now: float) -> None:
+        """The trip under way is over at `free`: the next committed one begins (the drive
+        takes it up at once), and ends where its points, timed from `free`, end."""
+        self._trip = self._queue.pop(0) if self._queue else None
+        if self._trip is not None:
+            route = timed(self._points([self._trip]), self.agent, free, self.distance)
+            if route:
+                free = Stop(route[-1].pos, route[-1].eta)
+        self._base = free
+        self._lay_out(now)
+
+    def _lay_out(self, now: float) -> None:
+        """The committed trips not yet begun go on the path as fixed items, in route order,
+        after the trip under way (`AuctionCore.seed`'s rule): a new item goes in before one
+        only where every later point stays on time (the insertion arrays refuse the rest).
+        Trips the exact distance already makes late from there, and trips that lost a piece
+        (handed back, or kept by another robot), are closed: bidding goes on after them."""
+        core, mine = self.core, self.doubles.mine
+        self._queue = [j for j in self._queue if self._left([j])]
+        queue = self._queue
+        route = timed(self._points(queue), self.agent, self._base, self.distance)
+        closed = 0
+        for n, j in enumerate(queue):
+            real = core.items[j].real_tasks()
+            if any(t.id not in mine for t in real) or any(
+                    p.kind == "delivery" and p.eta > p.task.t_end + 1e-9
+                    for p in route if p.task in real):
+                closed = n + 1
+        start = self._base
+        if closed:
+            ends = {t.id for t in self._left(queue[:closed])}
+            last = [p for p in route if p.task.id in ends]
+            start = Stop(last[-1].pos, last[-1].eta)
+        fixed = queue[closed:]
+        if fixed and core.scorer.path_score([core.items[j] for j in fixed], start) is None:
+            closed, fixed = len(queue), []  # (on time by `timed`, not by the scorer's ulps)
+            start = Stop(route[-1].pos, route[-1].eta)
+        self._closed = closed
+        path = [j for j in core.path if j in core.bundle or j in fixed]
+        released = False
+        if [j for j in path if j not in core.bundle] != fixed:
+            released = bool(core.bundle)
             core.release()
-            self._changed(now)
-        else:
+            path = list(fixed)
+        core.fixed, core.path = set(fixed), path
+        if core.bundle and core.scorer.path_score(core.path_tasks(), start) is None:
+            core.release()
+            released = True
+        if start != core.start:
+            core.start = start
             self._rebuild = True
+        if released:
+            self._changed(now)
 
     def hand_back(self, late: list[Task], now: float) -> None:
         """Pieces of its committed route this robot would deliver after their deadline (by
@@ -252,6 +349,7 @@ class SwarmMember:
         that every robot auctions them too."""
         for piece in late:
             self.doubles.mine.discard(piece.id)
+        self._pieces_gone(now)
         if self.items.auction_handed(self.items.handed_ids(late, self.id), self.delivered):
             self._changed(now)
 
@@ -279,6 +377,8 @@ class SwarmMember:
         for member, inc in self.liveness.silent(now):
             self.declare_dead(member, inc, now)
         give_up = self.doubles.give_ups(self.delivered)
+        if give_up:
+            self._pieces_gone(now)
         rebuild, self._rebuild = self._rebuild, False
         if self.status == BIDDING or self.config.trips == "multi":
             if self.items.drop_expired(now, self.id):
@@ -350,22 +450,31 @@ class SwarmMember:
         return Commit(items, route)
 
     def _commit_route(self, now: float) -> Commit:
-        """Multi-trip: the path's items in order, each one trip whose points are served as
-        scored; they are appended to what the robot already drives, and bidding goes on from
-        where and when they are expected to end."""
+        """Multi-trip: the bundle's items, each one trip whose points are served as scored,
+        where the path has them: after the committed trips not yet begun, or among them
+        (then the commitment carries the new order of the route ahead). They join the
+        committed trips not yet begun (`_lay_out`); with no trip under way, the first of
+        them begins."""
         core = self.core
-        items = list(core.path)
+        items = [j for j in core.path if j not in core.fixed]
         core.finalize(items)
-        points = [p for j in items for p in core.scorer.points(core.items[j])
-                  if p[0].id not in self.delivered]
-        route = timed(points, self.agent, core.start, self.distance)
-        core.bundle, core.path = [], []
-        if route:
-            core.start = Stop(route[-1].pos, route[-1].eta)
+        first = next(n for n, j in enumerate(core.path) if j not in core.fixed)
+        among = any(j in core.fixed for j in core.path[first:])
+        self.doubles.mine.update(t.id for j in items for t in core.items[j].real_tasks()
+                                 if t.id not in self.delivered)
+        ahead = self._queue[:self._closed] + list(core.path)
+        order = timed(self._points(ahead), self.agent, self._base, self.distance)
+        new = {t.id for t in self._left(items)}
+        route = [p for p in order if p.task.id in new]
+        core.bundle, core.path, core.fixed = [], [], set()
+        self._queue = ahead
+        if self._trip is None:
+            self._next_trip(self._base, now)
+        else:
+            self._lay_out(now)
         self.status = EXECUTING
         self._changed(now)
-        self.doubles.mine.update(p.task.id for p in route)
-        return Commit(items, route)
+        return Commit(items, route, order if among else None)
 
     def _changed(self, now: float, announce: bool = True) -> None:
         """The view changed: rebuild the bundle, restart the quiet period, and (`announce`)

@@ -11,10 +11,13 @@ from .tasks import RoutePoint
 
 @dataclass
 class Commit:
-    """Step output: this robot committed to these items; serve them along `route`."""
+    """Step output: this robot committed to these items; serve them along `route`, at the
+    end of what it drives, or, with `order`, in the route ahead in that order (the items
+    went in among committed trips not yet begun)."""
 
     items: list[int]
     route: list[RoutePoint]
+    order: list[RoutePoint] | None = None
 
 
 @dataclass(frozen=True)

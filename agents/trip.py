@@ -109,15 +109,28 @@ class Trip:
                     return point.task.t_start - t_arr * tick
         return 0.0
 
-    def expected_end(self, moves: list[Move], tick: float, seg: Segment, now: float
-                     ) -> Stop | None:
-        """Where and when the trip's last point will be reached: along the planned path to
-        the segment's points, then by the lower bound on travel over the rest of the trip
-        (None when the path does not reach them all, or the segment has no points)."""
+    def expected(self, moves: list[Move], tick: float, seg: Segment, now: float
+                 ) -> list[RoutePoint]:
+        """The trip's points with when each will be reached: along the planned path to the
+        segment's points, then by the lower bound on travel over the rest of the trip ([]
+        when the path does not reach them all, or the segment has no points)."""
         times = self._projected(moves, tick, seg, now)
-        if not times:
-            return None
-        return Stop(self.targets[len(times) - 1].pos, times[-1])
+        return [RoutePoint(p.task, p.kind, p.pos, t) for p, t in zip(self.targets, times)]
+
+    def reorder(self, order: list[RoutePoint], new: list[RoutePoint], begun: set[int]
+                ) -> None:
+        """The route ahead in a new order (a commitment put new points among the trips not
+        yet begun): the points of the tasks `begun` (the segment under way) stay first, in
+        their order; then any point `order` does not name, in its order; then `order`'s
+        points that are still to reach or `new`, in `order`'s order."""
+        def key(p: RoutePoint) -> tuple[int, str]:
+            return p.task.id, p.kind
+        named = {key(p) for p in order}
+        ahead = {key(p) for p in self.targets} | {key(p) for p in new}
+        front = [p for p in self.targets if p.task.id in begun]
+        loose = [p for p in self.targets if p.task.id not in begun and key(p) not in named]
+        rest = [p for p in order if p.task.id not in begun and key(p) in ahead]
+        self.targets = front + loose + rest
 
     def doomed(self, moves: list[Move], tick: float, seg: Segment, now: float
                ) -> list[Task]:
@@ -141,7 +154,7 @@ class Trip:
     def _projected(self, moves: list[Move], tick: float, seg: Segment, now: float
                    ) -> list[float]:
         """When each point of the trip (the segment's first) will be reached, as
-        `expected_end` says ([] when the path misses one of the segment's points)."""
+        `expected` says ([] when the path misses one of the segment's points)."""
         if not seg.points:
             return []
         pending, t, times = list(seg.points), now, []

@@ -194,7 +194,7 @@ class RobotActor:
 
     # --- execution (the rules: gcbha.agents.drive) -----------------------------------------
     def _commit(self, commit: Commit, now: float) -> None:
-        for effect in self.drive.commit(commit.route, now):
+        for effect in self.drive.commit(commit.route, now, commit.order):
             self._apply(effect)
 
     def _apply(self, effect: Effect) -> None:
@@ -215,7 +215,7 @@ class RobotActor:
             self.member.hand_back(effect.tasks, self.now())
             self._wake.set()
         elif isinstance(effect, ExpectFree):
-            self.member.expect(effect.free, self.now())
+            self.member.expect_route(list(effect.points), self.now())
         else:
             raise TypeError(f"not an effect to carry out at once: {effect!r}")
 

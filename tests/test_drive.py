@@ -73,7 +73,7 @@ def test_a_robot_leaves_no_earlier_than_its_pickup_allows_and_reports_what_it_re
     assert run.effect == Sleep(3.0)  # 2 cells at speed 1 before t_start 5
     assert run.send(now=3.0) == RequestPath([(2, 0), (4, 0), HOME], 0.0, 100.0)
     moves = path(line(0, 4) + line(3, 0), t0=3.0)
-    assert run.path(moves) == ExpectFree(Stop((4, 0), 7.0))
+    assert run.path(moves).free == Stop((4, 0), 7.0)
     assert run.send() == Arrive(4.0)
     assert run.on() == TripDone(HOME)
     assert run.reached() == [(1, "pickup", 5.0, None), (1, "delivery", 7.0, 5.0)]
@@ -99,7 +99,7 @@ def test_a_pickup_reached_before_its_start_holds_the_robot_there_until_then():
     run.send(now=8.0)
     run.path(path(line(0, 4), t0=7.0))
     # the planner still has it there early: it stops on the pickup and holds until t_start
-    assert run.path(path(line(0, 4), t0=7.0)) == ExpectFree(Stop((4, 0), 11.0))
+    assert run.path(path(line(0, 4), t0=7.0)).free == Stop((4, 0), 11.0)
     assert run.on() == RequestPath([(2, 0), (4, 0), HOME], 10.0, 100.0)
     assert d.pos == (2, 0) and d.record.early_stops == 1 and run.reached() == []
     # the held path starts on the pickup: it is reached when the hold there ends
@@ -260,7 +260,7 @@ def test_a_piece_that_cannot_be_delivered_in_time_is_handed_back():
     assert run.send() == RequestPath([(2, 0), (4, 0)], 0.0, 100.0)
     # at (4, 0) at 4.0, b's delivery is 4 cells on: 8.0, after its deadline
     assert run.path(path([*line(0, 4), (4, 1)])) == HandBack([b])
-    assert run.send() == ExpectFree(Stop((4, 0), 4.0))
+    assert run.send().free == Stop((4, 0), 4.0)
     assert [p.task.id for p in d.trip.targets] == [1, 1]
     assert {"task": 2, "kind": "handed back", "t": 0.0} in d.record.events
 

@@ -171,7 +171,7 @@ def settle(members, until=40.0):
     return commits
 
 
-def test_a_multi_trip_route_is_committed_whole_and_bidding_goes_on_from_its_end():
+def test_a_multi_trip_route_is_committed_and_bidding_goes_on_among_its_unbegun_trips():
     inst, d = world(agents=2, tasks=8)
     members = [SwarmMember(a, inst.agents, d, SwarmConfig(algorithm="cbba")) for a in inst.agents]
     for m in members:
@@ -183,11 +183,16 @@ def test_a_multi_trip_route_is_committed_whole_and_bidding_goes_on_from_its_end(
     for m in members:
         if commits[m.id]:
             route = [p for c in commits[m.id] for p in c.route]
+            trips = [j for c in commits[m.id] for j in c.items]
             assert m.status == EXECUTING
-            # it keeps bidding from where and when its committed route ends
-            assert m.core.start.pos == route[-1].pos
-            assert m.core.start.time == route[-1].eta
-            assert not m.core.bundle and not m.core.path
+            # the first trip is under way: bidding goes on from where and when it ends ...
+            head = {t.id for t in m.core.items[trips[0]].real_tasks()}
+            end = [p for p in route if p.task.id in head][-1]
+            assert (m.core.start.pos, m.core.start.time) == (end.pos, end.eta)
+            # ... and the trips not yet begun stay on the path, fixed, on time from there
+            assert sorted(m.core.path) == sorted(trips[1:]) and m.core.fixed == set(trips[1:])
+            assert not m.core.bundle
+            assert m.core.scorer.path_score(m.core.path_tasks(), m.core.start) is not None
 
 
 def test_a_later_order_is_won_while_the_robot_drives():

@@ -87,16 +87,18 @@ def test_giving_up_and_abandoning_empty_the_trip():
     assert [p.task.id for p in tr.abandon()] == [2, 2] and tr.targets == []
 
 
-def test_expected_end_follows_the_planned_path_then_the_bound():
+def test_expected_times_follow_the_planned_path_then_the_bound():
     a, b = task(1, (2, 0), (4, 0)), task(2, (6, 0), (8, 0), t_start=30.0)
     tr = trip(route(a, b))
     seg = tr.segment((0, 0))  # a's pickup and delivery
     moves = [(2 * n, n, 0, 2 * n + 2, n + 1, 0) for n in range(6)]  # tick 0.5: a cell a unit
-    end = tr.expected_end(moves, 0.5, seg, 0.0)
-    assert end is not None and end.pos == (8, 0)
-    assert end.time == 30.0 + 2.0  # b picked up at its start, then 2 cells
-    assert tr.expected_end(moves[:3], 0.5, seg, 0.0) is None  # the path falls short
-    assert tr.expected_end([], 1.0, trip([]).segment((3, 3)), 0.0) is None
+    times = tr.expected(moves, 0.5, seg, 0.0)
+    assert [(p.task.id, p.kind, p.pos) for p in times] == \
+        [(p.task.id, p.kind, p.pos) for p in tr.targets]
+    assert [p.eta for p in times[:2]] == [2.0, 4.0]  # along the path: a cell a unit
+    assert times[-1].eta == 30.0 + 2.0  # b picked up at its start, then 2 cells
+    assert tr.expected(moves[:3], 0.5, seg, 0.0) == []  # the path falls short
+    assert tr.expected([], 1.0, trip([]).segment((3, 3)), 0.0) == []
 
 
 def test_a_long_wait_on_a_served_station_is_spent_at_home():
@@ -160,7 +162,7 @@ def test_pieces_a_later_segment_cannot_make_in_time_are_given_up():
     assert [t.id for t in tr.doomed(moves, 1.0, seg, 0.0)] == [3]  # at (4, 0) at 11, (12, 0) 8 on
     assert [p.task.id for p in tr.targets] == [1, 1, 2, 2]
     assert tr.doomed(moves, 1.0, seg, 0.0) == []
-    assert tr.expected_end(moves, 1.0, seg, 0.0).time == 11.0 + 4
+    assert tr.expected(moves, 1.0, seg, 0.0)[-1].eta == 11.0 + 4
 
 
 def test_a_piece_on_board_is_never_given_up():
