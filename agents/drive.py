@@ -89,7 +89,7 @@ class Drive:
     asked_at: float = -float("inf")  # when the last path from where it stands was asked for
     slowest_reply: float = 0.0  # time units of the slowest planner reply so far
     now: float = 0.0  # the time of what is being handled
-    begun: set[int] = field(default_factory=set)  # the tasks of the segment under way
+    seg: Segment | None = None  # the segment under way
     _asks: int = 0
 
     def __post_init__(self) -> None:
@@ -105,32 +105,64 @@ class Drive:
 
     def trip_ended(self) -> None:
         """The trip's steps are over, or were given up (the shell's drive was cancelled)."""
-        self.trip, self.homing, self.begun = None, False, set()
+        self.trip, self.homing, self.seg = None, False, None
 
     def commit(self, route: list[RoutePoint], now: float,
                order: list[RoutePoint] | None = None) -> list[Effect]:
         """A new commitment: a new trip, or (multi-trip routes, bid on while driving) more
-        of the route the robot is on: `route` at its end, or, with `order` (the route ahead
-        in a new order, `route` put among the trips not yet begun), the trips after the
-        segment under way in that order (`Trip.reorder`): the drive takes them up at the
-        segment's end. A walk home turns for it at a point ahead of the robot, once the
-        walk's points are reached."""
+        of the route the robot is on: `route` at its end, or, with `order`, the route ahead
+        in that new order (`route` put among the trips not yet begun, `_reorder`). A walk
+        home turns for it at a point ahead of the robot, once the walk's points are
+        reached."""
         self.now = now
         self.record.commits.append((now, [p.task.id for p in route if p.kind == "pickup"]))
         if self.trip is None:
             return [StartTrip(list(route))]
+        effects: list[Effect] = []
         if order is None:
             self.trip.targets.extend(route)
         else:
-            self.trip.reorder(order, route, self.begun)
+            effects = self._reorder(order, route)
         self.record.committed.extend(route)
         self.record.extensions += 1
+        if effects:
+            return effects
         if self.homing and self.leg:  # (otherwise the next path asked for takes it in)
             if self.goal:
                 self.grow_after_goal = True
             elif (ask := self._plan_ahead()) is not None:
                 return [ask]
         return []
+
+    def _reorder(self, order: list[RoutePoint], new: list[RoutePoint]) -> list[Effect]:
+        """The route ahead in a new order (`Trip.reorder`). A segment under way whose pickups
+        are all still ahead is no trip begun: if the new order changes the robot's next
+        segment, a robot walking to it takes the new one up at a point ahead (a replan,
+        `Trip.stop_point`); one with no such point before the next pickup goes on to it
+        (the trip it reaches is begun). A robot not walking yet asks for the new segment
+        when it leaves (`_leave`)."""
+        trip, seg = self.trip, self.seg
+        picked = seg is not None and any(p.kind == "pickup" and p not in trip.targets
+                                         for p in seg.points)
+        begun = set() if seg is None or not picked and any(
+            p.kind == "pickup" for p in seg.points) else {p.task.id for p in seg.points}
+        trip.reorder(order, new, begun)
+        if begun or seg is None or not self.leg:
+            return []
+        nxt = trip.segment(self.pos)
+        if nxt is not None and nxt.cells == seg.cells:
+            return []
+        point = trip.stop_point(self.leg, self.record.tick, self.goal, self.now,
+                                self.now + self._lead(), float("inf"))
+        if point is None:
+            return []
+        effects: list[Effect] = []
+        if self.ahead is not None:
+            effects.append(CancelAhead(self.ahead.ask))
+            self.ahead = self.switch = None
+            self.extended = False
+        ask = self._ask_ahead(point, stop=True)
+        return effects + [ask] if ask is not None else effects
 
     def give_up(self, pieces: list[int], now: float) -> None:
         """Pieces another robot committed too and keeps (agents/doubles.py) leave the trip."""
@@ -184,8 +216,7 @@ class Drive:
         hold, cut = 0.0, False
         ahead: tuple[Planned, float] | None = None  # (path, hold) taken up at a switch point
         while (seg := trip.segment(self.pos)) is not None:
-            self.homing = seg.last
-            self.begun = {p.task.id for p in seg.points}
+            self.homing, self.seg = seg.last, seg
             if ahead is not None:
                 planned, hold = ahead
                 ahead = None
@@ -205,6 +236,7 @@ class Drive:
                                 ahead = yield from self._take_ahead()
                         continue
                 planned, hold = yield from self._leave(trip, seg, hold, cut)
+                seg = self.seg  # (a new order of the route ahead may have changed it)
                 cut = False
             if planned is None:  # no way in time: the rest of the trip is abandoned, said so
                 for point in trip.abandon():
@@ -246,7 +278,7 @@ class Drive:
         """The path for `seg` from where the robot stands, and the hold it starts with: it
         waits for the departure first (unless it holds already), and asks again to leave
         later should the path reach a pickup early. None for the path: no way in time."""
-        if not hold:
+        while not hold:
             leave = trip.departure(self.pos, seg)
             if cut and leave > self.now:
                 # (its last path was given up: a wait unplanned would stand where the
@@ -254,6 +286,12 @@ class Drive:
                 hold = leave
             else:
                 yield Sleep(leave)
+                now_seg = trip.segment(self.pos)
+                if now_seg is not None and now_seg.cells != seg.cells:
+                    seg = self.seg = now_seg  # (the route ahead took a new order meanwhile)
+                    self.homing = seg.last
+                    continue
+            break
         deadline = seg.deadline if seg.deadline is not None else self.now + OPEN_LEG
         planned = _path((yield RequestPath(seg.cells, hold, deadline)))
         early = 0.0 if planned is None or hold else trip.earliness(*planned, seg)

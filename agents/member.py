@@ -61,9 +61,9 @@ class SwarmMember:
     _rebuild: bool = True  # the view has changed since the bundle was last built
     _last_sent: float = -math.inf
     _last_body: dict[int, tuple] = field(default_factory=dict)  # per sender, to spot repeats
-    # multi-trip routes: the committed item the drive is on, the committed items not begun
-    # (in route order), where and when the trip under way ends, and how many of `_queue`
-    # are closed (bidding goes on after them, `_lay_out`)
+    # multi-trip routes: the committed item picked up (its trip is under way), the committed
+    # items not picked up yet (in route order), where and when the trip under way ends (with
+    # none, where the robot stands), and how many of `_queue` are closed (`_lay_out`)
     _trip: int | None = None
     _queue: list[int] = field(default_factory=list)
     _base: Stop | None = None
@@ -225,9 +225,13 @@ class SwarmMember:
             self.doubles.carrying.add(task_id)
             began = next((j for j in self._queue if any(
                 t.id == task_id for t in self.core.items[j].real_tasks())), None)
-            if began is not None:  # (the drive began a trip this robot had not seen begin)
+            if began is not None:  # its trip is under way: it ends where its points end
                 self._queue.remove(began)
                 self._trip = began
+                here = next(t for t in self.core.items[began].real_tasks() if t.id == task_id)
+                route = timed(self._points([began]), self.agent, Stop(here.pickup, now),
+                              self.distance)
+                self._base = Stop(route[-1].pos, route[-1].eta) if route else self._base
                 self._lay_out(now)
         elif kind == "delivery":
             self.doubles.carrying.discard(task_id)
@@ -236,7 +240,8 @@ class SwarmMember:
             if trip is not None and not self._left([trip]):  # the trip under way is over
                 done = next((t for t in self.core.items[trip].real_tasks()
                              if t.id == task_id), None)
-                self._next_trip(self._base if done is None else Stop(done.delivery, now), now)
+                self._trip = None
+                self.expect(self._base if done is None else Stop(done.delivery, now), now)
 
     def trip_done(self, pos: tuple[int, int], now: float) -> None:
         """Back to bidding from where and when the last delivery happened."""
@@ -284,20 +289,18 @@ class SwarmMember:
         """Committed pieces left this robot (handed back, or kept by another robot): a trip
         under way with none left is over, and the trips not begun are laid out again."""
         if self._trip is not None and not self._left([self._trip]):
-            self._next_trip(self._base, now)
-        elif self._queue:
+            self._trip = None
+        if self._queue:
             self._lay_out(now)
 
-    def _next_trip(self, free: Stop, now: float) -> None:
-        """The trip under way is over at `free`: the next committed one begins (the drive
-        takes it up at once), and ends where its points, timed from `free`, end."""
-        self._trip = self._queue.pop(0) if self._queue else None
-        if self._trip is not None:
-            route = timed(self._points([self._trip]), self.agent, free, self.distance)
-            if route:
-                free = Stop(route[-1].pos, route[-1].eta)
-        self._base = free
-        self._lay_out(now)
+    def at(self, pos: tuple[int, int], now: float) -> None:
+        """Where the robot stands now. With no trip under way and a committed one ahead (it
+        drives to a pickup), bidding goes on from here, so that a new order can still go in
+        before that pickup; it is told again once the robot moved, or a time unit passed."""
+        base = self._base
+        if self._trip is None and self._queue and now > base.time and (
+                pos != base.pos or now - base.time >= 1.0):
+            self.expect(Stop(pos, now), now)
 
     def _lay_out(self, now: float) -> None:
         """The committed trips not yet begun go on the path as fixed items, in route order,
@@ -453,8 +456,7 @@ class SwarmMember:
         """Multi-trip: the bundle's items, each one trip whose points are served as scored,
         where the path has them: after the committed trips not yet begun, or among them
         (then the commitment carries the new order of the route ahead). They join the
-        committed trips not yet begun (`_lay_out`); with no trip under way, the first of
-        them begins."""
+        committed trips not yet begun (`_lay_out`)."""
         core = self.core
         items = [j for j in core.path if j not in core.fixed]
         core.finalize(items)
@@ -468,10 +470,7 @@ class SwarmMember:
         route = [p for p in order if p.task.id in new]
         core.bundle, core.path, core.fixed = [], [], set()
         self._queue = ahead
-        if self._trip is None:
-            self._next_trip(self._base, now)
-        else:
-            self._lay_out(now)
+        self._lay_out(now)
         self.status = EXECUTING
         self._changed(now)
         return Commit(items, route, order if among else None)

@@ -133,6 +133,7 @@ class RobotActor:
                 if d is not None and d.done() and not d.cancelled() and d.exception():
                     raise d.exception()  # (the drive failed: `_drive_task`)
                 now = self.now()
+                self.member.at(self.drive.pos, now)
                 step = self.member.step(now)
                 if step.commit is not None:
                     self._commit(step.commit, now)

@@ -282,3 +282,42 @@ def test_a_piece_given_up_to_another_robot_is_passed_by():
     assert steps.send(Done(), 0.0) == Sleep(0.0)
     assert steps.send(Done(), 0.0) == RequestPath([(2, 0), (3, 0), HOME], 0.0, 100.0)
     assert {"task": 2, "kind": "yielded", "t": 0.0} in d.record.events
+
+
+def test_a_commitment_among_the_trips_not_begun_is_driven_in_its_new_order():
+    a, b, c = task(1, (2, 0), (3, 0)), task(2, (4, 0), (5, 0)), task(3, (9, 0), (10, 0))
+    d = drive()
+    run = Run(d, route(a, c))
+    assert run.send() == RequestPath([(2, 0), (3, 0)], 0.0, 100.0)  # a's segment
+    expected = run.path(path(line(0, 3)))
+    assert [(p.task.id, p.eta) for p in expected.points] == [(1, 2.0), (1, 3.0), (3, 9.0),
+                                                              (3, 10.0)]
+    run.send()
+    # b goes in before c, which is not begun: the walk to a goes on, then b, then c
+    assert d.commit(route(b), 1.0, order=route(b, c)) == []
+    assert [p.task.id for p in d.trip.targets] == [1, 1, 2, 2, 3, 3]
+    assert run.on() == RequestPath([(4, 0), (5, 0)], 0.0, 100.0)
+    assert run.reached() == [(1, "pickup", 2.0, None), (1, "delivery", 3.0, 2.0)]
+    run.path(path(line(3, 5), t0=3.0))
+    assert run.on() == RequestPath([(9, 0), (10, 0), HOME], 0.0, 100.0)
+    assert d.record.committed[-2:] == route(b)
+
+
+def test_a_new_order_before_the_pickup_the_robot_drives_to_is_taken_up_at_a_point_ahead():
+    a, b = task(1, (8, 0), (9, 0)), task(2, (4, 0), (4, 1))
+    d = drive()
+    run = Run(d, route(a))
+    run.send()
+    run.path(path(line(0, 9) + line(8, 0)))
+    assert run.on(Arrive) == Arrive(1.0)
+    # b goes in before a, whose pickup is still ahead: the robot asks for b's segment from
+    # a point ahead of it (the planner hears first), before it reaches any of a's points
+    asks = d.commit(route(b), 0.0, order=route(b, a))
+    assert asks == [AskAhead(1, (1, 0), [(4, 0), (4, 1)], 0.0, 100.0, 1.0, 0.5)]
+    assert [p.task.id for p in d.trip.targets] == [2, 2, 1, 1]
+    assert run.send(now=1.0) == AwaitAhead(1, 1.5)
+    new = path(line(1, 4) + [(4, 1)], t0=1.0)
+    assert run.path(new) == Acknowledge(1.0, new, 1.0)
+    run.send()
+    assert run.on() == RequestPath([(8, 0), (9, 0), HOME], 0.0, 100.0)
+    assert run.reached() == [(2, "pickup", 4.0, None), (2, "delivery", 5.0, 4.0)]

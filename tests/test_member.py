@@ -182,15 +182,12 @@ def test_a_multi_trip_route_is_committed_and_bidding_goes_on_among_its_unbegun_t
     assert any(len(c.items) > 1 for c in first)  # several trips in one commitment
     for m in members:
         if commits[m.id]:
-            route = [p for c in commits[m.id] for p in c.route]
             trips = [j for c in commits[m.id] for j in c.items]
             assert m.status == EXECUTING
-            # the first trip is under way: bidding goes on from where and when it ends ...
-            head = {t.id for t in m.core.items[trips[0]].real_tasks()}
-            end = [p for p in route if p.task.id in head][-1]
-            assert (m.core.start.pos, m.core.start.time) == (end.pos, end.eta)
-            # ... and the trips not yet begun stay on the path, fixed, on time from there
-            assert sorted(m.core.path) == sorted(trips[1:]) and m.core.fixed == set(trips[1:])
+            # nothing picked up yet: bidding goes on from where the robot stands, and
+            # the committed trips stay on the path, fixed, on time from there
+            assert m.core.start.pos == m.agent.pos
+            assert sorted(m.core.path) == sorted(trips) and m.core.fixed == set(trips)
             assert not m.core.bundle
             assert m.core.scorer.path_score(m.core.path_tasks(), m.core.start) is not None
 
@@ -393,3 +390,82 @@ def test_a_piece_is_carried_from_its_pickup_to_its_delivery_and_then_credited():
     assert a.doubles.carrying == {piece} and piece not in a.delivered
     a.reached(piece, "delivery", now + 1)
     assert not a.doubles.carrying and a.delivered[piece] == a.id and piece not in a.doubles.mine
+
+
+from gcbha.agents.score import Stop  # noqa: E402
+
+
+def _alone(*orders):
+    """One robot on an open 40 x 20 grid that heard `orders` at 0 and committed them."""
+    from gcbha.scenarios.grid import GridMap
+    from gcbha.scenarios.model import Agent
+
+    d = make_estimator("exact", GridMap(np.zeros((20, 40), dtype=bool)))
+    robot = Agent(0, (0, 0), capacity=100.0)
+    me = SwarmMember(robot, [robot], d, SwarmConfig(algorithm="cbba"))
+    me.on_tasks(list(orders), 0.0)
+    return me, _commit_by(me, 0.0)
+
+
+def _commit_by(me, t):
+    """Step the robot from `t` until it commits; the commitment and the time."""
+    for n in range(100):
+        now = t + 0.1 * n
+        got = me.step(now).commit
+        if got is not None:
+            return got, now
+    raise AssertionError("nothing committed")
+
+
+def _order(tid, pickup, delivery, t_start=0.0, t_end=1000.0):
+    from gcbha.scenarios.model import Task
+
+    return Task(tid, pickup, delivery, t_start, t_end, 10.0, value=10.0)
+
+
+def test_a_new_order_goes_in_before_a_committed_trip_not_yet_begun_where_it_stays_on_time():
+    a, c = _order(1, (1, 0), (2, 0)), _order(3, (30, 0), (31, 0))
+    me, (first, t) = _alone(a, c)
+    assert [p.task.id for p in first.route] == [1, 1, 3, 3] and first.order is None
+    me.reached(1, "pickup", 1.0)
+    # a's trip is under way: bidding goes on from its end, c stays on the path, fixed
+    assert me.core.start == Stop((2, 0), 2.0) and me.core.path == [3] and me.core.fixed == {3}
+    b = _order(2, (3, 0), (4, 0), t_start=3.0)  # on the way to c
+    me.on_tasks([b], t)
+    new, _ = _commit_by(me, t)
+    assert [p.task.id for p in new.route] == [2, 2]
+    # the drive is told the new order of the route ahead: b, then c, each on time
+    assert [(p.task.id, p.kind) for p in new.order] == \
+        [(2, "pickup"), (2, "delivery"), (3, "pickup"), (3, "delivery")]
+    assert all(p.eta <= p.task.t_end for p in new.order)
+    assert me.core.path == [2, 3] and me.core.fixed == {2, 3} and not me.core.bundle
+
+
+def test_a_new_order_never_makes_a_committed_trip_late():
+    a = _order(1, (1, 0), (2, 0))
+    c = _order(3, (30, 0), (31, 0), t_end=33.0)  # on time only if served next
+    me, (first, t) = _alone(a, c)
+    me.reached(1, "pickup", 1.0)
+    assert me.core.fixed == {3}
+    b = _order(2, (2, 10), (2, 12), t_start=3.0)  # a detour before c would make c late
+    me.on_tasks([b], t)
+    new, _ = _commit_by(me, t)
+    assert new.order is None  # at the end of the route, after c
+    c_done = next(p.eta for p in first.route if p.task.id == 3 and p.kind == "delivery")
+    assert c_done <= c.t_end and all(p.eta > c_done for p in new.route)
+
+
+def test_a_committed_trip_is_fixed_on_the_path_until_its_pickup():
+    a, c = _order(1, (1, 0), (2, 0)), _order(3, (30, 0), (31, 0))
+    me, (first, t) = _alone(a, c)
+    # nothing picked up: both trips stay on the path, bid around from where the robot stands
+    assert me.core.path == [1, 3] and me.core.fixed == {1, 3}
+    me.at((1, 0), 1.0)
+    assert me.core.start == Stop((1, 0), 1.0)
+    me.reached(1, "pickup", 1.0)
+    me.reached(1, "delivery", 2.0)
+    assert me.core.path == [3] and me.core.start == Stop((2, 0), 2.0)
+    me.reached(3, "pickup", 30.0)
+    # c is under way now: off the path, and bidding goes on from where it ends
+    assert me.core.path == [] and not me.core.fixed
+    assert me.core.start == Stop((31, 0), 31.0)

@@ -202,3 +202,17 @@ def test_a_piece_given_up_is_passed_by_on_the_walk_and_left_out_of_the_next_segm
     tr.targets = [RoutePoint(b, "delivery", b.delivery, 0.0),
                   RoutePoint(a, "delivery", a.delivery, 0.0)]
     assert [p.task.id for p in tr.segment((3, 0)).points] == [2]
+
+
+def test_a_new_order_of_the_trips_ahead_leaves_the_segment_under_way_first():
+    a, b, c, n = (task(1, (2, 0), (4, 0)), task(2, (5, 0), (6, 0)), task(3, (7, 0), (8, 0)),
+                  task(4, (9, 0), (9, 1)))
+    tr = trip(route(a, b, c))
+    tr.targets.remove(tr.targets[-1])  # (c delivered meanwhile, say: it is not brought back)
+    tr.reorder(route(n, c, b), route(n), begun={1})
+    # a's segment first; then c's pickup, which the new order names, in that order
+    assert [(p.task.id, p.kind) for p in tr.targets] == [
+        (1, "pickup"), (1, "delivery"), (4, "pickup"), (4, "delivery"), (3, "pickup"),
+        (2, "pickup"), (2, "delivery")]
+    tr.reorder(route(n), [], begun={1})  # points the order does not name stay before it
+    assert [p.task.id for p in tr.targets] == [1, 1, 3, 2, 2, 4, 4]
