@@ -122,14 +122,15 @@ class Trip:
         """The route ahead in a new order (a commitment put new points among the trips not
         yet begun): the points of the tasks `begun` (the segment under way) stay first, in
         their order; then any point `order` does not name, in its order; then `order`'s
-        points that are still to reach or `new`, in `order`'s order."""
+        points that are still to reach or `new`, in `order`'s order (a point still to reach
+        stays the same object: a walk under way finds it by equality)."""
         def key(p: RoutePoint) -> tuple[int, str]:
             return p.task.id, p.kind
         named = {key(p) for p in order}
-        ahead = {key(p) for p in self.targets} | {key(p) for p in new}
+        ahead = {key(p): p for p in new} | {key(p): p for p in self.targets}
         front = [p for p in self.targets if p.task.id in begun]
         loose = [p for p in self.targets if p.task.id not in begun and key(p) not in named]
-        rest = [p for p in order if p.task.id not in begun and key(p) in ahead]
+        rest = [ahead[key(p)] for p in order if p.task.id not in begun and key(p) in ahead]
         self.targets = front + loose + rest
 
     def doomed(self, moves: list[Move], tick: float, seg: Segment, now: float

@@ -209,7 +209,10 @@ def test_a_new_order_of_the_trips_ahead_leaves_the_segment_under_way_first():
                   task(4, (9, 0), (9, 1)))
     tr = trip(route(a, b, c))
     tr.targets.remove(tr.targets[-1])  # (c delivered meanwhile, say: it is not brought back)
-    tr.reorder(route(n, c, b), route(n), begun={1})
+    kept = list(tr.targets)
+    order = [RoutePoint(p.task, p.kind, p.pos, 50.0) for p in route(n, c, b)]  # new times
+    tr.reorder(order, route(n), begun={1})
+    assert all(any(p is q for q in tr.targets) for p in kept)  # the same points, not copies
     # a's segment first; then c's pickup, which the new order names, in that order
     assert [(p.task.id, p.kind) for p in tr.targets] == [
         (1, "pickup"), (1, "delivery"), (4, "pickup"), (4, "delivery"), (3, "pickup"),
