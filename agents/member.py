@@ -313,11 +313,9 @@ class SwarmMember:
         queue = self._queue
         route = timed(self._points(queue), self.agent, self._base, self.distance)
         closed = 0
+        late = {p.task.id for p in route if p.kind == "delivery" and p.eta > p.task.t_end + 1e-9}
         for n, j in enumerate(queue):
-            real = core.items[j].real_tasks()
-            if any(t.id not in mine for t in real) or any(
-                    p.kind == "delivery" and p.eta > p.task.t_end + 1e-9
-                    for p in route if p.task in real):
+            if any(t.id not in mine or t.id in late for t in core.items[j].real_tasks()):
                 closed = n + 1
         start = self._base
         if closed:
