@@ -453,27 +453,30 @@ class AuctionCore:
             s[self.pos[k]] = now
         return changed | Change.OWN if changed and self._release_lost() else changed
 
-    def receive_all(self, msgs: Sequence[ConsensusState], now: float) -> list[Change]:
-        """`receive` of each state in turn (the same decisions); the states that bring no
-        news of finals and name this table's columns are merged by one kernel call (a
-        `Heard` of such states: with the rows its `Stack` stacked once for every receiver)."""
+    def receive_all(self, msgs: Sequence[ConsensusState], now: float | Sequence[float]
+                    ) -> list[Change]:
+        """`receive` of each state in turn (the same decisions), at `now` (one time for all,
+        or each state's own); the states that bring no news of finals and name this table's
+        columns are merged by one kernel call (a `Heard` of such states: with the rows its
+        `Stack` stacked once for every receiver)."""
         tab = self.table
+        nows = np.broadcast_to(np.asarray(now, dtype=float), (len(msgs),))
         if isinstance(msgs, Heard) and msgs.stack.plain and len(msgs) > 1 and \
                 msgs.stack.stamps.shape[1] == len(self.s) and (
                 msgs.stack.ids is tab.ids or kernels.same(msgs.stack.ids, tab.ids)):
             st = msgs.stack
             return self._merge_rows(msgs.rows, st.senders, st.winner, st.bid, st.stamps,
-                                    st.ids, now)
+                                    st.ids, nows)
         out: list[Change] = []
-        run: list[ConsensusState] = []
-        for msg in msgs:
+        run: list[int] = []
+        for n, msg in enumerate(msgs):
             if self._plain(msg):
-                run.append(msg)
+                run.append(n)
                 continue
-            out += self._receive_run(run, now)
+            out += self._receive_run(msgs, run, nows)
             run = []
-            out.append(self.receive(msg, now))
-        return out + self._receive_run(run, now)
+            out.append(self.receive(msg, float(nows[n])))
+        return out + self._receive_run(msgs, run, nows)
 
     def _plain(self, msg: ConsensusState) -> bool:
         tab = self.table
@@ -481,23 +484,27 @@ class AuctionCore:
                 and msg.stamps.shape == self.s.shape
                 and (not msg.final or msg.final.items() <= self.final.items()))
 
-    def _receive_run(self, run: list[ConsensusState], now: float) -> list[Change]:
+    def _receive_run(self, msgs: Sequence[ConsensusState], run: list[int], nows: np.ndarray
+                     ) -> list[Change]:
         if len(run) <= 1:
-            return [self.receive(msg, now) for msg in run]
+            return [self.receive(msgs[n], float(nows[n])) for n in run]
+        states = [msgs[n] for n in run]
         return self._merge_rows(
-            np.arange(len(run)), np.array([m.sender for m in run], dtype=np.int64),
-            np.stack([m.winner for m in run]), np.stack([m.bid for m in run]),
-            np.stack([m.stamps for m in run]), run[-1].ids, now)
+            np.arange(len(run)), np.array([m.sender for m in states], dtype=np.int64),
+            np.stack([m.winner for m in states]), np.stack([m.bid for m in states]),
+            np.stack([m.stamps for m in states]), states[-1].ids,
+            np.ascontiguousarray(nows[run]))
 
     def _merge_rows(self, rows: np.ndarray, senders: np.ndarray, winner: np.ndarray,
-                    bid: np.ndarray, stamps: np.ndarray, ids: np.ndarray, now: float
+                    bid: np.ndarray, stamps: np.ndarray, ids: np.ndarray, nows: np.ndarray
                     ) -> list[Change]:
         """`kernels.merge_all` of the stacked states `rows`, in that order."""
         tab = self.table
         pos = np.array([self.pos.get(k, -1) for k in senders[rows].tolist()], dtype=np.int64)
         flags, kept = kernels.merge_all(
             self.id, self.pos[self.id], rows, senders, pos, winner, bid, stamps, tab.winner,
-            tab.bid, self._open_cols(), self.s, self._fleet_sorted, self._by_id, now,
+            tab.bid, self._open_cols(), self.s, self._fleet_sorted, self._by_id,
+            np.ascontiguousarray(nows, dtype=float),
             tab.cols(np.array(self.bundle, dtype=np.int64)), len(self.bundle))
         if flags.any():
             tab.touch()

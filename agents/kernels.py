@@ -119,11 +119,12 @@ def merge(i: int, k: int, zk, yk, zi, yi, open_, sk, si, fleet_sorted, fleet_pos
 
 @njit(cache=True)
 def merge_all(i: int, me: int, rows, senders, sender_pos, zs, ys, ss, zi, yi, open_, si,
-              fleet_sorted, fleet_pos, now: float, bundle, n_bundle: int):
+              fleet_sorted, fleet_pos, nows, bundle, n_bundle: int):
     """`AuctionCore.receive` of several states in turn, none of them with news of finals:
     the m-th is stacked row r = `rows[m]` (sender `senders[r]`, at stamp row
     `sender_pos[m]`, -1 if none; rows `zs[r]`, `ys[r]`, stamps `ss[r]`). It is merged by
-    Table I, then its stamps (this agent's own row kept, the sender's set to `now`), then,
+    Table I, then its stamps (this agent's own row kept, the sender's set to when the state
+    arrived, `nows[m]`), then,
     if the table changed, the bundle (its first `n_bundle` columns in `bundle`) loses its
     first item not won by `i` and everything after it. Per state the change (`Change`: 2
     the table changed, 1 the bundle lost items); and the bundle's new length."""
@@ -138,7 +139,7 @@ def merge_all(i: int, me: int, rows, senders, sender_pos, zs, ys, ss, zi, yi, op
                 si[a] = ss[r, a]
         si[me] = own
         if sender_pos[m] >= 0:
-            si[sender_pos[m]] = now
+            si[sender_pos[m]] = nows[m]
         if not changed:
             continue
         flags[m] = 2
@@ -275,7 +276,7 @@ def warm_up() -> None:
     one = np.zeros(1, dtype=np.int64)
     merge_all(0, 0, np.zeros(1, dtype=np.intp), one, one, z.reshape(1, 1), y.reshape(1, 1),
               y.reshape(1, 1), z.copy(), y.copy(), np.ones(1, dtype=np.bool_), y.copy(), fleet,
-              at, 0.0, np.zeros(0, dtype=np.intp), 0)
+              at, y.copy(), np.zeros(0, dtype=np.intp), 0)
     e = np.zeros(0, dtype=np.intp)
     f = np.zeros(0)
     units = np.zeros((0, 7))

@@ -61,6 +61,8 @@ class SwarmMember:
     _rebuild: bool = True  # the view has changed since the bundle was last built
     _last_sent: float = -math.inf
     _last_body: dict[int, tuple] = field(default_factory=dict)  # per sender, to spot repeats
+    _inbox: list[tuple[Message, float]] = field(default_factory=list)  # states to merge, and
+    # when each arrived (`_flush`)
 
     def __post_init__(self) -> None:
         c = self.config
@@ -89,32 +91,95 @@ class SwarmMember:
     # --- inputs -----------------------------------------------------------------------------
     def on_tasks(self, tasks: list[Task], now: float) -> None:
         """An announcement batch (orders re-announced are ignored)."""
+        self._flush()
         if self.items.on_tasks(tasks):
             self._changed(now)
 
     def on_state_message(self, msg: Message, now: float) -> Received:
-        """A peer's state message (fresh: the shell checked it): counted, then merged unless
-        it repeats what was merged from that peer, as a heartbeat does."""
+        """A peer's state message (fresh: the shell checked it): counted, and merged unless
+        it repeats what was merged from that peer, as a heartbeat does. Merged lazily: the
+        states that arrive until the view is next read (any other input, a step, a question
+        of the shell) are merged together then, each as of when it arrived (`_flush`)."""
         b = msg.body
         if len(b["stamps"]) != STAMP.itemsize * len(self.roster) \
                 or msg.src not in self.core.pos:
             return Received.FOREIGN
-        self.liveness.count_state(msg.src, msg.inc, msg.seq)
         key = (msg.inc, b["bids"], b["committed"], b["delivered"], b["split"], b["handed"],
                b["relayed"], b["carrying"])
-        if self._last_body.get(msg.src) == key and self._on_repeat(
-                msg.src, msg.inc, now, np.frombuffer(b["stamps"], dtype=STAMP)):
-            return Received.REPEAT
+        if self._last_body.get(msg.src) == key:
+            self._flush()
+            self.liveness.count_state(msg.src, msg.inc, msg.seq)
+            if self._on_repeat(msg.src, msg.inc, now, np.frombuffer(b["stamps"], dtype=STAMP)):
+                return Received.REPEAT
+            self._on_state_body(msg, now)
+            return Received.MERGED
         self._last_body[msg.src] = key
-        self.on_state(msg.src, msg.inc, message_state(msg), b["delivered"], now, b["split"],
-                      b["handed"], b["relayed"], b["carrying"])
+        self._inbox.append((msg, now))
         return Received.MERGED
+
+    def _on_state_body(self, msg: Message, now: float) -> None:
+        b = msg.body
+        self._on_state(msg.src, msg.inc, message_state(msg), b["delivered"], now, b["split"],
+                       b["handed"], b["relayed"], b["carrying"])
+
+    def _flush(self) -> None:
+        """Merge the queued states in the order they arrived, each as of its arrival: runs
+        of states that bring only bids (from an incarnation already heard, with no news of
+        deliveries, split groups or hand-backs, while nobody is declared dead) by one
+        `AuctionCore.receive_all`, the others one by one (`on_state`): the decisions of
+        merging each as it came, for a fraction of the cost."""
+        if not self._inbox:
+            return
+        inbox, self._inbox = self._inbox, []
+        run: list[tuple[ConsensusState, float, bool]] = []
+        live = self.liveness
+        for msg, t in inbox:
+            live.count_state(msg.src, msg.inc, msg.seq)
+            state = message_state(msg)
+            peer = live.peers.get(msg.src)
+            if peer is not None and self._bids_only(msg, state, peer):
+                peer.heard = t
+                peer.carrying = frozenset(msg.body["carrying"])
+                live.gossip(state.stamps, t)
+                peer.state, peer.final, peer.processed = state, state.final, t
+                run.append((state, t, live.relaying()))
+                continue
+            self._merge_run(run)
+            run = []
+            self._on_state_body(msg, t)
+        self._merge_run(run)
+
+    def _bids_only(self, msg: Message, state: ConsensusState, peer: Peer) -> bool:
+        """Whether `on_state` of this state would do nothing but note the peer and merge
+        its bids (and not take it for a heartbeat)."""
+        b, delivered, items = msg.body, self.delivered, self.items
+        return (peer.inc == msg.inc and not self.liveness.dead
+                and not state.same_bids(peer.state)
+                and all(t in delivered for t in b["delivered"])
+                and all(t in delivered for t, _ in b["relayed"])
+                and not items.split_news(b["split"])
+                and all(i in items.handed for i in b["handed"]))
+
+    def _merge_run(self, run: list[tuple[ConsensusState, float, bool]]) -> None:
+        if not run:
+            return
+        changes = self.core.receive_all([s for s, _, _ in run], [t for _, t, _ in run])
+        for (_, t, relaying), change in zip(run, changes):
+            if change:
+                self._changed(t, announce=bool(change & Change.OWN))
+                self._to_relay |= not change & Change.OWN and relaying
 
     def on_state(self, src: int, inc: int, state: ConsensusState, delivered: list[int],
                  now: float, split: list[int] = (), handed: list[int] = (),
                  relayed: list[tuple[int, int]] = (), carrying: list[int] = ()) -> None:
         """A peer's state, merged by Table I after what it says of deliveries, split groups
         and pieces handed back."""
+        self._flush()
+        self._on_state(src, inc, state, delivered, now, split, handed, relayed, carrying)
+
+    def _on_state(self, src: int, inc: int, state: ConsensusState, delivered: list[int],
+                  now: float, split: list[int] = (), handed: list[int] = (),
+                  relayed: list[tuple[int, int]] = (), carrying: list[int] = ()) -> None:
         hearing, peer = self.liveness.hear(src, inc, now)
         if peer is None:
             return
@@ -199,11 +264,13 @@ class SwarmMember:
 
     def on_delivered(self, task_id: int, agent_id: int, now: float) -> None:
         """A delivery report (its deliverer's own)."""
+        self._flush()
         self._credit(task_id, agent_id, now)
 
     def wants_step(self) -> bool:
         """Whether the view changed since the last step or the state waits to be sent: the
         shell steps at once rather than at the next heartbeat."""
+        self._flush()
         return self._rebuild or self._dirty
 
     def speak_soon(self) -> None:
@@ -213,6 +280,7 @@ class SwarmMember:
     def reached(self, task_id: int, kind: str, now: float) -> None:
         """This robot reached a point of its route: a pickup puts the piece in its hands
         (its states say so, `doubles.py`), a delivery takes it out and credits it."""
+        self._flush()
         if kind == "pickup":
             self.doubles.carrying.add(task_id)
         elif kind == "delivery":
@@ -221,6 +289,7 @@ class SwarmMember:
 
     def trip_done(self, pos: tuple[int, int], now: float) -> None:
         """Back to bidding from where and when the last delivery happened."""
+        self._flush()
         if self.config.trips == "multi":  # it bid on while it drove: keep what still fits
             self.status = BIDDING
             self.expect(Stop(pos, now), now)
@@ -235,6 +304,7 @@ class SwarmMember:
         """The committed route is now expected to end at `free` (by the planner's real
         paths where the robot has them): bidding goes on from there, and a bundle that no
         longer fits on time from there is given up at once, while others can still take it."""
+        self._flush()
         core = self.core
         if free == core.start:
             return
@@ -250,6 +320,7 @@ class SwarmMember:
         its planner's real paths) go back to the auction while another robot can still make
         them, each as a new item; it never bids on them itself. Its states list them, so
         that every robot auctions them too."""
+        self._flush()
         for piece in late:
             self.doubles.mine.discard(piece.id)
         if self.items.auction_handed(self.items.handed_ids(late, self.id), self.delivered):
@@ -259,12 +330,19 @@ class SwarmMember:
         """`member` (incarnation `inc`) is dead: what it held is released and re-auctioned.
         Silence (`step`) or a transport's membership watch (a withdrawn liveliness token)
         decides it."""
+        self._flush()
         self.liveness.dead[member] = inc
         self._forget(member)
         self._changed(now)
 
     def token_verdict(self, rid: int, inc: int, lost_at: float) -> Verdict:
+        self._flush()
         return self.liveness.token_verdict(rid, inc, lost_at)
+
+    def peer(self, member: int) -> Peer | None:
+        """What this robot knows of `member` (None: never heard)."""
+        self._flush()
+        return self.liveness.peers.get(member)
 
     def _forget(self, member: int) -> None:
         self.core.forget(member, self._delivered_items())
@@ -276,6 +354,7 @@ class SwarmMember:
     def step(self, now: float) -> Step:
         """Detect dead members, give up pieces another robot keeps, bid, and commit when
         the swarm has settled."""
+        self._flush()
         for member, inc in self.liveness.silent(now):
             self.declare_dead(member, inc, now)
         give_up = self.doubles.give_ups(self.delivered)
@@ -302,6 +381,7 @@ class SwarmMember:
         (at most every relay gap), or as the heartbeat, which slows to a third of dead-after
         once nothing has changed for twice the quiet period (a settled robot only needs to
         show it is alive); and when to step again absent news."""
+        self._flush()
         cfg = self.config
         period = cfg.rebroadcast
         calm = now - self._last_change > 2 * cfg.quiet
@@ -376,12 +456,14 @@ class SwarmMember:
 
     # --- outputs ----------------------------------------------------------------------------
     def state(self) -> ConsensusState:
+        self._flush()
         return self.core.outbox()
 
     def views(self, now: float | None = None) -> dict[int, int]:
         """Winners as this robot sees them; with `now`, of the items still in the auction
         then (an expired item leaves every view at the robot's next step: reading the views
         at the same time keeps one robot's late step from looking like a disagreement)."""
+        self._flush()
         items, final = self.core.items, self.core.final
         if now is None:
             return dict(self.core.z)

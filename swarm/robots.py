@@ -217,7 +217,7 @@ class TokenWatch:
             if r.actor is None or r.spec.id == rid:
                 continue
             member, tu = r.actor.member, r.actor.time_unit
-            peer = member.liveness.peers.get(rid)
+            peer = member.peer(rid)
             if peer is None or peer.inc != inc:
                 continue
             now = r.actor.now()
