@@ -20,8 +20,10 @@ For each map, load and seed:
   (Alg. 2) per trip. A trip costs it the mean exact grid distance, for its footprint, from a
   piece's delivery to another piece's pickup (the empty drive) plus the mean from a pickup
   to its delivery, divided by its speed. The fleet's rate is the sum over robots of 1 / trip
-  time, in pieces per time unit, times orders per piece. Waits, detours and the time to
-  agree are left out, so a load of 1 is at or above what any fleet sustains.
+  time, in pieces per time unit, divided by the pieces per order. Waits, detours and the
+  time to agree are left out, so a fleet that carries one piece per trip cannot keep up
+  with a load of 1. Both fleets here do: the baseline always, and the swarm because online
+  it groups (Alg. 3) only the orders released together, which no two Poisson arrivals are.
 - The swarm: `gcbha swarm --online` in process (virtual clock, clean bus), its report's
   order flow (`swarm.outcome.order_flow`).
 - The baseline: `agents/allocators/nearest_online.py` (the nearest free robot takes the
