@@ -35,7 +35,11 @@ For each map, load and seed:
   deliveries. The run ends, as the swarm's does, when every piece is delivered or past its
   deadline.
 
-Figures: throughput is orders delivered whole per time unit of the run; on time is the share
+Figures: throughput is orders delivered whole per time unit of the run (`order_flow`'s: the
+run ends when every piece is delivered or past its deadline, so a fleet with a long tail of
+late deliveries is charged for it); `thr span` is orders delivered whole by the last
+release, per time unit up to it: the rate sustained while orders still arrive, the same
+horizon for both fleets. On time is the share
 of orders delivered whole and on time; latency is from an order's release to each of its
 pieces' pickup (mean, p95). `--figure` draws throughput and on-time share against load.
 """
@@ -76,6 +80,7 @@ MAPS = ("warehouse", "movingai")
 FULL = {"loads": [0.5, 0.75, 1.0, 1.25, 1.5], "agents": 20, "orders": 100, "seeds": [0, 1, 2]}
 PAIRS = 400  # (delivery, pickup) pairs sampled per robot type for the empty drive
 FIELDS = ("map", "load", "seed", "robots", "orders", "rate", "fleet", "throughput",
+          "throughput_span",
           "on_time_share", "pickup_latency_mean", "pickup_latency_p95", "orders_delivered",
           "end", "wall_s")
 
@@ -135,7 +140,9 @@ def run_swarm(instance: Instance, seed: int) -> dict:
     facts, _ = run_virtual(run_inprocess(instance, options, Scenario()))
     report = build_report(instance, facts, options.algorithm, "clean")
     s = summarize(report)
-    return {"throughput": s["throughput"], "on_time_share": s["on_time_share"],
+    return {"throughput": s["throughput"],
+            "throughput_span": span_throughput(instance, report["execution"]["delivered"]),
+            "on_time_share": s["on_time_share"],
             "pickup_latency_mean": s["pickup_latency_mean"],
             "pickup_latency_p95": s["pickup_latency_p95"],
             "orders_delivered": s["orders_delivered"], "end": round(facts.end, 1),
@@ -193,11 +200,24 @@ def flow_of(instance: Instance, pieces: list[Task], records: dict) -> dict:
     pieces_of = Counter(t.root for t in pieces)
     flow = order_flow(report, pieces_of)
     whole = Counter(e["task"] for e in delivered)
-    return {"throughput": flow["throughput"], "on_time_share": flow["on_time_share"],
+    return {"throughput": flow["throughput"],
+            "throughput_span": span_throughput(instance, delivered),
+            "on_time_share": flow["on_time_share"],
             "pickup_latency_mean": flow["pickup_latency_mean"],
             "pickup_latency_p95": flow["pickup_latency_p95"],
             "orders_delivered": sum(1 for t, n in pieces_of.items() if whole[t] == n),
             "end": round(end, 1)}
+
+
+def span_throughput(instance: Instance, delivered: list[dict]) -> float | None:
+    """Orders all of whose pieces were delivered by the last release, per time unit up to
+    it (`delivered`: the report's entries, each with its order `task` and time `t`)."""
+    span = max((t.t_start for t in instance.tasks), default=0.0)
+    if span <= 0:
+        return None
+    pieces_of = Counter(t.root for t in real_tasks(instance))
+    by = Counter(e["task"] for e in delivered if e["t"] <= span + 1e-9)
+    return round(sum(1 for t, n in pieces_of.items() if by[t] == n) / span, 4)
 
 
 def sweep(args) -> list[dict]:
@@ -222,13 +242,15 @@ def line(r: dict) -> str:
     def f(v, spec):
         return "-" if v is None else format(v, spec)
     return (f"{r['map']:<10} {r['load']:>5.2f} {r['seed']:>4} {r['rate']:>7.4f} "
-            f"{r['fleet']:<15} {f(r['throughput'], '8.4f')} {f(r['on_time_share'], '7.1%')} "
+            f"{r['fleet']:<15} {f(r['throughput'], '8.4f')} {f(r['throughput_span'], '8.4f')} "
+            f"{f(r['on_time_share'], '7.1%')} "
             f"{f(r['pickup_latency_mean'], '7.1f')} {f(r['pickup_latency_p95'], '7.1f')} "
             f"{r['orders_delivered']:>4}/{r['orders']:<4} {r['end']:>7.1f} "
             f"{r.get('conflicts') or 0:>4} {r['wall_s']:>6.1f}")
 
 
 HEADER = (f"{'map':<10} {'load':>5} {'seed':>4} {'rate':>7} {'fleet':<15} {'thruput':>8} "
+          f"{'thr span':>8} "
           f"{'on time':>7} {'lat':>7} {'lat p95':>7} {'delivered':>9} {'end':>7} "
           f"{'conf':>4} {'wall s':>6}")
 
@@ -237,6 +259,7 @@ def summary_table(rows: list[dict]) -> str:
     """Per map and load, the means over seeds, and the swarm's throughput over the
     baseline's."""
     out = [f"{'map':<10} {'load':>5} {'swarm thr':>9} {'base thr':>9} {'ratio':>6} "
+           f"{'swarm span':>10} {'base span':>9} {'ratio':>6} "
            f"{'swarm on':>8} {'base on':>8} {'swarm lat':>9} {'base lat':>9}"]
     keys = sorted({(r["map"], r["load"]) for r in rows}, key=lambda k: (MAPS.index(k[0]), k[1]))
     for m, load in keys:
@@ -246,9 +269,13 @@ def summary_table(rows: list[dict]) -> str:
             return sum(vals) / len(vals) if vals else None
         s, b = mean("swarm", "throughput"), mean("nearest-online", "throughput")
         ratio = s / b if s is not None and b else None
-        vals = [s, b, ratio, mean("swarm", "on_time_share"), mean("nearest-online", "on_time_share"),
+        ss, bs = mean("swarm", "throughput_span"), mean("nearest-online", "throughput_span")
+        span_ratio = ss / bs if ss is not None and bs else None
+        vals = [s, b, ratio, ss, bs, span_ratio,
+                mean("swarm", "on_time_share"), mean("nearest-online", "on_time_share"),
                 mean("swarm", "pickup_latency_mean"), mean("nearest-online", "pickup_latency_mean")]
-        specs = ["9.4f", "9.4f", "6.2f", "8.1%", "8.1%", "9.1f", "9.1f"]
+        specs = ["9.4f", "9.4f", "6.2f", "10.4f", "9.4f", "6.2f", "8.1%", "8.1%", "9.1f",
+                 "9.1f"]
         out.append(f"{m:<10} {load:>5.2f} " + " ".join(
             "-".rjust(int(sp.split('.')[0])) if v is None else format(v, sp)
             for v, sp in zip(vals, specs)))
