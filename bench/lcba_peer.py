@@ -110,8 +110,8 @@ with contextlib.redirect_stdout(sys.stderr):
         charger_planner=cfg["charger_planner"], idle_planner=cfg["idle_planner"],
         task_planner=cfg["task_planner"])
 o = held["orch"]
-stream = [[int(j), float(o._task_injection_time[j])] + [int(v) for v in o.all_char_t[j][[0, 1, 3, 4]]]
-          for j in sorted(o.all_char_t)]
+stream = [[int(j), float(o._task_injection_time[j])]
+          + [int(v) for v in o.all_char_t[j][[0, 1, 3, 4]]] for j in sorted(o.all_char_t)]
 print("RESULT " + json.dumps({
     "params": params, "rates": rates, "comm_ranges": ranges, "rate": rate, "comm_range": cr,
     "steps": int(o.current_timestep), "throughput": m.throughput,
