@@ -16,7 +16,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser("allocate", help="allocate an instance's tasks (gcbha.allocation/1)")
     p.add_argument("instance", metavar="INSTANCE", help="a gcbha.instance/1 file")
     p.add_argument("--algorithm", default="gcbha", choices=sorted(ALGORITHMS),
-                   help="the allocator (README: Commands, allocate)")
+                   help="the allocator (docs/cli.md: allocate)")
     p.add_argument("--group", type=flags.REQUEST, default=None, metavar="R",
                    help="request_group of Alg. 3 (default: the instance's, 50)")
     p.add_argument("--group-bid", default=None, choices=("virtual", "route", "carry"),

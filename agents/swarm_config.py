@@ -16,12 +16,12 @@ class SwarmConfig:
     dead_after: float = 5.0  # silent this long: declared dead
     send_gap: float = 0.1  # at most one step and one state sent per this long
     # adopted news (relaying) is sent at most this often: relayed at every step, a lossy
-    # fleet's states echoed each other's at the send gap and the CPU went to merging them
+    # fleet's states would echo each other's at the send gap and the CPU go to merging them
     relay_gap: float = 0.5
     # send a view that changed only by adopting a sender's at once ("on"), or only with the
     # next heartbeat ("off": the broadcast reached everyone the sender reaches), or "auto":
-    # relay once this robot has seen states go missing (README: relays repair heavy loss
-    # sooner; on a clean bus they are only more messages)
+    # relay once this robot has seen more than LOSS_TO_RELAY of its peers' states go
+    # missing (relays repair heavy loss sooner; on a clean bus they are only more messages)
     relay: str = "auto"
     # "multi": a robot's route runs over several trips, and it keeps bidding while it drives
     # (from where and when its committed route is expected to end), so it wins orders it
@@ -31,14 +31,13 @@ class SwarmConfig:
     # when a robot may commit its bundle: "view", once every live member shows the same
     # winners as its own view, unchanged for `quiet`; "bundle", once every live member names
     # it the winner of each item of its bundle, unchanged for `quiet`. Orders that keep
-    # arriving (online) keep views moving: on a lossy link whole views were never equal
-    # for `quiet`, and nobody committed anything (lossy-30, 10 robots: 1 of 48 pieces)
+    # arriving (online) keep views moving: on a lossy link whole views are seldom equal
+    # for `quiet`, and with "view" robots would commit next to nothing
     settle: str = "view"
     # orders arrive at their release times (`t_start`): Alg. 3 groups only the orders released
     # together, the batches every robot hears alike however many announcements it missed
-    # (grouping whatever one announcement brought a robot made robots that had missed a
-    # release auction different items, which nobody could settle: lossy-30, 30 robots,
-    # online, most heads held back by peers that did not know the item)
+    # (grouping whatever one announcement brought would give a robot that missed a release
+    # other items than its peers, which nobody could settle)
     online: bool = False
     # multi-trip: every gain is raised by SERVE_BONUS × the largest order value, so that an
     # order a robot can serve on time is won even where it costs the route some score (the

@@ -6,12 +6,12 @@ One machine (the launcher starts everything, an embedded router included)::
     gcbha-swarm --agents 10 --tasks 20 --transport zenoh --time-unit 0.05 --report r.json
 
 By default robots get one process each while there are at most 4 processes per core, and
-are grouped beyond (`--agents-per-process auto`; 50 robots on 2 cores: 8 processes of 7,
-bench/zenoh_swarm.py); `--agents-per-process 1` forces one each. Robots mesh as Zenoh peers
-up to 16 processes per core and go through the router as clients beyond (`--zenoh-mode
-auto`): a mesh has N² links, and 51 peers on 2 cores did not reach consensus.
+are grouped beyond (`--agents-per-process auto`; 50 robots on 2 cores: 8 processes of 7);
+`--agents-per-process 1` forces one each. Robots mesh as Zenoh peers up to 16 processes per
+core and go through the router as clients beyond (`--zenoh-mode auto`): a mesh's links grow
+with the square of its processes.
 
-Several machines. Every process needs the same instance file, the same swarm name, time
+Several machines (docs/deployment.md has the whole recipe). Every process needs the same instance file, the same swarm name, time
 unit, seed and algorithm flags, the same swarm key (`GCBHA_SWARM_KEY`), and clocks in step
 (NTP: time zero is a Unix time)::
 

@@ -1,8 +1,8 @@
 """A fork server for the robot processes of a Zenoh fleet.
 
-Every robot process pays the interpreter and the imports of numpy, scipy, Zenoh and the
-robot's own modules: about 0.6 CPU s, so fifty of them on two cores took 13 s to join.
-The server (`python -m gcbha.swarm.forkserver FD RUN_DIR`) imports all that once, opens no Zenoh
+A robot process started from scratch pays the interpreter, the imports of numpy, numba,
+Zenoh and the robot's own modules, and the loading of the auction's compiled kernels; a
+fleet of them on a few cores takes long to join. The server (`python -m gcbha.swarm.forkserver FD RUN_DIR`) imports all that once, opens no Zenoh
 session and starts no thread, and forks one child per request; each child is then an
 ordinary `gcbha agent` process (its own session, process group, stdin and log), at the
 cost of a fork. Children share the server's pages until they write them; `ps` shows them

@@ -289,11 +289,10 @@ def collect_less() -> None:
     """Run the cyclic garbage collector less often (this process, from now on). A robot
     allocates thousands of short-lived containers per state it merges (the state's maps,
     rows, tuples), and nearly all of them die young by reference counting; with the default
-    threshold the collector still scanned them, and promoted the ones alive at that moment
-    to be scanned again. 50 robots deciding each state for themselves (as robot processes
-    do) spent a third of their CPU in 1,900 collections to first consensus; with this
-    threshold they spend a tenth of that. The swarm makes few cycles, so memory does not
-    grow for it."""
+    threshold the collector still scans them, and promotes the ones alive at that moment
+    to be scanned again, which costs a swarm a large share of its CPU
+    (docs/notes/2026-12-24-robot-process-memory-and-scale.md). The swarm makes few cycles,
+    so memory does not grow for it."""
     gc.set_threshold(GC_ALLOCATIONS, *gc.get_threshold()[1:])
 
 

@@ -37,12 +37,11 @@ def auto_agents_per_process(robots: int, cores: int | None = None) -> int:
     """One robot per process while there are at most `PROCESSES_PER_CORE` robots per core,
     else as many per process as keeps the processes at about that many per core.
 
-    Why (bench/zenoh_swarm.py, 50 robots and 100 tasks on 2 cores): every robot process
-    pays an interpreter, numpy/scipy imports (about 0.5 CPU s at start) and a Zenoh
-    session, and decodes every message once, whatever number of robots it hosts; 50
-    single-robot processes spent 2-4 times the CPU of 8 processes of 7 robots to reach the
-    same consensus, took 15-25 s to start instead of 4-6, and (in peer mode, a mesh of
-    1225 links) missed Zenoh leases on the saturated machine."""
+    Why: every robot process pays its memory and a Zenoh session, and decodes every message
+    once, whatever number of robots it hosts; beyond a few processes per core the machine
+    spends its CPU decoding the same states over and over, start-up slows, and a saturated
+    machine misses Zenoh leases (a peer mesh of N processes has N(N-1)/2 links).
+    `bench/zenoh_swarm.py` measures it."""
     cores = usable_cores() if cores is None else max(1, cores)
     limit = PROCESSES_PER_CORE * cores
     return 1 if robots <= limit else -(-robots // limit)
@@ -50,10 +49,9 @@ def auto_agents_per_process(robots: int, cores: int | None = None) -> int:
 
 def zenoh_mode(mode: str, processes: int, cores: int | None = None) -> str:
     """`auto`: a peer mesh (it survives a router restart) while there are at most
-    `PEERS_PER_CORE` processes per core, clients through the router beyond. On 2 cores
-    (`bench/zenoh_swarm.py`, 100 tasks) meshes of 11 and 26 processes reached consensus in
-    2.5 and 4.6 s; one of 51 (1,275 links) did not within 60 time units, while 51 clients did
-    in 10-15 s."""
+    `PEERS_PER_CORE` processes per core, clients through the router beyond: a mesh's links
+    grow with the square of its processes, and a large one on a saturated machine does not
+    reach consensus where as many clients do (`bench/zenoh_swarm.py`)."""
     if mode != "auto":
         return mode
     cores = usable_cores() if cores is None else max(1, cores)

@@ -6,7 +6,7 @@ allocates differently: it opens Zenoh, waits for the swarm's time zero, runs the
 reports what they executed, and shuts down in order.
 
 Protocol between the processes and the launcher (`swarm/zenoh_fleet.py`), all on
-`gcbha/<swarm>/...` and signed like every other message when a swarm key is set:
+`gcbha/<swarm>/...` and signed like every other message (the swarm key is always on):
 
 - liveliness tokens `members/<id>.<inc>` for robots and `members/planner` for the planner,
   declared once the process is subscribed, so a token means "ready"; SIGKILL withdraws it at
@@ -92,7 +92,7 @@ async def run_robots(cfg: ProcessConfig, specs: list[RobotSpec],
     est = opts.distance(instance)
     config = opts.swarm_config(instance)
     homes = parking(instance)
-    exact = Exact(instance.grid)  # the actor's travel-time lower bound, as in run_swarm
+    exact = Exact(instance.grid)  # the actor's travel-time lower bound, as memory_fleet.py's
     link = link_faults(cfg.link, opts.time_unit)
     decoder = make_decoder(opts.swarm, opts.swarm_key, opts.run)
     loop = asyncio.get_running_loop()

@@ -1,6 +1,6 @@
 """The planner service: the asyncio shell that answers robots' `plan_request`s on `plan`.
 
-The planning is `LegPlanner` (legs.py), the same sans-IO core lifelong planning uses: every
+The planning is `LegPlanner` (planner/legs.py), the same sans-IO core lifelong planning uses: every
 robot's planned path stays reserved and its end cell held until it asks again; a request says
 where the robot stands and since when, and that is what gets reserved before its next leg is
 planned (a robot that stopped early, or never got an earlier reply, is not left reserved on a

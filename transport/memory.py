@@ -208,8 +208,7 @@ class MemoryBus:
     def _deliver_all(self, dsts: Sequence[MemoryEndpoint], src: str, topic: str,
                      payload: bytes, digest: str) -> None:
         """One fan-out: each receiver gets the payload, decoded once per decoder (a broadcast
-        of the swarm reaches every robot; decoding it a hundred times was a fifth of the
-        bus's cost). The trace gets one entry per delivery, hashed in one update."""
+        of the swarm reaches every robot, and one decode serves them all). The trace gets one entry per delivery, hashed in one update."""
         now = self.now()
         decoded: dict[int, Any] = {}  # id(decoder) -> the message it made of the payload
         delivered = []

@@ -43,7 +43,7 @@ import numpy as np
 
 log = logging.getLogger(__name__)
 
-VERSION = 5  # 5: typed bodies, the body signed as sent
+VERSION = 5  # the envelope's schema: typed bodies, the body signed as sent
 MAX_BYTES = 1 << 20
 MAC_FIELD = "mac"
 ENVELOPE_FIELDS = ("v", "type", "swarm", "run", "src", "inc", "seq", "sent_at", "body")

@@ -1,7 +1,7 @@
 """Real network faults for tests: a process in its own network namespace behind a veth link.
 
-This kernel has no netem, but namespaces and veth pairs work as root, and so does
-``iptables -m statistic`` where the iptables package is installed. ``Link`` creates a
+It needs no netem (which a kernel may lack): namespaces and veth pairs work as root, and
+so does ``iptables -m statistic`` where the iptables package is installed. ``Link`` creates a
 namespace with one veth pair to the host (``host_ip`` on the host side, ``ns_ip`` inside),
 runs commands inside it, cuts and heals the link, and optionally drops a random fraction
 of packets. Over TCP (Zenoh's links) loss becomes retransmission stalls, not lost

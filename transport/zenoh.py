@@ -39,9 +39,11 @@ opens a Python session in router mode, which is a complete router. Across machin
    "deny"``. Robots in peer mode mesh directly with each other, bypassing the router's ACL;
    in an untrusted network run robots in ``client`` mode so every message crosses the
    router, or give every peer the same ACL.
-3. Independently of both, ``--swarm-key`` makes every message carry an HMAC
-   (``messages.py``); unsigned or wrongly signed messages are dropped and counted. This is
-   what keeps a foreign publisher on an open network from changing the outcome.
+3. Independently of both, every message of a swarm carries an HMAC under the swarm key
+   (``messages.py``; always on: given by ``--swarm-key`` or ``GCBHA_SWARM_KEY``, else drawn
+   per run); unsigned or wrongly signed messages are dropped and counted. This is what
+   keeps a foreign publisher on an open network from changing the outcome
+   (docs/threat-model.md).
 """
 
 from __future__ import annotations
@@ -130,9 +132,9 @@ def zenoh_config(
         "listen/endpoints": list(listen),
         "connect/endpoints": list(connect),
         "transport/link/tx/lease": int(lease_s * 1000),
-        # no shared memory: Zenoh copies every put above 3 KB (a robot's state) into a
-        # 16 MB pool of the sender that each receiver maps; with a few dozen robot processes
-        # on one machine every process held the pages of many pools (146 MB each at 50)
+        # no shared memory: Zenoh copies every large put (a robot's state) into a pool of
+        # the sender that each receiver maps; with a few dozen robot processes on one
+        # machine every process would hold the pages of many pools
         "transport/shared_memory/enabled": False,
     }
     if mode != "router" and connect:
@@ -334,8 +336,8 @@ class ZenohTransport(Transport):
     share Zenoh subscribers with the other endpoints of the session.
     """
 
-    # (a killed process's token goes when its router connection drops: 15-60 ms seen on
-    # loopback with a dozen busy processes on two cores, so four times that)
+    # (a killed process's token goes when its router connection drops, which on a busy
+    # machine takes tens of milliseconds: this leaves a margin of several times that)
     departure_lag = 0.25
 
     def __init__(
