@@ -6,72 +6,36 @@ import numpy as np
 import pytest
 
 from gcbha.swarm.summary import PROTOCOL
-from gcbha.swarm.options import SwarmOptions
-from gcbha.swarm.run import real_tasks
-from gcbha.swarm.report import build_report
-from gcbha.swarm.scenario import Scenario, builtin_names, load_scenario, scenario_from_dict
-from gcbha.swarm.memory_fleet import run_inprocess
+from gcbha.swarm.scenario import builtin_names, scenario_from_dict
 from gcbha.scenarios.generate import generate_instance
-from gcbha.transport.clock import run_realtime, run_virtual
+from gcbha.transport.clock import run_virtual
+
+from swarms import SwarmRun, run_swarm, small_instance
 
 
-def _run(scenario_name: str | None, seed: int, n_agents: int = 6, n_tasks: int = 10,
-         relay: str = "auto"):
-    inst = generate_instance(np.random.default_rng(seed), n_agents, n_tasks)
-    ids = [a.id for a in inst.agents]
-    sc = load_scenario(scenario_name, ids, np.random.default_rng(seed)) if scenario_name \
-        else Scenario()
-    facts, live = run_virtual(run_inprocess(inst, SwarmOptions(seed=seed, relay=relay), sc))
-    return inst, {**live, "instance": inst}, build_report(inst, facts, "gcbha", sc.name)
-
-
-def _check(report, facts):
-    views = report["final_views"]
-    assert views, "no live robot"
-    assert all(v["winners"] == views[0]["winners"] for v in views), \
-        f"live robots disagree: {views} (faults {report['faults']}) " + "; ".join(
-            f"{s.agent.id}: final {s.actor.member.core.final} dead {s.actor.member.dead} "
-            f"items {sorted(s.actor.member.core.items)} status {s.actor.member.status} "
-            f"committed {[(p.task.id, p.kind, p.eta) for p in s.actor.executed.committed]} "
-            f"events {s.actor.executed.events}"
-            for s in facts["slots"].values())
-    dead = {f["robot"] for f in report["faults"] if f["event"] == "crash"} - {
-        f["robot"] for f in report["faults"] if f["event"] == "restart"}
-    for slot in facts["slots"].values():  # a dead robot keeps only what it delivered
-        if slot.alive:
-            m = slot.actor.member
-            for j, w in m.views().items():
-                if w in dead:
-                    assert all(t.id in m.delivered for t in m.core.items[j].real_tasks()), \
-                        f"dead robot {w} holds task {j}"
-    ex = report["execution"]
-    accounted = [e["piece"] for e in ex["delivered"] + ex["missed"] + ex["open"]]
-    pieces = [t.id for t in real_tasks(facts["instance"])]
-    assert sorted(accounted) == sorted(pieces), "a task was lost"
-    assert all(e.get("reason") for e in ex["missed"] + ex["open"])
-    assert report["stats"]["conflicts"] == 0
+def _run(scenario: str | None, seed: int, n_agents: int = 6, n_tasks: int = 10,
+         **options) -> SwarmRun:
+    return run_swarm(small_instance(seed, n_agents, n_tasks), seed=seed, scenario=scenario,
+                     **options)
 
 
 @pytest.mark.parametrize("name", builtin_names())
 @pytest.mark.parametrize("seed", range(1, 9))
 def test_fault_scenarios_hold(name, seed):
-    _, facts, report = _run(name, seed)
-    _check(report, facts)
-    if name in ("lossy-30", "duplicate-reorder", "partition-heal", "partition-long"):
-        assert not report["duplicates"]
-        held: dict[int, list[int]] = {}  # (a partition longer than dead-after: both sides
-        for agent in report["allocation"]["agents"]:  # committed some pieces, one kept each)
-            for t in agent["tasks"]:
-                held.setdefault(t["id"], []).append(agent["id"])
-        assert all(len(h) == 1 for h in held.values()), held
+    """Every scenario: the live robots agree, every piece is accounted for, nothing is
+    delivered twice, no executed moves overlap, the dead hold only what they delivered; and
+    where no robot dies, no piece is in two robots' routes (a partition longer than
+    dead-after commits some pieces on both sides: one robot keeps each)."""
+    _run(name, seed).check(
+        none_held_twice=name in ("lossy-30", "duplicate-reorder", "partition-heal",
+                                 "partition-long"))
 
 
 @pytest.mark.parametrize("name", ["lossy-30", "chaos"])
 @pytest.mark.parametrize("seed", range(1, 4))
 def test_relaying_or_not_holds_too(name, seed):
     for relay in ("on", "off"):
-        _, facts, report = _run(name, seed, relay=relay)
-        _check(report, facts)
+        _run(name, seed, relay=relay).check()
 
 
 def test_adopted_news_is_relayed_only_once_states_go_missing():
@@ -80,15 +44,15 @@ def test_adopted_news_is_relayed_only_once_states_go_missing():
     lossy links robots count the states they missed and `auto` starts relaying."""
     sent = {}
     for relay in ("off", "auto", "on"):
-        _, facts, report = _run(None, 3, n_agents=10, n_tasks=16, relay=relay)
-        _check(report, facts)
-        sent[relay] = facts["bus"].stats.sent
-        assert all(s.actor.member.states_missed == 0 for s in facts["slots"].values())
+        r = _run(None, 3, n_agents=10, n_tasks=16, relay=relay)
+        r.check()
+        sent[relay] = r.extra["bus"].stats.sent
+        assert all(s.actor.member.states_missed == 0 for s in r.slots)
     assert sent["off"] == sent["auto"] < sent["on"]
     for relay in ("off", "auto"):
-        _, facts, report = _run("lossy-30", 3, n_agents=10, n_tasks=16, relay=relay)
-        _check(report, facts)
-        members = [s.actor.member for s in facts["slots"].values()]
+        r = _run("lossy-30", 3, n_agents=10, n_tasks=16, relay=relay)
+        r.check()
+        members = [s.actor.member for s in r.slots]
         assert all(0.15 < m.loss() < 0.45 for m in members)  # about the 30 % configured
         assert all(m.relaying() == (relay == "auto") for m in members)
 
@@ -125,25 +89,23 @@ def test_a_robot_cancelled_as_it_is_woken_stops():
 
 
 def test_clean_run_delivers_and_agrees():
-    inst, facts, report = _run(None, 3)
-    _check(report, facts)
-    assert report["execution"]["delivered"]
-    assert not report["duplicates"]
-    assert "loop_lag" not in report["stats"]  # (the virtual clock waits for the loop)
+    r = _run(None, 3)
+    r.check(some_delivered=True, none_held_twice=True)
+    assert "loop_lag" not in r.report["stats"]  # (the virtual clock waits for the loop)
 
 
 def test_same_seed_same_trace():
-    hashes = [_run("lossy-30", 5)[1]["bus"].trace_hash() for _ in range(2)]
+    hashes = [_run("lossy-30", 5).extra["bus"].trace_hash() for _ in range(2)]
     assert hashes[0] == hashes[1]
-    assert _run("lossy-30", 6)[1]["bus"].trace_hash() != hashes[0]
+    assert _run("lossy-30", 6).extra["bus"].trace_hash() != hashes[0]
 
 
 def test_crash_releases_and_reauctions():
-    _, facts, report = _run("crash-3", 4, n_agents=8, n_tasks=12)
-    _check(report, facts)
-    crashed = {f["robot"] for f in report["faults"] if f["event"] == "crash"}
+    r = _run("crash-3", 4, n_agents=8, n_tasks=12)
+    r.check()
+    crashed = {f["robot"] for f in r.report["faults"] if f["event"] == "crash"}
     assert len(crashed) == 3
-    for s in facts["slots"].values():
+    for s in r.slots:
         if s.alive:
             assert crashed <= set(s.actor.member.dead)
 
@@ -154,14 +116,13 @@ def test_robots_plan_around_a_robot_that_died_on_its_way(seed):
     and the conflict count holds it there to the end. The planner holds it too, and robots
     whose paths it had reserved across a body were told to re-plan, so nobody drives over
     it. (On these seeds some robot's path crossed a body.)"""
-    inst, facts, report = _run("crash-walking", seed, n_agents=20, n_tasks=40)
-    _check(report, facts)
-    crashes = [f for f in report["faults"] if f["event"] == "crash"]
-    service = facts["planner"]
+    r = _run("crash-walking", seed, n_agents=20, n_tasks=40)
+    r.check()
+    crashes = [f for f in r.report["faults"] if f["event"] == "crash"]
+    service = r.extra["planner"]
     assert len(crashes) == 3 and service.halts >= 3  # (shutdown may add more)
     assert service.notices > 0
-    robots = [a for s in facts["slots"].values() for a in (*s.history, s.actor)]
-    assert sum(a.executed.replans for a in robots) > 0  # someone was on its way across a body
+    assert sum(a.executed.replans for a in r.actors()) > 0  # someone was on its way across a body
 
 
 @pytest.mark.parametrize("name", ["lossy-30", "crash-3"])
@@ -169,20 +130,18 @@ def test_real_time_runs_hold_too(name):
     """As users run it: the wall clock, here 50 ms per time unit, so that lossy-30's delays
     (20-200 ms) stay within dead-after as they do at the default second per time unit (at
     20 ms per time unit they reached 10 time units, twice dead-after)."""
-    inst = generate_instance(np.random.default_rng(7), 5, 6)
-    sc = load_scenario(name, [a.id for a in inst.agents], np.random.default_rng(7))
-    facts, live = run_realtime(run_inprocess(inst, SwarmOptions(seed=7, time_unit=0.05), sc))
-    report = build_report(inst, facts, "gcbha", sc.name)
-    _check(report, {**live, "instance": inst})
-    assert report["stats"]["loop_lag"]["samples"] > 0  # (the wall clock's loop is sampled)
+    r = run_swarm(small_instance(7, 5, 6), seed=7, scenario=name, realtime=True,
+                  time_unit=0.05)
+    r.check()
+    assert r.report["stats"]["loop_lag"]["samples"] > 0  # (the wall clock's loop is sampled)
 
 
 def test_lossy_links_declare_no_live_robot_dead():
     """30 % loss on every link: silence on one link is not death while peers still hear the
     robot (second-hand stamps), so no live robot is ever declared dead."""
-    _, facts, report = _run("lossy-30", 2, n_agents=14, n_tasks=24)
-    _check(report, facts)
-    for slot in facts["slots"].values():
+    r = _run("lossy-30", 2, n_agents=14, n_tasks=24)
+    r.check()
+    for slot in r.slots:
         assert slot.alive and not slot.actor.member.dead, \
             f"robot {slot.agent.id} declared {slot.actor.member.dead} dead"
 
@@ -279,19 +238,18 @@ def test_a_state_from_outside_the_fleet_is_dropped_and_counted():
 def test_on_a_lossy_link_every_delivery_a_robot_made_is_reported():
     """Delivery reports go unacknowledged: each is sent again with the robot's next states,
     so that a 30 % lossy link does not turn delivered pieces into missed ones."""
-    _, facts, report = _run("lossy-30", 2, n_agents=10, n_tasks=16)
-    made = {e["task"] for s in facts["slots"].values() for a in (*s.history, s.actor)
-            for e in a.executed.events if e["kind"] == "delivery"}
-    assert made and made == {d["piece"] for d in report["execution"]["delivered"]}
+    r = _run("lossy-30", 2, n_agents=10, n_tasks=16)
+    made = {e["task"] for a in r.actors() for e in a.executed.events if e["kind"] == "delivery"}
+    assert made and made == {d["piece"] for d in r.report["execution"]["delivered"]}
 
 
 def test_robots_win_orders_after_their_first_delivery_and_serve_them():
     """Multi-trip routes: robots commit routes of several trips and win more while they
     drive; with the whole fleet's service counted, most pieces arrive on time."""
-    _, facts, report = _run(None, 101, n_agents=20, n_tasks=40)
-    _check(report, facts)
-    ex = report["execution"]
-    trips = [c for s in facts["slots"].values() for c in s.actor.executed.commits]
+    r = _run(None, 101, n_agents=20, n_tasks=40)
+    r.check()
+    ex = r.report["execution"]
+    trips = [c for s in r.slots for c in s.actor.executed.commits]
     assert any(len(pieces) > 1 for _, pieces in trips)
     pieces = len(ex["delivered"]) + len(ex["missed"]) + len(ex["open"])
     on_time = sum(not d["late"] for d in ex["delivered"])
@@ -303,20 +261,19 @@ def test_a_robot_that_would_deliver_late_hands_the_piece_back_and_another_delive
     can no longer be delivered in time; it hands the piece back (it never delivers it), and
     another robot wins it and delivers it on time. On seed 3 nobody can take such a piece
     in time, and the report says it was handed back."""
-    _, facts, report = _run(None, 2, n_agents=20, n_tasks=40)
-    _check(report, facts)
-    gave = {(s.agent.id, e["task"]) for s in facts["slots"].values()
-            for a in (*s.history, s.actor) for e in a.executed.events
-            if e["kind"] == "handed back"}
+    r = _run(None, 2, n_agents=20, n_tasks=40)
+    r.check()
+    gave = {(s.agent.id, e["task"]) for s in r.slots for a in (*s.history, s.actor)
+            for e in a.executed.events if e["kind"] == "handed back"}
     assert gave
-    delivered = {d["piece"]: d for d in report["execution"]["delivered"]}
+    delivered = {d["piece"]: d for d in r.report["execution"]["delivered"]}
     for robot, piece in gave:
         assert piece in delivered and delivered[piece]["agent"] != robot
         assert not delivered[piece]["late"]
-    _, facts, report = _run(None, 3, n_agents=20, n_tasks=40)
-    _check(report, facts)
+    r = _run(None, 3, n_agents=20, n_tasks=40)
+    r.check()
     assert any(m["reason"].startswith("handed back by robot")
-               for m in report["execution"]["missed"])
+               for m in r.report["execution"]["missed"])
 
 
 def test_a_robot_cut_off_until_the_end_is_reported_so_and_the_run_does_not_claim_agreement():
@@ -324,13 +281,13 @@ def test_a_robot_cut_off_until_the_end_is_reported_so_and_the_run_does_not_claim
     it dead and take over what it held, it goes on with what it committed, and the report
     names it cut off (every other robot's last state believes it dead) instead of calling
     the disagreement an auction that never converged."""
-    inst = generate_instance(np.random.default_rng(1), 6, 10)
-    ids = [a.id for a in inst.agents]
+    inst = small_instance(1, 6, 10)
     sc = scenario_from_dict({"name": "cut-off", "link": {"partitions": [
         {"start": 6.0, "end": 10_000.0, "groups": [[5], [0, 1, 2, 3, 4]]}]}},
-        ids, np.random.default_rng(1))
-    facts, _ = run_virtual(run_inprocess(inst, SwarmOptions(seed=1), sc))
-    report = build_report(inst, facts, "gcbha", sc.name)
-    assert report["cut_off"] == [5]
-    views = report["final_views"]
+        [a.id for a in inst.agents], np.random.default_rng(1))
+    r = run_swarm(inst, seed=1, scenario=sc)
+    assert r.report["cut_off"] == [5]
+    views = r.report["final_views"]
     assert not all(v["winners"] == views[0]["winners"] for v in views)
+    # and the rest holds, but for the pieces it held: both sides deliver those
+    r.check(live_robots_agree=False, none_delivered_twice=False)

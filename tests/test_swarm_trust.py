@@ -13,33 +13,18 @@ from gcbha.swarm.summary import PROTOCOL
 from gcbha.agents.protocol import LAUNCHER, task_body
 from gcbha.scenarios.formats import save_instance
 from gcbha.scenarios.generate import generate_instance
-from gcbha.swarm.memory_fleet import MemoryFleet
-from gcbha.swarm.options import SwarmOptions
-from gcbha.swarm.report import build_report
-from gcbha.swarm.run import real_tasks, run
-from gcbha.swarm.scenario import Scenario
-from gcbha.transport.clock import run_virtual
+from gcbha.swarm.run import real_tasks
 from gcbha.transport.messages import Sender
+
+from swarms import run_swarm, small_instance
 
 KEY = "trust-test-key"
 
 
 def swarm(seed=3, attack=None, key=KEY, agents=6, tasks=10):
-    """One in-process run; `attack(fleet, now)` runs beside it (on the same loop)."""
-    inst = generate_instance(np.random.default_rng(seed), agents, tasks)
-    fleet = MemoryFleet(inst, SwarmOptions(seed=seed, swarm_key=key), Scenario())
-
-    async def main():
-        side = asyncio.ensure_future(attack(fleet)) if attack else None
-        try:
-            return await run(inst, fleet.options, Scenario(), fleet)
-        finally:
-            if side is not None:
-                side.cancel()
-                await asyncio.gather(side, return_exceptions=True)
-
-    facts, extra = run_virtual(main())
-    return inst, fleet, build_report(inst, facts, "gcbha", "attack")
+    """One in-process run; `attack(fleet)` runs beside it (on the same loop)."""
+    r = run_swarm(small_instance(seed, agents, tasks), seed=seed, swarm_key=key, beside=attack)
+    return r.inst, r.fleet, r.report
 
 
 def delivered(report):
@@ -155,11 +140,9 @@ def test_orders_come_from_the_launcher_alone():
 
 def _heard_of_deaths() -> tuple[list[str], dict]:
     """A small in-process run: the deaths it told of as they happened, and its report."""
-    inst = generate_instance(np.random.default_rng(3), 5, 6)
-    fleet = MemoryFleet(inst, SwarmOptions(seed=3), Scenario())
     heard: list[str] = []
-    facts, _ = run_virtual(run(inst, fleet.options, Scenario(), fleet, notify=heard.append))
-    return heard, build_report(inst, facts, "gcbha", "died")
+    r = run_swarm(small_instance(3, 5, 6), seed=3, notify=heard.append)
+    return heard, r.report
 
 
 def _fail(monkeypatch, cls, name: str, when, exc: Exception) -> None:
