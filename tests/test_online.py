@@ -15,33 +15,17 @@ from gcbha.scenarios.generate import generate_instance
 from gcbha.flags import arrivals
 from gcbha.swarm.arrivals import poisson_arrivals, released
 from gcbha.swarm.cli import main as cli_main
-from gcbha.swarm.memory_fleet import run_inprocess
 from gcbha.swarm.options import SwarmOptions, ZenohOptions
 from gcbha.swarm.outcome import percentile, summarize
 from gcbha.swarm.report import build_report
 from gcbha.swarm.run import real_tasks
-from gcbha.swarm.scenario import Scenario, builtin_names, load_scenario
-from gcbha.transport.clock import run_virtual
+from gcbha.swarm.scenario import Scenario, builtin_names
+
+from swarms import SwarmRun, check_run, run_swarm
 
 
-def _run(inst, scenario_name: str | None = None, seed: int = 1, online: bool = True):
-    ids = [a.id for a in inst.agents]
-    sc = load_scenario(scenario_name, ids, np.random.default_rng(seed)) if scenario_name \
-        else Scenario()
-    facts, extra = run_virtual(run_inprocess(inst, SwarmOptions(seed=seed, online=online), sc))
-    return facts, extra, build_report(inst, facts, "gcbha", sc.name)
-
-
-def _check(report: dict, inst) -> None:
-    """Live robots agree, every piece is delivered, missed or open with a reason, and the
-    executed moves never overlap."""
-    views = report["final_views"]
-    assert views and all(v["winners"] == views[0]["winners"] for v in views)
-    ex = report["execution"]
-    accounted = sorted(e["piece"] for e in ex["delivered"] + ex["missed"] + ex["open"])
-    assert accounted == sorted(t.id for t in real_tasks(inst)), "an order was lost"
-    assert all(e.get("reason") for e in ex["missed"] + ex["open"])
-    assert report["stats"]["conflicts"] == 0
+def _run(inst, scenario: str | None = None, seed: int = 1, online: bool = True) -> SwarmRun:
+    return run_swarm(inst, seed=seed, scenario=scenario, online=online)
 
 
 def _late_instance(seed: int = 3, agents: int = 6, tasks: int = 12):
@@ -52,42 +36,41 @@ def _late_instance(seed: int = 3, agents: int = 6, tasks: int = 12):
 
 def test_each_order_is_announced_at_its_release_and_never_committed_before():
     inst = _late_instance()
-    facts, extra, report = _run(inst)
-    _check(report, inst)
+    r = _run(inst)
+    r.check()
+    report, facts = r.report, r.facts
     start = {t.id: t.t_start for t in inst.tasks}
     assert set(facts.released) == set(start)
     for order, at in facts.released.items():  # on the virtual clock: at the release itself
         assert start[order] - 1e-6 <= at <= start[order] + 1e-6
     assert report["orders"]["mode"] == "online"
     root = {t.id: t.root for t in real_tasks(inst)}
-    commits = [(t, p) for s in extra["slots"].values()
-               for a in (*s.history, s.actor) for t, ps in a.executed.commits for p in ps]
+    commits = [(t, p) for a in r.actors() for t, ps in a.executed.commits for p in ps]
     assert commits
     for t, item in commits:  # a group's id is its smallest member's plus GROUP_ID_BASE
         piece = item if item in root else item - 100_000_000
         assert t >= start[root[piece]] - 1e-6, f"{item} committed at {t} before its release"
     # robots drove before the last orders were out: they bid on those while working
-    first_move = min(m[0] * a.executed.tick for s in extra["slots"].values()
-                     for a in (s.actor,) for m in a.executed.moves)
+    first_move = min(m[0] * s.actor.executed.tick for s in r.slots
+                     for m in s.actor.executed.moves)
     assert first_move < max(start.values())
 
 
 def test_online_announcements_hold_the_released_orders_not_past_their_deadline():
-    from gcbha.swarm.memory_fleet import MemoryFleet
-    from gcbha.swarm.run import run
-
     inst = _late_instance(agents=4, tasks=8)
-    fleet = MemoryFleet(inst, SwarmOptions(seed=1, online=True), Scenario())
     seen: list[tuple[float, set[int]]] = []
-    publish = fleet.publish
 
-    async def spy(type: str, body: dict) -> None:
-        if type == "tasks":
-            seen.append((fleet.now(), {b["id"] for b in body["tasks"]}))
-        await publish(type, body)
+    def spy_on(fleet) -> None:
+        publish = fleet.publish
 
-    fleet.publish = spy
-    run_virtual(run(inst, fleet.options, Scenario(), fleet))
+        async def spy(type: str, body: dict) -> None:
+            if type == "tasks":
+                seen.append((fleet.now(), {b["id"] for b in body["tasks"]}))
+            await publish(type, body)
+
+        fleet.publish = spy
+
+    run_swarm(inst, seed=1, online=True, prepare=spy_on)
     by_id = {t.id: t for t in inst.tasks}
     assert seen
     for now, ids in seen:
@@ -98,42 +81,32 @@ def test_online_announcements_hold_the_released_orders_not_past_their_deadline()
 
 def test_batch_mode_announces_everything_at_once():
     inst = _late_instance(agents=4, tasks=6)
-    facts, _, report = _run(inst, online=False)
-    _check(report, inst)
-    assert set(facts.released.values()) == {0.0}
-    assert report["orders"]["mode"] == "batch"
+    r = _run(inst, online=False)
+    r.check()
+    assert set(r.facts.released.values()) == {0.0}
+    assert r.report["orders"]["mode"] == "batch"
 
 
 @pytest.mark.parametrize("name", builtin_names())
 @pytest.mark.parametrize("seed", [1, 2, 3])
 def test_online_orders_hold_under_every_fault_scenario(name, seed):
-    inst = _late_instance(seed=seed, agents=6, tasks=10)
-    _, extra, report = _run(inst, name, seed=seed)
-    _check(report, inst)
-    assert not report["duplicates"], report["duplicates"]
-    dead = {f["robot"] for f in report["faults"] if f["event"] == "crash"} - {
-        f["robot"] for f in report["faults"] if f["event"] == "restart"}
-    for slot in extra["slots"].values():  # a dead robot keeps only what it delivered
-        if slot.alive:
-            m = slot.actor.member
-            for j, w in m.views().items():
-                assert w not in dead or all(t.id in m.delivered
-                                            for t in m.core.items[j].real_tasks())
+    """Live robots agree, every piece is accounted for, none delivered twice, no executed
+    moves overlap, and the dead hold only what they delivered."""
+    _run(_late_instance(seed=seed, agents=6, tasks=10), name, seed=seed).check()
 
 
 def test_online_robots_commit_on_a_lossy_link():
     """Orders keep arriving, so whole views are seldom equal on a lossy link: robots commit
     a bundle once every live member names them its winner (`settle="bundle"`)."""
     inst = generate_instance(np.random.default_rng(1), 10, 30)  # releases over its windows
-    _, _, report = _run(inst, "lossy-30", seed=1)
-    _check(report, inst)
-    # (committing only on equal whole views, as in batch mode: 15 of these 36 pieces)
-    assert len(report["execution"]["delivered"]) >= 0.6 * len(real_tasks(inst))
+    r = _run(inst, "lossy-30", seed=1)
+    r.check()
+    # (committing only on equal whole views, as in batch mode, delivers far fewer)
+    assert len(r.report["execution"]["delivered"]) >= 0.6 * len(real_tasks(inst))
 
 
 def test_summary_gives_throughput_on_time_share_and_pickup_latency():
-    inst = _late_instance()
-    _, _, report = _run(inst)
+    report = _run(_late_instance()).report
     s = summarize(report)
     ex = report["execution"]
     assert s["mode"] == "online"
@@ -212,12 +185,11 @@ async def test_online_orders_over_zenoh_processes(tmp_path: Path):
         ZenohOptions(run_dir=str(tmp_path / "run"), startup_timeout=60.0,
                      agents_per_process=1))
     report = build_report(inst, facts, "gcbha", "clean")
-    _check(report, inst)
+    check_run(report, inst, some_delivered=True)
     assert len(report["final_views"]) == 4
     start = {t.id: t.t_start for t in inst.tasks}
     for order, at in facts.released.items():  # the wall clock: at or just after release
         assert at >= start[order] - 1e-6
-    assert report["execution"]["delivered"]
 
 
 def test_bundle_settling_needs_every_live_member_to_name_the_robot_for_its_bundle():
