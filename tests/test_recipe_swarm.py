@@ -1,4 +1,4 @@
-"""The README's recipe for a swarm started by hand across machines, run as separate OS
+"""docs/deployment.md's recipe for a swarm started by hand across machines, run as separate OS
 processes on this one: a router, robots and the planner started by hand, then the launcher
 that starts the remaining robots, waits for everyone and writes the report."""
 from __future__ import annotations
@@ -13,13 +13,17 @@ import time
 
 import pytest
 
+from gcbha.scenarios.formats import load_instance
+
+from swarms import check_run
+
 pytestmark = [pytest.mark.zenoh, pytest.mark.slow]
 
 SHARED = ["--time-unit", "0.05", "--seed", "1"]  # the same in every process
-# every message through the router, as across machines behind NAT (the README's recipe)
+# every message through the router, as across machines behind NAT (the recipe's)
 CLIENT = ["--mode", "client"]
 ENV = {**os.environ, "RUST_LOG": "error", "PYTHONUNBUFFERED": "1",
-       "GCBHA_SWARM_KEY": "the same key on every machine, as the README exports it"}
+       "GCBHA_SWARM_KEY": "the same key on every machine, as the recipe exports it"}
 
 
 def _gcbha(log, *argv: str) -> subprocess.Popen:
@@ -90,6 +94,4 @@ def test_hand_started_router_robots_and_planner_then_the_launcher(tmp_path):
     assert doc["format"] == "gcbha.report/1"
     assert sorted(v["agent"] for v in doc["final_views"]) == [0, 1, 2]
     assert doc["stats"]["processes"] == 1  # only robot 0 was started by the launcher
-    ex = doc["execution"]
-    assert ex["delivered"]
-    assert all(v["winners"] == doc["final_views"][0]["winners"] for v in doc["final_views"])
+    check_run(doc, load_instance(inst), some_delivered=True)

@@ -78,9 +78,9 @@ def test_signed_deliveries_no_move_supports_are_not_counted(clean):
         assert any(slot.agent.covers(c, pieces[e["piece"]].delivery) for c in ends)
 
 
-def test_replays_within_a_run_are_refused_and_change_nothing(clean):
+def test_replays_within_a_run_are_refused_and_change_no_delivery(clean):
     """Every message heard in the first 20 time units is replayed at 30: each is refused
-    as a replay, and the run goes exactly as the clean one."""
+    as a replay, and the run delivers exactly what the clean one did, robot for robot."""
     async def attack(fleet):
         tape = []
         await asyncio.sleep(0)

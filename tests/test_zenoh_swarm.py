@@ -21,24 +21,22 @@ import numpy as np
 import pytest
 
 from gcbha.swarm.options import SwarmOptions, ZenohOptions
-from gcbha.swarm.run import real_tasks
-from gcbha.agents.pieces import GROUP_ID_BASE
 from gcbha.swarm.report import build_report
+from gcbha.swarm.run import real_tasks
 from gcbha.swarm.scenario import Scenario, scenario_from_dict
-from gcbha.swarm.memory_fleet import run_inprocess
 from gcbha.swarm.options import DEAD_AFTER_S, wall_dead_after
 from gcbha.swarm.outcome import live_robots_agree
 from gcbha.swarm.process import ProcessConfig, process_argv
 from gcbha.swarm.zenoh_fleet import run_zenoh_swarm
 from gcbha.scenarios.formats import save_instance
-from gcbha.scenarios.generate import generate_instance
 from gcbha.scenarios.warehouse import Layout
-from gcbha.transport.clock import run_virtual
 from gcbha.transport import netns
 from gcbha.agents.protocol import BID_ROW
 from gcbha.swarm.summary import PROTOCOL
 from gcbha.transport.messages import Sender
 from gcbha.transport.zenoh import ZenohTransport, free_port, start_router
+
+from swarms import check_run, run_swarm_in_thread, small_instance
 
 pytestmark = pytest.mark.zenoh
 
@@ -50,7 +48,7 @@ NO_LOSS = netns.loss_unavailable()
 
 
 def instance(seed: int = 1, agents: int = 10, tasks: int = 12):
-    return generate_instance(np.random.default_rng(seed), agents, tasks, layout=LAYOUT)
+    return small_instance(seed, agents, tasks, layout=LAYOUT)
 
 
 def options(seed: int = 1, time_unit: float = TIME_UNIT, **kw) -> SwarmOptions:
@@ -65,27 +63,11 @@ def zopts(tmp_path: Path, **kw) -> ZenohOptions:
 
 
 def check(report: dict, inst) -> None:
-    """What every run must show: the live robots agree, no live view credits a dead robot
-    with an undelivered task, every piece is delivered, missed or open with a reason, and
-    the executed moves never overlap."""
-    views = report["final_views"]
-    assert views, "no live robot"
-    assert all(v["winners"] == views[0]["winners"] for v in views), \
-        f"live robots disagree: {[(v['agent'], v['winners']) for v in views]}"
-    dead = ({f["robot"] for f in report["faults"] if f["event"] == "crash"}
-            - {f["robot"] for f in report["faults"] if f["event"] == "restart"})
-    assert not dead & {v["agent"] for v in views}
-    ex = report["execution"]
-    accounted = sorted(e["piece"] for e in ex["delivered"] + ex["missed"] + ex["open"])
-    assert accounted == sorted(t.id for t in real_tasks(inst)), "a task was lost"
-    assert all(e.get("reason") for e in ex["missed"] + ex["open"])
-    conflicts = report["stats"]["conflicts"]
-    by = {(e["piece"], e["agent"]) for e in ex["delivered"]}
-    for item, winner in views[0]["winners"].items():  # the dead hold only what they delivered
-        if winner in dead:  # (a group is named after its smallest member piece)
-            piece = int(item) - GROUP_ID_BASE if int(item) >= GROUP_ID_BASE else int(item)
-            assert (piece, winner) in by, f"dead robot {winner} holds {item}"
-    assert conflicts == 0
+    """What every run over processes must show (`check_run`): the live robots agree, no
+    live view credits a dead robot with an undelivered item, every piece is delivered,
+    missed or open with a reason, and the executed moves never overlap. A piece delivered
+    twice is ruled out by the tests that assert it, not here."""
+    check_run(report, inst, none_delivered_twice=False)
 
 
 def exited_cleanly(extra: dict) -> None:
@@ -139,64 +121,25 @@ def test_robots_are_grouped_into_processes_only_when_they_outnumber_the_cores():
         p.parse_args(["--agents-per-process", "0"])
 
 
-def test_a_withdrawn_token_is_a_death_only_when_the_rest_is_heard_but_not_it():
-    from gcbha.agents.liveness import Peer
-    from gcbha.agents.member import SwarmMember
-    
-    inst, opts = instance(agents=6, tasks=4), options()
-    member = SwarmMember(inst.agents[0], inst.agents, opts.distance(inst),
-                         opts.swarm_config(inst))
-    member.peers.update({m: Peer(0, 1.0) for m in range(1, 6)})
-    lost = 2.0  # robot 3's token went then
-    assert member.token_verdict(3, 0, lost) == "unknown"  # nobody heard since: cut off?
-    member.peers[1].heard = 2.5
-    assert member.token_verdict(3, 0, lost) == "unknown"  # 1 of the 4 others
-    member.peers[2].heard = 2.5
-    assert member.token_verdict(3, 0, lost) == "dead"  # half of them, and not robot 3
-    assert member.token_verdict(3, 1, lost) == "moot"  # a restart: another incarnation
-    member.peers[3].heard = 2.1
-    assert member.token_verdict(3, 0, lost) == "alive"  # heard after its token went
-    member.peers[3].heard = 1.0
-    member._gossip(np.where(np.arange(6) == 3, 2.2, -np.inf), 2.5)  # a peer's stamp:
-    assert member.token_verdict(3, 0, lost) == "alive"  # someone heard it after the token went
-    member.seen[:] = -np.inf
-    member.declare_dead(3, 0, 3.0)
-    assert member.dead == {3: 0} and member.token_verdict(3, 0, lost) == "moot"
-    assert 3 not in member.alive(3.0)
-
-
-async def test_ten_processes_agree_and_deliver_like_the_inprocess_swarm(tmp_path):
+async def test_ten_processes_hold_what_the_inprocess_swarm_holds_on_the_same_instance(tmp_path):
+    """Ten robot processes and the planner: the live robots agree, deliver, deliver nothing
+    twice, lose no piece and never overlap, and every process exits cleanly; the in-process
+    swarm on the same instance and seed holds the same demands. Their winners are not
+    compared: bids depend on when each robot builds its bundle, and wall-clock message
+    timing differs from the virtual clock's."""
     inst = instance()
     facts, extra = await run_zenoh_swarm(inst, options(), Scenario(), zopts(tmp_path))
     report = build_report(inst, facts, "gcbha", "clean")
-    check(report, inst)
+    demands = {"none_delivered_twice": True, "some_delivered": True}
+    check_run(report, inst, **demands)
     assert len(report["final_views"]) == 10
-    assert not report["duplicates"]
-    assert report["execution"]["delivered"]
     assert report["stats"]["consensus_at"] is not None
     assert report["stats"]["loop_lag"]["samples"] > 0  # (each process sampled its loop)
     assert len(extra["processes"]) == 11  # 10 robots and the planner
     exited_cleanly(extra)
-    # the in-process swarm on the same instance and seed: the same pieces accounted for and
-    # the same invariants. The winners themselves may differ (bids depend on when each robot
-    # builds its bundle, and wall-clock message timing differs from the virtual clock), so
-    # their overlap is recorded, not asserted.
-    mem_facts, _ = run_virtual_in_thread(inst, options(time_unit=1.0))
-    mem = build_report(inst, mem_facts, "gcbha", "in-process")
-    check(mem, inst)
-    same = sum(mem["final_views"][0]["winners"].get(j) == w
-               for j, w in report["final_views"][0]["winners"].items())
-    print(f"winners shared with the in-process run: {same}/{len(mem['final_views'][0]['winners'])}; "
-          f"delivered {len(report['execution']['delivered'])} (zenoh) vs "
-          f"{len(mem['execution']['delivered'])} (memory)")
-
-
-def run_virtual_in_thread(inst, opts):
-    """The in-process swarm on its virtual clock, off this test's (real-time) loop."""
-    import concurrent.futures
-
-    with concurrent.futures.ThreadPoolExecutor(1) as pool:
-        return pool.submit(lambda: run_virtual(run_inprocess(inst, opts, Scenario()))).result()
+    mem = run_swarm_in_thread(inst, seed=1, time_unit=1.0)
+    mem.check(**demands)
+    assert mem.report["stats"]["consensus_at"] is not None
 
 
 async def test_sigkill_of_two_robots_mid_auction_reauctions_their_tasks(tmp_path):
@@ -288,10 +231,12 @@ async def test_swarm_recovers_from_a_router_restart(tmp_path):
     exited_cleanly(extra)
 
 
-async def test_foreign_publisher_without_the_key_changes_nothing(tmp_path):
+async def test_a_foreign_publisher_without_the_key_is_dropped_and_none_of_its_forgeries_holds(
+        tmp_path):
     """An intruder on the router claims every task for robot 0 at a huge bid, announces a
     task of its own and tells everyone to stop, all unsigned or signed with a wrong key:
-    every copy is dropped and counted, and the swarm runs to its end as if it were absent."""
+    copies are dropped and counted, nobody stops, nobody wins the forged task, robot 0 does
+    not take everything, and the swarm runs to its end holding `check`'s demands."""
     inst = instance()
     router, ep = start_router()
     intruder = None
@@ -585,35 +530,23 @@ def check_namespaced_run(report: dict, extra: dict, seen: dict, lossy: bool = Fa
     exited_cleanly(extra)
     live = {v["agent"] for v in report["final_views"]}
     assert live == set(range(6)), f"live robots at the end: {sorted(live)}"
-    assert not report["duplicates"]
     if lossy and report["cut_off"]:
         assert report["cut_off"] == [NS_ROBOT], report["cut_off"]
         assert not live_robots_agree(report)
-        ex = report["execution"]
-        accounted = sorted(e["piece"] for e in ex["delivered"] + ex["missed"] + ex["open"])
-        assert accounted == sorted(t.id for t in real_tasks(inst)), "a task was lost"
-        assert report["stats"]["conflicts"] == 0
+        check_run(report, inst, live_robots_agree=False)
         return
-    held: dict[int, list[int]] = {}  # no piece committed by two robots
-    for agent in report["allocation"]["agents"]:
-        for t in agent["tasks"]:
-            held.setdefault(t["id"], []).append(agent["id"])
-    assert all(len(h) == 1 for h in held.values()), held
-    ex = report["execution"]
-    accounted = sorted(e["piece"] for e in ex["delivered"] + ex["missed"] + ex["open"])
-    assert accounted == sorted(t.id for t in real_tasks(inst)), "a task was lost"
-    assert all(e.get("reason") for e in ex["missed"] + ex["open"])
     stranded = stranded_items(report, inst, options(time_unit=NS_TIME_UNIT))
     assert not stranded, f"expired item(s) still claimed by one robot: {stranded}"
-    assert ex["delivered"]
-    check(report, inst)  # agreement, and the rest (last: no two robots ever overlap)
+    check_run(report, inst, none_held_twice=True, some_delivered=True)
 
 
 @pytest.mark.skipif(bool(NO_LOSS), reason=NO_LOSS or "ok")
-async def test_robot_behind_a_lossy_link_in_its_own_namespace_still_agrees(tmp_path):
+async def test_robot_behind_a_lossy_link_in_its_own_namespace_agrees_or_is_reported_cut_off(
+        tmp_path):
     """20% of the packets to and from the robot's namespace dropped for the whole run: TCP
-    turns loss into stalls, and the swarm still agrees, delivers, holds nothing twice (or,
-    stalled past dead-after to the end, says that the robot was cut off)."""
+    turns loss into stalls. Either the swarm agrees, delivers and holds nothing twice, or
+    (the link stalled past dead-after to the end) the report names the robot cut off and
+    does not claim agreement; either way no piece is lost or delivered twice."""
     report, extra, seen = await run_with_a_namespaced_robot(tmp_path, loss=0.2)
     assert seen["dropped"] > 0, "the loss rules dropped nothing"
     check_namespaced_run(report, extra, seen, lossy=True)

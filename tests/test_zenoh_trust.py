@@ -47,7 +47,10 @@ def no_deaths_and_all_live(report, n):
     assert all(v["winners"] == views[0]["winners"] for v in views)
 
 
-async def test_a_run_recorded_and_replayed_into_the_next_changes_nothing(tmp_path):
+async def test_a_run_recorded_and_replayed_into_the_next_is_foreign_and_stops_nobody(tmp_path):
+    """Every `stop`, state and delivery of one run, replayed into the next (same key) for
+    its whole length: they count as another run's, and the second run ends with no death,
+    every robot live and agreeing, every process exiting 0."""
     router, ep = start_router()
     tape: list[tuple[str, bytes]] = []
     session = await asyncio.to_thread(raw_session, ep)
