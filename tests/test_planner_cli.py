@@ -82,7 +82,7 @@ def test_check_plan_reports_the_first_violation(files, gcbha):
 
 
 @pytest.mark.parametrize("what", ["missing", "notjson", "format", "cell", "agent"])
-def test_bad_input_exits_2_with_one_line(files, gcbha, what):
+def test_a_bad_targets_file_for_plan_exits_2_with_one_line_naming_it(files, gcbha, what):
     bad = files / "bad.json"
     content = {"missing": None, "notjson": "{", "format": json.dumps({"format": "x"}),
                "cell": json.dumps({"format": "gcbha.targets/1", "targets": {"0": [[1]]}}),

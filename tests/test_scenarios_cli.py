@@ -72,7 +72,7 @@ def test_show_prints_map_and_tables(tmp_path, capsys):
     (["instance", "--seed", "1", "--agents", "3", "--tasks", "3",
       "-o", "{tmp}/no/such/dir/o.json"], "o.json: cannot write: no such folder"),
 ])
-def test_bad_input_exits_2_with_one_line(tmp_path, capsys, args, match):
+def test_bad_show_or_instance_input_exits_2_with_one_line_naming_it(tmp_path, capsys, args, match):
     (tmp_path / "bad.json").write_text(json.dumps({"format": "gcbha.instance/9"}))
     (tmp_path / "bad.map").write_text("type octile\nheight 1\nwidth 1\n.\n")
     assert main([a.replace("{tmp}", str(tmp_path)) for a in args]) == 2
