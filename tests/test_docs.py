@@ -3,6 +3,7 @@ to a file, and docs/cli.md has a section for every command naming each of its fl
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import re
 from pathlib import Path
 
@@ -67,3 +68,11 @@ def test_cli_reference_names_every_flag_of_every_command(name, parser):
     missing = sorted(f for f in flags if not re.search(rf"(?<![\w-]){re.escape(f)}(?![\w-])",
                                                        section))
     assert missing == []
+
+
+def test_cli_reference_shows_each_commands_current_help():
+    spec = importlib.util.spec_from_file_location("cli_help", ROOT / "docs" / "cli_help.py")
+    cli_help = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(cli_help)
+    _, stale = cli_help.refreshed(_read("docs/cli.md"))
+    assert stale == [], "run `python docs/cli_help.py` to refresh docs/cli.md"
