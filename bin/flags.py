@@ -267,3 +267,35 @@ def output_dir(text: str) -> str:
     except OutputError as exc:
         raise argparse.ArgumentTypeError(str(exc)) from None
     return text
+
+
+# --- the web view -------------------------------------------------------------------------
+LOOPBACK = "127.0.0.1"
+WEB_SPEED = Number(0.1, 10_000.0)  # time units per wall second of a paced virtual clock
+
+
+def host_port(text: str) -> tuple[str, int]:
+    """`[HOST:]PORT` to listen on: loopback unless a host is given; port 0 is any free one
+    (`[::1]:8080` for an IPv6 address)."""
+    address, _, port = text.rpartition(":")
+    if address.startswith("[") and address.endswith("]"):
+        address = address[1:-1]
+    try:
+        number = Integer(0, 65535)(port)
+        if address:
+            host(address)
+    except argparse.ArgumentTypeError:
+        raise argparse.ArgumentTypeError(f"expected [HOST:]PORT such as 8080 or "
+                                         f"127.0.0.1:8080, got {text!r}") from None
+    return address or LOOPBACK, number
+
+
+def web_speed(text: str) -> float:
+    """Time units per wall second, or `max` (inf: as fast as the CPU allows)."""
+    if text == "max":
+        return math.inf
+    try:
+        return WEB_SPEED(text)
+    except argparse.ArgumentTypeError:
+        raise argparse.ArgumentTypeError(f"expected max or {WEB_SPEED.describe()}, "
+                                         f"got {text!r}") from None

@@ -37,6 +37,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "mapf": ("gcbha.planner.cli", "one-shot MovingAI MAPF: MAP.map SCEN.scen, K agents"),
     "experiment": ("gcbha.experiments.cli", "run Experiment 1 or 2 of the paper"),
     "render": ("gcbha.experiments.cli", "draw a run: routes, schedule or animation"),
+    "view": ("gcbha.web.cli", "show a finished run's report in a browser"),
     "agent": ("gcbha.swarm.cli", "run robots of a Zenoh swarm in this process"),
     "planner": ("gcbha.swarm.cli", "serve path requests of a Zenoh swarm"),
     "router": ("gcbha.swarm.router", "run a standalone Zenoh router for a swarm"),

@@ -33,6 +33,7 @@ endpoints.
 from __future__ import annotations
 
 import argparse
+import functools
 import signal
 import sys
 
@@ -91,6 +92,20 @@ def add_zenoh_arguments(p: argparse.ArgumentParser) -> None:
                    help="wall seconds for every process to join (default 120)")
 
 
+def add_web_arguments(p: argparse.ArgumentParser) -> None:
+    """`--web`: watch the run in a browser (gcbha.web), with its rules."""
+    p.add_argument("--web", type=flags.host_port, default=None, metavar="[HOST:]PORT",
+                   help="serve a live view of the run on this port (host 127.0.0.1 unless "
+                        "given; with --swarm-key its URL carries a token)")
+    p.add_argument("--web-speed", type=flags.web_speed, default=None, metavar="S|max",
+                   help="with --web on the virtual clock: time units per wall second it "
+                        "starts at (default 10; the page's speed and pause change it)")
+    flags.pointless(p, Pointless(("--web-speed",), "only with --web", lambda a: a.web is None),
+                    Pointless(("--web-speed",), "only on the virtual clock (not with "
+                                                "--realtime or --transport zenoh)",
+                              lambda a: a.realtime or a.transport == "zenoh"))
+
+
 def register_swarm(subparsers: argparse._SubParsersAction) -> None:
     """`gcbha swarm`."""
     p = subparsers.add_parser("swarm", help="run the robot swarm (in-process or over Zenoh)")
@@ -146,6 +161,7 @@ def register_swarm(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--json", action="store_true",
                    help="no live view; the outcome as JSON on stdout instead of the table")
     add_zenoh_arguments(p)
+    add_web_arguments(p)
     flags.pointless(p, Pointless(ZENOH_ONLY, "only with --transport zenoh",
                           lambda a: a.transport != "zenoh"),
                 Pointless(("--realtime",), "not with --transport zenoh (always on the wall "
@@ -216,6 +232,7 @@ def cmd_swarm(args: argparse.Namespace) -> int:
     from .zenoh_fleet import SwarmStartError
 
     err = Console(stderr=True)
+    web = None
 
     def say(line: str) -> None:  # a death, the moment it is known
         err.print(line, style="bold red", markup=False, highlight=False)
@@ -226,6 +243,13 @@ def cmd_swarm(args: argparse.Namespace) -> int:
             from gcbha.scenarios.formats import save_instance
 
             save_instance(instance, args.save_instance)
+        virtual = args.transport != "zenoh" and not args.realtime
+        if args.web is not None:
+            from gcbha.web.attach import live_view
+
+            web = live_view(instance, options, args.web, virtual, args.web_speed)
+            err.print(f"web view: {web.server.url}", markup=False, highlight=False)
+        watch = web.source if web is not None else None
         if args.transport == "zenoh":
             from .zenoh_fleet import run_zenoh_swarm
 
@@ -238,14 +262,17 @@ def cmd_swarm(args: argparse.Namespace) -> int:
             loop_run = run_realtime
 
             def start(progress):
-                return run_zenoh_swarm(instance, options, scenario, zopts, progress, say)
+                return run_zenoh_swarm(instance, options, scenario, zopts, progress, say,
+                                       watch)
         else:
             from .memory_fleet import run_inprocess
 
             loop_run = run_realtime if args.realtime else run_virtual
+            if web is not None and web.pace is not None:
+                loop_run = functools.partial(run_virtual, pace=web.pace)
 
             def start(progress):
-                return run_inprocess(instance, options, scenario, progress, say)
+                return run_inprocess(instance, options, scenario, progress, say, watch)
         collect_less()
         if args.quiet or args.json:
             facts, extra = loop_run(start(None))
@@ -253,8 +280,13 @@ def cmd_swarm(args: argparse.Namespace) -> int:
             with Live(console=err, refresh_per_second=4) as live:
                 facts, extra = loop_run(start(lambda p: live.update(progress_line(p))))
     except (FormatError, ScenarioError, FaultConfigError, ValueError, SwarmStartError,
-            OSError) as exc:
+            OSError) as exc:  # (a web view that cannot listen is an OSError)
         return _fail(str(exc))
+    finally:
+        if web is not None:
+            note = web.close()
+            if note:
+                err.print(note, markup=False, highlight=False)
     report = finish_swarm(args, instance, facts, scenario.name)
     if report["interrupted"]:  # (said when the signal came)
         return 128 + int(getattr(signal, report["interrupted"]))

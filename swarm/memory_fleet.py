@@ -23,7 +23,7 @@ from .actor import RobotActor
 from .lag import LoopLag, combined, sample
 from .options import SwarmOptions, with_credentials
 from .report import RobotRecord, RunFacts
-from .run import Observer, ProgressFn, parking, real_tasks, restarted, run
+from .run import Observer, ProgressFn, Watch, parking, real_tasks, restarted, run
 from .scenario import Crash, Scenario, link_faults
 from .service import PlannerService, fleet_planner
 from .summary import make_decoder, make_sender
@@ -84,7 +84,7 @@ class MemoryFleet:
         o = self.options
         self._t0 = asyncio.get_running_loop().time()
         self._obs = self.bus.endpoint(LAUNCHER)
-        for topic in ("state", "delivery"):
+        for topic in ("state", "delivery", "plan_ack"):
             self._obs.subscribe_messages(topic, self.observer.on_message)
         self.planner = PlannerService(
             fleet_planner(self.instance), self.bus.endpoint(PLANNER),
@@ -198,7 +198,8 @@ class MemoryFleet:
 
 async def run_inprocess(instance: Instance, options: SwarmOptions, scenario: Scenario,
                         progress: ProgressFn | None = None,
-                        notify: Callable[[str], None] | None = None) -> tuple[RunFacts, dict]:
+                        notify: Callable[[str], None] | None = None,
+                        watch: Watch | None = None) -> tuple[RunFacts, dict]:
     """One in-process swarm on the running loop (`run` with a `MemoryFleet`)."""
     fleet = MemoryFleet(instance, options, scenario)
-    return await run(instance, fleet.options, scenario, fleet, progress, notify)
+    return await run(instance, fleet.options, scenario, fleet, progress, notify, watch)

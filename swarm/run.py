@@ -28,6 +28,18 @@ from .report import RobotRecord, RunFacts
 from .scenario import Crash, Scenario
 
 ProgressFn = Callable[[dict], None]
+Tap = Callable[[Message], None]
+
+
+class Watch(Protocol):
+    """Someone who watches the run as it goes (the web view, `gcbha.web`): every message the
+    observer accepts, and each watch period's progress line with the live robots and the
+    time of first consensus. It must return at once: the run waits for nobody."""
+
+    def on_message(self, msg: Message) -> None: ...
+
+    def on_tick(self, now: float, line: dict, live: set[int],
+                consensus_at: float | None) -> None: ...
 
 
 MAX_PIECES = 1000  # pieces of one order: beyond, its request is nonsense for this fleet
@@ -101,6 +113,7 @@ class Observer:
     committed_items: set[int] = field(default_factory=set)
     states: int = 0  # robot states seen
     declared_dead: set[tuple[int, int, int]] = field(default_factory=set)  # (by, robot, inc)
+    taps: list[Tap] = field(default_factory=list)  # told of every message accepted (`Watch`)
 
     def on_message(self, _topic: str, msg: Message) -> None:
         if not self.fresh.accept(msg):
@@ -108,6 +121,8 @@ class Observer:
         if msg.src not in self.robots:
             self.rejected[f"{msg.type} from outside the fleet"] += 1
             return
+        for tap in self.taps:  # (a plan_ack is only for them)
+            tap(msg)
         if msg.type == "delivery":
             if msg.body["agent"] != msg.src:
                 self.rejected["delivery claimed for another robot"] += 1
@@ -210,10 +225,12 @@ class Fleet(Protocol):
 
 async def run(instance: Instance, options: SwarmOptions, scenario: Scenario, fleet: Fleet,
               progress: ProgressFn | None = None,
-              notify: Callable[[str], None] | None = None) -> tuple[RunFacts, dict]:
+              notify: Callable[[str], None] | None = None,
+              watch: Watch | None = None) -> tuple[RunFacts, dict]:
     """Run one swarm on the running loop. Returns the facts the report needs, and the
     fleet's `extra()`. `notify(line)` hears at once of a robot or the planner that died, and
-    of a signal that stops the run (`interrupt.Interrupt`: the facts then say which)."""
+    of a signal that stops the run (`interrupt.Interrupt`: the facts then say which);
+    `watch` sees what the observer sees, as it comes."""
     check_instance(instance)
     est = options.distance(instance)
     fleet.notify = notify
@@ -224,6 +241,8 @@ async def run(instance: Instance, options: SwarmOptions, scenario: Scenario, fle
     consensus_at = None
     releases: dict[int, float] = {}  # order -> when it was first announced
     background: list[asyncio.Task] = []
+    if watch is not None:
+        observer.taps.append(watch.on_message)
     interrupt.install()
     try:
         await fleet.start()
@@ -245,6 +264,8 @@ async def run(instance: Instance, options: SwarmOptions, scenario: Scenario, fle
             fleet.tick(now, line)
             if progress is not None:
                 progress(line)
+            if watch is not None:
+                watch.on_tick(now, line, live, consensus_at)
             if observer.finished(now, live) and now > options.quiet * 2:
                 break
         if interrupt.signal is not None:

@@ -53,7 +53,7 @@ from .options import SwarmOptions, ZenohOptions, wall_dead_after, with_credentia
 from .procs import Processes, auto_agents_per_process, zenoh_mode
 from .process import ProcessConfig
 from .report import RobotRecord, RunFacts
-from .run import Observer, ProgressFn, real_tasks, run
+from .run import Observer, ProgressFn, Watch, real_tasks, run
 from .scenario import Crash, Scenario
 from .summary import (Collector, executed_from_summary, killed_at, make_decoder, make_sender,
                       stood)
@@ -135,7 +135,7 @@ class ZenohFleet:
         self._transport = t = await ZenohTransport.open(
             LAUNCHER, options.swarm, router=self.endpoint, mode=mode, lease_s=zopts.lease_s,
             decoder=make_decoder(options.swarm, options.swarm_key, options.run))
-        for topic in ("state", "delivery"):
+        for topic in ("state", "delivery", "plan_ack"):
             t.subscribe_messages(topic, self.observer.on_message)
         t.subscribe_messages("summary", self.collector.on_summary)
         t.subscribe_messages("plan_ack", self.collector.on_ack)
@@ -365,15 +365,15 @@ class ZenohFleet:
 async def run_zenoh_swarm(instance: Instance, options: SwarmOptions, scenario: Scenario,
                           zopts: ZenohOptions | None = None,
                           progress: ProgressFn | None = None,
-                          notify: Callable[[str], None] | None = None
-                          ) -> tuple[RunFacts, dict]:
+                          notify: Callable[[str], None] | None = None,
+                          watch: Watch | None = None) -> tuple[RunFacts, dict]:
     """One multi-process swarm (`run` with a `ZenohFleet`); returns the report's facts and
     what tests and benches look at (`processes`, `collector`, `endpoint`, `run_dir`, ...)."""
     zopts = zopts or ZenohOptions()
     options = wall_dead_after(options, zopts.liveliness, zopts.dead_after_s)
     fleet = ZenohFleet(instance, options, scenario, zopts)
     fleet.progress = progress
-    return await run(instance, fleet.options, scenario, fleet, progress, notify)
+    return await run(instance, fleet.options, scenario, fleet, progress, notify, watch)
 
 
 async def _until(cond: Callable[[], bool], timeout: float) -> bool:

@@ -1,0 +1,190 @@
+"""The live run as the page sees it, sans-IO: fed the messages the swarm's observer accepts
+(states, deliveries, the paths robots take up) and its watch periods, it gives a whole
+snapshot (for a browser that just connected) or a frame of what changed since the last one.
+Time is the swarm's, taken from what it is told (the latest message or watch period)."""
+from __future__ import annotations
+
+import math
+from collections import Counter, deque
+from dataclasses import dataclass, field
+
+from gcbha.agents.member import EXECUTING
+from gcbha.agents.protocol import bid_winners
+from gcbha.scenarios.model import Instance, Task
+from gcbha.transport.messages import Message
+
+from .scene import item_label, item_pieces, scene
+from .states import PieceFacts, PieceState, piece_state, robot_state
+from .tracks import ahead, position
+
+LAST_MESSAGES = 8  # a robot's last messages shown in its details
+SERIES_EVERY = 1.0  # time units between two points of the plots
+MAX_POINTS = 4000  # points of each plot kept
+MAX_VIEW = 400  # rows of a robot's view of the winners shown
+
+
+@dataclass
+class RobotSeen:
+    """What the bus told of one robot."""
+
+    start: tuple[int, int]
+    status: str = "bidding"
+    winners: dict[int, int] = field(default_factory=dict)
+    finals: dict[int, int] = field(default_factory=dict)
+    carrying: list[int] = field(default_factory=list)
+    moves: list = field(default_factory=list)  # the path it took up last (plan_ack)
+    tick: float = 1.0
+    last: deque = field(default_factory=lambda: deque(maxlen=LAST_MESSAGES))
+
+
+class LiveModel:
+    """The page's state of a running swarm."""
+
+    def __init__(self, instance: Instance, pieces: dict[int, Task], online: bool) -> None:
+        self.pieces = pieces
+        self.online = online
+        self.scene = scene(instance, pieces)
+        self.robots = {a.id: RobotSeen(a.pos) for a in instance.agents}
+        self.live: set[int] = set(self.robots)
+        self.deliveries: dict[int, tuple[int, float]] = {}
+        self.now = 0.0
+        self.line: dict = {}
+        self.consensus_at: float | None = None
+        self.series: deque = deque(maxlen=MAX_POINTS)  # (t, on time, messages sent)
+        self.over = False
+        self._robots_sent: dict[int, list] = {}
+        self._pieces_sent: dict[int, list] = {}
+        self._series_sent = -math.inf
+        self._counts_sent: dict = {}
+
+    # --- inputs -----------------------------------------------------------------------
+    def on_message(self, msg: Message) -> None:
+        r = self.robots.get(msg.src)
+        if r is None:
+            return
+        t = float(msg.sent_at)
+        self.now = max(self.now, t)
+        b = msg.body
+        if msg.type == "state":
+            r.status, r.winners = b["status"], bid_winners(b)
+            r.finals, r.carrying = dict(b["committed"]), list(b["carrying"])
+            mine = sum(1 for w in r.winners.values() if w == msg.src)
+            r.last.append([round(t, 2), "state", f"{b['status']}, names itself winner of "
+                           f"{mine}, {len(r.finals)} final"])
+        elif msg.type == "delivery":
+            if b["task"] in self.pieces:
+                self.deliveries.setdefault(b["task"], (msg.src, float(b["t"])))
+            r.last.append([round(t, 2), "delivery", f"delivered piece {b['task']} at "
+                           f"t={float(b['t']):.1f}"])
+        elif msg.type == "plan_ack":
+            r.moves, r.tick = [tuple(m) for m in b["moves"]], float(b["tick"])
+            r.last.append([round(t, 2), "plan_ack", f"took up a path of {len(r.moves)} moves"])
+
+    def on_tick(self, now: float, line: dict, live: set[int],
+                consensus_at: float | None) -> None:
+        self.now = max(self.now, now)
+        self.line, self.live, self.consensus_at = dict(line), set(live), consensus_at
+        if not self.series or now - self.series[-1][0] >= SERIES_EVERY:
+            self.series.append((round(now, 2), self.on_time(), int(line.get("sent", 0))))
+
+    def end(self) -> None:
+        self.over = True
+
+    # --- what the page draws ----------------------------------------------------------
+    def on_time(self) -> int:
+        return sum(1 for j, (_, at) in self.deliveries.items() if at <= self.pieces[j].t_end
+                   + 1e-9)
+
+    def robot_rows(self) -> dict[int, list]:
+        """id -> [x, y, state, path ahead]."""
+        out = {}
+        for rid, r in self.robots.items():
+            x, y, moving = position(r.moves, r.tick, self.now, r.start)
+            state = robot_state(rid in self.live, bool(r.carrying), r.status == EXECUTING,
+                                moving)
+            out[rid] = [round(x, 2), round(y, 2), state.value, ahead(r.moves, r.tick,
+                                                                     self.now)]
+        return out
+
+    def piece_rows(self) -> dict[int, list]:
+        """id -> [state, reason]."""
+        finals: dict[int, int] = {}
+        votes: dict[int, Counter] = {}
+        carriers: dict[int, int] = {}
+        for rid, r in self.robots.items():
+            if rid not in self.live:
+                continue
+            for item, w in r.finals.items():
+                for j in item_pieces(item, self.pieces):
+                    finals.setdefault(j, w)
+            for item, w in r.winners.items():
+                for j in item_pieces(item, self.pieces):
+                    votes.setdefault(j, Counter())[w] += 1
+            for j in r.carrying:
+                carriers[j] = rid
+        dead = set(self.robots) - self.live
+        out = {}
+        for j, t in self.pieces.items():
+            released = not self.online or t.t_start <= self.now + 1e-9
+            winner = finals.get(j)
+            if winner is None and j in votes:
+                winner = votes[j].most_common(1)[0][0]
+            facts = PieceFacts(0.0 if not self.online else t.t_start if released else None,
+                               winner, j in finals, carriers.get(j), self.deliveries.get(j))
+            state, why = piece_state(t, self.now, facts, dead)
+            out[j] = [state.value, why]
+        return out
+
+    def counts(self, pieces: dict[int, list]) -> dict:
+        states = Counter(s for s, _ in pieces.values())
+        line = self.line
+        return {"t": round(self.now, 2), "robots": len(self.live),
+                "executing": line.get("executing", 0), "tasks": len(self.pieces),
+                "committed": line.get("committed", 0), "delivered": len(self.deliveries),
+                "on_time": states[PieceState.ON_TIME.value], "late": states[PieceState.LATE.value],
+                "missed": states[PieceState.MISSED.value], "sent": line.get("sent", 0),
+                "lost": line.get("lost", 0), "consensus_at": self.consensus_at,
+                "over": self.over}
+
+    def snapshot(self) -> dict:
+        """Everything, for a browser that just connected (or fell behind)."""
+        robots, pieces = self.robot_rows(), self.piece_rows()
+        return {"kind": "snapshot", "robots": robots, "pieces": pieces,
+                "counts": self.counts(pieces), "series": [list(p) for p in self.series]}
+
+    def frame(self) -> dict | None:
+        """What changed since the last frame (None: nothing)."""
+        robots, pieces = self.robot_rows(), self.piece_rows()
+        counts = self.counts(pieces)
+        out: dict = {"kind": "delta"}
+        moved = {k: v for k, v in robots.items() if self._robots_sent.get(k) != v}
+        changed = {k: v for k, v in pieces.items() if self._pieces_sent.get(k) != v}
+        points = [list(p) for p in self.series if p[0] > self._series_sent]
+        if moved:
+            out["robots"] = moved
+        if changed:
+            out["pieces"] = changed
+        if points:
+            out["series"] = points
+            self._series_sent = points[-1][0]
+        if counts != self._counts_sent:
+            out["counts"] = counts
+        self._robots_sent.update(moved)
+        self._pieces_sent.update(changed)
+        self._counts_sent = counts
+        return out if len(out) > 1 else None
+
+    def detail(self, rid: int) -> dict | None:
+        """A robot's bundle (the items its latest state names it the winner of), the finals
+        it holds, what it carries, its view of the winners and its last messages."""
+        r = self.robots.get(rid)
+        if r is None:
+            return None
+        view = sorted(r.winners.items())
+        return {"kind": "robot", "id": rid, "status": r.status, "alive": rid in self.live,
+                "bundle": [item_label(j, self.pieces) for j, w in view if w == rid],
+                "final": [item_label(j, self.pieces) for j, w in sorted(r.finals.items())
+                          if w == rid],
+                "carrying": [item_label(j, self.pieces) for j in r.carrying],
+                "winners": [[item_label(j, self.pieces), w] for j, w in view[:MAX_VIEW]],
+                "winners_total": len(view), "messages": list(r.last)}

@@ -1,0 +1,273 @@
+// The swarm view: draws the scene, robots and pieces the server streams over its WebSocket
+// (a snapshot, then frames of what changed), and sends back only the page's commands.
+"use strict";
+(() => {
+  const ROBOT = {bidding: "#90a4ae", committed: "#1e88e5", carrying: "#fb8c00",
+                 waiting: "#fdd835", dead: "#212121"};
+  const PIECE = {"released": "#bdbdbd", "won": "#64b5f6", "picked up": "#ffb74d",
+                 "on time": "#43a047", "late": "#8e24aa", "missed": "#e53935"};
+  const RATE_WINDOW = 5;  // time units a point of the messages plot counts over
+  const $ = (id) => document.getElementById(id);
+  const view = {scene: null, mode: null, robots: {}, pieces: {}, counts: {}, series: [],
+                selected: null, dirty: true, end: 0};
+  // what the page drew last, for whoever watches it (robot id -> canvas pixels)
+  window.gcbhaView = {frames: 0, drawn: {}, pieceAt: {}, dropped: 0};
+  const canvas = $("map"), ctx = canvas.getContext("2d");
+  let cell = 8, still = null, socket = null;
+
+  function connect() {
+    const token = new URLSearchParams(location.search).get("token");
+    const url = `ws://${location.host}/ws` + (token ? `?token=${encodeURIComponent(token)}` : "");
+    socket = new WebSocket(url);
+    socket.onmessage = (ev) => receive(JSON.parse(ev.data));
+    socket.onclose = () => { $("status").textContent = "disconnected"; };
+  }
+  function send(cmd) { if (socket && socket.readyState === 1) socket.send(JSON.stringify(cmd)); }
+
+  function receive(m) {
+    window.gcbhaView.frames += 1;
+    if (m.kind === "hello") return hello(m);
+    if (m.kind === "snapshot") {
+      view.robots = m.robots; view.pieces = m.pieces; view.counts = m.counts;
+      view.series = m.series;
+    } else if (m.kind === "delta") {
+      Object.assign(view.robots, m.robots || {});
+      Object.assign(view.pieces, m.pieces || {});
+      if (m.counts) view.counts = m.counts;
+      if (m.series) {  // (points a snapshot already brought are not added twice)
+        const last = view.series.length ? view.series[view.series.length - 1][0] : -Infinity;
+        view.series = view.series.concat(m.series.filter((p) => p[0] > last));
+      }
+    } else if (m.kind === "robot") {
+      return detail(m);
+    } else if (m.kind === "clock") {
+      return clock(m.clock);
+    }
+    view.dirty = true;
+  }
+
+  function hello(m) {
+    view.scene = m.scene; view.mode = m.mode; view.end = m.end || 0;
+    $("mode").textContent = m.mode === "live" ? "live run" : `report ${m.source}`;
+    if (m.mode === "report") {
+      $("report-controls").hidden = false;
+      $("slider").max = String(m.end);
+    } else if (m.clock.virtual) {
+      $("live-controls").hidden = false;
+      clock(m.clock);
+    }
+    layout();
+    legend();
+  }
+
+  function clock(c) {
+    $("pause").textContent = c.paused ? "play" : "pause";
+    $("speed").value = c.speed === null ? "max" : String(c.speed);
+    $("status").textContent = c.paused ? "paused" : "";
+  }
+
+  function layout() {
+    const s = view.scene;
+    const box = $("map-box").clientWidth || 600;
+    cell = Math.max(2, Math.floor(Math.min(box / s.width, (innerHeight - 90) / s.height)));
+    canvas.width = s.width * cell; canvas.height = s.height * cell;
+    still = document.createElement("canvas");
+    still.width = canvas.width; still.height = canvas.height;
+    const g = still.getContext("2d");
+    g.fillStyle = "#fff"; g.fillRect(0, 0, still.width, still.height);
+    g.fillStyle = "#6d4c41";
+    for (const [x, y, w, h] of s.shelves) g.fillRect(x * cell, y * cell, w * cell, h * cell);
+    g.fillStyle = "#26a69a";
+    for (const [x, y] of s.stations) g.fillRect(x * cell, y * cell, cell, cell);
+    view.dirty = true;
+  }
+
+  function legend() {
+    const box = $("legend"); box.replaceChildren();
+    const item = (colour, text) => {
+      const span = document.createElement("span"), i = document.createElement("i");
+      i.style.background = colour; span.append(i, text); box.appendChild(span);
+    };
+    for (const [k, c] of Object.entries(ROBOT)) item(c, "robot " + k);
+    box.appendChild(document.createElement("br"));
+    for (const [k, c] of Object.entries(PIECE)) item(c, "piece " + k);
+    item("#6d4c41", "shelf"); item("#26a69a", "station");
+  }
+
+  function draw() {
+    requestAnimationFrame(draw);
+    if (!view.dirty || !view.scene) return;
+    view.dirty = false;
+    ctx.drawImage(still, 0, 0);
+    const pieceAt = {};
+    for (const p of view.scene.pieces) {
+      const st = view.pieces[p.id];
+      if (!st || !(st[0] in PIECE)) continue;
+      const [x, y] = st[0] === "on time" || st[0] === "late" ? p.delivery : p.pickup;
+      ctx.fillStyle = PIECE[st[0]];
+      ctx.fillRect(x * cell + cell * 0.2, y * cell + cell * 0.2, cell * 0.6, cell * 0.6);
+      (pieceAt[`${x},${y}`] = pieceAt[`${x},${y}`] || []).push(p.id);
+    }
+    window.gcbhaView.pieceAt = pieceAt;
+    const drawn = {};
+    for (const r of view.scene.robots) {
+      const row = view.robots[r.id];
+      if (!row) continue;
+      const [x, y, state, ahead] = row;
+      const half = r.size / 2;
+      if (ahead.length) {
+        ctx.strokeStyle = r.id === view.selected ? "#d81b60" : "rgba(30,136,229,0.45)";
+        ctx.lineWidth = Math.max(1, cell / 4);
+        ctx.beginPath();
+        ctx.moveTo((x + half) * cell, (y + half) * cell);
+        for (const [ax, ay] of ahead) ctx.lineTo((ax + half) * cell, (ay + half) * cell);
+        ctx.stroke();
+      }
+      ctx.fillStyle = ROBOT[state] || "#000";
+      ctx.fillRect(x * cell, y * cell, r.size * cell, r.size * cell);
+      ctx.lineWidth = r.id === view.selected ? 2 : 1;
+      ctx.strokeStyle = r.id === view.selected ? "#d81b60" : "#000";
+      ctx.strokeRect(x * cell, y * cell, r.size * cell, r.size * cell);
+      if (cell >= 7) {
+        ctx.fillStyle = "#000"; ctx.font = `${Math.min(11, cell + 2)}px sans-serif`;
+        ctx.fillText(String(r.id), (x + r.size) * cell + 1, y * cell);
+      }
+      drawn[r.id] = [(x + half) * cell, (y + half) * cell, state];
+    }
+    window.gcbhaView.drawn = drawn;
+    side();
+  }
+
+  function side() {
+    const c = view.counts;
+    const num = (v, d = 1) => (v === null || v === undefined ? "-" : Number(v).toFixed(d));
+    $("t").textContent = num(c.t);
+    $("robots").textContent = c.robots;
+    $("executing").textContent = c.executing;
+    $("committed").textContent = `${c.committed} / ${c.tasks}`;
+    $("delivered").textContent = c.delivered;
+    $("on_time").textContent = c.on_time;
+    $("late").textContent = c.late;
+    $("missed").textContent = c.missed;
+    $("messages").textContent = c.lost === null ? `${c.sent}` : `${c.sent} / ${c.lost}`;
+    $("consensus").textContent = c.consensus_at === null ? "not yet" : `t=${num(c.consensus_at)}`;
+    if (view.mode === "live" && c.over) $("status").textContent = "the run is over";
+    if (view.mode === "report") $("slider").value = String(c.t);
+    plot($("plot-ontime"), view.series.map(([t, n]) => [t, n]));
+    const rate = [];  // over windows of RATE_WINDOW time units at least
+    for (let i = 1, k = 0; i < view.series.length; i++) {
+      while (k < i - 1 && view.series[i][0] - view.series[k + 1][0] >= RATE_WINDOW) k++;
+      const [t0, , s0] = view.series[k], [t1, , s1] = view.series[i];
+      if (s0 !== null && s1 !== null && t1 - t0 >= RATE_WINDOW) rate.push([t1, (s1 - s0) / (t1 - t0)]);
+    }
+    plot($("plot-messages"), rate, view.mode === "report" ? "not recorded in a report" : "");
+  }
+
+  function plot(cv, pts, empty) {
+    cv.width = cv.clientWidth || 300; cv.height = cv.clientHeight || 90;
+    const g = cv.getContext("2d");
+    g.clearRect(0, 0, cv.width, cv.height);
+    g.fillStyle = "#777"; g.font = "10px sans-serif";
+    if (!pts.length) { g.fillText(empty || "no data yet", 6, 14); return; }
+    const tmax = Math.max(view.end, ...pts.map((p) => p[0]), 1);
+    const ymax = Math.max(...pts.map((p) => p[1]), 1);
+    g.fillText(`${ymax.toFixed(0)}`, 2, 10); g.fillText(`t=${tmax.toFixed(0)}`, cv.width - 40, cv.height - 3);
+    g.strokeStyle = "#1e88e5"; g.lineWidth = 1.5; g.beginPath();
+    pts.forEach(([t, y], i) => {
+      const px = 4 + (t / tmax) * (cv.width - 8), py = cv.height - 4 - (y / ymax) * (cv.height - 16);
+      if (i) g.lineTo(px, py); else g.moveTo(px, py);
+    });
+    g.stroke();
+    if (view.mode === "report") {
+      const px = 4 + ((view.counts.t || 0) / tmax) * (cv.width - 8);
+      g.strokeStyle = "#d81b60"; g.beginPath(); g.moveTo(px, 0); g.lineTo(px, cv.height); g.stroke();
+    }
+  }
+
+  function detail(m) {
+    if (m.id !== view.selected) return;
+    $("robot-detail").hidden = false;
+    $("robot-id").textContent = m.id;
+    $("robot-status").textContent = m.alive ? m.status : "dead";
+    const list = (id, items) => {
+      const ul = $(id); ul.replaceChildren();
+      for (const it of items.length ? items : ["(none)"]) {
+        const li = document.createElement("li"); li.textContent = it; ul.appendChild(li);
+      }
+    };
+    list("bundle", m.bundle); list("final", m.final); list("carrying", m.carrying);
+    list("messages-list", m.messages.map(([t, type, text]) =>
+      (t === null ? "" : `t=${t.toFixed(1)} `) + `${type}: ${text}`));
+    const table = $("winners"); table.replaceChildren();
+    for (const [label, w] of m.winners) {
+      const tr = table.insertRow(); tr.insertCell().textContent = label;
+      tr.insertCell().textContent = `robot ${w}`;
+    }
+    $("winners-total").textContent = `(${m.winners_total} items)`;
+  }
+
+  function cellAt(ev) {
+    const b = canvas.getBoundingClientRect();
+    return [(ev.clientX - b.left) / cell, (ev.clientY - b.top) / cell];
+  }
+  function robotAt(cx, cy) {
+    let best = null, bestD = 2.5;
+    for (const r of view.scene.robots) {
+      const row = view.robots[r.id];
+      if (!row) continue;
+      const d = Math.hypot(row[0] + r.size / 2 - cx, row[1] + r.size / 2 - cy);
+      if (d < bestD) { best = r.id; bestD = d; }
+    }
+    return best;
+  }
+  canvas.addEventListener("click", (ev) => {
+    if (!view.scene) return;
+    const [cx, cy] = cellAt(ev);
+    const id = robotAt(cx, cy);
+    view.selected = id; view.dirty = true;
+    if (id === null) { $("robot-detail").hidden = true; return; }
+    send({robot: id});
+  });
+  setInterval(() => { if (view.selected !== null) send({robot: view.selected}); }, 1000);
+  canvas.addEventListener("mousemove", (ev) => {
+    if (!view.scene) return;
+    const [cx, cy] = cellAt(ev);
+    const tip = $("tip"), lines = [];
+    const id = robotAt(cx, cy);
+    if (id !== null) lines.push(`robot ${id}: ${view.robots[id][2]}`);
+    const ids = window.gcbhaView.pieceAt[`${Math.floor(cx)},${Math.floor(cy)}`] || [];
+    const byId = Object.fromEntries(view.scene.pieces.map((p) => [p.id, p]));
+    for (const j of ids.slice(0, 6)) {
+      lines.push(`piece ${j} (order ${byId[j].order}): ${view.pieces[j][0]}: ${view.pieces[j][1]}`);
+    }
+    if (!lines.length) { tip.hidden = true; return; }
+    tip.textContent = lines.join("\n"); tip.style.whiteSpace = "pre-line";
+    tip.style.left = `${ev.offsetX + 12}px`; tip.style.top = `${ev.offsetY + 12}px`;
+    tip.hidden = false;
+  });
+  canvas.addEventListener("mouseleave", () => { $("tip").hidden = true; });
+
+  $("pause").addEventListener("click", () => send({pause: $("pause").textContent === "pause"}));
+  $("speed").addEventListener("change", () => {
+    const v = $("speed").value; send({speed: v === "max" ? "max" : Number(v)});
+  });
+  let seekPending = false;
+  $("slider").addEventListener("input", () => {
+    if (seekPending) return;
+    seekPending = true;
+    requestAnimationFrame(() => { seekPending = false; send({seek: Number($("slider").value)}); });
+  });
+  let playing = null;
+  $("play").addEventListener("click", () => {
+    if (playing) { clearInterval(playing); playing = null; $("play").textContent = "play"; return; }
+    $("play").textContent = "pause";
+    playing = setInterval(() => {
+      const t = Math.min(view.end, Number($("slider").value) + view.end / 200);
+      $("slider").value = String(t); send({seek: t});
+      if (t >= view.end) { clearInterval(playing); playing = null; $("play").textContent = "play"; }
+    }, 100);
+  });
+  addEventListener("resize", () => { if (view.scene) layout(); });
+  connect();
+  requestAnimationFrame(draw);
+})();
