@@ -31,7 +31,7 @@ from gcbha.web.replay import ReplayModel, ReportError, load_report
 from gcbha.web.scene import item_pieces, shelves
 from gcbha.web.server import WebError, WebServer, web_token
 from gcbha.web.sources import LiveSource, ReplaySource, Session
-from gcbha.web.tracks import ahead, position
+from gcbha.web.tracks import Track
 
 
 # --- the pace of the virtual clock --------------------------------------------------------
@@ -79,12 +79,15 @@ def test_a_paused_virtual_loop_does_not_advance_until_played():
 # --- tracks and the scene -----------------------------------------------------------------
 def test_position_and_path_ahead_follow_the_moves():
     moves = [(0, 1, 1, 2, 2, 1), (2, 2, 1, 4, 2, 1), (4, 2, 1, 6, 2, 2)]  # move, wait, move
-    assert position(moves, 0.5, 0.5, (0, 0)) == (1.5, 1.0, True)  # tick 1 of 0..2
-    assert position(moves, 0.5, 1.5, (0, 0))[2] is False  # the wait
-    assert position(moves, 0.5, 10.0, (0, 0)) == (2.0, 2.0, False)
-    assert position([], 1.0, 3.0, (4, 5)) == (4.0, 5.0, False)
-    assert ahead(moves, 0.5, 0.5) == [[2, 1], [2, 2]]
-    assert ahead(moves, 0.5, 2.5) == [[2, 2]] and ahead(moves, 0.5, 3.0) == []
+    track = Track(moves, 0.5, (0, 0))
+    assert track.position(0.5) == (1.5, 1.0, True)  # tick 1 of 0..2
+    assert track.position(1.5)[2] is False  # the wait
+    assert track.position(10.0) == (2.0, 2.0, False)
+    assert Track([], 1.0, (4, 5)).position(3.0) == (4.0, 5.0, False)
+    assert Track([(4, 1, 1, 5, 2, 1)], 1.0, (1, 1)).position(2.0) == (1.0, 1.0, False)
+    assert track.ahead(0.5) == [[2, 1], [2, 2]]
+    assert track.ahead(2.5) == [[2, 2]] and track.ahead(3.0) == []
+    assert track.span() == (0.0, 3.0)
 
 
 def test_shelves_are_rectangles_covering_every_blocked_cell_once():
@@ -141,7 +144,11 @@ def test_live_model_turns_bus_messages_into_robots_and_pieces(live):
     assert rows[inst.agents[2].id][2] == "dead"  # not among the live
     state, why = model.piece_rows()[j]
     assert state == "won" and f"robot {a} committed" in why
-    assert model.piece_rows()[k][0] == "won"  # by robot a's view alone
+    assert model.piece_rows()[k][0] == "released"  # robot a's view of b is not b's claim
+    model.on_message(_msg("state", b, 1.2, _state({k: b, j: a}, "bidding")))
+    assert model.piece_rows()[k] == ["won", f"robot {b} leads the bids, not final yet "
+                                            f"(window [{pieces[k].t_start:g}, "
+                                            f"{pieces[k].t_end:g}])"]
     model.on_message(_msg("state", a, 2.0, _state({j: a}, "executing", [(j, a)], [j]), 1))
     assert model.piece_rows()[j][0] == "picked up" and model.robot_rows()[a][2] == "carrying"
     model.on_message(_msg("delivery", a, 2.5, {"task": j, "agent": a, "t": 2.5,
@@ -198,7 +205,7 @@ def test_the_live_source_saw_what_the_report_holds(finished):
     delivered = {d["piece"] for d in report["execution"]["delivered"]}
     assert delivered and set(model.deliveries) == delivered
     moved = {a["id"] for a in report["plan"]["agents"] if a["moves"]}
-    assert moved and {r for r, seen in model.robots.items() if seen.moves} == moved
+    assert moved and {r for r, seen in model.robots.items() if seen.track.moves} == moved
     assert model.consensus_at == report["stats"]["consensus_at"]
 
 

@@ -6,16 +6,18 @@ from __future__ import annotations
 
 import math
 from collections import Counter, deque
+
+import numpy as np
 from dataclasses import dataclass, field
 
 from gcbha.agents.member import EXECUTING
-from gcbha.agents.protocol import bid_winners
+from gcbha.agents.protocol import BID_ROW, bid_winners
 from gcbha.scenarios.model import Instance, Task
 from gcbha.transport.messages import Message
 
 from .scene import item_label, item_pieces, scene
 from .states import PieceFacts, PieceState, piece_state, robot_state
-from .tracks import ahead, position
+from .tracks import Track
 
 LAST_MESSAGES = 8  # a robot's last messages shown in its details
 SERIES_EVERY = 1.0  # time units between two points of the plots
@@ -25,16 +27,29 @@ MAX_VIEW = 400  # rows of a robot's view of the winners shown
 
 @dataclass
 class RobotSeen:
-    """What the bus told of one robot."""
+    """What the bus told of one robot. Its whole view of the winners is kept as the bytes
+    it came in, read only when someone asks for the robot's details."""
 
     start: tuple[int, int]
     status: str = "bidding"
-    winners: dict[int, int] = field(default_factory=dict)
-    finals: dict[int, int] = field(default_factory=dict)
+    bids: bytes = b""  # its latest state's rows (BID_ROW)
+    mine: list[int] = field(default_factory=list)  # items it names itself the winner of
+    final: list[int] = field(default_factory=list)  # of those, the ones it committed to
     carrying: list[int] = field(default_factory=list)
+    last: deque = field(default_factory=lambda: deque(maxlen=LAST_MESSAGES))
     moves: list = field(default_factory=list)  # the path it took up last (plan_ack)
     tick: float = 1.0
-    last: deque = field(default_factory=lambda: deque(maxlen=LAST_MESSAGES))
+    _track: Track | None = None
+
+    @property
+    def track(self) -> Track:
+        """Its path, indexed when first looked at (not on the run's side, as it comes)."""
+        if self._track is None:
+            self._track = Track(self.moves, self.tick, self.start)
+        return self._track
+
+    def took_up(self, moves: list, tick: float) -> None:
+        self.moves, self.tick, self._track = moves, tick, None
 
 
 class LiveModel:
@@ -56,6 +71,7 @@ class LiveModel:
         self._pieces_sent: dict[int, list] = {}
         self._series_sent = -math.inf
         self._counts_sent: dict = {}
+        self._piece_cache: dict[int, tuple[tuple, list]] = {}  # piece -> (its facts, its row)
 
     # --- inputs -----------------------------------------------------------------------
     def on_message(self, msg: Message) -> None:
@@ -66,18 +82,19 @@ class LiveModel:
         self.now = max(self.now, t)
         b = msg.body
         if msg.type == "state":
-            r.status, r.winners = b["status"], bid_winners(b)
-            r.finals, r.carrying = dict(b["committed"]), list(b["carrying"])
-            mine = sum(1 for w in r.winners.values() if w == msg.src)
+            rows = np.frombuffer(b["bids"], dtype=BID_ROW)
+            r.status, r.bids, r.carrying = b["status"], b["bids"], list(b["carrying"])
+            r.mine = rows["task"][rows["winner"] == msg.src].tolist()
+            r.final = [j for j, w in b["committed"] if w == msg.src]
             r.last.append([round(t, 2), "state", f"{b['status']}, names itself winner of "
-                           f"{mine}, {len(r.finals)} final"])
+                           f"{len(r.mine)}, committed to {len(r.final)}"])
         elif msg.type == "delivery":
             if b["task"] in self.pieces:
                 self.deliveries.setdefault(b["task"], (msg.src, float(b["t"])))
             r.last.append([round(t, 2), "delivery", f"delivered piece {b['task']} at "
                            f"t={float(b['t']):.1f}"])
         elif msg.type == "plan_ack":
-            r.moves, r.tick = [tuple(m) for m in b["moves"]], float(b["tick"])
+            r.took_up(b["moves"], float(b["tick"]))
             r.last.append([round(t, 2), "plan_ack", f"took up a path of {len(r.moves)} moves"])
 
     def on_tick(self, now: float, line: dict, live: set[int],
@@ -99,40 +116,44 @@ class LiveModel:
         """id -> [x, y, state, path ahead]."""
         out = {}
         for rid, r in self.robots.items():
-            x, y, moving = position(r.moves, r.tick, self.now, r.start)
+            x, y, moving = r.track.position(self.now)
             state = robot_state(rid in self.live, bool(r.carrying), r.status == EXECUTING,
                                 moving)
-            out[rid] = [round(x, 2), round(y, 2), state.value, ahead(r.moves, r.tick,
-                                                                     self.now)]
+            out[rid] = [round(x, 2), round(y, 2), state.value, r.track.ahead(self.now)]
         return out
 
     def piece_rows(self) -> dict[int, list]:
-        """id -> [state, reason]."""
+        """id -> [state, reason]. A piece is won by the live robot that names itself its
+        winner (of two that do while bids still move, the lower id), committed when that
+        robot committed to it."""
         finals: dict[int, int] = {}
-        votes: dict[int, Counter] = {}
+        claims: dict[int, int] = {}
         carriers: dict[int, int] = {}
-        for rid, r in self.robots.items():
-            if rid not in self.live:
-                continue
-            for item, w in r.finals.items():
+        for rid in sorted(self.live & self.robots.keys(), reverse=True):
+            r = self.robots[rid]
+            for item in r.mine:
                 for j in item_pieces(item, self.pieces):
-                    finals.setdefault(j, w)
-            for item, w in r.winners.items():
+                    claims[j] = rid
+            for item in r.final:
                 for j in item_pieces(item, self.pieces):
-                    votes.setdefault(j, Counter())[w] += 1
+                    finals[j] = rid
             for j in r.carrying:
                 carriers[j] = rid
         dead = set(self.robots) - self.live
         out = {}
         for j, t in self.pieces.items():
             released = not self.online or t.t_start <= self.now + 1e-9
-            winner = finals.get(j)
-            if winner is None and j in votes:
-                winner = votes[j].most_common(1)[0][0]
-            facts = PieceFacts(0.0 if not self.online else t.t_start if released else None,
-                               winner, j in finals, carriers.get(j), self.deliveries.get(j))
-            state, why = piece_state(t, self.now, facts, dead)
-            out[j] = [state.value, why]
+            winner = finals.get(j, claims.get(j))
+            key = (released, winner, j in finals, carriers.get(j), self.deliveries.get(j),
+                   t.t_end < self.now, winner in dead)
+            known = self._piece_cache.get(j)
+            if known is None or known[0] != key:  # (a row is worded once per change)
+                facts = PieceFacts(0.0 if not self.online else t.t_start if released
+                                   else None, winner, j in finals, carriers.get(j),
+                                   self.deliveries.get(j))
+                state, why = piece_state(t, self.now, facts, dead)
+                known = self._piece_cache[j] = (key, [state.value, why])
+            out[j] = known[1]
         return out
 
     def counts(self, pieces: dict[int, list]) -> dict:
@@ -180,11 +201,10 @@ class LiveModel:
         r = self.robots.get(rid)
         if r is None:
             return None
-        view = sorted(r.winners.items())
+        view = sorted(bid_winners({"bids": r.bids}).items()) if r.bids else []
         return {"kind": "robot", "id": rid, "status": r.status, "alive": rid in self.live,
-                "bundle": [item_label(j, self.pieces) for j, w in view if w == rid],
-                "final": [item_label(j, self.pieces) for j, w in sorted(r.finals.items())
-                          if w == rid],
+                "bundle": [item_label(j, self.pieces) for j in sorted(r.mine)],
+                "final": [item_label(j, self.pieces) for j in sorted(r.final)],
                 "carrying": [item_label(j, self.pieces) for j in r.carrying],
                 "winners": [[item_label(j, self.pieces), w] for j, w in view[:MAX_VIEW]],
                 "winners_total": len(view), "messages": list(r.last)}

@@ -16,7 +16,7 @@ from gcbha.swarm.run import real_tasks
 
 from .scene import item_label, scene
 from .states import PieceFacts, PieceState, piece_state, robot_state
-from .tracks import ahead, position
+from .tracks import Track
 
 
 class ReportError(ValueError):
@@ -56,7 +56,7 @@ class ReplayModel:
         plan = data["plan"]
         self.tick = _finite(plan["tick"], positive=True)
         ids = {a.id for a in self.instance.agents}
-        self.moves: dict[int, list[tuple]] = {a.id: [] for a in self.instance.agents}
+        moves: dict[int, list[tuple]] = {a.id: [] for a in self.instance.agents}
         for entry in plan["agents"]:
             rid = int(entry["id"])
             if rid not in ids:
@@ -64,7 +64,8 @@ class ReplayModel:
             ms = [tuple(_finite(v) for v in m) for m in entry["moves"]]
             if any(len(m) != 6 for m in ms):
                 raise ValueError(f"robot {rid}: a move is not (t0, x0, y0, t1, x1, y1)")
-            self.moves[rid] = sorted(ms)
+            moves[rid] = sorted(ms)
+        self.tracks = {a.id: Track(moves[a.id], self.tick, a.pos) for a in self.instance.agents}
         self._at = "execution"
         ex = data["execution"]
         self.delivered = {int(d["piece"]): Delivered(int(d["agent"]), _finite(d["t"]),
@@ -108,14 +109,15 @@ class ReplayModel:
 
     def robot_rows(self, t: float) -> dict[int, list]:
         out = {}
+        carriers = {d.robot for d in self.delivered.values()
+                    if d.pickup is not None and d.pickup <= t < d.t}
         for a in self.instance.agents:
-            ms = self.moves[a.id]
-            x, y, moving = position(ms, self.tick, t, a.pos)
-            carrying = any(d.robot == a.id and d.pickup is not None and d.pickup <= t < d.t
-                           for d in self.delivered.values())
-            executing = bool(ms) and ms[0][0] * self.tick <= t < ms[-1][3] * self.tick
-            state = robot_state(self.alive(a.id, t), carrying, executing, moving)
-            out[a.id] = [round(x, 2), round(y, 2), state.value, ahead(ms, self.tick, t)]
+            track = self.tracks[a.id]
+            x, y, moving = track.position(t)
+            span = track.span()
+            executing = span is not None and span[0] <= t < span[1]
+            state = robot_state(self.alive(a.id, t), a.id in carriers, executing, moving)
+            out[a.id] = [round(x, 2), round(y, 2), state.value, track.ahead(t)]
         return out
 
     def piece_rows(self, t: float) -> dict[int, list]:
@@ -159,7 +161,7 @@ class ReplayModel:
                 "series": self.series()}
 
     def detail(self, rid: int, t: float) -> dict | None:
-        if rid not in self.moves:
+        if rid not in self.tracks:
             return None
         view = sorted(self.views.get(rid, {}).items())
         route = self.routes.get(rid, [])

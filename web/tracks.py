@@ -1,36 +1,59 @@
 """Where a robot is along its moves at a time, and the path it has ahead: moves are
-(t0, x0, y0, t1, x1, y1) in ticks of `tick` time units (a plan's, a plan_ack's)."""
+(t0, x0, y0, t1, x1, y1) in ticks of `tick` time units (a plan's, a plan_ack's), in order.
+A `Track` finds the move under way by bisection, so a frame costs O(log moves) per robot."""
 from __future__ import annotations
 
+from bisect import bisect_right
 from collections.abc import Sequence
 
 Move = Sequence[float]
-AHEAD = 60  # cells of a path ahead the page draws at most
+AHEAD = 40  # cells of a path ahead the page draws at most
 
 
-def position(moves: Sequence[Move], tick: float, t: float,
-             start: tuple[float, float]) -> tuple[float, float, bool]:
-    """(x, y, moving) at time `t`: linear within a move, else where the last move before
-    `t` ended (`start` before the first)."""
-    k = t / tick
-    x, y = start
-    for t0, x0, y0, t1, x1, y1 in moves:
-        if k < t0:
-            break
-        if k < t1:
-            f = (k - t0) / (t1 - t0) if t1 > t0 else 1.0
-            return x0 + (x1 - x0) * f, y0 + (y1 - y0) * f, (x0, y0) != (x1, y1)
-        x, y = x1, y1
-    return float(x), float(y), False
+class Track:
+    """One robot's moves, from `start`."""
 
+    def __init__(self, moves: Sequence[Move], tick: float, start: tuple[int, int]) -> None:
+        self.moves = moves
+        self.tick, self.start = tick, start
+        self._ends = [m[3] for m in self.moves]
+        # the cells the moves reach, each once in a row, and the first move reaching each
+        self._cells: list[list[int]] = []
+        self._first: list[int] = []  # per move: the index of its cell in `_cells`
+        for m in self.moves:
+            cell = [int(m[4]), int(m[5])]
+            if not self._cells or self._cells[-1] != cell:
+                self._cells.append(cell)
+            self._first.append(len(self._cells) - 1)
 
-def ahead(moves: Sequence[Move], tick: float, t: float) -> list[list[int]]:
-    """The cells the moves reach after time `t`, in order (at most `AHEAD`), each once."""
-    k = t / tick
-    out: list[list[int]] = []
-    for _t0, _x0, _y0, t1, x1, y1 in moves:
-        if t1 > k and (not out or out[-1] != [int(x1), int(y1)]):
-            out.append([int(x1), int(y1)])
-            if len(out) >= AHEAD:
-                break
-    return out
+    def _index(self, t: float) -> int:
+        """The first move that ends after time `t`."""
+        return bisect_right(self._ends, t / self.tick)
+
+    def position(self, t: float) -> tuple[float, float, bool]:
+        """(x, y, moving) at time `t`: linear within a move, else where the last move before
+        `t` ended (`start` before the first)."""
+        k, n = t / self.tick, self._index(t)
+        if n < len(self.moves):
+            t0, x0, y0, t1, x1, y1 = self.moves[n]
+            if k >= t0:
+                f = (k - t0) / (t1 - t0) if t1 > t0 else 1.0
+                return x0 + (x1 - x0) * f, y0 + (y1 - y0) * f, (x0, y0) != (x1, y1)
+        if n == 0:
+            return float(self.start[0]), float(self.start[1]), False
+        _, _, _, _, x1, y1 = self.moves[n - 1]
+        return float(x1), float(y1), False
+
+    def ahead(self, t: float) -> list[list[int]]:
+        """The cells the moves reach after time `t`, in order (at most `AHEAD`), each once."""
+        n = self._index(t)
+        if n >= len(self.moves):
+            return []
+        k = self._first[n]
+        return self._cells[k:k + AHEAD]
+
+    def span(self) -> tuple[float, float] | None:
+        """When the first move starts and the last ends (time units; None: no moves)."""
+        if not self.moves:
+            return None
+        return self.moves[0][0] * self.tick, self.moves[-1][3] * self.tick
