@@ -85,8 +85,9 @@ def test_position_and_path_ahead_follow_the_moves():
     assert track.position(10.0) == (2.0, 2.0, False)
     assert Track([], 1.0, (4, 5)).position(3.0) == (4.0, 5.0, False)
     assert Track([(4, 1, 1, 5, 2, 1)], 1.0, (1, 1)).position(2.0) == (1.0, 1.0, False)
-    assert track.ahead(0.5) == [[2, 1], [2, 2]]
-    assert track.ahead(2.5) == [[2, 2]] and track.ahead(3.0) == []
+    assert track.cells == [[2, 1], [2, 2]]  # (the wait adds no cell)
+    assert track.index(0.5) == 0 and track.index(1.5) == 0 and track.index(2.5) == 1
+    assert track.index(3.0) == 2  # nothing ahead
     assert track.span() == (0.0, 3.0)
 
 
@@ -140,7 +141,8 @@ def test_live_model_turns_bus_messages_into_robots_and_pieces(live):
                                               "moves": [[1, 5, 5, 2, 6, 5], [2, 6, 5, 3, 7, 5]]}))
     model.on_tick(1.5, {"executing": 1, "sent": 10}, {a, b}, None)
     rows = model.robot_rows()
-    assert rows[a] == [5.5, 5.0, "committed", [[6, 5], [7, 5]]]
+    assert rows[a] == [5.5, 5.0, "committed", 1, 0]  # on path 1, from its first cell
+    assert model.paths()[a] == [1, [[6, 5], [7, 5]]]
     assert rows[inst.agents[2].id][2] == "dead"  # not among the live
     state, why = model.piece_rows()[j]
     assert state == "won" and f"robot {a} committed" in why
@@ -165,13 +167,16 @@ def test_live_frames_carry_only_what_changed(live):
     a = inst.agents[0].id
     model.on_tick(0.5, {"sent": 0}, {r.id for r in inst.agents}, None)
     first = model.frame()
-    assert set(first["robots"]) == {r.id for r in inst.agents}
+    assert set(first["robots"]) == set(first["paths"]) == {r.id for r in inst.agents}
     assert model.frame() is None  # nothing changed
     model.on_message(_msg("plan_ack", a, 1.0, {"agent": a, "t0": 1.0, "tick": 1.0,
                                               "moves": [[1, 5, 5, 3, 6, 5]]}))
     model.on_tick(2.0, {"sent": 40}, {r.id for r in inst.agents}, 1.5)
     frame = model.frame()
     assert set(frame["robots"]) == {a} and frame["counts"]["consensus_at"] == 1.5
+    assert frame["paths"] == {a: [1, [[6, 5]]]}  # its new path, once
+    model.now = 2.5
+    assert "paths" not in model.frame()
     assert frame["series"] == [[2.0, 0, 40]]
 
 

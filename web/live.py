@@ -39,6 +39,7 @@ class RobotSeen:
     last: deque = field(default_factory=lambda: deque(maxlen=LAST_MESSAGES))
     moves: list = field(default_factory=list)  # the path it took up last (plan_ack)
     tick: float = 1.0
+    version: int = 0  # paths taken up so far (the page asks for a path by it)
     _track: Track | None = None
 
     @property
@@ -50,6 +51,7 @@ class RobotSeen:
 
     def took_up(self, moves: list, tick: float) -> None:
         self.moves, self.tick, self._track = moves, tick, None
+        self.version += 1
 
 
 class LiveModel:
@@ -71,6 +73,7 @@ class LiveModel:
         self._pieces_sent: dict[int, list] = {}
         self._series_sent = -math.inf
         self._counts_sent: dict = {}
+        self._paths_sent: dict[int, int] = {}  # robot -> the version of its path last sent
         self._piece_cache: dict[int, tuple[tuple, list]] = {}  # piece -> (its facts, its row)
 
     # --- inputs -----------------------------------------------------------------------
@@ -113,14 +116,23 @@ class LiveModel:
                    + 1e-9)
 
     def robot_rows(self) -> dict[int, list]:
-        """id -> [x, y, state, path ahead]."""
+        """id -> [x, y, state, path version, where in that path it is]."""
         out = {}
         for rid, r in self.robots.items():
-            x, y, moving = r.track.position(self.now)
+            track = r.track
+            x, y, moving = track.position(self.now)
             state = robot_state(rid in self.live, bool(r.carrying), r.status == EXECUTING,
                                 moving)
-            out[rid] = [round(x, 2), round(y, 2), state.value, r.track.ahead(self.now)]
+            out[rid] = [round(x, 2), round(y, 2), state.value, r.version,
+                        track.index(self.now)]
         return out
+
+    def paths(self, versions: dict[int, int] | None = None) -> dict[int, list]:
+        """id -> [version, cells] of each robot's path (with `versions`: of the robots whose
+        path is not that version; a path is sent once, and each frame says where on it the
+        robot is)."""
+        return {rid: [r.version, r.track.cells] for rid, r in self.robots.items()
+                if versions is None or versions.get(rid) != r.version}
 
     def piece_rows(self) -> dict[int, list]:
         """id -> [state, reason]. A piece is won by the live robot that names itself its
@@ -170,7 +182,7 @@ class LiveModel:
     def snapshot(self) -> dict:
         """Everything, for a browser that just connected (or fell behind)."""
         robots, pieces = self.robot_rows(), self.piece_rows()
-        return {"kind": "snapshot", "robots": robots, "pieces": pieces,
+        return {"kind": "snapshot", "robots": robots, "pieces": pieces, "paths": self.paths(),
                 "counts": self.counts(pieces), "series": [list(p) for p in self.series]}
 
     def frame(self) -> dict | None:
@@ -183,6 +195,10 @@ class LiveModel:
         points = [list(p) for p in self.series if p[0] > self._series_sent]
         if moved:
             out["robots"] = moved
+        paths = self.paths(self._paths_sent)
+        if paths:
+            out["paths"] = paths
+            self._paths_sent.update({rid: v for rid, (v, _) in paths.items()})
         if changed:
             out["pieces"] = changed
         if points:

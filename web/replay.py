@@ -117,7 +117,7 @@ class ReplayModel:
             span = track.span()
             executing = span is not None and span[0] <= t < span[1]
             state = robot_state(self.alive(a.id, t), a.id in carriers, executing, moving)
-            out[a.id] = [round(x, 2), round(y, 2), state.value, track.ahead(t)]
+            out[a.id] = [round(x, 2), round(y, 2), state.value, 0, track.index(t)]
         return out
 
     def piece_rows(self, t: float) -> dict[int, list]:
@@ -135,6 +135,10 @@ class ReplayModel:
             state, why = piece_state(task, t, facts, dead)
             out[j] = [state.value, why]
         return out
+
+    def paths(self) -> dict[int, list]:
+        """id -> [0, cells]: each robot's path over the whole run (sent once)."""
+        return {rid: [0, track.cells] for rid, track in self.tracks.items()}
 
     def series(self) -> list[list]:
         """(t, on time so far, messages: not recorded in a report)."""

@@ -102,7 +102,7 @@ class ReplaySource:
 
     def hello(self) -> dict:
         return {"kind": "hello", "mode": "report", "scene": self.model.scene,
-                "end": self.model.end, "clock": {"virtual": False}, "source": self.model.source}
+                "paths": self.model.paths(), "end": self.model.end, "clock": {"virtual": False}, "source": self.model.source}
 
     def snapshot(self, session: Session) -> dict:
         return self.model.snapshot(session.t)

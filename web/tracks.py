@@ -1,4 +1,4 @@
-"""Where a robot is along its moves at a time, and the path it has ahead: moves are
+"""Where a robot is along its moves at a time, and where the path ahead of it starts: moves are
 (t0, x0, y0, t1, x1, y1) in ticks of `tick` time units (a plan's, a plan_ack's), in order.
 A `Track` finds the move under way by bisection, so a frame costs O(log moves) per robot."""
 from __future__ import annotations
@@ -7,7 +7,6 @@ from bisect import bisect_right
 from collections.abc import Sequence
 
 Move = Sequence[float]
-AHEAD = 40  # cells of a path ahead the page draws at most
 
 
 class Track:
@@ -44,13 +43,15 @@ class Track:
         _, _, _, _, x1, y1 = self.moves[n - 1]
         return float(x1), float(y1), False
 
-    def ahead(self, t: float) -> list[list[int]]:
-        """The cells the moves reach after time `t`, in order (at most `AHEAD`), each once."""
+    @property
+    def cells(self) -> list[list[int]]:
+        """The cells the moves reach, in order, each once in a row (the page's path)."""
+        return self._cells
+
+    def index(self, t: float) -> int:
+        """Where in `cells` the path ahead of time `t` starts (len(cells): nothing ahead)."""
         n = self._index(t)
-        if n >= len(self.moves):
-            return []
-        k = self._first[n]
-        return self._cells[k:k + AHEAD]
+        return self._first[n] if n < len(self.moves) else len(self._cells)
 
     def span(self) -> tuple[float, float] | None:
         """When the first move starts and the last ends (time units; None: no moves)."""

@@ -8,8 +8,9 @@
                  "on time": "#43a047", "late": "#8e24aa", "missed": "#e53935"};
   const RATE_WINDOW = 5;  // time units a point of the messages plot counts over
   const $ = (id) => document.getElementById(id);
-  const view = {scene: null, mode: null, robots: {}, pieces: {}, counts: {}, series: [],
-                selected: null, dirty: true, end: 0};
+  const AHEAD = 40;  // cells of a robot's path ahead drawn
+  const view = {scene: null, mode: null, robots: {}, pieces: {}, paths: {}, counts: {},
+                series: [], selected: null, dirty: true, end: 0};
   // what the page drew last, for whoever watches it (robot id -> canvas pixels)
   window.gcbhaView = {frames: 0, drawn: {}, pieceAt: {}, dropped: 0};
   const canvas = $("map"), ctx = canvas.getContext("2d");
@@ -30,9 +31,11 @@
     if (m.kind === "snapshot") {
       view.robots = m.robots; view.pieces = m.pieces; view.counts = m.counts;
       view.series = m.series;
+      if (m.paths) view.paths = m.paths;
     } else if (m.kind === "delta") {
       Object.assign(view.robots, m.robots || {});
       Object.assign(view.pieces, m.pieces || {});
+      Object.assign(view.paths, m.paths || {});
       if (m.counts) view.counts = m.counts;
       if (m.series) {  // (points a snapshot already brought are not added twice)
         const last = view.series.length ? view.series[view.series.length - 1][0] : -Infinity;
@@ -48,6 +51,7 @@
 
   function hello(m) {
     view.scene = m.scene; view.mode = m.mode; view.end = m.end || 0;
+    if (m.paths) view.paths = m.paths;
     $("mode").textContent = m.mode === "live" ? "live run" : `report ${m.source}`;
     if (m.mode === "report") {
       $("report-controls").hidden = false;
@@ -113,7 +117,9 @@
     for (const r of view.scene.robots) {
       const row = view.robots[r.id];
       if (!row) continue;
-      const [x, y, state, ahead] = row;
+      const [x, y, state, version, at] = row;
+      const path = view.paths[r.id];  // (its path of that version, from where it is)
+      const ahead = path && path[0] === version ? path[1].slice(at, at + AHEAD) : [];
       const half = r.size / 2;
       if (ahead.length) {
         ctx.strokeStyle = r.id === view.selected ? "#d81b60" : "rgba(30,136,229,0.45)";
