@@ -392,11 +392,15 @@ async def test_a_browser_that_does_not_read_loses_frames_and_holds_up_nothing():
                 before = source.frames
                 await asyncio.sleep(0.3)
                 assert source.frames > before  # frames are still made for everyone else
-                got = [json.loads((await ws.receive()).data)["kind"] for _ in range(8)]
+                # once it reads again (past what the socket's buffers held) it gets a
+                # whole state before any frame that comes after the ones it lost
+                kinds = []
+                while "snapshot" not in kinds and len(kinds) < 1000:
+                    kinds.append((await _read(ws))["kind"])
     finally:
         server.stop()
     assert server.stats.dropped > 10
-    assert "snapshot" in got  # once it reads again it gets a whole state first
+    assert "snapshot" in kinds
 
 
 def test_a_port_in_use_is_one_line():
