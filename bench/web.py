@@ -1,12 +1,14 @@
 """The web view's cost: frames per wall second delivered to one WebSocket client at 100
 robots, and the in-process swarm's wall time with and without the view.
 
-    python bench/web.py [--agents 100] [--tasks 200] [--seed 1] [--reps 1]
+    python bench/web.py [--agents 100] [--tasks 200] [--seed 1] [--reps 1] [--time-limit T]
 
 Each rep runs the same swarm twice on the virtual clock at full speed (no pace: the run is
 CPU-bound, so any cost of the view shows in its wall time), once without the view and once
 with it serving a client, in alternating order. The client runs in a process of its own (as
-a browser would) and counts the frames it receives while the run lasts.
+a browser would) and counts the frames it receives while the run lasts. A frame goes out
+only when something it shows changed, at most ten a wall second: where nothing moves and
+the clock creeps (the auction of a large fleet at full speed), fewer arrive.
 """
 from __future__ import annotations
 
@@ -53,8 +55,8 @@ def client(url: str, ready, out) -> None:
     asyncio.run(main())
 
 
-def one_run(instance, seed: int, web: bool) -> dict:
-    options = SwarmOptions(seed=seed)
+def one_run(instance, seed: int, web: bool, limit: float | None = None) -> dict:
+    options = SwarmOptions(seed=seed, time_limit=limit)
     if not web:
         t0 = time.perf_counter()
         facts, _ = run_virtual(run_inprocess(instance, options, Scenario()))
@@ -86,13 +88,16 @@ def main() -> None:
     ap.add_argument("--tasks", type=int, default=200)
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--reps", type=int, default=1)
+    ap.add_argument("--time-limit", type=float, default=None,
+                    help="stop each run after T time units (default: the run's own end)")
     args = ap.parse_args()
     instance = seeded_instance(args.seed, args.agents, args.tasks)
     one_run(seeded_instance(args.seed, 2, 2), args.seed, False)  # (compiled code loaded)
     plain, viewed = [], []
     for rep in range(args.reps):
         for web in ((False, True) if rep % 2 == 0 else (True, False)):
-            (viewed if web else plain).append(one_run(instance, args.seed, web))
+            (viewed if web else plain).append(one_run(instance, args.seed, web,
+                                                      args.time_limit))
     wall0 = statistics.median(r["wall"] for r in plain)
     wall1 = statistics.median(r["wall"] for r in viewed)
     table = Table(title=f"web view, {args.agents} robots, {args.tasks} orders, seed "

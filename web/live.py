@@ -26,21 +26,28 @@ MAX_VIEW = 400  # rows of a robot's view of the winners shown
 
 
 @dataclass
-class RobotSeen:
-    """What the bus told of one robot. Its whole view of the winners is kept as the bytes
-    it came in, read only when someone asks for the robot's details."""
+class Claims:
+    """What one state of a robot says of itself."""
 
+    mine: list[int]  # items it names itself the winner of
+    final: list[int]  # of those, the ones it committed to
+
+
+@dataclass
+class RobotSeen:
+    """What the bus told of one robot. Its latest state is kept as it came and read when
+    the page draws (states come far more often than frames), its whole view of the winners
+    only when someone asks for the robot's details."""
+
+    rid: int
     start: tuple[int, int]
-    status: str = "bidding"
-    bids: bytes = b""  # its latest state's rows (BID_ROW)
-    mine: list[int] = field(default_factory=list)  # items it names itself the winner of
-    final: list[int] = field(default_factory=list)  # of those, the ones it committed to
-    carrying: list[int] = field(default_factory=list)
-    last: deque = field(default_factory=lambda: deque(maxlen=LAST_MESSAGES))
+    state: dict | None = None  # its latest state's body
+    last: deque = field(default_factory=lambda: deque(maxlen=LAST_MESSAGES))  # (t, type, body)
     moves: list = field(default_factory=list)  # the path it took up last (plan_ack)
     tick: float = 1.0
     version: int = 0  # paths taken up so far (the page asks for a path by it)
     _track: Track | None = None
+    _claims: tuple[dict | None, Claims] | None = None
 
     @property
     def track(self) -> Track:
@@ -53,6 +60,27 @@ class RobotSeen:
         self.moves, self.tick, self._track = moves, tick, None
         self.version += 1
 
+    @property
+    def status(self) -> str:
+        return self.state["status"] if self.state is not None else "bidding"
+
+    @property
+    def carrying(self) -> list[int]:
+        return list(self.state["carrying"]) if self.state is not None else []
+
+    def claims(self) -> Claims:
+        """Its latest state's claims, read once per state."""
+        if self._claims is None or self._claims[0] is not self.state:
+            b = self.state
+            if b is None:
+                got = Claims([], [])
+            else:
+                rows = np.frombuffer(b["bids"], dtype=BID_ROW)
+                got = Claims(rows["task"][rows["winner"] == self.rid].tolist(),
+                             [j for j, w in b["committed"] if w == self.rid])
+            self._claims = (b, got)
+        return self._claims[1]
+
 
 class LiveModel:
     """The page's state of a running swarm."""
@@ -61,7 +89,7 @@ class LiveModel:
         self.pieces = pieces
         self.online = online
         self.scene = scene(instance, pieces)
-        self.robots = {a.id: RobotSeen(a.pos) for a in instance.agents}
+        self.robots = {a.id: RobotSeen(a.id, a.pos) for a in instance.agents}
         self.live: set[int] = set(self.robots)
         self.deliveries: dict[int, tuple[int, float]] = {}
         self.now = 0.0
@@ -85,20 +113,15 @@ class LiveModel:
         self.now = max(self.now, t)
         b = msg.body
         if msg.type == "state":
-            rows = np.frombuffer(b["bids"], dtype=BID_ROW)
-            r.status, r.bids, r.carrying = b["status"], b["bids"], list(b["carrying"])
-            r.mine = rows["task"][rows["winner"] == msg.src].tolist()
-            r.final = [j for j, w in b["committed"] if w == msg.src]
-            r.last.append([round(t, 2), "state", f"{b['status']}, names itself winner of "
-                           f"{len(r.mine)}, committed to {len(r.final)}"])
+            r.state = b
         elif msg.type == "delivery":
             if b["task"] in self.pieces:
                 self.deliveries.setdefault(b["task"], (msg.src, float(b["t"])))
-            r.last.append([round(t, 2), "delivery", f"delivered piece {b['task']} at "
-                           f"t={float(b['t']):.1f}"])
         elif msg.type == "plan_ack":
             r.took_up(b["moves"], float(b["tick"]))
-            r.last.append([round(t, 2), "plan_ack", f"took up a path of {len(r.moves)} moves"])
+        else:
+            return
+        r.last.append((t, msg.type, b))
 
     def on_tick(self, now: float, line: dict, live: set[int],
                 consensus_at: float | None) -> None:
@@ -143,10 +166,11 @@ class LiveModel:
         carriers: dict[int, int] = {}
         for rid in sorted(self.live & self.robots.keys(), reverse=True):
             r = self.robots[rid]
-            for item in r.mine:
+            said = r.claims()
+            for item in said.mine:
                 for j in item_pieces(item, self.pieces):
                     claims[j] = rid
-            for item in r.final:
+            for item in said.final:
                 for j in item_pieces(item, self.pieces):
                     finals[j] = rid
             for j in r.carrying:
@@ -217,10 +241,24 @@ class LiveModel:
         r = self.robots.get(rid)
         if r is None:
             return None
-        view = sorted(bid_winners({"bids": r.bids}).items()) if r.bids else []
+        view = sorted(bid_winners(r.state).items()) if r.state is not None else []
+        said = r.claims()
         return {"kind": "robot", "id": rid, "status": r.status, "alive": rid in self.live,
-                "bundle": [item_label(j, self.pieces) for j in sorted(r.mine)],
-                "final": [item_label(j, self.pieces) for j in sorted(r.final)],
+                "bundle": [item_label(j, self.pieces) for j in sorted(said.mine)],
+                "final": [item_label(j, self.pieces) for j in sorted(said.final)],
                 "carrying": [item_label(j, self.pieces) for j in r.carrying],
                 "winners": [[item_label(j, self.pieces), w] for j, w in view[:MAX_VIEW]],
-                "winners_total": len(view), "messages": list(r.last)}
+                "winners_total": len(view),
+                "messages": [[round(t, 2), kind, _said(rid, kind, b)] for t, kind, b in r.last]}
+
+
+def _said(rid: int, kind: str, b: dict) -> str:
+    """One line of what a robot's message said."""
+    if kind == "state":
+        rows = np.frombuffer(b["bids"], dtype=BID_ROW)
+        final = sum(1 for _, w in b["committed"] if w == rid)
+        return (f"{b['status']}, names itself winner of {int((rows['winner'] == rid).sum())}, "
+                f"committed to {final}")
+    if kind == "delivery":
+        return f"delivered piece {b['task']} at t={float(b['t']):.1f}"
+    return f"took up a path of {len(b['moves'])} moves"
