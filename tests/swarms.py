@@ -61,7 +61,7 @@ class SwarmRun:
     def diagnosis(self) -> str:
         """What each robot believed and did: for the message of a failed check."""
         return "; ".join(
-            f"{s.agent.id}: final {s.actor.member.core.final} dead {s.actor.member.dead} "
+            f"{s.agent.id}: final {s.actor.member.core.final} dead {s.actor.member.liveness.dead} "
             f"status {s.actor.member.status} "
             f"committed {[(p.task.id, p.kind, p.eta) for p in s.actor.executed.committed]}"
             for s in self.slots)

@@ -47,7 +47,7 @@ def test_adopted_news_is_relayed_only_once_states_go_missing():
         r = _run(None, 3, n_agents=10, n_tasks=16, relay=relay)
         r.check()
         sent[relay] = r.extra["bus"].stats.sent
-        assert all(s.actor.member.states_missed == 0 for s in r.slots)
+        assert all(s.actor.member.liveness.states_missed == 0 for s in r.slots)
     assert sent["off"] == sent["auto"] < sent["on"]
     for relay in ("off", "auto"):
         r = _run("lossy-30", 3, n_agents=10, n_tasks=16, relay=relay)
@@ -107,7 +107,7 @@ def test_crash_releases_and_reauctions():
     assert len(crashed) == 3
     for s in r.slots:
         if s.alive:
-            assert crashed <= set(s.actor.member.dead)
+            assert crashed <= set(s.actor.member.liveness.dead)
 
 
 @pytest.mark.parametrize("seed", [3, 4])
@@ -142,8 +142,8 @@ def test_lossy_links_declare_no_live_robot_dead():
     r = _run("lossy-30", 2, n_agents=14, n_tasks=24)
     r.check()
     for slot in r.slots:
-        assert slot.alive and not slot.actor.member.dead, \
-            f"robot {slot.agent.id} declared {slot.actor.member.dead} dead"
+        assert slot.alive and not slot.actor.member.liveness.dead, \
+            f"robot {slot.agent.id} declared {slot.actor.member.liveness.dead} dead"
 
 
 def test_second_hand_stamps_keep_a_member_alive():
@@ -232,7 +232,7 @@ def test_a_state_from_outside_the_fleet_is_dropped_and_counted():
         return actor.transport.stats.dropped_malformed
 
     assert run_virtual(main()) == 2
-    assert member.core.bids == {} and member.peers == {}
+    assert member.core.bids == {} and member.liveness.peers == {}
 
 
 def test_on_a_lossy_link_every_delivery_a_robot_made_is_reported():

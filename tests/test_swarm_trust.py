@@ -133,7 +133,7 @@ def test_orders_come_from_the_launcher_alone():
     inst, fleet, report = swarm(attack=attack)
     known = {t.id for t in real_tasks(inst)}
     for s in fleet.slots.values():
-        assert set(s.actor.member.tasks) <= known
+        assert set(s.actor.member.items.tasks) <= known
     launcher = Sender("gcbha", LAUNCHER, 0, KEY, fleet.options.run, protocol=PROTOCOL)
     assert launcher.src == "launcher"
 
