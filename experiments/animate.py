@@ -17,7 +17,7 @@ import numpy as np
 
 from gcbha.scenarios.output import write_text, writing
 
-from .render import DELIVERY, PICKUP, Progress, colours, map_figure
+from .mapfig import DELIVERY, PICKUP, Progress, colours, map_figure
 from .runview import Move, RunView
 
 MAX_FRAMES = 400

@@ -14,19 +14,19 @@ the picture; legends say what every mark means.
 """
 from __future__ import annotations
 
-from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 
 from gcbha.scenarios.grid import Cell, GridMap
 
+from . import animate
+from .mapfig import DELIVERY, PICKUP, Progress, colours, map_figure
 from .plots import FORMATS, pyplot, save_figure
 from .runview import RunView
 
 KINDS = ("routes", "gantt", "animation")
 ANIMATIONS = (".gif", ".html")
-Progress = Callable[[int, int], None]  # (done, total)
 
 
 def output_kind(kind: str | None, path: str | Path) -> str:
@@ -50,8 +50,6 @@ def render(view: RunView, kind: str | None, path: str | Path,
            progress: Progress | None = None) -> Path:
     """Draw `kind` into `path`: routes and gantt as .png/.pdf/.svg, the animation as .gif or
     a self-contained .html page. `progress(done, total)` is told how far a long render is."""
-    from . import animate
-
     path = Path(path)
     kind = output_kind(kind, path)
     if kind == "animation":
@@ -61,17 +59,7 @@ def render(view: RunView, kind: str | None, path: str | Path,
     return routes(view, path) if kind == "routes" else gantt(view, path)
 
 
-def colours(n: int) -> list:
-    """Distinct colours for up to 20 agents (tab10, tab20), a continuous map beyond."""
-    plt = pyplot()
-    cmap = plt.get_cmap("tab10" if n <= 10 else "tab20" if n <= 20 else "turbo")
-    return [cmap(i if n <= 20 else i / max(n - 1, 1)) for i in range(n)]
-
-
 # --- Figs. 4-5 -------------------------------------------------------------------------------
-PICKUP, DELIVERY = "^", "v"
-
-
 def routes(view: RunView, path: Path) -> Path:
     from matplotlib.lines import Line2D
     from matplotlib.patches import Patch, Rectangle
@@ -289,25 +277,3 @@ def _intervals(stops, executed: bool) -> dict[int, tuple[float | None, float | N
         t = s.actual if executed else s.eta
         out.setdefault(s.task, [None, None])[0 if s.kind == "pickup" else 1] = t
     return {k: (v[0], v[1]) for k, v in out.items()}
-
-
-# --- the map ---------------------------------------------------------------------------------
-def map_figure(view: RunView, width: float, legend_share: float, dpi: int = 100,
-               top: float = 0.0):
-    """The warehouse in axes of fixed place (labels are placed against the final layout),
-    `legend_share` of the width kept free on the right and `top` inches above."""
-    plt = pyplot()
-    inst = view.instance
-    map_w = width * (1 - legend_share) - 0.5
-    map_h = map_w * inst.grid.height / inst.grid.width
-    fig_h = map_h + 0.5 + top
-    fig = plt.figure(figsize=(width, fig_h), dpi=dpi)
-    ax = fig.add_axes((0.45 / width, 0.35 / fig_h, map_w / width, map_h / fig_h))
-    ax.imshow(inst.grid.blocked, cmap="Greys", vmin=0, vmax=1.6, origin="upper",
-              extent=(-0.5, inst.grid.width - 0.5, inst.grid.height - 0.5, -0.5),
-              interpolation="nearest")
-    ax.set_xlim(-0.5, inst.grid.width - 0.5)
-    ax.set_ylim(inst.grid.height - 0.5, -0.5)
-    ax.set_aspect("equal")
-    ax.tick_params(labelsize=7)
-    return fig, ax

@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO
 
-from .forkserver import ForkServer, Forked
+from .forkclient import ForkServer, Forked
 from .options import ZenohOptions
 from .process import ProcessConfig, process_argv
 

@@ -15,7 +15,8 @@ import pytest
 from gcbha.scenarios.formats import save_instance
 from gcbha.scenarios.generate import generate_instance
 from gcbha.scenarios.warehouse import Layout
-from gcbha.swarm.forkserver import PRELOAD, ForkServer, main as server_main
+from gcbha.swarm.forkclient import ForkServer
+from gcbha.swarm.forkserver import PRELOAD, main as server_main
 
 pytestmark = pytest.mark.zenoh
 
