@@ -10,20 +10,18 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from gcbha.agents.member import SwarmMember
 from gcbha.agents.protocol import LAUNCHER, PLANNER
-from gcbha.agents.reach import Reach
-from gcbha.planner.distance import Exact
 from gcbha.scenarios.model import Agent, Instance
 from gcbha.transport.base import member_token
 from gcbha.transport.clock import VirtualTimeLoop
 from gcbha.transport.memory import MemoryBus, MemoryEndpoint
 
 from .actor import RobotActor
+from .assembly import FleetParts
 from .lag import LoopLag, combined, sample
 from .options import SwarmOptions, with_credentials
 from .report import RobotRecord, RunFacts
-from .run import Observer, ProgressFn, parking, real_tasks, restarted, run
+from .run import Observer, ProgressFn, real_tasks, restarted, run
 from .scenario import Crash, Scenario, link_faults
 from .service import PlannerService, fleet_planner
 from .summary import make_decoder, make_sender
@@ -59,12 +57,7 @@ class MemoryFleet:
                              link_faults(scenario.link, options.time_unit),
                              position=self._position, decoder=self.decoder)
         self.planner: PlannerService | None = None
-        self._est = options.distance(instance)
-        self._config = options.swarm_config(instance)
-        self._exact = Exact(instance.grid)
-        self._homes = parking(instance)
-        self._groupings: dict = {}  # Alg. 3 once per announcement batch, not once per robot
-        self._reach = Reach(instance.grid)  # one labelling per footprint for the fleet
+        self.parts = FleetParts.of(instance, options, self.decoder)
         self._announcer = make_sender(options.swarm, LAUNCHER, 0, options.swarm_key,
                                       options.run)
         self._t0 = 0.0
@@ -98,16 +91,9 @@ class MemoryFleet:
             self._sampler = asyncio.create_task(sample(self._lag))
 
     def _start_robot(self, agent: Agent, inc: int, now: float) -> None:
-        o = self.options
         ep = self.bus.endpoint(str(agent.id))
         ep.declare_member(member_token(agent.id, inc))  # the planner watches who leaves
-        member = SwarmMember(agent, self.instance.agents, self._est, self._config, inc=inc,
-                             started=now, home=self._homes[agent.id], groupings=self._groupings,
-                             reach=self._reach)
-        actor = RobotActor(member, ep,
-                           make_sender(o.swarm, agent.id, inc, o.swarm_key, o.run),
-                           self.decoder, o.time_unit, travel=self._exact,
-                           max_skew=2 * o.dead_after)
+        actor = self.parts.robot(agent, inc, now, ep, self.parts.sender(agent.id, inc))
         task = asyncio.create_task(actor.run(self._t0), name=f"robot-{agent.id}")
         task.add_done_callback(lambda t: self._ended(agent.id, inc, t))
         old = self.slots.get(agent.id)

@@ -46,21 +46,18 @@ from typing import Any
 
 import numpy as np
 
-from gcbha.agents.member import SwarmMember
-from gcbha.agents.reach import Reach
-from gcbha.planner.distance import Exact
 from gcbha.scenarios.formats import load_instance
 from gcbha.scenarios.model import Instance
 from gcbha.transport.base import member_token, parse_token
 from gcbha.transport.messages import Decoder, Sender
 
 from .actor import RobotActor
+from .assembly import FleetParts
 from .lag import LoopLag, sample
 from .process import (Control, ProcessConfig, RobotSpec, StopSignals, close_session,
                       open_session)
-from .run import parking
 from .scenario import link_faults
-from .summary import make_decoder, make_sender, summary_body
+from .summary import make_decoder, summary_body
 
 log = logging.getLogger(__name__)
 
@@ -88,13 +85,9 @@ async def run_robots(cfg: ProcessConfig, specs: list[RobotSpec],
 
     opts = cfg.options
     instance = load_instance(cfg.instance)
-    roster = instance.agents
-    est = opts.distance(instance)
-    config = opts.swarm_config(instance)
-    homes = parking(instance)
-    exact = Exact(instance.grid)  # the actor's travel-time lower bound, as in run_swarm
     link = link_faults(cfg.link, opts.time_unit)
     decoder = make_decoder(opts.swarm, opts.swarm_key, opts.run)
+    parts = FleetParts.of(instance, opts, decoder)  # shared by this process's robots
     loop = asyncio.get_running_loop()
     stop = asyncio.Event()
     signals = StopSignals(stop, cfg.stop_on_eof)
@@ -112,8 +105,7 @@ async def run_robots(cfg: ProcessConfig, specs: list[RobotSpec],
             rng = np.random.default_rng([opts.seed, spec.id, spec.inc])
             t = ZenohTransport(session, str(spec.id), opts.swarm, faults=link, rng=rng,
                                decoder=decoder, owns_session=False, shared=shared)
-            robots.append(_Robot(spec, t, make_sender(opts.swarm, spec.id, spec.inc,
-                                                      opts.swarm_key, opts.run)))
+            robots.append(_Robot(spec, t, parts.sender(spec.id, spec.inc)))
         control = robots[0].transport
         heard = Control(decoder, [r.sender for r in robots], opts.time_unit, stop)
         epoch = heard.epoch
@@ -135,19 +127,14 @@ async def run_robots(cfg: ProcessConfig, specs: list[RobotSpec],
         if epoch.done():
             t0 = loop.time() - (time.time() - epoch.result())
             now = max(0.0, (loop.time() - t0) / opts.time_unit)
-            groupings: dict = {}  # one Alg. 3 per announcement batch for the whole process
-            reach = Reach(instance.grid)
             for r in robots:
                 r.transport.epoch = epoch.result()
                 agent = instance.agent(r.spec.id)
                 if r.spec.pos is not None:
                     agent = replace(agent, pos=r.spec.pos)
-                member = SwarmMember(agent, roster, est, config, inc=r.spec.inc,
-                                     started=now if r.spec.inc else 0.0, home=homes[agent.id],
-                                     groupings=groupings, reach=reach)
-                r.actor = RobotActor(member, r.transport, r.sender, decoder, opts.time_unit,
-                                     plan_timeout=max(5.0, cfg.plan_timeout_s / opts.time_unit),
-                                     travel=exact, max_skew=2 * opts.dead_after)
+                r.actor = parts.robot(agent, r.spec.inc, now if r.spec.inc else 0.0,
+                                      r.transport, r.sender,
+                                      plan_timeout=max(5.0, cfg.plan_timeout_s / opts.time_unit))
                 r.task = asyncio.create_task(r.actor.run(t0), name=f"robot-{agent.id}")
                 r.task.add_done_callback(lambda t, rid=agent.id: _ended(rid, t, died, stop))
             summaries = asyncio.create_task(_summaries(robots, decoder, cfg, stop, lag))
