@@ -5,7 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from gcbha.transport.faults import Delay, FaultConfigError, FaultModel
+from gcbha.transport.base import TransportStats
+from gcbha.transport.faults import Delay, FaultConfigError, FaultModel, LinkFaults
 
 
 def test_from_dict_full():
@@ -98,3 +99,33 @@ def test_delay_samples_are_non_negative():
     rng = np.random.default_rng(1)
     for d in (Delay("normal", 0.01, 0.1), Delay("exponential", 0.1), Delay("lognormal", 0.1, 1)):
         assert min(d.sample(rng) for _ in range(500)) >= 0
+
+
+def test_link_faults_count_what_they_drop_and_duplicate_in_every_stats_given():
+    links = LinkFaults.of({"loss": 0.3, "duplicate": 0.2,
+                           "partitions": [{"start": 0, "end": 1, "groups": [["a"], ["b"]]}]},
+                          np.random.default_rng(4))
+    bus, dst = TransportStats(), TransportStats()
+    cut = links.message("a", "b", 0.5, bus, dst)
+    assert cut.dropped and cut.reason == "partition"
+    verdicts = [links.message("a", "b", 2.0, bus, dst) for _ in range(2000)]
+    lost = sum(v.dropped for v in verdicts)
+    extra = sum(len(v.delays) - 1 for v in verdicts if not v.dropped)
+    for stats in (bus, dst):
+        assert (stats.partitioned, stats.lost, stats.duplicated) == (1, lost, extra)
+    assert 400 < lost < 800 and extra > 0
+    # the same seed and calls give the same verdicts as the model itself
+    model, rng = links.model, np.random.default_rng(4)
+    assert model.decide("a", "b", 0.5, rng) == cut
+    assert [model.decide("a", "b", 2.0, rng) for _ in range(2000)] == verdicts
+
+
+def test_link_faults_reach_requests_only_when_the_model_says_so():
+    rng = np.random.default_rng(1)
+    assert LinkFaults.of({"loss": 1.0}, rng).request("a", "b", 0.0) == 0.0
+    assert LinkFaults.of({"loss": 1.0, "requests": True}, rng).request("a", "b", 0.0) is None
+    assert LinkFaults.of({"delay": 0.25, "requests": True}, rng).request("a", "b", 0.0) == 0.25
+    clean = LinkFaults.of(None, None)
+    assert clean.clean and clean.message("a", "b", 0.0).delays == (0.0,)
+    with pytest.raises(ValueError, match="rng"):
+        LinkFaults.of({"loss": 0.1}, None)

@@ -266,3 +266,59 @@ class FaultModel:
                 d += self.reorder_delay.sample(rng)
             delays.append(d)
         return Verdict(tuple(delays))
+
+
+# a dropped copy's reason -> the `TransportStats` counter it is counted in
+DROP_COUNTERS = {"loss": "lost", "partition": "partitioned", "range": "out_of_range"}
+
+
+@dataclass
+class LinkFaults:
+    """One transport's fault injection: its `FaultModel`, the seeded generator its draws
+    come from, and the endpoints' positions for the range. Both transports ask it alike:
+    the memory bus of each link when a message is sent (one generator for the bus), Zenoh
+    of each copy when it is received (one generator per endpoint); times are the caller's,
+    seconds of the swarm clock."""
+
+    model: FaultModel = field(default_factory=FaultModel)
+    rng: np.random.Generator | None = None
+    position: PositionFn | None = None
+
+    def __post_init__(self) -> None:
+        if not self.model.is_clean and self.rng is None:
+            raise ValueError("rng: a numpy Generator is required when faults are set")
+
+    @classmethod
+    def of(cls, faults: FaultModel | Mapping[str, Any] | None,
+           rng: np.random.Generator | None, position: PositionFn | None = None) -> LinkFaults:
+        """From a `FaultModel` or a table for `FaultModel.from_dict`."""
+        model = faults if isinstance(faults, FaultModel) else FaultModel.from_dict(faults)
+        return cls(model, rng, position)
+
+    @property
+    def clean(self) -> bool:
+        return self.model.is_clean
+
+    def message(self, src: str | None, dst: str, t: float, *stats: Any) -> Verdict:
+        """The fate of one message from `src` to `dst` at time `t`; a drop and the extra
+        copies of a duplicate are counted in each of `stats` (`TransportStats`)."""
+        if self.model.is_clean:
+            return Verdict((0.0,))
+        verdict = self.model.decide(src, dst, t, self.rng, self.position)
+        if verdict.dropped:
+            counter = DROP_COUNTERS[verdict.reason]
+            for s in stats:
+                setattr(s, counter, getattr(s, counter) + 1)
+        else:
+            for s in stats:
+                s.duplicated += len(verdict.delays) - 1
+        return verdict
+
+    def request(self, src: str | None, dst: str, t: float) -> float | None:
+        """The delay of a request (or its reply) from `src` to `dst` at time `t`, None when
+        it is lost: faults reach requests only when the model says so (`requests`), and
+        only the first copy of one is delivered."""
+        if self.model.is_clean or not self.model.requests:
+            return 0.0
+        verdict = self.model.decide(src, dst, t, self.rng, self.position)
+        return None if verdict.dropped else verdict.delays[0]

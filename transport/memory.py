@@ -41,13 +41,10 @@ from .base import (
     check_topic,
     topic_matches,
 )
-from .faults import FaultModel, PositionFn, Verdict
+from .faults import FaultModel, LinkFaults, PositionFn
 from .messages import Decoder
 
 log = logging.getLogger(__name__)
-
-_DROP_COUNTERS = {"loss": "lost", "partition": "partitioned", "range": "out_of_range"}
-
 
 class TraceEntry(NamedTuple):
     """One link event: a delivery, or a copy dropped by a fault (``event`` names which)."""
@@ -98,10 +95,7 @@ class MemoryBus:
     ) -> None:
         check_name(swarm)
         self.swarm = swarm
-        self.rng = rng
-        self.faults = faults if isinstance(faults, FaultModel) else FaultModel.from_dict(faults)
-        self._clean = self.faults.is_clean
-        self.position = position
+        self.links = LinkFaults.of(faults, rng, position)
         self.decoder = decoder
         self.stats = TransportStats()
         self.trace: deque[TraceEntry] = deque(maxlen=keep_trace)
@@ -175,11 +169,6 @@ class MemoryBus:
         if self._queue and self._timer is None:
             self._timer = loop.call_at(self._queue[0][0], self._fire)
 
-    def _verdict(self, src: str, dst: str, requests: bool = False) -> Verdict:
-        if self._clean or (requests and not self.faults.requests):
-            return Verdict((0.0,))
-        return self.faults.decide(src, dst, self.now(), self.rng, self.position)
-
     def _publish(self, src: MemoryEndpoint, topic: str, payload: bytes) -> None:
         self.stats.sent += 1
         src.stats.sent += 1
@@ -187,22 +176,16 @@ class MemoryBus:
         if not dsts:
             return
         digest = hashlib.sha256(payload).hexdigest()[:16]
-        if self._clean:  # one queue entry for the whole fan-out
+        if self.links.clean:  # one queue entry for the whole fan-out
             self._schedule(0.0, self._deliver_all, dsts, src.name, topic, payload, digest)
             return
         now = self.now()
         for dst in dsts:
-            verdict = self.faults.decide(src.name, dst.name, now, self.rng, self.position)
+            verdict = self.links.message(src.name, dst.name, now, self.stats, dst.stats)
             if verdict.dropped:
-                counter = _DROP_COUNTERS[verdict.reason]
-                for stats in (self.stats, dst.stats):
-                    setattr(stats, counter, getattr(stats, counter) + 1)
                 self._record(TraceEntry(now, src.name, dst.name, topic, digest, verdict.reason))
                 continue
-            for i, delay in enumerate(verdict.delays):
-                if i:
-                    self.stats.duplicated += 1
-                    dst.stats.duplicated += 1
+            for delay in verdict.delays:
                 self._schedule(delay, self._deliver_all, (dst,), src.name, topic, payload, digest)
 
     def _deliver_all(self, dsts: Sequence[MemoryEndpoint], src: str, topic: str,
@@ -342,10 +325,9 @@ class MemoryEndpoint(Transport):
             raise NoResponder(f"no server for {topic!r} on bus {self.swarm!r}")
         fut: asyncio.Future[bytes] = self.bus._get_loop().create_future()
         self._pending.add(fut)
-        verdict = self.bus._verdict(self.name, server.name, requests=True)
-        if not verdict.dropped:
-            self.bus._schedule(verdict.delays[0], server._handle_request, topic,
-                               bytes(payload), self, fut)
+        delay = self.bus.links.request(self.name, server.name, self.bus.now())
+        if delay is not None:
+            self.bus._schedule(delay, server._handle_request, topic, bytes(payload), self, fut)
         try:
             async with asyncio.timeout(timeout):  # (wait_for can swallow a cancellation)
                 return await asyncio.shield(fut)
@@ -449,9 +431,9 @@ class MemoryEndpoint(Transport):
             result = RequestFailed(f"server {self.name!r} failed: {exc}")
         if self.closed:
             return
-        verdict = self.bus._verdict(self.name, requester.name, requests=True)
-        if not verdict.dropped:
-            self.bus._schedule(verdict.delays[0], _resolve, fut, result)
+        delay = self.bus.links.request(self.name, requester.name, self.bus.now())
+        if delay is not None:
+            self.bus._schedule(delay, _resolve, fut, result)
 
     def _stop(self, state: str) -> None:
         if self._state != "open":

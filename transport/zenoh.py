@@ -75,14 +75,13 @@ from .base import (
     check_topic,
     key_expr,
 )
-from .faults import FaultModel, PositionFn
+from .faults import FaultModel, LinkFaults, PositionFn
 from .messages import Decoder
 
 log = logging.getLogger(__name__)
 
 LOOPBACK = "127.0.0.1"
 DEFAULT_LEASE_S = 1.0
-_DROP_COUNTERS = {"loss": "lost", "partition": "partitioned", "range": "out_of_range"}
 
 
 @dataclass(frozen=True)
@@ -357,12 +356,8 @@ class ZenohTransport(Transport):
         self.name = check_name(name)
         self.swarm = check_name(swarm)
         self.loop = loop or asyncio.get_running_loop()
-        self.faults = faults if isinstance(faults, FaultModel) else FaultModel.from_dict(faults)
-        if not self.faults.is_clean and rng is None:
-            raise ValueError("rng: a numpy Generator is required when faults are set")
-        self.rng = rng
+        self.links = LinkFaults.of(faults, rng, position)
         self.decoder = decoder
-        self.position = position
         self.epoch = time.time() if epoch is None else epoch
         self.owns_session = owns_session
         self.stats = TransportStats()
@@ -501,15 +496,9 @@ class ZenohTransport(Transport):
     def _receive(self, topic: str, payload: bytes, src: str | None, handler: Callable[..., None],
                  decoded: bool, is_cancelled: Callable[[], bool]) -> None:
         delays: tuple[float, ...] = (0.0,)
-        if not self.faults.is_clean:
-            verdict = self.faults.decide(src, self.name, time.time() - self.epoch, self.rng,
-                                         self.position)
-            if verdict.dropped:
-                counter = _DROP_COUNTERS[verdict.reason]
-                setattr(self.stats, counter, getattr(self.stats, counter) + 1)
-                return
-            delays = verdict.delays
-            self.stats.duplicated += len(delays) - 1
+        if not self.links.clean:
+            delays = self.links.message(src, self.name, time.time() - self.epoch,
+                                        self.stats).delays
         for delay in delays:
             args = (topic, payload, handler, decoded, is_cancelled)
             if delay <= 0:
@@ -553,16 +542,13 @@ class ZenohTransport(Transport):
             if handle.cancelled or self._closed:
                 _drop(query)
                 return
-            if self.faults.requests and not self.faults.is_clean:
-                verdict = self.faults.decide(src, self.name, time.time() - self.epoch,
-                                             self.rng, self.position)
-                if verdict.dropped:
-                    _drop(query)
-                    return
-                if verdict.delays[0] > 0:
-                    self._later(verdict.delays[0], start, query, payload)
-                    return
-            start(query, payload)
+            delay = self.links.request(src, self.name, time.time() - self.epoch)
+            if delay is None:
+                _drop(query)
+            elif delay > 0:
+                self._later(delay, start, query, payload)
+            else:
+                start(query, payload)
 
         def start(query: zenoh.Query, payload: bytes) -> None:
             task = loop.create_task(self._answer(query, payload, handler))
