@@ -9,9 +9,10 @@ cost of a fork. Children share the server's pages until they write them; `ps` sh
 with the server's command line (the run folder names the run; a robot's log names it).
 
 The launcher's side is `ForkServer` (swarm/forkclient.py). The server is a child of the
-launcher, the robots its children: it reaps them and reports each exit status on the socket; it exits
-once its stdin is closed and its last child has exited, so it never outlives the launcher
-by more than its children do (and they stop at the end of their own stdin).
+launcher, the robots its children: it reaps them and reports each exit status on the
+socket; it exits once its stdin is closed and its last child has exited, so it never
+outlives the launcher by more than its children do (and they stop at the end of their own
+stdin).
 
 Requests and notices are datagrams on a SOCK_SEQPACKET socket pair: a request is JSON
 `{"argv": [...], "env": {...}}` with two descriptors (the child's stdin, and its log for
