@@ -9,6 +9,8 @@ from rich.table import Table
 
 from gcbha import flags
 
+from .options import EstimatorName, GroupBid, Trips, values
+
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     from .allocators import ALGORITHMS
@@ -19,14 +21,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="the allocator (README: Commands, allocate)")
     p.add_argument("--group", type=flags.REQUEST, default=None, metavar="R",
                    help="request_group of Alg. 3 (default: the instance's, 50)")
-    p.add_argument("--group-bid", default=None, choices=("virtual", "route", "carry"),
+    p.add_argument("--group-bid", default=None, choices=values(GroupBid),
                    help="score a group as its virtual task (paper), its members' route, or its "
                         "members carried together (default: carry with multi-trip routes, "
                         "else virtual)")
-    p.add_argument("--trips", default="multi", choices=("multi", "one"),
+    p.add_argument("--trips", default="multi", choices=values(Trips),
                    help="auction routes of several trips (default) or the paper's one-trip "
                         "bundle, auctioned again trip after trip")
-    p.add_argument("--estimator", default=None, choices=("euclid", "manhattan", "eq8", "exact"),
+    p.add_argument("--estimator", default=None, choices=values(EstimatorName),
                    help="distance estimator (default: the algorithm's own)")
     p.add_argument("--topology", default="full",
                    help="communication graph: full, ring, line, geometric:R, dynamic:P")

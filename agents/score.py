@@ -23,7 +23,9 @@ from gcbha.planner.distance import Estimator, Memo
 from gcbha.scenarios.grid import Cell
 from gcbha.scenarios.model import Agent, Task
 
-GROUP_BIDS = ("virtual", "route", "carry")
+from .options import GroupBid, values
+
+GROUP_BIDS = values(GroupBid)
 MEMO_PATHS = 32  # recent paths whose insertions a scorer keeps
 Point = tuple[Task, str]  # (task, "pickup" | "delivery")
 

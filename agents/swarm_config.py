@@ -4,11 +4,14 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from .options import Algorithm, GroupBid, Relay, Settle, Trips, bid_rule, coerce, values
+
+
 @dataclass(frozen=True)
 class SwarmConfig:
-    algorithm: str = "gcbha"  # gcbha groups the tasks; cbga and cbba auction them as they are
+    algorithm: Algorithm = Algorithm.GCBHA
     request_group: float = 50.0
-    group_bid: str | None = None  # None: "carry" with multi-trip routes, else "virtual"
+    group_bid: GroupBid | None = None  # None: `bid_rule`
     lam: float = 0.1
     capacity: bool = True
     quiet: float = 1.5  # own y, z unchanged this long before committing
@@ -22,18 +25,18 @@ class SwarmConfig:
     # next heartbeat ("off": the broadcast reached everyone the sender reaches), or "auto":
     # relay once this robot has seen states go missing (README: relays repair heavy loss
     # sooner; on a clean bus they are only more messages)
-    relay: str = "auto"
+    relay: Relay = Relay.AUTO
     # "multi": a robot's route runs over several trips, and it keeps bidding while it drives
     # (from where and when its committed route is expected to end), so it wins orders it
     # picks up after its first delivery; "one": the paper's one-trip bundle, bid on again
     # only once the trip is over
-    trips: str = "multi"
+    trips: Trips = Trips.MULTI
     # when a robot may commit its bundle: "view", once every live member shows the same
     # winners as its own view, unchanged for `quiet`; "bundle", once every live member names
     # it the winner of each item of its bundle, unchanged for `quiet`. Orders that keep
     # arriving (online) keep views moving: on a lossy link whole views were never equal
     # for `quiet`, and nobody committed anything (lossy-30, 10 robots: 1 of 48 pieces)
-    settle: str = "view"
+    settle: Settle = Settle.VIEW
     # orders arrive at their release times (`t_start`): Alg. 3 groups only the orders released
     # together, the batches every robot hears alike however many announcements it missed
     # (grouping whatever one announcement brought a robot made robots that had missed a
@@ -45,13 +48,20 @@ class SwarmConfig:
     # allocator's last auction does the same for its leftovers; a swarm has no "last")
     serve_all: bool = True
 
+    def __post_init__(self) -> None:
+        """Strings given for the choices become their enums (ValueError naming the field)."""
+        for name, kind in (("algorithm", Algorithm), ("relay", Relay), ("trips", Trips),
+                           ("settle", Settle)):
+            object.__setattr__(self, name, coerce(kind, getattr(self, name), name))
+        if self.group_bid is not None:
+            object.__setattr__(self, "group_bid", coerce(GroupBid, self.group_bid, "group_bid"))
+
     @property
-    def bid_rule(self) -> str:
-        """How a group is scored: carried together as the robot serves it on multi-trip
-        routes (the bid is what the route earns), the paper's virtual task otherwise."""
-        return self.group_bid or ("carry" if self.trips == "multi" else "virtual")
+    def bid_rule(self) -> GroupBid:
+        """How a group is scored (`options.bid_rule`)."""
+        return bid_rule(self.group_bid, self.trips)
 
 
-RELAY_MODES = ("auto", "on", "off")
-SETTLE_MODES = ("view", "bundle")
+RELAY_MODES = values(Relay)
+SETTLE_MODES = values(Settle)
 LOSS_TO_RELAY = 0.02  # the share of peers' states seen missing that turns relaying on

@@ -37,7 +37,11 @@ import signal
 import sys
 
 from gcbha import flags
+from gcbha.agents.options import values
 from gcbha.flags import Pointless
+
+from .options import Fleet, SwarmOptions, ZenohMode
+from .schema import Role, add_flags, from_args
 
 AGENTS, TASKS = 50, 100  # a generated instance's fleet and orders, unless told
 ZENOH_ONLY = ("--router", "--agents-per-process", "--zenoh-mode", "--external-agents",
@@ -67,7 +71,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def add_zenoh_arguments(p: argparse.ArgumentParser) -> None:
     """The `gcbha swarm` flags of the multi-process swarm."""
-    p.add_argument("--transport", default="memory", choices=("memory", "zenoh"),
+    p.add_argument("--transport", default=Fleet.MEMORY.value, choices=values(Fleet),
                    help="memory: one process, virtual clock; zenoh: OS processes through a "
                         "router, on the wall clock")
     p.add_argument("--router", default=None, metavar="tcp/HOST:PORT", type=flags.endpoint,
@@ -76,7 +80,7 @@ def add_zenoh_arguments(p: argparse.ArgumentParser) -> None:
                    metavar="K|auto",
                    help="robots per process (default auto: one each up to 4 processes per "
                         "core, else grouped to about that many processes)")
-    p.add_argument("--zenoh-mode", default=None, choices=("auto", "peer", "client"),
+    p.add_argument("--zenoh-mode", default=None, choices=values(ZenohMode),
                    help="robots mesh as peers (survives a router restart) or go through the "
                         "router as clients (cheaper with many processes); auto (default): "
                         "peers up to 16 processes per core, clients beyond")
@@ -98,36 +102,16 @@ def register_swarm(subparsers: argparse._SubParsersAction) -> None:
                    help=f"robots of a generated instance (default {AGENTS})")
     p.add_argument("--tasks", type=flags.TASKS, default=None,
                    help=f"orders of a generated instance (default {TASKS})")
-    p.add_argument("--seed", type=flags.SEED, default=1,
-                   help="seed of the instance, the fault draws and the robots")
     p.add_argument("--instance", help="load this gcbha.instance/1 file instead of generating")
-    p.add_argument("--algorithm", default="gcbha", choices=("gcbha", "cbga", "cbba"),
-                   help="auction the robots run")
-    p.add_argument("--group", type=flags.REQUEST, default=None, metavar="R",
-                   help="request_group of Alg. 3 (default: the instance's)")
-    p.add_argument("--estimator", default=None, choices=("euclid", "manhattan", "eq8", "exact"),
-                   help="distance estimator (default: the algorithm's own)")
+    add_flags(p, SwarmOptions, Role.LAUNCHER)
     p.add_argument("--loss", type=flags.SHARE, default=None, help="message loss probability")
     p.add_argument("--delay", type=flags.DELAY_MS, default=None, metavar="MS",
                    help="message delay in thousandths of a time unit")
     p.add_argument("--scenario", help="fault scenario: a TOML file or a built-in name "
                    "(lossy-30, partition-heal, partition-long, crash-3, crash-walking, "
                    "duplicate-reorder, chaos)")
-    p.add_argument("--dead-after", type=flags.TIME, default=5.0, metavar="T",
-                   help="time units of silence before a robot is declared dead")
-    p.add_argument("--relay", default="auto", choices=("auto", "on", "off"),
-                   help="re-send news adopted from another robot at once: on, off, or auto "
-                        "(once states are seen missing)")
     p.add_argument("--realtime", action="store_true",
                    help="in one process, run on the wall clock instead of the virtual one")
-    p.add_argument("--time-unit", type=flags.TIME_UNIT, default=0.05, metavar="S",
-                   help="wall seconds per time unit (with --realtime, and over Zenoh)")
-    p.add_argument("--time-limit", type=flags.TIME, default=None, metavar="T",
-                   help="stop after this many time units (default: the last deadline + 10)")
-    p.add_argument("--online", action="store_true",
-                   help="announce each order only at its release time (t_start): robots "
-                        "bid on it while they work; the summary gives throughput, on-time "
-                        "share and the latency from release to pickup")
     p.add_argument("--arrivals", type=flags.arrivals, default=None, metavar="poisson:RATE",
                    help="orders arrive at Poisson times, RATE per time unit (seeded by "
                         "--seed; implies --online): each generated window moves to its "
@@ -135,8 +119,6 @@ def register_swarm(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--horizon", type=flags.TIME, default=None, metavar="T",
                    help="with --arrivals: orders arriving after T time units are left out "
                         "(--tasks orders are drawn)")
-    p.add_argument("--swarm-key", default=None,
-                   help="sign messages with this key (or GCBHA_SWARM_KEY)")
     p.add_argument("--report", type=flags.output_file,
                    help="write gcbha.report/1 here (it holds its instance)")
     p.add_argument("--save-instance", metavar="FILE", default=None, type=flags.output_file,
@@ -147,9 +129,9 @@ def register_swarm(subparsers: argparse._SubParsersAction) -> None:
                    help="no live view; the outcome as JSON on stdout instead of the table")
     add_zenoh_arguments(p)
     flags.pointless(p, Pointless(ZENOH_ONLY, "only with --transport zenoh",
-                          lambda a: a.transport != "zenoh"),
+                          lambda a: a.transport != Fleet.ZENOH),
                 Pointless(("--realtime",), "not with --transport zenoh (always on the wall "
-                                           "clock)", lambda a: a.transport == "zenoh"),
+                                           "clock)", lambda a: a.transport == Fleet.ZENOH),
                 Pointless(("--agents", "--tasks"), "not with --instance (the instance has its "
                                                    "own fleet and orders)",
                           lambda a: a.instance is not None),
@@ -169,7 +151,6 @@ def swarm_inputs(args: argparse.Namespace):
     from gcbha.scenarios.generate import seeded_instance
 
     from .arrivals import poisson_arrivals
-    from .options import SwarmOptions
     from .run import check_instance
     from .scenario import Scenario, load_scenario
 
@@ -188,13 +169,11 @@ def swarm_inputs(args: argparse.Namespace):
         scenario.link["loss"] = args.loss
     if args.delay is not None:
         scenario.link["delay_ms"] = args.delay
-    wall = args.realtime or args.transport == "zenoh"
-    options = SwarmOptions(algorithm=args.algorithm, request_group=args.group,
-                           estimator=args.estimator, seed=args.seed,
-                           dead_after=args.dead_after, time_unit=args.time_unit if wall else 1.0,
-                           time_limit=args.time_limit, relay=args.relay,
-                           online=args.online or bool(args.arrivals),
-                           swarm_key=args.swarm_key or os.environ.get("GCBHA_SWARM_KEY"))
+    wall = args.realtime or args.transport == Fleet.ZENOH
+    given = from_args(SwarmOptions, args, Role.LAUNCHER)
+    options = SwarmOptions(**{**given, "time_unit": args.time_unit if wall else 1.0,
+                              "online": args.online or bool(args.arrivals),
+                              "swarm_key": args.swarm_key or os.environ.get("GCBHA_SWARM_KEY")})
     check_instance(instance, args.instance or "the generated instance")
     options.distance(instance)  # an estimator that cannot apply: refused before the run
     return instance, scenario, options
@@ -226,7 +205,7 @@ def cmd_swarm(args: argparse.Namespace) -> int:
             from gcbha.scenarios.formats import save_instance
 
             save_instance(instance, args.save_instance)
-        if args.transport == "zenoh":
+        if args.transport == Fleet.ZENOH:
             from .zenoh_fleet import run_zenoh_swarm
 
             given = {k: v for k, v in (("mode", args.zenoh_mode),
@@ -266,7 +245,7 @@ def cmd_swarm(args: argparse.Namespace) -> int:
                   "later than their plans, and the figures that depend on timing (on time, "
                   "conflicts, first consensus) are not the protocol's own (try a larger "
                   "--time-unit)", style="bold yellow", markup=False)
-    if args.transport == "zenoh" and extra.get("kept_logs"):
+    if args.transport == Fleet.ZENOH and extra.get("kept_logs"):
         err.print(f"process logs: {extra['run_dir']}")
     if report["deaths"]:
         err.print(f"the run went wrong: {len(report['deaths'])} of the swarm's actors died "

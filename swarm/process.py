@@ -19,15 +19,15 @@ from typing import Any
 import numpy as np
 
 from gcbha import flags
-from gcbha.agents.swarm_config import RELAY_MODES
 from gcbha.agents.protocol import LAUNCHER
 from gcbha.scenarios.formats import load_instance
 from gcbha.scenarios.jsonio import InputFileError, read_json
 from gcbha.transport.freshness import Freshness
 from gcbha.transport.messages import Decoder, Message, Sender
 
-from .options import (CLOSE_TIMEOUT_S, DEAD_AFTER_S, START_SKEW_S, SwarmOptions,
+from .options import (CLOSE_TIMEOUT_S, DEAD_AFTER_S, START_SKEW_S, SwarmOptions, ZenohMode,
                       wall_dead_after)
+from .schema import Role, add_flags, from_args, to_argv
 
 
 CONNECT_TIMEOUT_S = 5.0  # a process started by hand: how long it tries to reach a router
@@ -44,7 +44,7 @@ class ProcessConfig:
     router: tuple[str, ...]
     instance: str
     options: SwarmOptions = field(default_factory=SwarmOptions)
-    mode: str = "peer"
+    mode: ZenohMode = ZenohMode.PEER
     lease_s: float = 1.0
     listen: tuple[str, ...] | None = None  # Zenoh endpoints (default: loopback only)
     link: Mapping[str, Any] | None = None  # a scenario's [link] table
@@ -152,17 +152,16 @@ async def close_session(session, timeout: float = CLOSE_TIMEOUT_S) -> None:
 
 
 def add_process_arguments(p: argparse.ArgumentParser) -> None:
-    """The flags every swarm process takes; the launcher passes the same (`process_argv`)."""
-    d = SwarmOptions()
+    """The flags every swarm process takes; the launcher passes the same (`process_argv`):
+    the options' (`SwarmOptions`' schema) and the process's own."""
     p.add_argument("--router", action="append", required=True, metavar="tcp/HOST:PORT",
                    type=flags.endpoint, help="a Zenoh router (repeatable)")
     p.add_argument("--connect-timeout", type=flags.WAIT_S, default=CONNECT_TIMEOUT_S,
                    metavar="S", help="give up when no router answers within S wall seconds "
                                      "(0: keep trying, what the launcher passes)")
     p.add_argument("--instance", required=True, help="the gcbha.instance/1 file of the swarm")
-    p.add_argument("--swarm", default=d.swarm, type=flags.name,
-                   help="swarm name (key prefix gcbha/<swarm>)")
-    p.add_argument("--mode", default="peer", choices=("peer", "client"),
+    p.add_argument("--mode", default=ZenohMode.PEER.value,
+                   choices=(ZenohMode.PEER.value, ZenohMode.CLIENT.value),
                    help="peer: mesh with the other processes; client: everything through "
                         "the router (behind NAT)")
     p.add_argument("--listen", action="append", default=None, metavar="ENDPOINT",
@@ -170,42 +169,14 @@ def add_process_arguments(p: argparse.ArgumentParser) -> None:
                    help="where this process listens for peers (default tcp/127.0.0.1:0); "
                         "across machines e.g. tcp/0.0.0.0:0")
     p.add_argument("--lease", type=flags.LEASE_S, default=1.0, help="Zenoh link lease, s")
-    p.add_argument("--time-unit", type=flags.TIME_UNIT, default=0.05, metavar="S",
-                   help="wall seconds per time unit (the same in every process)")
-    p.add_argument("--swarm-key", default=None, help="sign messages (or GCBHA_SWARM_KEY)")
     p.add_argument("--scenario", default=None,
                    help="fault scenario (TOML file or built-in name): its [link] faults")
     p.add_argument("--faults", default=None, metavar="JSON",
                    help="a link-fault table as a JSON file (what the launcher passes)")
-    p.add_argument("--seed", type=flags.SEED, default=d.seed,
-                   help="the swarm's seed (the same in every process)")
-    p.add_argument("--algorithm", default=d.algorithm, choices=("gcbha", "cbga", "cbba"),
-                   help="the robots' auction (the same in every process)")
-    p.add_argument("--group", type=flags.REQUEST, default=None, metavar="R",
-                   help="request_group of Alg. 3 (default: the instance's)")
-    p.add_argument("--group-bid", default=d.group_bid, choices=("virtual", "route", "carry"),
-                   help="score a group as its virtual task (paper), its members' route, or its "
-                        "members carried together (default: carry on multi-trip routes)")
-    p.add_argument("--estimator", default=None, choices=("euclid", "manhattan", "eq8", "exact"),
-                   help="distance estimator (default: the algorithm's own)")
-    p.add_argument("--quiet-period", type=flags.TIME, default=d.quiet, metavar="T",
-                   help="time units a robot's view must stay unchanged before it commits")
-    p.add_argument("--rebroadcast", type=flags.TIME, default=d.rebroadcast, metavar="T",
-                   help="time units between heartbeats (a robot's state re-sent)")
-    p.add_argument("--dead-after", type=flags.TIME, default=d.dead_after, metavar="T",
-                   help="time units of silence before a robot is declared dead")
+    add_flags(p, SwarmOptions, Role.PROCESS)
     p.add_argument("--dead-after-s", type=flags.WAIT_S, default=DEAD_AFTER_S, metavar="S",
                    help="with liveliness, silence declares a member dead only after at least "
                         "this many wall seconds")
-    p.add_argument("--relay", default=d.relay, choices=RELAY_MODES,
-                   help="re-send news adopted from another robot at once (auto: once states "
-                        "are seen missing)")
-    p.add_argument("--online", action="store_true",
-                   help="orders arrive over time: commit a bundle once the swarm agrees on "
-                        "it, not on every order (the launcher's --online)")
-    p.add_argument("--run", default=None, metavar="ID",
-                   help="the run's id (what the launcher passes; by hand, leave it out: the "
-                        "process takes the run of the launcher's start)")
     p.add_argument("--summary-every", type=flags.TIME, default=2.0, metavar="T",
                    help="time units between the summaries a process publishes for the report")
     p.add_argument("--no-liveliness", action="store_true",
@@ -217,13 +188,8 @@ def add_process_arguments(p: argparse.ArgumentParser) -> None:
 def config_from_args(args: argparse.Namespace) -> ProcessConfig:
     from .scenario import load_scenario
 
-    options = SwarmOptions(swarm=args.swarm, algorithm=args.algorithm,
-                           request_group=args.group, group_bid=args.group_bid,
-                           estimator=args.estimator, seed=args.seed, quiet=args.quiet_period,
-                           rebroadcast=args.rebroadcast, dead_after=args.dead_after,
-                           time_unit=args.time_unit, relay=args.relay,
-                           swarm_key=args.swarm_key or os.environ.get("GCBHA_SWARM_KEY"),
-                           run=args.run, online=args.online)
+    options = SwarmOptions(**{**from_args(SwarmOptions, args, Role.PROCESS),
+                              "swarm_key": args.swarm_key or os.environ.get("GCBHA_SWARM_KEY")})
     options = wall_dead_after(options, not args.no_liveliness, args.dead_after_s)
     link = None
     if args.faults:
@@ -234,8 +200,8 @@ def config_from_args(args: argparse.Namespace) -> ProcessConfig:
     elif args.scenario:
         ids = sorted(a.id for a in load_instance(args.instance).agents)
         link = load_scenario(args.scenario, ids, np.random.default_rng(args.seed)).link
-    return ProcessConfig(tuple(args.router), args.instance, options, args.mode, args.lease,
-                         tuple(args.listen) if args.listen else None, link,
+    return ProcessConfig(tuple(args.router), args.instance, options, ZenohMode(args.mode),
+                         args.lease, tuple(args.listen) if args.listen else None, link,
                          not args.no_liveliness, args.summary_every, args.stop_on_eof,
                          connect_timeout_s=args.connect_timeout)
 
@@ -243,25 +209,10 @@ def config_from_args(args: argparse.Namespace) -> ProcessConfig:
 def process_argv(cfg: ProcessConfig, faults_path: str | None = None) -> list[str]:
     """The flags that make a process of `cfg` (the inverse of `config_from_args`); the
     swarm key is left out (pass it as GCBHA_SWARM_KEY)."""
-    o = cfg.options
     argv = [f"--router={r}" for r in cfg.router]
-    argv += ["--instance", cfg.instance, "--swarm", o.swarm, "--mode", cfg.mode,
-             "--lease", repr(cfg.lease_s), "--time-unit", repr(o.time_unit),
-             "--seed", str(o.seed), "--algorithm", o.algorithm,
-             "--quiet-period", repr(o.quiet), "--rebroadcast", repr(o.rebroadcast),
-             "--dead-after", repr(o.dead_after), "--dead-after-s", "0", "--relay", o.relay,
-             "--summary-every", repr(cfg.summary_every),
-             "--connect-timeout", repr(cfg.connect_timeout_s)]
-    if o.run:
-        argv += ["--run", o.run]
-    if o.online:
-        argv.append("--online")
-    if o.request_group is not None:
-        argv += ["--group", repr(o.request_group)]
-    if o.group_bid is not None:
-        argv += ["--group-bid", o.group_bid]
-    if o.estimator:
-        argv += ["--estimator", o.estimator]
+    argv += ["--instance", cfg.instance, "--mode", str(cfg.mode), "--lease", repr(cfg.lease_s),
+             "--dead-after-s", "0", "--summary-every", repr(cfg.summary_every),
+             "--connect-timeout", repr(cfg.connect_timeout_s), *to_argv(cfg.options)]
     if faults_path:
         argv += ["--faults", faults_path]
     argv += [f"--listen={e}" for e in cfg.listen or ()]

@@ -14,7 +14,7 @@ from pathlib import Path
 from typing import IO
 
 from .forkclient import ForkServer, Forked
-from .options import ZenohOptions
+from .options import ZenohMode, ZenohOptions
 from .process import ProcessConfig, process_argv
 
 log = logging.getLogger(__name__)
@@ -48,16 +48,16 @@ def auto_agents_per_process(robots: int, cores: int | None = None) -> int:
     return 1 if robots <= limit else -(-robots // limit)
 
 
-def zenoh_mode(mode: str, processes: int, cores: int | None = None) -> str:
+def zenoh_mode(mode: ZenohMode, processes: int, cores: int | None = None) -> ZenohMode:
     """`auto`: a peer mesh (it survives a router restart) while there are at most
     `PEERS_PER_CORE` processes per core, clients through the router beyond. On 2 cores
     (`bench/zenoh_swarm.py`, 100 tasks) meshes of 11 and 26 processes reached consensus in
     2.5 and 4.6 s; one of 51 (1,275 links) did not within 60 time units, while 51 clients did
     in 10-15 s."""
-    if mode != "auto":
-        return mode
+    if mode != ZenohMode.AUTO:
+        return ZenohMode(mode)
     cores = usable_cores() if cores is None else max(1, cores)
-    return "peer" if processes <= PEERS_PER_CORE * cores else "client"
+    return ZenohMode.PEER if processes <= PEERS_PER_CORE * cores else ZenohMode.CLIENT
 
 
 @dataclass

@@ -7,6 +7,7 @@ from dataclasses import dataclass
 from gcbha.scenarios.model import Instance
 
 from ..allocation import Allocation
+from ..options import GroupBid, Trips, bid_rule, coerce
 
 # name -> module in this package holding `allocate(instance, config)`
 ALGORITHMS = {
@@ -31,20 +32,23 @@ class AllocConfig:
     algorithm: str = "gcbha"
     estimator: str | None = None  # None: the algorithm's default
     request_group: float | None = None  # None: the instance's params.request_group
-    group_bid: str | None = None  # a group scored as "virtual" task, member "route" or
-    # members carried together ("carry"); None: carry with multi-trip routes, else virtual
+    group_bid: GroupBid | None = None  # None: `options.bid_rule`
     topology: str = "full"
     seed: int = 0
     max_rounds: int = 2000
     max_trips: int | None = None  # None: until nothing more can be assigned; with multi-trip
     # routes, the trips of each agent's route
-    trips: str = "multi"  # "multi": routes of several trips; "one": the paper's one-trip bundle
+    trips: Trips = Trips.MULTI
     serve_all: bool = True  # multi-trip: a last auction serves leftovers even at a loss of score
 
-    def group_bid_for(self) -> str:
+    def __post_init__(self) -> None:
+        """Strings given for the choices become their enums (ValueError naming the field)."""
+        object.__setattr__(self, "trips", coerce(Trips, self.trips, "trips"))
         if self.group_bid is not None:
-            return self.group_bid
-        return "carry" if self.trips == "multi" else "virtual"
+            object.__setattr__(self, "group_bid", coerce(GroupBid, self.group_bid, "group_bid"))
+
+    def group_bid_for(self) -> GroupBid:
+        return bid_rule(self.group_bid, self.trips)
 
     def estimator_name(self, instance: Instance) -> str:
         name = self.estimator or DEFAULT_ESTIMATOR[self.algorithm]

@@ -28,6 +28,7 @@ from gcbha.scenarios.model import Agent, Instance, Task
 
 from ..allocation import Allocation, finish_route, retime
 from ..core import AuctionCore
+from ..options import Algorithm, GroupBid, Trips
 from ..reach import Reach
 from ..runner import make_topology, run_rounds
 from ..score import Scorer, Stop, TypeMemo
@@ -46,19 +47,19 @@ def allocate(instance: Instance, config: AllocConfig) -> Allocation:
     params = instance.params
     real = decompose(instance.tasks, instance.agents) if params.capacity else list(instance.tasks)
     auction = _Auction(instance, config, d, np.random.default_rng(config.seed), Reach(instance.grid))
-    if config.trips == "one":
+    if config.trips == Trips.ONE:
         routes, remaining = auction.one_trip(real)
     else:
         routes, remaining = auction.multi_trip(real)
     agents = [finish_route(a, routes[a.id], instance, d) for a in instance.agents]
-    grouped = config.algorithm == "gcbha"
+    grouped = config.algorithm == Algorithm.GCBHA
     return Allocation(
         algorithm=config.algorithm,
         estimator=est_name,
         agents=agents,
         unassigned=unassigned_reasons(instance, remaining, agents, params.capacity,
                                       reach=auction.reach, why=auction.why(),
-                                      not_won=NOT_WON if config.trips == "multi"
+                                      not_won=NOT_WON if config.trips == Trips.MULTI
                                       else LATER_TRIPS),
         stats={"runtime_s": time.perf_counter() - t0, "rounds": auction.rounds,
                "messages": auction.messages, "trips": auction.trips,
@@ -77,7 +78,7 @@ class _Auction:
     def __init__(self, instance: Instance, config: AllocConfig, d, rng: np.random.Generator,
                  reach: Reach) -> None:
         self.instance, self.config, self.d, self.rng, self.reach = instance, config, d, rng, reach
-        self.grouped = config.algorithm == "gcbha"
+        self.grouped = config.algorithm == Algorithm.GCBHA
         self.request_group = config.request_group or instance.params.request_group
         self.group_bid = config.group_bid_for()
         self.rounds = self.messages = self.trips = self.auctions = self.items_auctioned = 0
@@ -101,7 +102,7 @@ class _Auction:
             core = AuctionCore(a, scorer, stops[a.id],
                                capacity=inst.params.capacity, fleet=fleet, trips=config.trips,
                                reach=self.reach,
-                               max_items=config.max_trips if config.trips == "multi" else None,
+                               max_items=config.max_trips if config.trips == Trips.MULTI else None,
                                bonus=bonus)
             if seeded:
                 core.seed(seeded[a.id])
@@ -202,10 +203,10 @@ class _Auction:
     def why(self):
         """For the reasons (multi-trip routes): would a leftover task still fit somewhere in
         the agent's final route on time? (None with one-trip bundles: every trip is full.)"""
-        if self.config.trips == "one":
+        if self.config.trips == Trips.ONE:
             return None
         cores = {c.id: c for c in self.cores}
-        single = self.group_bid if self.group_bid != "virtual" else "route"
+        single = self.group_bid if self.group_bid != GroupBid.VIRTUAL else GroupBid.ROUTE
 
         def fits(agent, task: Task) -> bool:
             core = cores.get(agent.id)

@@ -1,0 +1,95 @@
+"""One schema for the swarm's options: a dataclass field declared with `option(...)` carries
+its flag, type, help and the commands that take it. From it come a parser's flags
+(`add_flags`), the field values a parsed command line gives (`from_args`), and the
+arguments that give a child process the same values (`to_argv`, the inverse of
+`from_args`)."""
+from __future__ import annotations
+
+import argparse
+import dataclasses
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+from enum import Enum, StrEnum
+from typing import Any
+
+
+class Role(StrEnum):
+    """Which command takes a flag: the launcher (`gcbha swarm`), or a swarm process
+    (`gcbha agent`, `gcbha planner`: what the launcher passes its children)."""
+
+    LAUNCHER = "launcher"
+    PROCESS = "process"
+
+
+BOTH = frozenset(Role)
+_UNSET = object()
+
+
+@dataclass(frozen=True)
+class Flag:
+    """A field's flag: its name, how its text is read (`type`, or one of `choices`), what
+    it says, and for which roles; `flag_default` when the flag's default is not the field's."""
+
+    name: str
+    help: str
+    type: Callable[[str], Any] | None = None
+    choices: tuple[str, ...] | None = None
+    metavar: str | None = None
+    roles: frozenset[Role] = BOTH
+    flag_default: Any = _UNSET
+    process_help: str | None = None  # the process's help, when it is not the launcher's
+    passed: bool = True  # given to child processes (False: a secret, passed by environment)
+
+    def help_for(self, role: Role) -> str:
+        return self.process_help if role is Role.PROCESS and self.process_help else self.help
+
+
+def option(default: Any, flag: str, help: str, **kw: Any) -> Any:
+    """A dataclass field with its flag (`Flag`'s fields as keywords)."""
+    return dataclasses.field(default=default, metadata={"flag": Flag(flag, help, **kw)})
+
+
+def flags_of(cls: type, role: Role) -> Iterator[tuple[dataclasses.Field, Flag]]:
+    """The fields of dataclass `cls` that have a flag for `role`, in declaration order."""
+    for f in dataclasses.fields(cls):
+        flag = f.metadata.get("flag")
+        if flag is not None and role in flag.roles:
+            yield f, flag
+
+
+def add_flags(parser: argparse.ArgumentParser, cls: type, role: Role) -> None:
+    """Declare the flags of `cls` that `role` takes (a bool field is a switch)."""
+    for f, flag in flags_of(cls, role):
+        default = f.default if flag.flag_default is _UNSET else flag.flag_default
+        kw: dict[str, Any] = {"dest": f.name, "help": flag.help_for(role)}
+        if isinstance(default, bool):
+            parser.add_argument(flag.name, action="store_true", **kw)
+            continue
+        for key in ("type", "choices", "metavar"):
+            if getattr(flag, key) is not None:
+                kw[key] = getattr(flag, key)
+        parser.add_argument(flag.name, default=default, **kw)
+
+
+def from_args(cls: type, args: argparse.Namespace, role: Role) -> dict[str, Any]:
+    """The values of `cls`'s fields that `role`'s flags gave (keywords for `cls`)."""
+    return {f.name: getattr(args, f.name) for f, _ in flags_of(cls, role)}
+
+
+def to_argv(obj: Any, role: Role = Role.PROCESS) -> list[str]:
+    """The flags that give a `role` command the field values of `obj`: a value that is
+    None or a switch that is off is left out (its default), a float keeps every digit."""
+    argv: list[str] = []
+    for f, flag in flags_of(type(obj), role):
+        value = getattr(obj, f.name)
+        if not flag.passed or value is None or value is False:
+            continue
+        if value is True:
+            argv.append(flag.name)
+        elif isinstance(value, Enum):
+            argv += [flag.name, str(value.value)]
+        elif isinstance(value, float):
+            argv += [flag.name, repr(value)]
+        else:
+            argv += [flag.name, str(value)]
+    return argv
