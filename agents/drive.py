@@ -30,7 +30,7 @@ from gcbha.scenarios.model import Agent
 from .drive_effects import (Acknowledge, Arrive, AskAhead, AwaitAhead, CancelAhead, Effect,
                             Event, ExpectFree, HandBack, PathArrived, Planned, Reached,
                             RequestPath, Sleep, StartTrip, StopNow, TripDone)
-from .executed import Executed
+from .executed import EventKind, Executed, ExecutedEvent
 from .tasks import RoutePoint
 from .trip import EPS, OPEN_LEG, Cell, Move, Segment, Trip, leaves_before
 
@@ -128,7 +128,7 @@ class Drive:
         """Pieces another robot committed too and keeps (agents/doubles.py) leave the trip."""
         if self.trip is not None:
             self.trip.skip.update(pieces)
-        self.record.events.extend({"task": p, "kind": "yielded", "t": now} for p in pieces)
+        self.record.events.extend(ExecutedEvent(p, EventKind.YIELDED, now) for p in pieces)
 
     def asked(self, now: float) -> None:
         """A path from where the robot stands was asked for: it avoids whatever the replans
@@ -199,8 +199,8 @@ class Drive:
                 cut = False
             if planned is None:  # no way in time: the rest of the trip is abandoned, said so
                 for point in trip.abandon():
-                    rec.events.append({"task": point.task.id, "kind": "abandoned",
-                                       "t": self.now})
+                    rec.events.append(ExecutedEvent(point.task.id, EventKind.ABANDONED,
+                                                    self.now))
                 log.warning("robot %s: no path to %s before its deadline; trip abandoned",
                             self.agent.id, seg.cells)
                 break
@@ -209,7 +209,7 @@ class Drive:
             self.leg = moves
             late = trip.doomed(moves, tick, seg, self.now)
             if late:  # what it cannot make in time goes back while someone else can
-                rec.events.extend({"task": t.id, "kind": "handed back", "t": self.now}
+                rec.events.extend(ExecutedEvent(t.id, EventKind.HANDED_BACK, self.now)
                                   for t in late)
                 yield HandBack(late)
             free = trip.expected_end(moves, tick, seg, self.now)
@@ -294,11 +294,11 @@ class Drive:
         events = self.record.events
         for point in reached:
             tid = point.task.id
-            events.append({"task": tid, "kind": point.kind, "t": t})
+            events.append(ExecutedEvent(tid, EventKind(point.kind), t))
             picked = None
-            if point.kind == "delivery":
-                picked = next((e["t"] for e in events
-                               if e["task"] == tid and e["kind"] == "pickup"), t)
+            if point.kind == EventKind.DELIVERY:
+                picked = next((e.t for e in events
+                               if e.task == tid and e.kind == EventKind.PICKUP), t)
             yield Reached(tid, point.kind, t, picked)
         return hold
 

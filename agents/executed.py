@@ -4,9 +4,31 @@ input (swarm/report.py), and what a robot process sends back in its summary
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from enum import StrEnum
 
 from .tasks import RoutePoint
 from .trip import Move
+
+
+class EventKind(StrEnum):
+    """What a robot did to a piece: picked it up, delivered it, abandoned it (no path in
+    time), handed it back (it would have been late), yielded it (a peer committed it too
+    and keeps it)."""
+
+    PICKUP = "pickup"
+    DELIVERY = "delivery"
+    ABANDONED = "abandoned"
+    HANDED_BACK = "handed back"
+    YIELDED = "yielded"
+
+
+@dataclass(frozen=True, slots=True)
+class ExecutedEvent:
+    """One thing a robot did to piece `task` at time `t` (time units)."""
+
+    task: int
+    kind: EventKind
+    t: float
 
 
 @dataclass
@@ -15,7 +37,7 @@ class Executed:
 
     moves: list[Move] = field(default_factory=list)
     tick: float = 1.0
-    events: list[dict] = field(default_factory=list)  # {task, kind, t}
+    events: list[ExecutedEvent] = field(default_factory=list)
     committed: list[RoutePoint] = field(default_factory=list)
     plan_failures: int = 0
     plan_timeouts: int = 0  # requests that got no reply in time (each sent again at once)
@@ -28,3 +50,7 @@ class Executed:
     late_switches: int = 0  # paths asked ahead that came too late: it drove on along its path
     waits_away: int = 0  # waits for a departure spent at home rather than on a station
     commits: list[tuple[float, list[int]]] = field(default_factory=list)  # (t, pieces)
+
+    def of_kind(self, kind: EventKind) -> list[ExecutedEvent]:
+        """Its events of one kind, in the order they happened."""
+        return [e for e in self.events if e.kind == kind]

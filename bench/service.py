@@ -39,6 +39,7 @@ if os.environ.get("GCBHA_BENCH_CODE"):  # --old: this process measures that chec
     sys.meta_path = [f for f in sys.meta_path if "editable" not in repr(f)]
     sys.path.insert(0, os.environ["GCBHA_BENCH_CODE"])
 
+from gcbha.agents.executed import EventKind
 from gcbha.scenarios.generate import generate_instance
 from gcbha.swarm.memory_fleet import run_inprocess
 from gcbha.swarm.options import SwarmOptions
@@ -96,7 +97,7 @@ def causes(facts, extra, report) -> dict:
             for p in ex.committed:
                 if p.kind == "delivery":
                     committed[p.task.id] = (rec.agent.id, p.eta)
-            abandoned.update(e["task"] for e in ex.events if e["kind"] == "abandoned")
+            abandoned.update(e.task for e in ex.of_kind(EventKind.ABANDONED))
     died = {r.agent.id for r in facts.records if not r.alive or len(r.executed) > 1}
     held: set[int] = set()
     for slot in extra["slots"].values():

@@ -10,6 +10,7 @@ from gcbha.scenarios.formats import instance_to_dict, made_for
 from gcbha.scenarios.model import Agent, Instance, Task
 
 from gcbha.agents.allocators.reasons import unassigned_reasons
+from gcbha.agents.executed import EventKind
 from gcbha.agents.reach import Reach
 from gcbha.agents.score import eq9
 
@@ -64,9 +65,9 @@ def build_report(instance: Instance, facts: RunFacts, algorithm: str, scenario_n
     handed_by: dict[int, int] = {}  # piece -> the robot that handed it back
     for rid, acts in sorted(actors.items()):
         agent = records[rid].agent
-        handed = {e["task"] for a in acts for e in a.events if e["kind"] == "handed back"}
+        handed = {e.task for a in acts for e in a.of_kind(EventKind.HANDED_BACK)}
         handed_by.update({j: rid for j in handed})
-        gave = handed | {e["task"] for a in acts for e in a.events if e["kind"] == "yielded"}
+        gave = handed | {e.task for a in acts for e in a.of_kind(EventKind.YIELDED)}
         route = [p for a in acts for p in a.committed if p.task.id not in gave]
         for p in route:
             holder[p.task.id] = rid
@@ -91,8 +92,8 @@ def build_report(instance: Instance, facts: RunFacts, algorithm: str, scenario_n
     for j, got in facts.deliveries.items():
         claims.setdefault(j, set()).update(got)
     for rid, acts in actors.items():
-        for e in (e for a in acts for e in a.events if e["kind"] == "delivery"):
-            claims.setdefault(e["task"], set()).add((rid, float(e["t"])))
+        for e in (e for a in acts for e in a.of_kind(EventKind.DELIVERY)):
+            claims.setdefault(e.task, set()).add((rid, float(e.t)))
     tracks = {rid: Track.of(instance.agent(rid), instance.agent(rid).pos,
                             [m for a in acts for m in a.moves], tick)
               for rid, acts in actors.items() if rid in instance_ids}
@@ -100,8 +101,8 @@ def build_report(instance: Instance, facts: RunFacts, algorithm: str, scenario_n
     rejected.update(facts.rejected)
     picked: dict[tuple[int, int], list[float]] = {}  # (robot, piece) -> its pickup times
     for rid, acts in actors.items():
-        for e in (e for a in acts for e in a.events if e["kind"] == "pickup"):
-            picked.setdefault((rid, e["task"]), []).append(float(e["t"]))
+        for e in (e for a in acts for e in a.of_kind(EventKind.PICKUP)):
+            picked.setdefault((rid, e.task), []).append(float(e.t))
     delivered, missed, open_ = [], [], []
     duplicates = []
     dead = {rid for rid, r in records.items() if not r.alive}
@@ -122,8 +123,8 @@ def build_report(instance: Instance, facts: RunFacts, algorithm: str, scenario_n
                                    "deliveries": [{"agent": a, "t": tt} for a, tt in got]})
         elif t.t_end < end:
             who = holder.get(j)
-            abandoned = any(e["task"] == j and e["kind"] == "abandoned"
-                            for a in actors.get(who, []) for e in a.events)
+            abandoned = any(e.task == j for a in actors.get(who, [])
+                            for e in a.of_kind(EventKind.ABANDONED))
             reason = ("its robot died before delivering" if who in dead else
                       "the planner found its robot no path to it before the deadline"
                       if abandoned else
@@ -142,12 +143,12 @@ def build_report(instance: Instance, facts: RunFacts, algorithm: str, scenario_n
     score = 0.0
     for rid, acts in actors.items():
         events = [e for a in acts for e in a.events]
-        picks = {e["task"]: e["t"] for e in events if e["kind"] == "pickup"}
+        picks = {e.task: e.t for e in events if e.kind == EventKind.PICKUP}
         for e in events:
-            t = pieces.get(e["task"])
-            if e["kind"] == "delivery" and t is not None and e["t"] <= t.t_end \
-                    and (rid, float(e["t"])) in accepted.get(e["task"], []):
-                score += eq9(t, picks.get(e["task"], e["t"]), e["t"], instance.params.lam)
+            t = pieces.get(e.task)
+            if e.kind == EventKind.DELIVERY and t is not None and e.t <= t.t_end \
+                    and (rid, float(e.t)) in accepted.get(e.task, []):
+                score += eq9(t, picks.get(e.task, e.t), e.t, instance.params.lam)
     return {
         "format": FORMAT,
         "made_for": made_for(instance),

@@ -19,7 +19,7 @@ from gcbha.transport.base import member_token
 from gcbha.transport.messages import Body, Decoder, Finite, Message, Sender
 
 from .actor import RobotActor
-from gcbha.agents.executed import Executed
+from gcbha.agents.executed import EventKind, Executed, ExecutedEvent
 
 TAKEN_KEPT = 16  # paths taken up kept per robot incarnation (a summary comes every few)
 
@@ -38,7 +38,7 @@ def summary_body(rid: int, pos: tuple[int, int], final: bool = False,
         ex = actor.executed
         body.update(
             moves=[list(m) for m in ex.moves], leg=[list(m) for m in actor.leg], tick=ex.tick,
-            events=[[e["task"], e["kind"], e["t"]] for e in ex.events],
+            events=[[e.task, e.kind.value, e.t] for e in ex.events],
             committed=[[p.task.id, p.kind, p.pos[0], p.pos[1], p.eta] for p in ex.committed],
             plan_failures=ex.plan_failures,
             views=sorted(actor.member.views(actor.now()).items()))
@@ -94,7 +94,7 @@ def executed_from_summary(body: dict, pieces: dict, killed_at: float | None = No
     ex = Executed()
     ex.moves = walked(body, killed_at, taken)
     ex.tick = robot_tick(body, taken)
-    ex.events = [{"task": j, "kind": k, "t": t} for j, k, t in body["events"]]
+    ex.events = [ExecutedEvent(j, EventKind(k), t) for j, k, t in body["events"]]
     ex.committed = [RoutePoint(pieces[j], k, (int(x), int(y)), eta)
                     for j, k, x, y, eta in body["committed"] if j in pieces]
     ex.plan_failures = body["plan_failures"]
@@ -121,7 +121,7 @@ class Summary(Body):
     moves: list[MOVE]
     leg: list[MOVE]  # the path being walked
     tick: Finite
-    events: list[tuple[int, str, Finite]]
+    events: list[tuple[int, EventKind, Finite]]
     committed: list[tuple[int, str, Finite, Finite, Finite]]
     plan_failures: int
     views: list[tuple[int, int]]

@@ -10,7 +10,7 @@ from gcbha.agents.drive_effects import (Acknowledge, Arrive, AskAhead, AwaitAhea
                                         CancelAhead, Done, ExpectFree, HandBack, NoPath,
                                         PathArrived, Reached, RequestPath, Sleep, StartTrip,
                                         StopNow, TripDone)
-from gcbha.agents.executed import Executed
+from gcbha.agents.executed import EventKind, Executed, ExecutedEvent
 from gcbha.agents.score import Stop
 from gcbha.agents.tasks import RoutePoint
 from gcbha.scenarios.model import Agent, Task
@@ -78,7 +78,7 @@ def test_a_robot_leaves_no_earlier_than_its_pickup_allows_and_reports_what_it_re
     assert run.on() == TripDone(HOME)
     assert run.reached() == [(1, "pickup", 5.0, None), (1, "delivery", 7.0, 5.0)]
     assert d.record.moves == moves and d.pos == HOME
-    assert [e["kind"] for e in d.record.events] == ["pickup", "delivery"]
+    assert [e.kind for e in d.record.events] == [EventKind.PICKUP, EventKind.DELIVERY]
 
 
 def test_a_path_that_reaches_a_pickup_early_is_asked_again_to_leave_later():
@@ -262,7 +262,7 @@ def test_a_piece_that_cannot_be_delivered_in_time_is_handed_back():
     assert run.path(path([*line(0, 4), (4, 1)])) == HandBack([b])
     assert run.send() == ExpectFree(Stop((4, 0), 4.0))
     assert [p.task.id for p in d.trip.targets] == [1, 1]
-    assert {"task": 2, "kind": "handed back", "t": 0.0} in d.record.events
+    assert ExecutedEvent(2, EventKind.HANDED_BACK, 0.0) in d.record.events
 
 
 def test_no_path_before_the_deadline_abandons_the_trip():
@@ -271,7 +271,7 @@ def test_no_path_before_the_deadline_abandons_the_trip():
     run = Run(d, route(a))
     run.send()
     assert run.send(NoPath(), now=0.0) == TripDone(HOME)
-    assert [e["kind"] for e in d.record.events] == ["abandoned", "abandoned"]
+    assert [e.kind for e in d.record.events] == [EventKind.ABANDONED, EventKind.ABANDONED]
 
 
 def test_a_piece_given_up_to_another_robot_is_passed_by():
@@ -281,4 +281,4 @@ def test_a_piece_given_up_to_another_robot_is_passed_by():
     d.give_up([2], 0.0)
     assert steps.send(Done(), 0.0) == Sleep(0.0)
     assert steps.send(Done(), 0.0) == RequestPath([(2, 0), (3, 0), HOME], 0.0, 100.0)
-    assert {"task": 2, "kind": "yielded", "t": 0.0} in d.record.events
+    assert ExecutedEvent(2, EventKind.YIELDED, 0.0) in d.record.events

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from gcbha.agents.executed import EventKind
 from gcbha.swarm.summary import PROTOCOL
 from gcbha.swarm.options import SwarmOptions
 from gcbha.swarm.run import real_tasks
@@ -280,8 +281,8 @@ def test_on_a_lossy_link_every_delivery_a_robot_made_is_reported():
     """Delivery reports go unacknowledged: each is sent again with the robot's next states,
     so that a 30 % lossy link does not turn delivered pieces into missed ones."""
     _, facts, report = _run("lossy-30", 2, n_agents=10, n_tasks=16)
-    made = {e["task"] for s in facts["slots"].values() for a in (*s.history, s.actor)
-            for e in a.executed.events if e["kind"] == "delivery"}
+    made = {e.task for s in facts["slots"].values() for a in (*s.history, s.actor)
+            for e in a.executed.of_kind(EventKind.DELIVERY)}
     assert made and made == {d["piece"] for d in report["execution"]["delivered"]}
 
 
@@ -305,9 +306,8 @@ def test_a_robot_that_would_deliver_late_hands_the_piece_back_and_another_delive
     in time, and the report says it was handed back."""
     _, facts, report = _run(None, 2, n_agents=20, n_tasks=40)
     _check(report, facts)
-    gave = {(s.agent.id, e["task"]) for s in facts["slots"].values()
-            for a in (*s.history, s.actor) for e in a.executed.events
-            if e["kind"] == "handed back"}
+    gave = {(s.agent.id, e.task) for s in facts["slots"].values()
+            for a in (*s.history, s.actor) for e in a.executed.of_kind(EventKind.HANDED_BACK)}
     assert gave
     delivered = {d["piece"]: d for d in report["execution"]["delivered"]}
     for robot, piece in gave:

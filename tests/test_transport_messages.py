@@ -169,6 +169,9 @@ def _reason(data, decoder=None) -> str:
         (raw(envelope(body={**BODIES["state"], "stamps": np.array([np.inf]).tobytes()})),
          "bad_body"),
         (raw({**envelope(), 1: 2}), "malformed"),                 # non-string map key
+        (raw(envelope(type="summary",                             # no such executed event
+                      body={**BODIES["summary"], "events": [[1, "teleported", 4.0]]})),
+         "bad_body"),
     ],
 )
 def test_crafted_bytes_are_dropped_with_their_reason(data, reason):
