@@ -1,17 +1,12 @@
 """The one leg planner: each robot's next leg against every robot's reservations (sans-IO).
 
-Every leg a robot is given stays reserved, and its last cell is held for good from its arrival
-until the robot plans again (the delay τ of lifelong DSFC-HCBS). So a leg planned later avoids
-everything planned before it, and a robot may always wait where it stands. Three callers share
-this object: `lifelong()` (the lifelong mode of `api.plan`, which Exp. 2 uses), the planner
-service (`service.py`, a thin asyncio shell answering robots' requests) and the tests.
+A leg is searched (astar.py) against the fleet's reservations and then booked in them
+(reservation_book.py: what each robot holds, and when). Three callers share this object:
+`lifelong()` (the lifelong mode of `api.plan`, which Exp. 2 uses), the planner service
+(`service.py`, a thin asyncio shell answering robots' requests) and the tests.
 
 What it adds to a single-agent search:
 
-- `stand(robot, anchor, tick)`: the robot is at `anchor` from `tick` on, whatever its plan
-  said. The rest of its reserved path is released and where it really stands is held, from the
-  last tick its plan had it there. A robot that stopped early, or never got the reply to a
-  request, is then reserved where it is and not where it would have been.
 - `plan(..., hold=)`: a leg that first stays put until a tick (a pickup is not served before
   its release time, so the robot waits on it).
 - fast failure when a target lies under a robot parked for good (no search can succeed before
@@ -23,19 +18,12 @@ What it adds to a single-agent search:
   A robot waits between legs where its last leg ended, and one waiting on a station holds it
   from everyone bound there: robots sharing a station would wait for each other, or each
   stand on the other's next target for good.
-- `halt(robot, tick)`: the robot went silent at `tick` (its process died, or its link is cut)
-  and may stand anywhere its plan had it about then. That body is held for good, beside its
-  plan, which stays reserved (a robot that is only cut off still drives it). The robots whose
-  reserved paths cross the body are returned: they must re-plan. `resume` drops the hold
-  again, and so does the robot's next request.
-- `late(etas, deadlines)`, `etas_of(moves, ...)`, `Leg.etas`, `etas(robot)`: when the
-  planned path really reaches each target, and which deadlines it now misses (a robot that
-  will deliver late can release the task while someone else can still make it).
-- `confirm(robot)`: the robot has its new path. Until then it may still stand where it
-  asked from (the reply can be lost), so that anchor is held too; robots that never confirm
-  have it lifted by their next request. A request from a point ahead on the path the robot
-  walks (it asks before it gets there) keeps the rest of that path reserved too until then:
-  a robot whose reply comes too late drives on along it, and is never where nobody expects.
+- the service's terms (cells, time units, moves in ticks): `request` (a robot standing
+  somewhere asks for a path: `ReservationBook.asks_from` books where it stands first), and
+  `confirm`, `halt`, `resume` (the book's, for the service). `late(etas, deadlines)`,
+  `etas_of(moves, ...)`, `Leg.etas`, `etas(robot)`: when the planned path really reaches
+  each target, and which deadlines it now misses (a robot that will deliver late can
+  release the task while someone else can still make it).
 
 Robots are keys (ints): agent ids for the service, agent indices for `lifelong()`. Reserved
 paths given at construction (other robots nobody re-plans) use negative owners.
@@ -43,7 +31,6 @@ paths given at construction (other robots nobody re-plans) use negative owners.
 from __future__ import annotations
 
 import math
-from bisect import bisect_right
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
@@ -51,40 +38,16 @@ from gcbha.scenarios.grid import Cell, GridMap
 from gcbha.scenarios.model import Agent
 
 from .astar import SearchStats, search
-from .constraints import At, ConstraintTable, Reservations, copy_reservations
+from .constraints import At, ConstraintTable, Reservations
 from .paths import Path
+from .reservation_book import BookedRobot, ReservationBook, robot_of
 from .world import INF, AgentSpec, World, ticks_per_unit
 
 QUICK = 4000  # expansions of the first try at a leg
 SIDING_RANGE = 16  # cells (footprint steps) within which a siding is looked for
 SIDING_TRIES = 6  # nearest sidings tried in turn
 ROOMY_DETOUR = 3  # cells further a siding on open floor may be than the nearest one
-BODY = 1 << 40  # the owner of robot k's body hold (`halt`) is BODY + k
-OLD = 2 * BODY  # the owner of what robot k's previous path holds until it confirms: OLD + k
-
-
-def robot_of(owner: int) -> int:
-    """The robot a parked owner stands for (BODY + the robot, OLD + the robot, or itself)."""
-    return owner % BODY if owner >= BODY else owner
-
-
 Move = tuple[int, int, int, int, int, int]
-
-
-def last_at(st: Sequence[tuple[int, int]], anchor: int, tick: int) -> int | None:
-    """The last tick <= `tick` at which boundary states `st` have a robot at rest on
-    `anchor`: `tick` itself if it waits (or ends) there then, else its last arrival there."""
-    i = bisect_right(st, (tick, INF)) - 1
-    if i < 0:
-        return None
-    t_i, a_i = st[i]
-    if a_i == anchor and (i + 1 == len(st) or st[i + 1][1] == anchor):
-        return tick  # waiting there (or finished there) at `tick`
-    while i >= 0:
-        if st[i][1] == anchor:
-            return st[i][0]
-        i -= 1
-    return None
 
 
 @dataclass
@@ -147,23 +110,6 @@ def etas_of(moves: Sequence[Sequence[int]], tick: float, size: int, start: Cell,
     return out
 
 
-@dataclass
-class _Robot:
-    size: int
-    period: int
-    states: list[tuple[int, int]]  # committed boundary states (tick, anchor), history included
-    arrivals: list[int] = field(default_factory=list)  # tick each target of a leg was reached
-    keys: set[int] = field(default_factory=set)  # its reserved t * NC + cell
-    edges: set[tuple[int, int, int]] = field(default_factory=set)
-    asked: tuple[int, int] | None = None  # (tick, anchor) it asked from, until it confirms
-    halted: bool = False
-    # the rest of the path it walked, from the point ahead it asked from, until it confirms
-    # the new one; and what only that rest holds
-    old: Path | None = None
-    old_keys: frozenset[int] = frozenset()
-    old_edges: frozenset[tuple[int, int, int]] = frozenset()
-
-
 def walled_in(world: World, spec: AgentSpec, res: Reservations, t: int) -> bool:
     """True when every way to the first target crosses a cell some robot holds for good
     (parked from tick <= t): then no search can succeed before that robot moves on."""
@@ -211,7 +157,7 @@ def open_cells(world: World) -> set[int]:
 
 
 class LegPlanner:
-    """Reservations of a fleet and the legs planned against them."""
+    """Legs searched against a fleet's reservations (`book`) and booked in them."""
 
     def __init__(self, grid: GridMap | World, fleet: Sequence[Agent] = (), *,
                  tpu: int | None = None, reserved: Reservations | None = None,
@@ -221,12 +167,9 @@ class LegPlanner:
         self.keep_clear = keep_clear  # flat cells (`footprint_zone`) where no leg should end
         self._roomy: set[int] | None = None  # open_cells(world), on first use
         self.tpu = tpu or ticks_per_unit([a.speed for a in fleet] or [1])
-        self.reserved = copy_reservations(reserved, self.world.NC)
-        self._ext_last = dict(self.reserved.last)  # what reservations given up front hold
-        self._last_by: dict[int, dict[int, int]] = {}  # cell -> robot -> last tick it holds it
+        self.book = ReservationBook(self.world, reserved)
         self.node_limit = node_limit
         self.quick = quick
-        self.robots: dict[int, _Robot] = {}
         self.stats = SearchStats()
         self.calls = 0
         self.failures = 0
@@ -234,220 +177,19 @@ class LegPlanner:
             if a.speed < 1 or self.tpu % a.speed:
                 raise ValueError(f"agent {a.id}: speed {a.speed} does not divide {self.tpu} "
                                  "ticks per unit")
-            self.add(a.id, self.world.flat(tuple(a.pos)), a.size, self.tpu // a.speed)
+            self.book.add(a.id, self.world.flat(tuple(a.pos)), a.size, self.tpu // a.speed)
 
-    # --- robots and where they stand -------------------------------------------------------
-    def add(self, key: int, anchor: int, size: int, period: int, tick: int = 0) -> None:
-        """A robot standing at `anchor` from `tick` on (held there until it plans)."""
-        self.robots[key] = _Robot(size, period, [(tick, anchor)])
-        self.reserved.park(key, self.world.footprints(size)[anchor], tick)
+    @property
+    def reserved(self) -> Reservations:
+        """The table every leg is searched against (the book's)."""
+        return self.book.table
 
-    def where(self, key: int) -> tuple[int, int]:
-        """(tick, anchor) of the robot's last committed state: it stays there after."""
-        return self.robots[key].states[-1]
-
-    def track(self, key: int) -> Path:
-        """Everything committed for the robot, as one path (with its targets' arrival ticks)."""
-        r = self.robots[key]
-        return Path(self.world, list(r.states), r.size, r.period, tuple(r.arrivals))
-
-    def _last_at(self, r: _Robot, anchor: int, tick: int) -> int | None:
-        """The last tick <= `tick` at which the robot's plan has it at rest on `anchor`."""
-        return last_at(r.states, anchor, tick)
-
-    def release(self, key: int, tick: int) -> None:
-        """Forget what the robot holds from `tick` on (its past stays reserved: a request
-        computed earlier elsewhere may still be planned against it)."""
-        r = self.robots[key]
-        res, NC = self.reserved, self.world.NC
-        res.unpark(key)
-        gone = {k for k in r.keys if k // NC >= tick}
-        if gone:
-            r.keys -= gone
-            res.cells -= gone
-        cut = {e for e in r.edges if e[0] >= tick}
-        if cut:
-            r.edges -= cut
-            res.swaps -= cut
-        for c in {k % NC for k in gone}:
-            by = self._last_by.get(c, {})
-            if key in by:
-                by[key] = min(by[key], tick - 1)
-            res.last[c] = max([self._ext_last.get(c, -1), *by.values()])
-        i = bisect_right(r.states, (tick, INF))
-        del r.states[max(i, 1):]
-        while len(r.arrivals) and r.arrivals[-1] > tick:
-            r.arrivals.pop()
-
-    def undo(self, key: int, since: int) -> None:
-        """Take back what was committed for the robot after tick `since` (where it stood
-        then, at its last state): it is held there again, as before those legs."""
-        self.release(key, since)
-        t, anchor = self.robots[key].states[-1]
-        self.reserved.park(key, self.world.footprints(self.robots[key].size)[anchor], t)
-
-    def stand(self, key: int, anchor: int, tick: int) -> int:
-        """The robot stands at `anchor` at `tick` and stays until it plans again: reserve it
-        there from the last tick its plan had it there (or from `tick`, if never), releasing
-        the rest of its plan. Returns the tick from which it is held there."""
-        r = self.robots[key]
-        since = self._last_at(r, anchor, tick)
-        since = tick if since is None else since
-        self.release(key, since)
-        t_last, a_last = r.states[-1]
-        if a_last == anchor and t_last < since:  # it waited there: hold the wait tick by tick
-            self.commit(key, Path(self.world, [(t_last, anchor), (since, anchor)], r.size,
-                                  r.period), targets=False)
-            return since
-        if a_last != anchor:  # somewhere its plan never had it: from `tick` on
-            r.states.append((max(since, t_last + 1), anchor))
-        t_from = r.states[-1][0]
-        self.reserved.park(key, self.world.footprints(r.size)[anchor], t_from)
-        return t_from
-
-    def halt(self, key: int, tick: int, slack: int = 0) -> dict[int, int]:
-        """The robot went silent at `tick` and stands where its plan had it from `slack` ticks
-        before until then, or on the anchor it was moving to: all of that is held for good
-        from `tick - slack` on, and its plan stays reserved as it was. Returns the other
-        robots whose reserved paths cross the hold from then on, with the first tick each
-        is due there (`first_crossings`)."""
-        r = self.robots[key]
-        st, fp = r.states, self.world.footprints(r.size)
-        since = max(0, tick - slack)
-        lo = max(0, bisect_right(st, (since, INF)) - 1)
-        hi = bisect_right(st, (tick, INF))
-        cells = {c for _, a in st[lo: hi + 1] for c in fp[a]}
-        if r.old is not None:  # (or it drove on along the path it asked ahead on)
-            old = r.old.states
-            lo, hi = max(0, bisect_right(old, (since, INF)) - 1), bisect_right(old, (tick, INF))
-            cells |= {c for _, a in old[lo: hi + 1] for c in fp[a]}
-        if r.asked is not None:  # (or it never got its path, and stands where it asked)
-            cells |= set(fp[r.asked[1]])
-            since = min(since, r.asked[0])
-        r.halted = True
-        self.reserved.unpark(BODY + key)
-        self.reserved.park(BODY + key, sorted(cells), since)
-        return self.first_crossings(key, cells, since)
-
-    def first_crossings(self, key: int, cells, t0: int, t1: float = INF) -> dict[int, int]:
-        """The other robots whose reserved paths use one of `cells` at a tick in [t0, t1),
-        with the first such tick of each: where `key` stands somewhere its plan did not have
-        it, they must re-plan (and stop short of it)."""
-        res, NC, own = self.reserved, self.world.NC, self.robots[key].keys
-        hits = {t * NC + c for t in range(t0, int(min(t1, res.horizon))) for c in cells}
-        hits = {q for q in hits & res.cells if q not in own}
-        found: dict[int, int] = {}
-        for k, o in self.robots.items():
-            if k != key and not hits.isdisjoint(o.keys):
-                found[k] = min(hits & o.keys) // NC
-        return found
-
-    def resume(self, key: int) -> None:
-        """The robot is heard of again where its plan has it: drop its body hold (but for
-        where it asked from, while it has not confirmed its path)."""
-        r = self.robots[key]
-        r.halted = False
-        self.reserved.unpark(BODY + key)
-        if r.asked is not None:
-            self.reserved.park(BODY + key, self.world.footprints(r.size)[r.asked[1]],
-                               r.asked[0])
-
-    def confirm(self, key: int) -> None:
-        """The robot got its path: it no longer stands where it asked from, nor drives on
-        along the path it asked ahead on."""
-        r = self.robots.get(key)
-        if r is not None and r.asked is not None:
-            r.asked = None
-            self._drop_old(key)
-            if not r.halted:
-                self.reserved.unpark(BODY + key)
-
-    def _revert(self, key: int, anchor: int, tick: int) -> None:
-        """A request before the robot confirmed the path it asked ahead for: if it still
-        walks the old one (this asks again from the same point, or from a point the old
-        path has it at), the old path is its plan again. (Only a lost confirmation has it
-        on the new path unknown to the planner; a late reply, the common case, on the old
-        one, even where the new path passes the same point.)"""
-        r = self.robots[key]
-        old = r.old
-        if old is None:
-            return
-        self._drop_old(key)
-        start = old.start_t
-        on_old = last_at(old.states, anchor, tick)
-        if r.asked == (tick, anchor) or (on_old is not None and on_old > start):
-            self.release(key, start)
-            self.commit(key, old, targets=False)
-
-    def _rest_from(self, r: _Robot, anchor: int, tick: int) -> Path | None:
-        """The robot's plan from `tick` on, if that has it at `anchor` then and moving on
-        after (a request from a point ahead on the path it walks), else None."""
-        st = r.states
-        if self._last_at(r, anchor, tick) != tick or st[-1][0] <= tick \
-                or all(a == anchor for t, a in st if t > tick):
-            return None
-        rest = [(tick, anchor)] + [s for s in st if s[0] > tick]
-        return Path(self.world, rest, r.size, r.period)
-
-    def _keep_old(self, key: int, rest: Path) -> None:
-        """Reserve the rest of the robot's previous path (and its end for good) beside the
-        new one until it confirms: its reply may come too late, and then it drives on."""
-        r, res = self.robots[key], self.reserved
-        r.old, r.old_keys, r.old_edges = rest, rest.keys - r.keys, rest.edges - r.edges
-        res.cells |= r.old_keys
-        res.swaps |= r.old_edges
-        res.horizon = max(res.horizon, rest.end + 1)
-        res.park(OLD + key, rest.final_cells, rest.end)
-
-    def _drop_old(self, key: int) -> None:
-        r, res = self.robots[key], self.reserved
-        if r.old_keys or r.old_edges:
-            res.cells -= r.old_keys - r.keys
-            res.swaps -= r.old_edges - r.edges
-            r.old_keys, r.old_edges = frozenset(), frozenset()
-        r.old = None
-        res.unpark(OLD + key)
+    @property
+    def robots(self) -> dict[int, BookedRobot]:
+        """The robots the planner knows, by key (the book's pages)."""
+        return self.book.robots
 
     # --- legs ------------------------------------------------------------------------------
-    def holders(self, key: int, goals: Sequence[int], t0: int | None = None
-                ) -> tuple[int, ...]:
-        """Robots (other than `key`) parked for good on every footprint that reaches some
-        target: while they stay, no leg through that target exists. With `t0` (a robot
-        leaving then that need not stay on its last target), only those parked there by
-        the time it could arrive at the earliest: one coming to stay later leaves it time."""
-        w, res = self.world, self.reserved
-        r = self.robots[key]
-        size = r.size
-        fp = w.footprints(size)
-        parked = {c: robot_of(o) for c, o in res.parked_by.items() if robot_of(o) != key}
-        for g in goals:
-            owner = parked
-            if t0 is not None:
-                soonest = t0 + w.hfield(g, size)[r.states[-1][1]] * r.period
-                owner = {c: o for c, o in parked.items() if res.parked[c] <= soonest}
-            anchors = w.anchors_over((g,), size) if size > 1 else {g}
-            found: set[int] = set()
-            for a in anchors:
-                held = {owner[c] for c in fp[a] if c in owner}
-                if not held:
-                    break
-                found |= held
-            else:
-                if found:
-                    return tuple(sorted(found))
-        return ()
-
-    def _free_from(self, size: int, goal: int) -> int:
-        """The first tick from which some footprint covering `goal` is used by nobody else."""
-        fp = self.world.footprints(size)
-        res = self.reserved
-        best = INF
-        for b in self.world.anchors_over((goal,), size) if size > 1 else {goal}:
-            if any(c in res.parked for c in fp[b]):
-                continue
-            best = min(best, max((res.last.get(c, -1) for c in fp[b]), default=-1) + 1)
-        return best
-
     def plan(self, key: int, goals: Sequence[int], t: int, hold: int = 0,
              node_limit: int | None = None, wait_for_goal: bool = False,
              targets: bool = True, keep: bool = True, ahead_of_stay: bool = False
@@ -463,21 +205,22 @@ class LegPlanner:
         it may stay). With `ahead_of_stay` (and `keep` False) robots that come to stay on a
         goal only after the earliest arrival do not hold it (`holders`)."""
         self.calls += 1
-        r = self.robots[key]
-        w, res = self.world, self.reserved
+        book = self.book
+        r = book.robots[key]
+        w, res = self.world, book.table
         t_end, here = r.states[-1]
         t0 = max(t, t_end)
         goals = tuple(goals)
-        held = self.holders(key, goals, t0 if ahead_of_stay else None)
+        held = book.holders(key, goals, t0 if ahead_of_stay else None)
         if held:
             self.failures += 1
             return Failure(f"target held by robot {held[0]}", held)
         if wait_for_goal and goals:
-            free = self._free_from(r.size, goals[0])
+            free = book.free_from(r.size, goals[0])
             dist = w.hfield(goals[0], r.size)[here]
             if free < INF and dist < INF:
                 t0 = max(t0, free - dist * r.period)
-        res.unpark(key)
+        book.lift(key)
         spec = AgentSpec(key, here, r.size, r.period, goals, t0)
         table = ConstraintTable(w, r.size, [At(key, here, tt) for tt in range(t0 + 1, hold + 1)],
                                 res)
@@ -490,63 +233,17 @@ class LegPlanner:
             path = search(w, spec, table, None, node_limit=limit, stats=self.stats, hold=keep)
         if path is None:
             self.failures += 1
-            res.park(key, w.footprints(r.size)[here], t_end)
+            book.hold(key)
             return Failure("no path within the node limit")
-        self.commit(key, path, targets)
+        book.commit(key, path, targets)
         return path
-
-    def free_between(self, key: int, anchor: int, t0: int, t1: int) -> bool:
-        """Is the robot's footprint at `anchor` used by no other robot at ticks t0..t1?"""
-        res, NC, own = self.reserved, self.world.NC, self.robots[key].keys
-        for c in self.world.footprints(self.robots[key].size)[anchor]:
-            holds = [(res.parked_by[c], res.parked[c])] if c in res.parked_by else []
-            holds += res.under.get(c, [])  # (a hold of its own may lie over another's)
-            if any(robot_of(o) != key and since <= t1 for o, since in holds):
-                return False
-            if res.last.get(c, -1) < t0:
-                continue
-            for t in range(t0, t1 + 1):
-                q = t * NC + c
-                if q in res.cells and (q not in own or any(
-                        q in r.keys for k, r in self.robots.items() if k != key)):
-                    return False
-        return True
-
-    def commit(self, key: int, path: Path, targets: bool = True) -> None:
-        """Reserve `path` (it starts where the robot stands, at or after its last tick) and
-        hold its end cell for good: the wait before it is reserved too. Its arrivals are the
-        robot's targets' unless `targets` is False."""
-        r = self.robots[key]
-        t_end, here = r.states[-1]
-        states = path.states
-        if states[0][0] > t_end:
-            states = [(t_end, here)] + states
-        elif states[0] != (t_end, here):
-            raise ValueError(f"robot {key}: a leg from {states[0]} does not start where it "
-                             f"stands ({t_end}, {here})")
-        seg = Path(self.world, states, r.size, r.period)
-        res = self.reserved
-        res.unpark(key)
-        res.add_path(key, seg, park=True)
-        r.keys |= seg.keys
-        r.edges |= seg.edges
-        t = seg.start_t
-        for cells in seg.occ:
-            for c in cells:
-                by = self._last_by.setdefault(c, {})
-                if by.get(key, -1) < t:
-                    by[key] = t
-            t += 1
-        r.states.extend(states[1:])
-        if targets:
-            r.arrivals.extend(path.arrivals)
 
     def step_aside(self, key: int, t: int, avoid: set[int], roomy: set[int] | None = None,
                    tries: int = 6) -> Path | None:
         """Move a waiting robot to one of the nearest anchors whose footprint covers no cell
         of `avoid` (the targets) nor a parked robot (roomy ones first), leaving at `t`."""
-        r = self.robots[key]
-        w, res = self.world, self.reserved
+        r = self.book.robots[key]
+        w, res = self.world, self.book.table
         _, here = r.states[-1]
         fp = w.footprints(r.size)
         fits = w.fits(r.size)
@@ -568,8 +265,8 @@ class LegPlanner:
         the robot could be there (a leg ends where it may stay for good: it would wait to
         arrive until the last of them had passed, and could ask for its next leg only then),
         open floor preferred when it is at most `ROOMY_DETOUR` cells further."""
-        r = self.robots[key]
-        w, res = self.world, self.reserved
+        r = self.book.robots[key]
+        w, res = self.world, self.book.table
         _, here = r.states[-1]
         fp, fits = w.footprints(r.size), w.fits(r.size)
         if self._roomy is None:
@@ -616,35 +313,18 @@ class LegPlanner:
             return Leg(False, tick=tick, reason=f"footprint {size}x{size} at {tuple(start)} "
                                                 "is not free")
         tick0 = math.ceil(t0 * self.tpu - 1e-9)
-        r = self.robots.get(key)
-        rest = None
-        if r is not None:  # it says where it stands: that replaces the holds of `halt`
-            self._revert(key, a0, tick0)
-            r.asked = None  # and of its previous request
-            self.resume(key)
-        if r is None or r.size != size or r.period != self.tpu // speed:
-            if r is not None:
-                self.release(key, tick0)
-            self.add(key, a0, size, self.tpu // speed, tick0)
-            since = tick0
-        else:
-            rest = self._rest_from(r, a0, tick0)
-            since = self.stand(key, a0, tick0)
+        rest, since = self.book.asks_from(key, a0, tick0, size, self.tpu // speed)
         hold = math.ceil(hold_until * self.tpu - 1e-9)
         goals = [w.flat(tuple(c)) for c in targets]
         out, aside = self._leg(key, goals, tick0, hold)
         # until it leaves, it stands where it said: robots planned through there must re-plan
         leaves = next((t for t, a in out.states if a != a0), INF) if out else INF
-        due = self.first_crossings(key, w.footprints(size)[a0], since, leaves)
+        due = self.book.first_crossings(key, w.footprints(size)[a0], since, leaves)
         if not out:
             if rest is not None:  # (it drives on along it: nothing else was planned)
-                self._keep_old(key, rest)
+                self.book.keep_old(key, rest)
             return Leg(False, tick=tick, reason=out.reason, due=due)
-        r = self.robots[key]
-        r.asked = (tick0, a0)  # until it confirms, it may still stand there
-        self.reserved.park(BODY + key, w.footprints(size)[a0], tick0)
-        if rest is not None:  # (or drive on along the path it asked ahead on)
-            self._keep_old(key, rest)
+        self.book.answered(key, a0, tick0, rest)
         moves = [(t_dep, *w.xy(u), t_arr, *w.xy(v)) for leg in (out, aside) if leg
                  for t_dep, u, t_arr, v in leg.moves()]
         return Leg(True, moves, tick, due=due,  # type: ignore[arg-type]
@@ -655,7 +335,7 @@ class LegPlanner:
         """The leg through `goals` and, when the last one is in the keep-clear zone, the
         siding after it (None if it needs none). With no siding to be had the leg must end
         on its last goal for good, as any leg does."""
-        r = self.robots[key]
+        r = self.book.robots[key]
         if not goals or goals[-1] not in self.keep_clear:
             return self.plan(key, goals, t, hold), None
         before = r.states[-1][0]
@@ -665,10 +345,22 @@ class LegPlanner:
         aside = self.siding(key, out.end)
         if aside is not None:
             return out, aside
-        self.undo(key, before)
+        self.book.undo(key, before)
         return self.plan(key, goals, t, hold), None
+
+    def confirm(self, key: int) -> None:
+        """The robot got its path (`ReservationBook.confirm`)."""
+        self.book.confirm(key)
+
+    def halt(self, key: int, tick: int, slack: int = 0) -> dict[int, int]:
+        """The robot went silent at `tick` (`ReservationBook.halt`): the robots to re-plan."""
+        return self.book.halt(key, tick, slack)
+
+    def resume(self, key: int) -> None:
+        """The robot is heard of again (`ReservationBook.resume`)."""
+        self.book.resume(key)
 
     def etas(self, key: int) -> list[float]:
         """Time units at which the robot's committed path reaches each of its targets so far
         (every leg it was given), the planner's real arrivals rather than an estimate."""
-        return [a / self.tpu for a in self.robots[key].arrivals]
+        return [a / self.tpu for a in self.book.robots[key].arrivals]

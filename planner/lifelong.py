@@ -147,7 +147,7 @@ def lifelong(world: World, specs: list[AgentSpec], first_legs: Callable | None,
     n = len(specs)
     lp = LegPlanner(world, reserved=reserved, node_limit=leg_node_limit)
     for k, s in enumerate(specs):
-        lp.add(k, s.start, s.size, s.period, s.start_t)
+        lp.book.add(k, s.start, s.size, s.period, s.start_t)
     route_len = list(route_len) if route_len is not None else [len(s.goals) for s in specs]
     rel = [list(r) for r in release] if release is not None else [[] for _ in specs]
 
@@ -182,7 +182,7 @@ def lifelong(world: World, specs: list[AgentSpec], first_legs: Callable | None,
         nxt = [0] * n
     else:
         for k, p in enumerate(paths):
-            lp.commit(k, p)
+            lp.book.commit(k, p)
 
     pending: dict[int, int] = {}  # agent -> tick of its next event (lazy heap below)
     events: list[tuple[int, int]] = []
@@ -196,7 +196,7 @@ def lifelong(world: World, specs: list[AgentSpec], first_legs: Callable | None,
     for k, s in enumerate(specs):
         if nxt[k]:
             logs[k, 0] = LegLog(s.id, 0, s.start_t, s.start_t)
-            ready[k] = max(lp.where(k)[0], release_of(k, 0))
+            ready[k] = max(lp.book.where(k)[0], release_of(k, 0))
         if nxt[k] < len(s.goals):
             schedule(ready[k], k)
 
@@ -236,7 +236,7 @@ def lifelong(world: World, specs: list[AgentSpec], first_legs: Callable | None,
         nonlocal sidings
         if evasions[j] >= MAX_EVASIONS:
             return False
-        leg = lp.step_aside(j, max(t, lp.where(j)[0]), avoid, roomy)
+        leg = lp.step_aside(j, max(t, lp.book.where(j)[0]), avoid, roomy)
         if leg is None:
             return False
         evasions[j] += 1
@@ -268,7 +268,7 @@ def lifelong(world: World, specs: list[AgentSpec], first_legs: Callable | None,
         th = pending.get(h, -1) if 0 <= h < n else -1
         if th <= t or nxt[h] >= len(specs[h].goals):
             return False
-        before = lp.where(h)
+        before = lp.book.where(h)
         size, period = specs[h].size, specs[h].period
         dist = world.hfield(specs[h].goals[nxt[h]], size)[before[1]] * period
         th, leg_h = leg_from(h, th, hurry=True)
@@ -277,7 +277,7 @@ def lifelong(world: World, specs: list[AgentSpec], first_legs: Callable | None,
         if leg_h.end - th > dist + max(AHEAD_SLACK * period, dist // 4):
             if relax and pass_through(h, leg_h, th, before):
                 return True
-            lp.undo(h, before[0])
+            lp.book.undo(h, before[0])
             return False
         advance(h, leg_h, th)
         return True
@@ -289,7 +289,7 @@ def lifelong(world: World, specs: list[AgentSpec], first_legs: Callable | None,
         next order was off), and the tick it was planned from."""
         goal, spec = specs[k].goals[nxt[k]], specs[k]
         if just_in_time and not hurry and release_of(k, nxt[k]) > t:
-            way = world.hfield(goal, spec.size)[lp.where(k)[1]] * spec.period
+            way = world.hfield(goal, spec.size)[lp.book.where(k)[1]] * spec.period
             t = max(t, release_of(k, nxt[k]) - way - JIT_MARGIN * spec.period)
         return t, lp.plan(k, (goal,), t, wait_for_goal=True)
 
@@ -308,13 +308,13 @@ def lifelong(world: World, specs: list[AgentSpec], first_legs: Callable | None,
         if leg is not None and leg.end - max(t, since) - dist <= RELAX_AFTER * spec.period:
             return False
         if leg is not None:
-            lp.undo(k, since)
+            lp.book.undo(k, since)
         first = lp.plan(k, (spec.goals[i],), t, keep=False, ahead_of_stay=leg is None)
         t_next = max(first.end, release_of(k, i)) if first else 0
         # until t_next it stands on the target (unchecked by the next search: check it here;
         # reserving a wait over another's path and taking it back would free their cells)
         if first and (leg is None or first.end < leg.end) \
-                and lp.free_between(k, first.final, first.end, t_next):
+                and lp.book.free_between(k, first.final, first.end, t_next):
             second = lp.plan(k, (spec.goals[i + 1],), t_next)
             if not second and second.holders and ahead and plan_ahead(second.holders, t):
                 second = lp.plan(k, (spec.goals[i + 1],), t_next)
@@ -329,9 +329,9 @@ def lifelong(world: World, specs: list[AgentSpec], first_legs: Callable | None,
                         k, second, t_next, (first.end, first.final), depth + 1)):
                     advance(k, second, t_next)  # (unless it passes through its target too)
                 return True
-        lp.undo(k, since)
+        lp.book.undo(k, since)
         if leg is not None:
-            lp.commit(k, leg)
+            lp.book.commit(k, leg)
         return False
 
     while events:
@@ -345,7 +345,7 @@ def lifelong(world: World, specs: list[AgentSpec], first_legs: Callable | None,
                 unfinished.setdefault(j, f"target {nxt[j]}: time limit reached")
             break
         goal = spec.goals[nxt[k]]
-        before = lp.where(k)
+        before = lp.book.where(k)
         t_go, leg = leg_from(k, t)
         if not leg and leg.holders and ahead and plan_ahead(leg.holders, t):
             t_go, leg = leg_from(k, t)  # now it knows when they leave
@@ -396,9 +396,9 @@ def lifelong(world: World, specs: list[AgentSpec], first_legs: Callable | None,
             if moved != k:
                 schedule(t + 1, k)
             elif nxt[k] < len(spec.goals) and k not in pending:
-                schedule(lp.where(k)[0], k)
+                schedule(lp.book.where(k)[0], k)
             continue
         give_up(k, t, f"{where}: no path (its way or target stays held)")
-    full = [lp.track(k) for k in range(n)]
+    full = [lp.book.track(k) for k in range(n)]
     return LifelongResult(full, lp.calls, unfinished, solver, note, nodes, generated, lp.stats,
                           sidings, [logs[key] for key in sorted(logs)])

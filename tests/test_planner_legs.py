@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 
 from gcbha.planner.api import Budget, PlanningError, plan
-from gcbha.planner.legs import BODY, OLD, Failure, LegPlanner
+from gcbha.planner.legs import Failure, LegPlanner
+from gcbha.planner.reservation_book import BODY, OLD
 from gcbha.swarm.service import PlannerService
 from gcbha.swarm.summary import PROTOCOL
 from gcbha.planner.validate import validate
@@ -53,8 +54,8 @@ def test_stop_early_releases_the_rest_and_others_use_it():
     w = lp.world
     assert lp.plan(0, [w.flat((6, 1))], 0)
     # robot 0 stops at (2, 1) at tick 2 instead of going on
-    since = lp.stand(0, w.flat((2, 1)), 4)
-    assert since == 2 and lp.where(0) == (2, w.flat((2, 1)))
+    since = lp.book.stand(0, w.flat((2, 1)), 4)
+    assert since == 2 and lp.book.where(0) == (2, w.flat((2, 1)))
     # the cells it would have crossed are free again: robot 1 reaches (3, 1) ...
     leg = lp.plan(1, [w.flat((3, 1))], 0)
     assert leg
@@ -68,7 +69,7 @@ def test_a_target_under_a_parked_robot_fails_fast_naming_it():
     out = lp.plan(0, [lp.world.flat((4, 1))], 0)
     assert isinstance(out, Failure) and out.holders == (1,)
     assert lp.stats.expanded == 0  # no search was run
-    assert lp.where(0) == (0, lp.world.flat((0, 1)))  # still held where it stands
+    assert lp.book.where(0) == (0, lp.world.flat((0, 1)))  # still held where it stands
 
 
 def test_hold_keeps_the_robot_in_place_until_then():
@@ -106,7 +107,7 @@ def test_service_drops_a_stale_request_and_keeps_the_newer_path():
     assert first.body["ok"]
     stale = dec.decode(asyncio.run(bus.handler(old)))  # delivered late: must not replace it
     assert not stale.body["ok"] and stale.body["reason"] == "stale request"
-    assert lp.where(0)[1] == lp.world.flat((5, 1))
+    assert lp.book.where(0)[1] == lp.world.flat((5, 1))
 
 
 
@@ -266,10 +267,10 @@ def test_leaving_a_start_does_not_free_the_agent_that_arrived_there():
     lp = LegPlanner(corridor(), [agent(0, (2, 1)), agent(1, (0, 1))])
     w = lp.world
     from gcbha.planner.paths import Path
-    lp.commit(1, Path(w, [(0, w.flat((0, 1))), (1, w.flat((1, 1))), (2, w.flat((2, 1)))], 1, 1))
-    lp.commit(0, Path(w, [(0, w.flat((2, 1))), (1, w.flat((3, 1))), (2, w.flat((4, 1)))], 1, 1))
+    lp.book.commit(1, Path(w, [(0, w.flat((0, 1))), (1, w.flat((1, 1))), (2, w.flat((2, 1)))], 1, 1))
+    lp.book.commit(0, Path(w, [(0, w.flat((2, 1))), (1, w.flat((3, 1))), (2, w.flat((4, 1)))], 1, 1))
     assert lp.reserved.parked.get(w.flat((2, 1))) == 2  # agent 1 still holds its end
-    assert lp.holders(0, [w.flat((2, 1))]) == (1,)
+    assert lp.book.holders(0, [w.flat((2, 1))]) == (1,)
 
 
 def test_a_halted_robot_is_held_where_it_stopped_beside_its_plan():
@@ -354,11 +355,11 @@ def test_free_between_sees_paths_and_holds_of_others_even_under_its_own():
     w = lp.world
     x = w.flat((5, 1))
     assert lp.plan(1, [w.flat((2, 1))], 0)  # robot 1 crosses (5, 1) at tick 3, parks at (2, 1)
-    assert lp.free_between(0, x, 4, 9) and not lp.free_between(0, x, 0, 3)
+    assert lp.book.free_between(0, x, 4, 9) and not lp.book.free_between(0, x, 0, 3)
     y = w.flat((2, 1))
-    assert lp.free_between(0, y, 0, 5) and not lp.free_between(0, y, 0, 6)
+    assert lp.book.free_between(0, y, 0, 5) and not lp.book.free_between(0, y, 0, 6)
     lp.reserved.park(0, [y], 1)  # its own hold over robot 1's: robot 1's still counts
-    assert lp.free_between(0, y, 0, 5) and not lp.free_between(0, y, 0, 6)
+    assert lp.book.free_between(0, y, 0, 5) and not lp.book.free_between(0, y, 0, 6)
 
 
 def test_a_leg_ending_on_a_station_goes_on_to_a_siding_and_frees_the_station():
