@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import heapq
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 from .constraints import ConstraintTable
@@ -105,16 +106,147 @@ def advance(world: World, spec: AgentSpec, a: int, label: int) -> int:
 def make_successors(world: World, spec: AgentSpec, table: ConstraintTable, cat: CAT | None):
     """`successors(a, t, label)` yields `(anchor, tick, label, conflicts)` for every legal wait
     or move from boundary state (a, t): footprints free of constraints and reservations at every
-    tick of the move, no forbidden edge or swap, positive constraints met at boundaries."""
-    size, p = spec.size, spec.period
-    fp = world.footprints(size)
-    nbrs = world.neighbours(size)
-    moves = world.moves(size)
+    tick of the move, no forbidden edge or swap, positive constraints met at boundaries. Three
+    forms, each with the checks of its case inlined (it runs once per expansion): a unit agent
+    without reservations, a 1x1 agent of any period, and any footprint."""
+    if spec.size == 1 and spec.period == 1 and table.res is None:
+        return _unit_successors(world, spec, table, cat)
+    if spec.size == 1:
+        return _small_successors(world, spec, table, cat)
+    return _footprint_successors(world, spec, table, cat)
+
+
+def _unit_successors(world: World, spec: AgentSpec, table: ConstraintTable, cat: CAT | None):
+    """A 1x1 agent of period 1 under constraints only (the CBS low level)."""
+    moves = world.moves(1)
+    NC = world.NC
+    edges = table.edges
+    goals = spec.goals
+    goals_n = len(goals)
+    rest_ok = table.rest_ok
+    closed = table.closed
+    cat_cells = cat.cells if cat is not None else None
+    cat_parked = cat.parked if cat is not None else None
+    cat_swaps = cat.swaps if cat is not None and cat.swaps else None
+    cticks = set(table.forbid) | set(table.forbid_rest) | set(table.landmarks)
+    single_goal = goals_n == 1
+    goal0 = goals[0] if goals_n else -1
+    fget = table.forbid.get
+    rest_ticks = set(table.forbid_rest) | set(table.landmarks)
+
+    def unit_successors(a: int, t: int, lab: int):
+        out = []
+        t1 = t + 1
+        base = t1 * NC
+        check = t1 in cticks
+        if check:
+            # rest_ok inlined: the vertex constraints of the tick, once per expansion
+            fb = fget(t1)
+            full = t1 in rest_ticks
+        for b in moves[a]:
+            if check and ((fb is not None and b in fb) or (full and not rest_ok(b, t1))):
+                continue
+            if closed and closed.get(b, INF) <= t1:
+                continue
+            if b != a and edges and (t, a, b) in edges:
+                continue
+            if single_goal:
+                nl = 1 if (lab or b == goal0) else 0
+            else:
+                nl = lab
+                while nl < goals_n and goals[nl] == b:
+                    nl += 1
+            if cat_cells is None:
+                c = 0
+            else:
+                c = 1 if (base + b in cat_cells or cat_parked.get(b, INF) <= t1) else 0
+                if cat_swaps is not None and b != a and (t, a, b) in cat_swaps:
+                    c += 1  # a swap with another agent's move
+            out.append((b, t1, nl, c))
+        return out
+
+    return unit_successors
+
+
+def _small_successors(world: World, spec: AgentSpec, table: ConstraintTable, cat: CAT | None):
+    """A 1x1 agent of any period, with or without reservations: both cells are held while
+    it moves."""
+    p = spec.period
+    moves = world.moves(1)
     NC = world.NC
     edges = table.edges
     res = table.res
     res_swaps = res.swaps if res is not None else None
-    unit = size == 1 and p == 1
+    goals = spec.goals
+    goals_n = len(goals)
+    rest_ok = table.rest_ok
+    landmarks = table.landmarks
+    closed = table.closed
+    cat_cells = cat.cells if cat is not None else None
+    cat_parked = cat.parked if cat is not None else None
+    rest_ticks = set(table.forbid_rest) | set(landmarks)
+    fget = table.forbid.get
+    rcells = res.cells if res is not None else set()
+    rpget = res.parked.get if res is not None else (lambda c, d=None: d)
+
+    def small_successors(a: int, t: int, lab: int):
+        out = []
+        tp = t + p
+        for b in moves[a]:
+            tb = t + 1 if b == a else tp
+            if b != a:
+                if edges and (t, a, b) in edges:
+                    continue
+                if res_swaps and (t, b, a) in res_swaps:
+                    continue
+                bad = False
+                extra = 0
+                for m in range(t + 1, tp):  # both cells held while moving
+                    f = fget(m)
+                    base = m * NC
+                    if (m in landmarks or (f is not None and (a in f or b in f))
+                            or (closed and (closed.get(a, INF) <= m
+                                            or closed.get(b, INF) <= m))
+                            or base + a in rcells or base + b in rcells
+                            or rpget(a, INF) <= m or rpget(b, INF) <= m):
+                        bad = True
+                        break
+                    if cat_cells is not None and (base + a in cat_cells
+                                                  or base + b in cat_cells):
+                        extra += 1
+                if bad:
+                    continue
+            f = fget(tb)
+            if f is not None and b in f:
+                continue
+            if closed and closed.get(b, INF) <= tb:
+                continue
+            if tb * NC + b in rcells or rpget(b, INF) <= tb:
+                continue
+            if tb in rest_ticks and not rest_ok(b, tb):
+                continue
+            nl = lab
+            while nl < goals_n and goals[nl] == b:
+                nl += 1
+            c = 0
+            if cat_cells is not None:
+                c = extra if b != a else 0
+                if tb * NC + b in cat_cells or cat_parked.get(b, INF) <= tb:
+                    c += 1
+            out.append((b, tb, nl, c))
+        return out
+
+    return small_successors
+
+
+def _footprint_successors(world: World, spec: AgentSpec, table: ConstraintTable,
+                          cat: CAT | None):
+    """A k×k agent (k > 1) of any period: every tick of a move checks both footprints."""
+    size, p = spec.size, spec.period
+    fp = world.footprints(size)
+    nbrs = world.neighbours(size)
+    NC = world.NC
+    edges = table.edges
     goals = spec.goals
     goals_n = len(goals)
     rest_ok = table.rest_ok
@@ -123,7 +255,6 @@ def make_successors(world: World, spec: AgentSpec, table: ConstraintTable, cat: 
     landmarks = table.landmarks
     cat_cells = cat.cells if cat is not None else None
     cat_parked = cat.parked if cat is not None else None
-    cat_swaps = cat.swaps if cat is not None and cat.swaps else None
 
     def conflicts(a: int, t: int) -> int:
         if cat_cells is None:
@@ -135,105 +266,6 @@ def make_successors(world: World, spec: AgentSpec, table: ConstraintTable, cat: 
                 n += 1
         return n
 
-    closed = table.closed
-
-    if unit and res is None:
-        cticks = set(table.forbid) | set(table.forbid_rest) | set(landmarks)
-        single_goal = goals_n == 1
-        goal0 = goals[0] if goals_n else -1
-
-        fget = table.forbid.get
-        rest_ticks = set(table.forbid_rest) | set(landmarks)
-
-        def unit_successors(a: int, t: int, lab: int):
-            out = []
-            t1 = t + 1
-            base = t1 * NC
-            check = t1 in cticks
-            if check:
-                # rest_ok inlined: the vertex constraints of the tick, once per expansion
-                fb = fget(t1)
-                full = t1 in rest_ticks
-            for b in moves[a]:
-                if check and ((fb is not None and b in fb) or (full and not rest_ok(b, t1))):
-                    continue
-                if closed and closed.get(b, INF) <= t1:
-                    continue
-                if b != a and edges and (t, a, b) in edges:
-                    continue
-                if single_goal:
-                    nl = 1 if (lab or b == goal0) else 0
-                else:
-                    nl = lab
-                    while nl < goals_n and goals[nl] == b:
-                        nl += 1
-                if cat_cells is None:
-                    c = 0
-                else:
-                    c = 1 if (base + b in cat_cells or cat_parked.get(b, INF) <= t1) else 0
-                    if cat_swaps is not None and b != a and (t, a, b) in cat_swaps:
-                        c += 1  # a swap with another agent's move
-                out.append((b, t1, nl, c))
-            return out
-
-        return unit_successors
-
-    if size == 1:
-        # 1x1 agent of any period, with reservations: the checks inlined
-        rest_ticks = set(table.forbid_rest) | set(landmarks)
-        fget = table.forbid.get
-        rcells = res.cells if res is not None else set()
-        rpget = res.parked.get if res is not None else (lambda c, d=None: d)
-
-        def small_successors(a: int, t: int, lab: int):
-            out = []
-            tp = t + p
-            for b in moves[a]:
-                tb = t + 1 if b == a else tp
-                if b != a:
-                    if edges and (t, a, b) in edges:
-                        continue
-                    if res_swaps and (t, b, a) in res_swaps:
-                        continue
-                    bad = False
-                    extra = 0
-                    for m in range(t + 1, tp):  # both cells held while moving
-                        f = fget(m)
-                        base = m * NC
-                        if (m in landmarks or (f is not None and (a in f or b in f))
-                                or (closed and (closed.get(a, INF) <= m
-                                                or closed.get(b, INF) <= m))
-                                or base + a in rcells or base + b in rcells
-                                or rpget(a, INF) <= m or rpget(b, INF) <= m):
-                            bad = True
-                            break
-                        if cat_cells is not None and (base + a in cat_cells
-                                                      or base + b in cat_cells):
-                            extra += 1
-                    if bad:
-                        continue
-                f = fget(tb)
-                if f is not None and b in f:
-                    continue
-                if closed and closed.get(b, INF) <= tb:
-                    continue
-                if tb * NC + b in rcells or rpget(b, INF) <= tb:
-                    continue
-                if tb in rest_ticks and not rest_ok(b, tb):
-                    continue
-                nl = lab
-                while nl < goals_n and goals[nl] == b:
-                    nl += 1
-                c = 0
-                if cat_cells is not None:
-                    c = extra if b != a else 0
-                    if tb * NC + b in cat_cells or cat_parked.get(b, INF) <= tb:
-                        c += 1
-                out.append((b, tb, nl, c))
-            return out
-
-        return small_successors
-
     def successors(a: int, t: int, lab: int):
         # wait
         t1 = t + 1
@@ -243,27 +275,23 @@ def make_successors(world: World, spec: AgentSpec, table: ConstraintTable, cat: 
         for b in nbrs[a]:
             if (t, a, b) in edges:
                 continue
-            if unit:
-                if res_swaps is not None and (t, b, a) in res_swaps:
-                    continue
-            else:
-                ok = True
-                extra = 0
-                for m in range(t + 1, tp):
-                    if not (occupied_ok(a, m) and occupied_ok(b, m)) or m in landmarks:
-                        ok = False
-                        break
-                    if cat_cells is not None:
-                        extra += max(conflicts(a, m), conflicts(b, m))
-                if not ok:
-                    continue
+            ok = True
+            extra = 0
+            for m in range(t + 1, tp):
+                if not (occupied_ok(a, m) and occupied_ok(b, m)) or m in landmarks:
+                    ok = False
+                    break
+                if cat_cells is not None:
+                    extra += max(conflicts(a, m), conflicts(b, m))
+            if not ok:
+                continue
             if not rest_ok(b, tp):
                 continue
             nl = lab
             while nl < goals_n and reached(b, goals[nl], size):
                 nl += 1
             c = conflicts(b, tp)
-            if not unit and cat_cells is not None:
+            if cat_cells is not None:
                 c += extra
             yield b, tp, nl, c
 
@@ -278,10 +306,53 @@ def search(world: World, spec: AgentSpec, table: ConstraintTable, cat: CAT | Non
     """The best path (w = 1) or a bounded-suboptimal one (w > 1); None if none exists within
     `node_limit` expansions. The path's `lb` is a lower bound on the optimal cost.
     Raises `Timeout` once `deadline` (a time.perf_counter() instant) has passed."""
-    clock = time.perf_counter
-    size, p = spec.size, spec.period
+    frame = _frame(world, spec, table, cat, hold)
+    if frame is None:
+        return None
+    if stats is not None:
+        stats.calls += 1
+    came: dict[int, tuple[int, int, int, int]] = {}  # key -> (parent key, t, a, label)
+    if w <= 1.0:
+        found, expanded = _best_first(frame, came, node_limit,
+                                      INF if cat is None else tie_cap,
+                                      INF if f_limit is None else f_limit, deadline)
+    else:
+        found, expanded = _focal(frame, came, w, node_limit, focal_cap, deadline)
+    if stats is not None:
+        stats.expanded += expanded
+    if found is None:
+        return None
+    key, lb = found
+    return _path(world, spec, came, key, max(lb, lb_floor), frame.lab0)
+
+
+@dataclass
+class _Frame:
+    """One search's fixed parts, which both of its loops read: the start state and its h,
+    the size of the state key (a state's key is `(tick, or horizon + 1 past the horizon) *
+    NC * L1 + anchor * L1 + label`), the goal test, the heuristic and the successors."""
+
+    t0: int
+    a0: int
+    lab0: int
+    hs: int
+    NC: int
+    L1: int
+    horizon: int
+    me: int  # the MinEnd tick (0: none)
+    goals_n: int
+    holdable: Callable[[int, int], bool]
+    hval: Callable[[int, int, int], int]
+    hraw: Callable[[int, int], int]
+    successors: Callable
+
+
+def _frame(world: World, spec: AgentSpec, table: ConstraintTable, cat: CAT | None,
+           hold: bool) -> _Frame | None:
+    """The search's fixed parts, or None when no path can exist: the start is not allowed,
+    every final footprint is taken forever, or no target is reachable."""
+    size = spec.size
     fits = world.fits(size)
-    NC = world.NC
     # with a MinEnd constraint, label n + 1 marks "complete, but settled here before min_end":
     # such a state is no goal, and only moving off clears it (the cost is the settling tick)
     me = table.min_end if hold else 0
@@ -296,12 +367,6 @@ def search(world: World, spec: AgentSpec, table: ConstraintTable, cat: CAT | Non
     horizon = table.horizon
     if cat is not None and cat.horizon > horizon:
         horizon = cat.horizon
-    landmarks = sorted(table.landmarks.items())
-    lm_fields = [(tl, al, world.afield(al, size) if al >= 0 else None) for tl, al in landmarks]
-    last_goal_ = spec.goals[-1] if spec.goals else -1
-    ends_at = {al: al >= 0 and (last_goal_ < 0 or world.reached(al, last_goal_, size))
-               for _, al in landmarks}
-    goals_n = len(spec.goals)
     last_goal = spec.goals[-1] if spec.goals else -1
     reached = world.reached
 
@@ -310,8 +375,26 @@ def search(world: World, spec: AgentSpec, table: ConstraintTable, cat: CAT | Non
             return last_goal < 0 or reached(a, last_goal, size)
         return (last_goal < 0 or reached(a, last_goal, size)) and table.holdable(a, t)
 
+    hold_from = _hold_from(world, spec, table, hold, me)
+    if hold_from is None:
+        return None
+    hval, hraw = _heuristic(world, spec, table, h, hold_from)
+    successors = make_successors(world, spec, table, cat)
+    hs = hval(a0, lab0, t0)
+    if hs >= INF:
+        return None
+    return _Frame(t0, a0, lab0, hs, world.NC, L1, horizon, me, len(spec.goals), holdable,
+                  hval, hraw, successors)
+
+
+def _hold_from(world: World, spec: AgentSpec, table: ConstraintTable, hold: bool,
+               me: int) -> int | None:
+    """The first tick from which some final anchor can be held (the end tick is at least
+    that), or None when every final footprint is taken forever. Without `hold` (a travel
+    time) it bounds nothing; `me` (MinEnd) bounds it from below."""
     res = table.res
-    # the end tick is at least the first tick from which some final anchor can be held
+    p = spec.period
+    size = spec.size
     hold_from = INF
     if spec.goals:
         fits_k = world.fits(size)
@@ -338,7 +421,36 @@ def search(world: World, spec: AgentSpec, table: ConstraintTable, cat: CAT | Non
         hold_from = 0
     if me > hold_from:
         hold_from = me
-    f_cap = INF if f_limit is None else f_limit
+    return hold_from
+
+
+def _heuristic(world: World, spec: AgentSpec, table: ConstraintTable, h: Heuristic,
+               hold_from: int):
+    """`(hval(a, label, t), hraw(a, label))`: f's h (raised to the ticks left until the end
+    can be held and until each positive constraint, INF where one cannot be met), and the
+    plain distance that breaks ties."""
+    size, p = spec.size, spec.period
+    landmarks = sorted(table.landmarks.items())
+    lm_fields = [(tl, al, world.afield(al, size) if al >= 0 else None) for tl, al in landmarks]
+    last_goal_ = spec.goals[-1] if spec.goals else -1
+    ends_at = {al: al >= 0 and (last_goal_ < 0 or world.reached(al, last_goal_, size))
+               for _, al in landmarks}
+    if not lm_fields and len(spec.goals) == 1:
+        # one target, no positive constraints: h is the distance field itself (the hot case)
+        fld0 = h.fields[0]
+
+        def hval_one(a: int, lab: int, t: int) -> int:
+            d = fld0[a]
+            if d >= INF:
+                return INF
+            d *= p
+            r = hold_from - t
+            return r if r > d else d
+
+        def hraw(a: int, lab: int) -> int:
+            return fld0[a] * p
+
+        return hval_one, hraw
 
     def hval(a: int, lab: int, t: int) -> int:
         hv = h(a, lab)
@@ -358,124 +470,119 @@ def search(world: World, spec: AgentSpec, table: ConstraintTable, cat: CAT | Non
                 break
         return hv
 
-    hraw = h
-    if not lm_fields and len(spec.goals) == 1:
-        # one target, no positive constraints: h is the distance field itself (the hot case)
-        fld0 = h.fields[0]
+    return hval, h
 
-        def hval(a: int, lab: int, t: int) -> int:  # noqa: F811
-            d = fld0[a]
-            if d >= INF:
-                return INF
-            d *= p
-            r = hold_from - t
-            return r if r > d else d
 
-        def hraw(a: int, lab: int) -> int:
-            return fld0[a] * p
+def _path(world: World, spec: AgentSpec, came: dict[int, tuple[int, int, int, int]],
+          key: int, lb: int, lab0: int) -> Path:
+    """The path to state `key`, walked back through `came`, with its targets' arrivals."""
+    states = []
+    labels = []
+    k = key
+    while k != -1:
+        pk, t, a, lab = came[k]
+        states.append((t, a))
+        labels.append(lab)
+        k = pk
+    states.reverse()
+    labels.reverse()
+    arrivals = []
+    prev = 0
+    for (t, _), lab in zip(states, labels):
+        while prev < lab:
+            arrivals.append(t)
+            prev += 1
+    if lab0 > 0:
+        arrivals = [spec.start_t] * lab0 + arrivals[lab0:]
+    return Path(world, states, spec.size, spec.period, tuple(arrivals), lb=lb)
 
-    successors = make_successors(world, spec, table, cat)
 
-    hs = hval(a0, lab0, t0)
-    if hs >= INF:
-        return None
-    seq = 0
-    start_key = (t0 if t0 <= horizon else horizon + 1) * NC * L1 + a0 * L1 + lab0
-    came: dict[int, tuple[int, int, int, int]] = {}  # key -> (parent key, t, a, label)
+# The two loops below run once per expansion and per successor: every name they use is a
+# local of the loop's function (bound from the frame once), and the state key is computed
+# inline, so that no call is added per node.
+def _best_first(frame: _Frame, came: dict, node_limit: int, tie_cap: int | float,
+                f_cap: int | float, deadline: float | None
+                ) -> tuple[tuple[int, int] | None, int]:
+    """The optimal search (w = 1): `((goal key, f), expansions)`, or `(None, expansions)`.
+    Ties: fewer conflicts, then nearer the target, then later. When one f level floods
+    (more than `tie_cap` expansions on it), the rest of that level goes nearest-first
+    instead: the order within a level never changes which f is found, only which path."""
+    clock = time.perf_counter
+    t0, a0, lab0, hs = frame.t0, frame.a0, frame.lab0, frame.hs
+    NC, L1, horizon, me, goals_n = frame.NC, frame.L1, frame.horizon, frame.me, frame.goals_n
+    holdable, hval, hraw, successors = frame.holdable, frame.hval, frame.hraw, frame.successors
     closed: set[int] = set()
     expanded = 0
-    if stats is not None:
-        stats.calls += 1
-
-    def finish(key: int, lb: int) -> Path:
-        states = []
-        labels = []
-        k = key
-        while k != -1:
-            pk, t, a, lab = came[k]
-            states.append((t, a))
-            labels.append(lab)
-            k = pk
-        states.reverse()
-        labels.reverse()
-        arrivals = []
-        prev = 0
-        for (t, _), lab in zip(states, labels):
-            while prev < lab:
-                arrivals.append(t)
-                prev += 1
-        if lab0 > 0:
-            arrivals = [t0] * lab0 + arrivals[lab0:]
-        if stats is not None:
-            stats.expanded += expanded
-        return Path(world, states, size, p, tuple(arrivals), lb=max(lb, lb_floor))
-
-    if w <= 1.0:
-        # ties: fewer conflicts, then nearer the target, then later. When one f level floods
-        # (more than `tie_cap` expansions on it), the rest of that level goes nearest-first
-        # instead: the order within a level never changes which f is found, only which path
-        conflict_first = True
-        if cat is None:
-            tie_cap = INF  # no conflicts to break ties by: one order throughout
-        level_f, level_n = t0 + hs, 0
-        openh = [(t0 + hs, 0, hs, -t0, seq, t0, a0, lab0, -1)]
-        while openh:
-            f = openh[0][0]
-            if f > level_f:
-                level_f, level_n = f, 0
-                if not conflict_first:
-                    conflict_first = True
-                    openh = [(e[0], e[3], e[1], e[2]) + e[4:] for e in openh]
-                    heapq.heapify(openh)
-            elif conflict_first and level_n > tie_cap:
-                conflict_first = False
-                openh = [(e[0], e[2], e[3], e[1]) + e[4:] for e in openh]
+    seq = 0
+    conflict_first = True
+    level_f, level_n = t0 + hs, 0
+    openh = [(t0 + hs, 0, hs, -t0, seq, t0, a0, lab0, -1)]
+    while openh:
+        f = openh[0][0]
+        if f > level_f:
+            level_f, level_n = f, 0
+            if not conflict_first:
+                conflict_first = True
+                openh = [(e[0], e[3], e[1], e[2]) + e[4:] for e in openh]
                 heapq.heapify(openh)
-            f, k1, _, k3, _, t, a, lab, pk = heapq.heappop(openh)
-            kt = t if t <= horizon else horizon + 1
-            key = kt * NC * L1 + a * L1 + lab
-            if key in closed:
+        elif conflict_first and level_n > tie_cap:
+            conflict_first = False
+            openh = [(e[0], e[2], e[3], e[1]) + e[4:] for e in openh]
+            heapq.heapify(openh)
+        f, k1, _, k3, _, t, a, lab, pk = heapq.heappop(openh)
+        kt = t if t <= horizon else horizon + 1
+        key = kt * NC * L1 + a * L1 + lab
+        if key in closed:
+            continue
+        closed.add(key)
+        came[key] = (pk, t, a, lab)
+        if lab == goals_n and holdable(a, t):
+            return (key, f), expanded
+        expanded += 1
+        level_n += 1
+        if expanded > node_limit:
+            break
+        if deadline is not None and not expanded & 255 and clock() > deadline:
+            raise Timeout
+        conf = k1 if conflict_first else k3
+        for b, tb, nl, c in successors(a, t, lab):
+            if me and nl >= goals_n:
+                nl = goals_n + 1 if b == a and (lab > goals_n or t < me) else goals_n
+            kb = (tb if tb <= horizon else horizon + 1) * NC * L1 + b * L1 + nl
+            if kb in closed:
                 continue
-            closed.add(key)
-            came[key] = (pk, t, a, lab)
-            if lab == goals_n and holdable(a, t):
-                return finish(key, f)
-            expanded += 1
-            level_n += 1
-            if expanded > node_limit:
-                break
-            if deadline is not None and not expanded & 255 and clock() > deadline:
-                raise Timeout
-            conf = k1 if conflict_first else k3
-            for b, tb, nl, c in successors(a, t, lab):
-                if me and nl >= goals_n:
-                    nl = goals_n + 1 if b == a and (lab > goals_n or t < me) else goals_n
-                kb = (tb if tb <= horizon else horizon + 1) * NC * L1 + b * L1 + nl
-                if kb in closed:
-                    continue
-                hb = hval(b, nl, tb)
-                if hb >= INF or tb + hb > f_cap:
-                    continue
-                seq += 1
-                if conflict_first:
-                    heapq.heappush(openh, (tb + hb, conf + c, hraw(b, nl), -tb, seq, tb,
-                                           b, nl, key))
-                else:
-                    heapq.heappush(openh, (tb + hb, hraw(b, nl), -tb, conf + c, seq, tb,
-                                           b, nl, key))
-        if stats is not None:
-            stats.expanded += expanded
-        return None
+            hb = hval(b, nl, tb)
+            if hb >= INF or tb + hb > f_cap:
+                continue
+            seq += 1
+            if conflict_first:
+                heapq.heappush(openh, (tb + hb, conf + c, hraw(b, nl), -tb, seq, tb,
+                                       b, nl, key))
+            else:
+                heapq.heappush(openh, (tb + hb, hraw(b, nl), -tb, conf + c, seq, tb,
+                                       b, nl, key))
+    return None, expanded
 
-    # focal search: OPEN by f (for the bound), FOCAL = {f <= w * f_min} by conflicts
+
+def _focal(frame: _Frame, came: dict, w: float, node_limit: int, focal_cap: int | float,
+           deadline: float | None) -> tuple[tuple[int, int] | None, int]:
+    """The focal search (w > 1): OPEN by f (for the bound), FOCAL = {f <= w * f_min} by
+    conflicts; `((goal key, lower bound), expansions)`, or `(None, expansions)`.
+    FOCAL ties: nearer the target, then later (as in the optimal search): a settling tick
+    far ahead (MinEnd) makes f equal over a whole region. A region without conflicts that
+    cannot reach the goal is flooded up to w * f_min before any state with a conflict is
+    taken: past `focal_cap` expansions FOCAL becomes OPEN ordered by f, then conflicts (the
+    optimal search's order)."""
+    clock = time.perf_counter
+    t0, a0, lab0, hs = frame.t0, frame.a0, frame.lab0, frame.hs
+    NC, L1, horizon, me, goals_n = frame.NC, frame.L1, frame.horizon, frame.me, frame.goals_n
+    holdable, hval, hraw, successors = frame.holdable, frame.hval, frame.hraw, frame.successors
+    closed: set[int] = set()
+    expanded = 0
+    seq = 0
     openf: list = []
     pending: list = []
     focal: list = []
-    # FOCAL ties: nearer the target, then later (as in the optimal search above): a settling
-    # tick far ahead (MinEnd) makes f equal over a whole region, which went unordered before
-    # A region without conflicts that cannot reach the goal is flooded up to w * f_min before
-    # any state with a conflict is taken: past `focal_cap` expansions FOCAL becomes OPEN
-    # ordered by f, then conflicts (the optimal search's order)
     blind = False
     entry = (t0 + hs, 0, t0, a0, lab0, -1, hraw(a0, lab0))
     heapq.heappush(openf, (entry[0], seq, entry))
@@ -511,7 +618,7 @@ def search(world: World, spec: AgentSpec, table: ConstraintTable, cat: CAT | Non
         closed.add(key)
         came[key] = (pk, t, a, lab)
         if lab == goals_n and holdable(a, t):
-            return finish(key, min(f_min, f))
+            return (key, min(f_min, f)), expanded
         expanded += 1
         if expanded > node_limit:
             break
@@ -541,6 +648,4 @@ def search(world: World, spec: AgentSpec, table: ConstraintTable, cat: CAT | Non
                 heapq.heappush(focal, (ne[1], ne[0], ne[6], -tb, seq, ne))
             else:
                 heapq.heappush(pending, (ne[0], seq, ne))
-    if stats is not None:
-        stats.expanded += expanded
-    return None
+    return None, expanded
