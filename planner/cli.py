@@ -35,7 +35,6 @@ from rich.markup import escape
 from gcbha import flags
 
 TARGETS_FORMAT = "gcbha.targets/1"
-ALLOCATION_FORMAT = "gcbha.allocation/1"
 
 
 class InputError(ValueError):
@@ -140,7 +139,7 @@ def read_allocation_targets(path: str, instance=None, instance_source: str = "th
                             ) -> dict[int, list[tuple[int, int]]]:
     """Each agent's route stops; the file is checked by the allocation loader (with `instance`:
     made for it, and naming only its agents and tasks)."""
-    from gcbha.agents.allocation import load_allocation_dict
+    from gcbha.scenarios.allocfile import load_allocation_dict
     from gcbha.scenarios.jsonio import InputFileError
     try:
         doc = load_allocation_dict(path, instance, instance_source)
