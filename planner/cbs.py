@@ -671,94 +671,36 @@ class CBS:
         box["lb"] = max(box["lb"], root.lb)
         opt = self.opt
         w = opt.w
-        seq = 0
-        open_lb: list = []  # (f, nconf, -seq or seq, node)
-        pending: list = []  # (cost, seq, node), not yet in focal
-        focal: list = []  # (nconf, -seq or cost, seq, node)
-        closed: set[int] = set()
-
-        def push(nd: Node) -> None:
-            nonlocal seq
-            seq += 1
-            heapq.heappush(open_lb, (nd.f, nd.nconf, -seq if opt.lifo else seq, nd))
-            if w > 1.0:
-                if nd.cost <= w * box["lb"]:
-                    heapq.heappush(focal, (nd.nconf, -seq if opt.focal_lifo else nd.cost, seq,
-                                           nd))
-                else:
-                    heapq.heappush(pending, (nd.cost, seq, nd))
-
-        def settle_top() -> None:
-            """Focal mode: make OPEN's head an expandable node with its WDG computed, so its f
-            is the tightest bound known (the bound rises as the search goes)."""
-            while open_lb:
-                f, _, _, nd = open_lb[0]
-                if nd.id in closed:
-                    heapq.heappop(open_lb)
-                    continue
-                if (opt.wdg or opt.cg) and not nd.h_done and nd.conflicts:
-                    nd.h_done = True
-                    hv = self.heuristic(nd)
-                    if nd.lb + hv > f:
-                        nd.h = hv
-                        heapq.heapreplace(open_lb, (nd.f, nd.nconf, open_lb[0][2], nd))
-                        continue
-                break
-
-        def raise_lb(v: int) -> None:
-            if v > box["lb"]:
-                box["lb"] = v
-
-        push(root)
+        fr = _Frontier(self, box)
+        fr.push(root)
         expanded = 0
         seed = self._seed
         if seed is not None:
             # the root's bound with its WDG, then the seed if it is within w of it
-            settle_top()
-            raise_lb(open_lb[0][0])
+            fr.settle_top()
+            fr.raise_lb(fr.open_lb[0][0])
             if seed[1] <= w * box["lb"]:
                 return Result(seed[0], "bounded", seed[1], box["lb"], root_cost, 0,
                               self.generated, self.ll, reason="prioritized seed")
-        while open_lb:
+        while fr.open_lb:
             if opt.deadline is not None and time.perf_counter() > opt.deadline:
                 raise Timeout
             if opt.node_limit is not None and expanded >= opt.node_limit:
                 if w > 1.0:
-                    settle_top()
-                    if open_lb:
-                        raise_lb(open_lb[0][0])
+                    fr.settle_top()
+                    if fr.open_lb:
+                        fr.raise_lb(fr.open_lb[0][0])
                 return Result(None, "node-limit", None, box["lb"], root_cost, expanded,
                               self.generated, self.ll)
             if w <= 1.0:
-                f, _, _, node = heapq.heappop(open_lb)
-                if node.id in closed:
+                node = fr.pop_best()
+                if node is None:
                     continue
-                if (opt.wdg or opt.cg) and not node.h_done and node.conflicts:
-                    node.h_done = True
-                    hv = self.heuristic(node)
-                    if hv >= INF:
-                        closed.add(node.id)
-                        continue  # some pair has no joint solution under these constraints
-                    if node.lb + hv > f:
-                        node.h = hv
-                        push(node)
-                        continue
-                raise_lb(f)
             else:
-                settle_top()
-                if not open_lb:
+                node = fr.pop_focal()
+                if node is None:
                     break
-                raise_lb(open_lb[0][0])
-                thr = w * box["lb"]
-                while pending and pending[0][0] <= thr:
-                    e = heapq.heappop(pending)
-                    if e[-1].id not in closed:
-                        heapq.heappush(focal, (e[-1].nconf, -e[1] if opt.focal_lifo else e[-1].cost,
-                                               e[1], e[-1]))
-                while focal and focal[0][-1].id in closed:
-                    heapq.heappop(focal)
-                node = heapq.heappop(focal)[-1] if focal else open_lb[0][-1]
-            closed.add(node.id)
+            fr.closed.add(node.id)
             if node.nconf == 0:
                 status = "optimal" if w <= 1.0 else "bounded"
                 lb = node.cost if w <= 1.0 else min(box["lb"], node.cost)
@@ -766,35 +708,125 @@ class CBS:
                               self.generated, self.ll)
             expanded += 1
             box["expanded"] = expanded
-            con = self.choose(node)
-            kids = []
-            adopted = False
-            for add in self.branches(node, con):
-                ch = self.child(node, add)
-                if ch is None:
-                    continue
-                if (opt.bypass and ch.nconf < node.nconf
-                        and (ch.cost == node.cost if w <= 1.0 else ch.cost <= w * box["lb"])
-                        and (opt.bypass_all or con.kind not in ("rect", "corridor", "target"))):
-                    # bypass: keep the parent's constraints (and bound), take the child's
-                    # better paths
-                    node.paths = ch.paths
-                    node.cost = ch.cost
-                    node.conflicts = ch.conflicts
-                    node.nconf = ch.nconf
-                    node.picked = None
-                    node.h_done = False
-                    closed.discard(node.id)
-                    push(node)
-                    adopted = True
-                    break
-                kids.append(ch)
-            if adopted:
-                continue
-            for ch in kids:
-                push(ch)
+            self._expand(node, fr)
         return Result(None, "infeasible", None, box["lb"], root_cost, expanded, self.generated,
                       self.ll, reason="every branch ran out of paths")
+
+    def _expand(self, node: Node, fr: _Frontier) -> None:
+        """Split `node` on its chosen conflict and open its children, or, when a child has
+        fewer conflicts at the same cost (within w of the bound in focal mode), bypass: keep
+        the parent's constraints (and bound), take the child's better paths."""
+        opt, w = self.opt, self.opt.w
+        con = self.choose(node)
+        kids = []
+        for add in self.branches(node, con):
+            ch = self.child(node, add)
+            if ch is None:
+                continue
+            if (opt.bypass and ch.nconf < node.nconf
+                    and (ch.cost == node.cost if w <= 1.0 else ch.cost <= w * fr.box["lb"])
+                    and (opt.bypass_all or con.kind not in ("rect", "corridor", "target"))):
+                node.paths = ch.paths
+                node.cost = ch.cost
+                node.conflicts = ch.conflicts
+                node.nconf = ch.nconf
+                node.picked = None
+                node.h_done = False
+                fr.closed.discard(node.id)
+                fr.push(node)
+                return
+            kids.append(ch)
+        for ch in kids:
+            fr.push(ch)
+
+
+class _Frontier:
+    """The high level's open nodes: OPEN by lb + h (its head gives the bound) and, in focal
+    mode, FOCAL (cost <= w * bound, fewest conflicts first) with `pending` the nodes above the
+    bound so far; `closed` the nodes expanded. The bound itself is `box["lb"]`."""
+
+    def __init__(self, cbs: CBS, box: dict) -> None:
+        self.cbs = cbs
+        self.opt = cbs.opt
+        self.w = cbs.opt.w
+        self.box = box
+        self.seq = 0
+        self.open_lb: list = []  # (f, nconf, -seq or seq, node)
+        self.pending: list = []  # (cost, seq, node), not yet in focal
+        self.focal: list = []  # (nconf, -seq or cost, seq, node)
+        self.closed: set[int] = set()
+
+    def push(self, nd: Node) -> None:
+        opt, w = self.opt, self.w
+        self.seq += 1
+        seq = self.seq
+        heapq.heappush(self.open_lb, (nd.f, nd.nconf, -seq if opt.lifo else seq, nd))
+        if w > 1.0:
+            if nd.cost <= w * self.box["lb"]:
+                heapq.heappush(self.focal, (nd.nconf, -seq if opt.focal_lifo else nd.cost, seq,
+                                            nd))
+            else:
+                heapq.heappush(self.pending, (nd.cost, seq, nd))
+
+    def raise_lb(self, v: int) -> None:
+        if v > self.box["lb"]:
+            self.box["lb"] = v
+
+    def settle_top(self) -> None:
+        """Focal mode: make OPEN's head an expandable node with its WDG computed, so its f
+        is the tightest bound known (the bound rises as the search goes)."""
+        opt, open_lb = self.opt, self.open_lb
+        while open_lb:
+            f, _, _, nd = open_lb[0]
+            if nd.id in self.closed:
+                heapq.heappop(open_lb)
+                continue
+            if (opt.wdg or opt.cg) and not nd.h_done and nd.conflicts:
+                nd.h_done = True
+                hv = self.cbs.heuristic(nd)
+                if nd.lb + hv > f:
+                    nd.h = hv
+                    heapq.heapreplace(open_lb, (nd.f, nd.nconf, open_lb[0][2], nd))
+                    continue
+            break
+
+    def pop_best(self) -> Node | None:
+        """Best-first: OPEN's head to expand, its WDG computed first (a node whose bound
+        rises goes back, one without a joint solution is closed): None for either."""
+        opt = self.opt
+        f, _, _, node = heapq.heappop(self.open_lb)
+        if node.id in self.closed:
+            return None
+        if (opt.wdg or opt.cg) and not node.h_done and node.conflicts:
+            node.h_done = True
+            hv = self.cbs.heuristic(node)
+            if hv >= INF:
+                self.closed.add(node.id)
+                return None  # some pair has no joint solution under these constraints
+            if node.lb + hv > f:
+                node.h = hv
+                self.push(node)
+                return None
+        self.raise_lb(f)
+        return node
+
+    def pop_focal(self) -> Node | None:
+        """Focal: raise the bound to OPEN's head, move what is now within w of it to FOCAL,
+        and take FOCAL's head (OPEN's if FOCAL is empty); None when nothing is open."""
+        opt, focal, pending = self.opt, self.focal, self.pending
+        self.settle_top()
+        if not self.open_lb:
+            return None
+        self.raise_lb(self.open_lb[0][0])
+        thr = self.w * self.box["lb"]
+        while pending and pending[0][0] <= thr:
+            e = heapq.heappop(pending)
+            if e[-1].id not in self.closed:
+                heapq.heappush(focal, (e[-1].nconf, -e[1] if opt.focal_lifo else e[-1].cost,
+                                       e[1], e[-1]))
+        while focal and focal[0][-1].id in self.closed:
+            heapq.heappop(focal)
+        return heapq.heappop(focal)[-1] if focal else self.open_lb[0][-1]
 
 
 def solve(world: World, specs: list[AgentSpec], reserved: Reservations | None = None,
