@@ -9,5 +9,6 @@ gcbha.swarm.service, both drive it); `validate.validate` checks any plan;
 Modules, one job each: world (flat grid tables), paths (a path and its occupancy), constraints,
 astar (low level), mdd, conflicts, rectangle and corridor (symmetry reasoning), cbs (high
 level), prioritized, reservation_book (what each robot of a fleet holds, and when), legs
-(legs searched against it and booked there), lifelong (the event loop over legs), validate, plan (result data), planfile, api, cli, distance.
+(legs searched against it and booked there), lifelong (the event loop over legs), validate,
+plan (result data), planfile, api, cli, distance.
 """
