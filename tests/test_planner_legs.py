@@ -267,8 +267,10 @@ def test_leaving_a_start_does_not_free_the_agent_that_arrived_there():
     lp = LegPlanner(corridor(), [agent(0, (2, 1)), agent(1, (0, 1))])
     w = lp.world
     from gcbha.planner.paths import Path
-    lp.book.commit(1, Path(w, [(0, w.flat((0, 1))), (1, w.flat((1, 1))), (2, w.flat((2, 1)))], 1, 1))
-    lp.book.commit(0, Path(w, [(0, w.flat((2, 1))), (1, w.flat((3, 1))), (2, w.flat((4, 1)))], 1, 1))
+    lp.book.commit(1, Path(w, [(0, w.flat((0, 1))), (1, w.flat((1, 1))), (2, w.flat((2, 1)))],
+                           1, 1))
+    lp.book.commit(0, Path(w, [(0, w.flat((2, 1))), (1, w.flat((3, 1))), (2, w.flat((4, 1)))],
+                           1, 1))
     assert lp.reserved.parked.get(w.flat((2, 1))) == 2  # agent 1 still holds its end
     assert lp.book.holders(0, [w.flat((2, 1))]) == (1,)
 
