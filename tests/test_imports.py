@@ -30,7 +30,7 @@ ALLOWED = {
              "flags"},
 }
 # edges against the rule that are known and being removed: (module, package it imports)
-KNOWN_EXCEPTIONS = {("gcbha.planner.cli", "agents")}
+KNOWN_EXCEPTIONS: set[tuple[str, str]] = set()
 
 
 def module_files() -> dict[str, Path]:
