@@ -13,8 +13,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO
 
-from .forkserver import ForkServer, Forked
-from .options import ZenohOptions
+from .forkclient import ForkServer, Forked
+from .options import ZenohMode, ZenohOptions
 from .process import ProcessConfig, process_argv
 
 log = logging.getLogger(__name__)
@@ -47,15 +47,15 @@ def auto_agents_per_process(robots: int, cores: int | None = None) -> int:
     return 1 if robots <= limit else -(-robots // limit)
 
 
-def zenoh_mode(mode: str, processes: int, cores: int | None = None) -> str:
+def zenoh_mode(mode: ZenohMode, processes: int, cores: int | None = None) -> ZenohMode:
     """`auto`: a peer mesh (it survives a router restart) while there are at most
     `PEERS_PER_CORE` processes per core, clients through the router beyond: a mesh's links
     grow with the square of its processes, and a large one on a saturated machine does not
     reach consensus where as many clients do (`bench/zenoh_swarm.py`)."""
-    if mode != "auto":
-        return mode
+    if mode != ZenohMode.AUTO:
+        return ZenohMode(mode)
     cores = usable_cores() if cores is None else max(1, cores)
-    return "peer" if processes <= PEERS_PER_CORE * cores else "client"
+    return ZenohMode.PEER if processes <= PEERS_PER_CORE * cores else ZenohMode.CLIENT
 
 
 @dataclass
