@@ -13,6 +13,7 @@ from gcbha.scenarios.model import Agent, Task
 
 from .allocators.auction import SERVE_BONUS
 from .core import AuctionCore
+from .options import Algorithm, Trips
 from .pieces import (HANDED_ID_BASE, group_id, handed_id, handed_item, handed_piece,
                      pieces)
 from .score import Scorer, Stop
@@ -56,9 +57,9 @@ class Items:
         real = pieces(fresh, self.roster, self.config.capacity)
         for t in real:
             self.tasks[t.id] = t
-        if self.config.serve_all and self.config.trips == "multi":
+        if self.config.serve_all and self.config.trips == Trips.MULTI:
             self.core.bonus = SERVE_BONUS * max(t.value for t in self.tasks.values())
-        if self.config.algorithm != "gcbha":
+        if self.config.algorithm != Algorithm.GCBHA:
             items = real
         elif self.config.online:  # (one group per release: what every robot hears alike)
             items = [i for _, batch in groupby(sorted(real, key=release), key=release)
@@ -76,7 +77,7 @@ class Items:
             return self.groupings[key]
         items = group(real, self.config.request_group, self.distance, None,
                       group_id=group_id).groups
-        if self.config.trips == "multi":
+        if self.config.trips == Trips.MULTI:
             items = [i for g in items for i in self._carriable(g)]
         if self.groupings is not None:
             self.groupings[key] = items

@@ -11,6 +11,7 @@ from enum import StrEnum
 import numpy as np
 
 from .core import ConsensusState
+from .options import Relay
 from .swarm_config import LOSS_TO_RELAY, SwarmConfig
 
 
@@ -105,7 +106,7 @@ class Liveness:
     def relaying(self) -> bool:
         """Whether a view changed by adoption alone is sent at once (see `SwarmConfig.relay`)."""
         relay = self.config.relay
-        return relay == "on" or (relay == "auto" and self.loss() > LOSS_TO_RELAY)
+        return relay == Relay.ON or (relay == Relay.AUTO and self.loss() > LOSS_TO_RELAY)
 
     def gossip(self, stamps: np.ndarray, now: float) -> None:
         """Second-hand evidence of life: a peer's stamp for `m` is when it, or someone it

@@ -24,7 +24,8 @@ from .member_effects import Commit, Received, Speak, Step
 from .protocol import STAMP, message_state, state_body
 from .score import Scorer, Stop
 from .settling import Settling
-from .swarm_config import RELAY_MODES, SETTLE_MODES, SwarmConfig
+from .options import Settle, Trips
+from .swarm_config import SwarmConfig
 from .table import NONE
 from .tasks import timed, unpack_and_sort
 
@@ -66,10 +67,6 @@ class SwarmMember:
 
     def __post_init__(self) -> None:
         c = self.config
-        if c.relay not in RELAY_MODES:
-            raise ValueError(f"relay: {c.relay!r} is not one of {', '.join(RELAY_MODES)}")
-        if c.settle not in SETTLE_MODES:
-            raise ValueError(f"settle: {c.settle!r} is not one of {', '.join(SETTLE_MODES)}")
         if self.home is None:
             self.home = self.agent.pos
         if self.home != self.agent.pos:
@@ -290,7 +287,7 @@ class SwarmMember:
     def trip_done(self, pos: tuple[int, int], now: float) -> None:
         """Back to bidding from where and when the last delivery happened."""
         self._flush()
-        if self.config.trips == "multi":  # it bid on while it drove: keep what still fits
+        if self.config.trips == Trips.MULTI:  # it bid on while it drove: keep what still fits
             self.status = BIDDING
             self.expect(Stop(pos, now), now)
             self._changed(now)
@@ -359,7 +356,7 @@ class SwarmMember:
             self.declare_dead(member, inc, now)
         give_up = self.doubles.give_ups(self.delivered)
         rebuild, self._rebuild = self._rebuild, False
-        if self.status == BIDDING or self.config.trips == "multi":
+        if self.status == BIDDING or self.config.trips == Trips.MULTI:
             if self.items.drop_expired(now, self.id):
                 self._changed(now)
                 self._rebuild = rebuild = True
@@ -391,16 +388,16 @@ class SwarmMember:
         if send:
             self._dirty = self._to_relay = False
             self._last_sent = now
-        wake_by = now + period
+        step_in = period
         if self._to_relay:  # (wake when the relay is due)
-            wake_by = min(wake_by, self._last_sent + cfg.relay_gap)
-        return Speak(send, wake_by)
+            step_in = min(step_in, self._last_sent + cfg.relay_gap - now)
+        return Speak(send, step_in)
 
     def settled(self, now: float) -> int:
         """How many items at the head of its bundle this robot may commit now
         (`SwarmConfig.settle`): the whole bundle once the view has settled, or the head that
         has settled on its own."""
-        if self.config.settle == "bundle":
+        if self.config.settle == Settle.BUNDLE:
             return self.settling.head(now)
         return len(self.core.bundle) if self.view_settled(now) else 0
 
@@ -415,7 +412,7 @@ class SwarmMember:
         """Commit the bundle's first `head` items; the rest go back to the auction (their
         bids assumed a path that is not committed)."""
         self.core.release(head)
-        if self.config.trips == "multi":
+        if self.config.trips == Trips.MULTI:
             return self._commit_route(now)
         items = list(self.core.path)
         self.core.finalize(items)

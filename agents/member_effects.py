@@ -27,10 +27,10 @@ class Step:
 
 @dataclass(frozen=True)
 class Speak:
-    """Whether to send the state now, and when to step again if nothing arrives first."""
+    """Whether to send the state now, and how soon to step again if nothing arrives first."""
 
     send: bool
-    wake_by: float
+    step_in: float  # time units from now
 
 
 class Received(Enum):

@@ -154,7 +154,7 @@ class RobotActor:
                     # (asyncio.timeout, not wait_for: Python 3.11's wait_for returns instead
                     # of raising when the task is cancelled just as the event is set, and a
                     # robot that missed its cancellation would run on and hang the swarm's end)
-                    wait = speak.wake_by - now - send_gap
+                    wait = speak.step_in - send_gap
                     try:
                         async with asyncio.timeout(max(0.0, wait) * self.time_unit):
                             await self._wake.wait()
