@@ -65,6 +65,7 @@ class RobotActor:
                                 member.config.rebroadcast, on_reply=self._replied)
         self._wake = asyncio.Event()
         self._napping = False  # in the send gap after a step: states wait to be merged together
+        self._heard_in_nap = False  # a state to merge arrived in the nap
         self._t0 = 0.0
         self._tasks: list[asyncio.Task] = []  # drives and paths asked ahead (cancelled at the end)
         self._driving: asyncio.Task | None = None  # the drive under way, or the last one
@@ -105,8 +106,11 @@ class RobotActor:
             received = m.on_state_message(msg, now)
             if received is Received.FOREIGN:
                 self.transport.stats.dropped_malformed += 1  # not of this fleet
-            if received is not Received.MERGED or self._napping:
-                return  # (a heartbeat; or the loop asks when its nap is over)
+            if received is not Received.MERGED:
+                return  # (a heartbeat: nothing to act on)
+            if self._napping:  # (the loop asks when its nap is over)
+                self._heard_in_nap = True
+                return
         elif msg.type == "delivery" and msg.src == msg.body["agent"]:  # only its own
             m.on_delivered(msg.body["task"], msg.body["agent"], now)
         elif msg.type == "replan" and msg.src == PLANNER:
@@ -145,12 +149,14 @@ class RobotActor:
                 # what arrives within the next `send_gap` is merged into one step and at most
                 # one send: answering every delayed arrival at once makes a message storm
                 self._wake.clear()
-                self._napping = True
+                self._napping, self._heard_in_nap = True, False
                 try:
                     await asyncio.sleep(send_gap * self.time_unit)
                 finally:
                     self._napping = False
-                if not self._wake.is_set() and not self.member.wants_step():
+                if self._heard_in_nap and self.member.wants_step():
+                    self._wake.set()  # (what arrived in the nap asks for a step)
+                if not self._wake.is_set():
                     # (asyncio.timeout, not wait_for: Python 3.11's wait_for returns instead
                     # of raising when the task is cancelled just as the event is set, and a
                     # robot that missed its cancellation would run on and hang the swarm's end)
