@@ -75,7 +75,8 @@ from gcbha.swarm.report import build_report
 from gcbha.swarm.scenario import Scenario
 from gcbha.transport.clock import run_virtual
 
-MOVINGAI = Path(__file__).resolve().parents[1] / "tests/data/movingai/maps/warehouse-10-20-10-2-1.map"
+MOVINGAI = (Path(__file__).resolve().parents[1] / "tests" / "data" / "movingai" / "maps"
+            / "warehouse-10-20-10-2-1.map")
 MAPS = ("warehouse", "movingai")
 FULL = {"loads": [0.5, 0.75, 1.0, 1.25, 1.5], "agents": 20, "orders": 100, "seeds": [0, 1, 2]}
 PAIRS = 400  # (delivery, pickup) pairs sampled per robot type for the empty drive
