@@ -39,9 +39,11 @@ opens a Python session in router mode, which is a complete router. Across machin
    "deny"``. Robots in peer mode mesh directly with each other, bypassing the router's ACL;
    in an untrusted network run robots in ``client`` mode so every message crosses the
    router, or give every peer the same ACL.
-3. Independently of both, ``--swarm-key`` makes every message carry an HMAC
-   (``messages.py``); unsigned or wrongly signed messages are dropped and counted. This is
-   what keeps a foreign publisher on an open network from changing the outcome.
+3. Independently of both, every message of a swarm carries an HMAC under the swarm key
+   (``messages.py``; always on: given by ``--swarm-key`` or ``GCBHA_SWARM_KEY``, else drawn
+   per run); unsigned or wrongly signed messages are dropped and counted. This is what
+   keeps a foreign publisher on an open network from changing the outcome
+   (docs/threat-model.md).
 """
 
 from __future__ import annotations
@@ -75,14 +77,13 @@ from .base import (
     check_topic,
     key_expr,
 )
-from .faults import FaultModel, PositionFn
+from .faults import FaultModel, LinkFaults, PositionFn
 from .messages import Decoder
 
 log = logging.getLogger(__name__)
 
 LOOPBACK = "127.0.0.1"
 DEFAULT_LEASE_S = 1.0
-_DROP_COUNTERS = {"loss": "lost", "partition": "partitioned", "range": "out_of_range"}
 
 
 @dataclass(frozen=True)
@@ -130,9 +131,9 @@ def zenoh_config(
         "listen/endpoints": list(listen),
         "connect/endpoints": list(connect),
         "transport/link/tx/lease": int(lease_s * 1000),
-        # no shared memory: Zenoh copies every put above 3 KB (a robot's state) into a
-        # 16 MB pool of the sender that each receiver maps; with a few dozen robot processes
-        # on one machine every process held the pages of many pools (146 MB each at 50)
+        # no shared memory: Zenoh copies every large put (a robot's state) into a pool of
+        # the sender that each receiver maps; with a few dozen robot processes on one
+        # machine every process would hold the pages of many pools
         "transport/shared_memory/enabled": False,
     }
     if mode != "router" and connect:
@@ -334,8 +335,8 @@ class ZenohTransport(Transport):
     share Zenoh subscribers with the other endpoints of the session.
     """
 
-    # (a killed process's token goes when its router connection drops: 15-60 ms seen on
-    # loopback with a dozen busy processes on two cores, so four times that)
+    # (a killed process's token goes when its router connection drops, which on a busy
+    # machine takes tens of milliseconds: this leaves a margin of several times that)
     departure_lag = 0.25
 
     def __init__(
@@ -357,12 +358,8 @@ class ZenohTransport(Transport):
         self.name = check_name(name)
         self.swarm = check_name(swarm)
         self.loop = loop or asyncio.get_running_loop()
-        self.faults = faults if isinstance(faults, FaultModel) else FaultModel.from_dict(faults)
-        if not self.faults.is_clean and rng is None:
-            raise ValueError("rng: a numpy Generator is required when faults are set")
-        self.rng = rng
+        self.links = LinkFaults.of(faults, rng, position)
         self.decoder = decoder
-        self.position = position
         self.epoch = time.time() if epoch is None else epoch
         self.owns_session = owns_session
         self.stats = TransportStats()
@@ -501,15 +498,9 @@ class ZenohTransport(Transport):
     def _receive(self, topic: str, payload: bytes, src: str | None, handler: Callable[..., None],
                  decoded: bool, is_cancelled: Callable[[], bool]) -> None:
         delays: tuple[float, ...] = (0.0,)
-        if not self.faults.is_clean:
-            verdict = self.faults.decide(src, self.name, time.time() - self.epoch, self.rng,
-                                         self.position)
-            if verdict.dropped:
-                counter = _DROP_COUNTERS[verdict.reason]
-                setattr(self.stats, counter, getattr(self.stats, counter) + 1)
-                return
-            delays = verdict.delays
-            self.stats.duplicated += len(delays) - 1
+        if not self.links.clean:
+            delays = self.links.message(src, self.name, time.time() - self.epoch,
+                                        self.stats).delays
         for delay in delays:
             args = (topic, payload, handler, decoded, is_cancelled)
             if delay <= 0:
@@ -553,16 +544,13 @@ class ZenohTransport(Transport):
             if handle.cancelled or self._closed:
                 _drop(query)
                 return
-            if self.faults.requests and not self.faults.is_clean:
-                verdict = self.faults.decide(src, self.name, time.time() - self.epoch,
-                                             self.rng, self.position)
-                if verdict.dropped:
-                    _drop(query)
-                    return
-                if verdict.delays[0] > 0:
-                    self._later(verdict.delays[0], start, query, payload)
-                    return
-            start(query, payload)
+            delay = self.links.request(src, self.name, time.time() - self.epoch)
+            if delay is None:
+                _drop(query)
+            elif delay > 0:
+                self._later(delay, start, query, payload)
+            else:
+                start(query, payload)
 
         def start(query: zenoh.Query, payload: bytes) -> None:
             task = loop.create_task(self._answer(query, payload, handler))
