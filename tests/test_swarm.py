@@ -54,8 +54,8 @@ def test_adopted_news_is_relayed_only_once_states_go_missing():
         r = _run("lossy-30", 3, n_agents=10, n_tasks=16, relay=relay)
         r.check()
         members = [s.actor.member for s in r.slots]
-        assert all(0.15 < m.loss() < 0.45 for m in members)  # about the 30 % configured
-        assert all(m.relaying() == (relay == "auto") for m in members)
+        assert all(0.15 < m.liveness.loss() < 0.45 for m in members)  # about the 30 % configured
+        assert all(m.liveness.relaying() == (relay == "auto") for m in members)
 
 
 def test_a_robot_cancelled_as_it_is_woken_stops():
