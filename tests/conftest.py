@@ -49,3 +49,12 @@ def tiny_instance() -> Instance:
 @pytest.fixture
 def movingai_dir() -> Path:
     return MOVINGAI
+
+
+def pytest_collection_modifyitems(config, items) -> None:
+    """With several workers (pytest-xdist, `-n`), the tests that start real processes
+    (marked `zenoh`) run one after another on one worker: side by side they would share the
+    cores their processes' startup and liveliness timeouts are measured against."""
+    for item in items:
+        if item.get_closest_marker("zenoh") is not None:
+            item.add_marker(pytest.mark.xdist_group("processes"))

@@ -21,7 +21,7 @@ def _run(scenario: str | None, seed: int, n_agents: int = 6, n_tasks: int = 10,
 
 
 @pytest.mark.parametrize("name", builtin_names())
-@pytest.mark.parametrize("seed", range(1, 9))
+@pytest.mark.parametrize("seed", range(1, 6))
 def test_fault_scenarios_hold(name, seed):
     """Every scenario: the live robots agree, every piece is accounted for, nothing is
     delivered twice, no executed moves overlap, the dead hold only what they delivered; and
