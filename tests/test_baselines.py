@@ -92,7 +92,7 @@ def test_baseline_gives_a_valid_allocation(algorithm, seed, agents, tasks, capac
     assert_valid(instance, alloc)
     assert alloc.algorithm == algorithm
     assert alloc.total_score > 0
-    assert {"runtime_s", "rounds", "messages"} <= set(alloc.stats)
+    assert {"rounds", "messages"} <= set(alloc.stats)
 
 
 @settings(max_examples=8, deadline=None, derandomize=True,

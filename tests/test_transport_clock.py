@@ -81,12 +81,13 @@ def test_thread_result_while_timers_pending():
 
 
 def test_same_code_in_real_time():
+    """The same coroutine runs on the real loop and on the virtual one; only the virtual one
+    tells its time exactly (the real loop's is the machine's, a figure for bench/)."""
     async def main():
         loop = asyncio.get_running_loop()
         t0 = loop.time()
         await asyncio.sleep(0.05)
         return type(loop).__name__, loop.time() - t0
 
-    name, elapsed = run_realtime(main())
-    assert name != "VirtualTimeLoop" and elapsed >= 0.04
-    assert run(main(), virtual=True)[1] == 0.05
+    assert run_realtime(main())[0] != "VirtualTimeLoop"
+    assert run(main(), virtual=True) == ("VirtualTimeLoop", 0.05)
