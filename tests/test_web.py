@@ -26,6 +26,7 @@ from gcbha.swarm.scenario import Scenario
 from gcbha.transport.clock import Pace, run_virtual
 from gcbha.transport.messages import Message
 from gcbha.web.commands import BadFrame, Pause, Seek, Select, Speed, parse
+from gcbha.web.groups import group_members
 from gcbha.web.live import LiveModel
 from gcbha.web.replay import ReplayModel, ReportError, load_report
 from gcbha.web.scene import item_pieces, shelves
@@ -166,18 +167,37 @@ def test_live_frames_carry_only_what_changed(live):
     inst, pieces, model = live
     a = inst.agents[0].id
     model.on_tick(0.5, {"sent": 0}, {r.id for r in inst.agents}, None)
-    first = model.frame()
+    first = model.frame(0.1)
     assert set(first["robots"]) == set(first["paths"]) == {r.id for r in inst.agents}
-    assert model.frame() is None  # nothing changed
+    # nothing changed: the frame still goes out, with only the wall time it was made at
+    assert model.frame(0.2) == {"kind": "delta", "wall": 0.2}
     model.on_message(_msg("plan_ack", a, 1.0, {"agent": a, "t0": 1.0, "tick": 1.0,
                                               "moves": [[1, 5, 5, 3, 6, 5]]}))
     model.on_tick(2.0, {"sent": 40}, {r.id for r in inst.agents}, 1.5)
-    frame = model.frame()
+    frame = model.frame(0.3)
     assert set(frame["robots"]) == {a} and frame["counts"]["consensus_at"] == 1.5
+    assert frame["counts"]["heard"] == 1
     assert frame["paths"] == {a: [1, [[6, 5]]]}  # its new path, once
     model.now = 2.5
-    assert "paths" not in model.frame()
+    assert "paths" not in model.frame(0.4)
     assert frame["series"] == [[2.0, 0, 40]]
+    assert model.snapshot()["wall"] == 0.4
+
+
+def test_every_piece_of_a_group_shows_the_group_state():
+    inst = seeded_instance(1, 4, 6)
+    pieces = {t.id: t for t in real_tasks(inst)}
+    groups = group_members(inst, SwarmOptions(seed=1))
+    gid, members = max(groups.items(), key=lambda g: len(g[1]))
+    assert len(members) > 1 and set(members) <= set(pieces)
+    model = LiveModel(inst, pieces, online=False, groups=groups)
+    a = inst.agents[0].id
+    model.on_message(_msg("state", a, 1.0, _state({gid: a}, "executing", [(gid, a)])))
+    model.on_tick(1.0, {}, {r.id for r in inst.agents}, None)
+    rows = model.piece_rows()
+    for j in members:  # not only the piece the group is named after
+        assert rows[j][0] == "won" and f"robot {a} committed" in rows[j][1], (j, rows[j])
+    assert all(rows[j][0] == "released" for j in pieces if j not in members)
 
 
 def test_a_missed_piece_says_why(live):
@@ -193,11 +213,17 @@ def test_a_missed_piece_says_why(live):
 @pytest.fixture(scope="module")
 def finished(tmp_path_factory):
     """A small in-process run watched by a live source, and its report."""
-    inst = seeded_instance(3, 4, 6)
+    inst = seeded_instance(1, 4, 6)  # (two Alg. 3 groups)
     pieces = {t.id: t for t in real_tasks(inst)}
-    source = LiveSource(LiveModel(inst, pieces, online=False))
-    facts, _ = run_virtual(run_inprocess(inst, SwarmOptions(seed=3), Scenario(),
-                                         watch=source))
+    options = SwarmOptions(seed=3)
+    groups = group_members(inst, options)
+    source = LiveSource(LiveModel(inst, pieces, online=False, groups=groups))
+    facts, extra = run_virtual(run_inprocess(inst, options, Scenario(), watch=source))
+    formed = {j: tuple(m.id for m in t.members) for s in extra["slots"].values()
+              for got in (s.actor.member.core.items, s.actor.member.items.split_groups,
+                          s.actor.member.items.dropped)
+              for j, t in got.items() if t.members}  # (auctioned, split or expired)
+    assert groups and formed == groups  # the page's groups are the robots' own
     report = build_report(inst, facts, "gcbha", "none")
     path = tmp_path_factory.mktemp("web") / "report.json"
     write_json(str(path), report)
@@ -212,6 +238,8 @@ def test_the_live_source_saw_what_the_report_holds(finished):
     moved = {a["id"] for a in report["plan"]["agents"] if a["moves"]}
     assert moved and {r for r, seen in model.robots.items() if seen.track.moves} == moved
     assert model.consensus_at == report["stats"]["consensus_at"]
+    held = {t["id"] for a in report["allocation"]["agents"] for t in a["tasks"]}
+    assert held and all(model.piece_rows()[j][0] != "released" for j in held)
 
 
 def test_replay_scrubs_a_report(finished):
@@ -225,6 +253,12 @@ def test_replay_scrubs_a_report(finished):
     rid = report["allocation"]["agents"][0]["id"]
     held = report["allocation"]["agents"][0]["tasks"]
     assert len(model.detail(rid, model.end)["bundle"]) == len(held)
+    # every piece held, of a group or not, shows its own state once the swarm agreed
+    settled = model.snapshot(report["stats"]["consensus_at"])["pieces"]
+    pieces = {t["id"] for a in report["allocation"]["agents"] for t in a["tasks"]}
+    groups = group_members(model.instance, SwarmOptions(seed=3))
+    assert any(set(m) <= pieces for m in groups.values())
+    assert all(settled[j][0] != "released" for j in pieces)
 
 
 @pytest.mark.parametrize("text, why", [

@@ -91,6 +91,9 @@ def _drawn(page) -> dict:
 MOVED = ("(first) => Object.entries(window.gcbhaView.drawn).some(([k, v]) => "
          "first[k] && (first[k][0] !== v[0] || first[k][1] !== v[1]))")
 IMAGE = "() => document.getElementById('map').toDataURL()"
+# where each robot was drawn and the canvas, read in one go (no frame is drawn between)
+DRAWN_AND_IMAGE = ("() => [window.gcbhaView.drawn, "
+                   "document.getElementById('map').toDataURL()]")
 
 
 @pytest.fixture(scope="module")
@@ -109,9 +112,10 @@ def test_live_page_of_a_running_swarm(page, live_run):
     proc, url, report = live_run
     page.goto(url)
     _until(page, "() => Object.keys(window.gcbhaView.drawn).length === 10")
-    first, image = _drawn(page), page.evaluate(IMAGE)
+    first, image = page.evaluate(DRAWN_AND_IMAGE)
     _until(page, MOVED, first)  # robots move
     assert page.evaluate(IMAGE) != image
+    _until(page, f"() => Number({_text('heard')}) > 0 && {_text('wall')} !== '-'")
     on_time = int(page.inner_text("#on_time"))
     _until(page, f"() => Number({_text('on_time')}) > {on_time}", timeout=25)  # it rises
     page.click("#pause")  # the virtual clock stops: robots stay where they are drawn

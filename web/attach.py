@@ -11,6 +11,7 @@ from gcbha.swarm.options import SwarmOptions
 from gcbha.swarm.run import real_tasks
 from gcbha.transport.clock import Pace
 
+from .groups import group_members
 from .live import LiveModel
 from .server import WebServer, web_token
 from .sources import LiveSource
@@ -49,7 +50,8 @@ def live_view(instance: Instance, options: SwarmOptions, address: tuple[str, int
         rate = DEFAULT_SPEED if speed is None else speed
         pace = Pace(None if math.isinf(rate) else rate)
     pieces = {t.id: t for t in real_tasks(instance)}
-    source = LiveSource(LiveModel(instance, pieces, options.online), pace)
+    model = LiveModel(instance, pieces, options.online, group_members(instance, options))
+    source = LiveSource(model, pace)
     token = web_token(options.swarm_key) if options.swarm_key else None
     server = WebServer(source, address[0], address[1], token)
     server.start()

@@ -1,7 +1,8 @@
 """The live run as the page sees it, sans-IO: fed the messages the swarm's observer accepts
 (states, deliveries, the paths robots take up) and its watch periods, it gives a whole
 snapshot (for a browser that just connected) or a frame of what changed since the last one.
-Time is the swarm's, taken from what it is told (the latest message or watch period)."""
+Time is the swarm's, taken from what it is told (the latest message or watch period); a
+frame also carries the wall time it is made at, which the page is told of by its caller."""
 from __future__ import annotations
 
 import math
@@ -46,6 +47,7 @@ class RobotSeen:
     moves: list = field(default_factory=list)  # the path it took up last (plan_ack)
     tick: float = 1.0
     version: int = 0  # paths taken up so far (the page asks for a path by it)
+    heard: int = 0  # its messages the observer accepted
     _track: Track | None = None
     _claims: tuple[dict | None, Claims] | None = None
 
@@ -85,9 +87,11 @@ class RobotSeen:
 class LiveModel:
     """The page's state of a running swarm."""
 
-    def __init__(self, instance: Instance, pieces: dict[int, Task], online: bool) -> None:
+    def __init__(self, instance: Instance, pieces: dict[int, Task], online: bool,
+                 groups: dict[int, tuple[int, ...]] | None = None) -> None:
         self.pieces = pieces
         self.online = online
+        self.groups = groups or {}  # Alg. 3 group id -> its pieces (`groups.group_members`)
         self.scene = scene(instance, pieces)
         self.robots = {a.id: RobotSeen(a.id, a.pos) for a in instance.agents}
         self.live: set[int] = set(self.robots)
@@ -97,6 +101,8 @@ class LiveModel:
         self.consensus_at: float | None = None
         self.series: deque = deque(maxlen=MAX_POINTS)  # (t, on time, messages sent)
         self.over = False
+        self.heard = 0  # messages the observer accepted
+        self.wall = 0.0  # wall seconds of the run at the latest frame
         self._robots_sent: dict[int, list] = {}
         self._pieces_sent: dict[int, list] = {}
         self._series_sent = -math.inf
@@ -111,6 +117,8 @@ class LiveModel:
             return
         t = float(msg.sent_at)
         self.now = max(self.now, t)
+        self.heard += 1
+        r.heard += 1
         b = msg.body
         if msg.type == "state":
             r.state = b
@@ -168,10 +176,10 @@ class LiveModel:
             r = self.robots[rid]
             said = r.claims()
             for item in said.mine:
-                for j in item_pieces(item, self.pieces):
+                for j in self.item_pieces(item):
                     claims[j] = rid
             for item in said.final:
-                for j in item_pieces(item, self.pieces):
+                for j in self.item_pieces(item):
                     finals[j] = rid
             for j in r.carrying:
                 carriers[j] = rid
@@ -192,6 +200,11 @@ class LiveModel:
             out[j] = known[1]
         return out
 
+    def item_pieces(self, item: int) -> tuple[int, ...] | list[int]:
+        """The pieces an auction item stands for: every member of an Alg. 3 group."""
+        members = self.groups.get(item)
+        return members if members is not None else item_pieces(item, self.pieces)
+
     def counts(self, pieces: dict[int, list]) -> dict:
         states = Counter(s for s, _ in pieces.values())
         line = self.line
@@ -200,20 +213,26 @@ class LiveModel:
                 "committed": line.get("committed", 0), "delivered": len(self.deliveries),
                 "on_time": states[PieceState.ON_TIME.value], "late": states[PieceState.LATE.value],
                 "missed": states[PieceState.MISSED.value], "sent": line.get("sent", 0),
-                "lost": line.get("lost", 0), "consensus_at": self.consensus_at,
-                "over": self.over}
+                "lost": line.get("lost", 0), "heard": self.heard,
+                "consensus_at": self.consensus_at, "over": self.over}
 
     def snapshot(self) -> dict:
         """Everything, for a browser that just connected (or fell behind)."""
         robots, pieces = self.robot_rows(), self.piece_rows()
-        return {"kind": "snapshot", "robots": robots, "pieces": pieces, "paths": self.paths(),
-                "counts": self.counts(pieces), "series": [list(p) for p in self.series]}
+        return {"kind": "snapshot", "wall": round(self.wall, 2), "robots": robots,
+                "pieces": pieces, "paths": self.paths(), "counts": self.counts(pieces),
+                "series": [list(p) for p in self.series]}
 
-    def frame(self) -> dict | None:
-        """What changed since the last frame (None: nothing)."""
+    def frame(self, wall: float) -> dict:
+        """What changed since the last frame, made at `wall` (seconds of the run's wall
+        time). A frame goes out on every beat of the server's clock even when nothing drawn
+        changed: on the virtual clock the swarm's time stands still while its robots
+        compute, and the page shows by the wall time and the messages heard that the run
+        goes on and how fast its clock runs."""
+        self.wall = max(self.wall, wall)
         robots, pieces = self.robot_rows(), self.piece_rows()
         counts = self.counts(pieces)
-        out: dict = {"kind": "delta"}
+        out: dict = {"kind": "delta", "wall": round(self.wall, 2)}
         moved = {k: v for k, v in robots.items() if self._robots_sent.get(k) != v}
         changed = {k: v for k, v in pieces.items() if self._pieces_sent.get(k) != v}
         points = [list(p) for p in self.series if p[0] > self._series_sent]
@@ -233,7 +252,7 @@ class LiveModel:
         self._robots_sent.update(moved)
         self._pieces_sent.update(changed)
         self._counts_sent = counts
-        return out if len(out) > 1 else None
+        return out
 
     def detail(self, rid: int) -> dict | None:
         """A robot's bundle (the items its latest state names it the winner of), the finals

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import asyncio
 import threading
+import time
 from dataclasses import dataclass
 
 from gcbha.transport.clock import Pace
@@ -24,7 +25,8 @@ class Session:
 
 class LiveSource:
     """A running swarm. `pace` is the in-process virtual clock's (None on the wall clock:
-    nobody can change its pace)."""
+    nobody can change its pace). The run's wall time counts from the first message or watch
+    period it hears of."""
 
     live = True
 
@@ -34,9 +36,12 @@ class LiveSource:
         self._speed = pace.rate if pace is not None else None  # the rate a pause resumes at
         self._lock = threading.Lock()
         self._loop: asyncio.AbstractEventLoop | None = None
+        self._wall0: float | None = None  # (time.monotonic) when the run was first heard of
 
     # --- the run's side (`swarm.run.Watch`) ------------------------------------------
     def on_message(self, msg: Message) -> None:
+        if self._wall0 is None:
+            self._wall0 = time.monotonic()
         with self._lock:
             self.model.on_message(msg)
 
@@ -44,6 +49,8 @@ class LiveSource:
                 consensus_at: float | None) -> None:
         if self._loop is None:
             self._loop = asyncio.get_running_loop()
+        if self._wall0 is None:
+            self._wall0 = time.monotonic()
         with self._lock:
             self.model.on_tick(now, line, live, consensus_at)
 
@@ -66,8 +73,9 @@ class LiveSource:
             return self.model.snapshot()
 
     def frame(self) -> dict | None:
+        wall = 0.0 if self._wall0 is None else time.monotonic() - self._wall0
         with self._lock:
-            return self.model.frame()
+            return self.model.frame(wall)
 
     def command(self, cmd: Command, session: Session) -> dict | None:
         if isinstance(cmd, Select):

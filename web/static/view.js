@@ -9,8 +9,9 @@
   const RATE_WINDOW = 5;  // time units a point of the messages plot counts over
   const $ = (id) => document.getElementById(id);
   const AHEAD = 40;  // cells of a robot's path ahead drawn
+  const RATE_WALL = 3;  // wall seconds the shown rate of the swarm's clock is taken over
   const view = {scene: null, mode: null, robots: {}, pieces: {}, paths: {}, counts: {},
-                series: [], selected: null, dirty: true, end: 0};
+                series: [], selected: null, dirty: true, end: 0, clock: []};
   // what the page drew last, for whoever watches it (robot id -> canvas pixels)
   window.gcbhaView = {frames: 0, drawn: {}, pieceAt: {}, dropped: 0};
   const canvas = $("map"), ctx = canvas.getContext("2d");
@@ -28,6 +29,7 @@
   function receive(m) {
     window.gcbhaView.frames += 1;
     if (m.kind === "hello") return hello(m);
+    if (m.wall !== undefined) wall(m);
     if (m.kind === "snapshot") {
       view.robots = m.robots; view.pieces = m.pieces; view.counts = m.counts;
       view.series = m.series;
@@ -47,6 +49,13 @@
       return clock(m.clock);
     }
     view.dirty = true;
+  }
+
+  function wall(m) {  // (wall s, swarm time) of the latest frames, for the rate shown
+    const t = m.counts ? m.counts.t : view.counts.t;
+    view.clock.push([m.wall, t === undefined ? 0 : t]);
+    while (view.clock.length > 2 && m.wall - view.clock[0][0] > RATE_WALL) view.clock.shift();
+    view.wall = m.wall;
   }
 
   function hello(m) {
@@ -148,6 +157,12 @@
     const c = view.counts;
     const num = (v, d = 1) => (v === null || v === undefined ? "-" : Number(v).toFixed(d));
     $("t").textContent = num(c.t);
+    if (view.mode === "live" && view.wall !== undefined) {
+      const [w0, t0] = view.clock[0], [w1, t1] = view.clock[view.clock.length - 1];
+      $("wall").textContent = w1 > w0 ? `${num(view.wall)} (${num((t1 - t0) / (w1 - w0), 2)})`
+        : num(view.wall);
+    }
+    $("heard").textContent = c.heard === undefined ? "-" : c.heard;
     $("robots").textContent = c.robots;
     $("executing").textContent = c.executing;
     $("committed").textContent = `${c.committed} / ${c.tasks}`;
