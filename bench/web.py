@@ -5,10 +5,12 @@ robots, and the in-process swarm's wall time with and without the view.
 
 Each rep runs the same swarm twice on the virtual clock at full speed (no pace: the run is
 CPU-bound, so any cost of the view shows in its wall time), once without the view and once
-with it serving a client, in alternating order. The client runs in a process of its own (as
-a browser would) and counts the frames it receives while the run lasts. A frame goes out
-only when something it shows changed, at most ten a wall second: where nothing moves and
-the clock creeps (the auction of a large fleet at full speed), fewer arrive.
+with it serving a client, in alternating order, each run in a fresh process (so that neither
+inherits the other's heap). The client runs in a process of its own (as a browser would)
+and counts the frames it receives while the run lasts. A frame goes out on every beat of the
+server's clock (ten a wall second) with what changed; the bench also counts the frames that
+changed the map (robots, pieces or paths): on the virtual clock at full speed the swarm's
+time stands still while its robots compute, and nothing on the map moves then.
 """
 from __future__ import annotations
 
@@ -28,18 +30,19 @@ from gcbha.swarm.options import SwarmOptions
 from gcbha.swarm.run import real_tasks
 from gcbha.swarm.scenario import Scenario
 from gcbha.transport.clock import run_virtual
+from gcbha.web.groups import group_members
 from gcbha.web.live import LiveModel
 from gcbha.web.server import WebServer
 from gcbha.web.sources import LiveSource
 
 
 def client(url: str, ready, out) -> None:
-    """A WebSocket client that reads every frame; sends (frames, bytes, first, last) of the
-    frames after the first snapshot."""
+    """A WebSocket client that reads every frame; sends (frames, frames that changed the
+    map, bytes, first, last) of the frames after the hello."""
     from aiohttp import ClientSession
 
     async def main():
-        frames, size, first, last = 0, 0, None, None
+        frames, mapped, size, first, last = 0, 0, 0, None, None
         async with ClientSession() as http:
             async with http.ws_connect(url) as ws:
                 ready.set()
@@ -50,19 +53,29 @@ def client(url: str, ready, out) -> None:
                     now = time.monotonic()
                     first = now if first is None else first
                     frames, size, last = frames + 1, size + len(msg.data), now
-        out.put((frames, size, first, last))
+                    mapped += any(k in data for k in ("robots", "pieces", "paths"))
+        out.put((frames, mapped, size, first, last))
 
     asyncio.run(main())
+
+
+def isolated(args: tuple, out) -> None:
+    """`one_run` in a process of its own (the compiled code loaded first, untimed)."""
+    n, tasks, seed, web, limit = args
+    one_run(seeded_instance(seed, 2, 2), seed, False)
+    out.put(one_run(seeded_instance(seed, n, tasks), seed, web, limit))
 
 
 def one_run(instance, seed: int, web: bool, limit: float | None = None) -> dict:
     options = SwarmOptions(seed=seed, time_limit=limit)
     if not web:
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         facts, _ = run_virtual(run_inprocess(instance, options, Scenario()))
-        return {"wall": time.perf_counter() - t0, "end": facts.end}
+        return {"wall": time.perf_counter() - t0, "cpu": time.process_time() - c0,
+                "end": facts.end}
     pieces = {t.id: t for t in real_tasks(instance)}
-    source = LiveSource(LiveModel(instance, pieces, options.online))
+    groups = group_members(instance, options)
+    source = LiveSource(LiveModel(instance, pieces, options.online, groups))
     server = WebServer(source)
     server.start()
     ctx = mp.get_context("spawn")
@@ -70,14 +83,15 @@ def one_run(instance, seed: int, web: bool, limit: float | None = None) -> dict:
     proc = ctx.Process(target=client, args=(f"ws://127.0.0.1:{server.port}/ws", ready, out))
     proc.start()
     ready.wait(60)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     facts, _ = run_virtual(run_inprocess(instance, options, Scenario(), watch=source))
-    wall = time.perf_counter() - t0
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     server.stop()
-    frames, size, first, last = out.get(timeout=60)
+    frames, mapped, size, first, last = out.get(timeout=60)
     proc.join(10)
     span = (last - first) if frames > 1 else float("nan")
-    return {"wall": wall, "end": facts.end, "fps": (frames - 1) / span if frames > 1 else 0.0,
+    return {"wall": wall, "cpu": cpu, "end": facts.end, "fps": (frames - 1) / span if frames > 1 else 0.0,
+            "map_fps": mapped / span if frames > 1 else 0.0,
             "kb_per_frame": size / max(frames, 1) / 1000, "dropped": server.stats.dropped}
 
 
@@ -91,13 +105,16 @@ def main() -> None:
     ap.add_argument("--time-limit", type=float, default=None,
                     help="stop each run after T time units (default: the run's own end)")
     args = ap.parse_args()
-    instance = seeded_instance(args.seed, args.agents, args.tasks)
-    one_run(seeded_instance(args.seed, 2, 2), args.seed, False)  # (compiled code loaded)
+    ctx = mp.get_context("spawn")
     plain, viewed = [], []
     for rep in range(args.reps):
         for web in ((False, True) if rep % 2 == 0 else (True, False)):
-            (viewed if web else plain).append(one_run(instance, args.seed, web,
-                                                      args.time_limit))
+            out = ctx.Queue()
+            proc = ctx.Process(target=isolated, args=((args.agents, args.tasks, args.seed,
+                                                       web, args.time_limit), out))
+            proc.start()
+            (viewed if web else plain).append(out.get())
+            proc.join()
     wall0 = statistics.median(r["wall"] for r in plain)
     wall1 = statistics.median(r["wall"] for r in viewed)
     table = Table(title=f"web view, {args.agents} robots, {args.tasks} orders, seed "
@@ -107,8 +124,14 @@ def main() -> None:
     table.add_row("swarm wall s without the view (median)", f"{wall0:.2f}")
     table.add_row("swarm wall s with the view and a client (median)", f"{wall1:.2f}")
     table.add_row("slowdown", f"{wall1 / wall0 - 1:+.1%}")
+    cpu0 = statistics.median(r["cpu"] for r in plain)
+    cpu1 = statistics.median(r["cpu"] for r in viewed)
+    table.add_row("swarm process CPU s without / with the view (median)",
+                  f"{cpu0:.2f} / {cpu1:.2f} ({cpu1 / cpu0 - 1:+.1%})")
     table.add_row("frames per wall second at the client (median)",
                   f"{statistics.median(r['fps'] for r in viewed):.1f}")
+    table.add_row("of them changing the map (median)",
+                  f"{statistics.median(r['map_fps'] for r in viewed):.1f}")
     table.add_row("kB per frame (median)",
                   f"{statistics.median(r['kb_per_frame'] for r in viewed):.1f}")
     table.add_row("frames dropped (total)", str(sum(r["dropped"] for r in viewed)))
