@@ -33,13 +33,14 @@ Tap = Callable[[Message], None]
 
 class Watch(Protocol):
     """Someone who watches the run as it goes (the web view, `gcbha.web`): every message the
-    observer accepts, and each watch period's progress line with the live robots and the
-    time of first consensus. It must return at once: the run waits for nobody."""
+    observer accepts, and each watch period's progress line with the live robots, the time
+    of first consensus and the fleet (to read its counters, on the run's loop). It must
+    return at once: the run waits for nobody."""
 
     def on_message(self, msg: Message) -> None: ...
 
     def on_tick(self, now: float, line: dict, live: set[int],
-                consensus_at: float | None) -> None: ...
+                consensus_at: float | None, fleet: Fleet) -> None: ...
 
 
 MAX_PIECES = 1000  # pieces of one order: beyond, its request is nonsense for this fleet
@@ -265,7 +266,7 @@ async def run(instance: Instance, options: SwarmOptions, scenario: Scenario, fle
             if progress is not None:
                 progress(line)
             if watch is not None:
-                watch.on_tick(now, line, live, consensus_at)
+                watch.on_tick(now, line, live, consensus_at, fleet)
             if observer.finished(now, live) and now > options.quiet * 2:
                 break
         if interrupt.signal is not None:

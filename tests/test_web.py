@@ -22,7 +22,7 @@ from gcbha.swarm.memory_fleet import run_inprocess
 from gcbha.swarm.options import SwarmOptions
 from gcbha.swarm.report import build_report
 from gcbha.swarm.run import real_tasks
-from gcbha.swarm.scenario import Scenario
+from gcbha.swarm.scenario import Scenario, load_scenario
 from gcbha.transport.clock import Pace, run_virtual
 from gcbha.transport.messages import Message
 from gcbha.web.commands import BadFrame, Pause, Seek, Select, Speed, parse
@@ -198,6 +198,32 @@ def test_every_piece_of_a_group_shows_the_group_state():
     for j in members:  # not only the piece the group is named after
         assert rows[j][0] == "won" and f"robot {a} committed" in rows[j][1], (j, rows[j])
     assert all(rows[j][0] == "released" for j in pieces if j not in members)
+
+
+def test_frames_carry_the_links_drops_that_changed(live):
+    inst, pieces, model = live
+    a, b = inst.agents[0].id, inst.agents[1].id
+    model.on_drops({a: (3, 0, 0), b: (0, 0, 0)})
+    assert model.frame(0.1)["links"] == {a: [3, 0, 0], b: [0, 0, 0]}
+    model.on_drops({a: (3, 0, 0), b: (1, 2, 0)})
+    assert model.frame(0.2)["links"] == {b: [1, 2, 0]}  # only what changed
+    assert "links" not in model.frame(0.3)
+    assert model.snapshot()["links"] == {a: [3, 0, 0], b: [1, 2, 0]}
+    assert model.detail(b)["dropped"] == [1, 2, 0]
+
+
+def test_the_page_hears_what_each_robots_links_dropped():
+    inst = seeded_instance(2, 4, 4)
+    ids = [a.id for a in inst.agents]
+    scenario = load_scenario("lossy-30", ids, np.random.default_rng(1))
+    options = SwarmOptions(seed=2, time_limit=6.0)
+    source = LiveSource(LiveModel(inst, {t.id: t for t in real_tasks(inst)}, False))
+    _, extra = run_virtual(run_inprocess(inst, options, scenario, watch=source))
+    drops = source.model.drops
+    assert set(drops) == set(ids) and sum(d[0] for d in drops.values()) > 0
+    for rid, (lost, cut, far) in drops.items():  # (as of the last watch period)
+        stats = extra["slots"][rid].endpoint.stats
+        assert lost <= stats.lost and cut == stats.partitioned and far == stats.out_of_range
 
 
 def test_a_missed_piece_says_why(live):

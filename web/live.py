@@ -16,6 +16,7 @@ from gcbha.agents.protocol import BID_ROW, bid_winners
 from gcbha.scenarios.model import Instance, Task
 from gcbha.transport.messages import Message
 
+from .links import Drops
 from .scene import item_label, item_pieces, scene
 from .states import PieceFacts, PieceState, piece_state, robot_state
 from .tracks import Track
@@ -102,6 +103,8 @@ class LiveModel:
         self.series: deque = deque(maxlen=MAX_POINTS)  # (t, on time, messages sent)
         self.over = False
         self.heard = 0  # messages the observer accepted
+        self.drops: dict[int, Drops] = {}  # robot -> messages to it the links dropped
+        self._drops_sent: dict[int, Drops] = {}
         self.wall = 0.0  # wall seconds of the run at the latest frame
         self._robots_sent: dict[int, list] = {}
         self._pieces_sent: dict[int, list] = {}
@@ -137,6 +140,10 @@ class LiveModel:
         self.line, self.live, self.consensus_at = dict(line), set(live), consensus_at
         if not self.series or now - self.series[-1][0] >= SERIES_EVERY:
             self.series.append((round(now, 2), self.on_time(), int(line.get("sent", 0))))
+
+    def on_drops(self, drops: dict[int, Drops]) -> None:
+        """What the links dropped so far, per robot (`links.robot_drops`)."""
+        self.drops = drops
 
     def end(self) -> None:
         self.over = True
@@ -221,7 +228,13 @@ class LiveModel:
         robots, pieces = self.robot_rows(), self.piece_rows()
         return {"kind": "snapshot", "wall": round(self.wall, 2), "robots": robots,
                 "pieces": pieces, "paths": self.paths(), "counts": self.counts(pieces),
-                "series": [list(p) for p in self.series]}
+                "series": [list(p) for p in self.series], "links": self.links()}
+
+    def links(self, sent: dict[int, Drops] | None = None) -> dict[int, list[int]]:
+        """robot -> [lost, partitioned, out of range] of the messages to it the links dropped
+        (with `sent`: of the robots whose counts are not those)."""
+        return {rid: list(d) for rid, d in self.drops.items()
+                if sent is None or sent.get(rid) != d}
 
     def frame(self, wall: float) -> dict:
         """What changed since the last frame, made at `wall` (seconds of the run's wall
@@ -244,6 +257,10 @@ class LiveModel:
             self._paths_sent.update({rid: v for rid, (v, _) in paths.items()})
         if changed:
             out["pieces"] = changed
+        links = self.links(self._drops_sent)
+        if links:
+            out["links"] = links
+            self._drops_sent.update({rid: self.drops[rid] for rid in links})
         if points:
             out["series"] = points
             self._series_sent = points[-1][0]
@@ -266,6 +283,7 @@ class LiveModel:
                 "bundle": [item_label(j, self.pieces) for j in sorted(said.mine)],
                 "final": [item_label(j, self.pieces) for j in sorted(said.final)],
                 "carrying": [item_label(j, self.pieces) for j in r.carrying],
+                "dropped": list(self.drops.get(rid, (0, 0, 0))),
                 "winners": [[item_label(j, self.pieces), w] for j, w in view[:MAX_VIEW]],
                 "winners_total": len(view),
                 "messages": [[round(t, 2), kind, _said(rid, kind, b)] for t, kind, b in r.last]}

@@ -7,11 +7,13 @@ import asyncio
 import threading
 import time
 from dataclasses import dataclass
+from typing import Any
 
 from gcbha.transport.clock import Pace
 from gcbha.transport.messages import Message
 
 from .commands import BadFrame, Command, Pause, Seek, Select, Speed
+from .links import robot_drops
 from .live import LiveModel
 from .replay import ReplayModel
 
@@ -46,13 +48,18 @@ class LiveSource:
             self.model.on_message(msg)
 
     def on_tick(self, now: float, line: dict, live: set[int],
-                consensus_at: float | None) -> None:
+                consensus_at: float | None, fleet: Any = None) -> None:
+        """A watch period; `fleet` (read here, on the run's loop) tells what its links
+        dropped."""
         if self._loop is None:
             self._loop = asyncio.get_running_loop()
         if self._wall0 is None:
             self._wall0 = time.monotonic()
+        drops = robot_drops(fleet) if fleet is not None else None
         with self._lock:
             self.model.on_tick(now, line, live, consensus_at)
+            if drops is not None:
+                self.model.on_drops(drops)
 
     def end(self) -> None:
         with self._lock:

@@ -9,9 +9,11 @@
   const RATE_WINDOW = 5;  // time units a point of the messages plot counts over
   const $ = (id) => document.getElementById(id);
   const AHEAD = 40;  // cells of a robot's path ahead drawn
+  const LINK_ROWS = 8;  // robots listed under the links that drop messages
   const RATE_WALL = 3;  // wall seconds the shown rate of the swarm's clock is taken over
   const view = {scene: null, mode: null, robots: {}, pieces: {}, paths: {}, counts: {},
-                series: [], selected: null, dirty: true, end: 0, clock: []};
+                series: [], selected: null, dirty: true, end: 0, clock: [],
+                links: {}};
   // what the page drew last, for whoever watches it (robot id -> canvas pixels)
   window.gcbhaView = {frames: 0, drawn: {}, pieceAt: {}, dropped: 0};
   const canvas = $("map"), ctx = canvas.getContext("2d");
@@ -34,10 +36,12 @@
       view.robots = m.robots; view.pieces = m.pieces; view.counts = m.counts;
       view.series = m.series;
       if (m.paths) view.paths = m.paths;
+      view.links = m.links || {};
     } else if (m.kind === "delta") {
       Object.assign(view.robots, m.robots || {});
       Object.assign(view.pieces, m.pieces || {});
       Object.assign(view.paths, m.paths || {});
+      Object.assign(view.links, m.links || {});
       if (m.counts) view.counts = m.counts;
       if (m.series) {  // (points a snapshot already brought are not added twice)
         const last = view.series.length ? view.series[view.series.length - 1][0] : -Infinity;
@@ -174,6 +178,7 @@
     $("consensus").textContent = c.consensus_at === null ? "not yet" : `t=${num(c.consensus_at)}`;
     if (view.mode === "live" && c.over) $("status").textContent = "the run is over";
     if (view.mode === "report") $("slider").value = String(c.t);
+    links();
     plot($("plot-ontime"), view.series.map(([t, n]) => [t, n]));
     const rate = [];  // over windows of RATE_WINDOW time units at least
     for (let i = 1, k = 0; i < view.series.length; i++) {
@@ -182,6 +187,20 @@
       if (s0 !== null && s1 !== null && t1 - t0 >= RATE_WINDOW) rate.push([t1, (s1 - s0) / (t1 - t0)]);
     }
     plot($("plot-messages"), rate, view.mode === "report" ? "not recorded in a report" : "");
+  }
+
+  function links() {  // the robots whose links in dropped the most
+    const rows = Object.entries(view.links).map(([id, d]) => [id, d, d[0] + d[1] + d[2]])
+      .filter((r) => r[2] > 0).sort((a, b) => b[2] - a[2] || a[0] - b[0]).slice(0, LINK_ROWS);
+    const body = $("links-rows"); body.replaceChildren();
+    for (const [id, d] of rows) {
+      const tr = body.insertRow(); tr.insertCell().textContent = id;
+      for (const n of d) tr.insertCell().textContent = n;
+    }
+    $("links").hidden = !rows.length;
+    $("links-none").hidden = rows.length > 0;
+    $("links-none").textContent = view.mode === "report" ? "not recorded in a report"
+      : "none dropped";
   }
 
   function plot(cv, pts, empty) {
@@ -217,6 +236,8 @@
       }
     };
     list("bundle", m.bundle); list("final", m.final); list("carrying", m.carrying);
+    $("robot-dropped").textContent = m.dropped ? `messages to it dropped: ${m.dropped[0]} lost, `
+      + `${m.dropped[1]} by a partition, ${m.dropped[2]} out of range` : "";
     list("messages-list", m.messages.map(([t, type, text]) =>
       (t === null ? "" : `t=${t.toFixed(1)} `) + `${type}: ${text}`));
     const table = $("winners"); table.replaceChildren();
