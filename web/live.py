@@ -105,6 +105,8 @@ class LiveModel:
         self.heard = 0  # messages the observer accepted
         self.drops: dict[int, Drops] = {}  # robot -> messages to it the links dropped
         self._drops_sent: dict[int, Drops] = {}
+        self._inputs = 0  # inputs so far (messages, watch periods, drops, the end)
+        self._framed = -1  # `_inputs` at the latest frame
         self.wall = 0.0  # wall seconds of the run at the latest frame
         self._robots_sent: dict[int, list] = {}
         self._pieces_sent: dict[int, list] = {}
@@ -120,6 +122,7 @@ class LiveModel:
             return
         t = float(msg.sent_at)
         self.now = max(self.now, t)
+        self._inputs += 1
         self.heard += 1
         r.heard += 1
         b = msg.body
@@ -137,6 +140,7 @@ class LiveModel:
     def on_tick(self, now: float, line: dict, live: set[int],
                 consensus_at: float | None) -> None:
         self.now = max(self.now, now)
+        self._inputs += 1
         self.line, self.live, self.consensus_at = dict(line), set(live), consensus_at
         if not self.series or now - self.series[-1][0] >= SERIES_EVERY:
             self.series.append((round(now, 2), self.on_time(), int(line.get("sent", 0))))
@@ -144,9 +148,11 @@ class LiveModel:
     def on_drops(self, drops: dict[int, Drops]) -> None:
         """What the links dropped so far, per robot (`links.robot_drops`)."""
         self.drops = drops
+        self._inputs += 1
 
     def end(self) -> None:
         self.over = True
+        self._inputs += 1
 
     # --- what the page draws ----------------------------------------------------------
     def on_time(self) -> int:
@@ -241,8 +247,12 @@ class LiveModel:
         time). A frame goes out on every beat of the server's clock even when nothing drawn
         changed: on the virtual clock the swarm's time stands still while its robots
         compute, and the page shows by the wall time and the messages heard that the run
-        goes on and how fast its clock runs."""
+        goes on and how fast its clock runs. With no input since the last frame nothing
+        drawn can have changed, and nothing is looked at again."""
         self.wall = max(self.wall, wall)
+        if self._inputs == self._framed:
+            return {"kind": "delta", "wall": round(self.wall, 2)}
+        self._framed = self._inputs
         robots, pieces = self.robot_rows(), self.piece_rows()
         counts = self.counts(pieces)
         out: dict = {"kind": "delta", "wall": round(self.wall, 2)}
