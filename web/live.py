@@ -6,6 +6,7 @@ frame also carries the wall time it is made at, which the page is told of by its
 from __future__ import annotations
 
 import math
+from bisect import bisect_left, bisect_right
 from collections import Counter, deque
 
 import numpy as np
@@ -72,15 +73,25 @@ class RobotSeen:
         return list(self.state["carrying"]) if self.state is not None else []
 
     def claims(self) -> Claims:
-        """Its latest state's claims, read once per state."""
+        """Its latest state's claims, read once per state (and of its parts, the bids and
+        the finals, only those that differ from the state read before: a state lists every
+        final the robot knows of, and most states repeat the finals of the one before)."""
         if self._claims is None or self._claims[0] is not self.state:
-            b = self.state
+            b, before = self.state, self._claims[0] if self._claims is not None else None
             if b is None:
                 got = Claims([], [])
             else:
-                rows = np.frombuffer(b["bids"], dtype=BID_ROW)
-                got = Claims(rows["task"][rows["winner"] == self.rid].tolist(),
-                             [j for j, w in b["committed"] if w == self.rid])
+                old = self._claims[1] if before is not None else None
+                if old is not None and b["bids"] == before["bids"]:
+                    mine = old.mine
+                else:
+                    rows = np.frombuffer(b["bids"], dtype=BID_ROW)
+                    mine = rows["task"][rows["winner"] == self.rid].tolist()
+                if old is not None and b["committed"] == before["committed"]:
+                    final = old.final
+                else:
+                    final = [j for j, w in b["committed"] if w == self.rid]
+                got = Claims(mine, final)
             self._claims = (b, got)
         return self._claims[1]
 
@@ -114,6 +125,9 @@ class LiveModel:
         self._counts_sent: dict = {}
         self._paths_sent: dict[int, int] = {}  # robot -> the version of its path last sent
         self._piece_cache: dict[int, tuple[tuple, list]] = {}  # piece -> (its facts, its row)
+        self._rows_of: tuple | None = None  # the facts of the latest piece rows, and them
+        self._ends = sorted(t.t_end for t in pieces.values())  # (deadlines passed, by bisection)
+        self._starts = sorted(t.t_start for t in pieces.values())
 
     # --- inputs -----------------------------------------------------------------------
     def on_message(self, msg: Message) -> None:
@@ -197,6 +211,11 @@ class LiveModel:
             for j in r.carrying:
                 carriers[j] = rid
         dead = set(self.robots) - self.live
+        facts_of = (finals, claims, carriers, len(self.deliveries), dead,
+                    bisect_left(self._ends, self.now),
+                    bisect_right(self._starts, self.now + 1e-9) if self.online else 0)
+        if self._rows_of is not None and self._rows_of[0] == facts_of:
+            return self._rows_of[1]  # (no piece can have changed)
         out = {}
         for j, t in self.pieces.items():
             released = not self.online or t.t_start <= self.now + 1e-9
@@ -211,6 +230,7 @@ class LiveModel:
                 state, why = piece_state(t, self.now, facts, dead)
                 known = self._piece_cache[j] = (key, [state.value, why])
             out[j] = known[1]
+        self._rows_of = (facts_of, out)
         return out
 
     def item_pieces(self, item: int) -> tuple[int, ...] | list[int]:
