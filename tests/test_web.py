@@ -160,6 +160,7 @@ def test_live_model_turns_bus_messages_into_robots_and_pieces(live):
     detail = model.detail(a)
     assert detail["bundle"] == [f"piece {j} (order {pieces[j].root})"]
     assert [m[1] for m in detail["messages"]] == ["state", "plan_ack", "state", "delivery"]
+    assert detail["heard"] == 4 and model.heard == 5  # (and one of robot b's)
     assert model.detail(999) is None
 
 

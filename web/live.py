@@ -303,7 +303,8 @@ class LiveModel:
 
     def detail(self, rid: int) -> dict | None:
         """A robot's bundle (the items its latest state names it the winner of), the finals
-        it holds, what it carries, its view of the winners and its last messages."""
+        it holds, what it carries, the messages to it the links dropped, how many of its
+        messages were heard, its view of the winners and its last messages."""
         r = self.robots.get(rid)
         if r is None:
             return None
@@ -313,7 +314,7 @@ class LiveModel:
                 "bundle": [item_label(j, self.pieces) for j in sorted(said.mine)],
                 "final": [item_label(j, self.pieces) for j in sorted(said.final)],
                 "carrying": [item_label(j, self.pieces) for j in r.carrying],
-                "dropped": list(self.drops.get(rid, (0, 0, 0))),
+                "dropped": list(self.drops.get(rid, (0, 0, 0))), "heard": r.heard,
                 "winners": [[item_label(j, self.pieces), w] for j, w in view[:MAX_VIEW]],
                 "winners_total": len(view),
                 "messages": [[round(t, 2), kind, _said(rid, kind, b)] for t, kind, b in r.last]}

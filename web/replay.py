@@ -175,7 +175,7 @@ class ReplayModel:
                 "carrying": [item_label(j, self.pieces) for j, d in self.delivered.items()
                              if d.robot == rid and d.pickup is not None and d.pickup <= t < d.t],
                 "winners": [[item_label(j, self.pieces), w] for j, w in view[:400]],
-                "winners_total": len(view), "dropped": None,
+                "winners_total": len(view), "dropped": None, "heard": None,
                 "messages": [[None, "-", "a report does not record messages"]]}
 
 

@@ -236,8 +236,9 @@
       }
     };
     list("bundle", m.bundle); list("final", m.final); list("carrying", m.carrying);
-    $("robot-dropped").textContent = m.dropped ? `messages to it dropped: ${m.dropped[0]} lost, `
-      + `${m.dropped[1]} by a partition, ${m.dropped[2]} out of range` : "";
+    $("robot-dropped").textContent = m.dropped ? `its messages heard: ${m.heard}; messages to `
+      + `it dropped: ${m.dropped[0]} lost, ${m.dropped[1]} by a partition, ${m.dropped[2]} out `
+      + "of range" : "";
     list("messages-list", m.messages.map(([t, type, text]) =>
       (t === null ? "" : `t=${t.toFixed(1)} `) + `${type}: ${text}`));
     const table = $("winners"); table.replaceChildren();
