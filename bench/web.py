@@ -90,7 +90,8 @@ def one_run(instance, seed: int, web: bool, limit: float | None = None) -> dict:
     frames, mapped, size, first, last = out.get(timeout=60)
     proc.join(10)
     span = (last - first) if frames > 1 else float("nan")
-    return {"wall": wall, "cpu": cpu, "end": facts.end, "fps": (frames - 1) / span if frames > 1 else 0.0,
+    return {"wall": wall, "cpu": cpu, "end": facts.end,
+            "fps": (frames - 1) / span if frames > 1 else 0.0,
             "map_fps": mapped / span if frames > 1 else 0.0,
             "kb_per_frame": size / max(frames, 1) / 1000, "dropped": server.stats.dropped}
 
