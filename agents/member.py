@@ -21,7 +21,7 @@ from .doubles import Doubles
 from .items import Items, Reach
 from .liveness import Hearing, Liveness, Peer, Verdict
 from .member_effects import Commit, Received, Speak, Step
-from .protocol import STAMP, message_state, state_body
+from .protocol import STAMP, State, message_state, state_body
 from .score import Scorer, Stop
 from .settling import Settling
 from .options import Settle, Trips
@@ -105,16 +105,16 @@ class SwarmMember:
         it repeats what was merged from that peer, as a heartbeat does. Merged lazily: the
         states that arrive until the view is next read (any other input, a step, a question
         of the shell) are merged together then, each as of when it arrived (`_flush`)."""
-        b = msg.body
-        if len(b["stamps"]) != STAMP.itemsize * len(self.roster) \
+        b: State = msg.body
+        if len(b.stamps) != STAMP.itemsize * len(self.roster) \
                 or msg.src not in self.core.pos:
             return Received.FOREIGN
-        key = (msg.inc, b["bids"], b["committed"], b["delivered"], b["split"], b["handed"],
-               b["relayed"], b["carrying"])
+        key = (msg.inc, b.bids, b.committed, b.delivered, b.split, b.handed, b.relayed,
+               b.carrying)
         if self._last_body.get(msg.src) == key:
             self._flush()
             self.liveness.count_state(msg.src, msg.inc, msg.seq)
-            if self._on_repeat(msg.src, msg.inc, now, np.frombuffer(b["stamps"], dtype=STAMP)):
+            if self._on_repeat(msg.src, msg.inc, now, np.frombuffer(b.stamps, dtype=STAMP)):
                 return Received.REPEAT
             self._on_state_body(msg, now)
             return Received.MERGED
@@ -123,9 +123,9 @@ class SwarmMember:
         return Received.MERGED
 
     def _on_state_body(self, msg: Message, now: float) -> None:
-        b = msg.body
-        self._on_state(msg.src, msg.inc, message_state(msg), b["delivered"], now, b["split"],
-                       b["handed"], b["relayed"], b["carrying"])
+        b: State = msg.body
+        self._on_state(msg.src, msg.inc, message_state(msg), b.delivered, now, b.split,
+                       b.handed, b.relayed, b.carrying)
 
     def _flush(self) -> None:
         """Merge the queued states in the order they arrived, each as of its arrival: runs
@@ -144,7 +144,7 @@ class SwarmMember:
             peer = live.peers.get(msg.src)
             if peer is not None and self._bids_only(msg, state, peer):
                 peer.heard = t
-                peer.carrying = frozenset(msg.body["carrying"])
+                peer.carrying = frozenset(msg.body.carrying)
                 live.gossip(state.stamps, t)
                 peer.state, peer.final, peer.processed = state, state.final, t
                 run.append((state, t, live.relaying()))
@@ -157,13 +157,14 @@ class SwarmMember:
     def _bids_only(self, msg: Message, state: ConsensusState, peer: Peer) -> bool:
         """Whether `on_state` of this state would do nothing but note the peer and merge
         its bids (and not take it for a heartbeat)."""
-        b, delivered, items = msg.body, self.delivered, self.items
+        b: State = msg.body
+        delivered, items = self.delivered, self.items
         return (peer.inc == msg.inc and not self.liveness.dead
                 and not state.same_bids(peer.state)
-                and all(t in delivered for t in b["delivered"])
-                and all(t in delivered for t, _ in b["relayed"])
-                and not items.split_news(b["split"])
-                and all(i in items.handed for i in b["handed"]))
+                and all(t in delivered for t in b.delivered)
+                and all(t in delivered for t, _ in b.relayed)
+                and not items.split_news(b.split)
+                and all(i in items.handed for i in b.handed))
 
     def _merge_run(self, run: list[tuple[ConsensusState, float, bool]]) -> None:
         if not run:

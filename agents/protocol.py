@@ -24,11 +24,10 @@ def task_body(t: Task) -> dict[str, Any]:
             "value": t.value, "parent": t.parent}
 
 
-def task_from_body(b: dict[str, Any]) -> Task:
-    return Task(int(b["id"]), (int(b["pickup"][0]), int(b["pickup"][1])),
-                (int(b["delivery"][0]), int(b["delivery"][1])), float(b["t_start"]),
-                float(b["t_end"]), float(b["request"]), b["cargo"], float(b["value"]),
-                b["parent"])
+def task_from_body(b: TaskBody) -> Task:
+    return Task(int(b.id), (int(b.pickup[0]), int(b.pickup[1])),
+                (int(b.delivery[0]), int(b.delivery[1])), float(b.t_start),
+                float(b.t_end), float(b.request), b.cargo, float(b.value), b.parent)
 
 
 def state_body(state: ConsensusState, delivered: list[int], dead: list[tuple[int, int]],
@@ -56,9 +55,9 @@ def bid_rows(state: ConsensusState) -> bytes:
     return rows.tobytes()
 
 
-def bid_winners(body: dict[str, Any]) -> dict[int, int]:
+def bid_winners(body: State) -> dict[int, int]:
     """Task -> winner from a validated state body (rows of no winner, -1, left out)."""
-    rows = np.frombuffer(body["bids"], dtype=BID_ROW)
+    rows = np.frombuffer(body.bids, dtype=BID_ROW)
     rows = rows[rows["winner"] != NONE]
     return dict(zip(rows["task"].tolist(), rows["winner"].tolist()))
 
@@ -71,15 +70,15 @@ def message_state(msg: Message) -> ConsensusState:
     return state
 
 
-def state_from_body(src: int, b: dict[str, Any]) -> ConsensusState:
+def state_from_body(src: int, b: State) -> ConsensusState:
     """The body was validated on receipt (the packed rows hold finite numbers), so the rows
     become the core's arrays straight from the received bytes, one contiguous column each,
     with no object per item (a receiver lays them over its own columns by id, in whatever
     order they come). Whether the stamps fit this robot's fleet is the receiver's to check."""
-    rows = np.frombuffer(b["bids"], dtype=BID_ROW)
+    rows = np.frombuffer(b.bids, dtype=BID_ROW)
     return ConsensusState(src, np.ascontiguousarray(rows["task"]),
                           np.ascontiguousarray(rows["winner"]), np.ascontiguousarray(rows["bid"]),
-                          np.frombuffer(b["stamps"], dtype=STAMP), dict(b["committed"]))
+                          np.frombuffer(b.stamps, dtype=STAMP), dict(b.committed))
 
 
 # --- the bodies of the robots' messages (typed: gcbha.transport.messages.Body) -----------

@@ -99,7 +99,7 @@ class RobotActor:
         now = self.now()
         m = self.member
         if msg.type == "tasks" and msg.src == LAUNCHER:  # re-announced: convert only news
-            fresh = [t for t in msg.body["tasks"] if t["id"] not in m.items.announced]
+            fresh = [t for t in msg.body.tasks if t.id not in m.items.announced]
             if fresh:
                 m.on_tasks([task_from_body(t) for t in fresh], now)
         elif msg.type == "state" and isinstance(msg.src, int) and msg.src != m.id:
@@ -111,13 +111,13 @@ class RobotActor:
             if self._napping:  # (the loop asks when its nap is over)
                 self._heard_in_nap = True
                 return
-        elif msg.type == "delivery" and msg.src == msg.body["agent"]:  # only its own
-            m.on_delivered(msg.body["task"], msg.body["agent"], now)
+        elif msg.type == "delivery" and msg.src == msg.body.agent:  # only its own
+            m.on_delivered(msg.body.task, msg.body.agent, now)
         elif msg.type == "replan" and msg.src == PLANNER:
             # (a path asked for after the planner saw the robot stop already avoids it)
-            noticed = [t for r, t in msg.body["robots"] if r == m.id]
+            noticed = [t for r, t in msg.body.robots if r == m.id]
             if noticed:
-                for effect in self.drive.replan(max(noticed), dict(msg.body["due"]).get(m.id),
+                for effect in self.drive.replan(max(noticed), dict(msg.body.due).get(m.id),
                                                 now):
                     self._apply(effect)
         if m.wants_step():  # wake the loop only for what it must act on at once

@@ -107,13 +107,13 @@ class PlanClient:
                     continue  # it waited for the reply: ask again at once
                 reply = None
             if reply is not None and not (reply.type == "plan_reply" and reply.src == PLANNER
-                                          and reply.body["agent"] == me.id
+                                          and reply.body.agent == me.id
                                           and self.fresh.accept(reply)):
                 reply = None  # not the planner's answer to this robot
             if at is not None and self.clock() > at + slack + EPS:
                 return None  # too late to take up: the service holds the cell asked from
-            if reply is not None and reply.body["ok"]:
-                moves, tick = [tuple(mv) for mv in reply.body["moves"]], float(reply.body["tick"])
+            if reply is not None and reply.body.ok:
+                moves, tick = [tuple(mv) for mv in reply.body.moves], float(reply.body.tick)
                 if at is None:
                     await self.ack(t0, moves, tick)
                 return moves, tick

@@ -83,7 +83,7 @@ class Control:
         if msg.src != LAUNCHER or not self.fresh.accept(msg):
             return
         if msg.type == "start" and not self.epoch.done():
-            sent = msg.body["epoch"] + msg.sent_at * self.time_unit  # wall time it was sent
+            sent = msg.body.epoch + msg.sent_at * self.time_unit  # wall time it was sent
             if abs(sent - time.time()) > START_SKEW_S:
                 self.refused["stale_start"] += 1
                 return
@@ -91,7 +91,7 @@ class Control:
                 self.decoder.adopt_run(msg.run)
                 for sender in self.senders:
                     sender.run = msg.run
-            self.epoch.set_result(msg.body["epoch"])
+            self.epoch.set_result(msg.body.epoch)
         elif msg.type == "stop" and self.decoder.run is not None:
             self.stop.set()
 

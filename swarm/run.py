@@ -124,26 +124,26 @@ class Observer:
         for tap in self.taps:  # (a plan_ack is only for them)
             tap(msg)
         if msg.type == "delivery":
-            if msg.body["agent"] != msg.src:
+            if msg.body.agent != msg.src:
                 self.rejected["delivery claimed for another robot"] += 1
                 return
-            if msg.body["task"] not in self.pieces:
+            if msg.body.task not in self.pieces:
                 self.rejected["delivery of an unknown piece"] += 1
                 return
-            entry = (msg.body["agent"], float(msg.body["t"]))
-            if entry not in self.deliveries[msg.body["task"]]:
-                self.deliveries[msg.body["task"]].append(entry)
+            entry = (msg.body.agent, float(msg.body.t))
+            if entry not in self.deliveries[msg.body.task]:
+                self.deliveries[msg.body.task].append(entry)
         elif msg.type == "state":
             b = msg.body
             self.states += 1
-            self.status[msg.src] = b["status"]
+            self.status[msg.src] = b.status
             self.winners[msg.src] = bid_winners(b)
-            self.finals[msg.src] = dict(b["committed"])
+            self.finals[msg.src] = dict(b.committed)
             self.heard[msg.src] = max(self.heard.get(msg.src, -math.inf), msg.sent_at)
-            for m, inc in b["dead"]:
+            for m, inc in b.dead:
                 self.declared_dead.add((msg.src, m, inc))
-            self.believes_dead[msg.src] = {m for m, _ in b["dead"]}
-            mine = [j for j, w in b["committed"] if w == msg.src]
+            self.believes_dead[msg.src] = {m for m, _ in b.dead}
+            mine = [j for j, w in b.committed if w == msg.src]
             self.committed_items.update(mine)
             if mine:
                 self.committed[msg.src] = True

@@ -92,7 +92,7 @@ class PlannerService:
         if msg is None or msg.type != "plan_request":
             return self._reply(-1, Leg(False, reason="not a valid plan_request"), 0.0)
         b = msg.body
-        agent, t0 = int(b["agent"]), float(b["t0"])
+        agent, t0 = int(b.agent), float(b.t0)
         if msg.src != agent or agent not in self.planner.robots:
             self.refused += 1  # a robot asks for itself, and only a robot of the fleet
             return self._reply(agent, Leg(False, reason="not a robot of this fleet"), t0)
@@ -104,10 +104,10 @@ class PlannerService:
         self._told.pop(agent, None)  # planned now, against every body held
         self._halted.pop(agent, None)  # (the request lifts its own hold)
         self._asked[agent] = t0
-        leg = self.planner.request(agent, int(b["size"]), int(b["speed"]),
-                                   (int(b["start"][0]), int(b["start"][1])), t0,
-                                   [(int(x), int(y)) for x, y in b["targets"]],
-                                   float(b.get("hold_until", 0.0)))
+        leg = self.planner.request(agent, int(b.size), int(b.speed),
+                                   (int(b.start[0]), int(b.start[1])), t0,
+                                   [(int(x), int(y)) for x, y in b.targets],
+                                   float(b.hold_until))
         now = self._now(t0)
         soon = math.ceil((now + self.notice_every_s / self.time_unit) * self.planner.tpu)
         self._tell(leg.due, now, at_once=any(t <= soon for t in leg.due.values()))
@@ -115,9 +115,9 @@ class PlannerService:
 
     def _on_ack(self, _topic: str, msg) -> None:
         """A robot got the path it asked for at `t0`: it is not where it asked from."""
-        if msg.type == "plan_ack" and msg.src == msg.body["agent"] \
-                and self._asked.get(msg.body["agent"]) == msg.body["t0"]:
-            self.planner.confirm(msg.body["agent"])
+        if msg.type == "plan_ack" and msg.src == msg.body.agent \
+                and self._asked.get(msg.body.agent) == msg.body.t0:
+            self.planner.confirm(msg.body.agent)
 
     def _now(self, default: float = 0.0) -> float:
         t = self.clock() if self.clock is not None else None

@@ -53,7 +53,7 @@ class Taken(NamedTuple):
     tick: float
 
 
-def walked(body: dict, killed_at: float | None = None, taken: Sequence[Taken] = ()
+def walked(body: Summary, killed_at: float | None = None, taken: Sequence[Taken] = ()
            ) -> list[tuple]:
     """The moves a robot made, from its summary; for one killed at `killed_at` (time units),
     also those it made by then on the path it was walking, or on a path it took up after
@@ -62,9 +62,9 @@ def walked(body: dict, killed_at: float | None = None, taken: Sequence[Taken] = 
     def move(m: list) -> tuple:
         return m[0], int(m[1]), int(m[2]), m[3], int(m[4]), int(m[5])
 
-    moves = [move(m) for m in body["moves"]]
+    moves = [move(m) for m in body.moves]
     if killed_at is not None:
-        leg, tick = body["leg"], body["tick"]
+        leg, tick = body.leg, body.tick
         paths = [Taken(leg[0][0] * tick, leg, tick)] if leg else []
         ahead: list[tuple] = []  # (end, move) with the end in time units
         for p in sorted([*paths, *taken], key=lambda p: p.t0):
@@ -75,29 +75,29 @@ def walked(body: dict, killed_at: float | None = None, taken: Sequence[Taken] = 
     return moves
 
 
-def robot_tick(body: dict, taken: Sequence[Taken] = ()) -> float:
+def robot_tick(body: Summary, taken: Sequence[Taken] = ()) -> float:
     """Time units per tick of a robot's moves: its summary's, or (a summary sent before the
     robot had a path says 1) that of a path it took up."""
-    return taken[-1].tick if taken and not (body["moves"] or body["leg"]) else body["tick"]
+    return taken[-1].tick if taken and not (body.moves or body.leg) else body.tick
 
 
-def stood(body: dict, killed_at: float | None = None, taken: Sequence[Taken] = ()
+def stood(body: Summary, killed_at: float | None = None, taken: Sequence[Taken] = ()
           ) -> tuple[int, int]:
     """Where the robot of this summary stands (for one killed at `killed_at`: where it died)."""
     moves = walked(body, killed_at, taken)
-    return (moves[-1][4], moves[-1][5]) if moves else (int(body["pos"][0]), int(body["pos"][1]))
+    return (moves[-1][4], moves[-1][5]) if moves else (int(body.pos[0]), int(body.pos[1]))
 
 
-def executed_from_summary(body: dict, pieces: dict, killed_at: float | None = None,
+def executed_from_summary(body: Summary, pieces: dict, killed_at: float | None = None,
                           taken: Sequence[Taken] = ()) -> Executed:
     """Rebuild an actor's `Executed` record from its summary (committed points by piece)."""
     ex = Executed()
     ex.moves = walked(body, killed_at, taken)
     ex.tick = robot_tick(body, taken)
-    ex.events = [ExecutedEvent(j, EventKind(k), t) for j, k, t in body["events"]]
+    ex.events = [ExecutedEvent(j, EventKind(k), t) for j, k, t in body.events]
     ex.committed = [RoutePoint(pieces[j], k, (int(x), int(y)), eta)
-                    for j, k, x, y, eta in body["committed"] if j in pieces]
-    ex.plan_failures = body["plan_failures"]
+                    for j, k, x, y, eta in body.committed if j in pieces]
+    ex.plan_failures = body.plan_failures
     return ex
 
 
@@ -150,28 +150,28 @@ def make_decoder(swarm: str, key: str | bytes | None, run: str | None) -> Decode
 class Collector:
     """The launcher's view of the processes on the bus: robots' summaries and the tokens."""
 
-    summaries: dict[tuple[int, int], dict] = field(default_factory=dict)
+    summaries: dict[tuple[int, int], Summary] = field(default_factory=dict)
     final: set[tuple[int, int]] = field(default_factory=set)
     tokens: set[str] = field(default_factory=set)
     token_losses: list[str] = field(default_factory=list)  # tokens withdrawn, in order
     taken: dict[tuple[int, int], deque[Taken]] = field(default_factory=dict)  # (id, inc)
 
     def on_summary(self, _topic: str, msg: Message) -> None:
-        if msg.type != "summary" or msg.src != msg.body["agent"]:
+        if msg.type != "summary" or msg.src != msg.body.agent:
             return  # a robot speaks only for itself
-        key = (msg.body["agent"], msg.inc)
+        key = (msg.body.agent, msg.inc)
         if key in self.final:
             return
         self.summaries[key] = msg.body
-        if msg.body["final"]:
+        if msg.body.final:
             self.final.add(key)
 
     def on_ack(self, _topic: str, msg: Message) -> None:
         """A robot took up a path: kept (the last few per incarnation) until the run's end."""
         b = msg.body
-        if msg.type == "plan_ack" and msg.src == b["agent"] and b["moves"]:
-            kept = self.taken.setdefault((b["agent"], msg.inc), deque(maxlen=TAKEN_KEPT))
-            kept.append(Taken(float(b["t0"]), b["moves"], float(b["tick"])))
+        if msg.type == "plan_ack" and msg.src == b.agent and b.moves:
+            kept = self.taken.setdefault((b.agent, msg.inc), deque(maxlen=TAKEN_KEPT))
+            kept.append(Taken(float(b.t0), b.moves, float(b.tick)))
 
     def on_member(self, name: str, alive: bool) -> None:
         (self.tokens.add if alive else self.tokens.discard)(name)
@@ -182,7 +182,7 @@ class Collector:
         """Tokens seen, and robots heard from (their pre-start summaries)."""
         return self.tokens | {member_token(rid, inc) for rid, inc in self.summaries}
 
-    def latest(self, rid: int) -> tuple[int, dict] | None:
+    def latest(self, rid: int) -> tuple[int, Summary] | None:
         incs = sorted(inc for r, inc in self.summaries if r == rid)
         return (incs[-1], self.summaries[(rid, incs[-1])]) if incs else None
 

@@ -250,7 +250,7 @@ class ZenohFleet:
             self.procs.sample_rss()
             self._last_rss = time.monotonic()
         latest = [self.collector.latest(r) for r in self.live(now)]
-        counters = [dict(b["counters"]) for _, b in filter(None, latest)]
+        counters = [dict(b.counters) for _, b in filter(None, latest)]
         progress.update(sent=sum(c.get("sent", 0) for c in counters),
                         lost=sum(c.get("lost", 0) for c in counters))
 
@@ -331,7 +331,7 @@ class ZenohFleet:
             alive = agent.id in live
             views = None
             if alive and incs:
-                views = dict(collector.summaries[(agent.id, incs[-1])]["views"])
+                views = dict(collector.summaries[(agent.id, incs[-1])].views)
             records.append(RobotRecord(agent, alive, executed, views))
         return records
 
@@ -339,7 +339,7 @@ class ZenohFleet:
         counters: dict[str, int] = {}
         dropped: dict[str, int] = {}
         for body in self.collector.summaries.values():
-            for name, value in body["counters"]:
+            for name, value in body.counters:
                 if name.startswith("dropped:"):
                     dropped[name[8:]] = dropped.get(name[8:], 0) + value
                 else:
@@ -350,7 +350,7 @@ class ZenohFleet:
         return counters, dropped
 
     def loop_lag(self) -> dict | None:
-        return combined([b["lag"] for b in self.collector.summaries.values()])
+        return combined([b.lag for b in self.collector.summaries.values()])
 
     def extra(self) -> dict[str, Any]:
         return {"processes": self.procs.procs if self.procs else [],

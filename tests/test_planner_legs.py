@@ -104,9 +104,9 @@ def test_service_drops_a_stale_request_and_keeps_the_newer_path():
     new = robot.encode("plan_request", {**body, "targets": [[5, 1]]}, 0.0)
     dec = Decoder("s", protocol=PROTOCOL)
     first = dec.decode(asyncio.run(bus.handler(new)))
-    assert first.body["ok"]
+    assert first.body.ok
     stale = dec.decode(asyncio.run(bus.handler(old)))  # delivered late: must not replace it
-    assert not stale.body["ok"] and stale.body["reason"] == "stale request"
+    assert not stale.body.ok and stale.body.reason == "stale request"
     assert lp.book.where(0)[1] == lp.world.flat((5, 1))
 
 
@@ -433,7 +433,7 @@ def test_a_robot_due_soon_where_one_stopped_is_told_at_once():
         await asyncio.sleep(1.1)
         await service.close()
         dec = Decoder("s", protocol=PROTOCOL)
-        return [(round(t - t0, 6), [r for r, _ in body["robots"]], dict(body["due"]))
+        return [(round(t - t0, 6), [r for r, _ in body.robots], dict(body.due))
                 for t, p in bus.sent for body in (dec.decode(p).body,)]
 
     both = {0: 10.0, 1: 4.0}  # (each robot with the time its path meets the robot in the way)

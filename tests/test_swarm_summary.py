@@ -2,13 +2,16 @@
 two summaries is placed where the paths it took up had it when it died."""
 from __future__ import annotations
 
-from gcbha.swarm.summary import Collector, PROTOCOL, Taken, executed_from_summary, stood, walked
-from gcbha.transport.messages import Decoder, Sender
+from gcbha.swarm.summary import (Collector, PROTOCOL, Summary, Taken, executed_from_summary,
+                                 stood, walked)
+from gcbha.transport.messages import Decoder, Sender, typed_body
 
 
-def body(moves, leg, tick=0.5) -> dict:
-    return {"agent": 3, "final": False, "pos": [0, 0], "moves": moves, "leg": leg,
-            "tick": tick}
+def body(moves, leg, tick=0.5) -> Summary:
+    """A summary as a receiver has it: after these moves, walking `leg`."""
+    return typed_body(PROTOCOL, "summary", {
+        "agent": 3, "final": False, "pos": [0, 0], "moves": moves, "leg": leg, "tick": tick,
+        "events": [], "committed": [], "plan_failures": 0, "views": [], "counters": []})
 
 
 RIGHT = [[t, t, 0, t + 1, t + 1, 0] for t in range(0, 10)]  # (t, 0) -> (t + 1, 0), a tick each
@@ -31,7 +34,7 @@ def test_a_path_taken_up_after_the_last_summary_replaces_the_leg_from_its_start(
     # the path of the summary itself acknowledged again changes nothing
     assert stood(b, 3.0, [Taken(0.0, RIGHT, 0.5)]) == (6, 0)
     # a robot killed before its first summary with moves: only what it took up, at its tick
-    early = {**body([], [], tick=1.0), "events": [], "committed": [], "plan_failures": 0}
+    early = body([], [], tick=1.0)
     assert stood(early, 3.0, taken) == (3, 2)
     ex = executed_from_summary(early, {}, 3.0, taken)
     assert ex.tick == 0.5 and ex.moves[-1][3] * ex.tick == 3.0

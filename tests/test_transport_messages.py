@@ -20,7 +20,9 @@ from gcbha.transport.messages import (
     Message,
     Sender,
     canonical,
+    plain,
     sign,
+    typed_body,
     swarm_key,
 )
 from gcbha.transport.messages import encode as encode_with
@@ -85,9 +87,10 @@ def test_every_type_round_trips_and_ints_widen_to_floats():
         out = dec.decode(encode(msg(t)))
         assert out is not None and out.type == t and out.src == 3
     reply = dec.decode(encode(msg("plan_reply")))
-    assert list(reply.body["moves"][0]) == [0.0] * 3 + [1.0, 1.0, 0.0]
-    assert all(type(v) is float for v in reply.body["moves"][0])
-    assert type(dec.decode(encode(msg("delivery"))).body["t"]) is float
+    assert isinstance(reply.body, PROTOCOL["plan_reply"])  # the typed struct, to the handler
+    assert list(reply.body.moves[0]) == [0.0] * 3 + [1.0, 1.0, 0.0]
+    assert all(type(v) is float for v in reply.body.moves[0])
+    assert type(dec.decode(encode(msg("delivery"))).body.t) is float
     assert not dec.dropped
 
 
@@ -238,7 +241,7 @@ def test_round_trip_property(bids, stamps, delivered, status, src, inc, seq, sen
     out = Decoder("sw", key=key, cache_size=0, protocol=PROTOCOL).decode(encode(m, key=key))
     assert out is not None
     assert (out.src, out.inc, out.seq, out.sent_at) == (src, inc, seq, float(sent_at))
-    assert out.body == body
+    assert out.body == typed_body(PROTOCOL, "state", body) and plain(out.body) == body
 
 
 @settings(max_examples=300, deadline=None)

@@ -24,7 +24,8 @@ from gcbha.swarm.report import build_report
 from gcbha.swarm.run import real_tasks
 from gcbha.swarm.scenario import Scenario
 from gcbha.transport.clock import Pace, run_virtual
-from gcbha.transport.messages import Message
+from gcbha.swarm.summary import PROTOCOL
+from gcbha.transport.messages import Message, typed_body
 from gcbha.web.commands import BadFrame, Pause, Seek, Select, Speed, parse
 from gcbha.web.live import LiveModel
 from gcbha.web.replay import ReplayModel, ReportError, load_report
@@ -111,7 +112,7 @@ def test_items_name_their_pieces():
 
 # --- the live model -----------------------------------------------------------------------
 def _msg(type, src, t, body, seq=0):
-    return Message(type, "s", src, 0, seq, t, body)
+    return Message(type, "s", src, 0, seq, t, typed_body(PROTOCOL, type, body))
 
 
 def _state(winners: dict[int, int], status="bidding", committed=(), carrying=()):

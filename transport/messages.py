@@ -17,8 +17,9 @@ module that owns it (the robots' in agents/protocol.py, the processes' in swarm/
 and handed to ``Decoder`` and ``Sender`` as a ``protocol`` (type -> Body). The transport
 knows none of them. msgspec checks every field's type in C as it decodes (an int where a
 float is expected becomes a float; floats must be finite); ``Body.problem`` adds what a type
-cannot say (the packed tables of numbers). Handlers get the body as plain data (dicts,
-lists, tuples of fixed-length fields, bytes).
+cannot say (the packed tables of numbers). Handlers get the body as that struct, read by
+attribute (lists, tuples of fixed-length fields, bytes inside), from the decoder to the
+handler.
 
 A MAC proves membership of the swarm, not freshness: a replay within a run is caught by the
 receiver's ``Freshness`` (transport/freshness.py: ``seq`` seen before, ``sent_at`` too far
@@ -107,7 +108,7 @@ _ENC = msgspec.msgpack.Encoder()
 
 @dataclass(frozen=True)
 class Message:
-    """A validated message. ``body`` holds plain msgpack data; treat it as read-only."""
+    """A validated message. ``body`` is its type's ``Body`` struct; treat it as read-only."""
 
     type: str
     swarm: str
@@ -115,7 +116,7 @@ class Message:
     inc: int
     seq: int
     sent_at: float
-    body: dict[str, Any]
+    body: Body
     run: str = ""
     v: int = VERSION
     signed: bool = False
@@ -124,10 +125,10 @@ class Message:
     memo: dict = field(default_factory=dict, compare=False, repr=False)
 
     def fields(self) -> dict[str, Any]:
-        """The envelope as a plain map, without ``mac``."""
+        """The envelope as a plain map, without ``mac`` (the body as plain data)."""
         return {"v": self.v, "type": self.type, "swarm": self.swarm, "run": self.run,
                 "src": self.src, "inc": self.inc, "seq": self.seq, "sent_at": self.sent_at,
-                "body": self.body}
+                "body": plain(self.body)}
 
 
 def _key(key: bytes | str | None) -> bytes | None:
@@ -158,13 +159,19 @@ def sign(envelope: Mapping[str, Any], key: bytes) -> bytes:
     return hmac.new(key, canonical(envelope), hashlib.sha256).digest()
 
 
-def _body(protocol: Protocol, type: str, body: Any) -> Body:
-    """``body`` (a map) as its type, or ``Invalid`` naming the bad path."""
+def plain(body: Any) -> Any:
+    """A body as plain data (maps, lists, tuples, bytes): a struct's fields in its order."""
+    return msgspec.to_builtins(body, builtin_types=(bytes,)) if isinstance(body, Body) else body
+
+
+def typed_body(protocol: Protocol, type: str, body: Body | Mapping[str, Any]) -> Body:
+    """``body`` (a map, or a struct, checked as if it came as plain data) as its type, or
+    ``Invalid`` naming the bad path: what a receiver would make of it."""
     cls = protocol.get(type)
     if cls is None:
         raise Invalid(f"type: unknown message type {type!r}")
     try:
-        typed = msgspec.convert(body, cls)
+        typed = msgspec.convert(plain(body), cls)
     except msgspec.ValidationError as exc:
         raise Invalid(f"body: {exc}") from None
     problem = typed.problem()
@@ -175,8 +182,13 @@ def _body(protocol: Protocol, type: str, body: Any) -> Body:
 
 def encode(msg: Message, key: bytes | str | None = None, protocol: Protocol | None = None
            ) -> bytes:
-    """Validate ``msg`` and encode it; with ``key``, add the HMAC. Raises ``Invalid``."""
-    body = _body(protocol or {}, msg.type, msg.body)
+    """Validate ``msg`` (its body a struct or a map) and encode it; with ``key``, add the
+    HMAC. Raises ``Invalid``."""
+    return _encode(msg, typed_body(protocol or {}, msg.type, msg.body), key)
+
+
+def _encode(msg: Message, body: Body, key: bytes | str | None) -> bytes:
+    """``msg`` with its validated ``body``, encoded (and signed with ``key``)."""
     try:  # (decoded, not converted: the body's place takes any value)
         env = _ENV.decode(_ENC.encode({**msg.fields(), "body": None}))
     except (msgspec.ValidationError, msgspec.EncodeError, TypeError) as exc:
@@ -203,10 +215,12 @@ class Sender:
     seqs: dict[str, int] = field(default_factory=dict)
     protocol: Protocol | None = None
 
-    def encode(self, type: str, body: Mapping[str, Any], sent_at: float) -> bytes:
+    def encode(self, type: str, body: Body | Mapping[str, Any], sent_at: float) -> bytes:
+        """``body`` validated as its type (``Invalid`` if not), stamped and encoded."""
         seq = self.seqs[type] = self.seqs.get(type, 0) + 1
-        msg = Message(type, self.swarm, self.src, self.inc, seq, sent_at, dict(body), self.run)
-        return encode(msg, self.key, self.protocol)
+        typed = typed_body(self.protocol or {}, type, body)
+        msg = Message(type, self.swarm, self.src, self.inc, seq, sent_at, typed, self.run)
+        return _encode(msg, typed, self.key)
 
 
 @dataclass
@@ -297,7 +311,7 @@ class Decoder:
         self.accepted += 1
         return Message(type=env.type, swarm=env.swarm, src=env.src, inc=env.inc, seq=env.seq,
                        sent_at=env.sent_at, run=env.run, v=env.v, signed=self.key is not None,
-                       body=msgspec.to_builtins(typed, builtin_types=(bytes,)))
+                       body=typed)
 
     def _envelope_error(self, data: bytes, exc: msgspec.ValidationError) -> None:
         """An envelope that is msgpack but not of the envelope's shape: not a map at all,

@@ -11,9 +11,9 @@ import numpy as np
 from dataclasses import dataclass, field
 
 from gcbha.agents.member import EXECUTING
-from gcbha.agents.protocol import BID_ROW, bid_winners
+from gcbha.agents.protocol import BID_ROW, State, bid_winners
 from gcbha.scenarios.model import Instance, Task
-from gcbha.transport.messages import Message
+from gcbha.transport.messages import Body, Message
 
 from .scene import item_label, item_pieces, scene
 from .states import PieceFacts, PieceState, piece_state, robot_state
@@ -41,7 +41,7 @@ class RobotSeen:
 
     rid: int
     start: tuple[int, int]
-    state: dict | None = None  # its latest state's body
+    state: State | None = None  # its latest state's body
     last: deque = field(default_factory=lambda: deque(maxlen=LAST_MESSAGES))  # (t, type, body)
     moves: list = field(default_factory=list)  # the path it took up last (plan_ack)
     tick: float = 1.0
@@ -62,11 +62,11 @@ class RobotSeen:
 
     @property
     def status(self) -> str:
-        return self.state["status"] if self.state is not None else "bidding"
+        return self.state.status if self.state is not None else "bidding"
 
     @property
     def carrying(self) -> list[int]:
-        return list(self.state["carrying"]) if self.state is not None else []
+        return list(self.state.carrying) if self.state is not None else []
 
     def claims(self) -> Claims:
         """Its latest state's claims, read once per state."""
@@ -75,9 +75,9 @@ class RobotSeen:
             if b is None:
                 got = Claims([], [])
             else:
-                rows = np.frombuffer(b["bids"], dtype=BID_ROW)
+                rows = np.frombuffer(b.bids, dtype=BID_ROW)
                 got = Claims(rows["task"][rows["winner"] == self.rid].tolist(),
-                             [j for j, w in b["committed"] if w == self.rid])
+                             [j for j, w in b.committed if w == self.rid])
             self._claims = (b, got)
         return self._claims[1]
 
@@ -115,10 +115,10 @@ class LiveModel:
         if msg.type == "state":
             r.state = b
         elif msg.type == "delivery":
-            if b["task"] in self.pieces:
-                self.deliveries.setdefault(b["task"], (msg.src, float(b["t"])))
+            if b.task in self.pieces:
+                self.deliveries.setdefault(b.task, (msg.src, float(b.t)))
         elif msg.type == "plan_ack":
-            r.took_up(b["moves"], float(b["tick"]))
+            r.took_up(b.moves, float(b.tick))
         else:
             return
         r.last.append((t, msg.type, b))
@@ -252,13 +252,13 @@ class LiveModel:
                 "messages": [[round(t, 2), kind, _said(rid, kind, b)] for t, kind, b in r.last]}
 
 
-def _said(rid: int, kind: str, b: dict) -> str:
+def _said(rid: int, kind: str, b: Body) -> str:
     """One line of what a robot's message said."""
     if kind == "state":
-        rows = np.frombuffer(b["bids"], dtype=BID_ROW)
-        final = sum(1 for _, w in b["committed"] if w == rid)
-        return (f"{b['status']}, names itself winner of {int((rows['winner'] == rid).sum())}, "
+        rows = np.frombuffer(b.bids, dtype=BID_ROW)
+        final = sum(1 for _, w in b.committed if w == rid)
+        return (f"{b.status}, names itself winner of {int((rows['winner'] == rid).sum())}, "
                 f"committed to {final}")
     if kind == "delivery":
-        return f"delivered piece {b['task']} at t={float(b['t']):.1f}"
-    return f"took up a path of {len(b['moves'])} moves"
+        return f"delivered piece {b.task} at t={float(b.t):.1f}"
+    return f"took up a path of {len(b.moves)} moves"
