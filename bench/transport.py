@@ -28,7 +28,7 @@ import numpy as np
 from gcbha.transport.clock import run_virtual
 from gcbha.transport.memory import MemoryBus
 from gcbha.agents.protocol import BID_ROW
-from gcbha.swarm.summary import PROTOCOL
+from gcbha.swarm.protocol import PROTOCOL
 from gcbha.transport.messages import Decoder, Sender
 from gcbha.transport.zenoh import ZenohTransport, free_port
 

@@ -17,7 +17,7 @@ from gcbha.transport.messages import Decoder, Sender
 from .actor import RobotActor
 from .options import SwarmOptions
 from .run import parking
-from .summary import make_sender
+from .protocol import make_sender
 
 
 @dataclass

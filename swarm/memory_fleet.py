@@ -24,7 +24,7 @@ from .report import RobotRecord, RunFacts
 from .run import Observer, ProgressFn, Watch, real_tasks, restarted, run
 from .scenario import Crash, Scenario, link_faults
 from .service import PlannerService, fleet_planner
-from .summary import make_decoder, make_sender
+from .protocol import make_decoder, make_sender
 
 
 @dataclass

@@ -57,7 +57,8 @@ from .lag import LoopLag, sample
 from .process import (Control, ProcessConfig, RobotSpec, StopSignals, close_session,
                       open_session)
 from .scenario import link_faults
-from .summary import make_decoder, summary_body
+from .protocol import make_decoder
+from .summary import summary_body
 
 log = logging.getLogger(__name__)
 

@@ -35,7 +35,7 @@ from gcbha.transport.base import TransportError, parse_token
 
 from .process import (Control, ProcessConfig, StopSignals, close_session,
                       open_session)
-from .summary import make_decoder, make_sender
+from .protocol import make_decoder, make_sender
 
 __all__ = ["Leg", "LegPlanner", "PlannerService", "fleet_planner", "run_planner"]
 

@@ -1,8 +1,8 @@
 """The processes' messages: `start`, `stop`, and a robot's `summary` both ways (what a robot
 process sends of what its actor executed, and how the launcher rebuilds the actor's
-`Executed` record from it, the report's input); and `PROTOCOL`, every message type of a
-swarm; and the `Collector`, the launcher's view of the processes (their summaries and
-liveliness tokens)."""
+`Executed` record from it, the report's input), registered in `BODIES` (swarm/protocol.py
+joins them with the robots' into the swarm's `PROTOCOL`); and the `Collector`, the
+launcher's view of the processes (their summaries and liveliness tokens)."""
 from __future__ import annotations
 
 import math
@@ -12,11 +12,10 @@ from dataclasses import dataclass, field
 from types import MappingProxyType
 from typing import Any, NamedTuple
 
-from gcbha.agents.protocol import BODIES as ROBOT_BODIES
 from gcbha.agents.protocol import MOVE, XY
 from gcbha.agents.tasks import RoutePoint
 from gcbha.transport.base import member_token
-from gcbha.transport.messages import Body, Decoder, Finite, Message, Sender
+from gcbha.transport.messages import Body, Finite, Message
 
 from .actor import RobotActor
 from gcbha.agents.executed import EventKind, Executed, ExecutedEvent
@@ -131,19 +130,6 @@ class Summary(Body):
 
 BODIES: Mapping[str, type[Body]] = MappingProxyType(
     {"start": Start, "stop": Stop, "summary": Summary})
-# every message of a swarm: the robots' and the processes'
-PROTOCOL: Mapping[str, type[Body]] = MappingProxyType({**ROBOT_BODIES, **BODIES})
-
-
-def make_sender(swarm: str, src: int | str, inc: int, key: str | bytes | None, run: str | None
-           ) -> Sender:
-    """A sender of this swarm's messages."""
-    return Sender(swarm, src, inc, key, run or "", protocol=PROTOCOL)
-
-
-def make_decoder(swarm: str, key: str | bytes | None, run: str | None) -> Decoder:
-    """A decoder of this swarm's messages (of run `run`; None: of any run until told)."""
-    return Decoder(swarm, key=key, run=run, protocol=PROTOCOL)
 
 
 @dataclass

@@ -55,8 +55,8 @@ from .process import ProcessConfig
 from .report import RobotRecord, RunFacts
 from .run import Observer, ProgressFn, Watch, real_tasks, run
 from .scenario import Crash, Scenario
-from .summary import (Collector, executed_from_summary, killed_at, make_decoder, make_sender,
-                      stood)
+from .protocol import make_decoder, make_sender
+from .summary import Collector, executed_from_summary, killed_at, stood
 
 log = logging.getLogger(__name__)
 

@@ -76,3 +76,23 @@ def test_cli_reference_shows_each_commands_current_help():
     spec.loader.exec_module(cli_help)
     _, stale = cli_help.refreshed(_read("docs/cli.md"))
     assert stale == [], "run `python docs/cli_help.py` to refresh docs/cli.md"
+
+
+def test_the_protocol_table_is_the_protocol_in_code():
+    """docs/protocol.md names every message type of `swarm.protocol.MESSAGES` (and no other)
+    with its topic and sender; the code joins exactly the bodies their owners register."""
+    from gcbha.agents.protocol import BODIES as ROBOTS
+    from gcbha.swarm.protocol import MESSAGES, PROTOCOL
+    from gcbha.swarm.summary import BODIES as PROCESSES
+
+    assert dict(PROTOCOL) == {**ROBOTS, **PROCESSES}
+    rows = {}
+    for line in _read("docs/protocol.md").splitlines():
+        cells = [c.strip() for c in line.strip().strip("|").split("|")]
+        if len(cells) == 6 and cells[0].startswith("`"):
+            rows[cells[0].strip("`")] = (cells[1].split("`")[1], cells[2])
+    assert set(rows) == set(PROTOCOL)
+    for m in MESSAGES:
+        topic, sender = rows[m.name]
+        assert topic == m.topic, m.name
+        assert m.sender.value in sender, m.name

@@ -12,7 +12,7 @@ from gcbha.planner.api import Budget, PlanningError, plan
 from gcbha.planner.legs import Failure, LegPlanner
 from gcbha.planner.reservation_book import BODY, OLD
 from gcbha.swarm.service import PlannerService
-from gcbha.swarm.summary import PROTOCOL
+from gcbha.swarm.protocol import PROTOCOL
 from gcbha.planner.validate import validate
 from gcbha.scenarios.generate import generate_instance
 from gcbha.scenarios.grid import GridMap

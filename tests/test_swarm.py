@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from gcbha.agents.executed import EventKind
-from gcbha.swarm.summary import PROTOCOL
+from gcbha.swarm.protocol import PROTOCOL
 from gcbha.swarm.scenario import builtin_names, scenario_from_dict
 from gcbha.scenarios.generate import generate_instance
 from gcbha.transport.clock import run_virtual

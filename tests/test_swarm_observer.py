@@ -10,7 +10,7 @@ from gcbha.agents.core import ConsensusState
 from gcbha.agents.protocol import state_body
 from gcbha.scenarios.model import Task
 from gcbha.swarm.run import Observer
-from gcbha.swarm.summary import PROTOCOL
+from gcbha.swarm.protocol import PROTOCOL
 from gcbha.transport.messages import Decoder, Sender
 
 

@@ -2,8 +2,8 @@
 two summaries is placed where the paths it took up had it when it died."""
 from __future__ import annotations
 
-from gcbha.swarm.summary import (Collector, PROTOCOL, Summary, Taken, executed_from_summary,
-                                 stood, walked)
+from gcbha.swarm.protocol import PROTOCOL
+from gcbha.swarm.summary import Collector, Summary, Taken, executed_from_summary, stood, walked
 from gcbha.transport.messages import Decoder, Sender, typed_body
 
 

@@ -9,7 +9,7 @@ import json
 import numpy as np
 import pytest
 
-from gcbha.swarm.summary import PROTOCOL
+from gcbha.swarm.protocol import PROTOCOL
 from gcbha.agents.protocol import LAUNCHER, task_body
 from gcbha.scenarios.formats import save_instance
 from gcbha.scenarios.generate import generate_instance

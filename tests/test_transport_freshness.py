@@ -2,7 +2,7 @@
 stamps within a skew of the receiver's clock."""
 from __future__ import annotations
 
-from gcbha.swarm.summary import PROTOCOL
+from gcbha.swarm.protocol import PROTOCOL
 from gcbha.transport.freshness import Freshness
 from gcbha.transport.messages import Decoder, Message, Sender
 

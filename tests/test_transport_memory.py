@@ -7,7 +7,7 @@ import asyncio
 import numpy as np
 import pytest
 
-from gcbha.swarm.summary import PROTOCOL
+from gcbha.swarm.protocol import PROTOCOL
 from gcbha.transport.base import NoResponder, RequestFailed, RequestTimeout, TransportClosed
 from gcbha.transport.clock import run_virtual
 from gcbha.transport.memory import MemoryBus

@@ -24,7 +24,7 @@ from gcbha.swarm.report import build_report
 from gcbha.swarm.run import real_tasks
 from gcbha.swarm.scenario import Scenario
 from gcbha.transport.clock import Pace, run_virtual
-from gcbha.swarm.summary import PROTOCOL
+from gcbha.swarm.protocol import PROTOCOL
 from gcbha.transport.messages import Message, typed_body
 from gcbha.web.commands import BadFrame, Pause, Seek, Select, Speed, parse
 from gcbha.web.live import LiveModel

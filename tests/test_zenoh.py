@@ -22,7 +22,7 @@ import pytest
 from gcbha.transport import netns, probe
 from gcbha.transport.base import NoResponder, RequestTimeout
 from gcbha.agents.protocol import BID_ROW
-from gcbha.swarm.summary import PROTOCOL
+from gcbha.swarm.protocol import PROTOCOL
 from gcbha.transport.messages import Decoder
 from gcbha.transport.messages import Sender
 from gcbha.transport.zenoh import (

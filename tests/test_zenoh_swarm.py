@@ -32,7 +32,7 @@ from gcbha.scenarios.formats import save_instance
 from gcbha.scenarios.warehouse import Layout
 from gcbha.transport import netns
 from gcbha.agents.protocol import BID_ROW
-from gcbha.swarm.summary import PROTOCOL
+from gcbha.swarm.protocol import PROTOCOL
 from gcbha.transport.messages import Sender
 from gcbha.transport.zenoh import ZenohTransport, free_port, start_router
 

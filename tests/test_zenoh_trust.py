@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 import zenoh
 
-from gcbha.swarm.summary import PROTOCOL
+from gcbha.swarm.protocol import PROTOCOL
 from gcbha.scenarios.generate import generate_instance
 from gcbha.scenarios.warehouse import Layout
 from gcbha.swarm.options import SwarmOptions, ZenohOptions
