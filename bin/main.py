@@ -52,7 +52,9 @@ class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter, argparse.RawDescript
 
     def _get_help_string(self, action: argparse.Action) -> str | None:
         text = action.help or ""
-        if action.default in (None, False, argparse.SUPPRESS) or "default" in text.lower():
+        switch_off = isinstance(action, argparse._StoreFalseAction)  # noqa: SLF001 - (--no-X)
+        if action.default in (None, False, argparse.SUPPRESS) or switch_off \
+                or "default" in text.lower():
             return action.help
         return super()._get_help_string(action)
 

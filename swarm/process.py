@@ -12,7 +12,7 @@ import sys
 import time
 from collections import Counter
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass, field
+from dataclasses import KW_ONLY, dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -25,9 +25,9 @@ from gcbha.scenarios.jsonio import InputFileError, read_json
 from gcbha.transport.freshness import Freshness
 from gcbha.transport.messages import Decoder, Message, Sender
 
-from .options import (CLOSE_TIMEOUT_S, DEAD_AFTER_S, START_SKEW_S, SwarmOptions, ZenohMode,
-                      wall_dead_after)
-from .schema import Role, add_flags, from_args, to_argv
+from .options import (CLOSE_TIMEOUT_S, DEAD_AFTER_S, PROCESS, START_SKEW_S, SwarmOptions,
+                      ZenohMode, wall_dead_after)
+from .schema import Role, add_flags, from_args, nested, option, to_argv
 
 
 CONNECT_TIMEOUT_S = 5.0  # a process started by hand: how long it tries to reach a router
@@ -39,22 +39,57 @@ class SessionError(RuntimeError):
 
 @dataclass
 class ProcessConfig:
-    """What every swarm process needs besides its role: the `gcbha agent/planner` flags."""
+    """What every swarm process needs besides its role: its fields are the `gcbha
+    agent/planner` flags (the swarm's options among them), in the order the launcher
+    passes them (`process_argv`)."""
 
-    router: tuple[str, ...]
-    instance: str
-    options: SwarmOptions = field(default_factory=SwarmOptions)
-    mode: ZenohMode = ZenohMode.PEER
-    lease_s: float = 1.0
-    listen: tuple[str, ...] | None = None  # Zenoh endpoints (default: loopback only)
-    link: Mapping[str, Any] | None = None  # a scenario's [link] table
-    liveliness: bool = True  # a withdrawn token counts as silence (noticed at once)
-    summary_every: float = 2.0  # time units between periodic summaries
-    stop_on_eof: bool = False
-    plan_timeout_s: float = 3.0  # wall seconds a robot waits for the planner
+    router: tuple[str, ...] = option(
+        (), "--router", "a Zenoh router (repeatable)", type=flags.endpoint, roles=PROCESS,
+        metavar="tcp/HOST:PORT", required=True, repeat=True)
+    instance: str = option("", "--instance", "the gcbha.instance/1 file of the swarm",
+                           roles=PROCESS, required=True)
+    _: KW_ONLY
+    mode: ZenohMode = option(
+        ZenohMode.PEER, "--mode", "peer: mesh with the other processes; client: everything "
+        "through the router (behind NAT)", choices=(ZenohMode.PEER.value, ZenohMode.CLIENT.value),
+        roles=PROCESS, flag_default=ZenohMode.PEER.value)
+    lease_s: float = option(1.0, "--lease", "Zenoh link lease, s", type=flags.LEASE_S,
+                            metavar="LEASE", roles=PROCESS)
+    # the wall-seconds floor of dead-after applied to `options` (`wall_dead_after`); the
+    # launcher's options hold theirs already: 0
+    dead_after_s: float = option(
+        0, "--dead-after-s", "with liveliness, silence declares a member dead only after at "
+        "least this many wall seconds", type=flags.WAIT_S, metavar="S", roles=PROCESS,
+        flag_default=DEAD_AFTER_S)
+    summary_every: float = option(  # time units between periodic summaries
+        2.0, "--summary-every", "time units between the summaries a process publishes for the "
+        "report", type=flags.TIME, metavar="T", roles=PROCESS)
     # wall seconds to reach a router before giving up (0: keep trying for ever, as a process
     # the launcher spawned does: its router is up)
-    connect_timeout_s: float = CONNECT_TIMEOUT_S
+    connect_timeout_s: float = option(
+        CONNECT_TIMEOUT_S, "--connect-timeout", "give up when no router answers within S wall "
+        "seconds (0: keep trying, what the launcher passes)", type=flags.WAIT_S, metavar="S",
+        roles=PROCESS)
+    options: SwarmOptions = nested(SwarmOptions)
+    # where `link` came from: a scenario (given by hand; the launcher passes its table as
+    # `faults`) or a JSON file of link faults
+    scenario: str | None = option(
+        None, "--scenario", "fault scenario (TOML file or built-in name): its [link] faults",
+        roles=PROCESS, passed=False)
+    faults: str | None = option(
+        None, "--faults", "a link-fault table as a JSON file (what the launcher passes)",
+        metavar="JSON", roles=PROCESS)
+    listen: tuple[str, ...] | None = option(  # Zenoh endpoints (default: loopback only)
+        None, "--listen", "where this process listens for peers (default tcp/127.0.0.1:0); "
+        "across machines e.g. tcp/0.0.0.0:0", type=flags.endpoint, metavar="ENDPOINT",
+        roles=PROCESS, repeat=True)
+    liveliness: bool = option(  # a withdrawn token counts as silence (noticed at once)
+        True, "--no-liveliness", "notice dead peers by silence only (dead-after), not by Zenoh "
+        "tokens", roles=PROCESS, negative=True)
+    stop_on_eof: bool = option(False, "--stop-on-eof",
+                               "stop at the end of stdin (the launcher's pipe)", roles=PROCESS)
+    link: Mapping[str, Any] | None = None  # a scenario's [link] table
+    plan_timeout_s: float = 3.0  # wall seconds a robot waits for the planner
 
 
 @dataclass(frozen=True)
@@ -152,75 +187,37 @@ async def close_session(session, timeout: float = CLOSE_TIMEOUT_S) -> None:
 
 
 def add_process_arguments(p: argparse.ArgumentParser) -> None:
-    """The flags every swarm process takes; the launcher passes the same (`process_argv`):
-    the options' (`SwarmOptions`' schema) and the process's own."""
-    p.add_argument("--router", action="append", required=True, metavar="tcp/HOST:PORT",
-                   type=flags.endpoint, help="a Zenoh router (repeatable)")
-    p.add_argument("--connect-timeout", type=flags.WAIT_S, default=CONNECT_TIMEOUT_S,
-                   metavar="S", help="give up when no router answers within S wall seconds "
-                                     "(0: keep trying, what the launcher passes)")
-    p.add_argument("--instance", required=True, help="the gcbha.instance/1 file of the swarm")
-    p.add_argument("--mode", default=ZenohMode.PEER.value,
-                   choices=(ZenohMode.PEER.value, ZenohMode.CLIENT.value),
-                   help="peer: mesh with the other processes; client: everything through "
-                        "the router (behind NAT)")
-    p.add_argument("--listen", action="append", default=None, metavar="ENDPOINT",
-                   type=flags.endpoint,
-                   help="where this process listens for peers (default tcp/127.0.0.1:0); "
-                        "across machines e.g. tcp/0.0.0.0:0")
-    p.add_argument("--lease", type=flags.LEASE_S, default=1.0, help="Zenoh link lease, s")
-    p.add_argument("--scenario", default=None,
-                   help="fault scenario (TOML file or built-in name): its [link] faults")
-    p.add_argument("--faults", default=None, metavar="JSON",
-                   help="a link-fault table as a JSON file (what the launcher passes)")
-    add_flags(p, SwarmOptions, Role.PROCESS)
-    p.add_argument("--dead-after-s", type=flags.WAIT_S, default=DEAD_AFTER_S, metavar="S",
-                   help="with liveliness, silence declares a member dead only after at least "
-                        "this many wall seconds")
-    p.add_argument("--summary-every", type=flags.TIME, default=2.0, metavar="T",
-                   help="time units between the summaries a process publishes for the report")
-    p.add_argument("--no-liveliness", action="store_true",
-                   help="notice dead peers by silence only (dead-after), not by Zenoh tokens")
-    p.add_argument("--stop-on-eof", action="store_true",
-                   help="stop at the end of stdin (the launcher's pipe)")
+    """The flags every swarm process takes, `ProcessConfig`'s schema (the swarm's options'
+    among them); the launcher passes the same (`process_argv`)."""
+    add_flags(p, ProcessConfig, Role.PROCESS)
 
 
 def config_from_args(args: argparse.Namespace) -> ProcessConfig:
+    """The configuration a process's command line gives (the inverse of `process_argv`)."""
     from .scenario import load_scenario
 
+    given = from_args(ProcessConfig, args, Role.PROCESS)
     options = SwarmOptions(**{**from_args(SwarmOptions, args, Role.PROCESS),
                               "swarm_key": args.swarm_key or os.environ.get("GCBHA_SWARM_KEY")})
-    options = wall_dead_after(options, not args.no_liveliness, args.dead_after_s)
+    options = wall_dead_after(options, given["liveliness"], given["dead_after_s"])
     link = None
-    if args.faults:
-        link = read_json(args.faults)
+    if given["faults"]:
+        link = read_json(given["faults"])
         if not isinstance(link, dict):
-            raise InputFileError(args.faults, "", "expected a table of link faults (a JSON "
-                                                  "object)")
-    elif args.scenario:
-        ids = sorted(a.id for a in load_instance(args.instance).agents)
-        link = load_scenario(args.scenario, ids, np.random.default_rng(args.seed)).link
-    return ProcessConfig(tuple(args.router), args.instance, options, ZenohMode(args.mode),
-                         args.lease, tuple(args.listen) if args.listen else None, link,
-                         not args.no_liveliness, args.summary_every, args.stop_on_eof,
-                         connect_timeout_s=args.connect_timeout)
+            raise InputFileError(given["faults"], "", "expected a table of link faults (a "
+                                                      "JSON object)")
+    elif given["scenario"]:
+        ids = sorted(a.id for a in load_instance(given["instance"]).agents)
+        link = load_scenario(given["scenario"], ids, np.random.default_rng(args.seed)).link
+    return ProcessConfig(**{**given, "mode": ZenohMode(given["mode"])}, options=options,
+                         link=link)
 
 
 def process_argv(cfg: ProcessConfig, faults_path: str | None = None) -> list[str]:
-    """The flags that make a process of `cfg` (the inverse of `config_from_args`); the
-    swarm key is left out (pass it as GCBHA_SWARM_KEY)."""
-    argv = [f"--router={r}" for r in cfg.router]
-    argv += ["--instance", cfg.instance, "--mode", str(cfg.mode), "--lease", repr(cfg.lease_s),
-             "--dead-after-s", "0", "--summary-every", repr(cfg.summary_every),
-             "--connect-timeout", repr(cfg.connect_timeout_s), *to_argv(cfg.options)]
-    if faults_path:
-        argv += ["--faults", faults_path]
-    argv += [f"--listen={e}" for e in cfg.listen or ()]
-    if not cfg.liveliness:
-        argv.append("--no-liveliness")
-    if cfg.stop_on_eof:
-        argv.append("--stop-on-eof")
-    return argv
+    """The flags that make a process of `cfg` (`ProcessConfig`'s schema, `to_argv`), the
+    link faults in the file `faults_path`; the swarm key is left out (pass it as
+    GCBHA_SWARM_KEY)."""
+    return to_argv(replace(cfg, faults=faults_path))
 
 
 def diagnostics() -> None:

@@ -127,8 +127,8 @@ class ZenohFleet:
         mode = zenoh_mode(zopts.mode, -(-len(spawned) // k) + (not zopts.external_planner))
         if self.endpoint is None:
             self._router, self.endpoint = start_router(lease_s=zopts.lease_s)
-        pcfg = ProcessConfig((self.endpoint,), str(inst_path), options, mode, zopts.lease_s,
-                             link=self.scenario.link, liveliness=zopts.liveliness,
+        pcfg = ProcessConfig((self.endpoint,), str(inst_path), options=options, mode=mode,
+                             lease_s=zopts.lease_s, link=self.scenario.link, liveliness=zopts.liveliness,
                              summary_every=zopts.summary_every, stop_on_eof=True,
                              connect_timeout_s=0.0)
         self.procs = Processes(pcfg, zopts, self.run_dir, faults_path)

@@ -86,11 +86,29 @@ def test_process_flags_carry_the_launchers_options(relay, online):
     opts = SwarmOptions(seed=7, algorithm="cbga", request_group=80.0, quiet=2.0,
                         rebroadcast=0.5, dead_after=4.0, time_unit=0.2, relay=relay,
                         online=online)
-    cfg = ProcessConfig(("tcp/127.0.0.1:7447",), "inst.json", opts, mode="client")
+    cfg = ProcessConfig(("tcp/127.0.0.1:7447",), "inst.json", options=opts, mode="client")
     p = argparse.ArgumentParser()
     add_process_arguments(p)
     back = config_from_args(p.parse_args(process_argv(cfg)))
     assert back.options == opts and back.mode == "client" and back.router == cfg.router
+
+
+def test_a_process_command_line_is_its_configs_schema_in_order():
+    """`process_argv` writes every flag of `ProcessConfig`'s schema in its order, the
+    swarm's options in their place; the swarm key and a scenario name are not passed."""
+    opts = SwarmOptions(seed=7, dead_after=4.0, time_unit=0.2, relay="on", online=True,
+                        swarm_key="secret")
+    cfg = ProcessConfig(("tcp/127.0.0.1:7447", "tcp/10.0.0.1:7447"), "inst.json", options=opts,
+                        mode="client", lease_s=2.5, summary_every=1.5, connect_timeout_s=0.0,
+                        listen=("tcp/0.0.0.0:0",), liveliness=False, stop_on_eof=True,
+                        scenario="lossy-30")
+    assert process_argv(cfg, "faults.json") == [
+        "--router=tcp/127.0.0.1:7447", "--router=tcp/10.0.0.1:7447", "--instance", "inst.json",
+        "--mode", "client", "--lease", "2.5", "--dead-after-s", "0", "--summary-every", "1.5",
+        "--connect-timeout", "0.0", "--swarm", "gcbha", "--algorithm", "gcbha", "--seed", "7",
+        "--quiet-period", "1.5", "--rebroadcast", "1.0", "--dead-after", "4.0",
+        "--time-unit", "0.2", "--relay", "on", "--online", "--faults", "faults.json",
+        "--listen=tcp/0.0.0.0:0", "--no-liveliness", "--stop-on-eof"]
 
 
 def test_robots_are_grouped_into_processes_only_when_they_outnumber_the_cores():
@@ -440,7 +458,7 @@ async def run_with_a_namespaced_robot(tmp_path: Path, *, loss: float = 0.0,
         port = free_port()
         router, ep = start_router(port, also_listen=[f"tcp/{link.host_ip}:{port}"])
         pcfg = ProcessConfig((f"tcp/{link.host_ip}:{port}",), str(inst_path),
-                             wall_dead_after(opts, True, DEAD_AFTER_S), mode="client",
+                             options=wall_dead_after(opts, True, DEAD_AFTER_S), mode="client",
                              stop_on_eof=True)
         argv = [sys.executable, "-m", "gcbha.swarm.cli", "agent", "--id", str(NS_ROBOT),
                 *process_argv(pcfg)]
