@@ -27,7 +27,8 @@ from .settling import Settling
 from .options import Settle, Trips
 from .swarm_config import SwarmConfig
 from .table import NONE
-from .tasks import RoutePoint, timed, unpack_and_sort
+from .tasks import RoutePoint, unpack_and_sort
+from .trip_queue import Layout, TripQueue
 
 BIDDING, EXECUTING = "bidding", "executing"
 
@@ -62,13 +63,8 @@ class SwarmMember:
     _rebuild: bool = True  # the view has changed since the bundle was last built
     _last_sent: float = -math.inf
     _last_body: dict[int, tuple] = field(default_factory=dict)  # per sender, to spot repeats
-    # multi-trip routes: the committed item picked up (its trip is under way), the committed
-    # items not picked up yet (in route order), where and when the trip under way ends (with
-    # none, where the robot stands), and how many of `_queue` are closed (`_lay_out`)
-    _trip: int | None = None
-    _queue: list[int] = field(default_factory=list)
-    _base: Stop | None = None
-    _closed: int = 0
+    # multi-trip routes: the committed trips, under way and not begun, laid out for the drive
+    trips: TripQueue = field(init=False)
     _inbox: list[tuple[Message, float]] = field(default_factory=list)  # states to merge, and
     # when each arrived (`_flush`)
 
@@ -87,7 +83,7 @@ class SwarmMember:
         self.doubles = Doubles(self.agent.id, self.core, self.items.item, self.liveness.peers)
         self.settling = Settling(self.core, self.liveness, c.quiet)
         self._last_change = self.started
-        self._base = self.core.start
+        self.trips = TripQueue(self.agent, self.core, self.doubles, self.distance, self.core.start)
 
     @property
     def id(self) -> int:
@@ -289,32 +285,20 @@ class SwarmMember:
         self._flush()
         if kind == "pickup":
             self.doubles.carrying.add(task_id)
-            began = next((j for j in self._queue if any(
-                t.id == task_id for t in self.core.items[j].real_tasks())), None)
-            if began is not None:  # its trip is under way: it ends where its points end
-                self._queue.remove(began)
-                self._trip = began
-                here = next(t for t in self.core.items[began].real_tasks() if t.id == task_id)
-                route = timed(self._points([began]), self.agent, Stop(here.pickup, now),
-                              self.distance)
-                self._base = Stop(route[-1].pos, route[-1].eta) if route else self._base
-                self._lay_out(now)
+            self._laid_out(self.trips.picked_up(task_id, now), now)  # (a trip under way)
         elif kind == "delivery":
             self.doubles.carrying.discard(task_id)
             self._credit(task_id, self.id, now)
-            trip = self._trip
-            if trip is not None and not self._left([trip]):  # the trip under way is over
-                done = next((t for t in self.core.items[trip].real_tasks()
-                             if t.id == task_id), None)
-                self._trip = None
-                self.expect(self._base if done is None else Stop(done.delivery, now), now)
+            free = self.trips.delivered(task_id, now)
+            if free is not None:  # the trip under way is over
+                self.expect(free, now)
 
     def trip_done(self, pos: tuple[int, int], now: float) -> None:
         """Back to bidding from where and when the last delivery happened."""
         self._flush()
         if self.config.trips == Trips.MULTI:  # it bid on while it drove: keep what still fits
             self.status = BIDDING
-            self._trip, self._queue = None, []
+            self.trips.clear()
             self.expect(Stop(pos, now), now)
             self._changed(now)
             return
@@ -326,90 +310,41 @@ class SwarmMember:
     def expect(self, free: Stop, now: float) -> None:
         """The trip under way is now expected to end at `free` (by the planner's real paths
         where the robot has them; with none under way, the robot is free there): bidding
-        goes on from there, among the committed trips not yet begun (`_lay_out`), and a
-        bundle that no longer fits on time is given up at once, while others can still take
-        it."""
+        goes on from there, among the committed trips not yet begun (`TripQueue.lay_out`),
+        and a bundle that no longer fits on time is given up at once, while others can still
+        take it."""
         self._flush()
-        if free == self._base:
-            return
-        self._base = free
-        self._lay_out(now)
+        self._laid_out(self.trips.expect(free), now)
 
     def expect_route(self, points: list[RoutePoint], now: float) -> None:
         """When the drive now expects to reach each point it has still to reach: the trip
         under way ends at the last of them that is no committed trip not yet begun."""
-        queued = {t.id for j in self._queue for t in self.core.items[j].real_tasks()}
-        under_way = [p for p in points if p.task.id not in queued]
-        if under_way:
-            self.expect(Stop(under_way[-1].pos, under_way[-1].eta), now)
+        free = self.trips.route_end(points)
+        if free is not None:
+            self.expect(free, now)
 
-    def _left(self, items: list[int]) -> list[Task]:
-        """The pieces of these items this robot has still to deliver."""
-        mine = self.doubles.mine
-        return [t for j in items for t in self.core.items[j].real_tasks() if t.id in mine]
-
-    def _points(self, items: list[int]) -> list[tuple[Task, str]]:
-        """The points of these items, as scored, of the pieces still to deliver."""
-        mine, core = self.doubles.mine, self.core
-        return [p for j in items for p in core.scorer.points(core.items[j]) if p[0].id in mine]
+    def _laid_out(self, layout: Layout | None, now: float) -> None:
+        """The committed trips were laid out again: a moved start rebuilds the bundle, a
+        released bundle changes the view."""
+        if layout is None:
+            return
+        if layout.moved:
+            self._rebuild = True
+        if layout.released:
+            self._changed(now)
 
     def _pieces_gone(self, now: float) -> None:
         """Committed pieces left this robot (handed back, or kept by another robot): a trip
         under way with none left is over, and the trips not begun are laid out again."""
-        if self._trip is not None and not self._left([self._trip]):
-            self._trip = None
-        if self._queue:
-            self._lay_out(now)
+        self._laid_out(self.trips.pieces_gone(), now)
 
     def at(self, pos: tuple[int, int], now: float) -> None:
         """Where the robot stands now. With no trip under way and a committed one ahead (it
         drives to a pickup), bidding goes on from here, so that a new order can still go in
         before that pickup; it is told again once the robot moved, or a time unit passed."""
-        base = self._base
-        if self._trip is None and self._queue and now > base.time and (
-                pos != base.pos or now - base.time >= 1.0):
-            self.expect(Stop(pos, now), now)
-
-    def _lay_out(self, now: float) -> None:
-        """The committed trips not yet begun go on the path as fixed items, in route order,
-        after the trip under way (`AuctionCore.seed`'s rule): a new item goes in before one
-        only where every later point stays on time (the insertion arrays refuse the rest).
-        Trips the exact distance already makes late from there, and trips that lost a piece
-        (handed back, or kept by another robot), are closed: bidding goes on after them."""
-        core, mine = self.core, self.doubles.mine
-        self._queue = [j for j in self._queue if self._left([j])]
-        queue = self._queue
-        route = timed(self._points(queue), self.agent, self._base, self.distance)
-        closed = 0
-        late = {p.task.id for p in route if p.kind == "delivery" and p.eta > p.task.t_end + 1e-9}
-        for n, j in enumerate(queue):
-            if any(t.id not in mine or t.id in late for t in core.items[j].real_tasks()):
-                closed = n + 1
-        start = self._base
-        if closed:
-            ends = {t.id for t in self._left(queue[:closed])}
-            last = [p for p in route if p.task.id in ends]
-            start = Stop(last[-1].pos, last[-1].eta)
-        fixed = queue[closed:]
-        if fixed and core.scorer.path_score([core.items[j] for j in fixed], start) is None:
-            closed, fixed = len(queue), []  # (on time by `timed`, not by the scorer's ulps)
-            start = Stop(route[-1].pos, route[-1].eta)
-        self._closed = closed
-        path = [j for j in core.path if j in core.bundle or j in fixed]
-        released = False
-        if [j for j in path if j not in core.bundle] != fixed:
-            released = bool(core.bundle)
-            core.release()
-            path = list(fixed)
-        core.fixed, core.path = set(fixed), path
-        if core.bundle and core.scorer.path_score(core.path_tasks(), start) is None:
-            core.release()
-            released = True
-        if start != core.start:
-            core.start = start
-            self._rebuild = True
-        if released:
-            self._changed(now)
+        free = self.trips.driving_from(pos, now)
+        if free is not None:
+            self.expect(free, now)
 
     def hand_back(self, late: list[Task], now: float) -> None:
         """Pieces of its committed route this robot would deliver after their deadline (by
@@ -529,27 +464,13 @@ class SwarmMember:
         return Commit(items, route)
 
     def _commit_route(self, now: float) -> Commit:
-        """Multi-trip: the bundle's items, each one trip whose points are served as scored,
-        where the path has them: after the committed trips not yet begun, or among them
-        (then the commitment carries the new order of the route ahead). They join the
-        committed trips not yet begun (`_lay_out`)."""
-        core = self.core
-        items = [j for j in core.path if j not in core.fixed]
-        core.finalize(items)
-        first = next(n for n, j in enumerate(core.path) if j not in core.fixed)
-        among = any(j in core.fixed for j in core.path[first:])
-        self.doubles.mine.update(t.id for j in items for t in core.items[j].real_tasks()
-                                 if t.id not in self.delivered)
-        ahead = self._queue[:self._closed] + list(core.path)
-        order = timed(self._points(ahead), self.agent, self._base, self.distance)
-        new = {t.id for t in self._left(items)}
-        route = [p for p in order if p.task.id in new]
-        core.bundle, core.path, core.fixed = [], [], set()
-        self._queue = ahead
-        self._lay_out(now)
+        """Multi-trip: the bundle's items, each one trip, join the committed trips not yet
+        begun (`TripQueue.commit`)."""
+        commit, layout = self.trips.commit(self.delivered)
+        self._laid_out(layout, now)
         self.status = EXECUTING
         self._changed(now)
-        return Commit(items, route, order if among else None)
+        return commit
 
     def _changed(self, now: float, announce: bool = True) -> None:
         """The view changed: rebuild the bundle, restart the quiet period, and (`announce`)
