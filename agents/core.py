@@ -14,8 +14,10 @@ import numpy as np
 from gcbha.scenarios.model import Agent, Task
 
 from . import insertion, kernels
+from .finals import Finals
+from .merge import TableMerge
 from .score import Scorer, Stop
-from .states import CHANGES, Change, ConsensusState, Heard, Stack
+from .states import Change, ConsensusState, Stack  # noqa: F401 - (the core's types, named here)
 from .table import NONE, BidTable
 
 
@@ -30,7 +32,7 @@ def outbids(y: np.ndarray | float, me: int, z: np.ndarray, yz: np.ndarray) -> np
 
 
 @dataclass
-class AuctionCore:
+class AuctionCore(TableMerge, Finals):
     """One agent of the auction.
 
     `trips="one"` is the paper's bundle: one trip, its summed request within the capacity
@@ -42,7 +44,10 @@ class AuctionCore:
     agent's bids on the tasks won before it, so the scores behave as diminishing marginal
     gains and consensus converges also where the true gains are not (e.g. `group_bid=route`).
     `reach(agent, item)`, when given, says whether the agent's footprint can reach every
-    point of an item; an item it cannot reach is never bid on."""
+    point of an item; an item it cannot reach is never bid on.
+
+    Receiving states by Table I is `TableMerge`'s (agents/merge.py); final items, rivals
+    and dead members' items are `Finals`' (agents/finals.py)."""
 
     agent: Agent
     scorer: Scorer
@@ -316,109 +321,11 @@ class AuctionCore:
         each item is one trip; a swarm robot executes them one after another)."""
         return [list(self.scorer.points(self.items[j])) for j in self.path]
 
-    # --- Table I: consensus -----------------------------------------------------------------
+    # --- Table I: consensus (receiving states: agents/merge.py) ---------------------------
     def outbox(self) -> ConsensusState:
         tab = self.table
         return ConsensusState(self.id, tab.ids, tab.winner.copy(), tab.bid.copy(), self.s.copy(),
                               dict(self.final))
-
-    def receive(self, msg: ConsensusState, now: float) -> Change:
-        """Apply the action table to every item, then merge timestamps, then release what
-        was lost. Returns how `y` or `z` changed (`Change`; falsy: not at all).
-
-        The sender's rows are laid over this table's columns (an item it names that this
-        agent does not auction is passed over); rows whose two views differ, of items in
-        the auction and not final, are decided by Table I (`kernels.merge`: identical views
-        leave or update to the same value)."""
-        i, k = self.id, msg.sender
-        changed = Change.ADOPTED if self._adopt_final(msg.final) else Change.NONE
-        tab, s = self.table, self.s
-        if msg.ids is tab.ids or kernels.same(msg.ids, tab.ids):
-            zk, yk = msg.winner, msg.bid  # (it names every item this agent auctions)
-            if msg.ids.flags.c_contiguous:
-                tab.ids = msg.ids  # (the same columns: next time, one identity test)
-        else:
-            zk = np.full(len(tab), NONE, dtype=np.int64)
-            yk = np.zeros(len(tab))
-            if len(msg.ids):
-                at = tab.cols(msg.ids)
-                known = at >= 0
-                zk[at[known]] = msg.winner[known]
-                yk[at[known]] = msg.bid[known]
-        if kernels.merge(i, k, zk, yk, tab.winner, tab.bid, self._open_cols(), msg.stamps, s,
-                         self._fleet_sorted, self._by_id):
-            tab.touch()
-            changed |= Change.ADOPTED
-        me = self.pos[i]
-        own = s[me]
-        np.maximum(s, msg.stamps, out=s)
-        s[me] = own
-        if k in self.pos:
-            s[self.pos[k]] = now
-        return changed | Change.OWN if changed and self._release_lost() else changed
-
-    def receive_all(self, msgs: Sequence[ConsensusState], now: float | Sequence[float]
-                    ) -> list[Change]:
-        """`receive` of each state in turn (the same decisions), at `now` (one time for all,
-        or each state's own); the states that bring no news of finals and name this table's
-        columns are merged by one kernel call (a `Heard` of such states: with the rows its
-        `Stack` stacked once for every receiver)."""
-        tab = self.table
-        nows = np.broadcast_to(np.asarray(now, dtype=float), (len(msgs),))
-        if isinstance(msgs, Heard) and msgs.stack.plain and len(msgs) > 1 and \
-                msgs.stack.stamps.shape[1] == len(self.s) and (
-                msgs.stack.ids is tab.ids or kernels.same(msgs.stack.ids, tab.ids)):
-            st = msgs.stack
-            return self._merge_rows(msgs.rows, st.senders, st.winner, st.bid, st.stamps,
-                                    st.ids, nows)
-        out: list[Change] = []
-        run: list[int] = []
-        for n, msg in enumerate(msgs):
-            if self._plain(msg):
-                run.append(n)
-                continue
-            out += self._receive_run(msgs, run, nows)
-            run = []
-            out.append(self.receive(msg, float(nows[n])))
-        return out + self._receive_run(msgs, run, nows)
-
-    def _plain(self, msg: ConsensusState) -> bool:
-        tab = self.table
-        return ((msg.ids is tab.ids or kernels.same(msg.ids, tab.ids))
-                and msg.stamps.shape == self.s.shape
-                and (not msg.final or msg.final.items() <= self.final.items()))
-
-    def _receive_run(self, msgs: Sequence[ConsensusState], run: list[int], nows: np.ndarray
-                     ) -> list[Change]:
-        if len(run) <= 1:
-            return [self.receive(msgs[n], float(nows[n])) for n in run]
-        states = [msgs[n] for n in run]
-        return self._merge_rows(
-            np.arange(len(run)), np.array([m.sender for m in states], dtype=np.int64),
-            np.stack([m.winner for m in states]), np.stack([m.bid for m in states]),
-            np.stack([m.stamps for m in states]), states[-1].ids,
-            np.ascontiguousarray(nows[run]))
-
-    def _merge_rows(self, rows: np.ndarray, senders: np.ndarray, winner: np.ndarray,
-                    bid: np.ndarray, stamps: np.ndarray, ids: np.ndarray, nows: np.ndarray
-                    ) -> list[Change]:
-        """`kernels.merge_all` of the stacked states `rows`, in that order."""
-        tab = self.table
-        pos = np.array([self.pos.get(k, -1) for k in senders[rows].tolist()], dtype=np.int64)
-        flags, kept = kernels.merge_all(
-            self.id, self.pos[self.id], rows, senders, pos, winner, bid, stamps, tab.winner,
-            tab.bid, self._open_cols(), self.s, self._fleet_sorted, self._by_id,
-            np.ascontiguousarray(nows, dtype=float),
-            tab.cols(np.array(self.bundle, dtype=np.int64)), len(self.bundle))
-        if flags.any():
-            tab.touch()
-        if kept < len(self.bundle):
-            released = set(self.bundle[kept:])
-            self.bundle = self.bundle[:kept]
-            self.path = [j for j in self.path if j not in released]
-        if ids.flags.c_contiguous:
-            tab.ids = ids  # (the same columns: next time, one identity test)
-        return [CHANGES[f] for f in flags.tolist()]
 
     def _open_cols(self) -> np.ndarray:
         """Columns of items in the auction and not final: the rows a message may act on."""
@@ -478,64 +385,6 @@ class AuctionCore:
         released = set(self.bundle[n:])
         self.bundle = self.bundle[:n]
         self.path = [j for j in self.path if j not in released]
-
-    # --- the swarm's extensions: final tasks and dead members -------------------------------
-    def _adopt_final(self, final: dict[int, int]) -> bool:
-        """Final tasks override any bid; one this agent held for someone else is released
-        (with every task won after it) by `_release_lost`. Two finals of one item (committed
-        on both sides of a partition) become the lower winner's everywhere, a delivered one
-        excepted; the other is kept as a rival (agents/doubles.py settles the pieces)."""
-        if final.items() <= self.final.items():
-            return False  # (the common case: nothing new is final)
-        changed = False
-        for j, w in final.items() - self.final.items():
-            mine = self.final.get(j)
-            self.final_changes += 1
-            if mine is not None:
-                if j in self.credited or w > mine:
-                    self.rivals.setdefault(j, set()).add(w)
-                    continue
-                self.rivals.setdefault(j, set()).add(mine)
-            self.final[j] = w
-            if self.table.winner_of(j) != w:
-                self._set(j, w, 0.0)
-                changed = True
-        return changed
-
-    def finalize(self, tasks: list[int]) -> None:
-        """Mark tasks as final (committed by their winner or delivered)."""
-        for j in tasks:
-            w = self.table.winner_of(j)
-            if w is not None:
-                self.final[j] = w
-                self.final_changes += 1
-
-    def credit(self, j: int, agent: int) -> None:
-        """`j` was delivered by `agent`: final with it, over any bid or commitment (a bundle
-        that held it is released from there)."""
-        self.final[j] = agent
-        self.credited.add(j)
-        self.final_changes += 1
-        self._set(j, agent, 0.0)
-        if j in self.bundle:
-            self._release_from(self.bundle.index(j))
-
-    def forget(self, member: int, keep: set[int] = frozenset()) -> bool:
-        """A member is dead: release everything it had won, except the tasks in `keep`
-        (delivered ones)."""
-        changed = False
-        tab = self.table
-        for j in tab.ids[tab.winner == member].tolist():
-            if j not in keep:
-                self.final.pop(j, None)
-                self._set(j, None, 0.0)
-                changed = True
-        for rivals in self.rivals.values():
-            rivals.discard(member)
-        self.final_changes += 1
-        if member in self.pos:
-            self.s[self.pos[member]] = -math.inf
-        return changed
 
     def total_score(self) -> float:
         return self.scorer.path_score(self.path_tasks(), self.start) or 0.0

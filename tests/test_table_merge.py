@@ -176,15 +176,18 @@ def test_states_merged_together_decide_as_merged_one_by_one():
 
 
 def test_a_state_decoded_from_its_bytes_merges_as_the_one_sent():
-    from gcbha.agents.protocol import state_body, state_from_body
+    from gcbha.agents.protocol import BODIES, state_body, state_from_body
+    from gcbha.transport.messages import Decoder, Sender
 
+    sender, decoder = Sender("sw", 3, protocol=BODIES), Decoder("sw", protocol=BODIES)
     rng = random.Random(7)
     fleet = [0, 1, 2, 3, 5]
     items = [Task(j, (0, 0), (1, 1), 0.0, 100.0, 1.0, value=1.0) for j in range(12)]
     d = Memo(Euclid())
     for _ in range(200):
         c, msg = _random_pair(rng, fleet, items, d)
-        body = state_body(msg, [], [], "bidding")
+        sent = sender.encode("state", state_body(msg, [], [], "bidding"), 0.0)
+        body = decoder.decode(sent).body  # (what a receiver's handler gets: the typed body)
         back = state_from_body(msg.sender, body)
         assert back.winners == msg.winners and back.same_bids(msg)
 
