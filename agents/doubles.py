@@ -23,7 +23,7 @@ from gcbha.scenarios.model import Task
 
 from .core import AuctionCore
 from .liveness import Peer
-from .pieces import HANDED_ID_BASE
+from .pieces import generation
 
 
 @dataclass
@@ -70,8 +70,8 @@ class Doubles:
         carriers = [w for _, w in held if piece in self._carried_by(w)]
         if carriers:
             return min(carriers)
-        top = max(j // HANDED_ID_BASE for j, _ in held)
-        return min(w for j, w in held if j // HANDED_ID_BASE == top)
+        top = max(generation(j) for j, _ in held)
+        return min(w for j, w in held if generation(j) == top)
 
     def _index_claims(self) -> None:
         core = self.core
