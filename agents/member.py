@@ -3,8 +3,8 @@ dead members and incarnations (ARCHITECTURE.md, "Sans-IO cores, thin shells").
 
 `SwarmMember` wraps the auction core and composes the robot's liveness, items, doubles,
 settling and committed trips (`TripQueue`); it takes peers' states in by `StateIntake`
-(agents/member_states.py). The asyncio actor feeds it messages and the time and carries out what `step(now)` and
-`speak(now)` return; nothing here knows about asyncio or a transport.
+(agents/member_states.py). The asyncio actor feeds it messages and the time and carries out
+what `step(now)` and `speak(now)` return; nothing here knows about asyncio or a transport.
 """
 from __future__ import annotations
 

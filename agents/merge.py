@@ -1,8 +1,8 @@
 """Table I over received states, the part of `AuctionCore` that merges them (ARCHITECTURE.md,
-"The auction in arrays"): a state laid over the core's columns and merged by one compiled loop (`receive`),
-and runs of states that name the core's columns and bring no news of finals merged by one
-compiled call, state after state (`receive_all`): the same decisions as `receive` of each
-in turn."""
+"The auction in arrays"): a state laid over the core's columns and merged by one compiled
+loop (`receive`), and runs of states that name the core's columns and bring no news of
+finals merged by one compiled call, state after state (`receive_all`): the same decisions
+as `receive` of each in turn."""
 from __future__ import annotations
 
 from collections.abc import Sequence
