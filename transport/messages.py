@@ -190,7 +190,8 @@ def encode(msg: Message, key: bytes | str | None = None, protocol: Protocol | No
 def _encode(msg: Message, body: Body, key: bytes | str | None) -> bytes:
     """``msg`` with its validated ``body``, encoded (and signed with ``key``)."""
     try:  # (decoded, not converted: the body's place takes any value)
-        env = _ENV.decode(_ENC.encode({**msg.fields(), "body": None}))
+        env = _ENV.decode(_ENC.encode({**{k: getattr(msg, k) for k in ENVELOPE_FIELDS[:-1]},
+                                       "body": None}))
     except (msgspec.ValidationError, msgspec.EncodeError, TypeError) as exc:
         raise Invalid(f"envelope: {exc}") from None
     env = msgspec.structs.replace(env, sent_at=float(env.sent_at),
