@@ -1,39 +1,39 @@
 """The swarm protocol of one robot, sans-IO: settling without a coordinator, final tasks,
 dead members and incarnations (ARCHITECTURE.md, "Sans-IO cores, thin shells").
 
-`SwarmMember` wraps the auction core and composes the robot's liveness, items and doubles.
-The asyncio actor feeds it messages and the time and carries out what `step(now)` and
-`speak(now)` return; nothing here knows about asyncio or a transport.
+`SwarmMember` wraps the auction core and composes the robot's liveness, items, doubles,
+settling and committed trips (`TripQueue`); it takes peers' states in by `StateIntake`
+(agents/member_states.py). The asyncio actor feeds it messages and the time and carries out
+what `step(now)` and `speak(now)` return; nothing here knows about asyncio or a transport.
 """
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
 
-import numpy as np
-
 from gcbha.planner.distance import Estimator
 from gcbha.scenarios.model import Agent, Task
 from gcbha.transport.messages import Message
 
-from .core import AuctionCore, Change, ConsensusState
+from .core import AuctionCore, ConsensusState
 from .doubles import Doubles
 from .items import Items, Reach
-from .liveness import Hearing, Liveness, Peer, Verdict
-from .member_effects import Commit, Received, Speak, Step
-from .protocol import STAMP, message_state, state_body
+from .liveness import Liveness, Peer, Verdict
+from .member_effects import Commit, Speak, Step
+from .member_states import StateIntake
+from .protocol import state_body
 from .score import Scorer, Stop
 from .settling import Settling
 from .options import Settle, Trips
 from .swarm_config import SwarmConfig
-from .table import NONE
-from .tasks import RoutePoint, timed, unpack_and_sort
+from .tasks import RoutePoint, unpack_and_sort
+from .trip_queue import Layout, TripQueue
 
 BIDDING, EXECUTING = "bidding", "executing"
 
 
 @dataclass
-class SwarmMember:
+class SwarmMember(StateIntake):
     """One robot's side of the swarm protocol around its auction core: its evidence of life
     (`liveness`), what it auctions (`items`), the pieces it committed and the doubles among
     them (`doubles`), and when to commit, speak and step. Inputs are the `on_*` methods and
@@ -62,13 +62,8 @@ class SwarmMember:
     _rebuild: bool = True  # the view has changed since the bundle was last built
     _last_sent: float = -math.inf
     _last_body: dict[int, tuple] = field(default_factory=dict)  # per sender, to spot repeats
-    # multi-trip routes: the committed item picked up (its trip is under way), the committed
-    # items not picked up yet (in route order), where and when the trip under way ends (with
-    # none, where the robot stands), and how many of `_queue` are closed (`_lay_out`)
-    _trip: int | None = None
-    _queue: list[int] = field(default_factory=list)
-    _base: Stop | None = None
-    _closed: int = 0
+    # multi-trip routes: the committed trips, under way and not begun, laid out for the drive
+    trips: TripQueue = field(init=False)
     _inbox: list[tuple[Message, float]] = field(default_factory=list)  # states to merge, and
     # when each arrived (`_flush`)
 
@@ -87,7 +82,7 @@ class SwarmMember:
         self.doubles = Doubles(self.agent.id, self.core, self.items.item, self.liveness.peers)
         self.settling = Settling(self.core, self.liveness, c.quiet)
         self._last_change = self.started
-        self._base = self.core.start
+        self.trips = TripQueue(self.agent, self.core, self.doubles, self.distance, self.core.start)
 
     @property
     def id(self) -> int:
@@ -99,147 +94,6 @@ class SwarmMember:
         self._flush()
         if self.items.on_tasks(tasks):
             self._changed(now)
-
-    def on_state_message(self, msg: Message, now: float) -> Received:
-        """A peer's state message (fresh: the shell checked it): counted, and merged unless
-        it repeats what was merged from that peer, as a heartbeat does. Merged lazily: the
-        states that arrive until the view is next read (any other input, a step, a question
-        of the shell) are merged together then, each as of when it arrived (`_flush`)."""
-        b = msg.body
-        if len(b["stamps"]) != STAMP.itemsize * len(self.roster) \
-                or msg.src not in self.core.pos:
-            return Received.FOREIGN
-        key = (msg.inc, b["bids"], b["committed"], b["delivered"], b["split"], b["handed"],
-               b["relayed"], b["carrying"])
-        if self._last_body.get(msg.src) == key:
-            self._flush()
-            self.liveness.count_state(msg.src, msg.inc, msg.seq)
-            if self._on_repeat(msg.src, msg.inc, now, np.frombuffer(b["stamps"], dtype=STAMP)):
-                return Received.REPEAT
-            self._on_state_body(msg, now)
-            return Received.MERGED
-        self._last_body[msg.src] = key
-        self._inbox.append((msg, now))
-        return Received.MERGED
-
-    def _on_state_body(self, msg: Message, now: float) -> None:
-        b = msg.body
-        self._on_state(msg.src, msg.inc, message_state(msg), b["delivered"], now, b["split"],
-                       b["handed"], b["relayed"], b["carrying"])
-
-    def _flush(self) -> None:
-        """Merge the queued states in the order they arrived, each as of its arrival: runs
-        of states that bring only bids (from an incarnation already heard, with no news of
-        deliveries, split groups or hand-backs, while nobody is declared dead) by one
-        `AuctionCore.receive_all`, the others one by one (`on_state`): the decisions of
-        merging each as it came, for a fraction of the cost."""
-        if not self._inbox:
-            return
-        inbox, self._inbox = self._inbox, []
-        run: list[tuple[ConsensusState, float, bool]] = []
-        live = self.liveness
-        for msg, t in inbox:
-            live.count_state(msg.src, msg.inc, msg.seq)
-            state = message_state(msg)
-            peer = live.peers.get(msg.src)
-            if peer is not None and self._bids_only(msg, state, peer):
-                peer.heard = t
-                peer.carrying = frozenset(msg.body["carrying"])
-                live.gossip(state.stamps, t)
-                peer.state, peer.final, peer.processed = state, state.final, t
-                run.append((state, t, live.relaying()))
-                continue
-            self._merge_run(run)
-            run = []
-            self._on_state_body(msg, t)
-        self._merge_run(run)
-
-    def _bids_only(self, msg: Message, state: ConsensusState, peer: Peer) -> bool:
-        """Whether `on_state` of this state would do nothing but note the peer and merge
-        its bids (and not take it for a heartbeat)."""
-        b, delivered, items = msg.body, self.delivered, self.items
-        return (peer.inc == msg.inc and not self.liveness.dead
-                and not state.same_bids(peer.state)
-                and all(t in delivered for t in b["delivered"])
-                and all(t in delivered for t, _ in b["relayed"])
-                and not items.split_news(b["split"])
-                and all(i in items.handed for i in b["handed"]))
-
-    def _merge_run(self, run: list[tuple[ConsensusState, float, bool]]) -> None:
-        if not run:
-            return
-        changes = self.core.receive_all([s for s, _, _ in run], [t for _, t, _ in run])
-        for (_, t, relaying), change in zip(run, changes):
-            if change:
-                self._changed(t, announce=bool(change & Change.OWN))
-                self._to_relay |= not change & Change.OWN and relaying
-
-    def on_state(self, src: int, inc: int, state: ConsensusState, delivered: list[int],
-                 now: float, split: list[int] = (), handed: list[int] = (),
-                 relayed: list[tuple[int, int]] = (), carrying: list[int] = ()) -> None:
-        """A peer's state, merged by Table I after what it says of deliveries, split groups
-        and pieces handed back."""
-        self._flush()
-        self._on_state(src, inc, state, delivered, now, split, handed, relayed, carrying)
-
-    def _on_state(self, src: int, inc: int, state: ConsensusState, delivered: list[int],
-                  now: float, split: list[int] = (), handed: list[int] = (),
-                  relayed: list[tuple[int, int]] = (), carrying: list[int] = ()) -> None:
-        hearing, peer = self.liveness.hear(src, inc, now)
-        if peer is None:
-            return
-        if hearing is Hearing.RESTARTED:  # what the old incarnation held is released
-            self._forget(src)
-        peer.carrying = frozenset(carrying)
-        self.liveness.gossip(state.stamps, now)
-        for t in delivered:
-            self._credit(t, src, now)
-        for t, a in relayed:
-            self._credit(t, a, now)
-        news = self.items.split_news(split)
-        if news:  # (before merging: the state may bid on their members)
-            self._split(news, now)
-        if self.items.auction_handed(handed, self.delivered):
-            self._changed(now)
-        if state.same_bids(peer.state) and state.final == peer.final and self._merged(peer):
-            self.core.stamp(src, now)  # a heartbeat repeating what was already merged
-            return
-        peer.state, peer.final, peer.processed = state, state.final, now
-        if self.liveness.dead:
-            state = self._without_dead(state)
-        change = self.core.receive(state, now)
-        if change:
-            self._changed(now, announce=bool(change & Change.OWN))
-            self._to_relay |= not change & Change.OWN and self.liveness.relaying()
-
-    def _on_repeat(self, src: int, inc: int, now: float, stamps: np.ndarray) -> bool:
-        """A state identical to the last one `src` sent: only the heartbeat (and what it says
-        of who is alive) counts, unless this robot's own view changed since it merged that
-        state (then False: merge it)."""
-        peer = self.liveness.peers.get(src)
-        if peer is None or peer.inc != inc or src in self.liveness.dead \
-                or not self._merged(peer):
-            return False
-        peer.heard = now
-        self.core.stamp(src, now)
-        self.liveness.gossip(stamps, now)
-        return True
-
-    def _without_dead(self, state: ConsensusState) -> ConsensusState:
-        """What a peer still credits to a member this robot declared dead is not taken back
-        (the peer has not noticed yet); delivered tasks stay with their deliverer."""
-        dead = self.liveness.dead
-        kept = self._delivered_items()
-        stamps = state.stamps.copy()
-        stamps[[self.core.pos[m] for m in dead if m in self.core.pos]] = -math.inf
-        winner = state.winner
-        gone = np.isin(winner, np.fromiter(dead, dtype=np.int64))
-        if kept:
-            gone &= ~np.isin(state.ids, np.fromiter(kept, dtype=np.int64))
-        return ConsensusState(
-            state.sender, state.ids, np.where(gone, NONE, winner),
-            np.where(gone, 0.0, state.bid), stamps,
-            {j: w for j, w in state.final.items() if w not in dead or j in kept})
 
     def _delivered_items(self) -> set[int]:
         return {j for j, item in self.items.known()
@@ -288,32 +142,20 @@ class SwarmMember:
         self._flush()
         if kind == "pickup":
             self.doubles.carrying.add(task_id)
-            began = next((j for j in self._queue if any(
-                t.id == task_id for t in self.core.items[j].real_tasks())), None)
-            if began is not None:  # its trip is under way: it ends where its points end
-                self._queue.remove(began)
-                self._trip = began
-                here = next(t for t in self.core.items[began].real_tasks() if t.id == task_id)
-                route = timed(self._points([began]), self.agent, Stop(here.pickup, now),
-                              self.distance)
-                self._base = Stop(route[-1].pos, route[-1].eta) if route else self._base
-                self._lay_out(now)
+            self._laid_out(self.trips.picked_up(task_id, now), now)  # (a trip under way)
         elif kind == "delivery":
             self.doubles.carrying.discard(task_id)
             self._credit(task_id, self.id, now)
-            trip = self._trip
-            if trip is not None and not self._left([trip]):  # the trip under way is over
-                done = next((t for t in self.core.items[trip].real_tasks()
-                             if t.id == task_id), None)
-                self._trip = None
-                self.expect(self._base if done is None else Stop(done.delivery, now), now)
+            free = self.trips.delivered(task_id, now)
+            if free is not None:  # the trip under way is over
+                self.expect(free, now)
 
     def trip_done(self, pos: tuple[int, int], now: float) -> None:
         """Back to bidding from where and when the last delivery happened."""
         self._flush()
         if self.config.trips == Trips.MULTI:  # it bid on while it drove: keep what still fits
             self.status = BIDDING
-            self._trip, self._queue = None, []
+            self.trips.clear()
             self.expect(Stop(pos, now), now)
             self._changed(now)
             return
@@ -325,90 +167,41 @@ class SwarmMember:
     def expect(self, free: Stop, now: float) -> None:
         """The trip under way is now expected to end at `free` (by the planner's real paths
         where the robot has them; with none under way, the robot is free there): bidding
-        goes on from there, among the committed trips not yet begun (`_lay_out`), and a
-        bundle that no longer fits on time is given up at once, while others can still take
-        it."""
+        goes on from there, among the committed trips not yet begun (`TripQueue.lay_out`),
+        and a bundle that no longer fits on time is given up at once, while others can still
+        take it."""
         self._flush()
-        if free == self._base:
-            return
-        self._base = free
-        self._lay_out(now)
+        self._laid_out(self.trips.expect(free), now)
 
     def expect_route(self, points: list[RoutePoint], now: float) -> None:
         """When the drive now expects to reach each point it has still to reach: the trip
         under way ends at the last of them that is no committed trip not yet begun."""
-        queued = {t.id for j in self._queue for t in self.core.items[j].real_tasks()}
-        under_way = [p for p in points if p.task.id not in queued]
-        if under_way:
-            self.expect(Stop(under_way[-1].pos, under_way[-1].eta), now)
+        free = self.trips.route_end(points)
+        if free is not None:
+            self.expect(free, now)
 
-    def _left(self, items: list[int]) -> list[Task]:
-        """The pieces of these items this robot has still to deliver."""
-        mine = self.doubles.mine
-        return [t for j in items for t in self.core.items[j].real_tasks() if t.id in mine]
-
-    def _points(self, items: list[int]) -> list[tuple[Task, str]]:
-        """The points of these items, as scored, of the pieces still to deliver."""
-        mine, core = self.doubles.mine, self.core
-        return [p for j in items for p in core.scorer.points(core.items[j]) if p[0].id in mine]
+    def _laid_out(self, layout: Layout | None, now: float) -> None:
+        """The committed trips were laid out again: a moved start rebuilds the bundle, a
+        released bundle changes the view."""
+        if layout is None:
+            return
+        if layout.moved:
+            self._rebuild = True
+        if layout.released:
+            self._changed(now)
 
     def _pieces_gone(self, now: float) -> None:
         """Committed pieces left this robot (handed back, or kept by another robot): a trip
         under way with none left is over, and the trips not begun are laid out again."""
-        if self._trip is not None and not self._left([self._trip]):
-            self._trip = None
-        if self._queue:
-            self._lay_out(now)
+        self._laid_out(self.trips.pieces_gone(), now)
 
     def at(self, pos: tuple[int, int], now: float) -> None:
         """Where the robot stands now. With no trip under way and a committed one ahead (it
         drives to a pickup), bidding goes on from here, so that a new order can still go in
         before that pickup; it is told again once the robot moved, or a time unit passed."""
-        base = self._base
-        if self._trip is None and self._queue and now > base.time and (
-                pos != base.pos or now - base.time >= 1.0):
-            self.expect(Stop(pos, now), now)
-
-    def _lay_out(self, now: float) -> None:
-        """The committed trips not yet begun go on the path as fixed items, in route order,
-        after the trip under way (`AuctionCore.seed`'s rule): a new item goes in before one
-        only where every later point stays on time (the insertion arrays refuse the rest).
-        Trips the exact distance already makes late from there, and trips that lost a piece
-        (handed back, or kept by another robot), are closed: bidding goes on after them."""
-        core, mine = self.core, self.doubles.mine
-        self._queue = [j for j in self._queue if self._left([j])]
-        queue = self._queue
-        route = timed(self._points(queue), self.agent, self._base, self.distance)
-        closed = 0
-        late = {p.task.id for p in route if p.kind == "delivery" and p.eta > p.task.t_end + 1e-9}
-        for n, j in enumerate(queue):
-            if any(t.id not in mine or t.id in late for t in core.items[j].real_tasks()):
-                closed = n + 1
-        start = self._base
-        if closed:
-            ends = {t.id for t in self._left(queue[:closed])}
-            last = [p for p in route if p.task.id in ends]
-            start = Stop(last[-1].pos, last[-1].eta)
-        fixed = queue[closed:]
-        if fixed and core.scorer.path_score([core.items[j] for j in fixed], start) is None:
-            closed, fixed = len(queue), []  # (on time by `timed`, not by the scorer's ulps)
-            start = Stop(route[-1].pos, route[-1].eta)
-        self._closed = closed
-        path = [j for j in core.path if j in core.bundle or j in fixed]
-        released = False
-        if [j for j in path if j not in core.bundle] != fixed:
-            released = bool(core.bundle)
-            core.release()
-            path = list(fixed)
-        core.fixed, core.path = set(fixed), path
-        if core.bundle and core.scorer.path_score(core.path_tasks(), start) is None:
-            core.release()
-            released = True
-        if start != core.start:
-            core.start = start
-            self._rebuild = True
-        if released:
-            self._changed(now)
+        free = self.trips.driving_from(pos, now)
+        if free is not None:
+            self.expect(free, now)
 
     def hand_back(self, late: list[Task], now: float) -> None:
         """Pieces of its committed route this robot would deliver after their deadline (by
@@ -528,27 +321,13 @@ class SwarmMember:
         return Commit(items, route)
 
     def _commit_route(self, now: float) -> Commit:
-        """Multi-trip: the bundle's items, each one trip whose points are served as scored,
-        where the path has them: after the committed trips not yet begun, or among them
-        (then the commitment carries the new order of the route ahead). They join the
-        committed trips not yet begun (`_lay_out`)."""
-        core = self.core
-        items = [j for j in core.path if j not in core.fixed]
-        core.finalize(items)
-        first = next(n for n, j in enumerate(core.path) if j not in core.fixed)
-        among = any(j in core.fixed for j in core.path[first:])
-        self.doubles.mine.update(t.id for j in items for t in core.items[j].real_tasks()
-                                 if t.id not in self.delivered)
-        ahead = self._queue[:self._closed] + list(core.path)
-        order = timed(self._points(ahead), self.agent, self._base, self.distance)
-        new = {t.id for t in self._left(items)}
-        route = [p for p in order if p.task.id in new]
-        core.bundle, core.path, core.fixed = [], [], set()
-        self._queue = ahead
-        self._lay_out(now)
+        """Multi-trip: the bundle's items, each one trip, join the committed trips not yet
+        begun (`TripQueue.commit`)."""
+        commit, layout = self.trips.commit(self.delivered)
+        self._laid_out(layout, now)
         self.status = EXECUTING
         self._changed(now)
-        return Commit(items, route, order if among else None)
+        return commit
 
     def _changed(self, now: float, announce: bool = True) -> None:
         """The view changed: rebuild the bundle, restart the quiet period, and (`announce`)

@@ -55,8 +55,8 @@ from .process import ProcessConfig
 from .report import RobotRecord, RunFacts
 from .run import Observer, ProgressFn, Watch, real_tasks, run
 from .scenario import Crash, Scenario
-from .summary import (Collector, executed_from_summary, killed_at, make_decoder, make_sender,
-                      stood)
+from .protocol import make_decoder, make_sender
+from .summary import Collector, executed_from_summary, killed_at, stood
 
 log = logging.getLogger(__name__)
 
@@ -127,8 +127,8 @@ class ZenohFleet:
         mode = zenoh_mode(zopts.mode, -(-len(spawned) // k) + (not zopts.external_planner))
         if self.endpoint is None:
             self._router, self.endpoint = start_router(lease_s=zopts.lease_s)
-        pcfg = ProcessConfig((self.endpoint,), str(inst_path), options, mode, zopts.lease_s,
-                             link=self.scenario.link, liveliness=zopts.liveliness,
+        pcfg = ProcessConfig((self.endpoint,), str(inst_path), options=options, mode=mode,
+                             lease_s=zopts.lease_s, link=self.scenario.link, liveliness=zopts.liveliness,
                              summary_every=zopts.summary_every, stop_on_eof=True,
                              connect_timeout_s=0.0)
         self.procs = Processes(pcfg, zopts, self.run_dir, faults_path)
@@ -250,7 +250,7 @@ class ZenohFleet:
             self.procs.sample_rss()
             self._last_rss = time.monotonic()
         latest = [self.collector.latest(r) for r in self.live(now)]
-        counters = [dict(b["counters"]) for _, b in filter(None, latest)]
+        counters = [dict(b.counters) for _, b in filter(None, latest)]
         progress.update(sent=sum(c.get("sent", 0) for c in counters),
                         lost=sum(c.get("lost", 0) for c in counters))
 
@@ -331,7 +331,7 @@ class ZenohFleet:
             alive = agent.id in live
             views = None
             if alive and incs:
-                views = dict(collector.summaries[(agent.id, incs[-1])]["views"])
+                views = dict(collector.summaries[(agent.id, incs[-1])].views)
             records.append(RobotRecord(agent, alive, executed, views))
         return records
 
@@ -339,7 +339,7 @@ class ZenohFleet:
         counters: dict[str, int] = {}
         dropped: dict[str, int] = {}
         for body in self.collector.summaries.values():
-            for name, value in body["counters"]:
+            for name, value in body.counters:
                 if name.startswith("dropped:"):
                     dropped[name[8:]] = dropped.get(name[8:], 0) + value
                 else:
@@ -350,7 +350,7 @@ class ZenohFleet:
         return counters, dropped
 
     def loop_lag(self) -> dict | None:
-        return combined([b["lag"] for b in self.collector.summaries.values()])
+        return combined([b.lag for b in self.collector.summaries.values()])
 
     def extra(self) -> dict[str, Any]:
         return {"processes": self.procs.procs if self.procs else [],

@@ -28,6 +28,6 @@ def robot_drops(fleet: Any) -> dict[int, Drops]:
             latest = collector.latest(rid)
             if latest is None:
                 continue
-            counters = dict(latest[1]["counters"])
+            counters = dict(latest[1].counters)
             out[rid] = tuple(int(counters.get(k, 0)) for k in KINDS)
     return out

@@ -13,9 +13,9 @@ import numpy as np
 from dataclasses import dataclass, field
 
 from gcbha.agents.member import EXECUTING
-from gcbha.agents.protocol import BID_ROW, bid_winners
+from gcbha.agents.protocol import BID_ROW, State, bid_winners
 from gcbha.scenarios.model import Instance, Task
-from gcbha.transport.messages import Message
+from gcbha.transport.messages import Body, Message
 
 from .links import Drops
 from .scene import item_label, item_pieces, scene
@@ -44,7 +44,7 @@ class RobotSeen:
 
     rid: int
     start: tuple[int, int]
-    state: dict | None = None  # its latest state's body
+    state: State | None = None  # its latest state's body
     last: deque = field(default_factory=lambda: deque(maxlen=LAST_MESSAGES))  # (t, type, body)
     moves: list = field(default_factory=list)  # the path it took up last (plan_ack)
     tick: float = 1.0
@@ -66,11 +66,11 @@ class RobotSeen:
 
     @property
     def status(self) -> str:
-        return self.state["status"] if self.state is not None else "bidding"
+        return self.state.status if self.state is not None else "bidding"
 
     @property
     def carrying(self) -> list[int]:
-        return list(self.state["carrying"]) if self.state is not None else []
+        return list(self.state.carrying) if self.state is not None else []
 
     def claims(self) -> Claims:
         """Its latest state's claims, read once per state (and of its parts, the bids and
@@ -82,15 +82,15 @@ class RobotSeen:
                 got = Claims([], [])
             else:
                 old = self._claims[1] if before is not None else None
-                if old is not None and b["bids"] == before["bids"]:
+                if old is not None and b.bids == before.bids:
                     mine = old.mine
                 else:
-                    rows = np.frombuffer(b["bids"], dtype=BID_ROW)
+                    rows = np.frombuffer(b.bids, dtype=BID_ROW)
                     mine = rows["task"][rows["winner"] == self.rid].tolist()
-                if old is not None and b["committed"] == before["committed"]:
+                if old is not None and b.committed == before.committed:
                     final = old.final
                 else:
-                    final = [j for j, w in b["committed"] if w == self.rid]
+                    final = [j for j, w in b.committed if w == self.rid]
                 got = Claims(mine, final)
             self._claims = (b, got)
         return self._claims[1]
@@ -143,10 +143,10 @@ class LiveModel:
         if msg.type == "state":
             r.state = b
         elif msg.type == "delivery":
-            if b["task"] in self.pieces:
-                self.deliveries.setdefault(b["task"], (msg.src, float(b["t"])))
+            if b.task in self.pieces:
+                self.deliveries.setdefault(b.task, (msg.src, float(b.t)))
         elif msg.type == "plan_ack":
-            r.took_up(b["moves"], float(b["tick"]))
+            r.took_up(b.moves, float(b.tick))
         else:
             return
         r.last.append((t, msg.type, b))
@@ -320,13 +320,13 @@ class LiveModel:
                 "messages": [[round(t, 2), kind, _said(rid, kind, b)] for t, kind, b in r.last]}
 
 
-def _said(rid: int, kind: str, b: dict) -> str:
+def _said(rid: int, kind: str, b: Body) -> str:
     """One line of what a robot's message said."""
     if kind == "state":
-        rows = np.frombuffer(b["bids"], dtype=BID_ROW)
-        final = sum(1 for _, w in b["committed"] if w == rid)
-        return (f"{b['status']}, names itself winner of {int((rows['winner'] == rid).sum())}, "
+        rows = np.frombuffer(b.bids, dtype=BID_ROW)
+        final = sum(1 for _, w in b.committed if w == rid)
+        return (f"{b.status}, names itself winner of {int((rows['winner'] == rid).sum())}, "
                 f"committed to {final}")
     if kind == "delivery":
-        return f"delivered piece {b['task']} at t={float(b['t']):.1f}"
-    return f"took up a path of {len(b['moves'])} moves"
+        return f"delivered piece {b.task} at t={float(b.t):.1f}"
+    return f"took up a path of {len(b.moves)} moves"
