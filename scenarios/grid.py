@@ -126,25 +126,14 @@ class GridMap:
 
     @staticmethod
     def _search(front: np.ndarray, moves: np.ndarray, dist: np.ndarray,
-                mark: float | None = None, last: np.ndarray | None = None) -> None:
+                mark: float | None = None) -> None:
         """Breadth-first from `front` over `moves`, writing into `dist` (one slot past the
         anchors for the padding) the distance, or `mark` when given, of every anchor reached
-        that `dist` still holds as `inf`; `last` is scratch of the same length."""
-        dist[-1] = -1.0  # the padding is never reached
-        if last is None:
-            last = np.empty(len(dist), dtype=np.intp)
-        dist[front] = 0.0 if mark is None else mark
-        d = 0.0
-        while front.size:
-            d += 1.0
-            step = moves[front].ravel()
-            step = step[dist[step] == np.inf]
-            dist[step] = d if mark is None else mark
-            # each anchor once in the next front (the last of its copies), without a sort
-            order = np.arange(step.size)
-            last[step] = order
-            front = step[last[step] == order]
-        dist[-1] = np.inf
+        that `dist` still holds as `inf` (`scenarios.bfs`, compiled; imported on first use,
+        so that reading a map costs no compiler)."""
+        from .bfs import bfs
+
+        bfs(front, moves, dist, np.nan if mark is None else float(mark))
 
     def components(self, size: int = 1) -> np.ndarray:
         """The connected component of every anchor of a k×k footprint, `[y, x]` (-1 where it
@@ -155,10 +144,10 @@ class GridMap:
             fits, moves = self.fits(size).ravel(), self.moves(size)
             found = np.full(h * w + 1, np.inf)
             found[:-1][~fits] = -1.0
-            label, last = 0.0, np.empty(len(found), dtype=np.intp)
+            label = 0.0
             for n in np.flatnonzero(fits):
                 if found[n] == np.inf:
-                    self._search(np.array([n], dtype=np.intp), moves, found, label, last)
+                    self._search(np.array([n], dtype=np.intp), moves, found, label)
                     label += 1.0
             labels = found[:-1].astype(np.intp).reshape(h, w)
             labels.setflags(write=False)
