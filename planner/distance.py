@@ -135,10 +135,18 @@ class Exact:
         key = (target, size)
         f = self._fields.get(key)
         if f is None:
-            f = self.grid.distances_from(self.anchors_covering(target, size), size)
+            f = self.compute(target, size)
             f.setflags(write=False)
             self._fields[key] = f
         return f
+
+    def compute(self, target: Cell, size: int = 1) -> np.ndarray:
+        """`field(target, size)`, from the cache if it is there, else computed and not kept
+        (for a caller that keeps fields in a form of its own)."""
+        f = self._fields.get((target, size))
+        if f is not None:
+            return f
+        return self.grid.distances_from(self.anchors_covering(target, size), size)
 
     def anchor_for(self, cell: Cell, size: int) -> Cell:
         """Where an agent stands when it has just reached `cell` (the cell itself for 1×1)."""

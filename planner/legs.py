@@ -271,12 +271,12 @@ class LegPlanner:
         fp, fits = w.footprints(r.size), w.fits(r.size)
         if self._roomy is None:
             self._roomy = open_cells(w)
-        near = w.afield(here, r.size)
+        near = w.within(here, r.size, SIDING_RANGE)
         avoid, roomy = self.keep_clear, self._roomy
         last = res.last
         cands = sorted((d + (0 if set(fp[a]) <= roomy else ROOMY_DETOUR), a)
-                       for a, d in enumerate(near)
-                       if 0 < d < SIDING_RANGE and fits[a] and avoid.isdisjoint(fp[a])
+                       for a, d in near.items()
+                       if 0 < d and fits[a] and avoid.isdisjoint(fp[a])
                        and all(last.get(c, -1) < t + d * r.period for c in fp[a])
                        and all(robot_of(res.parked_by.get(c, key)) == key
                                for c in self._ring(a, r.size)))[:SIDING_TRIES]

@@ -2,10 +2,14 @@
 
 Cells and anchors are flat ints `y * width + x` so that the inner loops index plain Python lists
 instead of tuples and numpy scalars. Everything here is derived from the grid once and cached
-per footprint size, because CBS calls the low level thousands of times on the same map.
+per footprint size, because CBS calls the low level thousands of times on the same map; distance
+fields (one per target) are kept as int32 arrays, the most recently used ones up to a bound.
 """
 from __future__ import annotations
 
+from array import array
+from collections import OrderedDict
+from collections.abc import Sequence
 from dataclasses import dataclass
 from math import gcd
 
@@ -16,6 +20,14 @@ from gcbha.scenarios.grid import Cell, GridMap
 from .distance import Exact
 
 INF = 10 ** 9  # "unreachable" in integer distance lists
+FIELD_BYTES = 96 << 20  # what a world's kept distance fields of one kind may take at most
+FIELD_MIN = 64  # fields of one kind kept however big the map
+
+
+def _ints(dist: np.ndarray) -> array:
+    """A float distance field (inf: unreachable) as a flat int32 array, INF for inf."""
+    flat = np.where(np.isinf(dist), INF, dist).astype(np.int32).ravel()
+    return array("i", flat.tobytes())
 
 
 @dataclass(frozen=True)
@@ -60,8 +72,8 @@ class World:
         self._nbrs: dict[int, list[tuple[int, ...]]] = {}
         self._moves: dict[int, list[tuple[int, ...]]] = {}
         self._fp: dict[int, list[tuple[int, ...]]] = {}
-        self._hfield: dict[tuple[int, int], list[int]] = {}
-        self._afield: dict[tuple[int, int], list[int]] = {}
+        self._hfield: OrderedDict[tuple[int, int], Sequence[int]] = OrderedDict()
+        self._afield: OrderedDict[tuple[int, int], Sequence[int]] = OrderedDict()
 
     # --- coordinates --------------------------------------------------------------------------
     def flat(self, cell: Cell) -> int:
@@ -143,28 +155,57 @@ class World:
         return mv
 
     # --- distances ----------------------------------------------------------------------------
-    def hfield(self, target: int, size: int) -> list[int]:
-        """Moves from each anchor until `target` lies inside the footprint (exact, cached)."""
+    def hfield(self, target: int, size: int) -> Sequence[int]:
+        """Moves from each anchor until `target` lies inside the footprint (exact; INF where
+        never), as a flat int array indexed like a list. The most recently used fields are
+        kept (`FIELD_BYTES` in all): a lifelong planner meets a new target every leg, and a
+        field of a big map is one breadth-first search away."""
         key = (target, size)
         f = self._hfield.get(key)
         if f is None:
-            arr = self.exact.field(self.xy(target), size)
-            f = np.where(np.isinf(arr), INF, arr).astype(np.int64).ravel().tolist()
-            self._hfield[key] = f
+            f = self._hfield[key] = _ints(self.exact.compute(self.xy(target), size))
+            self._trim(self._hfield)
+        else:
+            self._hfield.move_to_end(key)
         return f
 
-    def afield(self, anchor: int, size: int) -> list[int]:
-        """Moves from each anchor to exactly `anchor` (for positive constraints)."""
+    def afield(self, anchor: int, size: int) -> Sequence[int]:
+        """Moves from each anchor to exactly `anchor` (for positive constraints), kept as
+        `hfield`'s are."""
+        if size == 1:
+            return self.hfield(anchor, 1)
         key = (anchor, size)
         f = self._afield.get(key)
         if f is None:
-            if size == 1:
-                f = self.hfield(anchor, 1)
-            else:
-                d = self.grid.distances_from([self.xy(anchor)], size)
-                f = np.where(np.isinf(d), INF, d).astype(np.int64).ravel().tolist()
-            self._afield[key] = f
+            f = self._afield[key] = _ints(self.grid.distances_from([self.xy(anchor)], size))
+            self._trim(self._afield)
+        else:
+            self._afield.move_to_end(key)
         return f
+
+    def within(self, anchor: int, size: int, radius: int) -> dict[int, int]:
+        """The anchors fewer than `radius` moves of a k×k footprint from `anchor`, with their
+        moves (`afield`'s numbers there), by a breadth-first search of that ball alone."""
+        nbrs = self.neighbours(size)
+        out = {anchor: 0}
+        front = [anchor]
+        for d in range(1, radius):
+            nxt = []
+            for a in front:
+                for b in nbrs[a]:
+                    if b not in out:
+                        out[b] = d
+                        nxt.append(b)
+            if not nxt:
+                break
+            front = nxt
+        return out
+
+    def _trim(self, cache: OrderedDict) -> None:
+        """Drop the least recently used fields beyond the cache's share of `FIELD_BYTES`."""
+        keep = max(FIELD_MIN, FIELD_BYTES // (4 * self.NC))
+        while len(cache) > keep:
+            cache.popitem(last=False)
 
     def reached(self, anchor: int, target: int, size: int) -> bool:
         if size == 1:
