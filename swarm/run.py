@@ -14,9 +14,12 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
+import numpy as np
+
 from gcbha.agents.member import EXECUTING
 from gcbha.agents.pieces import PIECE_ID_BASE, pieces
-from gcbha.agents.protocol import bid_winners, task_body
+from gcbha.agents.protocol import BID_ROW, bid_winners, task_body
+from gcbha.agents.table import NONE
 from gcbha.scenarios.model import Agent, Instance, Task
 from gcbha.transport.freshness import Freshness
 from gcbha.transport.messages import Message
@@ -95,7 +98,10 @@ def parking(instance: Instance) -> dict[int, tuple[int, int]]:
 @dataclass
 class Observer:
     """Watches deliveries and states on the bus (read-only): when the run is over, and when
-    the swarm first reached consensus."""
+    the swarm first reached consensus. Per state it keeps what those two questions need of
+    the robot's latest view, each recomputed only when the state's part of it changed (a
+    settled robot's heartbeat repeats its bytes), so that a watch period costs one look per
+    robot, not one per item of every robot's view."""
 
     pieces: dict[int, Task]
     robots: set[int] = field(default_factory=set)  # the fleet
@@ -104,8 +110,6 @@ class Observer:
         default_factory=lambda: defaultdict(list))
     rejected: Counter = field(default_factory=Counter)  # what it did not believe, by reason
     status: dict[int, str] = field(default_factory=dict)
-    winners: dict[int, dict[int, int]] = field(default_factory=dict)
-    finals: dict[int, dict[int, int]] = field(default_factory=dict)  # robot -> its final items
     heard: dict[int, float] = field(default_factory=dict)  # robot -> its latest state's time
     # robot -> the members its latest state says it believes dead
     believes_dead: dict[int, set[int]] = field(default_factory=dict)
@@ -114,6 +118,14 @@ class Observer:
     states: int = 0  # robot states seen
     declared_dead: set[tuple[int, int, int]] = field(default_factory=set)  # (by, robot, inc)
     taps: list[Tap] = field(default_factory=list)  # told of every message accepted (`Watch`)
+    # robot -> its latest state's packed bid rows, the winners they name (a canonical key:
+    # equal keys, equal task -> winner maps) and whether it names itself the winner of any
+    _bids: dict[int, bytes] = field(default_factory=dict)
+    _winners: dict[int, bytes] = field(default_factory=dict)
+    _wins: dict[int, bool] = field(default_factory=dict)
+    # robot -> its latest state's final items as received, and as a set of (item, winner)
+    _committed: dict[int, list] = field(default_factory=dict)
+    _finals: dict[int, frozenset[tuple[int, int]]] = field(default_factory=dict)
 
     def on_message(self, _topic: str, msg: Message) -> None:
         if not self.fresh.accept(msg):
@@ -134,19 +146,30 @@ class Observer:
             if entry not in self.deliveries[msg.body["task"]]:
                 self.deliveries[msg.body["task"]].append(entry)
         elif msg.type == "state":
-            b = msg.body
+            b, src = msg.body, msg.src
             self.states += 1
-            self.status[msg.src] = b["status"]
-            self.winners[msg.src] = bid_winners(b)
-            self.finals[msg.src] = dict(b["committed"])
-            self.heard[msg.src] = max(self.heard.get(msg.src, -math.inf), msg.sent_at)
+            self.status[src] = b["status"]
+            self.heard[src] = max(self.heard.get(src, -math.inf), msg.sent_at)
             for m, inc in b["dead"]:
-                self.declared_dead.add((msg.src, m, inc))
-            self.believes_dead[msg.src] = {m for m, _ in b["dead"]}
-            mine = [j for j, w in b["committed"] if w == msg.src]
-            self.committed_items.update(mine)
-            if mine:
-                self.committed[msg.src] = True
+                self.declared_dead.add((src, m, inc))
+            self.believes_dead[src] = {m for m, _ in b["dead"]}
+            bids = b["bids"]
+            if self._bids.get(src) != bids:
+                self._bids[src] = bids
+                self._winners[src], self._wins[src] = winners_key(src, bids)
+            committed = b["committed"]
+            if self._committed.get(src) != committed:
+                self._committed[src] = committed
+                self._finals[src] = frozenset(dict(committed).items())
+                mine = [j for j, w in committed if w == src]
+                self.committed_items.update(mine)
+                if mine:
+                    self.committed[src] = True
+
+    def winners(self, robot: int) -> dict[int, int]:
+        """Item -> winner in the robot's latest state seen (empty: none seen)."""
+        bids = self._bids.get(robot)
+        return {} if bids is None else bid_winners({"bids": bids})
 
     def silent_for(self, robot: int, now: float) -> float:
         """How long no state of `robot` has been seen (time units; inf: never)."""
@@ -156,8 +179,7 @@ class Observer:
         """Some live robot committed, and every live robot has committed or wins nothing
         (seen from the bus: at most one rebroadcast period late)."""
         return any(self.committed.get(a) for a in live) and all(
-            self.committed.get(a) or a not in self.winners.get(a, {a: a}).values()
-            for a in live)
+            self.committed.get(a) or not self._wins.get(a, True) for a in live)
 
     def finished(self, now: float, live: set[int]) -> bool:
         """Every task delivered or past its deadline, nobody executing, and the latest states
@@ -168,8 +190,19 @@ class Observer:
             return False
         if not all(j in self.deliveries or t.t_end < now for j, t in self.pieces.items()):
             return False
-        views = [(self.winners.get(a), self.finals.get(a)) for a in live]
-        return all(v == views[0] for v in views)
+        return len({(self._winners.get(a), self._finals.get(a)) for a in live}) <= 1
+
+
+def winners_key(robot: int, bids: bytes) -> tuple[bytes, bool]:
+    """Of a state's packed bid rows: a key that two states share exactly when they name the
+    same winner of the same items (`bid_winners` equal; of an item listed twice the last row
+    counts, as there), and whether `robot` wins any of them."""
+    rows = np.frombuffer(bids, dtype=BID_ROW)
+    rows = rows[rows["winner"] != NONE]
+    task, winner = rows["task"][::-1], rows["winner"][::-1]
+    task, first = np.unique(task, return_index=True)  # (reversed: the last row of each)
+    pairs = np.stack([task.astype(np.int64), winner[first].astype(np.int64)])
+    return pairs.tobytes(), bool((pairs[1] == robot).any())
 
 
 class Fleet(Protocol):

@@ -52,3 +52,30 @@ def test_a_robot_every_other_believes_dead_at_the_end_is_reported_cut_off():
     assert cut_off([0, 1, 2], {0: [2], 1: [2], 2: [0, 1]}) == [2]
     assert cut_off([0, 1, 2], {0: [2], 1: [], 2: [0, 1]}) == []  # (robot 1 hears it)
     assert cut_off([0, 1], {0: [], 1: []}) == []
+
+
+def test_the_winners_key_tells_views_apart_exactly_as_their_winners_do():
+    """Two states share the observer's key when, and only when, `bid_winners` of them are
+    equal (rows in any order, rows of no winner, an item listed twice: its last row); and
+    the robot wins something when it is among those winners."""
+    from gcbha.agents.protocol import BID_ROW, bid_winners
+    from gcbha.swarm.run import winners_key
+
+    rng = np.random.default_rng(5)
+
+    def rows() -> bytes:
+        n = int(rng.integers(0, 6))
+        r = np.zeros(n, dtype=BID_ROW)
+        r["task"] = rng.integers(0, 4, n)
+        r["winner"] = rng.integers(-1, 3, n)
+        r["bid"] = rng.random(n)
+        return r.tobytes()
+
+    states = [rows() for _ in range(400)]
+    keys = [winners_key(1, b) for b in states]
+    views = [bid_winners({"bids": b}) for b in states]
+    for (k, wins), v in zip(keys, views):
+        assert wins == (1 in v.values())
+    for n in range(0, 400, 7):
+        for m in range(400):
+            assert (keys[n][0] == keys[m][0]) == (views[n] == views[m])
