@@ -6,6 +6,7 @@ All share one call shape, `d(a, b, size=1) -> float`, the number of moves an age
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from typing import Protocol
 
 import numpy as np
@@ -193,6 +194,25 @@ class Memo:
         if v is None:
             v = self.cache[key] = float(self.d(a, b, size))
         return v
+
+
+def path_lengths(d: Estimator, legs: Sequence[tuple[Cell, Cell, int]]) -> list[float]:
+    """`d(a, b, size)` of every leg, the same numbers, with nothing kept after: for the exact
+    estimator one field per distinct (target, size), computed and let go (a report's routes
+    name every station of the run, and a cache of them all would outweigh the run)."""
+    inner = d.d if isinstance(d, Memo) else d
+    if not isinstance(inner, Exact):
+        return [float(d(a, b, size)) for a, b, size in legs]
+    by_target: dict[tuple[Cell, int], list[int]] = {}
+    for n, (_, b, size) in enumerate(legs):
+        by_target.setdefault((b, size), []).append(n)
+    out = [0.0] * len(legs)
+    for (b, size), ns in by_target.items():
+        f = inner.compute(b, size)
+        for n in ns:
+            x, y = inner.anchor_for(legs[n][0], size)
+            out[n] = float(f[y, x])
+    return out
 
 
 def distance_matrix(d: Estimator, a: list[Cell], b: list[Cell], size: int = 1) -> np.ndarray:

@@ -5,7 +5,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-from gcbha.planner.distance import Estimator
+import numpy as np
+
+from gcbha.planner.distance import Estimator, path_lengths
 from gcbha.scenarios.formats import instance_to_dict, made_for
 from gcbha.scenarios.model import Agent, Instance, Task
 
@@ -57,24 +59,28 @@ def build_report(instance: Instance, facts: RunFacts, algorithm: str, scenario_n
     (`evidence`), and every claim or message the observer did not believe is counted by
     reason under `rejected`."""
     est, pieces, end = facts.estimator, facts.pieces, facts.end
-    instance_ids = {a.id for a in instance.agents}
     records = {r.agent.id: r for r in facts.records}
     actors = {rid: r.executed for rid, r in records.items()}
     routes, moves, predicted, actual = [], [], 0.0, 0
     holder: dict[int, int] = {}
     handed_by: dict[int, int] = {}  # piece -> the robot that handed it back
+    kept = {}  # robot -> its route (what it committed, less what it gave back)
     for rid, acts in sorted(actors.items()):
-        agent = records[rid].agent
         handed = {e.task for a in acts for e in a.of_kind(EventKind.HANDED_BACK)}
         handed_by.update({j: rid for j in handed})
         gave = handed | {e.task for a in acts for e in a.of_kind(EventKind.YIELDED)}
-        route = [p for a in acts for p in a.committed if p.task.id not in gave]
+        kept[rid] = [p for a in acts for p in a.committed if p.task.id not in gave]
+    legs = [(pos, p.pos, records[rid].agent.size) for rid, route in kept.items()
+            for pos, p in zip([records[rid].agent.pos] + [q.pos for q in route], route)]
+    lengths = iter(path_lengths(est, legs))
+    for rid, acts in sorted(actors.items()):
+        agent = records[rid].agent
+        route = kept[rid]
         for p in route:
             holder[p.task.id] = rid
-        pos, length = agent.pos, 0.0
-        for p in route:
-            length += est(pos, p.pos, agent.size)
-            pos = p.pos
+        length = 0.0
+        for _ in route:
+            length += next(lengths)
         predicted += length
         ms = [list(m) for a in acts for m in a.moves]
         actual += sum(1 for m in ms if (m[1], m[2]) != (m[4], m[5]))
@@ -94,9 +100,10 @@ def build_report(instance: Instance, facts: RunFacts, algorithm: str, scenario_n
     for rid, acts in actors.items():
         for e in (e for a in acts for e in a.of_kind(EventKind.DELIVERY)):
             claims.setdefault(e.task, set()).add((rid, float(e.t)))
-    tracks = {rid: Track.of(instance.agent(rid), instance.agent(rid).pos,
-                            [m for a in acts for m in a.moves], tick)
-              for rid, acts in actors.items() if rid in instance_ids}
+    roster = {a.id: a for a in instance.agents}
+    tracks = {rid: Track.of(roster[rid], roster[rid].pos, [m for a in acts for m in a.moves],
+                            tick)
+              for rid, acts in actors.items() if rid in roster}
     accepted, rejected = judge(claims, tracks, pieces, end)
     rejected.update(facts.rejected)
     picked: dict[tuple[int, int], list[float]] = {}  # (robot, piece) -> its pickup times
@@ -194,36 +201,55 @@ def count_conflicts(instance: Instance | None, moves: list[dict], tick: float,
     moving robot holds both footprints between its boundary ticks; between two moves it holds
     where it stands). With the run's `end` (time units), a robot also stands where its last
     move left it until then, or on its `start` if it never moved: a robot that died is an
-    obstacle there for the rest of the run."""
-    occupied: dict[tuple[int, int, int], int] = {}
-    conflicts: set[tuple[int, int]] = set()
-
-    def hold(rid: int, t: int, anchor: tuple[int, int], k: int) -> None:
-        for dx in range(k):
-            for dy in range(k):
-                other = occupied.setdefault((t, anchor[0] + dx, anchor[1] + dy), rid)
-                if other != rid:
-                    conflicts.add((min(other, rid), max(other, rid)))
-
-    for entry in moves:
-        k, rid = entry["size"], entry["id"]
+    obstacle there for the rest of the run. A cell's tick is charged against the first robot
+    (in the order of `moves`) that holds it: each other robot holding it makes a pair with
+    that one. The holds are laid out as arrays (tick, x, y, entry) and grouped by a sort."""
+    spans: list[tuple[int, int, int, int, int]] = []  # (since, until, x, y, entry): held
+    sizes, rids = [], []
+    for n, entry in enumerate(moves):
+        sizes.append(entry["size"])
+        rids.append(entry["id"])
         last = None  # where and since when it stands between two moves (a gap is a wait)
         for t0, x0, y0, t1, x1, y1 in entry["moves"]:
+            t0, t1 = int(t0), int(t1)
             if last is not None:
-                for t in range(last[0], int(t0)):
-                    hold(rid, t, last[1], k)
-            last = (int(t1), (x1, y1))
-            for t in range(int(t0), int(t1)):
-                hold(rid, t, (x0, y0), k)
-                if t > t0:
-                    hold(rid, t, (x1, y1), k)
+                spans.append((last[0], t0, last[1], last[2], n))
+            last = (t1, x1, y1)
+            spans.append((t0, t1, x0, y0, n))
+            spans.append((t0 + 1, t1, x1, y1, n))
         if entry["moves"]:
             _, _, _, t1, x1, y1 = entry["moves"][-1]
-            last = (int(t1), (x1, y1))
+            last = (int(t1), x1, y1)
         elif "start" in entry:
-            last = (0, tuple(entry["start"]))
+            last = (0, *entry["start"])
         if last is not None:
             stop = last[0] + 1 if end is None else max(last[0] + 1, math.ceil(end / tick))
-            for t in range(last[0], stop):
-                hold(rid, t, last[1], k)
-    return len(conflicts)
+            spans.append((last[0], stop, last[1], last[2], n))
+    if not spans:
+        return 0
+    a = np.array(spans, dtype=np.int64)
+    a = a[a[:, 1] > a[:, 0]]
+    length = a[:, 1] - a[:, 0]
+    rows = np.repeat(np.arange(len(a)), length)
+    t = a[rows, 0] + np.arange(len(rows)) - np.repeat(np.cumsum(length) - length, length)
+    x, y, ent = a[rows, 2], a[rows, 3], a[rows, 4]
+    k = np.asarray(sizes, dtype=np.int64)[ent]
+    ts, xs, ys, es = [], [], [], []
+    for dx in range(int(k.max(initial=1))):  # every cell of each footprint
+        for dy in range(int(k.max(initial=1))):
+            on = (dx < k) & (dy < k)
+            ts.append(t[on])
+            xs.append(x[on] + dx)
+            ys.append(y[on] + dy)
+            es.append(ent[on])
+    t, x, y, ent = (np.concatenate(v) for v in (ts, xs, ys, es))
+    order = np.lexsort((ent, y, x, t))  # by cell and tick, the first entry first
+    t, x, y, ent = t[order], x[order], y[order], ent[order]
+    new = np.ones(len(t), dtype=bool)
+    new[1:] = (t[1:] != t[:-1]) | (x[1:] != x[:-1]) | (y[1:] != y[:-1])
+    first = ent[new][np.cumsum(new) - 1]
+    rid = np.asarray(rids, dtype=np.int64)
+    r0, r1 = rid[first], rid[ent]
+    clash = r0 != r1
+    pairs = np.unique(np.stack([np.minimum(r0, r1)[clash], np.maximum(r0, r1)[clash]]), axis=1)
+    return int(pairs.shape[1])
