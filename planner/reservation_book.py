@@ -324,6 +324,8 @@ class ReservationBook:
         hits = {t * NC + c for t in range(t0, int(min(t1, res.horizon))) for c in cells}
         hits = {q for q in hits & res.cells if q not in own}
         found: dict[int, int] = {}
+        if not hits:
+            return found
         for k, o in self.robots.items():
             if k != key and not hits.isdisjoint(o.keys):
                 found[k] = min(hits & o.keys) // NC
@@ -340,16 +342,20 @@ class ReservationBook:
         r = self.robots[key]
         size = r.size
         fp = w.footprints(size)
-        parked = {c: robot_of(o) for c, o in res.parked_by.items() if robot_of(o) != key}
+        by, since = res.parked_by, res.parked
         for g in goals:
-            owner = parked
-            if t0 is not None:
-                soonest = t0 + w.hfield(g, size)[r.states[-1][1]] * r.period
-                owner = {c: o for c, o in parked.items() if res.parked[c] <= soonest}
+            soonest = None if t0 is None else \
+                t0 + w.hfield(g, size)[r.states[-1][1]] * r.period
             anchors = w.anchors_over((g,), size) if size > 1 else {g}
             found: set[int] = set()
             for a in anchors:
-                held = {owner[c] for c in fp[a] if c in owner}
+                held = set()
+                for c in fp[a]:
+                    o = by.get(c)
+                    if o is None or robot_of(o) == key or \
+                            (soonest is not None and since[c] > soonest):
+                        continue
+                    held.add(robot_of(o))
                 if not held:
                     break
                 found |= held
