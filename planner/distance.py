@@ -112,13 +112,15 @@ class ShelfAware:
 
 class Exact:
     """Breadth-first distance fields on the grid, one per (target, footprint size), cached:
-    `GridMap.distances_from` every anchor whose footprint covers the target."""
+    `GridMap.distances_from` every anchor whose footprint covers the target. A fleet's
+    estimator holds one for every station of every order, so each is kept packed
+    (`_pack`: two bytes a cell where the map allows) and read from that form."""
 
     name = "exact"
 
     def __init__(self, grid: GridMap) -> None:
         self.grid = grid
-        self._fields: dict[tuple[Cell, int], np.ndarray] = {}
+        self._fields: dict[tuple[Cell, int], np.ndarray] = {}  # packed (`_pack`)
 
     def anchors_covering(self, target: Cell, size: int) -> list[Cell]:
         """Anchors where a size×size footprint fits and covers `target`, nearest first."""
@@ -132,13 +134,10 @@ class Exact:
         return out
 
     def field(self, target: Cell, size: int = 1) -> np.ndarray:
-        """`field[y, x]`: moves from anchor (x, y) until `target` is covered; inf if never."""
-        key = (target, size)
-        f = self._fields.get(key)
-        if f is None:
-            f = self.compute(target, size)
-            f.setflags(write=False)
-            self._fields[key] = f
+        """`field[y, x]`: moves from anchor (x, y) until `target` is covered; inf if never
+        (a read-only array of its own)."""
+        f = _unpack(self._packed(target, size))
+        f.setflags(write=False)
         return f
 
     def compute(self, target: Cell, size: int = 1) -> np.ndarray:
@@ -146,8 +145,16 @@ class Exact:
         (for a caller that keeps fields in a form of its own)."""
         f = self._fields.get((target, size))
         if f is not None:
-            return f
+            return _unpack(f)
         return self.grid.distances_from(self.anchors_covering(target, size), size)
+
+    def _packed(self, target: Cell, size: int) -> np.ndarray:
+        key = (target, size)
+        f = self._fields.get(key)
+        if f is None:
+            f = self._fields[key] = _pack(
+                self.grid.distances_from(self.anchors_covering(target, size), size))
+        return f
 
     def anchor_for(self, cell: Cell, size: int) -> Cell:
         """Where an agent stands when it has just reached `cell` (the cell itself for 1×1)."""
@@ -158,7 +165,8 @@ class Exact:
 
     def __call__(self, a: Cell, b: Cell, size: int = 1) -> float:
         ax, ay = self.anchor_for(a, size)
-        return float(self.field(b, size)[ay, ax])
+        v = self._packed(b, size)[ay, ax]
+        return math.inf if v == _FAR.get(v.dtype, math.inf) else float(v)
 
     def matrix(self, a: np.ndarray, b: np.ndarray, size: int = 1) -> np.ndarray:
         """`__call__` between every row of `a` and every row of `b`: one field per target."""
@@ -166,8 +174,32 @@ class Exact:
                            dtype=np.intp).reshape(-1, 2)
         out = np.empty((len(a), len(b)))
         for n, (x, y) in enumerate(b.tolist()):
-            out[:, n] = self.field((int(x), int(y)), size)[anchors[:, 1], anchors[:, 0]]
+            out[:, n] = _unpack(self._packed((int(x), int(y)), size)[anchors[:, 1],
+                                                                      anchors[:, 0]])
         return out
+
+
+_FAR = {np.dtype(np.uint16): np.iinfo(np.uint16).max}  # a packed field's "unreachable"
+
+
+def _pack(f: np.ndarray) -> np.ndarray:
+    """A distance field (whole moves, inf: unreachable) in two bytes a cell, the largest
+    value standing for inf, when every distance fits below it; else as it is."""
+    far = _FAR[np.dtype(np.uint16)]
+    finite = np.isfinite(f)
+    if finite.any() and f[finite].max() >= far:
+        return f
+    return np.where(finite, f, far).astype(np.uint16)
+
+
+def _unpack(p: np.ndarray) -> np.ndarray:
+    """`_pack`'s field back as floats, inf where unreachable."""
+    far = _FAR.get(p.dtype)
+    if far is None:
+        return np.array(p, dtype=float)
+    out = p.astype(float)
+    out[p == far] = math.inf
+    return out
 
 
 class Memo:
