@@ -8,6 +8,13 @@ paper's 80x80 warehouse. Prints tables and the load average; asserts nothing.
     python bench/planner.py heldout --max-agents 50 --time-limit 60
     python bench/planner.py lifelong --lifelong 20:50,50:200
     python bench/planner.py oneshot --scens 11-25 --old /tmp/old-planner
+    python bench/planner.py legs --legs 200:400 --legs-horizon 60 --time-limit 120 --old DIR
+
+`legs` is the planner service's load: robots of a generated instance on a MovingAI map ask
+the service's `LegPlanner` (`swarm.service.fleet_planner`) for one leg per order of a
+nearest-task route, each when its last leg ends, as the swarm's robots do; it prints the
+requests served, the time per request, the peak memory and a digest of every reply (equal
+digests: the same paths), and with `--old` the ratios against the older code.
 
 With `--old DIR` (an older checkout, e.g. `git worktree add /tmp/old-planner 940dc2a`) the same
 command also runs on that code, in a child process alongside this one (both see the same load);
@@ -20,6 +27,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import json
 import os
 import statistics
 import subprocess
@@ -45,7 +53,7 @@ from gcbha.scenarios.generate import generate_instance
 from gcbha.scenarios.grid import GridMap
 from gcbha.scenarios.movingai import read_scen
 
-from oldcode import argv_without_old  # (bench/ is the script's own directory)
+from oldcode import argv_without_old, package_of  # (bench/ is the script's own directory)
 
 
 def _data() -> Path:
@@ -342,10 +350,78 @@ def lifelong_case(console: Console, cases: list[tuple[int, int]], solver: str, l
     console.print(table)
 
 
+def legs_case(console: Console, agents: int, tasks: int, map_name: str, horizon: float,
+              limit: float, seed: int) -> dict:
+    """The service's leg requests for nearest-task routes (see the module docstring), until
+    `horizon` time units or `limit` wall seconds of planning."""
+    import hashlib
+    import heapq
+    import resource
+
+    from gcbha.swarm.service import fleet_planner
+
+    grid = GridMap.read_movingai(DATA / "maps" / f"{map_name}.map")
+    inst = generate_instance(np.random.default_rng(seed), agents, tasks, grid=grid)
+    t0 = time.perf_counter()
+    lp = fleet_planner(inst)
+    built = time.perf_counter() - t0
+    routes = nearest_task_targets(inst)
+    fleet = {a.id: a for a in inst.agents}
+    pos = {a.id: a.pos for a in inst.agents}
+    nxt = dict.fromkeys(fleet, 0)
+    events = [(0.0, a.id) for a in inst.agents]
+    digest = hashlib.sha256()
+    served = ok = 0
+    spent = slowest = now = 0.0
+    while events and spent < limit:
+        now, aid = heapq.heappop(events)
+        if now > horizon:
+            break
+        route, a = routes[aid], fleet[aid]
+        if nxt[aid] >= len(route):
+            continue
+        q0 = time.perf_counter()
+        leg = lp.request(aid, a.size, a.speed, pos[aid], now, route[nxt[aid]:nxt[aid] + 2])
+        dt = time.perf_counter() - q0
+        spent, slowest, served = spent + dt, max(slowest, dt), served + 1
+        digest.update(repr((aid, now, leg.ok, leg.moves, sorted(leg.due.items()))).encode())
+        if not leg.ok:
+            heapq.heappush(events, (now + 1.0, aid))
+            continue
+        ok += 1
+        lp.confirm(aid)
+        nxt[aid] += 2
+        if leg.moves:
+            pos[aid] = (leg.moves[-1][4], leg.moves[-1][5])
+        heapq.heappush(events, (max(now + 0.5, leg.moves[-1][3] * leg.tick if leg.moves
+                                    else now + 0.5), aid))
+    out = {"agents": agents, "tasks": tasks, "map": map_name, "built_s": round(built, 2),
+           "requests": served, "ok": ok, "ms_per_request": round(1e3 * spent / max(served, 1), 1),
+           "slowest_ms": round(1e3 * slowest), "swarm_time": round(now, 1),
+           "peak_mb": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024),
+           "digest": digest.hexdigest()[:16]}
+    console.print(f"legs: {out}", highlight=False)
+    print("LEGS " + json.dumps(out), flush=True)
+    return out
+
+
+def legs_ratios(console: Console, mine: list[dict], baseline_out: str) -> None:
+    """This code's `legs` figures against the baseline's (its LEGS lines), as ratios."""
+    old = [json.loads(line[5:]) for line in baseline_out.splitlines() if line.startswith("LEGS ")]
+    for new, was in zip(mine, old):
+        same = "same paths" if new["digest"] == was["digest"] else \
+            "DIFFERENT paths" if new["requests"] == was["requests"] else \
+            "not comparable (different request counts within the limit)"
+        console.print(f"legs {new['agents']}:{new['tasks']} on {new['map']}: time per request "
+                      f"old/new {was['ms_per_request'] / max(new['ms_per_request'], 1e-9):.2f}x, "
+                      f"peak memory old/new {was['peak_mb'] / max(new['peak_mb'], 1):.2f}x, "
+                      f"requests {was['requests']} / {new['requests']}; {same}", highlight=False)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     ap.add_argument("what", nargs="*", default=["oneshot", "ablation", "focal", "heldout"],
-                    choices=("oneshot", "ablation", "focal", "heldout", "lifelong"))
+                    choices=("oneshot", "ablation", "focal", "heldout", "lifelong", "legs"))
     ap.add_argument("--scens", default="1-25", help="scenario ids: 1-10 or 1,4,7")
     ap.add_argument("--agents", default="100", help="agent counts (oneshot, ablation: first)")
     ap.add_argument("--solvers", default="dsfc-hcbs", help="oneshot: dsfc-hcbs,cbs")
@@ -360,6 +436,10 @@ def main() -> None:
     ap.add_argument("--lifelong", default="20:50,20:100,20:200,50:50,50:100,50:200",
                     help="AGENTS:TASKS cases")
     ap.add_argument("--seeds", type=int, default=1, help="lifelong instances per case")
+    ap.add_argument("--legs", default="200:400", help="legs: AGENTS:TASKS cases")
+    ap.add_argument("--legs-map", default="warehouse-20-40-10-2-1", help="legs: the map")
+    ap.add_argument("--legs-horizon", type=float, default=60.0,
+                    help="legs: time units of requests (--time-limit: wall seconds of them)")
     ap.add_argument("--old", metavar="DIR", help="also run this older checkout, alongside")
     args = ap.parse_args()
     if args.old and not os.path.isfile(os.path.join(args.old, "planner", "cbs.py")):
@@ -385,10 +465,18 @@ def main() -> None:
     if "lifelong" in args.what:
         cases = [tuple(int(v) for v in c.split(":")) for c in args.lifelong.split(",")]
         lifelong_case(console, cases, "dsfc-hcbs", args.time_limit, args.seeds)
+    mine = []
+    if "legs" in args.what:
+        for c in args.legs.split(","):
+            n, m = (int(v) for v in c.split(":"))
+            mine.append(legs_case(console, n, m, args.legs_map, args.legs_horizon,
+                                  args.time_limit, 1))
     if baseline is not None:
         proc, tmp = baseline
         out, err = proc.communicate()
         tmp.cleanup()
+        if mine:
+            legs_ratios(console, mine, out)
         console.print(f"\n--- baseline: {args.old} (old code, run alongside) ---", highlight=False)
         print(out, end="")
         if proc.returncode != 0:
@@ -401,7 +489,7 @@ def start_baseline(checkout: str, argv: list[str]):
     """The same command on an older checkout importable as `gcbha` (a child process)."""
     rest = argv_without_old(argv)
     tmp = tempfile.TemporaryDirectory()
-    os.symlink(os.path.abspath(checkout), os.path.join(tmp.name, "gcbha"))
+    package_of(checkout, Path(tmp.name))  # (bin/'s modules at the package's top, as installed)
     proc = subprocess.Popen([sys.executable, os.path.abspath(__file__), *rest],
                             env={**os.environ, "GCBHA_BENCH_CODE": tmp.name,
                                  "GCBHA_MOVINGAI": str(DATA)},
