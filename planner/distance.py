@@ -169,9 +169,13 @@ class Exact:
         return math.inf if v == _FAR.get(v.dtype, math.inf) else float(v)
 
     def matrix(self, a: np.ndarray, b: np.ndarray, size: int = 1) -> np.ndarray:
-        """`__call__` between every row of `a` and every row of `b`: one field per target."""
+        """`__call__` between every row of `a` and every row of `b`: one field per target,
+        or, for a few sources and many targets (a robot's new cell against every station),
+        one search per source (`_from_sources`: the same numbers)."""
         anchors = np.array([self.anchor_for((int(x), int(y)), size) for x, y in a.tolist()],
                            dtype=np.intp).reshape(-1, 2)
+        if len(a) * SOURCE_SEARCHES < len(b):
+            return self._from_sources(anchors, b, size)
         out = np.empty((len(a), len(b)))
         for n, (x, y) in enumerate(b.tolist()):
             out[:, n] = _unpack(self._packed((int(x), int(y)), size)[anchors[:, 1],
@@ -179,6 +183,25 @@ class Exact:
         return out
 
 
+    def _from_sources(self, anchors: np.ndarray, b: np.ndarray, size: int) -> np.ndarray:
+        """`matrix` by one search from each source anchor: moves are reversible, so the
+        moves from an anchor until a target is covered are the fewest from it to an anchor
+        covering the target."""
+        g = self.grid
+        w, nc = g.width, g.width * g.height
+        k = size * size
+        cover = np.full((len(b), k), nc, dtype=np.intp)  # (nc: no anchor, an inf slot)
+        for n, (x, y) in enumerate(b.tolist()):
+            for m, (ax, ay) in enumerate(self.anchors_covering((int(x), int(y)), size)):
+                cover[n, m] = ay * w + ax
+        out = np.empty((len(anchors), len(b)))
+        for i, (x, y) in enumerate(anchors.tolist()):
+            d = np.append(g.distances_from([(x, y)], size).ravel(), math.inf)
+            out[i] = d[cover].min(axis=1)
+        return out
+
+
+SOURCE_SEARCHES = 200  # targets per source beyond which `matrix` searches from the sources
 _FAR = {np.dtype(np.uint16): np.iinfo(np.uint16).max}  # a packed field's "unreachable"
 
 
