@@ -452,6 +452,28 @@ def _heuristic(world: World, spec: AgentSpec, table: ConstraintTable, h: Heurist
 
         return hval_one, hraw
 
+    if not lm_fields and h.n > 1:
+        # several targets, no positive constraints: `h` inlined (each successor calls it)
+        fields, tail, n, fld_last = h.fields, h.tail, h.n, h.fields[-1]
+
+        def hval_many(a: int, lab: int, t: int) -> int:
+            if lab >= n:
+                d = fld_last[a]
+                if d >= INF:
+                    return INF
+                hv = d * p
+            else:
+                d = fields[lab][a]
+                if d >= INF:
+                    return INF
+                hv = (d + tail[lab]) * p
+                if hv >= INF:
+                    return INF
+            r = hold_from - t
+            return r if r > hv else hv
+
+        return hval_many, h
+
     def hval(a: int, lab: int, t: int) -> int:
         hv = h(a, lab)
         if hv >= INF:
