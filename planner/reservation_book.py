@@ -161,8 +161,11 @@ class ReservationBook:
             res.swaps -= cut
         for c in {k % NC for k in gone}:
             by = self._last_by.get(c, {})
-            if key in by:
-                by[key] = min(by[key], tick - 1)
+            was = by.get(key)
+            if was is not None:
+                by[key] = min(was, tick - 1)
+                if was < res.last.get(c, -1):
+                    continue  # another hold ends later: the cell's last tick stays
             res.last[c] = max([self._ext_last.get(c, -1), *by.values()])
         i = bisect_right(r.states, (tick, INF))
         del r.states[max(i, 1):]
