@@ -5,8 +5,9 @@ event in the robot's own record) that no executed move supports is rejected with
 """
 from __future__ import annotations
 
+from bisect import bisect_left, bisect_right
 from collections import Counter
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from gcbha.scenarios.model import Agent, Task
 
@@ -16,10 +17,17 @@ EPS = 1e-6
 @dataclass
 class Track:
     """Where a robot stood over the run: `(since, until, cell)` spans from its moves (a
-    moving robot is at its destination cell from the move's arrival on)."""
+    moving robot is at its destination cell from the move's arrival on), in time order, so
+    that a moment's spans are found by bisection."""
 
     agent: Agent
     spans: list[tuple[float, float, tuple[int, int]]]
+    _since: list[float] = field(init=False, repr=False)
+    _until: list[float] = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        self._since = [a for a, _, _ in self.spans]
+        self._until = [b for _, b, _ in self.spans]
 
     @classmethod
     def of(cls, agent: Agent, start: tuple[int, int], moves: list, tick: float) -> Track:
@@ -33,11 +41,12 @@ class Track:
 
     def covers(self, cell: tuple[int, int], lo: float, hi: float) -> bool:
         """Whether the footprint covered `cell` at some moment in [lo, hi]."""
-        return any(a <= hi + EPS and b >= lo - EPS and self.agent.covers(pos, cell)
-                   for a, b, pos in self.spans)
+        first = bisect_left(self._until, lo - EPS)
+        last = bisect_right(self._since, hi + EPS)
+        return any(self.agent.covers(pos, cell) for _, _, pos in self.spans[first:last])
 
     def at(self, t: float) -> tuple[int, int]:
-        return next(pos for a, b, pos in reversed(self.spans) if a <= t + EPS)
+        return self.spans[bisect_right(self._since, t + EPS) - 1][2]
 
 
 def why_not(track: Track | None, piece: Task, t: float, end: float) -> str | None:
