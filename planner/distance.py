@@ -121,6 +121,7 @@ class Exact:
     def __init__(self, grid: GridMap) -> None:
         self.grid = grid
         self._fields: dict[tuple[Cell, int], np.ndarray] = {}  # packed (`_pack`)
+        self._anchors: dict[tuple[Cell, int], Cell] = {}  # (cell, size) -> `anchor_for`
 
     def anchors_covering(self, target: Cell, size: int) -> list[Cell]:
         """Anchors where a size×size footprint fits and covers `target`, nearest first."""
@@ -157,16 +158,22 @@ class Exact:
         return f
 
     def anchor_for(self, cell: Cell, size: int) -> Cell:
-        """Where an agent stands when it has just reached `cell` (the cell itself for 1×1)."""
+        """Where an agent stands when it has just reached `cell` (the cell itself for 1×1;
+        kept, at most one per cell and size)."""
         if size == 1:
             return cell
-        anchors = self.anchors_covering(cell, size)
-        return anchors[0] if anchors else cell
+        key = (cell, size)
+        got = self._anchors.get(key)
+        if got is None:
+            anchors = self.anchors_covering(cell, size)
+            got = self._anchors[key] = anchors[0] if anchors else cell
+        return got
 
     def __call__(self, a: Cell, b: Cell, size: int = 1) -> float:
         ax, ay = self.anchor_for(a, size)
-        v = self._packed(b, size)[ay, ax]
-        return math.inf if v == _FAR.get(v.dtype, math.inf) else float(v)
+        f = self._packed(b, size)
+        v = f.item(ay, ax)
+        return math.inf if v == _FAR.get(f.dtype, math.inf) else float(v)
 
     def matrix(self, a: np.ndarray, b: np.ndarray, size: int = 1) -> np.ndarray:
         """`__call__` between every row of `a` and every row of `b`: one field per target,
@@ -176,10 +183,16 @@ class Exact:
                            dtype=np.intp).reshape(-1, 2)
         if len(a) * SOURCE_SEARCHES < len(b):
             return self._from_sources(anchors, b, size)
+        flat = anchors[:, 1] * self.grid.width + anchors[:, 0]
+        fields = [self._packed((int(x), int(y)), size).ravel() for x, y in b.tolist()]
+        if all(f.dtype == np.uint16 for f in fields):  # gathered packed, unpacked once
+            raw = np.empty((len(b), len(a)), dtype=np.uint16)
+            for n, f in enumerate(fields):
+                raw[n] = f[flat]
+            return _unpack(raw.T)
         out = np.empty((len(a), len(b)))
-        for n, (x, y) in enumerate(b.tolist()):
-            out[:, n] = _unpack(self._packed((int(x), int(y)), size)[anchors[:, 1],
-                                                                      anchors[:, 0]])
+        for n, f in enumerate(fields):
+            out[:, n] = _unpack(f[flat])
         return out
 
 
