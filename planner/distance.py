@@ -126,11 +126,12 @@ class Exact:
     def anchors_covering(self, target: Cell, size: int) -> list[Cell]:
         """Anchors where a size×size footprint fits and covers `target`, nearest first."""
         fits = self.grid.fits(size)
+        h, w = fits.shape
         out = []
         for dy in range(size):
             for dx in range(size):
                 x, y = target[0] - dx, target[1] - dy
-                if 0 <= x < self.grid.width and 0 <= y < self.grid.height and fits[y, x]:
+                if 0 <= x < w and 0 <= y < h and fits[y, x]:
                     out.append((x, y))
         return out
 
@@ -201,12 +202,15 @@ class Exact:
         moves from an anchor until a target is covered are the fewest from it to an anchor
         covering the target."""
         g = self.grid
-        w, nc = g.width, g.width * g.height
-        k = size * size
-        cover = np.full((len(b), k), nc, dtype=np.intp)  # (nc: no anchor, an inf slot)
-        for n, (x, y) in enumerate(b.tolist()):
-            for m, (ax, ay) in enumerate(self.anchors_covering((int(x), int(y)), size)):
-                cover[n, m] = ay * w + ax
+        fits = g.fits(size)
+        h, w = fits.shape
+        cover = np.full((len(b), size * size), h * w, dtype=np.intp)  # (h * w: an inf slot)
+        bx, by = b[:, 0].astype(np.intp), b[:, 1].astype(np.intp)
+        for m in range(size * size):  # `anchors_covering` of every target at once
+            ax, ay = bx - m % size, by - m // size
+            ok = (ax >= 0) & (ay >= 0) & (ax < w) & (ay < h)
+            ok[ok] = fits[ay[ok], ax[ok]]
+            cover[ok, m] = ay[ok] * w + ax[ok]
         out = np.empty((len(anchors), len(b)))
         for i, (x, y) in enumerate(anchors.tolist()):
             d = np.append(g.distances_from([(x, y)], size).ravel(), math.inf)
