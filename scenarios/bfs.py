@@ -36,12 +36,3 @@ def bfs(starts: np.ndarray, moves: np.ndarray, dist: np.ndarray, mark: float) ->
                 queue[tail] = b
                 tail += 1
 
-
-def warm_up() -> None:
-    """Compile (or load) the search for the arrays `GridMap` passes it, so that processes
-    forked after this inherit it ready."""
-    from .grid import GridMap
-
-    grid = GridMap(np.zeros((1, 2), dtype=bool))
-    grid.distances_from([(0, 0)])
-    grid.components()

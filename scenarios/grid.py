@@ -225,3 +225,11 @@ class GridMap:
         text = (f"type octile\nheight {self.height}\nwidth {self.width}\nmap\n"
                 + "\n".join(self.to_rows()) + "\n")
         write_text(Path(path), text)
+
+
+def warm_up() -> None:
+    """Compile (or load) the grid's search (`scenarios.bfs`) for the arrays `GridMap` passes
+    it, so that processes forked after this inherit it ready."""
+    grid = GridMap(np.zeros((1, 2), dtype=bool))
+    grid.distances_from([(0, 0)])
+    grid.components()

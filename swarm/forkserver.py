@@ -43,7 +43,7 @@ def serve(sock: socket.socket) -> int:
     for name in PRELOAD:
         importlib.import_module(name)
     from gcbha.agents.kernels import warm_up
-    from gcbha.scenarios.bfs import warm_up as warm_up_grid
+    from gcbha.scenarios.grid import warm_up as warm_up_grid
 
     warm_up()  # the auction's compiled kernels, inherited by every robot
     warm_up_grid()  # and the grid's breadth-first search
