@@ -35,4 +35,3 @@ def bfs(starts: np.ndarray, moves: np.ndarray, dist: np.ndarray, mark: float) ->
                 dist[b] = d
                 queue[tail] = b
                 tail += 1
-
