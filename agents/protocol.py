@@ -57,7 +57,12 @@ def bid_rows(state: ConsensusState) -> bytes:
 
 def bid_winners(body: State) -> dict[int, int]:
     """Task -> winner from a validated state body (rows of no winner, -1, left out)."""
-    rows = np.frombuffer(body.bids, dtype=BID_ROW)
+    return row_winners(body.bids)
+
+
+def row_winners(bids: bytes) -> dict[int, int]:
+    """Task -> winner from a state's packed bid rows (rows of no winner left out)."""
+    rows = np.frombuffer(bids, dtype=BID_ROW)
     rows = rows[rows["winner"] != NONE]
     return dict(zip(rows["task"].tolist(), rows["winner"].tolist()))
 

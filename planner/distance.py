@@ -6,6 +6,7 @@ All share one call shape, `d(a, b, size=1) -> float`, the number of moves an age
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from typing import Protocol
 
 import numpy as np
@@ -111,54 +112,134 @@ class ShelfAware:
 
 class Exact:
     """Breadth-first distance fields on the grid, one per (target, footprint size), cached:
-    `GridMap.distances_from` every anchor whose footprint covers the target."""
+    `GridMap.distances_from` every anchor whose footprint covers the target. A fleet's
+    estimator holds one for every station of every order, so each is kept packed
+    (`_pack`: two bytes a cell where the map allows) and read from that form."""
 
     name = "exact"
 
     def __init__(self, grid: GridMap) -> None:
         self.grid = grid
-        self._fields: dict[tuple[Cell, int], np.ndarray] = {}
+        self._fields: dict[tuple[Cell, int], np.ndarray] = {}  # packed (`_pack`)
+        self._anchors: dict[tuple[Cell, int], Cell] = {}  # (cell, size) -> `anchor_for`
 
     def anchors_covering(self, target: Cell, size: int) -> list[Cell]:
         """Anchors where a size×size footprint fits and covers `target`, nearest first."""
         fits = self.grid.fits(size)
+        h, w = fits.shape
         out = []
         for dy in range(size):
             for dx in range(size):
                 x, y = target[0] - dx, target[1] - dy
-                if 0 <= x < self.grid.width and 0 <= y < self.grid.height and fits[y, x]:
+                if 0 <= x < w and 0 <= y < h and fits[y, x]:
                     out.append((x, y))
         return out
 
     def field(self, target: Cell, size: int = 1) -> np.ndarray:
-        """`field[y, x]`: moves from anchor (x, y) until `target` is covered; inf if never."""
+        """`field[y, x]`: moves from anchor (x, y) until `target` is covered; inf if never
+        (a read-only array of its own)."""
+        f = _unpack(self._packed(target, size))
+        f.setflags(write=False)
+        return f
+
+    def compute(self, target: Cell, size: int = 1) -> np.ndarray:
+        """`field(target, size)`, from the cache if it is there, else computed and not kept
+        (for a caller that keeps fields in a form of its own)."""
+        f = self._fields.get((target, size))
+        if f is not None:
+            return _unpack(f)
+        return self.grid.distances_from(self.anchors_covering(target, size), size)
+
+    def _packed(self, target: Cell, size: int) -> np.ndarray:
         key = (target, size)
         f = self._fields.get(key)
         if f is None:
-            f = self.grid.distances_from(self.anchors_covering(target, size), size)
-            f.setflags(write=False)
-            self._fields[key] = f
+            f = self._fields[key] = _pack(
+                self.grid.distances_from(self.anchors_covering(target, size), size))
         return f
 
     def anchor_for(self, cell: Cell, size: int) -> Cell:
-        """Where an agent stands when it has just reached `cell` (the cell itself for 1×1)."""
+        """Where an agent stands when it has just reached `cell` (the cell itself for 1×1;
+        kept, at most one per cell and size)."""
         if size == 1:
             return cell
-        anchors = self.anchors_covering(cell, size)
-        return anchors[0] if anchors else cell
+        key = (cell, size)
+        got = self._anchors.get(key)
+        if got is None:
+            anchors = self.anchors_covering(cell, size)
+            got = self._anchors[key] = anchors[0] if anchors else cell
+        return got
 
     def __call__(self, a: Cell, b: Cell, size: int = 1) -> float:
         ax, ay = self.anchor_for(a, size)
-        return float(self.field(b, size)[ay, ax])
+        f = self._packed(b, size)
+        v = f.item(ay, ax)
+        return math.inf if v == _FAR.get(f.dtype, math.inf) else float(v)
 
     def matrix(self, a: np.ndarray, b: np.ndarray, size: int = 1) -> np.ndarray:
-        """`__call__` between every row of `a` and every row of `b`: one field per target."""
+        """`__call__` between every row of `a` and every row of `b`: one field per target,
+        or, for a few sources and many targets (a robot's new cell against every station),
+        one search per source (`_from_sources`: the same numbers)."""
         anchors = np.array([self.anchor_for((int(x), int(y)), size) for x, y in a.tolist()],
                            dtype=np.intp).reshape(-1, 2)
+        if len(a) * SOURCE_SEARCHES < len(b):
+            return self._from_sources(anchors, b, size)
+        flat = anchors[:, 1] * self.grid.width + anchors[:, 0]
+        fields = [self._packed((int(x), int(y)), size).ravel() for x, y in b.tolist()]
+        if all(f.dtype == np.uint16 for f in fields):  # gathered packed, unpacked once
+            raw = np.empty((len(b), len(a)), dtype=np.uint16)
+            for n, f in enumerate(fields):
+                raw[n] = f[flat]
+            return _unpack(raw.T)
         out = np.empty((len(a), len(b)))
-        for n, (x, y) in enumerate(b.tolist()):
-            out[:, n] = self.field((int(x), int(y)), size)[anchors[:, 1], anchors[:, 0]]
+        for n, f in enumerate(fields):
+            out[:, n] = _unpack(f[flat])
         return out
+
+
+    def _from_sources(self, anchors: np.ndarray, b: np.ndarray, size: int) -> np.ndarray:
+        """`matrix` by one search from each source anchor: moves are reversible, so the
+        moves from an anchor until a target is covered are the fewest from it to an anchor
+        covering the target."""
+        g = self.grid
+        fits = g.fits(size)
+        h, w = fits.shape
+        cover = np.full((len(b), size * size), h * w, dtype=np.intp)  # (h * w: an inf slot)
+        bx, by = b[:, 0].astype(np.intp), b[:, 1].astype(np.intp)
+        for m in range(size * size):  # `anchors_covering` of every target at once
+            ax, ay = bx - m % size, by - m // size
+            ok = (ax >= 0) & (ay >= 0) & (ax < w) & (ay < h)
+            ok[ok] = fits[ay[ok], ax[ok]]
+            cover[ok, m] = ay[ok] * w + ax[ok]
+        out = np.empty((len(anchors), len(b)))
+        for i, (x, y) in enumerate(anchors.tolist()):
+            d = np.append(g.distances_from([(x, y)], size).ravel(), math.inf)
+            out[i] = d[cover].min(axis=1)
+        return out
+
+
+SOURCE_SEARCHES = 200  # targets per source beyond which `matrix` searches from the sources
+_FAR = {np.dtype(np.uint16): np.iinfo(np.uint16).max}  # a packed field's "unreachable"
+
+
+def _pack(f: np.ndarray) -> np.ndarray:
+    """A distance field (whole moves, inf: unreachable) in two bytes a cell, the largest
+    value standing for inf, when every distance fits below it; else as it is."""
+    far = _FAR[np.dtype(np.uint16)]
+    finite = np.isfinite(f)
+    if finite.any() and f[finite].max() >= far:
+        return f
+    return np.where(finite, f, far).astype(np.uint16)
+
+
+def _unpack(p: np.ndarray) -> np.ndarray:
+    """`_pack`'s field back as floats, inf where unreachable."""
+    far = _FAR.get(p.dtype)
+    if far is None:
+        return np.array(p, dtype=float)
+    out = p.astype(float)
+    out[p == far] = math.inf
+    return out
 
 
 class Memo:
@@ -185,6 +266,25 @@ class Memo:
         if v is None:
             v = self.cache[key] = float(self.d(a, b, size))
         return v
+
+
+def path_lengths(d: Estimator, legs: Sequence[tuple[Cell, Cell, int]]) -> list[float]:
+    """`d(a, b, size)` of every leg, the same numbers, with nothing kept after: for the exact
+    estimator one field per distinct (target, size), computed and let go (a report's routes
+    name every station of the run, and a cache of them all would outweigh the run)."""
+    inner = d.d if isinstance(d, Memo) else d
+    if not isinstance(inner, Exact):
+        return [float(d(a, b, size)) for a, b, size in legs]
+    by_target: dict[tuple[Cell, int], list[int]] = {}
+    for n, (_, b, size) in enumerate(legs):
+        by_target.setdefault((b, size), []).append(n)
+    out = [0.0] * len(legs)
+    for (b, size), ns in by_target.items():
+        f = inner.compute(b, size)
+        for n in ns:
+            x, y = inner.anchor_for(legs[n][0], size)
+            out[n] = float(f[y, x])
+    return out
 
 
 def distance_matrix(d: Estimator, a: list[Cell], b: list[Cell], size: int = 1) -> np.ndarray:
