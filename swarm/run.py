@@ -196,7 +196,7 @@ class Observer:
 
 def winners_key(robot: int, bids: bytes) -> tuple[bytes, bool]:
     """Of a state's packed bid rows: a key that two states share exactly when they name the
-    same winner of the same items (`bid_winners` equal; of an item listed twice the last row
+    same winner of the same items (`row_winners` equal; of an item listed twice the last row
     counts, as there), and whether `robot` wins any of them."""
     rows = np.frombuffer(bids, dtype=BID_ROW)
     rows = rows[rows["winner"] != NONE]

@@ -55,10 +55,10 @@ def test_a_robot_every_other_believes_dead_at_the_end_is_reported_cut_off():
 
 
 def test_the_winners_key_tells_views_apart_exactly_as_their_winners_do():
-    """Two states share the observer's key when, and only when, `bid_winners` of them are
+    """Two states share the observer's key when, and only when, `row_winners` of them are
     equal (rows in any order, rows of no winner, an item listed twice: its last row); and
     the robot wins something when it is among those winners."""
-    from gcbha.agents.protocol import BID_ROW, bid_winners
+    from gcbha.agents.protocol import BID_ROW, row_winners
     from gcbha.swarm.run import winners_key
 
     rng = np.random.default_rng(5)
@@ -73,7 +73,7 @@ def test_the_winners_key_tells_views_apart_exactly_as_their_winners_do():
 
     states = [rows() for _ in range(400)]
     keys = [winners_key(1, b) for b in states]
-    views = [bid_winners({"bids": b}) for b in states]
+    views = [row_winners(b) for b in states]
     for (k, wins), v in zip(keys, views):
         assert wins == (1 in v.values())
     for n in range(0, 400, 7):
