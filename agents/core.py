@@ -112,6 +112,14 @@ class AuctionCore:
         """Heard `member` at `t`."""
         self.s[self.pos[member]] = t
 
+    def hear_stamps(self, stamps: np.ndarray) -> None:
+        """Take a peer's stamps (when it, or someone it heard from, last heard each member)
+        where they are fresher, this agent's own kept: what a heartbeat relays."""
+        me = self.pos[self.id]
+        own = self.s[me]
+        np.maximum(self.s, stamps, out=self.s)
+        self.s[me] = own
+
     @property
     def bids(self) -> dict[int, tuple[int, float]]:
         """task -> (winner, bid) of the tasks with a winner: a read-only map of `table`."""

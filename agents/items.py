@@ -157,13 +157,17 @@ class Items:
 
     def auction_handed(self, ids, delivered: dict[int, int]) -> bool:
         """Pieces handed back (by this robot or, as a peer's state lists them, by another)
-        enter the auction as new items, unless delivered already."""
+        enter the auction as new items; one whose piece was delivered already enters final
+        with its deliverer, as it is at the robots that heard of it before the delivery
+        (news of a hand-back can come late, over hops, and views must agree)."""
         news = [i for i in ids if i not in self.handed]
         for i in news:
             self.handed.add(i)
             piece = self.tasks.get(handed_piece(i))
-            if piece is not None and piece.id not in delivered:
+            if piece is not None:
                 self.core.add_items([handed_item(piece, i)])
+                if piece.id in delivered:
+                    self.core.credit(i, delivered[piece.id])
         return bool(news)
 
     def drop_expired(self, now: float, me: int) -> bool:

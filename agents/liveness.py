@@ -58,7 +58,11 @@ class Liveness:
     started: float = 0.0
     peers: dict[int, Peer] = field(default_factory=dict)
     dead: dict[int, int] = field(default_factory=dict)  # member -> incarnation declared dead
+    declared: dict[int, float] = field(default_factory=dict)  # member -> when (`declare`)
     seen: np.ndarray = field(init=False)  # per fleet position: heard of, second-hand
+    # per fleet position: when news of the member last arrived that was fresher than any
+    # before (with hops, silence counts from then: `silent`)
+    refreshed: np.ndarray = field(init=False)
     # peers number their states (the envelope's `seq`): the newest seen per (peer,
     # incarnation), and how many states arrived and how many never did
     state_seq: dict[tuple[int, int], int] = field(default_factory=dict)
@@ -67,6 +71,7 @@ class Liveness:
 
     def __post_init__(self) -> None:
         self.seen = np.full(len(self.members), -math.inf)
+        self.refreshed = np.full(len(self.members), self.started)
         self.pos = {m: n for n, m in enumerate(self.members)}
 
     def hear(self, src: int, inc: int, now: float) -> tuple[Hearing, Peer | None]:
@@ -106,15 +111,29 @@ class Liveness:
     def relaying(self) -> bool:
         """Whether a view changed by adoption alone is sent at once (see `SwarmConfig.relay`)."""
         relay = self.config.relay
-        return relay == Relay.ON or (relay == Relay.AUTO and self.loss() > LOSS_TO_RELAY)
+        return relay == Relay.ON or (relay == Relay.AUTO and (
+            self.config.hops or self.loss() > LOSS_TO_RELAY))
 
     def gossip(self, stamps: np.ndarray, now: float) -> None:
         """Second-hand evidence of life: a peer's stamp for `m` is when it, or someone it
         heard from, last heard `m`. Declaring a member dead needs silence on every path,
         not on one lossy link (direct-only detection on a lossy link declares live robots
-        dead). Dead members come back only by being heard directly: `silent` reads this for
+        dead). Dead members come back by being heard directly (with hops also second-hand,
+        `declare`): `silent` reads this for
         live members alone."""
-        np.maximum(self.seen, np.minimum(stamps, now), out=self.seen)
+        fresh = np.minimum(stamps, now)
+        if self.config.hops:
+            self.refreshed[fresh > self.seen] = now
+            for m in [m for m in self.dead if fresh[self.pos[m]] > self.declared[m]]:
+                del self.dead[m]  # (heard of since it was declared dead: only out of reach)
+        np.maximum(self.seen, fresh, out=self.seen)
+
+    def declare(self, member: int, inc: int, now: float) -> None:
+        """`member`'s incarnation `inc` is dead as of `now`. With hops it comes back when
+        news of it heard after `now` arrives over any path (`gossip`), else only when it is
+        heard directly (`hear`)."""
+        self.dead[member] = inc
+        self.declared[member] = now
 
     def heard_of(self, member: int) -> float:
         """When some peer last said it had heard `member` (-inf: never)."""
@@ -125,20 +144,43 @@ class Liveness:
         return [m for m in self.members if m != self.me and m not in self.dead]
 
     def silent(self, now: float) -> list[tuple[int, int]]:
-        """(member, incarnation) of the live members silent for dead-after on every path."""
+        """(member, incarnation) of the live members silent for dead-after on every path.
+        With hops, news of a far member is as old as its path is long however alive it is:
+        silence counts from when fresher news of it last arrived (`refreshed`), which a
+        live member's heartbeats, relayed hop by hop, renew every beat."""
         limit = self.config.dead_after
+        since = self.refreshed if self.config.hops else self.seen
+        if self.config.hops and self.cut_off(now):
+            return []
         out = []
         # only members nobody has said they heard lately can be silent: numpy finds those
         # few, then the direct link decides (this runs at every step of every robot)
-        for n in np.flatnonzero(now - self.seen > limit).tolist():
+        for n in np.flatnonzero(now - since > limit).tolist():
             m = self.members[n]
             if m == self.me or m in self.dead:
                 continue
             peer = self.peers.get(m)
-            heard = max(peer.heard if peer is not None else self.started, self.heard_of(m))
+            heard = max(peer.heard if peer is not None else self.started, float(since[n]))
             if now - heard > limit:
                 out.append((m, peer.inc if peer is not None else 0))
         return out
+
+    def in_reach(self, now: float) -> list[int]:
+        """The members not declared dead whose news is fresh (renewed within dead-after):
+        with hops, the robots this one can reach over some path now, its component."""
+        fresh = now - self.refreshed <= self.config.dead_after
+        return [m for m in self.alive() if fresh[self.pos[m]]]
+
+    def cut_off(self, now: float) -> bool:
+        """With hops: fresh news (within dead-after) of no more than half of the fleet, itself
+        included, has arrived. Then this robot is on the smaller side of a split: it
+        declares nobody dead and leaves what the others won or committed to them (taking it
+        would deliver it twice when they are only out of reach), and it commits nothing
+        until its side is more than half the fleet (`Settling`), so that two sides never
+        both commit; the larger side declares the smaller dead and carries on."""
+        fresh = now - self.refreshed <= self.config.dead_after
+        fresh[self.pos[self.me]] = True
+        return 2 * int(np.count_nonzero(fresh)) <= len(self.members)
 
     def token_verdict(self, rid: int, inc: int, lost_at: float) -> Verdict:
         """What this robot can tell of robot `rid` (incarnation `inc`), whose liveliness token
@@ -150,7 +192,11 @@ class Liveness:
         if peer.heard > lost_at or self.heard_of(rid) > lost_at:
             return Verdict.ALIVE
         others = [m for m in self.alive() if m != rid]
-        heard = sum(1 for m in others if m in self.peers and self.peers[m].heard > lost_at)
+        if self.config.hops:  # (few are heard directly: news over any path counts)
+            heard = sum(1 for m in others if self.heard_of(m) > lost_at or (
+                m in self.peers and self.peers[m].heard > lost_at))
+        else:
+            heard = sum(1 for m in others if m in self.peers and self.peers[m].heard > lost_at)
         if not others or 2 * heard < len(others):
             return Verdict.UNKNOWN
         return Verdict.DEAD

@@ -221,6 +221,8 @@ class SwarmMember:
                 or not self._merged(peer):
             return False
         peer.heard = now
+        if self.config.hops:  # (news of far members travels on heartbeats too)
+            self.core.hear_stamps(stamps)
         self.core.stamp(src, now)
         self.liveness.gossip(stamps, now)
         return True
@@ -257,8 +259,12 @@ class SwarmMember:
             self.doubles.mine.discard(task_id)
         for j, item in self.items.known():
             real = item.real_tasks()
-            if self.core.final.get(j) != agent and any(t.id == task_id for t in real) \
-                    and all(self.delivered.get(t.id) == agent for t in real):
+            if j in self.core.credited or not any(t.id == task_id for t in real) \
+                    or not all(self.delivered.get(t.id) == agent for t in real):
+                continue
+            if self.core.final.get(j) == agent:  # (its commitment, now delivered: kept so)
+                self.core.credited.add(j)
+            else:
                 self.core.credit(j, agent)
                 self._changed(now)
 
@@ -427,7 +433,7 @@ class SwarmMember:
         Silence (`step`) or a transport's membership watch (a withdrawn liveliness token)
         decides it."""
         self._flush()
-        self.liveness.dead[member] = inc
+        self.liveness.declare(member, inc, now)
         self._forget(member)
         self._changed(now)
 
@@ -482,7 +488,8 @@ class SwarmMember:
         self._flush()
         cfg = self.config
         period = cfg.rebroadcast
-        calm = now - self._last_change > 2 * cfg.quiet
+        # (with hops the beat never slows: it carries the stamps that tell far members alive)
+        calm = not cfg.hops and now - self._last_change > 2 * cfg.quiet
         beat = max(period, cfg.dead_after / 3) if calm else period
         relay = self._to_relay and now - self._last_sent >= cfg.relay_gap
         send = self._dirty or relay or now - self._last_sent >= beat
@@ -578,7 +585,11 @@ class SwarmMember:
         return [t for t, a in self.delivered.items() if a == self.id]
 
     def relayed(self) -> list[tuple[int, int]]:
-        """Deliveries of members this robot believes dead, which nobody else repeats."""
+        """Deliveries of members this robot believes dead, which nobody else repeats; with
+        hops, every delivery of another robot it knows of (its deliverer's own reports
+        reach only its neighbours)."""
+        if self.config.hops:
+            return [(t, a) for t, a in self.delivered.items() if a != self.id]
         dead = self.liveness.dead
         return [(t, a) for t, a in self.delivered.items() if a in dead]
 

@@ -46,6 +46,10 @@ class SwarmConfig:
     # order a robot can serve on time is won even where it costs the route some score (the
     # allocator's last auction does the same for its leftovers; a swarm has no "last")
     serve_all: bool = True
+    # the radio reaches only some robots (`--radio range:R`): news travels over hops, so a
+    # robot relays what it adopts (relay "auto" turns on), and it commits on the word of the
+    # members it does not hear directly by Table I's stamps (agents/settling.py)
+    hops: bool = False
 
     def __post_init__(self) -> None:
         """Strings given for the choices become their enums (ValueError naming the field)."""

@@ -207,6 +207,18 @@ def arrivals(text: str) -> float:
             f"got {text!r}") from None
 
 
+def parsed_by(parse: Callable[[str], object], errors: type[Exception]) -> Callable[[str], object]:
+    """A flag type from a package's own parser (`parse`, raising `errors` with a one-line
+    message): the rule stays with the package, the error is the flag's."""
+    def typed(text: str) -> object:
+        try:
+            return parse(text)
+        except errors as exc:
+            raise argparse.ArgumentTypeError(str(exc)) from None
+
+    return typed
+
+
 _NAME = re.compile(r"[A-Za-z0-9_-]{1,64}")
 
 

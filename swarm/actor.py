@@ -127,6 +127,7 @@ class RobotActor:
     async def run(self, t0: float) -> None:
         """Run until cancelled; `t0` is the loop time of the swarm's time zero."""
         self._t0 = t0
+        self.transport.locate(self.drive.pos)
         for topic in ("tasks", "state", "delivery", "replan"):
             self._subs.append(self.transport.subscribe_messages(topic, self._on_message))
         send_gap = self.member.config.send_gap
@@ -249,7 +250,10 @@ class RobotActor:
             effect = steps.send(Done(), self.now())
             while not isinstance(effect, TripDone):
                 event = await self._carry_out(effect)
+                at = self.drive.pos
                 effect = steps.send(event, self.now())
+                if self.drive.pos != at:  # (a move arrived: the radio reaches from here)
+                    self.transport.locate(self.drive.pos)
         finally:
             self.drive.trip_ended()
         self.member.trip_done(effect.pos, self.now())

@@ -11,7 +11,9 @@ from gcbha.agents.reach import Reach
 from gcbha.agents.swarm_config import SwarmConfig
 from gcbha.planner.distance import Estimator, Exact
 from gcbha.scenarios.model import Agent, Instance
+from gcbha.scenarios.sight import Sight
 from gcbha.transport.base import Transport
+from gcbha.transport.faults import FaultModel
 from gcbha.transport.messages import Decoder, Sender
 
 from .actor import RobotActor
@@ -24,7 +26,8 @@ from .summary import make_sender
 class FleetParts:
     """What every robot of a fleet (or of one process of a Zenoh fleet) shares: the
     estimator and its memo, the swarm's config, the exact travel bound, the homes, one
-    Alg. 3 grouping per announcement batch and one labelling per footprint."""
+    Alg. 3 grouping per announcement batch, one labelling per footprint, and the link
+    faults with the map's line of sight for a radio that shelves shadow."""
 
     instance: Instance
     options: SwarmOptions
@@ -35,12 +38,19 @@ class FleetParts:
     homes: dict[int, tuple[int, int]]
     groupings: dict = field(default_factory=dict)
     reach: Reach | None = None
+    link: FaultModel = field(default_factory=FaultModel)
+    sight: Sight | None = None
 
     @classmethod
-    def of(cls, instance: Instance, options: SwarmOptions, decoder: Decoder) -> FleetParts:
+    def of(cls, instance: Instance, options: SwarmOptions, decoder: Decoder,
+           link: FaultModel | None = None) -> FleetParts:
+        """The parts of a fleet whose links fail as `link` says (on the loop's clock)."""
+        link = link or FaultModel()
         return cls(instance, options, decoder, options.distance(instance),
-                   options.swarm_config(instance), Exact(instance.grid), parking(instance),
-                   reach=Reach(instance.grid))
+                   options.swarm_config(instance, hops=not link.radio.full),
+                   Exact(instance.grid), parking(instance), reach=Reach(instance.grid),
+                   link=link,
+                   sight=None if link.radio.shelves is None else Sight(instance.grid))
 
     def sender(self, rid: int, inc: int) -> Sender:
         """What robot `rid`'s incarnation `inc` signs and stamps its messages with."""

@@ -41,6 +41,8 @@ from gcbha import flags
 from gcbha.agents.options import values
 from gcbha.flags import Pointless
 
+from gcbha.transport.radio import Radio, RadioError
+
 from .options import Fleet, SwarmOptions, ZenohMode
 from .schema import Role, add_flags, from_args
 
@@ -122,6 +124,12 @@ def register_swarm(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--loss", type=flags.SHARE, default=None, help="message loss probability")
     p.add_argument("--delay", type=flags.DELAY_MS, default=None, metavar="MS",
                    help="message delay in thousandths of a time unit")
+    p.add_argument("--radio", type=flags.parsed_by(lambda t: str(Radio.parse(t)), RadioError),
+                   default=None,
+                   metavar="full|range:R[,shelves[:K]]",
+                   help="who hears whom: everyone (full, the default), robots within R "
+                        "cells, and with shelves only in line of sight (at most K shelf "
+                        "cells between them); over a scenario's own radio")
     p.add_argument("--scenario", help="fault scenario: a TOML file or a built-in name "
                    "(lossy-30, partition-heal, partition-long, crash-3, crash-walking, "
                    "duplicate-reorder, chaos)")
@@ -185,6 +193,8 @@ def swarm_inputs(args: argparse.Namespace):
         scenario.link["loss"] = args.loss
     if args.delay is not None:
         scenario.link["delay_ms"] = args.delay
+    if args.radio is not None:
+        scenario.link["radio"] = args.radio
     wall = args.realtime or args.transport == Fleet.ZENOH
     given = from_args(SwarmOptions, args, Role.LAUNCHER)
     options = SwarmOptions(**{**given, "time_unit": args.time_unit if wall else 1.0,

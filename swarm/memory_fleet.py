@@ -53,22 +53,17 @@ class MemoryFleet:
         self.slots: dict[int, RobotSlot] = {}
         self.decoder = make_decoder(options.swarm, options.swarm_key, options.run)
         rng = np.random.default_rng(options.seed)
+        self.parts = FleetParts.of(instance, options, self.decoder,
+                                   link_faults(scenario.link, options.time_unit))
         self.bus = MemoryBus(options.swarm, np.random.default_rng(rng.integers(2**63)),
-                             link_faults(scenario.link, options.time_unit),
-                             position=self._position, decoder=self.decoder)
+                             self.parts.link, sight=self.parts.sight, decoder=self.decoder)
         self.planner: PlannerService | None = None
-        self.parts = FleetParts.of(instance, options, self.decoder)
         self._announcer = make_sender(options.swarm, LAUNCHER, 0, options.swarm_key,
                                       options.run)
         self._t0 = 0.0
         self._stopped = False
         self._lag: LoopLag | None = None
         self._sampler: asyncio.Task | None = None
-
-    def _position(self, name: str):
-        if name.isdigit() and int(name) in self.slots:
-            return self.slots[int(name)].actor.pos
-        return None
 
     def now(self) -> float:
         return (asyncio.get_running_loop().time() - self._t0) / self.options.time_unit

@@ -100,12 +100,13 @@ class SwarmOptions:
         if self.estimator is not None:
             self.estimator = coerce(EstimatorName, self.estimator, "estimator")
 
-    def swarm_config(self, instance: Instance) -> SwarmConfig:
+    def swarm_config(self, instance: Instance, hops: bool = False) -> SwarmConfig:
+        """What every robot is told (`hops`: the radio reaches only some of them)."""
         return SwarmConfig(self.algorithm, self.request_group or instance.params.request_group,
                            self.group_bid, instance.params.lam, instance.params.capacity,
                            self.quiet, self.rebroadcast, self.dead_after, relay=self.relay,
                            settle=Settle.BUNDLE if self.online else Settle.VIEW,
-                           online=self.online)
+                           online=self.online, hops=hops)
 
     def freshness(self, clock: Callable[[], float | None]) -> Freshness:
         """A receiver's replay and skew check: a message stamped more than twice dead-after

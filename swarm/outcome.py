@@ -8,9 +8,20 @@ from typing import Any
 
 
 def live_robots_agree(report: dict) -> bool:
-    """Every live robot's final view names the same winners (the auction had converged)."""
-    views = report["final_views"]
-    return all(v["winners"] == views[0]["winners"] for v in views)
+    """Every live robot's final view names the same winners as every other: the auction
+    had converged. With a radio that reaches only some robots, within each group that hears
+    each other over hops at the end (`final_components`), on what the group's robots hold:
+    what a robot out of reach holds, a group can neither confirm nor take back."""
+    views = {v["agent"]: v["winners"] for v in report["final_views"]}
+    if report.get("radio", "full") == "full":
+        first = next(iter(views.values()), None)
+        return all(v == first for v in views.values())
+    for group in report["final_components"]:
+        inside = set(group)
+        held = [{j: w for j, w in views[r].items() if w in inside} for r in group]
+        if any(h != held[0] for h in held):
+            return False
+    return True
 
 
 def summarize(report: dict) -> dict[str, Any]:
@@ -36,6 +47,9 @@ def summarize(report: dict) -> dict[str, Any]:
         "delivered_twice": len(report["duplicates"]),
         "conflicts": st["conflicts"],
         "live_robots_agree": live_robots_agree(report),
+        "radio": report.get("radio", "full"),
+        "groups_at_end": len(report.get("final_components") or [1]),
+        "messages_received": st.get("delivered", 0),
         "first_consensus_at": None if consensus is None else round(consensus, 1),
         "total_score": round(st["total_score"], 1),
         "path_length_predicted": round(ex["predicted_length"]),
@@ -122,7 +136,10 @@ def rows(s: dict[str, Any]) -> list[tuple[str, str]]:
          f"{_or_dash(s['pickup_latency_mean'], '.1f')} / "
          f"{_or_dash(s['pickup_latency_p95'], '.1f')}"),
         ("conflicts", str(s["conflicts"])),
-        ("live robots agree", "yes" if s["live_robots_agree"] else "NO"),
+        ("live robots agree" + ("" if s["radio"] == "full" else
+                                f" (in each of {s['groups_at_end']} groups in reach at the end)"),
+         "yes" if s["live_robots_agree"] else "NO"),
+        *([] if s["radio"] == "full" else [("radio", s["radio"])]),
         ("first consensus at (time units)", "never" if consensus is None else f"{consensus:.1f}"),
         ("messages sent / lost", f"{s['messages_sent']} / {s['messages_lost']}"),
         ("dropped / rejected by the observer", f"{s['dropped']} / {s['rejected']}"),

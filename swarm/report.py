@@ -5,6 +5,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+import numpy as np
+
 from gcbha.planner.distance import Estimator
 from gcbha.scenarios.formats import instance_to_dict, made_for
 from gcbha.scenarios.model import Agent, Instance, Task
@@ -13,6 +15,10 @@ from gcbha.agents.allocators.reasons import unassigned_reasons
 from gcbha.agents.executed import EventKind
 from gcbha.agents.reach import Reach
 from gcbha.agents.score import eq9
+
+from gcbha.scenarios.sight import Sight
+from gcbha.transport.radio import Radio
+from gcbha.transport.radio import Reach as TransportReach
 
 from .evidence import Track, judge
 
@@ -50,6 +56,7 @@ class RunFacts:
     loop_lag: dict | None = None  # how late the robots' loops woke (swarm/lag.py)
     believes_dead: dict[int, list[int]] = field(default_factory=dict)  # per robot, at the end
     interrupted: str | None = None  # the signal that stopped the run early (SIGINT, SIGTERM)
+    radio: str = "full"  # who heard whom (transport/radio.py)
 
 
 def build_report(instance: Instance, facts: RunFacts, algorithm: str, scenario_name: str) -> dict:
@@ -164,6 +171,11 @@ def build_report(instance: Instance, facts: RunFacts, algorithm: str, scenario_n
         "orders": {"mode": "online" if facts.online else "batch",
                    "released": {str(k): v for k, v in sorted(facts.released.items())}},
         "final_views": views,
+        "radio": facts.radio,
+        # the live robots that heard each other at the end, over any number of hops: Table
+        # I can make only those agree
+        "final_components": final_components(instance, facts.radio, moves,
+                                             [v["agent"] for v in views]),
         # a run a signal stopped: what it delivered until then, the rest open
         "interrupted": facts.interrupted,
         "faults": facts.faults,
@@ -177,6 +189,20 @@ def build_report(instance: Instance, facts: RunFacts, algorithm: str, scenario_n
                   "total_score": score,
                   **({"loop_lag": facts.loop_lag} if facts.loop_lag else {})},
     }
+
+
+def final_components(instance: Instance, radio: str, moves: list[dict], live: list[int]
+                     ) -> list[list[int]]:
+    """The live robots in groups that hear each other over hops where they stand at the end
+    (with a radio that reaches everyone: one group)."""
+    r = Radio.parse(radio)
+    if r.full or not live:
+        return [sorted(live)] if live else []
+    where = {e["id"]: (e["moves"][-1][4:6] if e["moves"] else e["start"]) for e in moves}
+    ids = sorted(live)
+    xy = np.array([where[rid] for rid in ids], dtype=float)
+    reach = TransportReach(r, None if r.shelves is None else Sight(instance.grid))
+    return [[ids[n] for n in group] for group in reach.components(xy)]
 
 
 def cut_off(live: list[int], believes_dead: dict[int, list[int]]) -> list[int]:

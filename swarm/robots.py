@@ -28,8 +28,9 @@ Protocol between the processes and the launcher (`swarm/zenoh_fleet.py`), all on
 
 Fault scenarios: the link table of a scenario (`[link]`) is applied at receive in each
 robot's transport, on the swarm clock (delays and partition times are in time units, as
-in-process, where one time unit is one virtual second). The communication range is not
-applied across processes (no process knows the others' positions).
+in-process, where one time unit is one virtual second). A radio that reaches only so far is
+applied by each receiver to where the sender stood, as its publication's attachment says,
+and where the receiver stands (transport/zenoh.py).
 
 Shutdown order (see transport/zenoh.py): cancel the actors, publish final summaries,
 undeclare (transport close), then close the session; never in `atexit`/`__del__`.
@@ -87,7 +88,7 @@ async def run_robots(cfg: ProcessConfig, specs: list[RobotSpec],
     instance = load_instance(cfg.instance)
     link = link_faults(cfg.link, opts.time_unit)
     decoder = make_decoder(opts.swarm, opts.swarm_key, opts.run)
-    parts = FleetParts.of(instance, opts, decoder)  # shared by this process's robots
+    parts = FleetParts.of(instance, opts, decoder, link)  # shared by this process's robots
     loop = asyncio.get_running_loop()
     stop = asyncio.Event()
     signals = StopSignals(stop, cfg.stop_on_eof)
@@ -104,7 +105,8 @@ async def run_robots(cfg: ProcessConfig, specs: list[RobotSpec],
         for spec in specs:
             rng = np.random.default_rng([opts.seed, spec.id, spec.inc])
             t = ZenohTransport(session, str(spec.id), opts.swarm, faults=link, rng=rng,
-                               decoder=decoder, owns_session=False, shared=shared)
+                               decoder=decoder, owns_session=False, shared=shared,
+                               sight=parts.sight)
             robots.append(_Robot(spec, t, parts.sender(spec.id, spec.inc)))
         control = robots[0].transport
         heard = Control(decoder, [r.sender for r in robots], opts.time_unit, stop)

@@ -285,7 +285,7 @@ async def run(instance: Instance, options: SwarmOptions, scenario: Scenario, fle
                      end, wall_s, consensus_at, fleet.faults, transport, dropped,
                      dict(observer.rejected), releases, options.online, fleet.loop_lag(),
                      {r: sorted(d) for r, d in observer.believes_dead.items()},
-                     interrupt.name)
+                     interrupt.name, str(scenario.link.get("radio", "full")))
     return facts, fleet.extra()
 
 

@@ -17,6 +17,7 @@ from gcbha.scenarios.model import Instance
 from gcbha.scenarios.warehouse import Layout
 from gcbha.swarm.memory_fleet import MemoryFleet
 from gcbha.swarm.options import SwarmOptions
+from gcbha.swarm.outcome import live_robots_agree as agree
 from gcbha.swarm.report import RunFacts, build_report
 from gcbha.swarm.run import real_tasks, run
 from gcbha.swarm.scenario import Scenario, load_scenario
@@ -153,7 +154,8 @@ def check_run(report: dict, inst: Instance, *,
     """Assert what a run's report must show; each parameter is one demand, on or off:
 
     - `live_robots_agree`: some robot is alive at the end, and every live robot's final
-      view names the same winners;
+      view names the same winners as every other in reach of it then (over hops;
+      `swarm.outcome.live_robots_agree`);
     - `every_piece_accounted`: every piece is delivered, missed or open, and each miss or
       open piece gives its reason;
     - `max_conflicts`: executed moves overlap at most this often (None: not checked);
@@ -169,7 +171,7 @@ def check_run(report: dict, inst: Instance, *,
     ex = report["execution"]
     if live_robots_agree:
         assert views, "no live robot"
-        if not all(v["winners"] == views[0]["winners"] for v in views):
+        if not agree(report):
             more = detail() if callable(detail) else detail
             raise AssertionError(f"live robots disagree: "
                                  f"{[(v['agent'], v['winners']) for v in views]} "

@@ -62,6 +62,10 @@ def files(tmp_path_factory):
 FLAG_CASES = [
     (["swarm", "--time-unit", "0", "--realtime"], "--time-unit"),
     (["swarm", "--time-unit", "1e-300"], "--time-unit"),
+    (["swarm", "--radio", "range:0"], "--radio"),
+    (["swarm", "--radio", "range:nan"], "--radio"),
+    (["swarm", "--radio", "range:10,walls"], "--radio"),
+    (["swarm", "--radio", "near"], "--radio"),
     (["swarm", "--dead-after", "-1"], "--dead-after"),
     (["swarm", "--group", "nan"], "--group"),
     (["swarm", "--time-limit", "inf"], "--time-limit"),

@@ -1,4 +1,4 @@
-"""The fault model: parsing with one-line errors, seeded decisions, partitions, range."""
+"""The fault model: parsing with one-line errors, seeded decisions, partitions, the radio."""
 
 from __future__ import annotations
 
@@ -7,16 +7,18 @@ import pytest
 
 from gcbha.transport.base import TransportStats
 from gcbha.transport.faults import Delay, FaultConfigError, FaultModel, LinkFaults
+from gcbha.transport.radio import Radio
 
 
 def test_from_dict_full():
     f = FaultModel.from_dict({
         "loss": 0.3, "delay_ms": [20, 200], "duplicate": 0.1, "reorder": 0.2,
-        "reorder_delay": {"dist": "exponential", "mean": 0.1}, "range": 12, "requests": True,
+        "reorder_delay": {"dist": "exponential", "mean": 0.1}, "radio": "range:12",
+        "requests": True,
         "partitions": [{"start": 5, "end": 15.5, "groups": [[0, 1], ["2", 3]]}],
     })
     assert f.loss == 0.3 and f.delay == Delay("uniform", 0.02, 0.2)
-    assert f.reorder_delay == Delay("exponential", 0.1) and f.range == 12.0 and f.requests
+    assert f.reorder_delay == Delay("exponential", 0.1) and f.radio == Radio(12.0) and f.requests
     assert f.partitions[0].groups == (frozenset({"0", "1"}), frozenset({"2", "3"}))
     assert FaultModel.from_dict({}).is_clean and FaultModel.from_dict(None).is_clean
     assert FaultModel.from_dict({"delay": 0.05}).delay == Delay("fixed", 0.05)
@@ -39,7 +41,9 @@ def test_from_dict_full():
     ({"delay": {"dist": "weird"}}, "delay.dist"),
     ({"delay": {"dist": "uniform", "low": 1}}, "delay.high"),
     ({"delay": {"dist": "fixed", "value": 1, "x": 2}}, "delay.x"),
-    ({"range": "far"}, "range"),
+    ({"radio": "far"}, "radio"),
+    ({"radio": "range:0"}, "radio"),
+    ({"radio": 12}, "radio"),
     ({"requests": 1}, "requests"),
     ({"bogus": 1}, "bogus"),
     ({"partitions": {"start": 1}}, "partitions"),
@@ -84,15 +88,16 @@ def test_partition_heals_and_outsiders_hear_everyone():
     assert not f.decide("0", "2", 10.0, rng).dropped        # healed
 
 
-def test_range_follows_positions():
-    pos = {"a": (0.0, 0.0), "b": (3.0, 4.0), "c": (10.0, 0.0)}
-    f = FaultModel.from_dict({"range": 5})
+def test_a_copy_out_of_reach_is_dropped_for_range_after_partitions():
+    f = FaultModel.from_dict({"radio": "range:5", "partitions": [
+        {"start": 0, "end": 10, "groups": [["a"], ["b"]]}]})
     rng = np.random.default_rng(0)
-    assert not f.decide("a", "b", 0, rng, pos.get).dropped   # exactly 5 away
-    assert f.decide("a", "c", 0, rng, pos.get).reason == "range"
-    pos["c"] = (4.0, 0.0)
-    assert not f.decide("a", "c", 0, rng, pos.get).dropped
-    assert not f.decide("a", "unknown", 0, rng, pos.get).dropped
+    assert f.decide("a", "c", 0, rng, in_range=False).reason == "range"
+    assert f.decide("a", "b", 0, rng, in_range=False).reason == "partition"
+    assert not f.decide("a", "c", 0, rng).dropped
+    assert not f.is_clean and not f.radio_only
+    assert FaultModel.from_dict({"radio": "range:5"}).radio_only
+    assert FaultModel.from_dict({"radio": "full"}).is_clean
 
 
 def test_delay_samples_are_non_negative():

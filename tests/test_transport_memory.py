@@ -114,20 +114,50 @@ def test_partition_heals():
 
 
 def test_range_changes_as_robots_move():
-    pos = {"a": (0.0, 0.0), "b": (50.0, 0.0)}
-
     async def main():
-        b = bus(faults={"range": 10}, position=pos.get)
-        a, c = b.endpoint("a"), b.endpoint("b")
-        got = inbox(c)
+        b = bus(faults={"radio": "range:10"})
+        a, c, planner = b.endpoint("a"), b.endpoint("b"), b.endpoint("planner")
+        got, heard = inbox(c), inbox(planner)
+        a.locate((0.0, 0.0))
+        c.locate((50.0, 0.0))
         await a.publish("state", b"far")
-        pos["b"] = (6.0, 8.0)
+        c.locate((6.0, 8.0))  # exactly 10 away
         await a.publish("state", b"near")
         await asyncio.sleep(0.1)
-        return got, b.stats.out_of_range
+        return got, heard, b.stats.out_of_range, a.stats.out_of_range
 
-    got, out = run_virtual(main())
-    assert [p for _, p in got] == [b"near"] and out == 1
+    got, heard, out, out_a = run_virtual(main())
+    assert [p for _, p in got] == [b"near"] and out == out_a == 1
+    assert len(heard) == 2  # (an endpoint that stands nowhere hears everyone)
+
+
+def test_shelves_shadow_the_radio_and_loss_composes_with_it():
+    from gcbha.scenarios.grid import GridMap
+    from gcbha.scenarios.sight import Sight
+
+    grid = GridMap.from_rows(["......", "..@...", "......"])
+
+    async def main(radio, loss):
+        b = bus(faults={"radio": radio, "loss": loss}, sight=Sight(grid))
+        a, c, d = b.endpoint("a"), b.endpoint("c"), b.endpoint("d")
+        got_c, got_d = inbox(c), inbox(d)
+        a.locate((0, 1))
+        c.locate((4, 1))  # behind the shelf at (2, 1)
+        d.locate((0, 2))
+        for _ in range(20):
+            await a.publish("state", b"x")
+        await asyncio.sleep(0.1)
+        return len(got_c), len(got_d), b.stats.lost
+
+    assert main_result(main("range:5,shelves", 0.0)) == (0, 20, 0)
+    assert main_result(main("range:5,shelves:1", 0.0)) == (20, 20, 0)
+    assert main_result(main("range:5", 0.0)) == (20, 20, 0)
+    c, d, lost = main_result(main("range:5,shelves", 0.5))
+    assert c == 0 and 0 < d < 20 and lost == 20 - d  # (no draw is spent on a link not there)
+
+
+def main_result(coro):
+    return run_virtual(coro)
 
 
 def test_decoder_drops_malformed_and_delivers_messages():

@@ -142,6 +142,24 @@ async def test_ten_processes_hold_what_the_inprocess_swarm_holds_on_the_same_ins
     assert mem.report["stats"]["consensus_at"] is not None
 
 
+async def test_ten_processes_over_a_range_radio_agree_over_hops(tmp_path):
+    """Ten robot processes whose radio reaches 10 cells (the fleet's graph connected, five
+    hops across): each receiver applies the range to where the sender stood, as its
+    publication says; the live robots agree, nothing is delivered twice or lost, no moves
+    overlap, and copies out of reach were dropped."""
+    from gcbha.transport.radio import Radio, Reach
+
+    inst = instance()
+    xy = np.array([a.pos for a in inst.agents], dtype=float)
+    assert Reach(Radio(10.0)).diameter(xy) >= 3
+    facts, extra = await run_zenoh_swarm(inst, options(), Scenario(link={"radio": "range:10"}),
+                                         zopts(tmp_path))
+    report = build_report(inst, facts, "gcbha", "radio")
+    check_run(report, inst, none_delivered_twice=True, some_delivered=True)
+    assert report["stats"]["out_of_range"] > 0 and report["radio"] == "range:10"
+    exited_cleanly(extra)
+
+
 async def test_sigkill_of_two_robots_mid_auction_reauctions_their_tasks(tmp_path):
     inst = instance()
     ids = [a.id for a in inst.agents]

@@ -149,6 +149,11 @@ class Transport(abc.ABC):
         """Send ``payload`` to every other endpoint subscribed to ``topic`` (best effort)."""
 
     @abc.abstractmethod
+    def locate(self, at: tuple[float, float] | None) -> None:
+        """This endpoint stands at ``at`` on the map from now on (None: nowhere, in reach of
+        everyone), for a radio that reaches only so far (transport/radio.py)."""
+
+    @abc.abstractmethod
     async def wait_for_subscribers(self, topic: str, timeout: float = 5.0) -> bool:
         """Wait until some endpoint subscribes to ``topic``; False after ``timeout`` s.
 

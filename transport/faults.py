@@ -13,7 +13,7 @@ swarm's ``epoch`` over Zenoh. Fields (all optional)::
     duplicate = 0.05               # probability a copy is delivered twice
     reorder = 0.1                  # fraction of copies given an extra delay ...
     reorder_delay = [0.0, 0.5]     # ... drawn from this (default uniform 0..0.5 s)
-    range = 25.0                   # only endpoints within this radius hear each other
+    radio = "range:25,shelves"     # who hears whom (transport/radio.py; default "full")
     requests = false               # also apply loss/delay to request/reply
     [[partitions]]                 # members in different groups cannot hear each other
     start = 5.0                    # between start (inclusive) and end (exclusive)
@@ -21,7 +21,7 @@ swarm's ``epoch`` over Zenoh. Fields (all optional)::
     groups = [[0, 1, 2], [3, 4]]   # endpoint names (ints are compared as str)
 
 An endpoint in no group of a partition hears and is heard by everyone; an endpoint whose
-position is unknown (``position(name)`` returns None) is never out of range.
+position is unknown is never out of range.
 """
 
 from __future__ import annotations
@@ -33,10 +33,10 @@ from typing import Any
 
 import numpy as np
 
-PositionFn = Callable[[str], "tuple[float, float] | None"]
+from .radio import Radio, RadioError, Reach, SightFn
 
 KNOWN_FIELDS = frozenset(
-    {"loss", "delay", "delay_ms", "duplicate", "reorder", "reorder_delay", "range",
+    {"loss", "delay", "delay_ms", "duplicate", "reorder", "reorder_delay", "radio",
      "requests", "partitions"}
 )
 
@@ -189,7 +189,7 @@ class FaultModel:
     duplicate: float = 0.0
     reorder: float = 0.0
     reorder_delay: Delay = field(default_factory=lambda: Delay("uniform", 0.0, 0.5))
-    range: float | None = None
+    radio: Radio = field(default_factory=Radio)
     requests: bool = False
     partitions: tuple[Partition, ...] = ()
 
@@ -216,8 +216,11 @@ class FaultModel:
             kw["delay"] = Delay.parse(d["delay_ms"], "delay_ms", scale=1e-3)
         if "reorder_delay" in d:
             kw["reorder_delay"] = Delay.parse(d["reorder_delay"], "reorder_delay")
-        if "range" in d:
-            kw["range"] = _num(d, "range", "")
+        if "radio" in d:
+            try:
+                kw["radio"] = Radio.parse(d["radio"])
+            except RadioError as exc:
+                raise FaultConfigError(f"radio: {exc}") from None
         if "requests" in d:
             if type(d["requests"]) is not bool:
                 raise FaultConfigError(f"requests: expected true or false, got {d['requests']!r}")
@@ -234,28 +237,25 @@ class FaultModel:
     @property
     def is_clean(self) -> bool:
         return (self.loss == 0 and self.delay.is_zero and self.duplicate == 0
-                and self.reorder == 0 and self.range is None and not self.partitions)
+                and self.reorder == 0 and self.radio.full and not self.partitions)
 
-    def reachable(self, src: str | None, dst: str, t: float,
-                  position: PositionFn | None = None) -> str:
-        """Return "" if ``dst`` can hear ``src`` at time ``t``, else "partition" or "range"."""
-        if src is None:
-            return ""
-        for p in self.partitions:
-            if p.separates(src, dst, t):
-                return "partition"
-        if self.range is not None and position is not None:
-            a, b = position(src), position(dst)
-            if a is not None and b is not None and math.dist(a, b) > self.range:
-                return "range"
-        return ""
+    @property
+    def radio_only(self) -> bool:
+        """Nothing but a radio's range: the fate of a copy is where its ends stand."""
+        return not self.radio.full and FaultModel(radio=self.radio) == self
+
+    def partitioned(self, src: str | None, dst: str, t: float) -> bool:
+        """Whether a partition separates ``src`` from ``dst`` at time ``t``."""
+        return src is not None and any(p.separates(src, dst, t) for p in self.partitions)
 
     def decide(self, src: str | None, dst: str, t: float, rng: np.random.Generator,
-               position: PositionFn | None = None) -> Verdict:
-        """Decide the fate of one copy from ``src`` to ``dst`` sent at time ``t``."""
-        why = self.reachable(src, dst, t, position)
-        if why:
-            return Verdict((), why)
+               in_range: bool = True) -> Verdict:
+        """Decide the fate of one copy from ``src`` to ``dst`` sent at time ``t``
+        (``in_range``: whether the radio carries it, `Reach`)."""
+        if self.partitioned(src, dst, t):
+            return Verdict((), "partition")
+        if not in_range:
+            return Verdict((), "range")
         if self.loss and rng.random() < self.loss:
             return Verdict((), "loss")
         copies = 2 if self.duplicate and rng.random() < self.duplicate else 1
@@ -275,36 +275,41 @@ DROP_COUNTERS = {"loss": "lost", "partition": "partitioned", "range": "out_of_ra
 @dataclass
 class LinkFaults:
     """One transport's fault injection: its `FaultModel`, the seeded generator its draws
-    come from, and the endpoints' positions for the range. Both transports ask it alike:
-    the memory bus of each link when a message is sent (one generator for the bus), Zenoh
-    of each copy when it is received (one generator per endpoint); times are the caller's,
-    seconds of the swarm clock."""
+    come from, and the radio's reach over the map (`sight`: see `Reach`). Both transports
+    ask it alike: the memory bus of each link when a message is sent (one generator for the
+    bus), Zenoh of each copy when it is received (one generator per endpoint); times are the
+    caller's, seconds of the swarm clock, and whether the radio carries a copy is the
+    caller's to tell (`reach`), from where it knows the two ends stand."""
 
     model: FaultModel = field(default_factory=FaultModel)
     rng: np.random.Generator | None = None
-    position: PositionFn | None = None
+    sight: SightFn | None = None
+    reach: Reach = field(init=False)
 
     def __post_init__(self) -> None:
         if not self.model.is_clean and self.rng is None:
             raise ValueError("rng: a numpy Generator is required when faults are set")
+        self.reach = Reach(self.model.radio, self.sight)
 
     @classmethod
     def of(cls, faults: FaultModel | Mapping[str, Any] | None,
-           rng: np.random.Generator | None, position: PositionFn | None = None) -> LinkFaults:
+           rng: np.random.Generator | None, sight: SightFn | None = None) -> LinkFaults:
         """From a `FaultModel` or a table for `FaultModel.from_dict`."""
         model = faults if isinstance(faults, FaultModel) else FaultModel.from_dict(faults)
-        return cls(model, rng, position)
+        return cls(model, rng, sight)
 
     @property
     def clean(self) -> bool:
         return self.model.is_clean
 
-    def message(self, src: str | None, dst: str, t: float, *stats: Any) -> Verdict:
-        """The fate of one message from `src` to `dst` at time `t`; a drop and the extra
-        copies of a duplicate are counted in each of `stats` (`TransportStats`)."""
+    def message(self, src: str | None, dst: str, t: float, *stats: Any,
+                in_range: bool = True) -> Verdict:
+        """The fate of one message from `src` to `dst` at time `t` (`in_range`: the radio
+        carries it); a drop and the extra copies of a duplicate are counted in each of
+        `stats` (`TransportStats`)."""
         if self.model.is_clean:
             return Verdict((0.0,))
-        verdict = self.model.decide(src, dst, t, self.rng, self.position)
+        verdict = self.model.decide(src, dst, t, self.rng, in_range)
         if verdict.dropped:
             counter = DROP_COUNTERS[verdict.reason]
             for s in stats:
@@ -317,8 +322,9 @@ class LinkFaults:
     def request(self, src: str | None, dst: str, t: float) -> float | None:
         """The delay of a request (or its reply) from `src` to `dst` at time `t`, None when
         it is lost: faults reach requests only when the model says so (`requests`), and
-        only the first copy of one is delivered."""
+        only the first copy of one is delivered. The radio does not: requests go to
+        services, which stand nowhere on the map."""
         if self.model.is_clean or not self.model.requests:
             return 0.0
-        verdict = self.model.decide(src, dst, t, self.rng, self.position)
+        verdict = self.model.decide(src, dst, t, self.rng)
         return None if verdict.dropped else verdict.delays[0]

@@ -6,6 +6,12 @@ on the running loop's clock (``loop.call_at``), so the bus works unchanged on th
 clock of ``clock.py``. Deliveries due at the same time run in the order they were queued.
 Same seed and same (deterministic) endpoints give the same trace; ``trace_hash`` checks it.
 
+With a radio that reaches only so far (`transport/radio.py`), a message reaches the endpoints
+that stand within reach of its sender when it is sent (each endpoint says where it stands,
+``locate``; all receivers are checked at once); the copies out of reach are counted in
+``out_of_range`` (the bus's and the sender's), not traced one by one: they are links that are
+not there, not faults on a link.
+
 ``crash()`` models a robot dying: at once it stops hearing and sending, its pending
 requests fail, and membership watchers see it leave. Messages it had already sent stay in
 flight, as on a real network. ``close()`` is the orderly version; a closed endpoint raises
@@ -41,7 +47,8 @@ from .base import (
     check_topic,
     topic_matches,
 )
-from .faults import FaultModel, LinkFaults, PositionFn
+from .faults import FaultModel, LinkFaults
+from .radio import SightFn
 from .messages import Decoder
 
 log = logging.getLogger(__name__)
@@ -76,8 +83,8 @@ class _Handle:
 class MemoryBus:
     """The shared medium of one in-process swarm; create endpoints with ``endpoint(name)``.
 
-    ``faults``: a ``FaultModel`` or a dict for ``FaultModel.from_dict``. ``position``: for a
-    communication range, ``position(name) -> (x, y) | None``, asked at each send. A
+    ``faults``: a ``FaultModel`` or a dict for ``FaultModel.from_dict``; ``sight``: the
+    blocked cells between two positions, for a radio that shelves shadow. A
     ``decoder`` makes every endpoint validate what it receives (malformed payloads are
     dropped and counted as ``dropped_malformed``). ``keep_trace`` bounds the entries kept
     in ``trace``; ``trace_hash`` always covers all of them.
@@ -89,13 +96,13 @@ class MemoryBus:
         rng: np.random.Generator,
         faults: FaultModel | Mapping[str, Any] | None = None,
         *,
-        position: PositionFn | None = None,
+        sight: SightFn | None = None,
         decoder: Decoder | None = None,
         keep_trace: int | None = 100_000,
     ) -> None:
         check_name(swarm)
         self.swarm = swarm
-        self.links = LinkFaults.of(faults, rng, position)
+        self.links = LinkFaults.of(faults, rng, sight)
         self.decoder = decoder
         self.stats = TransportStats()
         self.trace: deque[TraceEntry] = deque(maxlen=keep_trace)
@@ -108,6 +115,12 @@ class MemoryBus:
         self._timer: asyncio.TimerHandle | None = None
         self._loop: asyncio.AbstractEventLoop | None = None
         self._t0 = 0.0
+        # topic -> the endpoints subscribed to it and their rows of `_xy` (cleared when an
+        # endpoint or a subscription comes or goes); where every endpoint stands, a row per
+        # endpoint ever made (NaN: nowhere)
+        self._listeners: dict[str, tuple[list[MemoryEndpoint], np.ndarray]] = {}
+        self._xy = np.full((16, 2), np.nan)
+        self._rows = itertools.count()
 
     # -- public --------------------------------------------------------------------------
 
@@ -116,8 +129,12 @@ class MemoryBus:
         check_name(name)
         if name in self._endpoints:
             raise ValueError(f"endpoint {name!r} already exists on bus {self.swarm!r}")
-        ep = MemoryEndpoint(self, name, decoder if decoder is not None else self.decoder)
+        ep = MemoryEndpoint(self, name, decoder if decoder is not None else self.decoder,
+                            next(self._rows))
+        if ep.row >= len(self._xy):
+            self._xy = np.vstack([self._xy, np.full_like(self._xy, np.nan)])
         self._endpoints[name] = ep
+        self._listeners.clear()
         return ep
 
     @property
@@ -169,14 +186,34 @@ class MemoryBus:
         if self._queue and self._timer is None:
             self._timer = loop.call_at(self._queue[0][0], self._fire)
 
+    def _subscribed(self, topic: str) -> tuple[list[MemoryEndpoint], np.ndarray]:
+        found = self._listeners.get(topic)
+        if found is None:
+            eps = [d for d in self._endpoints.values() if d._wants(topic)]
+            found = self._listeners[topic] = (eps, np.array([d.row for d in eps], dtype=int))
+        return found
+
+    def _in_reach(self, src: MemoryEndpoint, topic: str) -> list[MemoryEndpoint]:
+        """The subscribers of `topic` other than `src` that its radio reaches now."""
+        eps, rows = self._subscribed(topic)
+        at = self._xy[src.row]
+        if self.links.reach.radio.full or np.isnan(at[0]):
+            return [d for d in eps if d is not src]
+        mask = self.links.reach.audience((float(at[0]), float(at[1])), self._xy[rows])
+        dsts = [d for d, heard in zip(eps, mask.tolist()) if heard and d is not src]
+        unheard = len(eps) - src._wants(topic) - len(dsts)
+        self.stats.out_of_range += unheard
+        src.stats.out_of_range += unheard
+        return dsts
+
     def _publish(self, src: MemoryEndpoint, topic: str, payload: bytes) -> None:
         self.stats.sent += 1
         src.stats.sent += 1
-        dsts = [d for d in self._endpoints.values() if d is not src and d._wants(topic)]
+        dsts = self._in_reach(src, topic)
         if not dsts:
             return
         digest = hashlib.sha256(payload).hexdigest()[:16]
-        if self.links.clean:  # one queue entry for the whole fan-out
+        if self.links.clean or self.links.model.radio_only:  # one entry for the fan-out
             self._schedule(0.0, self._deliver_all, dsts, src.name, topic, payload, digest)
             return
         now = self.now()
@@ -238,6 +275,7 @@ class MemoryBus:
     def _remove(self, ep: MemoryEndpoint) -> None:
         if self._endpoints.get(ep.name) is ep:
             del self._endpoints[ep.name]
+        self._listeners.clear()
         for wid, (owner, _) in list(self._watchers.items()):
             if owner is ep:
                 del self._watchers[wid]
@@ -255,9 +293,10 @@ def _safe_call(ep: MemoryEndpoint, handler: Callable[..., None], *args: Any) -> 
 class MemoryEndpoint(Transport):
     """One endpoint of a ``MemoryBus`` (implements ``Transport``)."""
 
-    def __init__(self, bus: MemoryBus, name: str, decoder: Decoder | None) -> None:
+    def __init__(self, bus: MemoryBus, name: str, decoder: Decoder | None, row: int) -> None:
         self.bus = bus
         self.name = name
+        self.row = row  # its row of the bus's positions
         self.swarm = bus.swarm
         self.decoder = decoder
         self.stats = TransportStats()
@@ -287,6 +326,9 @@ class MemoryEndpoint(Transport):
             return
         self._check_open()
         self.bus._publish(self, topic, bytes(payload))
+
+    def locate(self, at: tuple[float, float] | None) -> None:
+        self.bus._xy[self.row] = (np.nan, np.nan) if at is None else at
 
     async def wait_for_subscribers(self, topic: str, timeout: float = 5.0) -> bool:
         check_topic(topic)
@@ -379,10 +421,12 @@ class MemoryEndpoint(Transport):
         sid = next(self.bus._ids)
         self._subs[sid] = (prefix, handler, decoded)
         self._routes.clear()
+        self.bus._listeners.clear()
 
         def cancel() -> None:
             self._subs.pop(sid, None)
             self._routes.clear()
+            self.bus._listeners.clear()
 
         return _Handle(cancel)
 
@@ -440,6 +484,7 @@ class MemoryEndpoint(Transport):
         self._state = state
         self._subs.clear()
         self._routes.clear()
+        self.bus._listeners.clear()
         self._servers.clear()
         for tid in list(self._tokens):
             self.bus._member_change(self._tokens.pop(tid), -1)

@@ -3,7 +3,9 @@ processes and machines, through a Zenoh router.
 
 Key expressions are ``gcbha/<swarm>/<topic>``; membership is liveliness tokens at
 ``gcbha/<swarm>/members/<name>``. Every publication carries the sender's endpoint name as
-its attachment, so receivers skip their own messages and the fault model knows the link.
+its attachment, so receivers skip their own messages and the fault model knows the link;
+with a radio that reaches only so far, the attachment also says where the sender stood
+(``name@x,y``), and the receiver applies the radio to that and to where it stands itself.
 
 Threads: zenoh-python has no asyncio API and calls back from its own threads. Callbacks here
 only copy the sample's bytes and hand them to the owner's loop with
@@ -51,6 +53,7 @@ from __future__ import annotations
 import asyncio
 import json
 import logging
+import math
 import socket
 import time
 from collections import deque
@@ -77,7 +80,8 @@ from .base import (
     check_topic,
     key_expr,
 )
-from .faults import FaultModel, LinkFaults, PositionFn
+from .faults import FaultModel, LinkFaults
+from .radio import Position, SightFn
 from .messages import Decoder
 
 log = logging.getLogger(__name__)
@@ -237,7 +241,24 @@ class _Bridge:
             self.loop.call_soon(self._drain)
 
 
-SampleFn = Callable[[str, bytes, str | None], None]  # (key expression, payload, sender)
+SampleFn = Callable[[str, bytes, bytes | None], None]  # (key expression, payload, attachment)
+
+
+def origin(att: bytes | None) -> tuple[str | None, Position | None]:
+    """The sender's name and position (None: not stated, or not two finite numbers) from a
+    publication's attachment (``name`` or ``name@x,y``)."""
+    if att is None:
+        return None, None
+    text = att.decode("utf-8", "replace")
+    name, sep, where = text.partition("@")
+    if not sep:
+        return name, None
+    x, _, y = where.partition(",")
+    try:
+        at = (float(x), float(y))
+    except ValueError:
+        return name, None
+    return name, at if all(math.isfinite(v) for v in at) else None
 
 
 class SharedSubscriptions:
@@ -269,9 +290,9 @@ class SharedSubscriptions:
             def on_sample(sample: zenoh.Sample) -> None:  # zenoh thread: copy and hand over
                 try:
                     att = sample.attachment
-                    src = att.to_bytes().decode("utf-8", "replace") if att is not None else None
                     self.bridge.post(self._fan_out, routes, str(sample.key_expr),
-                                     sample.payload.to_bytes(), src)
+                                     sample.payload.to_bytes(),
+                                     None if att is None else att.to_bytes())
                 except Exception:
                     log.exception("zenoh shared subscriber callback failed")
 
@@ -288,10 +309,10 @@ class SharedSubscriptions:
         return remove
 
     @staticmethod
-    def _fan_out(routes: list[SampleFn], key: str, payload: bytes, src: str | None) -> None:
+    def _fan_out(routes: list[SampleFn], key: str, payload: bytes, att: bytes | None) -> None:
         for fn in list(routes):
             try:
-                fn(key, payload, src)
+                fn(key, payload, att)
             except Exception:
                 log.exception("zenoh: shared subscriber route failed on %s", key)
 
@@ -330,7 +351,8 @@ class ZenohTransport(Transport):
 
     ``faults`` (a ``FaultModel`` or dict) is applied on receive, seeded by ``rng``; partition
     and fault times are wall seconds since ``epoch`` (a Unix time shared by the swarm,
-    default: when this endpoint opened). ``position`` serves the communication range.
+    default: when this endpoint opened). ``sight`` counts the map's blocked cells between two
+    positions, for a radio that shelves shadow (where this endpoint stands: ``locate``).
     ``shared`` (a ``SharedSubscriptions`` of the same session) makes its subscriptions
     share Zenoh subscribers with the other endpoints of the session.
     """
@@ -349,7 +371,7 @@ class ZenohTransport(Transport):
         faults: FaultModel | Mapping[str, Any] | None = None,
         rng: np.random.Generator | None = None,
         decoder: Decoder | None = None,
-        position: PositionFn | None = None,
+        sight: SightFn | None = None,
         epoch: float | None = None,
         owns_session: bool = True,
         shared: SharedSubscriptions | None = None,
@@ -358,7 +380,8 @@ class ZenohTransport(Transport):
         self.name = check_name(name)
         self.swarm = check_name(swarm)
         self.loop = loop or asyncio.get_running_loop()
-        self.links = LinkFaults.of(faults, rng, position)
+        self.links = LinkFaults.of(faults, rng, sight)
+        self.at: Position | None = None  # where it stands (`locate`)
         self.decoder = decoder
         self.epoch = time.time() if epoch is None else epoch
         self.owns_session = owns_session
@@ -434,8 +457,11 @@ class ZenohTransport(Transport):
     async def publish(self, topic: str, payload: bytes) -> None:
         check_topic(topic)
         self._check_open()
-        self._publisher(topic).put(bytes(payload), attachment=self._attachment)
+        self._publisher(topic).put(bytes(payload), attachment=self._origin())
         self.stats.sent += 1
+
+    def locate(self, at: Position | None) -> None:
+        self.at = at
 
     def _publisher(self, topic: str) -> Any:
         pub = self._publishers.get(topic)
@@ -474,17 +500,18 @@ class ZenohTransport(Transport):
         strip = len(self._key("")) + 1
         handle: _Handle
 
-        def on_loop(key: str, payload: bytes, src: str | None) -> None:
+        def on_loop(key: str, payload: bytes, att: bytes | None) -> None:
+            src, at = origin(att)
             if handle.cancelled or self._closed or src == self.name:
                 return
             topic = key[strip:]
-            self._receive(topic, payload, src, handler, decoded, lambda: handle.cancelled)
+            self._receive(topic, payload, src, at, handler, decoded, lambda: handle.cancelled)
 
         def on_sample(sample: zenoh.Sample) -> None:  # zenoh thread: copy and hand over
             try:
                 att = sample.attachment
-                src = att.to_bytes().decode("utf-8", "replace") if att is not None else None
-                self._post(on_loop, str(sample.key_expr), sample.payload.to_bytes(), src)
+                self._post(on_loop, str(sample.key_expr), sample.payload.to_bytes(),
+                           None if att is None else att.to_bytes())
             except Exception:
                 log.exception("zenoh subscriber callback failed")
 
@@ -495,12 +522,21 @@ class ZenohTransport(Transport):
         handle = self._register(sub.undeclare)
         return handle
 
-    def _receive(self, topic: str, payload: bytes, src: str | None, handler: Callable[..., None],
-                 decoded: bool, is_cancelled: Callable[[], bool]) -> None:
+    def _origin(self) -> bytes:
+        """The attachment of a publication: this endpoint's name, and where it stands when
+        the radio reaches only so far."""
+        at = None if self.links.reach.radio.full else self.at
+        if at is None:
+            return self._attachment
+        return self._attachment + f"@{float(at[0])!r},{float(at[1])!r}".encode()
+
+    def _receive(self, topic: str, payload: bytes, src: str | None, at: Position | None,
+                 handler: Callable[..., None], decoded: bool,
+                 is_cancelled: Callable[[], bool]) -> None:
         delays: tuple[float, ...] = (0.0,)
         if not self.links.clean:
-            delays = self.links.message(src, self.name, time.time() - self.epoch,
-                                        self.stats).delays
+            delays = self.links.message(src, self.name, time.time() - self.epoch, self.stats,
+                                        in_range=self.links.reach.hears(at, self.at)).delays
         for delay in delays:
             args = (topic, payload, handler, decoded, is_cancelled)
             if delay <= 0:
