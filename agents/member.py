@@ -2,8 +2,8 @@
 dead members and incarnations (ARCHITECTURE.md, "Sans-IO cores, thin shells").
 
 `SwarmMember` wraps the auction core and composes the robot's liveness, items, doubles,
-settling and committed trips (`TripQueue`); it takes peers' states in by `StateIntake`
-(agents/member_states.py). The asyncio actor feeds it messages and the time and carries out
+settling and committed trips (`TripQueue`), and takes peers' states in itself (merged
+lazily, `_flush`). The asyncio actor feeds it messages and the time and carries out
 what `step(now)` and `speak(now)` return; nothing here knows about asyncio or a transport.
 """
 from __future__ import annotations
@@ -11,21 +11,23 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+import numpy as np
+
 from gcbha.planner.distance import Estimator
 from gcbha.scenarios.model import Agent, Task
 from gcbha.transport.messages import Message
 
-from .core import AuctionCore, ConsensusState
+from .core import AuctionCore, Change, ConsensusState
 from .doubles import Doubles
 from .items import Items, Reach
-from .liveness import Liveness, Peer, Verdict
-from .member_effects import Commit, Speak, Step
-from .member_states import StateIntake
-from .protocol import state_body
+from .liveness import Hearing, Liveness, Peer, Verdict
+from .member_effects import Commit, Received, Speak, Step
+from .protocol import STAMP, State, message_state, state_body
 from .score import Scorer, Stop
 from .settling import Settling
 from .options import Settle, Trips
 from .swarm_config import SwarmConfig
+from .table import NONE
 from .tasks import RoutePoint, unpack_and_sort
 from .trip_queue import Layout, TripQueue
 
@@ -33,7 +35,7 @@ BIDDING, EXECUTING = "bidding", "executing"
 
 
 @dataclass
-class SwarmMember(StateIntake):
+class SwarmMember:
     """One robot's side of the swarm protocol around its auction core: its evidence of life
     (`liveness`), what it auctions (`items`), the pieces it committed and the doubles among
     them (`doubles`), and when to commit, speak and step. Inputs are the `on_*` methods and
@@ -95,6 +97,150 @@ class SwarmMember(StateIntake):
         if self.items.on_tasks(tasks):
             self._changed(now)
 
+    def on_state_message(self, msg: Message, now: float) -> Received:
+        """A peer's state message (fresh: the shell checked it): counted, and merged unless
+        it repeats what was merged from that peer, as a heartbeat does. Merged lazily: the
+        states that arrive until the view is next read (any other input, a step, a question
+        of the shell) are merged together then, each as of when it arrived (`_flush`)."""
+        b: State = msg.body
+        if len(b.stamps) != STAMP.itemsize * len(self.roster) \
+                or msg.src not in self.core.pos:
+            return Received.FOREIGN
+        key = (msg.inc, b.bids, b.committed, b.delivered, b.split, b.handed, b.relayed,
+               b.carrying)
+        if self._last_body.get(msg.src) == key:
+            self._flush()
+            self.liveness.count_state(msg.src, msg.inc, msg.seq)
+            if self._on_repeat(msg.src, msg.inc, now, np.frombuffer(b.stamps, dtype=STAMP)):
+                return Received.REPEAT
+            self._on_state_body(msg, now)
+            return Received.MERGED
+        self._last_body[msg.src] = key
+        self._inbox.append((msg, now))
+        return Received.MERGED
+
+    def _on_state_body(self, msg: Message, now: float) -> None:
+        b: State = msg.body
+        self._on_state(msg.src, msg.inc, message_state(msg), b.delivered, now, b.split,
+                       b.handed, b.relayed, b.carrying)
+
+    def _flush(self) -> None:
+        """Merge the queued states in the order they arrived, each as of its arrival: runs
+        of states that bring only bids (from an incarnation already heard, with no news of
+        deliveries, split groups or hand-backs, while nobody is declared dead) by one
+        `AuctionCore.receive_all`, the others one by one (`on_state`): the decisions of
+        merging each as it came, for a fraction of the cost."""
+        if not self._inbox:
+            return
+        inbox, self._inbox = self._inbox, []
+        run: list[tuple[ConsensusState, float, bool]] = []
+        live = self.liveness
+        for msg, t in inbox:
+            live.count_state(msg.src, msg.inc, msg.seq)
+            state = message_state(msg)
+            peer = live.peers.get(msg.src)
+            if peer is not None and self._bids_only(msg, state, peer):
+                peer.heard = t
+                peer.carrying = frozenset(msg.body.carrying)
+                live.gossip(state.stamps, t)
+                peer.state, peer.final, peer.processed = state, state.final, t
+                run.append((state, t, live.relaying()))
+                continue
+            self._merge_run(run)
+            run = []
+            self._on_state_body(msg, t)
+        self._merge_run(run)
+
+    def _bids_only(self, msg: Message, state: ConsensusState, peer: Peer) -> bool:
+        """Whether `on_state` of this state would do nothing but note the peer and merge
+        its bids (and not take it for a heartbeat)."""
+        b: State = msg.body
+        delivered, items = self.delivered, self.items
+        return (peer.inc == msg.inc and not self.liveness.dead
+                and not state.same_bids(peer.state)
+                and all(t in delivered for t in b.delivered)
+                and all(t in delivered for t, _ in b.relayed)
+                and not items.split_news(b.split)
+                and all(i in items.handed for i in b.handed))
+
+    def _merge_run(self, run: list[tuple[ConsensusState, float, bool]]) -> None:
+        if not run:
+            return
+        changes = self.core.receive_all([s for s, _, _ in run], [t for _, t, _ in run])
+        for (_, t, relaying), change in zip(run, changes):
+            if change:
+                self._changed(t, announce=bool(change & Change.OWN))
+                self._to_relay |= not change & Change.OWN and relaying
+
+    def on_state(self, src: int, inc: int, state: ConsensusState, delivered: list[int],
+                 now: float, split: list[int] = (), handed: list[int] = (),
+                 relayed: list[tuple[int, int]] = (), carrying: list[int] = ()) -> None:
+        """A peer's state, merged by Table I after what it says of deliveries, split groups
+        and pieces handed back."""
+        self._flush()
+        self._on_state(src, inc, state, delivered, now, split, handed, relayed, carrying)
+
+    def _on_state(self, src: int, inc: int, state: ConsensusState, delivered: list[int],
+                  now: float, split: list[int] = (), handed: list[int] = (),
+                  relayed: list[tuple[int, int]] = (), carrying: list[int] = ()) -> None:
+        hearing, peer = self.liveness.hear(src, inc, now)
+        if peer is None:
+            return
+        if hearing is Hearing.RESTARTED:  # what the old incarnation held is released
+            self._forget(src)
+        peer.carrying = frozenset(carrying)
+        self.liveness.gossip(state.stamps, now)
+        for t in delivered:
+            self._credit(t, src, now)
+        for t, a in relayed:
+            self._credit(t, a, now)
+        news = self.items.split_news(split)
+        if news:  # (before merging: the state may bid on their members)
+            self._split(news, now)
+        if self.items.auction_handed(handed, self.delivered):
+            self._changed(now)
+        if state.same_bids(peer.state) and state.final == peer.final and self._merged(peer):
+            self.core.stamp(src, now)  # a heartbeat repeating what was already merged
+            return
+        peer.state, peer.final, peer.processed = state, state.final, now
+        if self.liveness.dead:
+            state = self._without_dead(state)
+        change = self.core.receive(state, now)
+        if change:
+            self._changed(now, announce=bool(change & Change.OWN))
+            self._to_relay |= not change & Change.OWN and self.liveness.relaying()
+
+    def _on_repeat(self, src: int, inc: int, now: float, stamps: np.ndarray) -> bool:
+        """A state identical to the last one `src` sent: only the heartbeat (and what it says
+        of who is alive) counts, unless this robot's own view changed since it merged that
+        state (then False: merge it)."""
+        peer = self.liveness.peers.get(src)
+        if peer is None or peer.inc != inc or src in self.liveness.dead \
+                or not self._merged(peer):
+            return False
+        peer.heard = now
+        if self.config.hops:  # (news of far members travels on heartbeats too)
+            self.core.hear_stamps(stamps)
+        self.core.stamp(src, now)
+        self.liveness.gossip(stamps, now)
+        return True
+
+    def _without_dead(self, state: ConsensusState) -> ConsensusState:
+        """What a peer still credits to a member this robot declared dead is not taken back
+        (the peer has not noticed yet); delivered tasks stay with their deliverer."""
+        dead = self.liveness.dead
+        kept = self._delivered_items()
+        stamps = state.stamps.copy()
+        stamps[[self.core.pos[m] for m in dead if m in self.core.pos]] = -math.inf
+        winner = state.winner
+        gone = np.isin(winner, np.fromiter(dead, dtype=np.int64))
+        if kept:
+            gone &= ~np.isin(state.ids, np.fromiter(kept, dtype=np.int64))
+        return ConsensusState(
+            state.sender, state.ids, np.where(gone, NONE, winner),
+            np.where(gone, 0.0, state.bid), stamps,
+            {j: w for j, w in state.final.items() if w not in dead or j in kept})
+
     def _delivered_items(self) -> set[int]:
         return {j for j, item in self.items.known()
                 if all(t.id in self.delivered for t in item.real_tasks())}
@@ -111,8 +257,12 @@ class SwarmMember(StateIntake):
             self.doubles.mine.discard(task_id)
         for j, item in self.items.known():
             real = item.real_tasks()
-            if self.core.final.get(j) != agent and any(t.id == task_id for t in real) \
-                    and all(self.delivered.get(t.id) == agent for t in real):
+            if j in self.core.credited or not any(t.id == task_id for t in real) \
+                    or not all(self.delivered.get(t.id) == agent for t in real):
+                continue
+            if self.core.final.get(j) == agent:  # (its commitment, now delivered: kept so)
+                self.core.credited.add(j)
+            else:
                 self.core.credit(j, agent)
                 self._changed(now)
 
@@ -220,7 +370,7 @@ class SwarmMember(StateIntake):
         Silence (`step`) or a transport's membership watch (a withdrawn liveliness token)
         decides it."""
         self._flush()
-        self.liveness.dead[member] = inc
+        self.liveness.declare(member, inc, now)
         self._forget(member)
         self._changed(now)
 
@@ -275,7 +425,8 @@ class SwarmMember(StateIntake):
         self._flush()
         cfg = self.config
         period = cfg.rebroadcast
-        calm = now - self._last_change > 2 * cfg.quiet
+        # (with hops the beat never slows: it carries the stamps that tell far members alive)
+        calm = not cfg.hops and now - self._last_change > 2 * cfg.quiet
         beat = max(period, cfg.dead_after / 3) if calm else period
         relay = self._to_relay and now - self._last_sent >= cfg.relay_gap
         send = self._dirty or relay or now - self._last_sent >= beat
@@ -357,7 +508,11 @@ class SwarmMember(StateIntake):
         return [t for t, a in self.delivered.items() if a == self.id]
 
     def relayed(self) -> list[tuple[int, int]]:
-        """Deliveries of members this robot believes dead, which nobody else repeats."""
+        """Deliveries of members this robot believes dead, which nobody else repeats; with
+        hops, every delivery of another robot it knows of (its deliverer's own reports
+        reach only its neighbours)."""
+        if self.config.hops:
+            return [(t, a) for t, a in self.delivered.items() if a != self.id]
         dead = self.liveness.dead
         return [(t, a) for t, a in self.delivered.items() if a in dead]
 
