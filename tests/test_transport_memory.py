@@ -124,10 +124,10 @@ def test_range_changes_as_robots_move():
         c.locate((6.0, 8.0))  # exactly 10 away
         await a.publish("state", b"near")
         await asyncio.sleep(0.1)
-        return got, heard, b.stats.out_of_range, a.stats.out_of_range
+        return got, heard, b.stats.out_of_range, a.stats.out_of_range, c.stats.out_of_range
 
-    got, heard, out, out_a = run_virtual(main())
-    assert [p for _, p in got] == [b"near"] and out == out_a == 1
+    got, heard, out, out_a, out_c = run_virtual(main())
+    assert [p for _, p in got] == [b"near"] and out == out_c == 1 and out_a == 0
     assert len(heard) == 2  # (an endpoint that stands nowhere hears everyone)
 
 

@@ -9,7 +9,8 @@ Same seed and same (deterministic) endpoints give the same trace; ``trace_hash``
 With a radio that reaches only so far (`transport/radio.py`), a message reaches the endpoints
 that stand within reach of its sender when it is sent (each endpoint says where it stands,
 ``locate``; all receivers are checked at once); the copies out of reach are counted in
-``out_of_range`` (the bus's and the sender's), not traced one by one: they are links that are
+``out_of_range`` (the bus's and each receiver's, as over Zenoh), not traced one by one: they
+are links that are
 not there, not faults on a link.
 
 ``crash()`` models a robot dying: at once it stops hearing and sending, its pending
@@ -120,6 +121,7 @@ class MemoryBus:
         # endpoint ever made (NaN: nowhere)
         self._listeners: dict[str, tuple[list[MemoryEndpoint], np.ndarray]] = {}
         self._xy = np.full((16, 2), np.nan)
+        self._unheard = np.zeros(16, dtype=np.int64)  # per row: copies out of its reach
         self._rows = itertools.count()
 
     # -- public --------------------------------------------------------------------------
@@ -133,6 +135,7 @@ class MemoryBus:
                             next(self._rows))
         if ep.row >= len(self._xy):
             self._xy = np.vstack([self._xy, np.full_like(self._xy, np.nan)])
+            self._unheard = np.concatenate([self._unheard, np.zeros_like(self._unheard)])
         self._endpoints[name] = ep
         self._listeners.clear()
         return ep
@@ -201,9 +204,9 @@ class MemoryBus:
             return [d for d in eps if d is not src]
         mask = self.links.reach.audience((float(at[0]), float(at[1])), self._xy[rows])
         dsts = [d for d, heard in zip(eps, mask.tolist()) if heard and d is not src]
-        unheard = len(eps) - src._wants(topic) - len(dsts)
-        self.stats.out_of_range += unheard
-        src.stats.out_of_range += unheard
+        unheard = rows[~mask & (rows != src.row)]
+        self._unheard[unheard] += 1
+        self.stats.out_of_range += len(unheard)
         return dsts
 
     def _publish(self, src: MemoryEndpoint, topic: str, payload: bytes) -> None:
@@ -296,10 +299,10 @@ class MemoryEndpoint(Transport):
     def __init__(self, bus: MemoryBus, name: str, decoder: Decoder | None, row: int) -> None:
         self.bus = bus
         self.name = name
-        self.row = row  # its row of the bus's positions
+        self.row = row  # its row of the bus's positions and copies out of reach
         self.swarm = bus.swarm
         self.decoder = decoder
-        self.stats = TransportStats()
+        self._stats = TransportStats()
         self._state = "open"
         self._subs: dict[int, tuple[str, Callable[..., None], bool]] = {}
         # topic -> the subscriptions it matches; every broadcast asks, subscriptions rarely
@@ -311,6 +314,12 @@ class MemoryEndpoint(Transport):
         self._tasks: set[asyncio.Task] = set()
 
     # -- Transport -----------------------------------------------------------------------
+
+    @property
+    def stats(self) -> TransportStats:
+        """Its counters; `out_of_range`: copies sent while it was out of the sender's reach."""
+        self._stats.out_of_range = int(self.bus._unheard[self.row])
+        return self._stats
 
     @property
     def closed(self) -> bool:
