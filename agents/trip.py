@@ -190,8 +190,10 @@ class Trip:
         reached = []
         while goal:
             point = goal[0]
-            if point.task.id in self.skip:  # (passed by)
-                self.targets.remove(goal.pop(0))
+            if point.task.id in self.skip or point not in self.targets:
+                goal.pop(0)  # (passed by: given up, or no longer the trip's since the walk
+                if point in self.targets:  # began, as a hand-back or a new order leaves it)
+                    self.targets.remove(point)
                 continue
             if not self.agent.covers(pos, point.pos):
                 break

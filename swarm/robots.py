@@ -277,7 +277,7 @@ def _ended(rid: int, task: asyncio.Task, died: list[str], stop: asyncio.Event) -
         return
     exc = task.exception()
     died.append(f"robot {rid} died: {type(exc).__name__}: {exc}")
-    log.error("%s", died[-1])
+    log.error("%s", died[-1], exc_info=exc)
     stop.set()
 
 

@@ -204,6 +204,23 @@ def test_a_piece_given_up_is_passed_by_on_the_walk_and_left_out_of_the_next_segm
     assert [p.task.id for p in tr.segment((3, 0)).points] == [2]
 
 
+def test_a_point_the_trip_let_go_of_while_the_walk_was_under_way_is_passed_by():
+    """A point of the walk's goal that left the trip meanwhile (its piece handed back, or
+    a next segment laid out without it) is passed by, not reached: nothing is picked up
+    that the trip no longer holds, and the walk goes on to the points that are still its."""
+    a, b = task(1, (2, 0), (4, 0)), task(2, (3, 0), (6, 0))
+    tr = trip([RoutePoint(a, "pickup", a.pickup, 0.0), RoutePoint(b, "pickup", b.pickup, 0.0),
+               RoutePoint(a, "delivery", a.delivery, 0.0),
+               RoutePoint(b, "delivery", b.delivery, 0.0)])
+    goal = list(tr.segment((0, 0)).points)
+    tr.targets = [p for p in tr.targets if p.task.id != 1]  # (segment() after a give-up)
+    reached, _ = tr.reach((2, 0), 1.0, goal)
+    assert reached == [] and [p.task.id for p in goal] == [2, 1, 2]
+    reached, _ = tr.reach((3, 0), 2.0, goal)
+    assert [(p.task.id, p.kind) for p in reached] == [(2, "pickup")]
+    assert (2, 0) not in tr.served
+
+
 def test_a_new_order_of_the_trips_ahead_leaves_the_segment_under_way_first():
     a, b, c, n = (task(1, (2, 0), (4, 0)), task(2, (5, 0), (6, 0)), task(3, (7, 0), (8, 0)),
                   task(4, (9, 0), (9, 1)))
