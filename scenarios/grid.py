@@ -126,14 +126,25 @@ class GridMap:
 
     @staticmethod
     def _search(front: np.ndarray, moves: np.ndarray, dist: np.ndarray,
-                mark: float | None = None) -> None:
+                mark: float | None = None, last: np.ndarray | None = None) -> None:
         """Breadth-first from `front` over `moves`, writing into `dist` (one slot past the
         anchors for the padding) the distance, or `mark` when given, of every anchor reached
-        that `dist` still holds as `inf` (`scenarios.bfs`, compiled; imported on first use,
-        so that reading a map costs no compiler)."""
-        from .bfs import bfs
-
-        bfs(front, moves, dist, np.nan if mark is None else float(mark))
+        that `dist` still holds as `inf`; `last` is scratch of the same length."""
+        dist[-1] = -1.0  # the padding is never reached
+        if last is None:
+            last = np.empty(len(dist), dtype=np.intp)
+        dist[front] = 0.0 if mark is None else mark
+        d = 0.0
+        while front.size:
+            d += 1.0
+            step = moves[front].ravel()
+            step = step[dist[step] == np.inf]
+            dist[step] = d if mark is None else mark
+            # each anchor once in the next front (the last of its copies), without a sort
+            order = np.arange(step.size)
+            last[step] = order
+            front = step[last[step] == order]
+        dist[-1] = np.inf
 
     def components(self, size: int = 1) -> np.ndarray:
         """The connected component of every anchor of a k×k footprint, `[y, x]` (-1 where it
@@ -144,10 +155,10 @@ class GridMap:
             fits, moves = self.fits(size).ravel(), self.moves(size)
             found = np.full(h * w + 1, np.inf)
             found[:-1][~fits] = -1.0
-            label = 0.0
+            label, last = 0.0, np.empty(len(found), dtype=np.intp)
             for n in np.flatnonzero(fits):
                 if found[n] == np.inf:
-                    self._search(np.array([n], dtype=np.intp), moves, found, label)
+                    self._search(np.array([n], dtype=np.intp), moves, found, label, last)
                     label += 1.0
             labels = found[:-1].astype(np.intp).reshape(h, w)
             labels.setflags(write=False)
@@ -225,11 +236,3 @@ class GridMap:
         text = (f"type octile\nheight {self.height}\nwidth {self.width}\nmap\n"
                 + "\n".join(self.to_rows()) + "\n")
         write_text(Path(path), text)
-
-
-def warm_up() -> None:
-    """Compile (or load) the grid's search (`scenarios.bfs`) for the arrays `GridMap` passes
-    it, so that processes forked after this inherit it ready."""
-    grid = GridMap(np.zeros((1, 2), dtype=bool))
-    grid.distances_from([(0, 0)])
-    grid.components()

@@ -43,10 +43,8 @@ def serve(sock: socket.socket) -> int:
     for name in PRELOAD:
         importlib.import_module(name)
     from gcbha.agents.kernels import warm_up
-    from gcbha.scenarios.grid import warm_up as warm_up_grid
 
     warm_up()  # the auction's compiled kernels, inherited by every robot
-    warm_up_grid()  # and the grid's breadth-first search
     # what the imports made is never collected: no child's collector touches (and copies)
     # the pages they share with the server
     gc.freeze()

@@ -85,7 +85,7 @@ def test_the_server_refuses_a_bad_command_line(capsys):
 def test_a_robot_process_imports_none_of_scipys_packages():
     """What the server preloads is all a robot needs, and none of scipy's packages is part
     of it (they were a third of a robot process's resident memory; breadth-first search and
-    component labelling are compiled by numba, scenarios/bfs.py). numba reads scipy's version on
+    component labelling are numpy's, scenarios/grid.py). numba reads scipy's version on
     import, which loads its top level and a few private helpers, no package."""
     code = (f"import importlib, sys\nfor m in {PRELOAD!r}: importlib.import_module(m)\n"
             "print(sorted(m for m in sys.modules if m.split('.')[0] == 'scipy'))")
