@@ -129,12 +129,16 @@ def figure(rows: list[dict], sizes: list[int], radios: list[str], path: str) -> 
         axes[1].plot(xs, [np.nan if r["first_consensus_at"] is None else r["first_consensus_at"]
                           for r in pts], "o-", label=radio)
         axes[2].plot(xs, [r["pieces_on_time"] / r["pieces"] for r in pts], "o-", label=radio)
+    from matplotlib.ticker import NullFormatter
+
     for ax, title in zip(axes, ("messages received per robot per time unit",
-                                "first consensus (time unit)", "pieces on time (share)")):
+                                "first consensus (time unit)",
+                                "pieces on time by the run's end (share)")):
         ax.set_title(title, fontsize=10)
         ax.set_xlabel("robots")
         ax.set_xscale("log")
         ax.set_xticks(sizes, [str(s) for s in sizes])
+        ax.xaxis.set_minor_formatter(NullFormatter())
         ax.grid(alpha=0.3)
     axes[0].set_yscale("log")
     axes[2].set_ylim(0, 1.02)
