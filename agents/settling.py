@@ -100,24 +100,19 @@ class Settling:
             head += 1
         if head and self._waits(now):
             return 0
-        me, peers = self.liveness.me, self.liveness.peers
+        peers = self.liveness.peers
         for m in self._members(now):
             if not head:
                 break
             peer = peers.get(m)
-            if self.hops:
-                head = next((n for n in range(head) if not self._agrees(
-                    m, peer, core.bundle[n], since[n][1], now)), head)
-                continue
-            if peer is None:
-                return 0
-            named = peer.winners
-            head = next((n for n in range(head) if named.get(core.bundle[n]) != me), head)
+            head = next((n for n in range(head) if not self._agrees(
+                m, peer, core.bundle[n], since[n][1], now)), head)
         return head
 
     def _agrees(self, m: int, peer: Peer | None, item: int, since: float, now: float) -> bool:
-        """With hops: member `m` agrees this robot wins `item`, which it has held at its
-        bid since `since`."""
+        """Member `m` agrees this robot wins `item`, which it has held at its bid since
+        `since`: its most recent state names it (with hops: or, not heard directly since,
+        its news left it after the bid could have reached it)."""
         if self._direct(peer, since):
-            return peer.winners.get(item) == self.liveness.me
+            return peer is not None and peer.winners.get(item) == self.liveness.me
         return self._news_after(m, since, now)
