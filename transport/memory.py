@@ -211,7 +211,7 @@ class MemoryBus:
 
     def _publish(self, src: MemoryEndpoint, topic: str, payload: bytes) -> None:
         self.stats.sent += 1
-        src.stats.sent += 1
+        src._stats.sent += 1
         dsts = self._in_reach(src, topic)
         if not dsts:
             return
@@ -221,7 +221,7 @@ class MemoryBus:
             return
         now = self.now()
         for dst in dsts:
-            verdict = self.links.message(src.name, dst.name, now, self.stats, dst.stats)
+            verdict = self.links.message(src.name, dst.name, now, self.stats, dst._stats)
             if verdict.dropped:
                 self._record(TraceEntry(now, src.name, dst.name, topic, digest, verdict.reason))
                 continue
@@ -369,7 +369,7 @@ class MemoryEndpoint(Transport):
     async def request(self, topic: str, payload: bytes, timeout: float) -> bytes:
         check_topic(topic)
         self._check_open()
-        self.stats.requests += 1
+        self._stats.requests += 1
         server = self.bus._server_for(topic)
         if server is None:
             raise NoResponder(f"no server for {topic!r} on bus {self.swarm!r}")
@@ -382,7 +382,7 @@ class MemoryEndpoint(Transport):
             async with asyncio.timeout(timeout):  # (wait_for can swallow a cancellation)
                 return await asyncio.shield(fut)
         except TimeoutError:
-            self.stats.request_timeouts += 1
+            self._stats.request_timeouts += 1
             raise RequestTimeout(f"no reply on {topic!r} within {timeout} s") from None
         finally:
             self._pending.discard(fut)
@@ -453,9 +453,9 @@ class MemoryEndpoint(Transport):
         """Hand one delivery to the matching handlers (`msg`: the payload as this endpoint's
         decoder made it, None if it dropped it); False if validation dropped it."""
         if self.decoder is not None and msg is None:
-            self.stats.dropped_malformed += 1
+            self._stats.dropped_malformed += 1
             return False
-        self.stats.delivered += 1
+        self._stats.delivered += 1
         for _, handler, decoded in self._matching(topic):
             try:
                 handler(topic, msg if decoded else payload)
