@@ -165,10 +165,14 @@ class Liveness:
                 out.append((m, peer.inc if peer is not None else 0))
         return out
 
+    def fresh(self, now: float) -> np.ndarray:
+        """Per fleet position: whether fresher news of the member arrived within dead-after."""
+        return now - self.refreshed <= self.config.dead_after
+
     def in_reach(self, now: float) -> list[int]:
-        """The members not declared dead whose news is fresh (renewed within dead-after):
-        with hops, the robots this one can reach over some path now, its component."""
-        fresh = now - self.refreshed <= self.config.dead_after
+        """The members not declared dead whose news is fresh: with hops, the robots this one
+        can reach over some path now, its component."""
+        fresh = self.fresh(now)
         return [m for m in self.alive() if fresh[self.pos[m]]]
 
     def cut_off(self, now: float) -> bool:
@@ -178,7 +182,7 @@ class Liveness:
         would deliver it twice when they are only out of reach), and it commits nothing
         until its side is more than half the fleet (`Settling`), so that two sides never
         both commit; the larger side declares the smaller dead and carries on."""
-        fresh = now - self.refreshed <= self.config.dead_after
+        fresh = self.fresh(now)
         fresh[self.pos[self.me]] = True
         return 2 * int(np.count_nonzero(fresh)) <= len(self.members)
 
